@@ -1,0 +1,290 @@
+"""Scenario files: TOML -> validated, frozen pydantic models.
+
+A scenario is everything a run depends on besides the seed: where on Earth, the
+terrain, the route and speed profile, scheduled driver events, the sensors' true
+error parameters and the alignment settings. Every field names its unit. Loading a
+malformed file raises :class:`ScenarioError`, whose message names the field and the
+allowed range (pydantic does the validation).
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "assets" / "scenarios"
+
+Vec3 = tuple[float, float, float]
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used; the message names the field."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Origin(_Model):
+    """Geodetic start of the route and the initial heading."""
+
+    lat_deg: Annotated[float, Field(ge=-80, le=80)] = 34.0
+    lon_deg: Annotated[float, Field(ge=-180, le=180)] = 108.0
+    h_m: Annotated[float, Field(ge=-400, le=5000)] = 400.0
+    heading_deg: Annotated[float, Field(ge=0, lt=360)] = 0.0  # clockwise from north
+
+
+class Physics(_Model):
+    rate_hz: Annotated[int, Field(ge=100, le=2000)] = 400
+    settle_s: Annotated[float, Field(ge=0.5, le=10)] = 2.0  # before t = 0, not recorded
+
+
+class RouteSegment(_Model):
+    """A piece of route of constant curvature; ``turn_deg > 0`` turns left."""
+
+    length_m: Annotated[float, Field(gt=0, le=20000)]
+    turn_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
+
+
+class Route(_Model):
+    segments: Annotated[list[RouteSegment], Field(min_length=1)]
+    # Curvature steps are blended over this length (clothoid-like), so steering is smooth.
+    transition_m: Annotated[float, Field(ge=0, le=200)] = 20.0
+
+
+class SpeedPoint(_Model):
+    t_s: NonNegative
+    speed_mps: Annotated[float, Field(ge=0, le=40)]
+
+
+class Grade(_Model):
+    """Road grade along the route between two route distances (percent, + uphill)."""
+
+    s_start_m: NonNegative
+    s_end_m: NonNegative
+    grade_percent: Annotated[float, Field(ge=-10, le=10)]
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Grade:
+        if self.s_end_m <= self.s_start_m:
+            raise ValueError("s_end_m must be greater than s_start_m")
+        return self
+
+
+class Bump(_Model):
+    """A smooth cosine bump across the road at route distance ``s_m``."""
+
+    s_m: NonNegative
+    height_m: Annotated[float, Field(gt=0, le=1.0)]
+    length_m: Annotated[float, Field(ge=1.0, le=50)]
+
+
+class FrictionPatch(_Model):
+    """A stretch of road with its own friction coefficient (ice ~0.1, wet ~0.5)."""
+
+    s_start_m: NonNegative
+    s_end_m: NonNegative
+    mu: Annotated[float, Field(gt=0, le=1.5)]
+    surface: Literal["ice", "snow", "wet", "gravel", "dry"] = "ice"
+    # Lateral extent from the route centre line, m (+ left); default: the whole road.
+    lateral_min_m: float = -50.0
+    lateral_max_m: float = 50.0
+
+    @model_validator(mode="after")
+    def _ordered(self) -> FrictionPatch:
+        if self.s_end_m <= self.s_start_m:
+            raise ValueError("s_end_m must be greater than s_start_m")
+        if self.lateral_max_m <= self.lateral_min_m:
+            raise ValueError("lateral_max_m must be greater than lateral_min_m")
+        return self
+
+
+class Terrain(_Model):
+    mu: Annotated[float, Field(gt=0, le=1.5)] = 0.9  # road friction outside patches
+    # Seeded random roughness: sum of smooth waves, rms height and shortest wavelength.
+    roughness_rms_m: Annotated[float, Field(ge=0, le=0.1)] = 0.01
+    roughness_min_wavelength_m: Annotated[float, Field(ge=1, le=100)] = 4.0
+    # Rolling hills beside the route (visual and lateral slopes), amplitude m.
+    hills_amplitude_m: Annotated[float, Field(ge=0, le=50)] = 0.0
+    hills_wavelength_m: Annotated[float, Field(ge=50, le=5000)] = 400.0
+    cross_slope_percent: Annotated[float, Field(ge=-10, le=10)] = 0.0
+    grades: list[Grade] = []
+    bumps: list[Bump] = []
+    patches: list[FrictionPatch] = []
+
+
+DriverEventKind = Literal["throttle", "brake", "steer", "gust"]
+
+
+class DriverEvent(_Model):
+    """A scheduled disturbance. ``magnitude``: throttle and brake as a fraction of the
+    maximum torque (0..1), steer in degrees of road-wheel angle added, gust as a
+    lateral force on the chassis in newtons (+ to the right of the car)."""
+
+    t_s: NonNegative
+    duration_s: Annotated[float, Field(gt=0, le=60)]
+    kind: DriverEventKind
+    magnitude: float
+
+    @model_validator(mode="after")
+    def _magnitude_range(self) -> DriverEvent:
+        limits = {"throttle": (0, 1), "brake": (0, 1), "steer": (-35, 35), "gust": (-2e4, 2e4)}
+        lo, hi = limits[self.kind]
+        if not lo <= self.magnitude <= hi:
+            raise ValueError(f"magnitude for a {self.kind} event must be in [{lo}, {hi}]")
+        return self
+
+
+class Imu(_Model):
+    rate_hz: Annotated[int, Field(ge=50, le=2000)] = 200
+    lever_arm_m: Vec3 = (0.0, 1.35, 0.3)  # m frame, from the rear axle centre
+    installation_arcmin: Vec3 = (3.0, 10.0, 5.0)  # b against m, about x, y, z
+    gyro_bias_sigma_deg_per_h: NonNegative = 0.03
+    gyro_arw_deg_per_sqrt_h: NonNegative = 0.003
+    accel_bias_sigma_g: NonNegative = 1e-4
+    accel_vrw_g_per_sqrt_hz: NonNegative = 1e-5
+    gyro_scale_factor_sigma_ppm: NonNegative = 0.0
+    accel_scale_factor_sigma_ppm: NonNegative = 0.0
+    axis_misalignment_sigma_arcsec: NonNegative = 0.0
+
+
+class Radar(_Model):
+    rate_hz: Annotated[int, Field(ge=1, le=1000)] = 50
+    lever_arm_m: Vec3 = (0.0, 2.5, 0.2)  # m frame, from the rear axle centre
+    scale_factor_sigma: Annotated[float, Field(ge=0, le=0.1)] = 1e-3  # Markov, steady
+    scale_factor_correlation_s: Annotated[float, Field(gt=0, le=1e5)] = 300.0
+    noise_mps: Annotated[float, Field(ge=0, le=5)] = 0.1
+
+
+class Odometer(_Model):
+    rate_hz: Annotated[int, Field(ge=1, le=1000)] = 50
+    scale_factor_sigma: Annotated[float, Field(ge=0, le=0.1)] = 2e-3
+    noise_mps: Annotated[float, Field(ge=0, le=5)] = 0.02
+
+
+class Baro(_Model):
+    rate_hz: Annotated[int, Field(ge=1, le=200)] = 10
+    noise_m: Annotated[float, Field(ge=0, le=20)] = 0.5
+    bias_sigma_m: Annotated[float, Field(ge=0, le=100)] = 2.0
+    bias_correlation_s: Annotated[float, Field(gt=0, le=1e6)] = 3600.0
+
+
+class Sensors(_Model):
+    ideal: bool = False  # every error source off: the consistency tests use this
+    imu: Imu = Imu()
+    radar: Radar = Radar()
+    odometer: Odometer = Odometer()
+    baro: Baro = Baro()
+
+
+class Alignment(_Model):
+    """Coarse then fine alignment. ``coarse = "given"`` starts the SINS from the truth
+    rotated by ``initial_attitude_error_deg`` (the paper's protocol); ``"static"`` runs
+    the analytic coarse alignment on the first ``coarse_duration_s`` of IMU data, during
+    which the speed profile must keep the car at rest."""
+
+    coarse: Literal["given", "static"] = "given"
+    coarse_duration_s: Annotated[float, Field(ge=1, le=600)] = 30.0
+    initial_attitude_error_deg: Vec3 = (1.0, 1.0, 1.0)  # about E, N, U
+    initial_position_error_m: NonNegative = 15.0
+    aiding: Literal["radar", "odometer"] = "radar"
+    use_attitude_difference: bool = True
+    use_velocity_difference: bool = True
+    use_nhc: bool = True
+    use_baro: bool = True
+    gate_probability: Annotated[float, Field(gt=0.5, lt=1)] = 0.9999
+    update_rate_hz: Annotated[float, Field(gt=0, le=200)] = 10.0
+
+
+class Scenario(_Model):
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")]
+    description: str = ""
+    duration_s: Annotated[float, Field(gt=0, le=7200)]
+    seed: Annotated[int, Field(ge=0)] = 0
+    origin: Origin = Origin()
+    physics: Physics = Physics()
+    route: Route
+    speed_profile: Annotated[list[SpeedPoint], Field(min_length=1)]
+    terrain: Terrain = Terrain()
+    events: list[DriverEvent] = []
+    sensors: Sensors = Sensors()
+    alignment: Alignment = Alignment()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Scenario:
+        times = [p.t_s for p in self.speed_profile]
+        if any(b <= a for a, b in zip(times, times[1:])):
+            raise ValueError("speed_profile: t_s must be strictly increasing")
+        rate = self.physics.rate_hz
+        for name in ("imu", "radar", "odometer", "baro"):
+            r = getattr(self.sensors, name).rate_hz
+            if rate % r:
+                raise ValueError(
+                    f"sensors.{name}.rate_hz = {r} must divide physics.rate_hz = {rate}"
+                )
+        return self
+
+    @property
+    def route_length_m(self) -> float:
+        return sum(s.length_m for s in self.route.segments)
+
+
+def _format_error(err: ValidationError, source: str) -> str:
+    lines = [f"invalid scenario {source}:"]
+    for e in err.errors():
+        loc = ".".join(str(p) for p in e["loc"]) or "(top level)"
+        lines.append(f"  {loc}: {e['msg']} (got {e.get('input')!r})")
+    return "\n".join(lines)
+
+
+def parse_scenario(data: dict, source: str = "<dict>") -> Scenario:
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ScenarioError(_format_error(err, source)) from None
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def resolve_scenario_path(name_or_path: str | Path) -> Path:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.exists():
+            raise ScenarioError(f"scenario file not found: {p}")
+        return p
+    candidate = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not candidate.exists():
+        raise ScenarioError(
+            f"unknown scenario {name_or_path!r}; choose one of {', '.join(scenario_names())} "
+            "or give a path to a .toml file"
+        )
+    return candidate
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a scenario by name (``assets/scenarios/NAME.toml``) or path."""
+    path = resolve_scenario_path(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"invalid scenario {path}: not valid TOML: {err}") from None
+    return parse_scenario(data, str(path))
+
+
+def with_overrides(scenario: Scenario, **changes: object) -> Scenario:
+    """A copy with dotted-path changes, re-validated: ``{"alignment.use_nhc": False}``."""
+    data = scenario.model_dump()
+    for dotted, value in changes.items():
+        node = data
+        *parents, leaf = dotted.split(".")
+        for key in parents:
+            node = node[key]
+        node[leaf] = value
+    return parse_scenario(data, f"{scenario.name} (overridden)")

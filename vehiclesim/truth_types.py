@@ -1,0 +1,43 @@
+"""What the physics world reports after each step, in the world frame w (= local ENU).
+
+``world.py`` fills these from PyBullet; ``truth.py`` turns a stream of them into the
+geodetic truth record; the sensors read that record. Nothing here knows PyBullet.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+WHEEL_NAMES = ("fl", "fr", "rl", "rr")
+
+
+@dataclass(frozen=True, slots=True)
+class WheelState:
+    """Per-wheel values, each an ndarray of shape (4,) in the order of WHEEL_NAMES."""
+
+    omega: np.ndarray  # spin rate about the axle, rad/s (+ rolling forward)
+    load: np.ndarray  # normal force from the ground, N
+    in_contact: np.ndarray  # bool
+    slip_ratio: np.ndarray  # (omega r - v_x) / max(|v_x|, eps), dimensionless
+    slip_angle: np.ndarray  # rad, + when the contact patch slides to the left
+    steer: np.ndarray  # road-wheel steering angle, rad (+ left)
+
+
+@dataclass(frozen=True, slots=True)
+class ChassisState:
+    """Chassis state at time t (s, t = 0 after settling), m-frame origin (rear axle centre).
+
+    p_w        : ndarray (3,), m, position in the flat world
+    v_w        : ndarray (3,), m/s, velocity of the m origin, world (= ENU)
+    C_m_w      : ndarray (3, 3), vehicle frame to world (= C_m_n, see DESIGN.md section 3)
+    omega_wm_m : ndarray (3,), rad/s, chassis angular rate against the world, in m
+    """
+
+    t: float
+    p_w: np.ndarray
+    v_w: np.ndarray
+    C_m_w: np.ndarray
+    omega_wm_m: np.ndarray
+    wheels: WheelState
