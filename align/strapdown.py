@@ -1,0 +1,353 @@
+"""Strapdown INS mechanization on IMU increments, ENU local-level frame, WGS-84.
+
+One IMU interval (t - dt, t] is processed by :func:`sins_update` in the classic
+two-speed form (Savage, "Strapdown Analytics"; Yan Gongmin's PSINS):
+
+attitude
+    ``C_b_n(k) = exp(-[zeta x]) C_b_n(k-1) exp([phi x])`` with the body rotation vector
+    ``phi = dtheta + 1/12 dtheta_prev x dtheta`` (two-sample coning correction) and the
+    n-frame rotation ``zeta = omega_in_n dt``, ``omega_in_n = omega_ie_n + omega_en_n``
+    evaluated at mid-interval.
+velocity
+    ``dv_sf_b = dv + 1/2 dtheta x dv + 1/12 (dtheta_prev x dv + dv_prev x dtheta)``
+    (rotation compensation + sculling), projected with the start attitude and half the
+    n-frame rotation, ``dv_sf_n = (I - 1/2 [zeta x]) C_b_n(k-1) dv_sf_b``; then
+    ``v(k) = v(k-1) + dv_sf_n + (g_n - (2 omega_ie_n + omega_en_n) x v_mid) dt`` with
+    Coriolis and normal gravity at the mid-interval (extrapolated) position and velocity.
+position
+    curvilinear equations on the ellipsoid, trapezoidal in velocity, radii at
+    mid-interval.
+
+The two-sample corrections assume equal consecutive intervals; the first interval
+after start (no previous increments) uses zeros, i.e. a one-sample algorithm.
+
+Error-state sign convention (the filter relies on it, see :meth:`Strapdown.correct`):
+
+- attitude: ``C_b_n_computed = (I - [phi x]) C_b_n_true``, so
+  ``C_b_n_true = exp([phi x]) C_b_n_computed``;
+- velocity: ``dv_n = v_n_computed - v_n_true``;
+- position: ``dlat = lat_computed - lat_true`` (likewise ``dlon``, ``dh``).
+
+The per-sample maths is plain Python floats (numpy call overhead on 3-vectors would
+dominate); the public functions take and return numpy arrays.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from align import earth
+from align.messages import ImuSample
+
+_A = earth.A
+_E2 = earth.E2
+_F = earth.F
+_OMEGA_IE = earth.OMEGA_IE
+_G_EQ = earth.G_EQUATOR
+_K_SOM = earth._K_SOMIGLIANA
+_M_GRAV = earth._M
+_SMALL2 = 1e-16  # rad^2: below, the 2nd-order series of exp is exact to double precision
+
+Mat9 = tuple[float, float, float, float, float, float, float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class NavState:
+    """SINS navigation state at time ``t``.
+
+    t     : s
+    C_b_n : ndarray (3, 3), IMU frame b to ENU
+    v_n   : ndarray (3,), m/s, ENU velocity of the IMU point over the Earth
+    lat, lon : rad, geodetic, of the IMU point
+    h     : m, height above the ellipsoid
+    """
+
+    t: float
+    C_b_n: np.ndarray
+    v_n: np.ndarray
+    lat: float
+    lon: float
+    h: float
+
+
+# ---------------------------------------------------------------------------------
+# float kernels (no numpy in the per-sample path)
+
+
+def _exp_skew(x: float, y: float, z: float) -> Mat9:
+    """Row-major ``exp([r x])`` of the rotation vector r = (x, y, z) (Rodrigues)."""
+    a2 = x * x + y * y + z * z
+    if a2 < _SMALL2:
+        s, c = 1.0, 0.5
+    else:
+        a = math.sqrt(a2)
+        s = math.sin(a) / a
+        sh = math.sin(0.5 * a)
+        c = 2.0 * sh * sh / a2  # (1 - cos a) / a^2 without cancellation
+    # I + s K + c K^2, K^2 = r r^T - a2 I
+    return (
+        1.0 + c * (x * x - a2), c * x * y - s * z, c * x * z + s * y,
+        c * x * y + s * z, 1.0 + c * (y * y - a2), c * y * z - s * x,
+        c * x * z - s * y, c * y * z + s * x, 1.0 + c * (z * z - a2),
+    )
+
+
+def _mul(p: Mat9, q: Mat9) -> Mat9:
+    """Row-major 3x3 product p @ q."""
+    p0, p1, p2, p3, p4, p5, p6, p7, p8 = p
+    q0, q1, q2, q3, q4, q5, q6, q7, q8 = q
+    return (
+        p0 * q0 + p1 * q3 + p2 * q6, p0 * q1 + p1 * q4 + p2 * q7, p0 * q2 + p1 * q5 + p2 * q8,
+        p3 * q0 + p4 * q3 + p5 * q6, p3 * q1 + p4 * q4 + p5 * q7, p3 * q2 + p4 * q5 + p5 * q8,
+        p6 * q0 + p7 * q3 + p8 * q6, p6 * q1 + p7 * q4 + p8 * q7, p6 * q2 + p7 * q5 + p8 * q8,
+    )
+
+
+def _attitude_f(
+    C: Mat9, ax: float, ay: float, az: float, px: float, py: float, pz: float,
+    zx: float, zy: float, zz: float,
+) -> Mat9:
+    """``exp(-[zeta x]) C exp([phi x])``, phi = dtheta + 1/12 dtheta_prev x dtheta."""
+    k = 1.0 / 12.0
+    rx = ax + k * (py * az - pz * ay)
+    ry = ay + k * (pz * ax - px * az)
+    rz = az + k * (px * ay - py * ax)
+    return _mul(_exp_skew(-zx, -zy, -zz), _mul(C, _exp_skew(rx, ry, rz)))
+
+
+def _omega_in(
+    lat: float, h: float, ve: float, vn: float
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """Earth rate and transport rate in ENU at (lat, h, v), plus the radii and cos(lat).
+
+    Returns ``(wie_n, wie_u, wen_e, wen_n, wen_u, R_M + h, R_N + h, cos(lat))``;
+    ``wie_e`` is zero.
+    """
+    s = math.sin(lat)
+    c = math.cos(lat)
+    w2 = 1.0 - _E2 * s * s
+    rn = _A / math.sqrt(w2)
+    rmh = rn * (1.0 - _E2) / w2 + h
+    rnh = rn + h
+    return (
+        _OMEGA_IE * c, _OMEGA_IE * s,
+        -vn / rmh, ve / rnh, ve * s / (c * rnh),
+        rmh, rnh, c,
+    )
+
+
+def _gravity_f(lat: float, h: float) -> float:
+    """:func:`align.earth.gravity` in plain floats."""
+    s2 = math.sin(lat) ** 2
+    g0 = _G_EQ * (1.0 + _K_SOM * s2) / math.sqrt(1.0 - _E2 * s2)
+    return g0 * (1.0 - 2.0 / _A * (1.0 + _F + _M_GRAV - 2.0 * _F * s2) * h + 3.0 * h * h / (_A * _A))
+
+
+def _sins_f(
+    C: Mat9, ve: float, vn: float, vu: float, lat: float, lon: float, h: float,
+    a: tuple[float, float, float], u: tuple[float, float, float],
+    ap: tuple[float, float, float], up: tuple[float, float, float], dt: float,
+) -> tuple[Mat9, float, float, float, float, float, float]:
+    """One mechanization interval on floats; see the module docstring."""
+    ax, ay, az = a
+    ux, uy, uz = u
+    px, py, pz = ap
+    qx, qy, qz = up
+    # specific-force velocity increment in b(k-1): rotation + sculling compensation
+    k = 1.0 / 12.0
+    bx = ux + 0.5 * (ay * uz - az * uy) + k * (py * uz - pz * uy + qy * az - qz * ay)
+    by = uy + 0.5 * (az * ux - ax * uz) + k * (pz * ux - px * uz + qz * ax - qx * az)
+    bz = uz + 0.5 * (ax * uy - ay * ux) + k * (px * uy - py * ux + qx * ay - qy * ax)
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
+    fe = c0 * bx + c1 * by + c2 * bz
+    fn = c3 * bx + c4 * by + c5 * bz
+    fu = c6 * bx + c7 * by + c8 * bz
+
+    # mid-interval position from the start velocity (its error is O(accel dt^2), ~1e-5 m)
+    s0 = math.sin(lat)
+    w2 = 1.0 - _E2 * s0 * s0
+    rn0 = _A / math.sqrt(w2)
+    hd = 0.5 * dt
+    lat_m = lat + hd * vn / (rn0 * (1.0 - _E2) / w2 + h)
+    h_m = h + hd * vu
+    g = _gravity_f(lat_m, h_m)
+    # mid-interval velocity predicted from this increment; Coriolis and the n-frame
+    # rotation change it by ~omega v dt, far below what it feeds (transport rate)
+    ve_m = ve + 0.5 * fe
+    vn_m = vn + 0.5 * fn
+    vu_m = vu + 0.5 * (fu - g * dt)
+    wie_n, wie_u, wen_e, wen_n, wen_u, rmh, rnh, cl = _omega_in(lat_m, h_m, ve_m, vn_m)
+
+    # omega_in_n dt; half of it rotates the projected increment to mid-interval
+    zx = wen_e * dt
+    zy = (wie_n + wen_n) * dt
+    zz = (wie_u + wen_u) * dt
+    dfe = fe - 0.5 * (zy * fu - zz * fn)
+    dfn = fn - 0.5 * (zz * fe - zx * fu)
+    dfu = fu - 0.5 * (zx * fn - zy * fe)
+    # Coriolis (2 omega_ie + omega_en) x v_mid
+    wx = wen_e
+    wy = 2.0 * wie_n + wen_n
+    wz = 2.0 * wie_u + wen_u
+    cor_e = wy * vu_m - wz * vn_m
+    cor_n = wz * ve_m - wx * vu_m
+    cor_u = wx * vn_m - wy * ve_m
+    ve1 = ve + dfe - cor_e * dt
+    vn1 = vn + dfn - cor_n * dt
+    vu1 = vu + dfu - (cor_u + g) * dt
+
+    lat1 = lat + hd * (vn + vn1) / rmh
+    lon1 = lon + hd * (ve + ve1) / (rnh * cl)
+    h1 = h + hd * (vu + vu1)
+
+    C1 = _attitude_f(C, ax, ay, az, px, py, pz, zx, zy, zz)
+    return C1, ve1, vn1, vu1, lat1, lon1, h1
+
+
+def _mat9(C: np.ndarray) -> Mat9:
+    return tuple(C.ravel().tolist())  # type: ignore[return-value]
+
+
+def _vec3(v: np.ndarray) -> tuple[float, float, float]:
+    x, y, z = v.tolist() if isinstance(v, np.ndarray) else v
+    return float(x), float(y), float(z)
+
+
+# ---------------------------------------------------------------------------------
+# public numpy API
+
+
+def attitude_update(
+    C_b_n: np.ndarray,
+    dtheta_b: np.ndarray,
+    dtheta_prev_b: np.ndarray,
+    omega_in_n: np.ndarray,
+    dt: float,
+) -> np.ndarray:
+    """One attitude interval, shared by the SINS and the dead reckoning.
+
+    C_b_n         : (3, 3) attitude at the start of the interval
+    dtheta_b      : (3,) rad, gyro angle increment over the interval, b
+    dtheta_prev_b : (3,) rad, increment over the previous interval (zeros at start)
+    omega_in_n    : (3,) rad/s, rotation rate of n against inertial space, ENU,
+                    preferably at mid-interval
+    dt            : s
+    Returns C_b_n (3, 3) at the end: ``exp(-[omega_in_n dt x]) C_b_n exp([phi x])``,
+    ``phi = dtheta + 1/12 dtheta_prev x dtheta``.
+    """
+    ax, ay, az = _vec3(dtheta_b)
+    px, py, pz = _vec3(dtheta_prev_b)
+    wx, wy, wz = _vec3(omega_in_n)
+    C1 = _attitude_f(_mat9(C_b_n), ax, ay, az, px, py, pz, wx * dt, wy * dt, wz * dt)
+    return np.array(C1).reshape(3, 3)
+
+
+def sins_update(
+    state: NavState,
+    dtheta_b: np.ndarray,
+    dv_b: np.ndarray,
+    dtheta_prev_b: np.ndarray,
+    dv_prev_b: np.ndarray,
+    dt: float,
+) -> NavState:
+    """Propagate ``state`` over one IMU interval of length ``dt`` (s).
+
+    dtheta_b, dv_b           : (3,) rad, m/s; increments over (t, t + dt], IMU frame b
+    dtheta_prev_b, dv_prev_b : (3,) increments of the previous interval (zeros at start)
+    Returns the state at ``t + dt``. See the module docstring for the algorithm.
+    """
+    C1, ve, vn, vu, lat, lon, h = _sins_f(
+        _mat9(state.C_b_n), *_vec3(state.v_n), state.lat, state.lon, state.h,
+        _vec3(dtheta_b), _vec3(dv_b), _vec3(dtheta_prev_b), _vec3(dv_prev_b), dt,
+    )
+    return NavState(
+        state.t + dt, np.array(C1).reshape(3, 3), np.array((ve, vn, vu)), lat, lon, h
+    )
+
+
+class Strapdown:
+    """Stateful SINS: feed :class:`~align.messages.ImuSample` one at a time.
+
+    The interval of each sample is ``imu.t - t_previous``; the first sample's interval
+    starts at ``state.t``. The state is held in floats and converted to a
+    :class:`NavState` only when asked for.
+
+    Error-state sign convention for :meth:`correct` (that of ``align/__init__``):
+    the errors are computed minus true, ``C_b_n_computed = (I - [phi_n x]) C_b_n_true``,
+    ``dv_n = v_computed - v_true``, ``dlat = lat_computed - lat_true`` etc.
+    """
+
+    __slots__ = ("_t", "_C", "_v", "_lat", "_lon", "_h", "_a_prev", "_u_prev", "_cache")
+
+    def __init__(self, state: NavState) -> None:
+        self._set(state)
+        self._a_prev = (0.0, 0.0, 0.0)
+        self._u_prev = (0.0, 0.0, 0.0)
+
+    def _set(self, state: NavState) -> None:
+        self._t = float(state.t)
+        self._C = _mat9(np.asarray(state.C_b_n, dtype=float))
+        self._v = _vec3(np.asarray(state.v_n, dtype=float))
+        self._lat, self._lon, self._h = float(state.lat), float(state.lon), float(state.h)
+        self._cache: NavState | None = state
+
+    @property
+    def state(self) -> NavState:
+        if self._cache is None:
+            self._cache = NavState(
+                self._t, np.array(self._C).reshape(3, 3), np.array(self._v),
+                self._lat, self._lon, self._h,
+            )
+        return self._cache
+
+    @state.setter
+    def state(self, state: NavState) -> None:
+        """Replace the navigation state; the previous increments are kept."""
+        self._set(state)
+
+    @property
+    def t(self) -> float:
+        return self._t
+
+    def propagate(self, t: float, dtheta_b: np.ndarray, dv_b: np.ndarray) -> None:
+        """Process the increments over (self.t, t] without building a NavState."""
+        a = _vec3(dtheta_b)
+        u = _vec3(dv_b)
+        dt = t - self._t
+        self._C, ve, vn, vu, self._lat, self._lon, self._h = _sins_f(
+            self._C, *self._v, self._lat, self._lon, self._h, a, u,
+            self._a_prev, self._u_prev, dt,
+        )
+        self._v = (ve, vn, vu)
+        self._t = t
+        self._a_prev = a
+        self._u_prev = u
+        self._cache = None
+
+    def step(self, imu: ImuSample) -> NavState:
+        """Process one IMU sample and return the state at ``imu.t``."""
+        self.propagate(imu.t, imu.dtheta_b, imu.dv_b)
+        return self.state
+
+    def correct(
+        self, phi_n: np.ndarray, dv_n: np.ndarray, dlat: float, dlon: float, dh: float
+    ) -> None:
+        """Closed-loop feedback of estimated errors (computed minus true).
+
+        phi_n : (3,) rad, misalignment, ``C_b_n_computed = (I - [phi_n x]) C_b_n_true``;
+                applied as ``C_b_n <- exp([phi_n x]) C_b_n``
+        dv_n  : (3,) m/s, ENU; ``v_n <- v_n - dv_n``
+        dlat, dlon : rad; dh : m; ``lat <- lat - dlat`` etc.
+        """
+        px, py, pz = _vec3(phi_n)
+        self._C = _mul(_exp_skew(px, py, pz), self._C)
+        ex, ey, ez = _vec3(dv_n)
+        ve, vn, vu = self._v
+        self._v = (ve - ex, vn - ey, vu - ez)
+        self._lat -= float(dlat)
+        self._lon -= float(dlon)
+        self._h -= float(dh)
+        self._cache = None
