@@ -1,0 +1,304 @@
+"""The route as a smooth curve in the flat world w (x East, y North).
+
+The scenario gives the route as segments of constant curvature (``turn_deg`` over
+``length_m``, + turns left). The curvature steps between segments are blended by a
+linear ramp of curvature over ``transition_m`` centred on each joint (a clothoid), so the
+curvature is continuous and the steering never jumps. The ramp is symmetric about the
+joint, so every segment still turns by exactly its ``turn_deg`` (the integral of
+curvature is unchanged); the position after a blended joint differs from the unblended
+polyline by O(transition^2 * dkappa), which is the price of continuity.
+
+Heading of the curve is stored as the project's yaw psi (counter-clockwise from north,
+see :mod:`align`): the direction of travel is ``t = (-sin psi, cos psi)`` in w, i.e.
+the vehicle's forward axis y_m points there when its yaw equals ``yaw(s)``.
+
+Beyond either end the route extends straight along the end tangent, so queries at
+``s < 0`` or ``s > length_m`` are valid (the driver may overshoot).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+
+from vehiclesim.scenario import Route
+
+_LOCAL_WINDOW_M = 6.0  # m: how far from the hint project() searches along the route
+_NEWTON_STEPS = 2  # refinements on the analytic curve after the polyline search
+_MAX_NEWTON = 8  # scalar path: iterations from the hint before falling back to a search
+
+
+def curvature_breakpoints(route: Route) -> tuple[np.ndarray, np.ndarray]:
+    """Piecewise-linear curvature profile of a scenario route.
+
+    Returns ``(s_k, kappa_k)``, shapes (n,), route distance in m and curvature in 1/m
+    (+ left). Between breakpoints the curvature is linear; a zero transition gives two
+    breakpoints at the same s (a step). The first breakpoint is at s = 0 and the last
+    at the route length.
+    """
+    lengths = [seg.length_m for seg in route.segments]
+    kappas = [math.radians(seg.turn_deg) / seg.length_m for seg in route.segments]
+    joints = np.cumsum([0.0, *lengths])
+    s_k = [0.0]
+    kap = [kappas[0]]
+    for j in range(len(lengths) - 1):
+        if kappas[j] == kappas[j + 1]:
+            continue
+        # At most half of each neighbouring segment, so consecutive ramps never overlap.
+        half = 0.5 * min(route.transition_m, lengths[j], lengths[j + 1])
+        s_k += [joints[j + 1] - half, joints[j + 1] + half]
+        kap += [kappas[j], kappas[j + 1]]
+    s_k.append(joints[-1])
+    kap.append(kappas[-1])
+    return np.asarray(s_k, dtype=float), np.asarray(kap, dtype=float)
+
+
+def direction_from_yaw(yaw: np.ndarray | float) -> np.ndarray:
+    """Unit direction of travel in w, shape (..., 2), of yaw psi (rad, CCW from north)."""
+    yaw = np.asarray(yaw, dtype=float)
+    return np.stack((-np.sin(yaw), np.cos(yaw)), axis=-1)
+
+
+class RoutePath:
+    """A dense, exact-heading polyline of the route with analytic heading and curvature.
+
+    Sample spacing ``spacing_m`` (default 0.5 m) makes the memory about 56 bytes per
+    metre (10 km: 0.6 MB). Positions between samples use cubic Hermite interpolation
+    with the exact tangents (error ~ h^4 kappa^3, far below a millimetre).
+    """
+
+    def __init__(self, s_k: np.ndarray, kappa_k: np.ndarray, yaw0: float, spacing_m: float):
+        self._s_k = s_k
+        self._kappa_k = kappa_k
+        # Slope of curvature per piece and the heading at each breakpoint (exact integral).
+        ds = np.diff(s_k)
+        dk = np.diff(kappa_k)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self._dkds = np.where(ds > 0, dk / np.where(ds > 0, ds, 1.0), 0.0)
+        self._yaw_k = yaw0 + np.concatenate(([0.0], np.cumsum(0.5 * (kappa_k[:-1] + kappa_k[1:]) * ds)))
+        self.length_m = float(s_k[-1])
+        n = max(int(math.ceil(self.length_m / spacing_m)), 1)
+        self.spacing_m = self.length_m / n
+        self._s = np.linspace(0.0, self.length_m, n + 1)
+        self._yaw = self._yaw_analytic(self._s)
+        self._kappa = self._kappa_analytic(self._s)
+        self._tan = direction_from_yaw(self._yaw)
+        self._xy = self._integrate_positions()
+        self._dir_end = self._tan[-1].copy()
+        self._xy_end = self._xy[-1].copy()
+        # Python-float copies for the scalar fast path (numpy scalar indexing is slow).
+        self._n_seg = n
+        self._s_list = self._s.tolist()
+        self._rows = np.column_stack((self._xy, self._tan, self._yaw, self._kappa)).tolist()
+
+    @classmethod
+    def from_scenario(cls, route: Route, heading_deg: float, spacing_m: float = 0.5) -> RoutePath:
+        """The route starting at the origin (0, 0) with initial heading ``heading_deg``
+        (clockwise from north, as in scenario files)."""
+        s_k, kappa_k = curvature_breakpoints(route)
+        return cls(s_k, kappa_k, yaw0=-math.radians(heading_deg), spacing_m=spacing_m)
+
+    # -- analytic heading and curvature -------------------------------------------------
+
+    def _piece(self, s: np.ndarray) -> np.ndarray:
+        i = np.searchsorted(self._s_k, s, side="right") - 1
+        return np.clip(i, 0, len(self._s_k) - 2)
+
+    def _kappa_analytic(self, s: np.ndarray) -> np.ndarray:
+        i = self._piece(s)
+        u = np.clip(s, 0.0, self.length_m) - self._s_k[i]
+        return self._kappa_k[i] + self._dkds[i] * u
+
+    def _yaw_analytic(self, s: np.ndarray) -> np.ndarray:
+        i = self._piece(s)
+        sc = np.clip(s, 0.0, self.length_m)
+        u = sc - self._s_k[i]
+        # The clip makes the heading constant on the straight extensions.
+        return self._yaw_k[i] + u * (self._kappa_k[i] + 0.5 * self._dkds[i] * u)
+
+    def _integrate_positions(self) -> np.ndarray:
+        # Integrate on the uniform grid refined by the curvature breakpoints, so the
+        # curvature is linear inside every step; the chord formula is then exact to
+        # O(h^3 dkappa/ds) per step, and the heading at the samples is exact, so errors do
+        # not accumulate.
+        s_fine, inv = np.unique(np.concatenate((self._s, self._s_k)), return_inverse=True)
+        yaw = self._yaw_analytic(s_fine)
+        dyaw = np.diff(yaw)
+        chord = np.diff(s_fine) * np.sinc(dyaw / (2.0 * np.pi))  # sinc(x) = sin(pi x)/(pi x)
+        mid = direction_from_yaw(self._yaw_analytic(0.5 * (s_fine[:-1] + s_fine[1:])))
+        xy_fine = np.zeros((len(s_fine), 2))
+        xy_fine[1:] = np.cumsum(chord[:, None] * mid, axis=0)
+        return xy_fine[inv[: len(self._s)]]
+
+    def _point_scalar(self, s: float) -> tuple[float, float, float, float, float]:
+        """Fast scalar ``(x, y, tx, ty, kappa)``: point, unit tangent, curvature (~1 us).
+
+        Heading and curvature come from the samples (curvature linear inside a cell, exact
+        except in the few cells holding a curvature breakpoint)."""
+        L = self.length_m
+        sc = 0.0 if s < 0.0 else (L if s > L else s)
+        h = self.spacing_m
+        i = int(sc / h)
+        if i >= self._n_seg:
+            i = self._n_seg - 1
+        x0, y0, tx0, ty0, yaw0, k0 = self._rows[i]
+        x1, y1, tx1, ty1, _, k1 = self._rows[i + 1]
+        v = sc - self._s_list[i]
+        u = v / h
+        dk = (k1 - k0) * u
+        yaw = yaw0 + v * (k0 + 0.5 * dk)
+        tx, ty = -math.sin(yaw), math.cos(yaw)
+        u2 = u * u
+        u3 = u2 * u
+        h00 = 2 * u3 - 3 * u2 + 1
+        h10 = (u3 - 2 * u2 + u) * h
+        h01 = -2 * u3 + 3 * u2
+        h11 = (u3 - u2) * h
+        x = h00 * x0 + h10 * tx0 + h01 * x1 + h11 * tx1
+        y = h00 * y0 + h10 * ty0 + h01 * y1 + h11 * ty1
+        e = s - sc  # straight extension beyond an end (tangent constant there)
+        if e != 0.0:
+            return x + e * tx, y + e * ty, tx, ty, 0.0
+        return x, y, tx, ty, k0 + dk
+
+    # -- public queries -----------------------------------------------------------------
+
+    def curvature(self, s: np.ndarray | float) -> np.ndarray | float:
+        """Curvature at route distance s (m), 1/m, + left; 0 beyond the ends."""
+        s_arr = np.asarray(s, dtype=float)
+        k = np.where((s_arr < 0.0) | (s_arr > self.length_m), 0.0, self._kappa_analytic(s_arr))
+        return float(k) if k.ndim == 0 else k
+
+    def yaw(self, s: np.ndarray | float) -> np.ndarray | float:
+        """Direction of travel as the project's yaw psi (rad, CCW from north), unwrapped."""
+        y = self._yaw_analytic(np.asarray(s, dtype=float))
+        return float(y) if y.ndim == 0 else y
+
+    def tangent(self, s: np.ndarray | float) -> np.ndarray:
+        """Unit direction of travel in w, shape (2,) (or (k, 2) for an array of s)."""
+        return direction_from_yaw(self._yaw_analytic(np.asarray(s, dtype=float)))
+
+    def point(self, s: np.ndarray | float) -> np.ndarray:
+        """Position on the route in w (x East, y North), m, shape (2,) or (k, 2)."""
+        s_arr = np.asarray(s, dtype=float)
+        sc = np.clip(s_arr, 0.0, self.length_m)
+        h = self.spacing_m
+        i = np.minimum((sc / h).astype(np.intp), len(self._s) - 2)
+        u = (sc - self._s[i]) / h
+        u2 = u * u
+        u3 = u2 * u
+        h00 = 2 * u3 - 3 * u2 + 1
+        h10 = u3 - 2 * u2 + u
+        h01 = -2 * u3 + 3 * u2
+        h11 = u3 - u2
+        p = (
+            h00[..., None] * self._xy[i]
+            + (h * h10)[..., None] * self._tan[i]
+            + h01[..., None] * self._xy[i + 1]
+            + (h * h11)[..., None] * self._tan[i + 1]
+        )
+        # Straight extensions: the clip put these points at the ends.
+        before = np.minimum(s_arr, 0.0)
+        after = np.maximum(s_arr - self.length_m, 0.0)
+        p = p + before[..., None] * self._tan[0] + after[..., None] * self._dir_end
+        return p
+
+    def project(self, xy: np.ndarray, s_hint: float | None = None) -> tuple[float, float]:
+        """Closest route point to ``xy`` (shape (2,), m, w): ``(s, lateral)``.
+
+        ``s`` is the route distance (m; may be < 0 or > length_m on the straight
+        extensions), ``lateral`` the signed offset from the route, + left of the direction
+        of travel. With ``s_hint`` (a route distance within a few metres of the answer,
+        e.g. the previous step's) a few Newton steps on the analytic curve are taken
+        (~5 us); if they do not converge, or without a hint, the whole route is searched.
+        """
+        x, y = float(xy[0]), float(xy[1])
+        if s_hint is not None:
+            res = self.project_xy(x, y, float(s_hint))
+            if res is not None:
+                return res
+        s_arr, lat = self.project_many(np.array([[x, y]]))
+        return float(s_arr[0]), float(lat[0])
+
+    def project_xy(self, x: float, y: float, s_hint: float) -> tuple[float, float] | None:
+        """Scalar fast path of :meth:`project`; None when Newton from the hint fails."""
+        s = s_hint
+        for _ in range(_MAX_NEWTON):
+            px, py, tx, ty, kappa = self._point_scalar(s)
+            rx, ry = x - px, y - py
+            lat = tx * ry - ty * rx
+            # Newton on f(s) = (xy - p(s)) . t(s): f'(s) = -(1 - kappa * lateral).
+            denom = 1.0 - kappa * lat
+            if denom < 0.2:  # near the centre of curvature: no unique foot point
+                return None
+            ds = (rx * tx + ry * ty) / denom
+            s += ds
+            if -1e-6 < ds < 1e-6:
+                # The lateral offset changes by O(ds^2 kappa) over this last step.
+                return s, lat
+        return None
+
+    def project_many(
+        self, xy: np.ndarray, s_hint: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`project`: ``xy`` (k, 2), ``s_hint`` (k,) or None -> (k,), (k,)."""
+        xy = np.asarray(xy, dtype=float)
+        k = xy.shape[0]
+        n_seg = len(self._s) - 1
+        if s_hint is None:
+            s0 = np.empty(k)
+            for j in range(k):  # global: chunked nearest-segment search over the route
+                s0[j] = self._global_nearest(xy[j])
+        else:
+            w = int(math.ceil(_LOCAL_WINDOW_M / self.spacing_m))
+            i_c = np.clip((np.asarray(s_hint, dtype=float) / self.spacing_m).astype(np.intp), 0, n_seg - 1)
+            idx = np.clip(i_c[:, None] + np.arange(-w, w + 1)[None, :], 0, n_seg - 1)  # (k, m)
+            a = self._xy[idx]  # (k, m, 2)
+            d = self._xy[idx + 1] - a
+            r = xy[:, None, :] - a
+            L2 = np.einsum("kmi,kmi->km", d, d)
+            t = np.clip(np.einsum("kmi,kmi->km", r, d) / L2, 0.0, 1.0)
+            e = r - t[..., None] * d
+            best = np.argmin(np.einsum("kmi,kmi->km", e, e), axis=1)
+            rows = np.arange(k)
+            s0 = self._s[idx[rows, best]] + t[rows, best] * self.spacing_m
+        # Newton on the exact curve: move s until the offset is normal to the tangent.
+        s = s0
+        for _ in range(_NEWTON_STEPS):
+            s = s + np.einsum("ki,ki->k", xy - self.point(s), self.tangent(s))
+        tan = self.tangent(s)
+        rel = xy - self.point(s)
+        lateral = tan[:, 0] * rel[:, 1] - tan[:, 1] * rel[:, 0]
+        return s, lateral
+
+    def _global_nearest(self, p: np.ndarray) -> float:
+        a = self._xy[:-1]
+        d = self._xy[1:] - a
+        r = p - a
+        L2 = np.einsum("mi,mi->m", d, d)
+        t = np.clip(np.einsum("mi,mi->m", r, d) / L2, 0.0, 1.0)
+        e = r - t[:, None] * d
+        dist2 = np.einsum("mi,mi->m", e, e)
+        i = int(np.argmin(dist2))
+        s = self._s[i] + t[i] * self.spacing_m
+        # Points beyond the ends project onto the straight extensions.
+        if i == 0 and t[i] == 0.0:
+            s = float(np.dot(p - self._xy[0], self._tan[0]))
+            s = min(s, 0.0)
+        elif i == len(a) - 1 and t[i] == 1.0:
+            s = self.length_m + max(float(np.dot(p - self._xy_end, self._dir_end)), 0.0)
+        return float(s)
+
+    @property
+    def end_point(self) -> np.ndarray:
+        """Last route point (2,), m, w."""
+        return self._xy_end.copy()
+
+    @property
+    def samples_xy(self) -> np.ndarray:
+        """The dense polyline (n, 2), m, w (read-only view for drawing)."""
+        v = self._xy.view()
+        v.flags.writeable = False
+        return v
