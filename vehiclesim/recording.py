@@ -26,10 +26,13 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
+from typing import Self
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+
+from vehiclesim.truth_types import WHEEL_NAMES
 
 # --- entity paths -----------------------------------------------------------------
 WORLD = "world"
@@ -43,7 +46,7 @@ PLOTS = "plots"
 
 AXES_ENU = ("east", "north", "up")
 AXES_XYZ = ("x", "y", "z")
-WHEELS = ("front_left", "front_right", "rear_left", "rear_right")
+WHEELS = WHEEL_NAMES  # fl, fr, rl, rr
 
 # Misalignment estimation error (true residual SINS attitude error) and the filter's bounds.
 MISALIGNMENT = "plots/misalignment_error"
@@ -115,7 +118,7 @@ def _series_table() -> dict[str, tuple[str, tuple[int, int, int], float]]:
     s[f"{HEIGHT}/truth"] = ("true height [m]", (40, 40, 40), 1.5)
     s[f"{HEIGHT}/baro"] = ("baro [m]", (150, 60, 200), 1.0)
     for w, rgb in zip(WHEELS, ((220, 50, 47), (230, 150, 20), (38, 110, 210), (60, 160, 60))):
-        s[f"{WHEEL_SLIP}/{w}"] = (f"{w} slip ratio", rgb, 1.0)
+        s[f"{WHEEL_SLIP}/{w}"] = (f"{w} slip ratio [-]", rgb, 1.0)
     s[f"{SIDE_SLIP}/angle"] = ("side-slip angle [deg]", (150, 60, 200), 1.5)
     s[f"{REJECTED}/total"] = ("rejected updates (total)", (220, 50, 47), 1.5)
     return s
@@ -136,7 +139,10 @@ def default_blueprint() -> rrb.Blueprint:
         eye_controls=rrb.EyeControls3D(tracking_entity=CAR),
     )
     misalign = rrb.Vertical(
-        *(ts(f"{MISALIGNMENT}/{a}", f"Misalignment error {a} [arcmin], +/-3 sigma") for a in AXES_ENU),
+        *(
+            ts(f"{MISALIGNMENT}/{a}", f"Misalignment error {a} [arcmin], +/-3 sigma")
+            for a in AXES_ENU
+        ),
         name="Misalignment",
     )
     install = rrb.Vertical(
@@ -179,7 +185,7 @@ class _Path:
     latest-at semantics all earlier segments stay visible, so scrubbing the timeline
     shows the path as it was (to within one segment)."""
 
-    __slots__ = ("points", "last_t", "start_t", "n_segments")
+    __slots__ = ("last_t", "n_segments", "points", "start_t")
 
     def __init__(self) -> None:
         self.points: list[tuple[float, float, float]] = []
@@ -229,15 +235,23 @@ class Recorder:
 
     # --- static content -----------------------------------------------------------
     def _style(self, entity: str, label: str, rgb: tuple[int, int, int], width: float) -> None:
-        self._rec.log(entity, rr.SeriesLines(colors=[rgb], names=[label], widths=[width]), static=True)
+        self._rec.log(
+            entity, rr.SeriesLines(colors=[rgb], names=[label], widths=[width]), static=True
+        )
         self._styled.add(entity)
 
-    def style_series(self, entity: str, label: str, rgb: tuple[int, int, int], width: float = 1.5) -> None:
+    def style_series(
+        self, entity: str, label: str, rgb: tuple[int, int, int], width: float = 1.5
+    ) -> None:
         """Label and colour a scalar entity not in :data:`SERIES` (call once, before use)."""
         self._style(entity, label, rgb, width)
 
     def log_static_terrain(
-        self, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray | None = None, tile: int = 0
+        self,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        colors: np.ndarray | None = None,
+        tile: int = 0,
     ) -> None:
         """Terrain mesh tile in w. ``vertices`` (N, 3) m, ``faces`` (M, 3) int vertex
         indices, ``colors`` (N, 3|4) uint8 per vertex (friction patches coloured)."""
@@ -258,7 +272,9 @@ class Recorder:
         ``half_sizes`` (3,) m along x right, y forward, z up; ``center_m`` (3,) m."""
         self._rec.log(
             CAR_BODY,
-            rr.Boxes3D(half_sizes=[half_sizes], centers=[center_m], colors=[color], fill_mode="solid"),
+            rr.Boxes3D(
+                half_sizes=[half_sizes], centers=[center_m], colors=[color], fill_mode="solid"
+            ),
             static=True,
         )
         self._rec.log(CAR, rr.TransformAxes3D(float(max(half_sizes)) * 0.8), static=True)
@@ -380,7 +396,7 @@ class Recorder:
     def closed(self) -> bool:
         return self._closed
 
-    def __enter__(self) -> Recorder:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(
