@@ -1,0 +1,266 @@
+"""The 25-state error model of the SINS + gyro/radar dead-reckoning pair (paper section 4).
+
+State vector (named slices below)::
+
+    PHI    0:3   SINS misalignment phi, ENU, rad: C_b_n' = (I - [phi x]) C_b_n
+    DV     3:6   SINS velocity error, computed - true, ENU, m/s
+    DPOS   6:9   SINS position error, computed - true: dlat (rad), dlon (rad), dh (m)
+    EPS    9:12  residual gyro drift, b frame, rad/s: measured - compensation - true
+    NABLA 12:15  residual accelerometer bias, b frame, m/s^2 (same sign convention)
+    PHI_D 15:18  DR misalignment, same convention as PHI
+    DPOS_D 18:21 DR position error dlat, dlon, dh (computed - true)
+    ALPHA 21:24  residual installation angles of b against m, rad:
+                 ``alpha_true - alpha_hat`` with ``C_b_m = rotation_matrix_from_rotvec(alpha)``
+    DK    24     residual radar (or odometer) scale factor: speed used = (1 + dK) true speed
+
+Closed loop: every state is the *residual* after the feedback already applied, so the
+aligner adds ``x[EPS]`` to its gyro compensation, ``x[ALPHA]`` to ``alpha_hat`` and
+``x[DK]`` to ``dK_hat`` and resets them to zero.
+
+The DR velocity error is algebraic (not a state). With the DR velocity
+``v_D^n = C_b_n_D C_m_b_hat v_imu_m'`` (v_imu_m' from the compensated speed):
+
+    dv_D^n = v^n x phi_D - C_b^n (v_imu_m x alpha) + dK V_s C_m^n e_y
+
+where V_s is the speed at the sensor point. (The design notes write ``+ C_b^n (v^m x
+alpha)``; that is the same expression for the opposite sign of alpha. The sign here is
+the one the finite-difference tests confirm for ``alpha = alpha_true - alpha_hat``.)
+
+Noise inputs w (G columns): gyro white noise (3, b), accelerometer white noise (3, b),
+radar scale-factor Markov driving noise (1), radar speed white noise (1, along y_m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from align.earth import OMEGA_IE, gravity, radii
+from align.rotations import skew
+
+N_STATES = 25
+PHI = slice(0, 3)
+DV = slice(3, 6)
+DPOS = slice(6, 9)
+EPS = slice(9, 12)
+NABLA = slice(12, 15)
+PHI_D = slice(15, 18)
+DPOS_D = slice(18, 21)
+ALPHA = slice(21, 24)
+DK = slice(24, 25)
+I_DK = 24
+
+STATE_NAMES: tuple[str, ...] = (
+    "phi_E", "phi_N", "phi_U", "dv_E", "dv_N", "dv_U", "dlat", "dlon", "dh",
+    "eps_x", "eps_y", "eps_z", "nabla_x", "nabla_y", "nabla_z",
+    "phiD_E", "phiD_N", "phiD_U", "dlatD", "dlonD", "dhD",
+    "alpha_x", "alpha_y", "alpha_z", "dK",
+)
+
+N_NOISE = 8
+W_GYRO = slice(0, 3)
+W_ACCEL = slice(3, 6)
+W_DK = 6
+W_SPEED = 7
+
+
+class _Nav(Protocol):
+    C_b_n: np.ndarray
+    v_n: np.ndarray
+    lat: float
+    h: float
+
+
+class _Dr(Protocol):
+    C_b_n: np.ndarray
+    lat: float
+    h: float
+
+
+@dataclass(frozen=True, slots=True)
+class NoiseModel:
+    """Continuous white-noise root PSDs of the filter model.
+
+    gyro_arw        rad/s/sqrt(Hz)  (= rad/sqrt(s))
+    accel_vrw       m/s^2/sqrt(Hz)
+    dk_sigma        steady-state sigma of the scale-factor Markov process (-)
+    dk_tau          its correlation time, s
+    speed_psd       root PSD of the speed white noise as it enters the DR position,
+                    m/s/sqrt(Hz) (= sigma_speed / sqrt(speed rate))
+    """
+
+    gyro_arw: float
+    accel_vrw: float
+    dk_sigma: float
+    dk_tau: float
+    speed_psd: float
+
+
+def _geometry(lat: float, h: float) -> tuple[float, float, float, float, float]:
+    R_M, R_N = radii(lat)
+    return R_M + h, R_N + h, np.sin(lat), np.cos(lat), np.tan(lat)
+
+
+def _rate_partials(
+    lat: float, h: float, v_n: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """omega_ie_n, omega_en_n and the partials of omega_in_n.
+
+    Returns (w_ie, w_en, M_v, d_lat, d_h): ``d omega_en = M_v dv``; ``d omega_ie / dlat``
+    and ``d omega_en / dlat`` summed in d_lat for omega_in (d_lat_ie kept apart by the
+    caller via OMEGA_IE); ``d omega_en / dh``. The latitude dependence of R_M, R_N is
+    neglected (relative size e^2).
+    """
+    Rm, Rn, sL, cL, tL = _geometry(lat, h)
+    vE, vN = v_n[0], v_n[1]
+    w_ie = np.array([0.0, OMEGA_IE * cL, OMEGA_IE * sL])
+    w_en = np.array([-vN / Rm, vE / Rn, vE * tL / Rn])
+    M_v = np.array([[0.0, -1.0 / Rm, 0.0], [1.0 / Rn, 0.0, 0.0], [tL / Rn, 0.0, 0.0]])
+    d_lat_en = np.array([0.0, 0.0, vE / (Rn * cL * cL)])
+    d_h_en = np.array([vN / Rm**2, -vE / Rn**2, -vE * tL / Rn**2])
+    return w_ie, w_en, M_v, d_lat_en, d_h_en
+
+
+def _position_rows(lat: float, h: float, v_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Partials of [dlat/dt, dlon/dt, dh/dt] wrt velocity (3x3) and [lat, lon, h] (3x3)."""
+    Rm, Rn, sL, cL, tL = _geometry(lat, h)
+    vE, vN = v_n[0], v_n[1]
+    A_v = np.array([[0.0, 1.0 / Rm, 0.0], [1.0 / (Rn * cL), 0.0, 0.0], [0.0, 0.0, 1.0]])
+    A_p = np.array(
+        [
+            [0.0, 0.0, -vN / Rm**2],
+            [vE * tL / (Rn * cL), 0.0, -vE / (Rn**2 * cL)],
+            [0.0, 0.0, 0.0],
+        ]
+    )
+    return A_v, A_p
+
+
+def dr_velocity_error_partials(
+    C_b_n: np.ndarray, v_n: np.ndarray, v_imu_m: np.ndarray, speed: float, C_m_b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Partials of the DR velocity error dv_D^n wrt phi_D (3x3), alpha (3x3), dK (3,).
+
+    ``v_n``: DR velocity of the IMU point, ENU; ``v_imu_m``: the same in m; ``speed``: the
+    speed at the sensor point (what dK scales); ``C_m_b``: m to b (current estimate).
+    """
+    d_phi = skew(v_n)
+    d_alpha = -C_b_n @ skew(v_imu_m)
+    d_dk = speed * (C_b_n @ C_m_b[:, 1])
+    return d_phi, d_alpha, d_dk
+
+
+def F_matrix(
+    nav: _Nav,
+    dr: _Dr,
+    f_n: np.ndarray,
+    v_dr_n: np.ndarray,
+    v_imu_m: np.ndarray,
+    speed: float,
+    C_m_b: np.ndarray,
+    tau_dk: float,
+) -> np.ndarray:
+    """Continuous-time system matrix F, shape (25, 25), of ``dx/dt = F x + G w``.
+
+    nav     SINS state (C_b_n, v_n, lat, h); dr: DR state (C_b_n, lat, h)
+    f_n     specific force in n, m/s^2 (mean over the interval)
+    v_dr_n  DR velocity of the IMU point in n, m/s; v_imu_m: the same in m
+    speed   aiding speed at the sensor point, m/s; C_m_b: current m-to-b estimate
+    tau_dk  scale-factor correlation time, s
+    """
+    F = np.zeros((N_STATES, N_STATES))
+    C = nav.C_b_n
+    v = nav.v_n
+    lat, h = nav.lat, nav.h
+    w_ie, w_en, M_v, d_lat_en, d_h_en = _rate_partials(lat, h, v)
+    sL, cL = np.sin(lat), np.cos(lat)
+    d_lat_ie = np.array([0.0, -OMEGA_IE * sL, OMEGA_IE * cL])
+    w_in = w_ie + w_en
+
+    # attitude: dphi/dt = phi x w_in + d(w_in) - C eps
+    F[PHI, PHI] = -skew(w_in)
+    F[PHI, DV] = M_v
+    F[PHI, 6] = d_lat_ie + d_lat_en
+    F[PHI, 8] = d_h_en
+    F[PHI, EPS] = -C
+
+    # velocity: f x phi + v x (2 dw_ie + dw_en) - (2 w_ie + w_en) x dv + C nabla + dg
+    Sv = skew(v)
+    F[DV, PHI] = skew(f_n)
+    F[DV, DV] = Sv @ M_v - skew(2.0 * w_ie + w_en)
+    F[DV, 6] = Sv @ (2.0 * d_lat_ie + d_lat_en)
+    F[DV, 8] = Sv @ d_h_en
+    # normal gravity g_n = [0, 0, -g(lat, h)]: central differences of the Earth model
+    dg_dlat = (gravity(lat + 1e-5, h) - gravity(lat - 1e-5, h)) / 2e-5
+    dg_dh = (gravity(lat, h + 1.0) - gravity(lat, h - 1.0)) / 2.0
+    F[5, 6] -= dg_dlat
+    F[5, 8] -= dg_dh
+    F[DV, NABLA] = C
+
+    A_v, A_p = _position_rows(lat, h, v)
+    F[DPOS, DV] = A_v
+    F[DPOS, DPOS] = A_p
+
+    # DR: same gyros; its velocity error is algebraic in phi_D, alpha, dK
+    C_D = dr.C_b_n
+    latD, hD = dr.lat, dr.h
+    w_ie_D, w_en_D, M_vD, d_lat_enD, d_h_enD = _rate_partials(latD, hD, v_dr_n)
+    sLD, cLD = np.sin(latD), np.cos(latD)
+    d_lat_ieD = np.array([0.0, -OMEGA_IE * sLD, OMEGA_IE * cLD])
+    J_phi, J_alpha, J_dk = dr_velocity_error_partials(C_D, v_dr_n, v_imu_m, speed, C_m_b)
+
+    F[PHI_D, PHI_D] = -skew(w_ie_D + w_en_D) + M_vD @ J_phi
+    F[PHI_D, ALPHA] = M_vD @ J_alpha
+    F[PHI_D, I_DK] = M_vD @ J_dk
+    F[PHI_D, 18] = d_lat_ieD + d_lat_enD
+    F[PHI_D, 20] = d_h_enD
+    F[PHI_D, EPS] = -C_D
+
+    A_vD, A_pD = _position_rows(latD, hD, v_dr_n)
+    F[DPOS_D, PHI_D] = A_vD @ J_phi
+    F[DPOS_D, ALPHA] = A_vD @ J_alpha
+    F[DPOS_D, I_DK] = A_vD @ J_dk
+    F[DPOS_D, DPOS_D] = A_pD
+
+    F[I_DK, I_DK] = -1.0 / tau_dk
+    return F
+
+
+def G_matrix(nav: _Nav, dr: _Dr, dr_C_m_b: np.ndarray) -> np.ndarray:
+    """Noise input matrix G, shape (25, 8), for the inputs listed in the module docstring.
+
+    Gyro noise is the same physical noise in both navigators, so it drives phi and
+    phi_D through the same columns (their difference carries none of it).
+    """
+    G = np.zeros((N_STATES, N_NOISE))
+    G[PHI, W_GYRO] = -nav.C_b_n
+    G[PHI_D, W_GYRO] = -dr.C_b_n
+    G[DV, W_ACCEL] = nav.C_b_n
+    G[I_DK, W_DK] = 1.0
+    A_vD, _ = _position_rows(dr.lat, dr.h, np.zeros(3))
+    G[DPOS_D, W_SPEED] = A_vD @ (dr.C_b_n @ dr_C_m_b[:, 1])
+    return G
+
+
+def Q_matrix(noise: NoiseModel) -> np.ndarray:
+    """Continuous white-noise PSD matrix, shape (8, 8), for G_matrix's inputs."""
+    q = np.empty(N_NOISE)
+    q[W_GYRO] = noise.gyro_arw**2
+    q[W_ACCEL] = noise.accel_vrw**2
+    q[W_DK] = 2.0 * noise.dk_sigma**2 / noise.dk_tau
+    q[W_SPEED] = noise.speed_psd**2
+    return np.diag(q)
+
+
+def discretize(F: np.ndarray, GQGt: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Transition ``Phi`` (second-order series) and ``Qd`` (trapezoidal) over ``dt``.
+
+    Accurate while ``|F| dt << 1``: here |F| is at most a few 1e-3 1/s (Schuler, Earth
+    rate, 1/tau), so at the 0.1 s update interval the neglected terms are ~1e-9.
+    """
+    Fdt = F * dt
+    Phi = np.eye(F.shape[0]) + Fdt + 0.5 * (Fdt @ Fdt)
+    Qd = 0.5 * dt * (Phi @ GQGt @ Phi.T + GQGt)
+    return Phi, 0.5 * (Qd + Qd.T)

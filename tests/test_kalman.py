@@ -1,0 +1,79 @@
+"""Kalman steps: Joseph form, equivalence with batch least squares, chi-square gating."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from align.kalman import chi2_cdf, chi2_quantile, correct, predict
+
+
+@pytest.mark.parametrize("dof", [1, 2, 3, 4, 5, 6])
+@pytest.mark.parametrize("p", [0.9, 0.99, 0.9999, 0.999999])
+def test_chi2_quantile_matches_scipy(dof: int, p: float) -> None:
+    # bisection stops at 1e-10 relative; 1e-8 leaves room for the CDF's rounding
+    assert chi2_quantile(p, dof) == pytest.approx(stats.chi2.ppf(p, dof), rel=1e-8)
+    x = stats.chi2.ppf(p, dof)
+    assert chi2_cdf(x, dof) == pytest.approx(p, abs=1e-12)
+
+
+def test_kalman_equals_batch_least_squares() -> None:
+    """A static linear problem: sequential updates = weighted least squares with prior."""
+    rng = np.random.default_rng(1)
+    n, m, k = 4, 2, 30
+    x_true = rng.normal(size=n)
+    P0 = np.diag([4.0, 1.0, 9.0, 0.25])
+    x0 = x_true + rng.normal(size=n) * np.sqrt(np.diag(P0))
+    R = np.diag([0.1, 0.3])
+    x, P = x0.copy(), P0.copy()
+    Hs, zs = [], []
+    for _ in range(k):
+        H = rng.normal(size=(m, n))
+        z = H @ x_true + rng.normal(size=m) * np.sqrt(np.diag(R))
+        x, P = predict(x, P, np.eye(n), np.zeros((n, n)))
+        res = correct(x, P, z, H, R)
+        assert res.accepted
+        x, P = res.x, res.P
+        Hs.append(H)
+        zs.append(z)
+    Hb = np.vstack(Hs)
+    zb = np.concatenate(zs)
+    Wi = np.kron(np.eye(k), np.linalg.inv(R))
+    info = np.linalg.inv(P0) + Hb.T @ Wi @ Hb
+    x_ls = np.linalg.solve(info, np.linalg.inv(P0) @ x0 + Hb.T @ Wi @ zb)
+    # both are exact algebra on well-conditioned matrices: agreement to rounding
+    np.testing.assert_allclose(x, x_ls, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(P, np.linalg.inv(info), rtol=1e-9, atol=1e-12)
+
+
+def test_joseph_keeps_P_symmetric_positive_definite() -> None:
+    """Very precise measurements on a badly scaled P (the situation of the 25-state filter)."""
+    rng = np.random.default_rng(2)
+    n = 25
+    scales = np.logspace(-9, 2, n)
+    A = rng.normal(size=(n, n))
+    P = (A @ A.T + n * np.eye(n)) * np.outer(scales, scales)
+    x = np.zeros(n)
+    for _ in range(200):
+        H = rng.normal(size=(3, n)) / scales
+        R = np.eye(3) * 1e-12
+        res = correct(x, P, H @ rng.normal(size=n) * 0.0, H, R)
+        P = res.P
+        assert np.array_equal(P, P.T)
+        np.linalg.cholesky(P)  # raises if not positive definite
+
+
+def test_gating_rejects_10_sigma_outlier() -> None:
+    P = np.eye(2)
+    H = np.array([[1.0, 0.0]])
+    R = np.array([[1.0]])
+    gate = chi2_quantile(0.9999, 1)
+    S_sigma = np.sqrt(2.0)  # sqrt(H P H^T + R)
+    res = correct(np.zeros(2), P, np.array([10.0 * S_sigma]), H, R, gate=gate)
+    assert not res.accepted
+    assert res.nis == pytest.approx(100.0)
+    np.testing.assert_array_equal(res.P, P)
+    ok = correct(np.zeros(2), P, np.array([1.0 * S_sigma]), H, R, gate=gate)
+    assert ok.accepted
+    assert ok.whitened[0] == pytest.approx(1.0)
