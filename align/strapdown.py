@@ -280,7 +280,7 @@ class Strapdown:
     ``dv_n = v_computed - v_true``, ``dlat = lat_computed - lat_true`` etc.
     """
 
-    __slots__ = ("_t", "_C", "_v", "_lat", "_lon", "_h", "_a_prev", "_u_prev", "_cache")
+    __slots__ = ("_C", "_a_prev", "_cache", "_h", "_lat", "_lon", "_t", "_u_prev", "_v")
 
     def __init__(self, state: NavState) -> None:
         self._set(state)

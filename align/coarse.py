@@ -1,0 +1,78 @@
+"""Static coarse alignment (analytic, double-vector / TRIAD) and the coarse-error protocol.
+
+At rest the accelerometers read ``f_b = C_n_b [0, 0, g]`` and the gyros
+``omega_ib_b = C_n_b omega_ie_n``, ``omega_ie_n = [0, W cos L, W sin L]``. The TRIAD
+built on gravity (primary, exact direction) and Earth rate (secondary, gives the
+heading) recovers ``C_b_n``.
+
+First-order errors (ENU, ``C_b_n_computed = (I - [phi x]) C_b_n_true``) for
+accelerometer bias ``nabla_n`` and gyro drift ``eps_n`` resolved in n:
+``phi_E = -nabla_N / g``, ``phi_N = nabla_E / g``,
+``phi_U = nabla_E tan L / g - eps_E / (W cos L)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from align.earth import OMEGA_IE
+from align.messages import ImuSample
+from align.rotations import rotation_matrix_from_rotvec
+
+
+def _triad(u1: np.ndarray, u2: np.ndarray) -> np.ndarray:
+    """Orthonormal columns ``[t1, t2, t3]`` from a primary u1 and a secondary u2."""
+    t1 = u1 / np.linalg.norm(u1)
+    t2 = np.cross(u1, u2)
+    t2 = t2 / np.linalg.norm(t2)
+    return np.column_stack((t1, t2, np.cross(t1, t2)))
+
+
+def coarse_align_from_means(
+    f_b: np.ndarray, omega_ib_b: np.ndarray, lat: float
+) -> np.ndarray:
+    """``C_b_n`` (3, 3) from the mean specific force and angular rate at rest.
+
+    f_b        : (3,) m/s^2, mean specific force in b (+g along up at rest)
+    omega_ib_b : (3,) rad/s, mean angular rate in b (Earth rate at rest)
+    lat        : rad, geodetic latitude (|lat| well below 90 deg: heading needs the
+                 horizontal Earth rate ``W cos L``)
+    Only directions matter: the magnitudes of g and of the Earth rate are not used.
+    """
+    f_n = np.array([0.0, 0.0, 1.0])
+    w_n = np.array([0.0, OMEGA_IE * np.cos(lat), OMEGA_IE * np.sin(lat)])
+    T_n = _triad(f_n, w_n)
+    T_b = _triad(np.asarray(f_b, dtype=float), np.asarray(omega_ib_b, dtype=float))
+    return T_n @ T_b.T
+
+
+def coarse_align(samples: Sequence[ImuSample], lat: float, t0: float | None = None) -> np.ndarray:
+    """``C_b_n`` (3, 3) from a static period of IMU increments.
+
+    samples : consecutive :class:`~align.messages.ImuSample` taken at rest
+    lat     : rad, geodetic latitude
+    t0      : s, start of the first sample's interval; default: one mean interval
+              before the first time stamp
+    """
+    if len(samples) < 2 and t0 is None:
+        raise ValueError("need at least two samples (or t0) to know the period")
+    dtheta = np.sum([s.dtheta_b for s in samples], axis=0)
+    dv = np.sum([s.dv_b for s in samples], axis=0)
+    t_end = samples[-1].t
+    if t0 is None:
+        t0 = samples[0].t - (t_end - samples[0].t) / (len(samples) - 1)
+    T = t_end - t0
+    return coarse_align_from_means(dv / T, dtheta / T, lat)
+
+
+def perturbed_attitude(C_b_n_true: np.ndarray, phi_n: np.ndarray) -> np.ndarray:
+    """The computed attitude with misalignment ``phi_n`` (3,), rad, ENU.
+
+    Exact (nonlinear) form of ``C_b_n' = (I - [phi x]) C_b_n``:
+    ``C_b_n' = exp(-[phi x]) C_b_n``, so that the correction
+    ``exp([phi x]) C_b_n'`` of ``align/__init__`` returns the truth exactly. Used for the
+    paper's "given coarse error" protocol (e.g. 1 deg about each axis).
+    """
+    return rotation_matrix_from_rotvec(-np.asarray(phi_n, dtype=float)) @ C_b_n_true
