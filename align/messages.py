@@ -26,10 +26,15 @@ class ImuSample:
 
 @dataclass(frozen=True, slots=True)
 class SpeedSample:
-    """Speed along the vehicle's forward axis y_m, m/s (signed: negative reversing)."""
+    """Speed along the vehicle's forward axis y_m, m/s (signed: negative reversing).
+
+    ``source`` names the sensor: ``"radar"`` (Doppler, speed over ground at the radar's
+    mounting point) or ``"odometer"`` (wheel spin, corrupted by wheel slip).
+    """
 
     t: float
     speed: float
+    source: str = "radar"
 
 
 @dataclass(frozen=True, slots=True)
