@@ -1,0 +1,480 @@
+"""The open sensor-log format: write it while a run goes, read it back for the aligner.
+
+A log is a folder::
+
+    log.json      format version, scenario name, units and frames, sensor configuration
+    imu.csv       t, dtheta_x, dtheta_y, dtheta_z, dv_x, dv_y, dv_z
+                  increments over the interval (t_prev, t], IMU frame b (RFU), rad and m/s
+    radar.csv     t, speed        Doppler speed over ground along y_m at the radar, m/s
+    odometer.csv  t, speed        speed from the driven wheels' spin, m/s
+    baro.csv      t, height       barometric height above the ellipsoid, m
+    truth.csv     t, lat, lon, h, v_e, v_n, v_u, q_w, q_x, q_y, q_z, side_slip_deg,
+                  airborne, slip_ratio_fl, slip_ratio_fr, slip_ratio_rl, slip_ratio_rr
+                  (optional; at every IMU time): geodetic position (rad, rad, m) and ENU
+                  velocity (m/s) of the IMU point, q = C_b^n of the IMU, scalar first
+
+Every CSV has one header line naming the columns; times are seconds of simulation (sensor
+clock). Numbers are written with Python's shortest round-trip ``repr``, so a float64
+reads back bit for bit (like ``%.17g``, only shorter).
+
+Writers stream: rows are buffered and flushed about once a second of wall time, so a
+killed run keeps all but its last second. The reader never crashes on bad data: NaN rows,
+out-of-order or duplicate times are dropped and reported, gaps are reported (the aligner
+decides what to do); a file that cannot be parsed raises :class:`LogFormatError` naming
+the file, line and column.
+
+numpy only: ``align`` knows nothing of the simulator.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Self
+
+import numpy as np
+
+from align.messages import BaroSample, ImuSample, SpeedSample
+
+FORMAT_NAME = "radar-align-sensor-log"
+FORMAT_VERSION = 1
+
+IMU_COLUMNS = ("t", "dtheta_x", "dtheta_y", "dtheta_z", "dv_x", "dv_y", "dv_z")
+SPEED_COLUMNS = ("t", "speed")
+BARO_COLUMNS = ("t", "height")
+TRUTH_COLUMNS = (
+    "t", "lat", "lon", "h", "v_e", "v_n", "v_u", "q_w", "q_x", "q_y", "q_z",
+    "side_slip_deg", "airborne",
+    "slip_ratio_fl", "slip_ratio_fr", "slip_ratio_rl", "slip_ratio_rr",
+)
+STREAMS = {
+    "imu": IMU_COLUMNS,
+    "radar": SPEED_COLUMNS,
+    "odometer": SPEED_COLUMNS,
+    "baro": BARO_COLUMNS,
+}
+
+UNITS_AND_FRAMES = {
+    "time": "s, simulation time (sensor clock); increments cover (t_prev, t]",
+    "imu.csv": "dtheta_* rad, dv_* m/s (integral of specific force); IMU frame b, "
+    "x right, y forward, z up",
+    "radar.csv": "speed m/s along the vehicle's forward axis y_m at the radar point",
+    "odometer.csv": "speed m/s from the rear wheels' spin (mean omega * radius)",
+    "baro.csv": "height m above the WGS-84 ellipsoid",
+    "truth.csv": "lat, lon rad (geodetic WGS-84), h m; v_e, v_n, v_u m/s ENU; "
+    "q_* = C_b^n of the IMU, scalar first (Hamilton); all of the IMU point; "
+    "side_slip_deg at the rear axle, + velocity left of the forward axis; "
+    "airborne 1 when no wheel touches the ground",
+    "frames": "n = ENU local level, b = IMU (RFU), m = vehicle (RFU, origin rear axle "
+    "centre); lever arms are m-frame offsets from the rear axle centre, m",
+}
+
+# Order of streams at equal time stamps: the IMU first, so the navigator has
+# propagated to t before an aiding measurement at t is used.
+_KIND_ORDER = {"imu": 0, "radar": 1, "odometer": 2, "baro": 3}
+
+
+class LogFormatError(ValueError):
+    """A log file that cannot be parsed; the message names file, line and column."""
+
+
+@dataclass(frozen=True, slots=True)
+class LogIssue:
+    """A defect found while reading a log (the data were still usable).
+
+    kind : "nan" | "out_of_order" | "duplicate" | "gap" | "missing_file" | "truncated"
+    line : 1-based line in the file (the header is line 1); 0 for whole-file issues
+    """
+
+    file: str
+    line: int
+    kind: str
+    detail: str
+
+    def __str__(self) -> str:
+        where = f"{self.file}:{self.line}" if self.line else self.file
+        return f"{where}: {self.kind}: {self.detail}"
+
+
+# ---------------------------------------------------------------------------------
+# writing
+
+
+def format_row(values: Iterable[float]) -> str:
+    """One CSV line (no newline) with shortest round-trip float formatting."""
+    return ",".join([repr(float(v)) for v in values])
+
+
+class CsvStreamWriter:
+    """Append rows to a CSV file, flushing to disk about every ``flush_interval_s``.
+
+    Rows are kept as formatted strings and written in one go at each flush, so the
+    per-row cost is the formatting only.
+    """
+
+    def __init__(
+        self, path: str | Path, columns: Sequence[str], flush_interval_s: float = 1.0
+    ) -> None:
+        self.path = Path(path)
+        self.columns = tuple(columns)
+        self._n_cols = len(self.columns)
+        self._file = open(self.path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
+        self._file.write(",".join(self.columns) + "\n")
+        self._file.flush()
+        self._pending: list[str] = []
+        self._interval = float(flush_interval_s)
+        self._last_flush = time.monotonic()
+        self.rows_written = 0
+
+    def write_row(self, values: Sequence[float]) -> None:
+        """Append one row (len == number of columns)."""
+        if len(values) != self._n_cols:
+            raise ValueError(
+                f"{self.path.name}: row has {len(values)} values, expected {self._n_cols}"
+            )
+        self._pending.append(",".join([repr(float(v)) for v in values]))
+        self.rows_written += 1
+        if time.monotonic() - self._last_flush >= self._interval:
+            self.flush()
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        """Append rows of a (k, n_cols) array."""
+        rows = np.asarray(rows, dtype=float)
+        if rows.ndim != 2 or rows.shape[1] != self._n_cols:
+            raise ValueError(f"{self.path.name}: rows of shape {rows.shape}")
+        self._pending.extend(",".join(map(repr, r)) for r in rows.tolist())
+        self.rows_written += rows.shape[0]
+        if time.monotonic() - self._last_flush >= self._interval:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._pending:
+            self._file.write("\n".join(self._pending) + "\n")
+            self._pending.clear()
+        self._file.flush()
+        self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        if not self._file.closed:
+            self.flush()
+            self._file.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def make_metadata(
+    scenario_name: str,
+    imu_rate_hz: float,
+    imu_lever_arm_m: Sequence[float],
+    radar_rate_hz: float,
+    radar_lever_arm_m: Sequence[float],
+    odometer_rate_hz: float,
+    baro_rate_hz: float,
+    origin_lat_deg: float | None = None,
+    origin_lon_deg: float | None = None,
+    origin_h_m: float | None = None,
+    **extra: Any,
+) -> dict[str, Any]:
+    """The ``log.json`` content: what the aligner needs besides the samples.
+
+    Lever arms are m-frame offsets from the rear axle centre, m. The origin (approximate
+    start position, deg and m) stands for an external position fix.
+    """
+    meta: dict[str, Any] = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "scenario": scenario_name,
+        "units_and_frames": UNITS_AND_FRAMES,
+        "columns": {f"{k}.csv": list(v) for k, v in STREAMS.items()}
+        | {"truth.csv": list(TRUTH_COLUMNS)},
+        "sensors": {
+            "imu": {"rate_hz": imu_rate_hz, "lever_arm_m": list(map(float, imu_lever_arm_m))},
+            "radar": {
+                "rate_hz": radar_rate_hz, "lever_arm_m": list(map(float, radar_lever_arm_m))
+            },
+            "odometer": {"rate_hz": odometer_rate_hz},
+            "baro": {"rate_hz": baro_rate_hz},
+        },
+    }
+    if origin_lat_deg is not None:
+        meta["origin"] = {"lat_deg": origin_lat_deg, "lon_deg": origin_lon_deg, "h_m": origin_h_m}
+    meta.update(extra)
+    return meta
+
+
+class LogWriter:
+    """Stream a sensor log into ``directory`` (created if needed).
+
+    ``metadata``: the ``log.json`` dict (see :func:`make_metadata`), written at once.
+    Feed messages with :meth:`write` (or the typed methods) and truth rows with
+    :meth:`write_truth`; call :meth:`close` at the end (or use it as a context manager).
+    """
+
+    def __init__(
+        self,
+        directory: str | Path,
+        metadata: dict[str, Any],
+        with_truth: bool = True,
+        flush_interval_s: float = 1.0,
+    ) -> None:
+        self.directory = Path(directory)
+        self.directory.mkdir(parents=True, exist_ok=True)
+        (self.directory / "log.json").write_text(json.dumps(metadata, indent=2) + "\n")
+        self._w = {
+            k: CsvStreamWriter(self.directory / f"{k}.csv", cols, flush_interval_s)
+            for k, cols in STREAMS.items()
+        }
+        self._truth = (
+            CsvStreamWriter(self.directory / "truth.csv", TRUTH_COLUMNS, flush_interval_s)
+            if with_truth
+            else None
+        )
+
+    def write_imu(self, s: ImuSample) -> None:
+        d, v = s.dtheta_b, s.dv_b
+        self._w["imu"].write_row((s.t, d[0], d[1], d[2], v[0], v[1], v[2]))
+
+    def write_speed(self, s: SpeedSample) -> None:
+        if s.source not in ("radar", "odometer"):
+            raise ValueError(f"unknown speed source {s.source!r}")
+        self._w[s.source].write_row((s.t, s.speed))
+
+    def write_baro(self, s: BaroSample) -> None:
+        self._w["baro"].write_row((s.t, s.height))
+
+    def write(self, msg: ImuSample | SpeedSample | BaroSample) -> None:
+        """Write any sensor message to its file."""
+        if isinstance(msg, ImuSample):
+            self.write_imu(msg)
+        elif isinstance(msg, SpeedSample):
+            self.write_speed(msg)
+        elif isinstance(msg, BaroSample):
+            self.write_baro(msg)
+        else:
+            raise TypeError(f"not a sensor message: {type(msg).__name__}")
+
+    def write_truth(self, values: Sequence[float]) -> None:
+        """One truth row in the order of :data:`TRUTH_COLUMNS`."""
+        if self._truth is None:
+            raise RuntimeError("LogWriter was opened with with_truth=False")
+        self._truth.write_row(values)
+
+    def flush(self) -> None:
+        for w in self._w.values():
+            w.flush()
+        if self._truth is not None:
+            self._truth.flush()
+
+    def close(self) -> None:
+        for w in self._w.values():
+            w.close()
+        if self._truth is not None:
+            self._truth.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# ---------------------------------------------------------------------------------
+# reading
+
+
+def _scan_for_error(path: Path, n_cols: int) -> None:
+    """Find the first unparsable field and raise a LogFormatError naming it."""
+    with open(path, encoding="ascii", errors="replace") as f:
+        f.readline()
+        for lineno, line in enumerate(f, start=2):
+            if not line.strip():
+                continue  # blank line (e.g. a truncated last line) is not a format error
+            fields = line.rstrip("\r\n").split(",")
+            if len(fields) != n_cols:
+                raise LogFormatError(
+                    f"{path}: line {lineno}: {len(fields)} columns, expected {n_cols}"
+                )
+            for col, field in enumerate(fields, start=1):
+                try:
+                    float(field)
+                except ValueError:
+                    raise LogFormatError(
+                        f"{path}: line {lineno}, column {col}: cannot read {field!r} as a "
+                        "number"
+                    ) from None
+    raise LogFormatError(f"{path}: cannot parse (no single bad field found)")
+
+
+def read_csv(
+    path: str | Path, columns: Sequence[str], issues: list[LogIssue] | None = None
+) -> np.ndarray:
+    """Read a log CSV with the given header; returns a (rows, len(columns)) float array.
+
+    Raises :class:`LogFormatError` (file, line, column) for a wrong header or a field
+    that is not a number. An unterminated last line (a writer killed mid-row) is
+    dropped and reported in ``issues`` as "truncated".
+    """
+    path = Path(path)
+    columns = tuple(columns)
+    with open(path, encoding="ascii", errors="replace") as f:
+        header = f.readline()
+        text = f.read()
+    got = tuple(c.strip() for c in header.rstrip("\r\n").split(","))
+    if got != columns:
+        raise LogFormatError(
+            f"{path}: line 1: header {','.join(got)!r}, expected {','.join(columns)!r}"
+        )
+    if text and not text.endswith("\n"):
+        # a writer killed mid-row leaves an unterminated last line: drop it
+        cut = text.rfind("\n") + 1
+        if issues is not None:
+            issues.append(
+                LogIssue(path.name, text.count("\n") + 2, "truncated",
+                         f"unterminated last line {text[cut:][:40]!r} dropped")
+            )
+        text = text[:cut]
+    if not text.strip():
+        return np.empty((0, len(columns)))
+    try:
+        data = np.loadtxt(text.splitlines(), delimiter=",", dtype=float, ndmin=2)
+    except ValueError:
+        _scan_for_error(path, len(columns))
+        raise  # unreachable: _scan_for_error always raises
+    if data.shape[1] != len(columns):
+        _scan_for_error(path, len(columns))
+    return data
+
+
+def clean_series(
+    data: np.ndarray, file: str, rate_hz: float | None, issues: list[LogIssue]
+) -> np.ndarray:
+    """Drop NaN / non-finite rows and rows whose time does not increase; report gaps.
+
+    ``data``: (rows, cols) with the time in column 0; ``rate_hz``: nominal rate, gaps are
+    intervals longer than 1.5 nominal periods (or 1.5 median intervals when None).
+    Line numbers in the issues count the header as line 1.
+    """
+    if data.shape[0] == 0:
+        return data
+    finite = np.isfinite(data).all(axis=1)
+    for i in np.flatnonzero(~finite)[:50]:
+        cols = [j + 1 for j in np.flatnonzero(~np.isfinite(data[i]))]
+        issues.append(LogIssue(file, int(i) + 2, "nan", f"non-finite value in column(s) {cols}"))
+    n_bad = int((~finite).sum())
+    if n_bad > 50:
+        issues.append(LogIssue(file, 0, "nan", f"{n_bad} non-finite rows in all"))
+    idx = np.flatnonzero(finite)
+    t = data[idx, 0]
+    # keep a row only if its time is later than every kept row before it
+    keep = np.ones(t.size, dtype=bool)
+    running = np.maximum.accumulate(t)
+    keep[1:] = t[1:] > running[:-1]
+    for j in np.flatnonzero(~keep)[:50]:
+        prev = running[j - 1]
+        kind = "duplicate" if t[j] == prev else "out_of_order"
+        issues.append(
+            LogIssue(file, int(idx[j]) + 2, kind, f"t = {t[j]!r} after t = {prev!r}; dropped")
+        )
+    if (~keep).sum() > 50:
+        issues.append(LogIssue(file, 0, "out_of_order", f"{int((~keep).sum())} rows dropped"))
+    idx = idx[keep]
+    out = data[idx]
+    if out.shape[0] > 1:
+        dts = np.diff(out[:, 0])
+        nominal = 1.0 / rate_hz if rate_hz else float(np.median(dts))
+        for j in np.flatnonzero(dts > 1.5 * nominal)[:50]:
+            issues.append(
+                LogIssue(
+                    file, int(idx[j + 1]) + 2, "gap",
+                    f"{dts[j]:.6g} s between t = {out[j, 0]!r} and t = {out[j + 1, 0]!r} "
+                    f"(nominal {nominal:.6g} s)",
+                )
+            )
+    return out
+
+
+def read_sensor_log(
+    directory: str | Path,
+) -> tuple[list[ImuSample | SpeedSample | BaroSample], dict[str, Any], dict[str, np.ndarray] | None]:
+    """Read a log folder.
+
+    Returns ``(messages, metadata, truth)``:
+
+    messages : all sensor messages merged in time order (at equal times IMU first, then
+               radar, odometer, baro); ``SpeedSample.source`` says radar or odometer
+    metadata : the ``log.json`` dict plus ``metadata["issues"]``, a list of
+               :class:`LogIssue` (NaN rows, out-of-order or duplicate times, gaps,
+               missing files)
+    truth    : ``{column: ndarray}`` from ``truth.csv`` (cleaned the same way), or None
+
+    Raises :class:`LogFormatError` if ``log.json`` or ``imu.csv`` is missing or a file
+    is malformed.
+    """
+    d = Path(directory)
+    meta_path = d / "log.json"
+    if not meta_path.exists():
+        raise LogFormatError(f"{meta_path}: missing (not a sensor log folder?)")
+    try:
+        meta: dict[str, Any] = json.loads(meta_path.read_text())
+    except json.JSONDecodeError as err:
+        raise LogFormatError(f"{meta_path}: line {err.lineno}, column {err.colno}: {err.msg}") from None
+    if meta.get("format") != FORMAT_NAME:
+        raise LogFormatError(f"{meta_path}: format {meta.get('format')!r}, expected {FORMAT_NAME!r}")
+    if int(meta.get("format_version", -1)) > FORMAT_VERSION:
+        raise LogFormatError(
+            f"{meta_path}: format_version {meta.get('format_version')} is newer than "
+            f"this reader ({FORMAT_VERSION})"
+        )
+    issues: list[LogIssue] = []
+    sensors = meta.get("sensors", {})
+    arrays: dict[str, np.ndarray] = {}
+    for kind, cols in STREAMS.items():
+        path = d / f"{kind}.csv"
+        if not path.exists():
+            if kind == "imu":
+                raise LogFormatError(f"{path}: missing; a log needs IMU data")
+            issues.append(LogIssue(path.name, 0, "missing_file", "no such file"))
+            continue
+        rate = sensors.get(kind, {}).get("rate_hz")
+        arrays[kind] = clean_series(read_csv(path, cols, issues), path.name, rate, issues)
+
+    # merge: sort by (t, kind order), stable
+    ts, kinds, rows = [], [], []
+    for kind, a in arrays.items():
+        ts.append(a[:, 0])
+        kinds.append(np.full(a.shape[0], _KIND_ORDER[kind]))
+        rows.append(np.arange(a.shape[0]))
+    t_all = np.concatenate(ts) if ts else np.empty(0)
+    k_all = np.concatenate(kinds) if kinds else np.empty(0, int)
+    r_all = np.concatenate(rows) if rows else np.empty(0, int)
+    order = np.lexsort((k_all, t_all))
+    names = {v: k for k, v in _KIND_ORDER.items()}
+    lists = {k: a.tolist() for k, a in arrays.items()}
+    imu_a = arrays["imu"]
+    messages: list[ImuSample | SpeedSample | BaroSample] = []
+    for i in order.tolist():
+        kind = names[int(k_all[i])]
+        r = int(r_all[i])
+        row = lists[kind][r]
+        if kind == "imu":
+            messages.append(ImuSample(row[0], imu_a[r, 1:4].copy(), imu_a[r, 4:7].copy()))
+        elif kind == "baro":
+            messages.append(BaroSample(row[0], row[1]))
+        else:
+            messages.append(SpeedSample(row[0], row[1], kind))
+
+    truth = None
+    tpath = d / "truth.csv"
+    if tpath.exists():
+        imu_rate = sensors.get("imu", {}).get("rate_hz")
+        t_arr = clean_series(read_csv(tpath, TRUTH_COLUMNS, issues), tpath.name, imu_rate, issues)
+        truth = {c: t_arr[:, j].copy() for j, c in enumerate(TRUTH_COLUMNS)}
+    meta["issues"] = issues
+    return messages, meta, truth
