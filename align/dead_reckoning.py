@@ -21,12 +21,14 @@ import numpy as np
 from align import earth
 from align.messages import ImuSample
 from align.strapdown import (
+    _REORTHO_EVERY,
     Mat9,
     _attitude_f,
     _exp_skew,
     _mat9,
     _mul,
     _omega_in,
+    _reorthonormalize,
     _vec3,
     attitude_update,
 )
@@ -172,7 +174,7 @@ class DeadReckoning:
     """
 
     __slots__ = (
-        "_C", "_Cmb", "_a_prev", "_cache", "_h", "_lat", "_lon", "_r_i", "_r_s", "_t", "_v",
+        "_C", "_Cmb", "_a_prev", "_cache", "_h", "_lat", "_lon", "_n", "_r_i", "_r_s", "_t", "_v",
     )
 
     def __init__(
@@ -188,6 +190,7 @@ class DeadReckoning:
         self._r_i = (0.0, 0.0, 0.0) if r_imu_m is None else _vec3(np.asarray(r_imu_m))
         self._a_prev = (0.0, 0.0, 0.0)
         self._v: tuple[float, float, float] | None = None
+        self._n = 0
 
     def _set(self, state: DRState) -> None:
         self._t = float(state.t)
@@ -257,6 +260,9 @@ class DeadReckoning:
         self._t = t
         self._a_prev = a
         self._cache = None
+        self._n += 1
+        if self._n % _REORTHO_EVERY == 0:
+            self._C = _reorthonormalize(self._C)
 
     def step(self, imu: ImuSample, speed: float) -> DRState:
         """Process one IMU sample with the radar speed (m/s) valid at ``imu.t``."""

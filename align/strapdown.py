@@ -207,6 +207,32 @@ def _sins_f(
     return C1, ve1, vn1, vu1, lat1, lon1, h1
 
 
+def _reorthonormalize(C: Mat9) -> Mat9:
+    """One Bjorck step ``1.5 C - 0.5 C C^T C`` towards the nearest rotation.
+
+    Repeated products drift from orthonormality by ~1e-16 per step, systematically:
+    ~1e-10 after an hour at 200 Hz, which scales the specific force and feeds the
+    unstable vertical channel. The shells call this every ``_REORTHO_EVERY`` steps.
+    """
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C
+    # S = C C^T (symmetric), result = (1.5 I - 0.5 S) C
+    s00 = c0 * c0 + c1 * c1 + c2 * c2
+    s11 = c3 * c3 + c4 * c4 + c5 * c5
+    s22 = c6 * c6 + c7 * c7 + c8 * c8
+    s01 = c0 * c3 + c1 * c4 + c2 * c5
+    s02 = c0 * c6 + c1 * c7 + c2 * c8
+    s12 = c3 * c6 + c4 * c7 + c5 * c8
+    return _mul(
+        (1.5 - 0.5 * s00, -0.5 * s01, -0.5 * s02,
+         -0.5 * s01, 1.5 - 0.5 * s11, -0.5 * s12,
+         -0.5 * s02, -0.5 * s12, 1.5 - 0.5 * s22),
+        C,
+    )
+
+
+_REORTHO_EVERY = 256  # steps
+
+
 def _mat9(C: np.ndarray) -> Mat9:
     return tuple(C.ravel().tolist())  # type: ignore[return-value]
 
@@ -280,12 +306,13 @@ class Strapdown:
     ``dv_n = v_computed - v_true``, ``dlat = lat_computed - lat_true`` etc.
     """
 
-    __slots__ = ("_C", "_a_prev", "_cache", "_h", "_lat", "_lon", "_t", "_u_prev", "_v")
+    __slots__ = ("_C", "_a_prev", "_cache", "_h", "_lat", "_lon", "_n", "_t", "_u_prev", "_v")
 
     def __init__(self, state: NavState) -> None:
         self._set(state)
         self._a_prev = (0.0, 0.0, 0.0)
         self._u_prev = (0.0, 0.0, 0.0)
+        self._n = 0
 
     def _set(self, state: NavState) -> None:
         self._t = float(state.t)
@@ -326,6 +353,9 @@ class Strapdown:
         self._a_prev = a
         self._u_prev = u
         self._cache = None
+        self._n += 1
+        if self._n % _REORTHO_EVERY == 0:
+            self._C = _reorthonormalize(self._C)
 
     def step(self, imu: ImuSample) -> NavState:
         """Process one IMU sample and return the state at ``imu.t``."""
