@@ -37,7 +37,7 @@ from typing import Protocol
 
 import numpy as np
 
-from align.earth import OMEGA_IE, gravity, radii
+from align.earth import E2, OMEGA_IE, gravity, radii
 from align.rotations import skew
 
 N_STATES = 25
@@ -103,51 +103,83 @@ def _geometry(lat: float, h: float) -> tuple[float, float, float, float, float]:
     return R_M + h, R_N + h, np.sin(lat), np.cos(lat), np.tan(lat)
 
 
+def _radius_slopes(lat: float) -> tuple[float, float]:
+    """``(dR_M/dlat, dR_N/dlat)``, m/rad."""
+    R_M, R_N = radii(lat)
+    s, c = np.sin(lat), np.cos(lat)
+    w2 = 1.0 - E2 * s * s
+    return 3.0 * R_M * E2 * s * c / w2, R_N * E2 * s * c / w2
+
+
 def _rate_partials(
     lat: float, h: float, v_n: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """omega_ie_n, omega_en_n and the partials of omega_in_n.
+    """omega_ie_n, omega_en_n and the partials of omega_en_n.
 
-    Returns (w_ie, w_en, M_v, d_lat, d_h): ``d omega_en = M_v dv``; ``d omega_ie / dlat``
-    and ``d omega_en / dlat`` summed in d_lat for omega_in (d_lat_ie kept apart by the
-    caller via OMEGA_IE); ``d omega_en / dh``. The latitude dependence of R_M, R_N is
-    neglected (relative size e^2).
+    Returns (w_ie, w_en, M_v, d_lat, d_h): ``d omega_en = M_v dv + d_lat dlat + d_h dh``
+    (the latitude slope of R_M, R_N included).
     """
     Rm, Rn, sL, cL, tL = _geometry(lat, h)
+    dRm, dRn = _radius_slopes(lat)
     vE, vN = v_n[0], v_n[1]
     w_ie = np.array([0.0, OMEGA_IE * cL, OMEGA_IE * sL])
     w_en = np.array([-vN / Rm, vE / Rn, vE * tL / Rn])
     M_v = np.array([[0.0, -1.0 / Rm, 0.0], [1.0 / Rn, 0.0, 0.0], [tL / Rn, 0.0, 0.0]])
-    d_lat_en = np.array([0.0, 0.0, vE / (Rn * cL * cL)])
+    d_lat_en = np.array(
+        [vN * dRm / Rm**2, -vE * dRn / Rn**2, vE / (Rn * cL * cL) - vE * tL * dRn / Rn**2]
+    )
     d_h_en = np.array([vN / Rm**2, -vE / Rn**2, -vE * tL / Rn**2])
     return w_ie, w_en, M_v, d_lat_en, d_h_en
 
 
 def _position_rows(lat: float, h: float, v_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Partials of [dlat/dt, dlon/dt, dh/dt] wrt velocity (3x3) and [lat, lon, h] (3x3)."""
-    Rm, Rn, sL, cL, tL = _geometry(lat, h)
+    Rm, Rn, _, cL, tL = _geometry(lat, h)
+    dRm, dRn = _radius_slopes(lat)
     vE, vN = v_n[0], v_n[1]
     A_v = np.array([[0.0, 1.0 / Rm, 0.0], [1.0 / (Rn * cL), 0.0, 0.0], [0.0, 0.0, 1.0]])
     A_p = np.array(
         [
-            [0.0, 0.0, -vN / Rm**2],
-            [vE * tL / (Rn * cL), 0.0, -vE / (Rn**2 * cL)],
+            [-vN * dRm / Rm**2, 0.0, -vN / Rm**2],
+            [vE / (Rn * cL) * (tL - dRn / Rn), 0.0, -vE / (Rn**2 * cL)],
             [0.0, 0.0, 0.0],
         ]
     )
     return A_v, A_p
 
 
+def lever_arm_alpha_partial(
+    omega_nb_m: np.ndarray, r_sensor_m: np.ndarray, r_imu_m: np.ndarray
+) -> np.ndarray:
+    """Partial (3x3) of the lever-arm velocity ``v_imu_m`` wrt alpha.
+
+    The rate in m is ``C_b_m_hat omega_nb_b``, so an installation error turns it too:
+    ``d omega_m = [omega_m x] alpha``, ``d v_imu_m = (e_y e_y^T [r_s x] - [r_i x])
+    [omega_m x] alpha``. About 1 % of the direct term at 0.1 rad/s and 2.5 m.
+    """
+    E_y = np.zeros((3, 3))
+    E_y[1, 1] = 1.0
+    return (E_y @ skew(r_sensor_m) - skew(r_imu_m)) @ skew(omega_nb_m)
+
+
 def dr_velocity_error_partials(
-    C_b_n: np.ndarray, v_n: np.ndarray, v_imu_m: np.ndarray, speed: float, C_m_b: np.ndarray
+    C_b_n: np.ndarray,
+    v_n: np.ndarray,
+    v_imu_m: np.ndarray,
+    speed: float,
+    C_m_b: np.ndarray,
+    lever_alpha: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Partials of the DR velocity error dv_D^n wrt phi_D (3x3), alpha (3x3), dK (3,).
 
     ``v_n``: DR velocity of the IMU point, ENU; ``v_imu_m``: the same in m; ``speed``: the
-    speed at the sensor point (what dK scales); ``C_m_b``: m to b (current estimate).
+    speed at the sensor point (what dK scales); ``C_m_b``: m to b (current estimate);
+    ``lever_alpha``: :func:`lever_arm_alpha_partial` (None: lever-arm term neglected).
     """
     d_phi = skew(v_n)
     d_alpha = -C_b_n @ skew(v_imu_m)
+    if lever_alpha is not None:
+        d_alpha = d_alpha + C_b_n @ (C_m_b @ lever_alpha)
     d_dk = speed * (C_b_n @ C_m_b[:, 1])
     return d_phi, d_alpha, d_dk
 
@@ -161,6 +193,7 @@ def F_matrix(
     speed: float,
     C_m_b: np.ndarray,
     tau_dk: float,
+    lever_alpha: np.ndarray | None = None,
 ) -> np.ndarray:
     """Continuous-time system matrix F, shape (25, 25), of ``dx/dt = F x + G w``.
 
@@ -169,6 +202,7 @@ def F_matrix(
     v_dr_n  DR velocity of the IMU point in n, m/s; v_imu_m: the same in m
     speed   aiding speed at the sensor point, m/s; C_m_b: current m-to-b estimate
     tau_dk  scale-factor correlation time, s
+    lever_alpha  :func:`lever_arm_alpha_partial` of the current rate and lever arms
     """
     F = np.zeros((N_STATES, N_STATES))
     C = nav.C_b_n
@@ -209,7 +243,9 @@ def F_matrix(
     w_ie_D, w_en_D, M_vD, d_lat_enD, d_h_enD = _rate_partials(latD, hD, v_dr_n)
     sLD, cLD = np.sin(latD), np.cos(latD)
     d_lat_ieD = np.array([0.0, -OMEGA_IE * sLD, OMEGA_IE * cLD])
-    J_phi, J_alpha, J_dk = dr_velocity_error_partials(C_D, v_dr_n, v_imu_m, speed, C_m_b)
+    J_phi, J_alpha, J_dk = dr_velocity_error_partials(
+        C_D, v_dr_n, v_imu_m, speed, C_m_b, lever_alpha
+    )
 
     F[PHI_D, PHI_D] = -skew(w_ie_D + w_en_D) + M_vD @ J_phi
     F[PHI_D, ALPHA] = M_vD @ J_alpha
