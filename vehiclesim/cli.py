@@ -1,0 +1,394 @@
+"""The ``vehiclesim`` command: run scenarios, re-align recorded logs, list, report.
+
+Heavy modules (the runner, PyBullet, rerun, matplotlib) are imported inside the
+subcommands, so ``vehiclesim list`` and ``--help`` answer at once.
+Exit status: 0 success, 1 a run failed, 2 bad arguments or a malformed scenario,
+130 interrupted (Ctrl-C; the recording written so far stays readable).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import textwrap
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+from vehiclesim.scenario import ScenarioError, load_scenario, scenario_names, with_overrides
+
+OUTPUTS = """\
+output folder (--out DIR):
+  summary.json     final results: misalignment error and filter sigma (arcmin, E/N/U),
+                   installation angles estimate/sigma/truth, rejected updates, flags, timing
+  alignment.csv    the filter's history at its update rate (error, sigma, estimates, truth)
+  recording.rrd    Rerun recording streamed as the run goes (open with: rerun recording.rrd);
+                   readable even if the run was killed
+  logs/            the sensor logs (IMU, radar, odometer, baro) for `vehiclesim align`
+  report/*.png     figures: misalignment error, installation angles, sensor errors
+"""
+
+
+class UsageError(Exception):
+    """A bad command-line value: printed without traceback, exit status 2."""
+
+
+# --- progress and results ---------------------------------------------------------
+class Progress:
+    """Progress line on a stream (stderr): simulated time, real-time factor, current
+    misalignment error. The runner calls it every step; it draws at most every
+    ``interval_s`` of wall time, so it costs a comparison per call. On a terminal it
+    redraws one line; otherwise (a log file, CI) it prints a line every ``log_interval_s``."""
+
+    def __init__(
+        self, stream: TextIO | None = None, interval_s: float = 0.25, log_interval_s: float = 10.0
+    ) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.interval_s = interval_s if self.tty else log_interval_s
+        self._next = 0.0
+        self._drawn = False
+
+    def __call__(
+        self,
+        t: float,
+        duration: float,
+        wall_elapsed: float,
+        err_arcmin: Sequence[float] | None = None,
+    ) -> None:
+        if wall_elapsed < self._next and t < duration:
+            return
+        self._next = wall_elapsed + self.interval_s
+        line = format_progress(t, duration, wall_elapsed, err_arcmin)
+        if self.tty:
+            self.stream.write("\r" + line + "\x1b[K")
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+        self._drawn = True
+
+    def close(self) -> None:
+        """End the progress line (call once the run is over)."""
+        if self._drawn and self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+        self._drawn = False
+
+
+def format_progress(
+    t: float,
+    duration: float,
+    wall_elapsed: float,
+    err_arcmin: Sequence[float] | None,
+    width: int = 24,
+) -> str:
+    """One progress line: bar, simulated time (s), real-time factor, error (arcmin)."""
+    frac = min(max(t / duration, 0.0), 1.0) if duration > 0 else 1.0
+    filled = round(frac * width)
+    rtf = f"{t / wall_elapsed:6.1f}x real time" if wall_elapsed > 0 else "      - real time"
+    line = f"[{'#' * filled}{'.' * (width - filled)}] {t:7.1f}/{duration:.0f} s {rtf}"
+    if err_arcmin is not None:
+        e, n, u = (float(x) for x in err_arcmin)
+        line += f"  error E {e:+7.2f}' N {n:+7.2f}' U {u:+7.2f}'"
+    return line
+
+
+def _fmt(x: Any, digits: int = 3) -> str:
+    if x is None:
+        return "-"
+    if isinstance(x, float):
+        return "-" if not math.isfinite(x) else f"{x:.{digits}f}"
+    return str(x)
+
+
+def format_results(summary: Mapping[str, Any]) -> str:
+    """The final results table (plain text, aligned columns) from a summary dict."""
+    rows: list[tuple[str, str, str, str]] = [("quantity", "E / x", "N / y", "U / z")]
+
+    def add(name: str, d: Mapping[str, Any] | None, keys: Sequence[str]) -> None:
+        if d:
+            vals = [_fmt(d.get(k)) for k in keys]
+            rows.append((name, vals[0], vals[1], vals[2]))
+
+    enu, xyz = ("east", "north", "up"), ("x", "y", "z")
+    add("misalignment error [arcmin]", summary.get("misalignment_error_arcmin"), enu)
+    add("filter 1 sigma [arcmin]", summary.get("misalignment_sigma_arcmin"), enu)
+    add("steady-state std [arcmin]", summary.get("misalignment_steady_state_std_arcmin"), enu)
+    add("inside 3 sigma [fraction]", summary.get("misalignment_within_3sigma_fraction"), enu)
+    inst = summary.get("installation_angle_arcmin") or {}
+    add("installation estimate [arcmin]", inst.get("estimate"), xyz)
+    add("installation sigma [arcmin]", inst.get("sigma"), xyz)
+    add("installation truth [arcmin]", inst.get("truth"), xyz)
+    for key, label in (("gyro_drift_deg_per_h", "gyro drift"), ("accel_bias_ug", "accel bias")):
+        unit = "deg/h" if key.startswith("gyro") else "ug"
+        d = summary.get(key) or {}
+        add(f"{label} estimate [{unit}]", d.get("estimate"), xyz)
+        add(f"{label} truth [{unit}]", d.get("truth"), xyz)
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    lines = [
+        "  ".join(
+            (c.ljust(widths[i]) if i == 0 else c.rjust(widths[i])) for i, c in enumerate(r)
+        ).rstrip()
+        for r in rows
+    ]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    head = [
+        (
+            f"scenario {summary.get('scenario')}  seed {summary.get('seed')}  "
+            f"aiding {summary.get('aiding') or '-'}"
+        ),
+        (
+            f"simulated {_fmt(summary.get('sim_time_s'), 1)} s in "
+            f"{_fmt(summary.get('wall_time_s'), 1)} s wall "
+            f"({_fmt(summary.get('real_time_factor'), 1)}x real time)"
+        ),
+    ]
+    rej = summary.get("rejected_updates") or {}
+    tail = [
+        "rejected updates: "
+        + (", ".join(f"{k} {v}" for k, v in rej.items()) if rej else "none")
+        + f"; sensor faults: {summary.get('sensor_faults', 0)}"
+    ]
+    return "\n".join(head + [""] + lines + [""] + tail)
+
+
+# --- argument parsing ---------------------------------------------------------------
+def _alignment_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("alignment options")
+    g.add_argument(
+        "--no-nhc",
+        action="store_true",
+        help="switch off the non-holonomic constraint (no lateral/vertical speed in m)",
+    )
+    g.add_argument(
+        "--no-attitude-diff",
+        action="store_true",
+        help="switch off the SINS-minus-DR attitude difference measurement",
+    )
+    g.add_argument(
+        "--aiding",
+        choices=("radar", "odometer"),
+        help="speed sensor the dead reckoning uses (default: the scenario's; radar is blind "
+        "to wheel slip, the odometer is not)",
+    )
+
+
+def _output_options(p: argparse.ArgumentParser, out_help: str) -> None:
+    g = p.add_argument_group("output options")
+    g.add_argument("--out", type=Path, metavar="DIR", help=out_help)
+    g.add_argument("--no-record", action="store_true", help="do not write recording.rrd")
+    g.add_argument(
+        "--no-progress", action="store_true", help="no progress line on stderr (results still)"
+    )
+    g.add_argument("--no-report", action="store_true", help="do not write report/*.png")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    names = scenario_names()
+    parser = argparse.ArgumentParser(
+        prog="vehiclesim",
+        description="Moving-base SINS alignment aided by Doppler radar, tested physics-in-the-"
+        "loop: a PyBullet car on terrain is the ground truth, virtual sensors feed a "
+        "25-state Kalman filter, everything streams to a Rerun recording.",
+        epilog=OUTPUTS,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    run = sub.add_parser(
+        "run",
+        help="simulate a scenario and align live",
+        description="Simulate SCENARIO (physics, sensors, filter in one loop) and write the "
+        "results to --out.",
+        epilog=OUTPUTS,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    run.add_argument(
+        "scenario",
+        metavar="SCENARIO",
+        help=f"a scenario name ({', '.join(names) or 'none installed'}) or a path to a .toml file",
+    )
+    run.add_argument("--seed", type=int, help="random seed for sensor errors (default: scenario's)")
+    run.add_argument(
+        "--duration", type=float, metavar="S", help="simulated seconds (default: scenario's)"
+    )
+    run.add_argument("--ideal-sensors", action="store_true", help="every sensor error source off")
+    _alignment_options(run)
+    _output_options(run, "output folder (default: out/<scenario>)")
+
+    align = sub.add_parser(
+        "align",
+        help="run the filter on recorded sensor logs",
+        description="Run the same filter on the sensor logs of an earlier run (LOGDIR, the "
+        "--out folder of `vehiclesim run`), without physics.",
+        epilog=OUTPUTS,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    align.add_argument("logdir", type=Path, metavar="LOGDIR", help="folder of a previous run")
+    _alignment_options(align)
+    _output_options(align, "output folder (required; must differ from LOGDIR)")
+
+    lst = sub.add_parser("list", help="list the scenarios with their descriptions")
+    lst.add_argument("--long", action="store_true", help="full descriptions")
+
+    rep = sub.add_parser(
+        "report",
+        help="figures from one or more run folders (overlaid)",
+        description="Write PNG figures (misalignment error with the filter's 3 sigma, "
+        "installation angles with truth, sensor errors) for the given run folders, overlaid "
+        "and labelled by what differs between them (e.g. with/without constraint).",
+    )
+    rep.add_argument("dirs", type=Path, nargs="+", metavar="DIR", help="run folders")
+    rep.add_argument("--out", type=Path, metavar="DIR", required=True, help="folder for PNGs")
+    return parser
+
+
+def _alignment_overrides(args: argparse.Namespace) -> dict[str, object]:
+    ov: dict[str, object] = {}
+    if args.no_nhc:
+        ov["alignment.use_nhc"] = False
+    if args.no_attitude_diff:
+        ov["alignment.use_attitude_difference"] = False
+    if args.aiding:
+        ov["alignment.aiding"] = args.aiding
+    return ov
+
+
+def _resolve_scenario_arg(value: str) -> str:
+    names = scenario_names()
+    if value in names or value.endswith(".toml") or Path(value).exists():
+        return value
+    raise UsageError(
+        f"argument SCENARIO: unknown scenario {value!r}; choose one of "
+        f"{', '.join(names) or '(none installed)'} or give a path to a .toml file"
+    )
+
+
+def _progress(args: argparse.Namespace) -> Progress | None:
+    return None if args.no_progress else Progress()
+
+
+def _finish(summary: Mapping[str, Any], out_dir: Path, args: argparse.Namespace) -> None:
+    if not args.no_report and (out_dir / "alignment.csv").exists():
+        from vehiclesim.report import make_report
+
+        make_report([out_dir], out_dir / "report")
+    print(format_results(summary))
+    print(f"\nresults in {out_dir}/")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    scenario = load_scenario(_resolve_scenario_arg(args.scenario))
+    overrides = _alignment_overrides(args)
+    if args.duration is not None:
+        overrides["duration_s"] = args.duration
+    if args.seed is not None:
+        overrides["seed"] = args.seed
+    if args.ideal_sensors:
+        overrides["sensors.ideal"] = True
+    if overrides:
+        scenario = with_overrides(scenario, **overrides)
+    out_dir = args.out or Path("out") / scenario.name
+    from vehiclesim.runner import run_scenario
+
+    progress = _progress(args)
+    try:
+        summary = run_scenario(
+            scenario,
+            seed=scenario.seed,
+            out_dir=out_dir,
+            record=not args.no_record,
+            progress=progress,
+        )
+    finally:
+        if progress is not None:
+            progress.close()
+    _finish(summary, out_dir, args)
+    return 0
+
+
+def cmd_align(args: argparse.Namespace) -> int:
+    if not args.logdir.is_dir():
+        raise UsageError(f"argument LOGDIR: {args.logdir} is not a folder")
+    if args.out is None:
+        raise UsageError("argument --out: required for align (a folder other than LOGDIR)")
+    if args.out.resolve() == args.logdir.resolve():
+        raise UsageError("argument --out: must differ from LOGDIR (its results would be lost)")
+    from vehiclesim.runner import align_log
+
+    progress = _progress(args)
+    try:
+        summary = align_log(
+            args.logdir,
+            args.out,
+            overrides=_alignment_overrides(args),
+            record=not args.no_record,
+            progress=progress,
+        )
+    finally:
+        if progress is not None:
+            progress.close()
+    _finish(summary, args.out, args)
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    names = scenario_names()
+    if not names:
+        print("no scenarios installed")
+        return 0
+    width = max(len(n) for n in names)
+    for name in names:
+        try:
+            sc = load_scenario(name)
+            desc = sc.description.strip()
+            if not args.long:
+                desc = desc.split(". ")[0].rstrip(".") + "."
+            desc = f"{sc.duration_s:g} s. {desc}"
+        except ScenarioError as err:
+            desc = f"(invalid: {str(err).splitlines()[-1].strip()})"
+        text = textwrap.fill(
+            desc, 100, initial_indent=name.ljust(width + 2), subsequent_indent=" " * (width + 2)
+        )
+        print(text)
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    for d in args.dirs:
+        if not (d / "alignment.csv").exists():
+            raise UsageError(f"argument DIR: {d} has no alignment.csv (not a run folder)")
+    from vehiclesim.report import make_report
+
+    for p in make_report(list(args.dirs), args.out):
+        print(p)
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "align": cmd_align, "list": cmd_list, "report": cmd_report}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a usage error (2, message printed)
+        return int(exc.code or 0)
+    t0 = time.monotonic()
+    try:
+        return COMMANDS[args.command](args)
+    except (ScenarioError, UsageError) as err:
+        print(f"vehiclesim {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(
+            f"\nvehiclesim {args.command}: interrupted after {time.monotonic() - t0:.1f} s",
+            file=sys.stderr,
+        )
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
