@@ -16,8 +16,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from align.error_model import ALPHA, DPOS, DV, I_DK, N_STATES, PHI, PHI_D
-from align.error_model import dr_velocity_error_partials
+from align.error_model import (
+    ALPHA,
+    DPOS,
+    DV,
+    I_DK,
+    N_STATES,
+    PHI,
+    PHI_D,
+    dr_velocity_error_partials,
+)
 from align.rotations import rotvec_from_rotation_matrix, skew
 
 
@@ -100,17 +108,21 @@ def velocity_measurement(
     speed: float,
     C_m_b: np.ndarray,
     sigma_mps: float,
+    lever_alpha: np.ndarray | None = None,
 ) -> Measurement | None:
     """SINS-minus-DR velocity (3).
 
     ``v_imu_m``: the IMU-point velocity in m from the compensated aiding speed;
-    ``speed``: that speed at the sensor point. ``dz = dv - dv_D(phi_D, alpha, dK)``.
+    ``speed``: that speed at the sensor point. ``dz = dv - dv_D(phi_D, alpha, dK)``;
+    ``lever_alpha``: see :func:`align.error_model.lever_arm_alpha_partial`.
     """
     if not _finite(v_sins_n, C_b_n_dr, v_imu_m, speed):
         return None
     v_dr = dr_velocity_n(C_b_n_dr, C_m_b, v_imu_m)
     z = velocity_difference(v_sins_n, v_dr)
-    J_phi, J_alpha, J_dk = dr_velocity_error_partials(C_b_n_dr, v_dr, v_imu_m, speed, C_m_b)
+    J_phi, J_alpha, J_dk = dr_velocity_error_partials(
+        C_b_n_dr, v_dr, v_imu_m, speed, C_m_b, lever_alpha
+    )
     H = np.zeros((3, N_STATES))
     H[:, DV] = np.eye(3)
     H[:, PHI_D] = -J_phi
