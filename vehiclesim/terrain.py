@@ -1,0 +1,411 @@
+"""Terrain: height and friction as analytic functions of world position.
+
+The terrain is a closed-form function, not a stored grid, so a 10 km route costs no
+memory and every query is exact. World frame w: x East, y North, z Up (m).
+
+With ``(s, l)`` the route distance and the lateral offset (+ left of travel) of a point
+(:meth:`RoutePath.project`), the height is
+
+    z = G(s) + rho(l) B(s) + X(l) + (1 - rho(l)) H(x, y) + R(x, y)
+
+G   road elevation: the integral of the scenario ``grades`` (percent, + uphill in the
+    direction of travel); each grade's edges are ramped over up to 20 m, so the road has
+    parabolic vertical curves (continuous slope, bounded vertical curvature) and no kink.
+    G applies across the whole terrain, so the land rises and falls with the road.
+B   cosine ``bumps`` across the road, ``height_m * (1 + cos(2 pi (s - s_m) / length_m)) / 2``
+    for ``|s - s_m| < length_m / 2`` (centred on ``s_m``; zero slope at the edges).
+X   cross slope (+ rises to the left of travel): linear on the road (|l| < 6 m), eased
+    to a constant over the next 8 m so the land beside the road is level again.
+H   rolling hills (6 seeded waves, rms ``hills_amplitude_m / sqrt 2``, wavelengths
+    0.5..2 x ``hills_wavelength_m``), faded out near the route: zero for |l| <= 5 m,
+    full beyond 5 m + max(7 m, 4 x hills_amplitude_m) (so the bank stays below ~1:3).
+R   roughness everywhere, including the road: 16 seeded plane waves with wavelengths
+    log-spaced over [1, 8] x ``roughness_min_wavelength_m``, amplitude proportional to the
+    wavelength (a road-like spectrum), scaled to ``roughness_rms_m``.
+rho road weight: 1 for |l| <= 5 m, a C1 smoothstep to 0 at |l| = 12 m.
+
+Friction is ``terrain.mu`` with each patch blended in over a 0.5 m ramp at its edges
+(in s and in l). Far from the route, where the nearest route point jumps (the medial
+axis between two branches of a looping route), G(s) may be discontinuous; the road and
+its 12 m shoulders are always smooth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from vehiclesim.route import RoutePath
+from vehiclesim.scenario import Terrain as TerrainConfig
+
+GRADE_RAMP_M = 20.0  # m: longest vertical-curve length at a grade change
+ROAD_HALF_WIDTH_M = 5.0  # m: rho = 1 inside (bumps and the road's own profile)
+SHOULDER_M = 7.0  # m: rho falls from 1 to 0 over this width beyond the road
+CROSS_LINEAR_M = 6.0  # m: cross slope is exact out to this lateral offset
+CROSS_EASE_M = 8.0  # m: and eases to level over this width
+PATCH_RAMP_M = 0.5  # m: friction blend at patch edges
+N_ROUGH_WAVES = 16
+N_HILL_WAVES = 6
+_NEAR_ROUTE_M = 15.0  # m: points closer than this get the exact (Newton) projection
+
+SURFACE_RGBA = {
+    "road": (70, 70, 75, 255),
+    "ground": (96, 128, 64, 255),
+    "ice": (190, 225, 255, 255),
+    "snow": (245, 245, 250, 255),
+    "wet": (35, 35, 45, 255),
+    "gravel": (140, 105, 70, 255),
+    "dry": (110, 110, 110, 255),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Waves:
+    """A sum of plane waves ``sum_i A_i cos(k_i . xy + phase_i)``.
+
+    k_xy : (n, 2) wave vectors, rad/m; amp : (n,) m; phase : (n,) rad.
+    """
+
+    k_xy: np.ndarray
+    amp: np.ndarray
+    phase: np.ndarray
+
+    @staticmethod
+    def random(
+        rng: np.random.Generator, n: int, lambda_min: float, lambda_max: float, rms: float,
+        amp_exponent: float,
+    ) -> Waves:
+        """Seeded waves with wavelengths log-spaced (jittered) in [lambda_min, lambda_max],
+        isotropic directions, amplitude ~ lambda**amp_exponent scaled to the given rms."""
+        edges = np.geomspace(lambda_min, lambda_max, n + 1)
+        lam = edges[:-1] * (edges[1:] / edges[:-1]) ** rng.uniform(0.0, 1.0, n)
+        direction = rng.uniform(0.0, 2.0 * np.pi, n)
+        phase = rng.uniform(0.0, 2.0 * np.pi, n)
+        k = 2.0 * np.pi / lam
+        k_xy = np.column_stack((k * np.cos(direction), k * np.sin(direction)))
+        amp = lam**amp_exponent
+        amp *= rms / math.sqrt(0.5 * float(amp @ amp))
+        return Waves(k_xy, amp, phase)
+
+    def eval(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Height (k,) and gradient (k, 2) at xy (k, 2)."""
+        ph = xy @ self.k_xy.T + self.phase
+        z = np.cos(ph) @ self.amp
+        grad = -(np.sin(ph) * self.amp) @ self.k_xy
+        return z, grad
+
+
+def ramp_integral(u: np.ndarray, width: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Integral R(u) and value r(u) of the unit ramp of ``width`` centred on u = 0.
+
+    r rises linearly from 0 at u = -width/2 to 1 at +width/2; R(u) = int_-inf^u r.
+    """
+    # np.clip costs several microseconds on small arrays; minimum/maximum do not.
+    v = np.minimum(np.maximum(u + 0.5 * width, 0.0), width)  # clipped to [0, width]
+    r = v / width
+    R = 0.5 * v * r + np.maximum(u - 0.5 * width, 0.0)
+    return R, r
+
+
+def smoothstep_down(x: np.ndarray, x0: float, x1: float) -> tuple[np.ndarray, np.ndarray]:
+    """C1 weight 1 for x <= x0 falling to 0 at x >= x1, and its derivative d/dx."""
+    t = np.minimum(np.maximum((x - x0) / (x1 - x0), 0.0), 1.0)
+    w = 1.0 - t * t * (3.0 - 2.0 * t)
+    dw = -6.0 * t * (1.0 - t) / (x1 - x0)
+    return w, dw
+
+
+def smooth_box(x: np.ndarray, lo: float, hi: float, ramp: float) -> np.ndarray:
+    """1 inside [lo, hi], 0 outside, linear ramps of ``ramp`` centred on the edges."""
+    a = np.minimum(np.maximum((x - lo) / ramp + 0.5, 0.0), 1.0)
+    return a * np.minimum(np.maximum((hi - x) / ramp + 0.5, 0.0), 1.0)
+
+
+class Terrain:
+    """The analytic terrain of a scenario (see the module docstring for the model).
+
+    All queries are vectorised over k points; positions are world xy (k, 2), m.
+    """
+
+    def __init__(self, cfg: TerrainConfig, route: RoutePath, rough: Waves, hills: Waves):
+        self.cfg = cfg
+        self.route = route
+        self.rough = rough
+        self.hills = hills
+        g = cfg.grades
+        self._g_a = np.array([x.s_start_m for x in g])
+        self._g_b = np.array([x.s_end_m for x in g])
+        self._g_val = np.array([x.grade_percent / 100.0 for x in g])
+        self._g_w = np.minimum(GRADE_RAMP_M, self._g_b - self._g_a)
+        b = cfg.bumps
+        self._b_s = np.array([x.s_m for x in b])
+        self._b_h = np.array([x.height_m for x in b])
+        self._b_L = np.array([x.length_m for x in b])
+        self._cross = cfg.cross_slope_percent / 100.0
+        self._has_hills = cfg.hills_amplitude_m > 0.0
+        # Hills fade in over at least 4 amplitudes, so the bank beside the road is no
+        # steeper than about 1 in 3 however high the hills are.
+        self._hills_fade_m = max(SHOULDER_M, 4.0 * cfg.hills_amplitude_m)
+        self._has_rough = cfg.roughness_rms_m > 0.0
+        self.last_ray_s: np.ndarray | None = None
+        self.ray_newton_steps = 2
+
+    @classmethod
+    def from_scenario(
+        cls, cfg: TerrainConfig, route: RoutePath, rng: np.random.Generator
+    ) -> Terrain:
+        """Terrain of a scenario's ``[terrain]`` section; ``rng`` draws the waves."""
+        lam = cfg.roughness_min_wavelength_m
+        rough = Waves.random(rng, N_ROUGH_WAVES, lam, 8.0 * lam, cfg.roughness_rms_m, 1.0)
+        hl = cfg.hills_wavelength_m
+        hills = Waves.random(
+            rng, N_HILL_WAVES, 0.5 * hl, 2.0 * hl, cfg.hills_amplitude_m / math.sqrt(2.0), 0.0
+        )
+        return cls(cfg, route, rough, hills)
+
+    # -- route coordinates ---------------------------------------------------------------
+
+    def route_coords(
+        self, xy: np.ndarray, s_hint: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(s, l, t, kappa)``: route distance (k,), lateral (k,), unit tangent (k, 2) and
+        curvature (k,) of the nearest route point of each xy (k, 2)."""
+        xy = np.asarray(xy, dtype=float)
+        k = xy.shape[0]
+        route = self.route
+        s = np.empty(k)
+        lat = np.empty(k)
+        t = np.empty((k, 2))
+        kap = np.empty(k)
+        todo = []
+        if s_hint is not None:
+            for j in range(k):
+                x, y = float(xy[j, 0]), float(xy[j, 1])
+                res = route.project_xy(x, y, float(s_hint[j]))
+                if res is None:
+                    todo.append(j)
+                    continue
+                s[j], lat[j] = res
+                _, _, t[j, 0], t[j, 1], kap[j] = route._point_scalar(s[j])
+        else:
+            todo = list(range(k))
+        if todo:
+            idx = np.asarray(todo)
+            s_b, lat_b = self._project_bulk(xy[idx])
+            s[idx], lat[idx] = s_b, lat_b
+            t[idx] = route.tangent(s_b)
+            kap[idx] = route.curvature(s_b)
+        return s, lat, t, kap
+
+    def _project_bulk(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest route point for many points without hints (tiles, meshes)."""
+        route = self.route
+        pts = route.samples_xy
+        centre = xy.mean(axis=0)
+        radius = float(np.max(np.linalg.norm(xy - centre, axis=1)))
+        d_c = np.linalg.norm(pts - centre, axis=1)
+        # Any point's nearest sample lies within d(centre) + 2 radius of the centre.
+        cand = np.flatnonzero(d_c <= d_c.min() + 2.0 * radius + 2.0 * route.spacing_m)
+        s = np.empty(len(xy))
+        for lo in range(0, len(xy), 2048):  # bounded memory: 2048 x candidates
+            q = xy[lo : lo + 2048]
+            d2 = ((q[:, None, :] - pts[cand][None, :, :]) ** 2).sum(axis=2)
+            s[lo : lo + 2048] = cand[np.argmin(d2, axis=1)] * route.spacing_m
+        s_out, lat = route.project_many(xy, s)
+        # Far from the route Newton with curvature is not needed (nor always unique): one
+        # straight-line step from the nearest sample keeps s continuous there.
+        tan = route.tangent(s)
+        rel = xy - route.point(s)
+        lat_far = tan[:, 0] * rel[:, 1] - tan[:, 1] * rel[:, 0]
+        far = np.abs(lat_far) > _NEAR_ROUTE_M
+        s_out[far] = s[far] + (rel[far] * tan[far]).sum(axis=1)
+        lat[far] = lat_far[far]
+        return s_out, lat
+
+    # -- the surface -----------------------------------------------------------------
+
+    def _surface(
+        self, xy: np.ndarray, s: np.ndarray, lat: np.ndarray, t: np.ndarray, kap: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Height (k,) and gradient dz/dxy (k, 2) given the route coordinates."""
+        dz_ds = np.zeros_like(s)
+        z = np.zeros_like(s)
+        if self._g_val.size:
+            Ra, ra = ramp_integral(s[:, None] - self._g_a, self._g_w)
+            Rb, rb = ramp_integral(s[:, None] - self._g_b, self._g_w)
+            z += (Ra - Rb) @ self._g_val
+            dz_ds += (ra - rb) @ self._g_val
+        rho, drho = smoothstep_down(np.abs(lat), ROAD_HALF_WIDTH_M, ROAD_HALF_WIDTH_M + SHOULDER_M)
+        drho *= np.sign(lat)
+        dz_dl = np.zeros_like(s)
+        if self._b_h.size:
+            u = 2.0 * np.pi * (s[:, None] - self._b_s) / self._b_L
+            on = np.abs(u) < np.pi
+            Bz = np.where(on, 0.5 * (1.0 + np.cos(u)), 0.0) @ self._b_h
+            dB = np.where(on, -np.pi * np.sin(u), 0.0) @ (self._b_h / self._b_L)
+            z += rho * Bz
+            dz_ds += rho * dB
+            dz_dl += drho * Bz
+        if self._cross:
+            a = np.abs(lat)
+            e = np.clip(a - CROSS_LINEAR_M, 0.0, CROSS_EASE_M)
+            z += self._cross * np.sign(lat) * (np.minimum(a, CROSS_LINEAR_M) + e - e * e / (2 * CROSS_EASE_M))
+            dz_dl += self._cross * (1.0 - e / CROSS_EASE_M)
+        grad = np.zeros((len(s), 2))
+        if self._has_hills and np.max(np.abs(lat)) > ROAD_HALF_WIDTH_M:
+            rho_h, drho_h = smoothstep_down(
+                np.abs(lat), ROAD_HALF_WIDTH_M, ROAD_HALF_WIDTH_M + self._hills_fade_m
+            )
+            drho_h *= np.sign(lat)
+            Hz, Hg = self.hills.eval(xy)
+            z += (1.0 - rho_h) * Hz
+            grad += (1.0 - rho_h)[:, None] * Hg
+            dz_dl -= drho_h * Hz
+        if self._has_rough:
+            Rz, Rg = self.rough.eval(xy)
+            z += Rz
+            grad += Rg
+        # Chain rule: grad s = t / (1 - kappa l), grad l = left normal (-t_y, t_x).
+        gs = dz_ds / np.maximum(1.0 - kap * lat, 0.1)
+        grad[:, 0] += gs * t[:, 0] - dz_dl * t[:, 1]
+        grad[:, 1] += gs * t[:, 1] + dz_dl * t[:, 0]
+        return z, grad
+
+    def height(self, xy: np.ndarray, s_hint: np.ndarray | None = None) -> np.ndarray:
+        """Terrain height z (k,), m, at world xy (k, 2)."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        return self._surface(xy, *self.route_coords(xy, s_hint))[0]
+
+    def gradient(self, xy: np.ndarray, s_hint: np.ndarray | None = None) -> np.ndarray:
+        """Analytic slope (dz/dx, dz/dy) (k, 2) at world xy (k, 2)."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        return self._surface(xy, *self.route_coords(xy, s_hint))[1]
+
+    def normal(self, xy: np.ndarray, s_hint: np.ndarray | None = None) -> np.ndarray:
+        """Unit upward surface normal (k, 3), world frame, at xy (k, 2)."""
+        return normal_from_gradient(self.gradient(xy, s_hint))
+
+    def _friction_sl(self, s: np.ndarray, lat: np.ndarray) -> np.ndarray:
+        mu = np.full_like(s, self.cfg.mu)
+        for p in self.cfg.patches:
+            w = smooth_box(s, p.s_start_m, p.s_end_m, PATCH_RAMP_M) * smooth_box(
+                lat, p.lateral_min_m, p.lateral_max_m, PATCH_RAMP_M
+            )
+            mu += w * (p.mu - mu)
+        return mu
+
+    def friction(self, xy: np.ndarray, s_hint: np.ndarray | None = None) -> np.ndarray:
+        """Tyre-road friction coefficient mu (k,) at world xy (k, 2)."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=float))
+        s, lat, _, _ = self.route_coords(xy, s_hint)
+        return self._friction_sl(s, lat)
+
+    # -- ray casts -------------------------------------------------------------------
+
+    def ray_cast(
+        self,
+        origins_w: np.ndarray,
+        directions_w: np.ndarray,
+        max_length: float | np.ndarray,
+        s_hint: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Exact ray-surface intersections for k rays (wheel rays point roughly down).
+
+        origins_w (k, 3), directions_w (k, 3) unit, max_length m (scalar or (k,)).
+        ``s_hint`` (k,): route distances near the rays (the previous call's
+        :attr:`last_ray_s`, which this call updates); then the cost is a few microseconds
+        per ray. Returns ``hit`` (k,) bool, ``distance`` (k,) m along the ray (max_length
+        where no hit), ``point_w`` (k, 3), ``normal_w`` (k, 3) unit up, ``mu`` (k,).
+
+        Method: Newton on f(t) = o_z + t d_z - z(o_xy + t d_xy) from the origin, with the
+        route coordinates linearised about the origin's projection (the horizontal
+        travel along a near-vertical ray is centimetres, so the linearisation error is
+        ~kappa * (1 cm)^2). The first step uses the surface at the origin's xy, the
+        second the surface at the first estimate: the residual is then ~1e-9 m for the
+        slopes and roughness of the scenarios (``ray_newton_steps`` sets the count).
+        """
+        o = np.asarray(origins_w, dtype=float)
+        d = np.asarray(directions_w, dtype=float)
+        oxy = o[:, :2]
+        s0, l0, t, kap = self.route_coords(oxy, s_hint)
+        self.last_ray_s = s0
+        inv = 1.0 / np.maximum(1.0 - kap * l0, 0.1)
+        tx, ty = t[:, 0], t[:, 1]
+        dist = np.zeros(len(o))
+        for _ in range(self.ray_newton_steps):
+            pxy = oxy + dist[:, None] * d[:, :2]
+            dxy = pxy - oxy
+            s = s0 + (dxy[:, 0] * tx + dxy[:, 1] * ty) * inv
+            lat = l0 + (-dxy[:, 0] * ty + dxy[:, 1] * tx)
+            z, grad = self._surface(pxy, s, lat, t, kap)
+            f = o[:, 2] + dist * d[:, 2] - z
+            df = d[:, 2] - (grad * d[:, :2]).sum(axis=1)
+            step = -f / np.minimum(df, -1e-3)  # rays point down: df < 0
+            dist = dist + step
+        max_length = np.broadcast_to(np.asarray(max_length, dtype=float), dist.shape)
+        hit = (dist >= 0.0) & (dist <= max_length)
+        point = o + dist[:, None] * d
+        normal = normal_from_gradient(grad)
+        mu = self._friction_sl(s, lat)
+        dist = np.where(hit, dist, max_length)
+        return hit, dist, point, normal, mu
+
+    # -- drawing ---------------------------------------------------------------------
+
+    def grid_heights(self, center_xy: np.ndarray, size_m: float, resolution_m: float) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray
+    ]:
+        """Heights on a square grid: ``(xs (n,), ys (n,), z (n, n))`` with z[i, j] at
+        (xs[j], ys[i]); n = round(size / resolution) + 1 samples per side."""
+        n = int(round(size_m / resolution_m)) + 1
+        half = 0.5 * (n - 1) * resolution_m
+        xs = center_xy[0] - half + resolution_m * np.arange(n)
+        ys = center_xy[1] - half + resolution_m * np.arange(n)
+        X, Y = np.meshgrid(xs, ys)
+        xy = np.column_stack((X.ravel(), Y.ravel()))
+        s, lat, t, kap = self.route_coords(xy)
+        z, _ = self._surface(xy, s, lat, t, kap)
+        return xs, ys, z.reshape(n, n)
+
+    def mesh(
+        self, center_xy: np.ndarray, size_m: float, resolution_m: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A triangle mesh of the terrain for drawing.
+
+        Returns vertices (n*n, 3) float32 m world, faces (2 (n-1)^2, 3) uint32 and
+        vertex colours (n*n, 4) uint8 RGBA: ground, road, and friction patches
+        (ice light blue, wet dark, gravel brown, snow white).
+        """
+        center_xy = np.asarray(center_xy, dtype=float)
+        n = int(round(size_m / resolution_m)) + 1
+        half = 0.5 * (n - 1) * resolution_m
+        xs = center_xy[0] - half + resolution_m * np.arange(n)
+        ys = center_xy[1] - half + resolution_m * np.arange(n)
+        X, Y = np.meshgrid(xs, ys)
+        xy = np.column_stack((X.ravel(), Y.ravel()))
+        s, lat, t, kap = self.route_coords(xy)
+        z, _ = self._surface(xy, s, lat, t, kap)
+        vertices = np.column_stack((xy, z)).astype(np.float32)
+        i = np.arange(n - 1)
+        a = (i[:, None] * n + i[None, :]).ravel()
+        faces = np.concatenate(
+            (np.column_stack((a, a + 1, a + n + 1)), np.column_stack((a, a + n + 1, a + n)))
+        ).astype(np.uint32)
+        rho, _ = smoothstep_down(np.abs(lat), ROAD_HALF_WIDTH_M, ROAD_HALF_WIDTH_M + 1.0)
+        col = (1.0 - rho)[:, None] * np.array(SURFACE_RGBA["ground"], float) + rho[
+            :, None
+        ] * np.array(SURFACE_RGBA["road"], float)
+        for p in self.cfg.patches:
+            w = smooth_box(s, p.s_start_m, p.s_end_m, PATCH_RAMP_M) * smooth_box(
+                lat, p.lateral_min_m, p.lateral_max_m, PATCH_RAMP_M
+            )
+            col += w[:, None] * (np.array(SURFACE_RGBA[p.surface], float) - col)
+        return vertices, faces, np.clip(col, 0, 255).astype(np.uint8)
+
+
+def normal_from_gradient(grad: np.ndarray) -> np.ndarray:
+    """Unit upward normal (k, 3) of a surface z(x, y) with gradient (k, 2)."""
+    n = np.column_stack((-grad[:, 0], -grad[:, 1], np.ones(len(grad))))
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
