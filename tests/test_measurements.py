@@ -97,9 +97,10 @@ def test_H_against_finite_differences(name: str, point_name: str) -> None:
         dz = 0.5 * (_z(name, point, dx) - _z(name, point, -dx))
         lin = m.H @ dx
         # alpha is fed back additively (alpha_hat += x_alpha) while H treats it as a
-        # rotation composed with C_b_m: the BCH term differs by |alpha| / 2 relative
-        lin_alpha = m.H[:, em.ALPHA] @ dx[em.ALPHA]
-        bch = 0.5 * np.linalg.norm(ALPHA_TRUE) * np.max(np.abs(lin_alpha))
+        # rotation composed with C_b_m: the two differ by a rotation of at most
+        # |alpha_true| |alpha| / 2 (BCH), which turns a velocity of |v|
+        speed = np.linalg.norm(_truth(point)[1])
+        bch = 0.5 * np.linalg.norm(ALPHA_TRUE) * np.linalg.norm(dx[em.ALPHA]) * speed
         tol = RTOL * np.max(np.abs(lin)) + bch + ABS_FLOOR
         assert np.all(np.abs(dz - lin) <= tol), f"{name} at {point_name}: {dz} vs {lin}"
 
