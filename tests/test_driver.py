@@ -1,0 +1,328 @@
+"""Driver: speed profile, pedal mapping, events, and closed-loop following on a
+kinematic bicycle with a point-mass longitudinal model written here (no PyBullet)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vehiclesim.driver import (
+    Driver,
+    EventSchedule,
+    SpeedGains,
+    SpeedProfile,
+    SteerGains,
+    pedal_override,
+    pedals_from_accel,
+    profile_distance,
+    pulse_shape,
+    rate_limit,
+    speed_control,
+    speed_target,
+    speed_target_accel,
+    steer_feedforward,
+)
+from vehiclesim.route import RoutePath
+from vehiclesim.scenario import parse_scenario
+from vehiclesim.truth_types import ChassisState, WheelState
+
+G = 9.80665
+
+# -- speed profile --------------------------------------------------------------------
+
+
+PROFILE = SpeedProfile(t_s=(0.0, 10.0, 30.0, 40.0), v_mps=(0.0, 10.0, 10.0, 4.0))
+
+
+@pytest.mark.parametrize(
+    ("t", "v", "a"),
+    [
+        (-5.0, 0.0, 0.0),  # before the first knot: its speed, no slope
+        (0.0, 0.0, 1.0),
+        (2.5, 2.5, 1.0),
+        (10.0, 10.0, 0.0),  # at a knot: the slope of the piece that starts there
+        (20.0, 10.0, 0.0),
+        (35.0, 7.0, -0.6),
+        (40.0, 4.0, 0.0),
+        (100.0, 4.0, 0.0),
+    ],
+)
+def test_speed_target_interpolates_and_holds_the_ends(t: float, v: float, a: float) -> None:
+    assert speed_target(PROFILE, t) == pytest.approx(v, abs=1e-12)
+    assert speed_target_accel(PROFILE, t) == pytest.approx(a, abs=1e-12)
+
+
+def test_speed_target_vectorised_matches_scalar() -> None:
+    t = np.linspace(-3.0, 45.0, 97)
+    vec = speed_target(PROFILE, t)
+    assert vec.shape == t.shape
+    np.testing.assert_allclose(vec, [speed_target(PROFILE, float(x)) for x in t], atol=1e-12)
+
+
+def test_profile_distance_is_the_integral_of_the_profile() -> None:
+    # Trajectory 1: 0.5 a t^2 in the first 60 s, then 450 + 15 (t - 60).
+    p = SpeedProfile(t_s=(0.0, 60.0, 600.0), v_mps=(0.0, 15.0, 15.0))
+    assert profile_distance(p, 30.0) == pytest.approx(0.5 * 0.25 * 30.0**2)
+    assert profile_distance(p, 120.0) == pytest.approx(450.0 + 15.0 * 60.0)
+    assert profile_distance(p, 700.0) == pytest.approx(450.0 + 15.0 * 640.0)
+    t = np.linspace(0.0, 40.0, 4001)
+    v = speed_target(PROFILE, t)
+    trapezoid = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))))
+    np.testing.assert_allclose(profile_distance(PROFILE, t), trapezoid, atol=1e-9)
+
+
+# -- pedals ---------------------------------------------------------------------------
+
+
+def test_pedals_are_exclusive_continuous_and_bounded() -> None:
+    g = SpeedGains()
+    a = np.linspace(-15.0, 10.0, 5001)
+    pedals = np.array([pedals_from_accel(float(x), g) for x in a])
+    assert np.all(pedals >= 0.0) and np.all(pedals <= 1.0)
+    assert np.all(pedals[:, 0] * pedals[:, 1] == 0.0)
+    # Continuity: a 5 mm/s^2 step in demand moves a pedal by at most step / authority.
+    max_jump = np.max(np.abs(np.diff(pedals, axis=0)))
+    assert max_jump <= (a[1] - a[0]) / min(g.accel_full_throttle_mps2, g.decel_full_brake_mps2) + 1e-12
+    # The coast band: small negative demands use neither pedal.
+    assert pedals_from_accel(-0.5 * g.coast_band_mps2, g) == (0.0, 0.0)
+
+
+def test_brake_is_held_at_standstill_with_zero_target() -> None:
+    g = SpeedGains()
+    throttle, brake, integ = speed_control(0.0, 0.0, 0.05, 3.0, 0.01, g)
+    assert throttle == 0.0
+    assert brake == g.hold_brake
+    assert integ == 0.0
+
+
+def test_integrator_is_frozen_while_the_pedal_is_saturated() -> None:
+    g = SpeedGains()
+    # A huge speed error saturates the throttle: the integral must not grow.
+    _, _, integ = speed_control(30.0, 0.0, 0.0 + 1.0, 0.0, 0.01, g)
+    throttle, _, integ2 = speed_control(30.0, 0.0, 1.0, integ, 0.01, g)
+    assert throttle == 1.0
+    assert integ2 == integ == 0.0
+    # A small error integrates, and the integral is clamped.
+    integ = 0.0
+    for _ in range(100000):
+        _, _, integ = speed_control(10.0, 0.0, 9.9, integ, 0.01, g)
+    assert integ * g.ki == pytest.approx(g.integ_limit_mps2)
+
+
+def test_rate_limit_and_pulse_shape() -> None:
+    assert rate_limit(0.0, 1.0, 0.5, 0.1) == pytest.approx(0.05)
+    assert rate_limit(0.0, -1.0, 0.5, 0.1) == pytest.approx(-0.05)
+    assert rate_limit(0.0, 0.01, 0.5, 0.1) == 0.01
+    t = np.linspace(-1.0, 3.0, 4001)
+    p = np.array([pulse_shape(float(x), 0.0, 2.0, 0.3) for x in t])
+    assert np.all(p[(t <= 0.0) | (t >= 2.0)] == 0.0)
+    assert np.all(p[(t >= 0.3) & (t <= 1.7)] == 1.0)
+    # Smooth edges: the largest step between samples 1 ms apart stays near the
+    # raised cosine's peak slope pi / (2 * edge) per second.
+    assert np.max(np.abs(np.diff(p))) <= math.pi / (2 * 0.3) * 1e-3 * 1.01
+    assert pulse_shape(0.15, 0.0, 2.0, 0.3) == pytest.approx(0.5)
+
+
+def test_feedforward_is_ackermann_plus_understeer() -> None:
+    g = SteerGains(wheelbase_m=2.7, understeer_rad_per_mps2=0.004)
+    kappa = 1.0 / 50.0
+    assert steer_feedforward(kappa, 0.0, g) == pytest.approx(math.atan(2.7 / 50.0))
+    assert steer_feedforward(kappa, 10.0, g) - steer_feedforward(kappa, 0.0, g) == pytest.approx(
+        0.004 * 100.0 / 50.0
+    )
+
+
+def _chassis(yaw: float, v: float = 0.0) -> ChassisState:
+    """A level chassis at the origin with yaw psi (rad, CCW from north)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    C_m_w = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    z4 = np.zeros(4)
+    wheels = WheelState(z4, z4, np.ones(4, dtype=bool), z4, z4, z4)
+    return ChassisState(0.0, np.zeros(3), v * C_m_w[:, 1], C_m_w, np.zeros(3), wheels)
+
+
+# -- closed loop on a kinematic bicycle -----------------------------------------------
+
+L_WB = 2.7
+
+
+def _scenario(segments: list[dict], profile: list[tuple[float, float]], events=(), **extra):
+    return parse_scenario(
+        {
+            "name": "kinematic",
+            "duration_s": profile[-1][0],
+            "route": {"segments": segments, "transition_m": 20.0},
+            "speed_profile": [{"t_s": t, "speed_mps": v} for t, v in profile],
+            "events": list(events),
+            **extra,
+        }
+    )
+
+
+def _simulate(
+    scenario,
+    dt: float = 0.005,
+    start_offset_m: float = 0.0,
+    start_heading_err_rad: float = 0.0,
+    grade: float = 0.03,
+):
+    """Kinematic bicycle (rear-axle reference, first-order steering lag) and a point-mass
+    longitudinal model whose resistance differs from the driver's feedforward (grade,
+    +30 % rolling, +20 % aero, 0.15 s pedal lag): the PI feedback must absorb that."""
+    route = RoutePath.from_scenario(scenario.route, scenario.origin.heading_deg)
+    sg = SpeedGains()
+    tg = SteerGains(wheelbase_m=L_WB)
+    driver = Driver(
+        route=route,
+        profile=SpeedProfile.from_points(scenario.speed_profile),
+        schedule=EventSchedule.from_events(scenario.events),
+        speed_gains=sg,
+        steer_gains=tg,
+        default_dt=dt,
+    )
+    yaw0 = float(route.yaw(0.0))
+    # Left of the direction of travel (-sin, cos) is (-cos, -sin).
+    x, y = route.point(0.0) + start_offset_m * np.array((-math.cos(yaw0), -math.sin(yaw0)))
+    yaw = yaw0 + start_heading_err_rad
+    v, delta, accel = 0.0, 0.0, 0.0
+    rows = []
+    n = int(round(scenario.duration_s / dt))
+    for k in range(n + 1):
+        t = k * dt
+        out = driver.step(t, x, y, yaw, v, v * math.tan(delta) / L_WB)
+        rows.append((t, v, out.v_target, out.lateral_m, out.throttle, out.brake, out.steer_rad,
+                     out.s_m, out.steer_pulse_rad, out.heading_err_rad))
+        # Plant.
+        delta += (out.steer_rad - delta) * dt / 0.05
+        a_pedal = out.throttle * sg.accel_full_throttle_mps2 - (
+            out.brake * sg.decel_full_brake_mps2 if v > 0.0 else 0.0
+        )
+        resist = 1.3 * sg.rolling_mps2 * min(v / 0.5, 1.0) + 1.2 * sg.aero_per_m * v * v
+        accel += (a_pedal - resist - G * grade - accel) * dt / 0.15
+        v_new = v + accel * dt
+        if v_new < 0.0 and out.brake > 0.0:
+            v_new, accel = 0.0, 0.0  # brakes hold the car, they do not reverse it
+        v_mid = 0.5 * (v + v_new)
+        yaw_mid = yaw + 0.5 * v_mid * math.tan(delta) / L_WB * dt
+        x += -math.sin(yaw_mid) * v_mid * dt
+        y += math.cos(yaw_mid) * v_mid * dt
+        yaw += v_mid * math.tan(delta) / L_WB * dt
+        v = v_new
+    return np.array(rows), driver
+
+
+TURN = [{"length_m": 80.0}, {"length_m": 120.0, "turn_deg": 90.0}, {"length_m": 600.0}]
+PROFILE_POINTS = [(0.0, 0.0), (10.0, 10.0), (35.0, 10.0), (45.0, 5.0), (55.0, 5.0),
+                  (60.0, 0.0), (70.0, 0.0)]
+
+
+@pytest.fixture(scope="module")
+def turn_run():
+    sc = _scenario(TURN, PROFILE_POINTS, origin={"heading_deg": 45.0})
+    return _simulate(sc)
+
+
+def test_closed_loop_follows_a_90_degree_turn(turn_run) -> None:
+    rows, driver = turn_run
+    t, v, lat, s = rows[:, 0], rows[:, 1], rows[:, 3], rows[:, 7]
+    # The 90-degree arc (radius 76 m at 10 m/s) lies inside the run.
+    assert s.max() > 80.0 + 120.0 + 20.0
+    moving = v > 0.5
+    # 0.3 m: the brief's tracking requirement for the turn.
+    assert np.max(np.abs(lat[moving])) < 0.3
+    # Heading at the end: the car drives along the last straight (yaw +90 deg).
+    assert driver.last.heading_err_rad == pytest.approx(0.0, abs=math.radians(1.0))
+    assert t[-1] == pytest.approx(70.0)
+
+
+def test_closed_loop_tracks_the_speed_profile(turn_run) -> None:
+    rows, _ = turn_run
+    t, v, v_t, throttle, brake = rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 4], rows[:, 5]
+    # After transients: 3 s after the start and after each change of slope (the plant's
+    # 0.15 s pedal lag and the unmodelled 3 % grade must be absorbed by then).
+    knots = np.array([p[0] for p in PROFILE_POINTS])
+    settled = (t > 3.0) & np.all(np.abs(t[:, None] - knots[None, 1:]) > 3.0, axis=1)
+    # 0.2 m/s: the brief's speed-tracking requirement.
+    assert np.max(np.abs(v - v_t)[settled]) < 0.2
+    assert np.all(throttle * brake == 0.0)
+    # Stopped at the end with the brake held.
+    assert v[-1] < 0.05
+    assert brake[-1] == SpeedGains().hold_brake
+
+
+def test_closed_loop_recovers_from_an_initial_offset() -> None:
+    sc = _scenario([{"length_m": 600.0}], [(0.0, 10.0), (40.0, 10.0)])
+    rows, _ = _simulate(sc, start_offset_m=2.0, grade=0.0)
+    t, lat = rows[:, 0], rows[:, 3]
+    assert lat[0] == pytest.approx(2.0, abs=1e-6)  # + left: the start was to the left
+    # Well damped (zeta 0.9, overshoot of the linear model < 1 %): allow 10 % of the start
+    # offset for the steering lag and rate limit; inside 5 cm after 6 look-ahead times
+    # (look-ahead 10 m at 10 m/s: 1 s).
+    assert np.min(lat) > -0.2
+    assert np.max(np.abs(lat[t > 6.0])) < 0.05
+    # A heading error alone (car pointing 5 deg to the right of the route) is removed too.
+    rows, _ = _simulate(sc, start_heading_err_rad=math.radians(-5.0), grade=0.0)
+    t, lat, heading_err = rows[:, 0], rows[:, 3], rows[:, 9]
+    assert np.min(lat) < -0.1  # it first drifts right, as it points right
+    assert np.max(np.abs(lat[t > 12.0])) < 0.05
+    assert np.max(np.abs(heading_err[t > 12.0])) < math.radians(0.2)
+
+
+def test_events_apply_in_their_windows_only() -> None:
+    events = [
+        {"t_s": 20.0, "duration_s": 2.0, "kind": "throttle", "magnitude": 0.9},
+        {"t_s": 26.0, "duration_s": 1.5, "kind": "brake", "magnitude": 0.7},
+        {"t_s": 30.0, "duration_s": 1.5, "kind": "steer", "magnitude": 3.0},
+        {"t_s": 33.0, "duration_s": 1.5, "kind": "gust", "magnitude": 2500.0},
+    ]
+    sc = _scenario([{"length_m": 800.0}], [(0.0, 0.0), (10.0, 10.0), (40.0, 10.0)], events)
+    rows, driver = _simulate(sc, grade=0.0)
+    t, throttle, brake, steer = rows[:, 0], rows[:, 4], rows[:, 5], rows[:, 6]
+    in_thr = (t >= 20.0) & (t < 22.0)
+    in_brk = (t >= 26.0) & (t < 27.5)
+    assert np.all(throttle[in_thr] == 0.9) and np.all(brake[in_thr] == 0.0)
+    assert np.all(brake[in_brk] == 0.7) and np.all(throttle[in_brk] == 0.0)
+    sched = driver.schedule
+    for tk in t:
+        forced = pedal_override(sched, float(tk))
+        assert (forced is not None) == bool((20.0 <= tk < 22.0) or (26.0 <= tk < 27.5))
+    # Before the first and between the events the controller's own gentle pedal is back.
+    assert np.all(throttle[(t > 12.0) & (t < 20.0)] < 0.3)
+    assert np.all(throttle[(t > 24.0) & (t < 26.0)] < 0.3)
+    # The steering pulse: the scripted 3 deg with raised-cosine edges inside its window,
+    # nothing outside; the controller then counter-steers the yaw it causes.
+    pulse = rows[:, 8]
+    expected = np.array([math.radians(3.0) * pulse_shape(float(x), 30.0, 1.5, 0.3) for x in t])
+    np.testing.assert_allclose(pulse, expected, atol=1e-12)
+    assert np.all(pulse[(t <= 30.0) | (t >= 31.5)] == 0.0)
+    assert np.max(pulse) == pytest.approx(math.radians(3.0))
+    assert np.max(np.abs(steer[(t > 12.0) & (t < 29.9)])) < math.radians(0.5)
+    assert np.max(steer[(t > 30.3) & (t < 31.2)]) > math.radians(1.5)
+
+    heading_north = _chassis(0.0)  # forward = +y (north), right = +x (east)
+    assert np.allclose(driver.chassis_force_w(33.75, heading_north), (2500.0, 0.0, 0.0))
+    facing_west = _chassis(math.pi / 2)  # forward = -x, right = +y (north)
+    assert np.allclose(driver.chassis_force_w(33.75, facing_west), (0.0, 2500.0, 0.0))
+    for tq in (32.9, 33.0, 34.5, 36.0, 10.0):
+        assert np.all(driver.chassis_force_w(tq, heading_north) == 0.0)
+    edge = driver.chassis_force_w(33.15, heading_north)[0]
+    assert 0.0 < edge < 2500.0
+
+
+def test_from_scenario_holds_the_brake_while_settling_and_returns_commands() -> None:
+    from vehiclesim.scenario import load_scenario
+    from vehiclesim.vehicle import Commands, VehicleParams
+
+    sc = load_scenario("smoke")
+    route = RoutePath.from_scenario(sc.route, sc.origin.heading_deg)
+    driver = Driver.from_scenario(sc, route, VehicleParams())
+    assert driver.default_dt == pytest.approx(1.0 / sc.physics.rate_hz)
+    cmd = driver.commands(-1.0, _chassis(float(route.yaw(0.0))))
+    assert isinstance(cmd, Commands)
+    assert cmd.throttle == 0.0 and cmd.brake == driver.speed_gains.hold_brake
+    # Just after t = 0 the profile asks to move off: brake released, throttle applied.
+    cmd = driver.commands(0.01, _chassis(float(route.yaw(0.0))))
+    assert cmd.brake == 0.0 and cmd.throttle > 0.0
+    assert cmd.steer == pytest.approx(0.0, abs=1e-9)
