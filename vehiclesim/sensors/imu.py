@@ -1,0 +1,330 @@
+"""Virtual strapdown IMU: inverse strapdown of the IMU-point truth, plus its errors.
+
+Inverse strapdown (DESIGN.md section 3), per physics step (t0, t1] of length dt:
+
+- Between the truth samples the attitude turns at a constant rate relative to n (as
+  PyBullet integrates): ``C_b_n(t0 + tau) = C_b_n0 exp([theta tau/dt x])`` with
+  ``theta = rotvec(C_b_n0^T C_b_n1)``; the velocity of the IMU point is linear.
+- Gyros: ``omega_ib_b = omega_nb_b + C_n_b (omega_ie_n + omega_en_n)``. Integrated over
+  the step with omega_in_n at mid-step, ``z = C_n_b0 omega_in_n dt``:
+  ``dtheta = theta + (I - [theta x]/2) z = theta + z + z x theta / 2`` (terms of order
+  |z|^2 ~ 1e-14 rad dropped).
+- Accelerometers: ``f_n = dv_n/dt + (2 omega_ie_n + omega_en_n) x v_n - g_n`` with the
+  step's mean acceleration, Coriolis at the mid-step velocity and normal gravity at the
+  mid-step position (exact for the linear velocity up to the change of the Earth terms
+  over one step); in b: ``dv = int_0^dt exp(-[theta tau/dt x]) dtau C_n_b0 f_n
+  = (I - [theta x]/2 + [theta x]^2/6) C_n_b0 f_n dt``.
+- The increments of an IMU interval are the sums of those of its physics steps: the
+  true integrals of the body-frame rate and specific force.
+
+With these, the project's SINS (align.strapdown, two-sample coning and sculling)
+reproduces the truth; tests/test_imu_roundtrip.py measures how well.
+
+Error model (per-seed constants from the caller's Generator, :class:`ImuErrors`):
+measured ``dtheta = M_g dtheta_true + b_g dt + N_g sqrt(dt) n``, likewise for dv with
+``M_a``, ``b_a`` and the velocity random walk; ``M = I + diag(scale factor) +
+misalignment`` (six independent small off-diagonal angles: non-orthogonal axes).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from align import earth
+from align.messages import ImuSample
+from vehiclesim.scenario import Imu as ImuConfig
+from vehiclesim.truth import TruthRow
+
+G0 = 9.80665  # m/s^2, the "g" of sensor specifications
+DEG = math.pi / 180.0
+
+_A = earth.A
+_E2 = earth.E2
+_F = earth.F
+_OMEGA_IE = earth.OMEGA_IE
+_G_EQ = earth.G_EQUATOR
+_K_SOM = earth._K_SOMIGLIANA
+_M_GRAV = earth._M
+
+Vec3 = tuple[float, float, float]
+
+
+def _gravity_f(lat: float, h: float) -> float:
+    """:func:`align.earth.gravity` in plain floats."""
+    s2 = math.sin(lat) ** 2
+    g0 = _G_EQ * (1.0 + _K_SOM * s2) / math.sqrt(1.0 - _E2 * s2)
+    return g0 * (1.0 - 2.0 / _A * (1.0 + _F + _M_GRAV - 2.0 * _F * s2) * h + 3.0 * h * h / (_A * _A))
+
+
+def inverse_strapdown_step_f(
+    C0: list[list[float]], C1: list[list[float]], v0: Vec3, v1: Vec3,
+    lat0: float, lat1: float, h0: float, h1: float, dt: float,
+) -> tuple[Vec3, Vec3]:
+    """True gyro and accelerometer increments over one physics step (floats kernel).
+
+    C0, C1 : C_b_n at the ends of the step, nested lists (row-major)
+    v0, v1 : ENU velocity of the IMU point, m/s; lat rad, h m; dt s
+    Returns ``(dtheta_b, dv_b)`` in rad and m/s (see the module docstring).
+    """
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = C0
+    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = C1
+    # R = C0^T C1; only its trace and antisymmetric part are needed
+    r01 = a00 * b01 + a10 * b11 + a20 * b21
+    r10 = a01 * b00 + a11 * b10 + a21 * b20
+    r02 = a00 * b02 + a10 * b12 + a20 * b22
+    r20 = a02 * b00 + a12 * b10 + a22 * b20
+    r12 = a01 * b02 + a11 * b12 + a21 * b22
+    r21 = a02 * b01 + a12 * b11 + a22 * b21
+    tr = (
+        a00 * b00 + a10 * b10 + a20 * b20
+        + a01 * b01 + a11 * b11 + a21 * b21
+        + a02 * b02 + a12 * b12 + a22 * b22
+    )
+    wx, wy, wz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
+    s = math.sqrt(wx * wx + wy * wy + wz * wz)
+    k = math.atan2(s, 0.5 * (tr - 1.0)) / s if s > 1e-300 else 1.0
+    tx, ty, tz = k * wx, k * wy, k * wz
+
+    lat = 0.5 * (lat0 + lat1)
+    h = 0.5 * (h0 + h1)
+    ve = 0.5 * (v0[0] + v1[0])
+    vn = 0.5 * (v0[1] + v1[1])
+    vu = 0.5 * (v0[2] + v1[2])
+    sl = math.sin(lat)
+    cl = math.cos(lat)
+    w2 = 1.0 - _E2 * sl * sl
+    rn = _A / math.sqrt(w2)
+    rmh = rn * (1.0 - _E2) / w2 + h
+    rnh = rn + h
+    wie_n, wie_u = _OMEGA_IE * cl, _OMEGA_IE * sl
+    wen_e, wen_n, wen_u = -vn / rmh, ve / rnh, ve * sl / (cl * rnh)
+
+    # z = C_n_b0 omega_in_n dt
+    ie, in_, iu = wen_e * dt, (wie_n + wen_n) * dt, (wie_u + wen_u) * dt
+    zx = a00 * ie + a10 * in_ + a20 * iu
+    zy = a01 * ie + a11 * in_ + a21 * iu
+    zz = a02 * ie + a12 * in_ + a22 * iu
+    dth = (
+        tx + zx + 0.5 * (zy * tz - zz * ty),
+        ty + zy + 0.5 * (zz * tx - zx * tz),
+        tz + zz + 0.5 * (zx * ty - zy * tx),
+    )
+
+    # specific force in n: mean acceleration + Coriolis/transport - gravity
+    cx, cy, cz = wen_e, 2.0 * wie_n + wen_n, 2.0 * wie_u + wen_u
+    g = _gravity_f(lat, h)
+    fe = (v1[0] - v0[0]) + (cy * vu - cz * vn) * dt
+    fn = (v1[1] - v0[1]) + (cz * ve - cx * vu) * dt
+    fu = (v1[2] - v0[2]) + (cx * vn - cy * ve + g) * dt
+    ux = a00 * fe + a10 * fn + a20 * fu
+    uy = a01 * fe + a11 * fn + a21 * fu
+    uz = a02 * fe + a12 * fn + a22 * fu
+    px, py, pz = ty * uz - tz * uy, tz * ux - tx * uz, tx * uy - ty * ux  # theta x u
+    qx, qy, qz = ty * pz - tz * py, tz * px - tx * pz, tx * py - ty * px  # theta x (theta x u)
+    c6 = 1.0 / 6.0
+    dv = (ux - 0.5 * px + c6 * qx, uy - 0.5 * py + c6 * qy, uz - 0.5 * pz + c6 * qz)
+    return dth, dv
+
+
+def inverse_strapdown_step(
+    C_b_n0: np.ndarray, C_b_n1: np.ndarray, v0_n: np.ndarray, v1_n: np.ndarray,
+    lat0: float, lat1: float, h0: float, h1: float, dt: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """numpy wrapper of :func:`inverse_strapdown_step_f`: ``(dtheta_b (3,), dv_b (3,))``."""
+    dth, dv = inverse_strapdown_step_f(
+        C_b_n0.tolist(), C_b_n1.tolist(), tuple(v0_n.tolist()), tuple(v1_n.tolist()),
+        lat0, lat1, h0, h1, dt,
+    )
+    return np.array(dth), np.array(dv)
+
+
+@dataclass(frozen=True)
+class ImuErrors:
+    """The TRUE error parameters of one IMU (for evaluation; never given to the filter).
+
+    gyro_bias_b        (3,) rad/s        constant drift
+    accel_bias_b       (3,) m/s^2        constant bias
+    gyro_arw           rad/sqrt(s)       angle random walk (root PSD of the rate noise)
+    accel_vrw          m/s/sqrt(s)       velocity random walk
+    gyro_scale_factor  (3,) -            per axis, M_g diagonal minus one
+    accel_scale_factor (3,) -
+    gyro_misalignment  (3, 3) rad        off-diagonal part of M_g (zero diagonal)
+    accel_misalignment (3, 3) rad
+    """
+
+    gyro_bias_b: np.ndarray
+    accel_bias_b: np.ndarray
+    gyro_arw: float
+    accel_vrw: float
+    gyro_scale_factor: np.ndarray
+    accel_scale_factor: np.ndarray
+    gyro_misalignment: np.ndarray
+    accel_misalignment: np.ndarray
+
+    @property
+    def gyro_matrix(self) -> np.ndarray:
+        return np.eye(3) + np.diag(self.gyro_scale_factor) + self.gyro_misalignment
+
+    @property
+    def accel_matrix(self) -> np.ndarray:
+        return np.eye(3) + np.diag(self.accel_scale_factor) + self.accel_misalignment
+
+    @property
+    def is_ideal(self) -> bool:
+        return not (
+            self.gyro_arw or self.accel_vrw or np.any(self.gyro_bias_b)
+            or np.any(self.accel_bias_b) or np.any(self.gyro_scale_factor)
+            or np.any(self.accel_scale_factor) or np.any(self.gyro_misalignment)
+            or np.any(self.accel_misalignment)
+        )
+
+    @classmethod
+    def ideal(cls) -> ImuErrors:
+        z = np.zeros(3)
+        return cls(z, z, 0.0, 0.0, z, z, np.zeros((3, 3)), np.zeros((3, 3)))
+
+    @classmethod
+    def draw(cls, cfg: ImuConfig, rng: np.random.Generator) -> ImuErrors:
+        """Draw the per-run constants from the scenario's sigmas (order fixed: gyro
+        bias, accel bias, gyro and accel scale factors, gyro and accel misalignment)."""
+        gb = rng.normal(0.0, cfg.gyro_bias_sigma_deg_per_h * DEG / 3600.0, 3)
+        ab = rng.normal(0.0, cfg.accel_bias_sigma_g * G0, 3)
+        gs = rng.normal(0.0, cfg.gyro_scale_factor_sigma_ppm * 1e-6, 3)
+        as_ = rng.normal(0.0, cfg.accel_scale_factor_sigma_ppm * 1e-6, 3)
+        sig_m = cfg.axis_misalignment_sigma_arcsec * DEG / 3600.0
+        off = ~np.eye(3, dtype=bool)
+        gm = np.zeros((3, 3))
+        gm[off] = rng.normal(0.0, sig_m, 6)
+        am = np.zeros((3, 3))
+        am[off] = rng.normal(0.0, sig_m, 6)
+        return cls(
+            gb, ab,
+            cfg.gyro_arw_deg_per_sqrt_h * DEG / 60.0,
+            cfg.accel_vrw_g_per_sqrt_hz * G0,
+            gs, as_, gm, am,
+        )
+
+
+class NormalStream:
+    """Standard normal draws of a fixed width from a Generator, in blocks (one RNG call
+    per ``block`` samples keeps the per-sample path cheap). ``next()`` and ``take(n)``
+    consume the same stream, so a batch equals the per-sample sequence bit for bit."""
+
+    def __init__(self, rng: np.random.Generator, width: int, block: int = 4096) -> None:
+        self._rng = rng
+        self._width = width
+        self._block = block
+        self._buf: list[list[float]] = []
+        self._i = 0
+
+    def next(self) -> list[float]:
+        if self._i == len(self._buf):
+            self._buf = self._rng.standard_normal((self._block, self._width)).tolist()
+            self._i = 0
+        row = self._buf[self._i]
+        self._i += 1
+        return row
+
+    def take(self, n: int) -> np.ndarray:
+        return np.array([self.next() for _ in range(n)]).reshape(n, self._width)
+
+
+def apply_imu_errors(
+    dtheta: np.ndarray, dv: np.ndarray, dt: float, errors: ImuErrors, normals: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Batch form of the error model: rows of true increments (k, 3) over intervals dt
+    (s), standard normals (k, 6) -> measured increments. Same maths as :class:`VirtualImu`."""
+    sq = math.sqrt(dt)
+    g = dtheta @ errors.gyro_matrix.T + errors.gyro_bias_b * dt
+    a = dv @ errors.accel_matrix.T + errors.accel_bias_b * dt
+    return g + errors.gyro_arw * sq * normals[:, :3], a + errors.accel_vrw * sq * normals[:, 3:]
+
+
+class VirtualImu:
+    """The IMU: feed every physics step's :class:`TruthRow`, get an
+    :class:`~align.messages.ImuSample` every ``physics_rate_hz / rate_hz`` steps.
+
+    ``errors`` holds the true error constants; ``last_true`` the error-free increments
+    of the last emitted sample (for evaluation).
+    """
+
+    def __init__(
+        self,
+        cfg: ImuConfig,
+        physics_rate_hz: int,
+        rng: np.random.Generator,
+        ideal: bool = False,
+    ) -> None:
+        if physics_rate_hz % cfg.rate_hz:
+            raise ValueError("IMU rate must divide the physics rate")
+        self.decimation = physics_rate_hz // cfg.rate_hz
+        self.errors = ImuErrors.ideal() if ideal else ImuErrors.draw(cfg, rng)
+        self._ideal = self.errors.is_ideal
+        e = self.errors
+        self._Mg = e.gyro_matrix.tolist()
+        self._Ma = e.accel_matrix.tolist()
+        self._bg = e.gyro_bias_b.tolist()
+        self._ba = e.accel_bias_b.tolist()
+        self._noise = NormalStream(rng, 6)
+        self._prev: TruthRow | None = None
+        self._prev_C: list[list[float]] = []
+        self._prev_v: Vec3 = (0.0, 0.0, 0.0)
+        self._t_last = 0.0
+        self._n = 0
+        self._acc = [0.0] * 6
+        self.last_true: tuple[np.ndarray, np.ndarray] | None = None
+
+    def step(self, row: TruthRow) -> ImuSample | None:
+        """Take the truth of one physics step; return a sample at the end of an IMU
+        interval, else None."""
+        C1 = row.C_b_n.tolist()
+        v1 = tuple(row.imu_v_n.tolist())
+        prev = self._prev
+        C0, v0 = self._prev_C, self._prev_v
+        self._prev, self._prev_C, self._prev_v = row, C1, v1
+        if prev is None:
+            self._t_last = row.t
+            return None
+        (d0, d1, d2), (u0, u1, u2) = inverse_strapdown_step_f(
+            C0, C1, v0, v1, prev.imu_lat, row.imu_lat, prev.imu_h, row.imu_h, row.t - prev.t
+        )
+        acc = self._acc
+        acc[0] += d0
+        acc[1] += d1
+        acc[2] += d2
+        acc[3] += u0
+        acc[4] += u1
+        acc[5] += u2
+        self._n += 1
+        if self._n < self.decimation:
+            return None
+        dt = row.t - self._t_last
+        self._t_last = row.t
+        self._n = 0
+        g0, g1, g2, a0, a1, a2 = acc
+        self._acc = [0.0] * 6
+        self.last_true = (np.array((g0, g1, g2)), np.array((a0, a1, a2)))
+        if self._ideal:
+            return ImuSample(row.t, self.last_true[0].copy(), self.last_true[1].copy())
+        n = self._noise.next()
+        sq = math.sqrt(dt)
+        e = self.errors
+        sg, sa = e.gyro_arw * sq, e.accel_vrw * sq
+        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = self._Mg
+        bg = self._bg
+        dtheta = (
+            m00 * g0 + m01 * g1 + m02 * g2 + bg[0] * dt + sg * n[0],
+            m10 * g0 + m11 * g1 + m12 * g2 + bg[1] * dt + sg * n[1],
+            m20 * g0 + m21 * g1 + m22 * g2 + bg[2] * dt + sg * n[2],
+        )
+        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = self._Ma
+        ba = self._ba
+        dv = (
+            m00 * a0 + m01 * a1 + m02 * a2 + ba[0] * dt + sa * n[3],
+            m10 * a0 + m11 * a1 + m12 * a2 + ba[1] * dt + sa * n[4],
+            m20 * a0 + m21 * a1 + m22 * a2 + ba[2] * dt + sa * n[5],
+        )
+        return ImuSample(row.t, np.array(dtheta), np.array(dv))

@@ -1,0 +1,47 @@
+"""Virtual wheel odometer: speed from the driven (rear) wheels' spin.
+
+    V_meas = (1 + s) r_wheel (omega_rl + omega_rr) / 2 + sigma_v n
+
+with a constant scale factor error ``s`` (drawn per run, sigma
+``sensors.odometer.scale_factor_sigma``) and white noise. Wheel spin and lock corrupt
+it, which is what the radar is compared against.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from align.messages import SpeedSample
+from vehiclesim.scenario import Odometer as OdometerConfig
+from vehiclesim.truth import TruthRow
+
+DEFAULT_WHEEL_RADIUS_M = 0.33  # the project's car; pass the URDF value when it differs
+_RL, _RR = 2, 3  # indices in WHEEL_NAMES
+
+
+class VirtualOdometer:
+    """Feed every physics step's TruthRow; get an odometer SpeedSample at its rate."""
+
+    def __init__(
+        self, cfg: OdometerConfig, physics_rate_hz: int, rng: np.random.Generator,
+        ideal: bool = False, wheel_radius_m: float = DEFAULT_WHEEL_RADIUS_M,
+    ) -> None:
+        if physics_rate_hz % cfg.rate_hz:
+            raise ValueError("odometer rate must divide the physics rate")
+        self.decimation = physics_rate_hz // cfg.rate_hz
+        self.wheel_radius_m = float(wheel_radius_m)
+        self.scale_factor = 0.0 if ideal else float(rng.normal(0.0, cfg.scale_factor_sigma))
+        self.noise_mps = 0.0 if ideal else float(cfg.noise_mps)
+        self._rng = rng
+        self._k = 0
+
+    def step(self, row: TruthRow) -> SpeedSample | None:
+        k = self._k
+        self._k += 1
+        if k % self.decimation:
+            return None
+        w = row.wheels.omega
+        v = 0.5 * float(w[_RL] + w[_RR]) * self.wheel_radius_m * (1.0 + self.scale_factor)
+        if self.noise_mps:
+            v += self.noise_mps * float(self._rng.standard_normal())
+        return SpeedSample(row.t, v, "odometer")

@@ -1,0 +1,333 @@
+"""Ground truth in the project's conventions, from the physics' chassis states.
+
+:class:`TruthBuilder` turns the stream of :class:`~vehiclesim.truth_types.ChassisState`
+(one per physics step) into :class:`TruthRow` records; :class:`TruthLog` stores them
+column-wise and writes / reads CSV.
+
+Conventions (DESIGN.md section 3)
+---------------------------------
+- The flat world w is taken as the LOCAL ENU frame at the current position:
+  ``C_m_n = C_m_w``, ``v_n = v_w``, ``omega_nm_m = omega_wm_m``. The position in w is
+  never used for geodesy.
+- Latitude, longitude and height are integrated from ``v_n`` with the curvilinear
+  equations, from the scenario origin (which is the m origin, the rear axle centre).
+  Rule, per physics step (t0, t1]: the velocity is linear in between, so the exact
+  displacement is trapezoidal, ``dh = dt (vU0 + vU1)/2``; ``dlat = dt (vN0 + vN1)/2 /
+  (R_M(lat0) + h_mid)``, ``dlon = dt (vE0 + vE1)/2 / ((R_N(lat0) + h_mid) cos lat0)``
+  with the radii at the start latitude (their change over one step is ~1e-9 relative,
+  so this costs less than 1e-9 m per km).
+- The IMU point ``P = O + C_m_n r_imu_m`` moves with ``v_imu_n = v_n + C_m_n (omega_wm_m x
+  r_imu_m)``; its geodetic position is integrated from ``v_imu_n`` with the same rule,
+  starting at the origin offset by ``C_m_n r_imu_m`` at t = 0. This is the truth the SINS
+  must reproduce.
+- Installation: the IMU frame b is the vehicle frame m rotated by the installation
+  angles alpha (``sensors.imu.installation_arcmin``, about x, y, z):
+  ``C_b_m = rotation_matrix_from_rotvec(alpha)`` (align/__init__), ``C_b_n = C_m_n C_b_m``.
+  Checked numerically (tests/test_truth.py): for a car moving with ``v_m = [0, V, 0]``
+  the velocity in b is ``C_m_b v_m = [+alpha_z V, V, -alpha_x V]`` to first order. This
+  is the opposite sign of DESIGN.md section 5's "-alpha_z V, alpha_x V", which belongs to
+  ``C_b_m = I - [alpha x]``; the project keeps the package convention (the filter's
+  error model and measurement builders use the same ``C_b_m``). The installation is
+  geometry, not a sensor error: ``sensors.ideal`` does not switch it off.
+- ``side_slip_deg``: at the rear axle (m origin), the angle from the horizontal
+  projection of the forward axis y_m to the horizontal velocity, counter-clockwise
+  (+ when the car slides with its velocity pointing left of its nose), in [-180, 180);
+  0 below 0.1 m/s horizontal speed where it is undefined.
+- ``airborne``: 1 when no wheel is in contact.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from align import earth
+from align.logs import CsvStreamWriter, LogFormatError, read_csv
+from align.rotations import rotation_matrix_from_rotvec
+from vehiclesim.scenario import Scenario
+from vehiclesim.truth_types import WHEEL_NAMES, ChassisState, WheelState
+
+ARCMIN = math.pi / (180.0 * 60.0)
+SIDE_SLIP_MIN_SPEED = 0.1  # m/s: below, the velocity direction is noise
+
+_A = earth.A
+_E2 = earth.E2
+
+
+def C_b_m_from_installation(installation_arcmin: tuple[float, float, float]) -> np.ndarray:
+    """``C_b_m`` (3, 3) from the installation angles of b against m (arcmin, x y z)."""
+    return rotation_matrix_from_rotvec(np.asarray(installation_arcmin, dtype=float) * ARCMIN)
+
+
+def _radii_f(lat: float) -> tuple[float, float]:
+    s = math.sin(lat)
+    w2 = 1.0 - _E2 * s * s
+    rn = _A / math.sqrt(w2)
+    return rn * (1.0 - _E2) / w2, rn
+
+
+def geodetic_step(
+    lat: float, lon: float, h: float,
+    v0: tuple[float, float, float], v1: tuple[float, float, float], dt: float,
+) -> tuple[float, float, float]:
+    """Advance ``(lat, lon, h)`` (rad, rad, m) over dt (s) with the ENU velocity going
+    linearly from v0 to v1 (m/s): trapezoidal displacement, radii at the start latitude."""
+    ve = 0.5 * (v0[0] + v1[0])
+    vn = 0.5 * (v0[1] + v1[1])
+    vu = 0.5 * (v0[2] + v1[2])
+    h_mid = h + 0.5 * dt * vu
+    rm, rn = _radii_f(lat)
+    return (
+        lat + dt * vn / (rm + h_mid),
+        lon + dt * ve / ((rn + h_mid) * math.cos(lat)),
+        h + dt * vu,
+    )
+
+
+def offset_geodetic(
+    lat: float, lon: float, h: float, d_n: tuple[float, float, float]
+) -> tuple[float, float, float]:
+    """Geodetic position of a point offset by the small ENU vector d_n (m) from (lat, lon, h)."""
+    rm, rn = _radii_f(lat)
+    return (
+        lat + d_n[1] / (rm + h),
+        lon + d_n[0] / ((rn + h) * math.cos(lat)),
+        h + d_n[2],
+    )
+
+
+def side_slip_deg(v_n: tuple[float, float, float], C_m_n: list[list[float]]) -> float:
+    """Chassis side-slip angle in degrees (see the module docstring), at the point whose
+    ENU velocity is v_n; C_m_n as nested lists or a (3, 3) array."""
+    ve, vn = v_n[0], v_n[1]
+    if math.hypot(ve, vn) < SIDE_SLIP_MIN_SPEED:
+        return 0.0
+    course = math.atan2(-ve, vn)  # counter-clockwise from north, like yaw
+    yaw = math.atan2(-C_m_n[0][1], C_m_n[1][1])
+    return (math.degrees(course - yaw) + 180.0) % 360.0 - 180.0
+
+
+def quat_from_C_f(C: list[list[float]]) -> tuple[float, float, float, float]:
+    """Scalar-first unit quaternion (w >= 0) of a rotation matrix given as nested lists
+    (Shepperd's branch choice, as :func:`align.rotations.quat_from_rotation_matrix`)."""
+    c00, c01, c02 = C[0]
+    c10, c11, c12 = C[1]
+    c20, c21, c22 = C[2]
+    tr = c00 + c11 + c22
+    m = max(tr, c00, c11, c22)
+    if m == tr:
+        r = math.sqrt(1.0 + tr)
+        s = 0.5 / r
+        q = (0.5 * r, (c21 - c12) * s, (c02 - c20) * s, (c10 - c01) * s)
+    elif m == c00:
+        r = math.sqrt(1.0 + 2.0 * c00 - tr)
+        s = 0.5 / r
+        q = ((c21 - c12) * s, 0.5 * r, (c01 + c10) * s, (c02 + c20) * s)
+    elif m == c11:
+        r = math.sqrt(1.0 + 2.0 * c11 - tr)
+        s = 0.5 / r
+        q = ((c02 - c20) * s, (c01 + c10) * s, 0.5 * r, (c12 + c21) * s)
+    else:
+        r = math.sqrt(1.0 + 2.0 * c22 - tr)
+        s = 0.5 / r
+        q = ((c10 - c01) * s, (c02 + c20) * s, (c12 + c21) * s, 0.5 * r)
+    return q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
+
+
+@dataclass(slots=True)
+class TruthRow:
+    """Truth at one physics step (treat as read-only).
+
+    Of the m origin (rear axle centre): ``lat, lon`` rad, ``h`` m, ``v_n`` (3,) m/s ENU,
+    ``C_m_n`` (3, 3), ``omega_wm_m`` (3,) rad/s (= omega_nm_m by the convention).
+    Of the IMU point: ``imu_lat, imu_lon, imu_h``, ``imu_v_n`` (3,), ``C_b_n`` (3, 3).
+    ``wheels``: the physics' WheelState; ``side_slip_deg``; ``airborne``.
+    """
+
+    t: float
+    lat: float
+    lon: float
+    h: float
+    v_n: np.ndarray
+    C_m_n: np.ndarray
+    omega_wm_m: np.ndarray
+    imu_lat: float
+    imu_lon: float
+    imu_h: float
+    imu_v_n: np.ndarray
+    C_b_n: np.ndarray
+    wheels: WheelState
+    side_slip_deg: float
+    airborne: bool
+
+
+class TruthBuilder:
+    """Consume chassis states one by one (physics order) and build truth rows.
+
+    ``step(state)`` returns the :class:`TruthRow` and, if a ``log`` was given, appends
+    it there.
+    """
+
+    def __init__(self, scenario: Scenario, log: TruthLog | None = None) -> None:
+        o = scenario.origin
+        self._origin = (math.radians(o.lat_deg), math.radians(o.lon_deg), float(o.h_m))
+        self._r_imu = tuple(float(x) for x in scenario.sensors.imu.lever_arm_m)
+        self.C_b_m = C_b_m_from_installation(scenario.sensors.imu.installation_arcmin)
+        self.log = log
+        self._prev: TruthRow | None = None
+        self._v0: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._vi0: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def last(self) -> TruthRow | None:
+        return self._prev
+
+    def step(self, state: ChassisState) -> TruthRow:
+        C = state.C_m_w
+        Cl = C.tolist()
+        v = tuple(state.v_w.tolist())
+        wx, wy, wz = state.omega_wm_m.tolist()
+        rx, ry, rz = self._r_imu
+        # lever-arm velocity omega x r in m, then in n
+        ux, uy, uz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = Cl
+        vi = (
+            v[0] + c00 * ux + c01 * uy + c02 * uz,
+            v[1] + c10 * ux + c11 * uy + c12 * uz,
+            v[2] + c20 * ux + c21 * uy + c22 * uz,
+        )
+        prev = self._prev
+        if prev is None:
+            lat, lon, h = self._origin
+            d_n = (
+                c00 * rx + c01 * ry + c02 * rz,
+                c10 * rx + c11 * ry + c12 * rz,
+                c20 * rx + c21 * ry + c22 * rz,
+            )
+            ilat, ilon, ih = offset_geodetic(lat, lon, h, d_n)
+        else:
+            dt = state.t - prev.t
+            lat, lon, h = geodetic_step(prev.lat, prev.lon, prev.h, self._v0, v, dt)
+            ilat, ilon, ih = geodetic_step(
+                prev.imu_lat, prev.imu_lon, prev.imu_h, self._vi0, vi, dt
+            )
+        wheels = state.wheels
+        row = TruthRow(
+            state.t, lat, lon, h, state.v_w, C, state.omega_wm_m,
+            ilat, ilon, ih, np.array(vi), C @ self.C_b_m, wheels,
+            side_slip_deg(v, Cl), not bool(wheels.in_contact.any()),
+        )
+        self._prev = row
+        self._v0 = v
+        self._vi0 = vi
+        if self.log is not None:
+            self.log.append(row)
+        return row
+
+
+def _wheel_cols(prefix: str) -> tuple[str, ...]:
+    return tuple(f"{prefix}_{w}" for w in WHEEL_NAMES)
+
+
+TRUTH_LOG_COLUMNS: tuple[str, ...] = (
+    ("t", "lat", "lon", "h", "v_e", "v_n", "v_u", "q_w", "q_x", "q_y", "q_z",
+     "omega_x", "omega_y", "omega_z")
+    + _wheel_cols("wheel_omega") + _wheel_cols("load") + _wheel_cols("contact")
+    + _wheel_cols("slip_ratio") + _wheel_cols("slip_angle") + _wheel_cols("steer")
+    + ("side_slip_deg", "airborne",
+       "imu_lat", "imu_lon", "imu_h", "imu_v_e", "imu_v_n", "imu_v_u",
+       "imu_q_w", "imu_q_x", "imu_q_y", "imu_q_z")
+)
+"""Columns of :class:`TruthLog`: of the m origin (q = C_m^n, omega = omega_wm_m), per-wheel
+values (rad/s, N, 0/1, -, rad, rad), then the IMU point (q = C_b^n)."""
+
+
+def truth_row_values(row: TruthRow) -> list[float]:
+    """The row as floats in the order of :data:`TRUTH_LOG_COLUMNS`."""
+    w = row.wheels
+    v = row.v_n.tolist()
+    vi = row.imu_v_n.tolist()
+    return [
+        row.t, row.lat, row.lon, row.h, v[0], v[1], v[2],
+        *quat_from_C_f(row.C_m_n.tolist()), *row.omega_wm_m.tolist(),
+        *w.omega.tolist(), *w.load.tolist(), *w.in_contact.astype(float).tolist(),
+        *w.slip_ratio.tolist(), *w.slip_angle.tolist(), *w.steer.tolist(),
+        row.side_slip_deg, float(row.airborne),
+        row.imu_lat, row.imu_lon, row.imu_h, vi[0], vi[1], vi[2],
+        *quat_from_C_f(row.C_b_n.tolist()),
+    ]
+
+
+class TruthLog:
+    """Column store of truth rows: a preallocated float64 array grown in chunks.
+
+    ``log["lat"]`` is a view of one column (length ``len(log)``). With ``stream_to``
+    every appended row is also streamed to that CSV (flushed about once a second, so a
+    killed run keeps what was written).
+    """
+
+    def __init__(
+        self,
+        columns: tuple[str, ...] = TRUTH_LOG_COLUMNS,
+        chunk_rows: int = 65536,
+        stream_to: str | Path | None = None,
+    ) -> None:
+        self.columns = tuple(columns)
+        self._index = {c: i for i, c in enumerate(self.columns)}
+        self._chunk = int(chunk_rows)
+        self._data = np.empty((self._chunk, len(self.columns)))
+        self._n = 0
+        self._stream = CsvStreamWriter(stream_to, self.columns) if stream_to else None
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append_values(self, values: list[float]) -> None:
+        if self._n == self._data.shape[0]:
+            self._data = np.concatenate(
+                (self._data, np.empty((self._chunk, len(self.columns))))
+            )
+        self._data[self._n] = values
+        self._n += 1
+        if self._stream is not None:
+            self._stream.write_row(values)
+
+    def append(self, row: TruthRow) -> None:
+        self.append_values(truth_row_values(row))
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._data[: self._n, self._index[name]]
+
+    @property
+    def data(self) -> np.ndarray:
+        """(rows, columns) view of everything appended so far."""
+        return self._data[: self._n]
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {c: self[c] for c in self.columns}
+
+    def close(self) -> None:
+        """Flush and close the stream (if any)."""
+        if self._stream is not None:
+            self._stream.close()
+
+    def save_csv(self, path: str | Path) -> None:
+        with CsvStreamWriter(path, self.columns, flush_interval_s=1e9) as w:
+            w.write_rows(self.data)
+
+    @classmethod
+    def load(cls, path: str | Path) -> TruthLog:
+        """Read a CSV written by :meth:`save_csv` or by streaming."""
+        path = Path(path)
+        with open(path, encoding="ascii", errors="replace") as f:
+            header = tuple(f.readline().strip().split(","))
+        if not header or header[0] != "t":
+            raise LogFormatError(f"{path}: line 1: not a truth CSV header")
+        data = read_csv(path, header)
+        log = cls(header, chunk_rows=max(1, data.shape[0]))
+        log._data[: data.shape[0]] = data
+        log._n = data.shape[0]
+        return log
