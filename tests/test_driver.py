@@ -188,7 +188,7 @@ def _simulate(
     yaw = yaw0 + start_heading_err_rad
     v, delta, accel = 0.0, 0.0, 0.0
     rows = []
-    n = int(round(scenario.duration_s / dt))
+    n = round(scenario.duration_s / dt)
     for k in range(n + 1):
         t = k * dt
         out = driver.step(t, x, y, yaw, v, v * math.tan(delta) / L_WB)
