@@ -1,0 +1,263 @@
+"""The PyBullet world: the one module that imports pybullet.
+
+DIRECT mode only. The car is ``assets/car.urdf`` (link frame = the m frame, see
+:mod:`vehiclesim`); its wheels are virtual (``vehiclesim.vehicle`` computes the wheel
+forces from analytic ray casts against :class:`vehiclesim.terrain.Terrain`), so
+PyBullet only integrates the chassis rigid body and, when the suspension bottoms out or
+the car rolls over, collides the chassis box with the ground.
+
+Ground collision: a heightfield tile sampled from the analytic terrain, streamed with
+the car (re-created about the car when it comes within ``TILE_MARGIN_M`` of the tile
+edge). Only the chassis body touches it, so a coarse grid and the seam of a tile change
+do not disturb the wheels; memory stays bounded (one tile at a time, ~9 MB).
+
+PyBullet conventions converted here (the names say both ends): quaternions are scalar
+last ``[x, y, z, w]`` (ours: scalar first); the base pose and velocity PyBullet reports
+are those of the centre of mass, not of the URDF link origin (the m origin).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pybullet as pb
+
+from align.earth import gravity
+from vehiclesim.scenario import Scenario
+from vehiclesim.terrain import Terrain
+from vehiclesim.truth_types import WHEEL_NAMES, ChassisState, WheelState
+from vehiclesim.vehicle import VehicleParams, static_ride_height
+
+CAR_URDF = Path(__file__).resolve().parent.parent / "assets" / "car.urdf"
+TILE_SIZE_M = 128.0  # m, side of the streamed ground tile
+TILE_RESOLUTION_M = 2.0  # m, heightfield grid spacing (chassis collision only)
+TILE_MARGIN_M = 40.0  # m: re-centre when the car is closer than this to the tile edge
+CHASSIS_FRICTION = 0.6  # body-on-ground sliding friction (product with ground's 1.0)
+_GEOMETRY_TOL_M = 1e-4  # m: URDF geometry must match VehicleParams to this
+
+
+def quat_wxyz_from_xyzw(q_xyzw: tuple[float, ...]) -> np.ndarray:
+    """PyBullet quaternion (scalar last) -> ours (scalar first), shape (4,)."""
+    return np.array((q_xyzw[3], q_xyzw[0], q_xyzw[1], q_xyzw[2]))
+
+
+def quat_xyzw_from_wxyz(q_wxyz: np.ndarray) -> tuple[float, float, float, float]:
+    """Ours (scalar first) -> PyBullet (scalar last)."""
+    return (float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3]), float(q_wxyz[0]))
+
+
+def C_from_quat_xyzw(q: tuple[float, ...]) -> np.ndarray:
+    """Rotation matrix (3, 3) of a PyBullet quaternion (body to world)."""
+    x, y, z, w = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def m_origin_from_com(
+    p_com_w: np.ndarray, v_com_w: np.ndarray, omega_w: np.ndarray, C_m_w: np.ndarray,
+    com_m: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity (3,) of the m origin from the CoM's (rigid body)."""
+    r_w = C_m_w @ com_m  # m origin -> CoM
+    return p_com_w - r_w, v_com_w - np.cross(omega_w, r_w)
+
+
+def com_from_m_origin(p_m_w: np.ndarray, C_m_w: np.ndarray, com_m: np.ndarray) -> np.ndarray:
+    """CoM position (3,) in w from the m origin's."""
+    return p_m_w + C_m_w @ com_m
+
+
+def C_m_w_on_surface(yaw: float, normal_w: np.ndarray) -> np.ndarray:
+    """Chassis attitude (3, 3) with z_m along the surface normal and y_m in the vertical
+    plane of heading ``yaw`` (rad, CCW from north)."""
+    z = normal_w / np.linalg.norm(normal_w)
+    f = np.array((-math.sin(yaw), math.cos(yaw), 0.0))
+    y = f - (f @ z) * z
+    y /= np.linalg.norm(y)
+    return np.column_stack((np.cross(y, z), y, z))
+
+
+def quat_xyzw_from_C(C: np.ndarray) -> tuple[float, float, float, float]:
+    """PyBullet quaternion of a rotation matrix (body to world)."""
+    from align.rotations import quat_from_rotation_matrix
+
+    return quat_xyzw_from_wxyz(quat_from_rotation_matrix(C))
+
+
+class World:
+    """A PyBullet DIRECT client holding the car and the streamed ground tile.
+
+    ``World(scenario, terrain, params)``: gravity ``(0, 0, -g)`` with g the normal
+    gravity at the scenario origin (so the flat world's gravity matches the Earth model
+    at the start), step ``1 / physics.rate_hz``, the car at the route start at the
+    static ride height on the terrain, yaw = the route's initial direction.
+    """
+
+    def __init__(
+        self, scenario: Scenario, terrain: Terrain, params: VehicleParams,
+        urdf_path: Path = CAR_URDF,
+    ):
+        self.scenario = scenario
+        self.terrain = terrain
+        self.params = params
+        self.dt = 1.0 / scenario.physics.rate_hz
+        self.t = 0.0
+        self.g = gravity(math.radians(scenario.origin.lat_deg), scenario.origin.h_m)
+        self.cid = pb.connect(pb.DIRECT)
+        c = self.cid
+        pb.setGravity(0.0, 0.0, -self.g, physicsClientId=c)
+        pb.setTimeStep(self.dt, physicsClientId=c)
+        self.com_m = np.asarray(params.com_m, dtype=float)
+        self._com_list = self.com_m.tolist()
+        yaw0 = float(terrain.route.yaw(0.0))
+        xy0 = np.zeros((1, 2))
+        C0 = C_m_w_on_surface(yaw0, terrain.normal(xy0)[0])
+        p0 = np.array((0.0, 0.0, float(terrain.height(xy0)[0]))) + C0[:, 2] * static_ride_height(params)
+        self.car = pb.loadURDF(
+            str(urdf_path),
+            basePosition=p0.tolist(),
+            baseOrientation=quat_xyzw_from_C(C0),
+            flags=pb.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=c,
+        )
+        # loadURDF places the link frame; PyBullet then reports the CoM frame.
+        self._check_and_read_geometry()
+        pb.changeDynamics(self.car, -1, linearDamping=0.0, angularDamping=0.0,
+                          lateralFriction=CHASSIS_FRICTION, physicsClientId=c)
+        n = pb.getNumJoints(self.car, physicsClientId=c)
+        for j in range(n):
+            pb.changeDynamics(self.car, j, linearDamping=0.0, angularDamping=0.0,
+                              physicsClientId=c)
+        # The wheel links are drawing only: hold every joint still (velocity motors).
+        pb.setJointMotorControlArray(self.car, list(range(n)), pb.VELOCITY_CONTROL,
+                                     targetVelocities=[0.0] * n, forces=[1e3] * n,
+                                     physicsClientId=c)
+        self._tile_body: int | None = None
+        self._tile_shape: int | None = None
+        self.tile_center = np.zeros(2)
+        self.tiles_built = 0
+        self._update_tile(p0[:2], force=True)
+
+    # -- geometry from the URDF ----------------------------------------------------------
+
+    def _check_and_read_geometry(self) -> None:
+        c = self.cid
+        info = {}
+        for j in range(pb.getNumJoints(self.car, physicsClientId=c)):
+            ji = pb.getJointInfo(self.car, j, physicsClientId=c)
+            info[ji[1].decode()] = ji
+        self.joint_index = {name: ji[0] for name, ji in info.items()}
+        hard = np.zeros((4, 3))
+        centres = np.zeros((4, 3))
+        for i, w in enumerate(WHEEL_NAMES):
+            sus = info[f"suspension_{w}"]
+            steer = info[f"steer_{w}"]
+            if sus[2] != pb.JOINT_PRISMATIC or steer[2] != pb.JOINT_REVOLUTE:
+                raise ValueError(f"car URDF: wrong joint types for wheel {w}")
+            # Joint frames of children of the base are given relative to the base CoM.
+            hard[i] = np.asarray(sus[14]) + self.com_m
+            centres[i] = hard[i] + np.asarray(steer[14])
+        radii = {}
+        for vs in pb.getVisualShapeData(self.car, physicsClientId=c):
+            if vs[2] == pb.GEOM_CYLINDER:
+                radii[vs[1]] = vs[3][1]
+        wheel_links = [self.joint_index[f"spin_{w}"] for w in WHEEL_NAMES]
+        radius = np.array([radii[k] for k in wheel_links])
+        mass = pb.getDynamicsInfo(self.car, -1, physicsClientId=c)[0]
+        p = self.params
+        if np.max(np.abs(hard - p.hardpoints_m)) > _GEOMETRY_TOL_M:
+            raise ValueError(f"car URDF hardpoints {hard} differ from VehicleParams")
+        if np.max(np.abs(centres - p.wheel_centres_m)) > _GEOMETRY_TOL_M:
+            raise ValueError("car URDF wheel centres differ from VehicleParams")
+        if np.max(np.abs(radius - p.wheel_radius)) > _GEOMETRY_TOL_M:
+            raise ValueError(f"car URDF wheel radius {radius} differs from VehicleParams")
+        if abs(mass - p.mass) > 1e-6 * p.mass:
+            raise ValueError(f"car URDF mass {mass} differs from VehicleParams {p.mass}")
+        self.hardpoints_m = hard
+        self.wheel_radius = float(radius[0])
+        self.inertia_diag = np.asarray(pb.getDynamicsInfo(self.car, -1, physicsClientId=c)[2])
+
+    # -- ground tiles ----------------------------------------------------------------------
+
+    def _update_tile(self, xy: np.ndarray, force: bool = False) -> None:
+        half = 0.5 * TILE_SIZE_M
+        if not force and np.max(np.abs(xy - self.tile_center)) < half - TILE_MARGIN_M:
+            return
+        c = self.cid
+        xs, ys, z = self.terrain.grid_heights(xy, TILE_SIZE_M, TILE_RESOLUTION_M)
+        n = len(xs)
+        z_mid = 0.5 * (float(z.min()) + float(z.max()))  # PyBullet re-centres the field
+        shape = pb.createCollisionShape(
+            pb.GEOM_HEIGHTFIELD,
+            meshScale=[TILE_RESOLUTION_M, TILE_RESOLUTION_M, 1.0],
+            heightfieldData=(z - z_mid).ravel().tolist(),
+            numHeightfieldRows=n,
+            numHeightfieldColumns=n,
+            physicsClientId=c,
+        )
+        body = pb.createMultiBody(0, shape, basePosition=[float(xy[0]), float(xy[1]), z_mid],
+                                  physicsClientId=c)
+        pb.changeDynamics(body, -1, lateralFriction=1.0, physicsClientId=c)
+        if self._tile_body is not None:
+            pb.removeBody(self._tile_body, physicsClientId=c)
+            pb.removeCollisionShape(self._tile_shape, physicsClientId=c)
+        self._tile_body, self._tile_shape = body, shape
+        self.tile_center = np.array(xy, dtype=float)
+        self.tiles_built += 1
+
+    # -- state and forces ----------------------------------------------------------------
+
+    def read_com(self) -> tuple[tuple, tuple, tuple, tuple]:
+        """Raw PyBullet base state: CoM position, quaternion xyzw, CoM velocity, omega_w."""
+        c = self.cid
+        pos, q = pb.getBasePositionAndOrientation(self.car, physicsClientId=c)
+        v, w = pb.getBaseVelocity(self.car, physicsClientId=c)
+        return pos, q, v, w
+
+    def chassis_state(self, wheels_diag: WheelState) -> ChassisState:
+        """The chassis state of the m origin at the current time (see ChassisState)."""
+        pos, q, v, w = self.read_com()
+        C_m_w = C_from_quat_xyzw(q)
+        omega_w = np.array(w)
+        p_w, v_w = m_origin_from_com(np.array(pos), np.array(v), omega_w, C_m_w, self.com_m)
+        return ChassisState(t=self.t, p_w=p_w, v_w=v_w, C_m_w=C_m_w,
+                            omega_wm_m=C_m_w.T @ omega_w, wheels=wheels_diag)
+
+    def apply_forces(self, force_w: np.ndarray, points_w: np.ndarray) -> None:
+        """Apply the four wheel forces (4, 3) N at world points (4, 3) m for this step."""
+        c, car, frame = self.cid, self.car, pb.WORLD_FRAME
+        for f, p in zip(force_w.tolist(), points_w.tolist(), strict=True):
+            if f[0] or f[1] or f[2]:
+                pb.applyExternalForce(car, -1, f, p, frame, physicsClientId=c)
+
+    def apply_chassis_force(self, force_w: np.ndarray) -> None:
+        """A force (3,) N at the CoM for this step (crosswind gust, drag)."""
+        pos, _ = pb.getBasePositionAndOrientation(self.car, physicsClientId=self.cid)
+        pb.applyExternalForce(self.car, -1, force_w.tolist(), pos, pb.WORLD_FRAME,
+                              physicsClientId=self.cid)
+
+    def step(self, xy_hint: np.ndarray | None = None) -> None:
+        """Advance one physics step; ``xy_hint`` (2,) the car's position for the tile."""
+        pb.stepSimulation(physicsClientId=self.cid)
+        self.t += self.dt
+        if xy_hint is not None:
+            self._update_tile(xy_hint)
+
+    def reset_pose(self, p_m_w: np.ndarray, C_m_w: np.ndarray) -> None:
+        """Put the car at rest with its m origin at p_m_w (3,) and attitude C_m_w."""
+        pb.resetBasePositionAndOrientation(
+            self.car, com_from_m_origin(p_m_w, C_m_w, self.com_m).tolist(),
+            quat_xyzw_from_C(C_m_w), physicsClientId=self.cid)
+        pb.resetBaseVelocity(self.car, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+
+    def close(self) -> None:
+        if self.cid is not None and pb.isConnected(self.cid):
+            pb.disconnect(self.cid)
+        self.cid = None
