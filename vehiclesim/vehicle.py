@@ -1,0 +1,592 @@
+"""The car's wheels: suspension, tyre forces, wheel spin and steering (pure maths, numpy only).
+
+The car is a raycast-wheel vehicle. The chassis is the one rigid body; the four wheels
+are virtual (no unsprung mass). Each physics step the world module
+
+1. reads the chassis pose ``C_m_w`` and computes the four hardpoints (suspension top
+   mounts) ``p_hp_w = p_w + C_m_w @ params.hardpoints_m[i]`` and their velocities
+   ``v_hp_w = v_w + omega_w x (p_hp_w - p_com_w)``;
+2. casts a ray from each hardpoint along ``-z_m`` (``-C_m_w[:, 2]``) of length
+   :func:`ray_length` and fills a :class:`Contact` (hit, distance along the ray, hit
+   point, unit surface normal, road friction mu);
+3. calls :func:`wheel_forces` and applies ``force_w[i]`` at ``contact.point_w[i]`` for
+   every wheel with ``wheel_state.in_contact[i]`` (the rows of the others are zero);
+4. keeps the returned :class:`WheelDynamics` for the next step.
+
+Start the car with :func:`initial_wheel_dynamics` and place the m origin at height
+:func:`static_ride_height` above flat ground with the chassis level: the spring free
+lengths are computed from the static axle loads, so the car then sits in equilibrium.
+The chassis centre of mass is ``params.com_m`` (m frame) and its mass ``params.mass``
+(all of the car's mass: the wheels are massless except for their spin inertia).
+
+Signature
+---------
+``wheel_forces(params, C_m_w, v_hardpoint_w, contact, wheels, cmd, dt, omega_w=None)``
+returns ``(force_w (4, 3) N, WheelDynamics, WheelState)``. ``omega_w`` (3,), rad/s,
+the chassis angular rate in w, is optional: with it the tyre slip uses the velocity
+of the chassis point at the contact patch (``v_hp + omega x (point - hardpoint)``),
+which adds the scrub of roll and pitch motion; without it the hardpoint velocity is
+used for the tyre as well (error: roll rate x ~0.56 m).
+
+Force model
+-----------
+Suspension: along ``z_m``: ``F_s = k x + c dx/dt + F_arb + F_bump`` with compression
+``x = free_length - (distance - r)``; the rate is ``dx/dt = -(v_hp . n) / (z_m . n)``
+(exact for a locally flat road, needs no previous distance, so the first contact has no
+spike); anti-roll bars per axle ``F_arb = +-k_arb (x_left - x_right)``; a bump stop, a
+progressive spring ``k_bs d (1 + (d / d_p)^2)`` past ``bump_travel`` above static,
+stops the chassis reaching the ground on landings. ``F_s >= 0`` (the road cannot
+pull). The wheel is out of contact when the ray misses or the distance exceeds full
+droop. The ground reaction is then ``N n + F_x e_f + F_y e_l`` with the normal load
+``N = F_s / (z_m . n)`` (the component of the ground force along the strut equals the
+spring force), ``e_f`` the wheel heading (after steer) projected onto the contact
+plane and ``e_l = n x e_f`` (to the left). Applying the strut force along ``z_m``
+instead would add a sideways push ``F_s sin(roll)`` that no tyre produces.
+
+Tyre: Pacejka's magic formula ``y = D sin(C atan(B s - E (B s - atan(B s))))``, chosen
+over a brush model because its four numbers map directly onto the quantities that
+matter here (slip stiffness, peak, peak slip, sliding friction) and it is cheap.
+Load dependence: ``D = mu Fz (1 + p_D (Fz - Fz0) / Fz0)`` (load sensitivity: a heavier
+tyre has a lower friction coefficient), longitudinal slip stiffness
+``C_kappa = p_Kx Fz``, cornering stiffness ``C_alpha = p_Ky1 Fz0 sin(2 atan(Fz / (p_Ky2
+Fz0)))`` (saturates with load), both independent of mu, so ``B = C_slip / (C D)``: on
+ice the curve keeps its slope and peaks at a small slip. Combined slip by similarity:
+with normalised slips ``x = kappa / kappa_pk``, ``y = tan(alpha) / alpha_pk``,
+``rho = sqrt(x^2 + y^2)``, ``F_x = (x / rho) F_x0(rho kappa_pk)`` and
+``F_y = -(y / rho) F_y0(rho alpha_pk)``: a wheel that uses its grip for braking has
+little left for cornering (a locked wheel does not steer).
+
+Low speed: first-order relaxation of the slips (lengths ``sigma_x``, ``sigma_y``),
+``sigma dkappa'/dt + |v_x| kappa' = omega r - v_x`` and
+``sigma dtan(alpha')/dt + |v_x| tan(alpha') = v_l``, so at standstill the tyre is a
+spring (stiffness ``C / sigma``) instead of a singular slip; below ``v_low`` a damper
+``c_low Fz (slip velocity)`` fades in, so the tyre spring does not ring; the total
+force stays within the friction ellipse. A car held by its brakes on a 10 % slope
+stands still; the relaxed slips are clipped near the peak slip at low speed, so a
+reversing slide does not first unwind a wound-up state.
+
+Wheel spin: ``I_w domega/dt = T_drive - r F_x - T_fric sign(omega)`` with
+``T_fric = T_brake + f_rr Fz r`` (brake and rolling resistance, both friction). The
+slip stiffness makes this stiff (time constants down to ~0.5 ms), so ``omega`` and
+``kappa'`` are updated together by a linearised implicit (backward Euler) step, exact
+for the linear part; friction is handled as Coulomb friction: it stops the wheel
+within a step but never reverses it, and a wheel stays locked at ``omega = 0`` while
+the brake torque exceeds the torque that would turn it. Drive: rear wheels, open
+differential (equal torque), ``T = throttle min(T_max, P_max / (2 |omega_mean|))``,
+faded out near ``omega_max`` (rev limiter), so a wheel on ice spins up but not forever.
+
+Diagnostics (``WheelState``, the truth record's ``slip_ratio_*``, ``slip_angle_*``):
+``slip_ratio = (omega r - v_x) / max(|v_x|, v_eps)`` and
+``slip_angle = atan2(v_l, max(|v_x|, v_eps))``, kinematic (not relaxed), with ``v_x``,
+``v_l`` the contact point's velocity along the wheel heading and to its left, so the
+slip angle is + when the contact patch slides to the left; a wheel out of contact
+reports 0 for both and ``load = 0``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from vehiclesim.truth_types import WHEEL_NAMES, WheelState
+
+__all__ = [
+    "WHEEL_NAMES",
+    "Commands",
+    "Contact",
+    "VehicleParams",
+    "WheelDynamics",
+    "ackermann_angles",
+    "drive_torques",
+    "initial_wheel_dynamics",
+    "ray_length",
+    "resistance_force_w",
+    "static_loads",
+    "static_ride_height",
+    "tyre_forces",
+    "wheel_forces",
+]
+
+G0 = 9.80665  # m/s^2, only for the static load split of the spring free lengths
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """A full-size rear-wheel-drive sedan. SI units; m frame: x right, y forward, z up,
+    origin at the rear axle centre at static ride height."""
+
+    mass: float = 1550.0  # kg, the chassis body (whole car)
+    # Principal inertia about the CoM along m: x (pitch), y (roll), z (yaw), kg m^2.
+    inertia_m: tuple[float, float, float] = (2500.0, 550.0, 2800.0)
+    wheelbase: float = 2.70  # m
+    track_front: float = 1.55  # m
+    track_rear: float = 1.55  # m
+    com_height: float = 0.55  # m above flat ground at static ride height
+    com_ahead_of_rear_axle: float = 1.20  # m
+    wheel_radius: float = 0.31  # m
+    wheel_inertia: float = 1.0  # kg m^2, spin inertia of one wheel + brake disc (+ driveline)
+    hardpoint_height: float = 0.25  # m, strut top above the wheel centre at static ride
+    # Suspension per corner, front and rear: wheel rates N/m, dampers N s/m (body
+    # frequency ~1.5 Hz, damping ratio ~0.35 for the corner mass).
+    spring_front: float = 32_000.0
+    spring_rear: float = 36_000.0
+    damper_front: float = 2_400.0
+    damper_rear: float = 2_800.0
+    anti_roll_front: float = 15_000.0  # N/m per unit of left-right compression difference
+    anti_roll_rear: float = 6_000.0
+    bump_travel: float = 0.08  # m of compression from static to the bump stop
+    droop_travel: float = 0.10  # m of extension from static to full droop
+    bump_stop_rate: float = 3.0e5  # N/m at first touch
+    bump_stop_progression: float = 0.03  # m: F = k_bs d (1 + (d / d_p)^2), progressive
+    # Drive (rear wheels, open differential) and brakes.
+    max_drive_torque: float = 1200.0  # N m per driven wheel
+    max_power: float = 150e3  # W at the wheels, both together
+    omega_max: float = 220.0  # rad/s rev limit of the driven wheels (68 m/s)
+    brake_torque_front: float = 2000.0  # N m per wheel at brake = 1
+    brake_torque_rear: float = 1200.0
+    max_steer: float = math.radians(35.0)  # rad, bicycle road-wheel angle limit
+    rolling_resistance: float = 0.012  # dimensionless, F_rr = f Fz
+    drag_area: float = 0.65  # m^2, C_d A
+    air_density: float = 1.225  # kg/m^3
+    # Tyre (magic formula, see module docstring).
+    fz_nominal: float = 4000.0  # N, Fz0
+    p_kx: float = 22.0  # longitudinal slip stiffness per unit load, 1/(unit slip)
+    p_ky1: float = 100.0  # cornering stiffness scale: C_alpha(Fz0) = 0.8 p_ky1 Fz0, 1/rad
+    p_ky2: float = 2.0  # load at which C_alpha saturates, in units of Fz0
+    c_x: float = 1.40  # shape: sliding friction sin(C pi / 2) = 0.81 of the peak
+    c_y: float = 1.30  # shape: sliding friction 0.89 of the peak
+    e_x: float = 0.0
+    e_y: float = 0.0
+    p_dx: float = -0.08  # load sensitivity of the longitudinal friction
+    p_dy: float = -0.10  # load sensitivity of the lateral friction
+    sigma_x: float = 0.30  # m, longitudinal relaxation length
+    sigma_y: float = 0.50  # m, lateral relaxation length
+    v_low: float = 4.0  # m/s, below this the low-speed damper fades in
+    low_speed_damping: float = 4.0  # s/m: damper N s/m per N of load at standstill
+    v_clip: float = 1.0  # m/s, relaxed slips are clipped to max(peak, slip_vel / max(v, v_clip))
+    v_eps: float = 0.5  # m/s, floor of |v_x| in the diagnostic slip ratio and angle
+    # Derived (filled in __post_init__).
+    _d: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        lf = self.wheelbase - self.com_ahead_of_rear_axle
+        if not 0.0 < lf < self.wheelbase:
+            raise ValueError("the CoM must lie between the axles")
+        loads = static_loads(self)
+        springs = (self.spring_front,) * 2 + (self.spring_rear,) * 2
+        dampers = (self.damper_front,) * 2 + (self.damper_rear,) * 2
+        free = tuple(self.hardpoint_height + f / k for f, k in zip(loads, springs, strict=True))
+        brakes = (self.brake_torque_front,) * 2 + (self.brake_torque_rear,) * 2
+        d = (
+            springs,
+            dampers,
+            free,
+            brakes,
+            self.hardpoint_height + self.droop_travel,  # longest spring length in contact
+            self.hardpoint_height - self.bump_travel,  # spring length at the bump stop
+            (
+                self.fz_nominal, self.p_dx, self.p_dy, self.p_kx,
+                self.p_ky1 * self.fz_nominal, self.p_ky2 * self.fz_nominal,
+                self.c_x, self.c_y, self.e_x, self.e_y,
+                math.tan(0.5 * math.pi / self.c_x), math.tan(0.5 * math.pi / self.c_y),
+            ),
+        )
+        object.__setattr__(self, "_d", d)
+
+    @property
+    def hardpoints_m(self) -> np.ndarray:
+        """(4, 3) m, strut top mounts in m, order fl, fr, rl, rr (x right: left is -x)."""
+        h, L = self.hardpoint_height, self.wheelbase
+        tf, tr = self.track_front / 2, self.track_rear / 2
+        return np.array([[-tf, L, h], [tf, L, h], [-tr, 0.0, h], [tr, 0.0, h]])
+
+    @property
+    def wheel_centres_m(self) -> np.ndarray:
+        """(4, 3) m, wheel centres at static ride height in m."""
+        return self.hardpoints_m - np.array([0.0, 0.0, self.hardpoint_height])
+
+    @property
+    def com_m(self) -> np.ndarray:
+        """(3,) m, chassis centre of mass in m (the URDF base inertial origin)."""
+        return np.array([0.0, self.com_ahead_of_rear_axle, self.com_height - self.wheel_radius])
+
+    @property
+    def free_lengths(self) -> np.ndarray:
+        """(4,) m, spring free lengths (hardpoint to wheel centre at zero spring force)."""
+        return np.array(self._d[2])
+
+
+def static_loads(params: VehicleParams) -> tuple[float, float, float, float]:
+    """Static wheel loads on flat ground (N), order fl, fr, rl, rr (lever rule)."""
+    w = params.mass * G0
+    front = w * params.com_ahead_of_rear_axle / params.wheelbase / 2.0
+    rear = w / 2.0 - front
+    return (front, front, rear, rear)
+
+
+def static_ride_height(params: VehicleParams) -> float:
+    """Height (m) of the m origin above flat ground with the car level and at rest: the
+    wheel radius, by the definition of m. The CoM is then ``params.com_height`` up."""
+    return params.wheel_radius
+
+
+def ray_length(params: VehicleParams) -> float:
+    """Length (m) of the suspension ray from the hardpoint: full droop plus the radius.
+    A hit farther away is out of contact."""
+    return params.hardpoint_height + params.droop_travel + params.wheel_radius
+
+
+@dataclass(frozen=True)
+class Commands:
+    """Driver commands: throttle 0..1 (negative: reverse), brake 0..1, steer rad (+ left),
+    the bicycle road-wheel angle."""
+
+    throttle: float = 0.0
+    brake: float = 0.0
+    steer: float = 0.0
+
+
+@dataclass(frozen=True)
+class Contact:
+    """Terrain ray casts, world frame w. Arrays over the wheels (order fl, fr, rl, rr).
+
+    hit      (4,) bool
+    distance (4,) m along the ray from the hardpoint to the hit point
+    point_w  (4, 3) m, hit point
+    normal_w (4, 3) unit surface normal (pointing up, out of the road)
+    mu       (4,) road friction coefficient under each wheel
+    """
+
+    hit: np.ndarray
+    distance: np.ndarray
+    point_w: np.ndarray
+    normal_w: np.ndarray
+    mu: np.ndarray
+
+
+@dataclass(frozen=True)
+class WheelDynamics:
+    """Wheel states carried between steps, each (4,).
+
+    omega     rad/s spin (+ rolling forward)
+    kappa     relaxed longitudinal slip (the tyre's longitudinal deflection / sigma_x)
+    tan_alpha relaxed lateral slip tan(alpha') (lateral deflection / sigma_y), + sliding left
+    """
+
+    omega: np.ndarray
+    kappa: np.ndarray
+    tan_alpha: np.ndarray
+
+
+def initial_wheel_dynamics(params: VehicleParams, speed: float = 0.0) -> WheelDynamics:
+    """Wheels rolling freely at ``speed`` (m/s) along the heading, tyres undeflected."""
+    return WheelDynamics(
+        omega=np.full(4, speed / params.wheel_radius),
+        kappa=np.zeros(4),
+        tan_alpha=np.zeros(4),
+    )
+
+
+def ackermann_angles(params: VehicleParams, steer: float) -> tuple[float, float]:
+    """Road-wheel angles (left, right) in rad (+ left) for a bicycle angle ``steer``
+    (clipped to ``params.max_steer``): both front wheel axes pass through the turn
+    centre on the rear axle line, so the inner wheel steers more."""
+    s = min(max(steer, -params.max_steer), params.max_steer)
+    t = math.tan(s)
+    L, half = params.wheelbase, params.track_front / 2.0
+    # tan(delta_l) = L / (R - half) with R = L / tan(s) the turn radius (+ left).
+    return math.atan(L * t / (L - half * t)), math.atan(L * t / (L + half * t))
+
+
+def drive_torques(params: VehicleParams, throttle: float, omega: np.ndarray) -> float:
+    """Drive torque (N m) on each rear wheel: open differential, torque and power limits
+    and a rev limiter on the mean driven wheel speed (``omega`` (4,) rad/s)."""
+    return _drive_torque(params, throttle, 0.5 * (float(omega[2]) + float(omega[3])))
+
+
+def _drive_torque(p: VehicleParams, throttle: float, w_mean: float) -> float:
+    aw = abs(w_mean)
+    t = p.max_drive_torque
+    if aw * t * 2.0 > p.max_power:
+        t = p.max_power / (2.0 * aw)
+    # Linear fade over the last 5 % of the rev range: a hard cut would chatter.
+    fade = (p.omega_max - aw) / (0.05 * p.omega_max)
+    if fade < 1.0:
+        t *= max(fade, 0.0)
+    return throttle * t
+
+
+def resistance_force_w(params: VehicleParams, v_w: np.ndarray,
+                       wind_w: np.ndarray | None = None) -> np.ndarray:
+    """Aerodynamic drag (3,) N on the chassis, to apply at the CoM (``v_w`` (3,) m/s of the
+    CoM, ``wind_w`` (3,) m/s air velocity). Rolling resistance is in the wheels."""
+    va = v_w if wind_w is None else v_w - wind_w
+    return -0.5 * params.air_density * params.drag_area * float(np.linalg.norm(va)) * va
+
+
+# --------------------------------------------------------------------------- tyre
+
+
+def _tyre(k: tuple, fz: float, mu: float, kappa: float, ta: float) -> tuple[float, ...]:
+    """Combined-slip magic formula (see the module docstring) for load ``fz`` > 0 N.
+
+    Returns (F_x forward, F_y left, dF_x/dkappa clipped >= 0, D_x, D_y, kappa_pk,
+    alpha_pk). ``k`` is ``VehicleParams._d[6]``. One function for speed: it runs four
+    times per physics step."""
+    fz0, pdx, pdy, pkx, ky1, ky2, cx, cy, ex, ey, tx, ty = k
+    mu = max(mu, 1e-3)
+    dfz = (fz - fz0) / fz0
+    dx = mu * fz * (1.0 + pdx * dfz)
+    dy = mu * fz * (1.0 + pdy * dfz)
+    bx = pkx * fz / (cx * dx)  # B = slip stiffness / (C D)
+    by = ky1 * math.sin(2.0 * math.atan(fz / ky2)) / (cy * dy)
+    # Peak slips of the pure curves with E = 0 (only a scale for the combined slip).
+    kpk = tx / bx
+    apk = ty / by
+    x = kappa / kpk
+    y = ta / apk
+    r2 = x * x + y * y
+    if r2 < 1e-18:
+        c_kappa = cx * bx * dx
+        return c_kappa * kappa, -cy * by * dy * ta, c_kappa, dx, dy, kpk, apk
+    rho = math.sqrt(r2)
+    # Longitudinal curve at the equivalent slip s = rho kpk, so B s = rho tx; and slope.
+    bs = rho * tx
+    if ex:
+        psi = bs - ex * (bs - math.atan(bs))
+        dpsi = bx * (1.0 - ex * (1.0 - 1.0 / (1.0 + bs * bs)))
+    else:
+        psi, dpsi = bs, bx
+    phi = cx * math.atan(psi)
+    fx0 = dx * math.sin(phi)
+    dfx0 = dx * math.cos(phi) * cx / (1.0 + psi * psi) * dpsi
+    bs = rho * ty
+    if ey:
+        bs -= ey * (bs - math.atan(bs))
+    fy0 = dy * math.sin(cy * math.atan(bs))
+    # d/dkappa of (x/rho) fx0(rho kpk): secant part (lateral share) + tangent part.
+    kk = (y * y / r2) * fx0 / (rho * kpk) + (x * x / r2) * dfx0
+    return (x / rho * fx0, -y / rho * fy0, max(0.0, kk), dx, dy, kpk, apk)
+
+
+def tyre_forces(params: VehicleParams, fz: float, mu: float, kappa: float,
+                tan_alpha: float) -> tuple[float, float]:
+    """Steady-state tyre forces (N): (F_x along the wheel heading, F_y to the left) for
+    load ``fz`` (N), road friction ``mu``, slip ratio ``kappa`` and ``tan(alpha)`` (alpha
+    + when the contact patch slides to the left, so F_y < 0 then)."""
+    if fz <= 0.0:
+        return 0.0, 0.0
+    out = _tyre(params._d[6], fz, mu, kappa, tan_alpha)
+    return out[0], out[1]
+
+
+# --------------------------------------------------------------------------- step
+
+
+def _friction_step(denom: float, p_mom: float, t_fric_dt: float) -> float:
+    """Implicit Coulomb friction on a wheel: the new omega (rad/s) from the friction-free
+    angular momentum ``p_mom = I omega_o + dt * torques`` (kg m^2/s), the friction impulse
+    bound ``t_fric_dt`` (N m s) and ``denom = I + dt r dF/domega`` (kg m^2). Friction
+    stops the wheel within the step but never reverses it."""
+    if p_mom > t_fric_dt:
+        return (p_mom - t_fric_dt) / denom
+    if p_mom < -t_fric_dt:
+        return (p_mom + t_fric_dt) / denom
+    return 0.0
+
+
+def wheel_forces(
+    params: VehicleParams,
+    C_m_w: np.ndarray,
+    v_hardpoint_w: np.ndarray,
+    contact: Contact,
+    wheels: WheelDynamics,
+    cmd: Commands,
+    dt: float,
+    omega_w: np.ndarray | None = None,
+) -> tuple[np.ndarray, WheelDynamics, WheelState]:
+    """One physics step of the four wheels (pure: inputs are not modified).
+
+    C_m_w         (3, 3) chassis attitude, m to w
+    v_hardpoint_w (4, 3) m/s, velocity of each hardpoint (chassis-fixed point), w
+    contact       ray-cast results (see :class:`Contact`)
+    wheels        wheel states at the start of the step
+    cmd           driver commands held over the step
+    dt            s, step length
+    omega_w       optional (3,) rad/s chassis angular rate in w (see module docstring)
+
+    Returns ``force_w`` (4, 3) N to apply at ``contact.point_w`` (suspension and tyre
+    together; zero rows for wheels out of contact), the wheel states at the end of the
+    step and the diagnostics.
+    """
+    p = params
+    springs, dampers, free, brakes, len_max, len_bump, tk = p._d
+    r = p.wheel_radius
+    inertia = p.wheel_inertia
+    sig_x, sig_y = p.sigma_x, p.sigma_y
+    v_low, v_clip, v_eps = p.v_low, p.v_clip, p.v_eps
+    c_low0 = p.low_speed_damping
+    f_rr_r = p.rolling_resistance * r
+    (x0, y0, z0), (x1, y1, z1), (x2, y2, z2) = C_m_w.tolist()
+    vh = v_hardpoint_w.tolist()
+    hit = contact.hit.tolist()
+    dist = contact.distance.tolist()
+    nrm = contact.normal_w.tolist()
+    mus = contact.mu.tolist()
+    om0 = wheels.omega.tolist()
+    ka0 = wheels.kappa.tolist()
+    ta0 = wheels.tan_alpha.tolist()
+
+    dl, dr = ackermann_angles(p, cmd.steer)
+    steer = (dl, dr, 0.0, 0.0)
+    t_drive = _drive_torque(p, cmd.throttle, 0.5 * (om0[2] + om0[3]))
+    brake = cmd.brake
+    brake = 0.0 if brake < 0.0 else (min(brake, 1.0))
+
+    # Spring lengths first: the anti-roll bars couple left and right.
+    length = [len_max] * 4
+    touch = [False] * 4
+    for i in range(4):
+        if hit[i]:
+            li = dist[i] - r
+            if li <= len_max:
+                length[i] = li
+                touch[i] = True
+    arb_f = p.anti_roll_front * (length[1] - length[0])  # = k (x_l - x_r)
+    arb_r = p.anti_roll_rear * (length[3] - length[2])
+    arb = (arb_f, -arb_f, arb_r, -arb_r)
+
+    use_rate = omega_w is not None
+    if use_rate:
+        wx, wy, wz = omega_w.tolist()
+
+    force = [0.0] * 12
+    # Output rows: omega, load, slip ratio, slip angle, kappa', tan(alpha').
+    out = [0.0] * 24
+    incon = [False] * 4
+    for i in range(4):
+        t_d = t_drive if i >= 2 else 0.0
+        t_b = brake * brakes[i]
+        fz = 0.0
+        if touch[i]:
+            n0, n1, n2 = nrm[i]
+            zn = z0 * n0 + z1 * n1 + z2 * n2
+            zn = max(zn, 0.1)
+            v0, v1, v2 = vh[i]
+            rate = -(v0 * n0 + v1 * n1 + v2 * n2) / zn
+            li = length[i]
+            fs = springs[i] * (free[i] - li) + dampers[i] * rate + arb[i]
+            if li < len_bump:
+                db = len_bump - li
+                q = db / p.bump_stop_progression
+                fs += p.bump_stop_rate * db * (1.0 + q * q)
+            if fs > 0.0:
+                fz = fs / zn
+        if fz <= 0.0:
+            # Out of contact (or unloaded): the wheel spins under its torques only.
+            out[i] = _friction_step(inertia, inertia * om0[i] + dt * t_d, dt * t_b)
+            continue
+
+        # Tyre axes: heading after steer projected onto the contact plane; left = n x f.
+        sd, cd = math.sin(steer[i]), math.cos(steer[i])
+        h0 = cd * y0 - sd * x0
+        h1 = cd * y1 - sd * x1
+        h2 = cd * y2 - sd * x2
+        hn = h0 * n0 + h1 * n1 + h2 * n2
+        f0, f1, f2 = h0 - hn * n0, h1 - hn * n1, h2 - hn * n2
+        fn = 1.0 / math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+        f0, f1, f2 = f0 * fn, f1 * fn, f2 * fn
+        l0 = n1 * f2 - n2 * f1
+        l1 = n2 * f0 - n0 * f2
+        l2 = n0 * f1 - n1 * f0
+        if use_rate:
+            # Chassis point at the contact: lever -distance * z_m from the hardpoint.
+            dd = -dist[i]
+            a0, a1, a2 = dd * z0, dd * z1, dd * z2
+            v0 += wy * a2 - wz * a1
+            v1 += wz * a0 - wx * a2
+            v2 += wx * a1 - wy * a0
+        vx = v0 * f0 + v1 * f1 + v2 * f2
+        vl = v0 * l0 + v1 * l1 + v2 * l2
+        avx = vx if vx > 0.0 else -vx
+        vc = max(v_clip, avx)
+
+        # Lateral relaxation, backward Euler (unconditionally stable, exact steady
+        # state); clipped to the peak slip at low speed (the tyre slides, no wind-up).
+        ta = (sig_y * ta0[i] + dt * vl) / (sig_y + dt * avx)
+        # Longitudinal: kappa_n = a + b omega_n (relaxation, backward Euler) and
+        # I (omega_n - omega_o) = dt (T_d - r F) - friction, with F linearised about
+        # kappa_o: F = F0 + K (kappa_n - kappa_o) + c_low (r omega_n - vx).
+        ko = ka0[i]
+        fx_o, fy, kx, dx, dy, kpk, apk = _tyre(tk, fz, mus[i], ko, ta)
+        lim = (vl if vl > 0.0 else -vl) / vc
+        lim = max(lim, apk)
+        if ta > lim or ta < -lim:
+            ta = lim if ta > 0.0 else -lim
+
+        # Low-speed damper, faded out by v_low (cosine blend: no kink in the force) and
+        # by the slip (normalised rho = 1 at the peak): it damps the tyre spring while
+        # the tyre grips and leaves a sliding tyre to its sliding friction.
+        c_low = 0.0
+        if avx < v_low:
+            xo, yo = ko / kpk, ta / apk
+            adh = 1.0 - math.sqrt(xo * xo + yo * yo)
+            if adh > 0.0:
+                c_low = c_low0 * fz * adh * 0.5 * (1.0 + math.cos(math.pi * avx / v_low))
+
+        den = sig_x + dt * avx
+        a = (sig_x * ko - dt * vx) / den
+        b = dt * r / den
+        g = fx_o + kx * (a - ko) - c_low * vx
+        hh = kx * b + c_low * r
+        t_fric_dt = dt * (t_b + f_rr_r * fz)
+        w = _friction_step(inertia + dt * r * hh, inertia * om0[i] + dt * (t_d - r * g),
+                           t_fric_dt)
+        ka = a + b * w
+        fx = g + hh * w  # the force the wheel saw: F0 + K (kappa_n - kappa_o) + damper
+        lim = abs(w * r - vx) / vc
+        lim = max(lim, kpk)
+        if ka > lim or ka < -lim:
+            ka = lim if ka > 0.0 else -lim
+
+        fy -= c_low * vl
+        # Friction ellipse: neither the dampers nor the linearisation may add grip the
+        # road does not have. Saturated, the force no longer depends on omega: redo the
+        # wheel with it (Coulomb friction, stable).
+        ex, ey = fx / dx, fy / dy
+        e2 = ex * ex + ey * ey
+        if e2 > 1.0:
+            sc = 1.0 / math.sqrt(e2)
+            fx *= sc
+            fy *= sc
+            w = _friction_step(inertia, inertia * om0[i] + dt * (t_d - r * fx), t_fric_dt)
+            ka = a + b * w
+            if ka > lim or ka < -lim:
+                ka = lim if ka > 0.0 else -lim
+
+        incon[i] = True
+        j = 3 * i
+        force[j] = fz * n0 + fx * f0 + fy * l0
+        force[j + 1] = fz * n1 + fx * f1 + fy * l1
+        force[j + 2] = fz * n2 + fx * f2 + fy * l2
+        vden = max(v_eps, avx)
+        out[i] = w
+        out[4 + i] = fz
+        out[8 + i] = (w * r - vx) / vden
+        out[12 + i] = math.atan2(vl, vden)
+        out[16 + i] = ka
+        out[20 + i] = ta
+
+    arr = np.array(out)
+    om = arr[0:4]
+    state = WheelState(
+        omega=om,
+        load=arr[4:8],
+        in_contact=np.array(incon),
+        slip_ratio=arr[8:12],
+        slip_angle=arr[12:16],
+        steer=np.array(steer),
+    )
+    return np.array(force).reshape(4, 3), WheelDynamics(om, arr[16:20], arr[20:24]), state
