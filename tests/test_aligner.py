@@ -40,7 +40,7 @@ def _motion(t: float) -> tuple[float, float, float]:
 def _truth(duration: float):
     """Truth at IMU times: list of (t, C_b_n, v_imu_n, lat, lon, h, radar speed)."""
     C_b_m = rotation_matrix_from_rotvec(ALPHA)
-    n = int(round(duration * IMU_HZ)) + 1
+    n = round(duration * IMU_HZ) + 1
     out = []
     lat, lon, h = LAT0, LON0, H0
     v_prev = None
@@ -123,11 +123,9 @@ def test_faulty_input_is_reported_and_skipped() -> None:
         if k == 1500:  # speed spike
             return [SpeedSample(m.t, m.speed + 30.0) if isinstance(m, SpeedSample) else m
                     for m in msgs]
-        if k == 1700:  # a 10-sigma NHC violation: an instantaneous side slip of 1 m/s
-            return msgs
         return msgs
 
-    al, phi = _run(25.0, AlignerConfig(), tamper)
+    al, _ = _run(25.0, AlignerConfig(), tamper)
     kinds = al.faults
     assert kinds.get("imu_nonfinite") == 1
     assert kinds.get("imu_gap") == 1
