@@ -10,7 +10,7 @@ import pytest
 
 from vehiclesim.driver import (
     Driver,
-    EventSchedule,
+    PathCurve,
     SpeedGains,
     SpeedProfile,
     SteerGains,
@@ -71,6 +71,23 @@ def test_profile_distance_is_the_integral_of_the_profile() -> None:
     v = speed_target(PROFILE, t)
     trapezoid = np.concatenate(([0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))))
     np.testing.assert_allclose(profile_distance(PROFILE, t), trapezoid, atol=1e-9)
+
+
+def test_path_curve_matches_the_route_path() -> None:
+    sc = _scenario(
+        [{"length_m": 50.0}, {"length_m": 80.0, "turn_deg": 120.0}, {"length_m": 30.0},
+         {"length_m": 60.0, "turn_deg": -200.0}, {"length_m": 40.0}],
+        [(0.0, 1.0), (1.0, 1.0)],
+        origin={"heading_deg": 300.0},
+    )
+    route = RoutePath.from_scenario(sc.route, sc.origin.heading_deg)
+    curve = PathCurve.from_route(sc.route, float(route.yaw(0.0)))
+    s = np.linspace(-20.0, route.length_m + 20.0, 2001)
+    # 1e-12: the same formula in scalar form; only rounding differs.
+    np.testing.assert_allclose([curve.yaw(float(x)) for x in s], route.yaw(s), atol=1e-12)
+    np.testing.assert_allclose(
+        [curve.curvature(float(x)) for x in s], route.curvature(s), atol=1e-12
+    )
 
 
 # -- pedals ---------------------------------------------------------------------------
@@ -174,14 +191,7 @@ def _simulate(
     route = RoutePath.from_scenario(scenario.route, scenario.origin.heading_deg)
     sg = SpeedGains()
     tg = SteerGains(wheelbase_m=L_WB)
-    driver = Driver(
-        route=route,
-        profile=SpeedProfile.from_points(scenario.speed_profile),
-        schedule=EventSchedule.from_events(scenario.events),
-        speed_gains=sg,
-        steer_gains=tg,
-        default_dt=dt,
-    )
+    driver = Driver.from_scenario(scenario, route, speed_gains=sg, steer_gains=tg)
     yaw0 = float(route.yaw(0.0))
     # Left of the direction of travel (-sin, cos) is (-cos, -sin).
     x, y = route.point(0.0) + start_offset_m * np.array((-math.cos(yaw0), -math.sin(yaw0)))

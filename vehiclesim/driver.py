@@ -43,8 +43,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vehiclesim.route import RoutePath
-from vehiclesim.scenario import DriverEvent, Scenario, SpeedPoint
+from vehiclesim.route import RoutePath, curvature_breakpoints
+from vehiclesim.scenario import DriverEvent, Route, Scenario, SpeedPoint
 from vehiclesim.truth_types import ChassisState
 from vehiclesim.vehicle import Commands, VehicleParams
 
@@ -112,6 +112,53 @@ def profile_distance(profile: SpeedProfile, t: float | np.ndarray) -> float | np
         slope = (vk[i + 1] - vk[i]) / (tk[i + 1] - tk[i])
         s = s_k[i] + vk[i] * dt + 0.5 * slope * dt * dt + vk[-1] * np.maximum(tt - tk[-1], 0.0)
     return float(s) if np.ndim(s) == 0 else s
+
+
+# -- route curvature and heading, scalar -----------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class PathCurve:
+    """Scalar (pure Python, ~1 us) curvature and heading of a route, for the per-step
+    path: the same piecewise-linear curvature as :class:`RoutePath`
+    (:func:`curvature_breakpoints`), whose vectorised queries cost ~10 us per scalar call.
+    Beyond the ends the curvature is 0 and the heading constant (straight extensions)."""
+
+    s_k: tuple[float, ...]
+    kappa_k: tuple[float, ...]
+    dkds: tuple[float, ...]
+    yaw_k: tuple[float, ...]
+
+    @classmethod
+    def from_route(cls, route: Route, yaw0: float) -> PathCurve:
+        """yaw0: heading at s = 0 (rad, CCW from north, e.g. ``RoutePath.yaw(0.0)``)."""
+        s_k, kappa_k = curvature_breakpoints(route)
+        s_l, k_l = s_k.tolist(), kappa_k.tolist()
+        dkds, yaw_k = [], [yaw0]
+        for i in range(len(s_l) - 1):
+            ds = s_l[i + 1] - s_l[i]
+            dkds.append((k_l[i + 1] - k_l[i]) / ds if ds > 0.0 else 0.0)
+            yaw_k.append(yaw_k[-1] + 0.5 * (k_l[i] + k_l[i + 1]) * ds)
+        return cls(tuple(s_l), tuple(k_l), tuple(dkds), tuple(yaw_k))
+
+    def _piece(self, s: float) -> int:
+        i = bisect.bisect_right(self.s_k, s) - 1
+        n = len(self.dkds)
+        return 0 if i < 0 else (n - 1 if i >= n else i)
+
+    def curvature(self, s: float) -> float:
+        """1/m, + left."""
+        if s < 0.0 or s > self.s_k[-1]:
+            return 0.0
+        i = self._piece(s)
+        return self.kappa_k[i] + self.dkds[i] * (s - self.s_k[i])
+
+    def yaw(self, s: float) -> float:
+        """Direction of travel, rad, CCW from north (unwrapped)."""
+        s = min(max(s, 0.0), self.s_k[-1])
+        i = self._piece(s)
+        u = s - self.s_k[i]
+        return self.yaw_k[i] + u * (self.kappa_k[i] + 0.5 * self.dkds[i] * u)
 
 
 # -- gains ------------------------------------------------------------------------------
@@ -378,6 +425,7 @@ class Driver:
     """
 
     route: RoutePath
+    curve: PathCurve
     profile: SpeedProfile
     schedule: EventSchedule
     speed_gains: SpeedGains = SpeedGains()
@@ -398,6 +446,7 @@ class Driver:
         sg, tg = gains_from_params(params if params is not None else VehicleParams())
         return cls(
             route=route_path,
+            curve=PathCurve.from_route(scenario.route, float(route_path.yaw(0.0))),
             profile=SpeedProfile.from_points(scenario.speed_profile),
             schedule=EventSchedule.from_events(scenario.events),
             speed_gains=speed_gains if speed_gains is not None else sg,
@@ -439,9 +488,9 @@ class Driver:
         proj = self.route.project_xy(x, y, st.s_m)
         s, lat = proj if proj is not None else self.route.project(np.array((x, y)))
         st.s_m = s
-        route_yaw = float(self.route.yaw(s))
-        head_err = wrap_angle(route_yaw - yaw)
-        kappa_ff = float(self.route.curvature(s + tg.preview_s * max(v_forward, 0.0)))
+        curve = self.curve
+        head_err = wrap_angle(curve.yaw(s) - yaw)
+        kappa_ff = curve.curvature(s + tg.preview_s * max(v_forward, 0.0))
         v = max(v_forward, 0.0)
         if abs(lat) < tg.integ_max_offset_m and v > 1.0:
             lim = tg.integ_limit_rad / tg.ki_lat if tg.ki_lat > 0.0 else 0.0
@@ -450,7 +499,7 @@ class Driver:
             steer_feedforward(kappa_ff, v, tg)
             + steer_feedback(lat, head_err, v, tg)
             - tg.ki_lat * st.lat_integ_ms
-            - tg.yaw_rate_damping_s * (yaw_rate - v * float(self.route.curvature(s)))
+            - tg.yaw_rate_damping_s * (yaw_rate - v * curve.curvature(s))
         )
         delta = min(max(delta, -tg.max_steer_rad), tg.max_steer_rad)
         st.steer_rad = rate_limit(st.steer_rad, delta, tg.max_rate_rad_s, dt)
@@ -466,20 +515,14 @@ class Driver:
 
     def commands(self, t: float, chassis: ChassisState) -> Commands:
         """Pedals and steering for this physics step from the chassis truth."""
-        C = chassis.C_m_w
-        fx, fy = float(C[0, 1]), float(C[1, 1])  # forward axis y_m in w
-        v_forward = float(chassis.v_w[0]) * fx + float(chassis.v_w[1]) * fy + float(
-            chassis.v_w[2]
-        ) * float(C[2, 1])
-        # Yaw rate about the world vertical: the z row of C_m_w times omega in m.
-        w = chassis.omega_wm_m
-        yaw_rate = float(C[2, 0]) * float(w[0]) + float(C[2, 1]) * float(w[1]) + float(
-            C[2, 2]
-        ) * float(w[2])
-        out = self.step(
-            t, float(chassis.p_w[0]), float(chassis.p_w[1]), math.atan2(-fx, fy), v_forward,
-            yaw_rate,
-        )
+        # tolist(): Python floats, several times cheaper than numpy scalar indexing.
+        (_, c01, _), (_, c11, _), (c20, c21, c22) = chassis.C_m_w.tolist()
+        ve, vn, vu = chassis.v_w.tolist()
+        wx, wy, wz = chassis.omega_wm_m.tolist()
+        x, y, _ = chassis.p_w.tolist()
+        v_forward = ve * c01 + vn * c11 + vu * c21  # along y_m
+        yaw_rate = c20 * wx + c21 * wy + c22 * wz  # about the world vertical
+        out = self.step(t, x, y, math.atan2(-c01, c11), v_forward, yaw_rate)
         return Commands(throttle=out.throttle, brake=out.brake, steer=out.steer_rad)
 
     def chassis_force_w(self, t: float, chassis: ChassisState) -> np.ndarray:
