@@ -218,7 +218,7 @@ class TruthBuilder:
         row = TruthRow(
             state.t, lat, lon, h, state.v_w, C, state.omega_wm_m,
             ilat, ilon, ih, np.array(vi), C @ self.C_b_m, wheels,
-            side_slip_deg(v, Cl), not bool(wheels.in_contact.any()),
+            side_slip_deg(v, Cl), True not in wheels.in_contact.tolist(),
         )
         self._prev = row
         self._v0 = v
@@ -331,3 +331,14 @@ class TruthLog:
         log._data[: data.shape[0]] = data
         log._n = data.shape[0]
         return log
+
+
+def sensor_log_truth_values(row: TruthRow) -> list[float]:
+    """The row in the order of :data:`align.logs.TRUTH_COLUMNS` (IMU-point truth for the
+    open sensor-log format)."""
+    v = row.imu_v_n.tolist()
+    return [
+        row.t, row.imu_lat, row.imu_lon, row.imu_h, v[0], v[1], v[2],
+        *quat_from_C_f(row.C_b_n.tolist()), row.side_slip_deg, float(row.airborne),
+        *row.wheels.slip_ratio.tolist(),
+    ]
