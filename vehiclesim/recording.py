@@ -136,7 +136,8 @@ def default_blueprint() -> rrb.Blueprint:
     scene = rrb.Spatial3DView(
         origin=WORLD,
         name="Scene (w: x East, y North, z Up)",
-        eye_controls=rrb.EyeControls3D(tracking_entity=CAR),
+        # No tracking_entity: tracking puts the eye inside the car box (seen in the viewer);
+        # the default eye frames the whole scene. Double-click the car in the viewer to follow it.
     )
     misalign = rrb.Vertical(
         *(
