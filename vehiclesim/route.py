@@ -26,7 +26,7 @@ import numpy as np
 from vehiclesim.scenario import Route
 
 _LOCAL_WINDOW_M = 6.0  # m: how far from the hint project() searches along the route
-_NEWTON_STEPS = 2  # refinements on the analytic curve after the polyline search
+_NEWTON_STEPS = 3  # refinements on the analytic curve after the polyline search
 _MAX_NEWTON = 8  # scalar path: iterations from the hint before falling back to a search
 
 
@@ -224,6 +224,14 @@ class RoutePath:
 
     def project_xy(self, x: float, y: float, s_hint: float) -> tuple[float, float] | None:
         """Scalar fast path of :meth:`project`; None when Newton from the hint fails."""
+        res = self.project_frame_xy(x, y, s_hint)
+        return None if res is None else (res[0], res[1])
+
+    def project_frame_xy(
+        self, x: float, y: float, s_hint: float
+    ) -> tuple[float, float, float, float, float] | None:
+        """Like :meth:`project_xy` and also the route's unit tangent and curvature there:
+        ``(s, lateral, tx, ty, kappa)``; None when Newton from the hint fails."""
         s = s_hint
         for _ in range(_MAX_NEWTON):
             px, py, tx, ty, kappa = self._point_scalar(s)
@@ -236,8 +244,9 @@ class RoutePath:
             ds = (rx * tx + ry * ty) / denom
             s += ds
             if -1e-6 < ds < 1e-6:
-                # The lateral offset changes by O(ds^2 kappa) over this last step.
-                return s, lat
+                # The lateral offset changes by O(ds^2 kappa) over this last step, and
+                # the tangent by kappa ds (< 1e-7).
+                return s, lat, tx, ty, kappa
         return None
 
     def project_many(
@@ -267,7 +276,11 @@ class RoutePath:
         # Newton on the exact curve: move s until the offset is normal to the tangent.
         s = s0
         for _ in range(_NEWTON_STEPS):
-            s = s + np.einsum("ki,ki->k", xy - self.point(s), self.tangent(s))
+            tan = self.tangent(s)
+            rel = xy - self.point(s)
+            lat = tan[:, 0] * rel[:, 1] - tan[:, 1] * rel[:, 0]
+            denom = np.maximum(1.0 - self.curvature(s) * lat, 0.2)
+            s = s + np.einsum("ki,ki->k", rel, tan) / denom
         tan = self.tangent(s)
         rel = xy - self.point(s)
         lateral = tan[:, 0] * rel[:, 1] - tan[:, 1] * rel[:, 0]

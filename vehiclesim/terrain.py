@@ -150,7 +150,17 @@ class Terrain:
         self._hills_fade_m = max(SHOULDER_M, 4.0 * cfg.hills_amplitude_m)
         self._has_rough = cfg.roughness_rms_m > 0.0
         self.last_ray_s: np.ndarray | None = None
-        self.ray_newton_steps = 2
+        self.ray_newton_steps = 3  # the normal is taken at the second estimate
+        # Python-float tables for the per-step scalar ray cast.
+        self._grades_py = list(zip(self._g_a.tolist(), self._g_b.tolist(),
+                                   self._g_val.tolist(), self._g_w.tolist(), strict=True))
+        self._bumps_py = list(zip(self._b_s.tolist(), self._b_h.tolist(), self._b_L.tolist(),
+                                  strict=True))
+        self._patches_py = [(p.s_start_m, p.s_end_m, p.lateral_min_m, p.lateral_max_m, p.mu)
+                            for p in cfg.patches]
+        k = rough.k_xy
+        # Hessian weights of the roughness waves: d2z/dxdx etc. = -sum A k_a k_b cos.
+        self._rough_kk = np.column_stack((k[:, 0] ** 2, k[:, 0] * k[:, 1], k[:, 1] ** 2))
 
     @classmethod
     def from_scenario(
@@ -304,6 +314,118 @@ class Terrain:
 
     # -- ray casts -------------------------------------------------------------------
 
+    def _road_scalar(self, s: float, lat: float) -> tuple[float, float, float]:
+        """Road part of the height (grades, bumps, cross slope; no hills, no roughness):
+        ``(z, dz/ds, dz/dl)`` at route coordinates (s, l), scalar (same model as
+        :meth:`_surface`)."""
+        z = 0.0
+        dz_ds = 0.0
+        for a, b, g, w in self._grades_py:
+            h = 0.5 * w
+            va = min(max(s - a + h, 0.0), w)
+            vb = min(max(s - b + h, 0.0), w)
+            z += g * (0.5 * va * va / w + max(s - a - h, 0.0)
+                      - 0.5 * vb * vb / w - max(s - b - h, 0.0))
+            dz_ds += g * (va - vb) / w
+        dz_dl = 0.0
+        al = -lat if lat < 0.0 else lat
+        sign = -1.0 if lat < 0.0 else (1.0 if lat > 0.0 else 0.0)
+        if self._bumps_py and al < ROAD_HALF_WIDTH_M + SHOULDER_M:
+            tt = min(max((al - ROAD_HALF_WIDTH_M) / SHOULDER_M, 0.0), 1.0)
+            rho = 1.0 - tt * tt * (3.0 - 2.0 * tt)
+            drho = -6.0 * tt * (1.0 - tt) / SHOULDER_M * sign
+            for sb, hb, Lb in self._bumps_py:
+                u = 2.0 * math.pi * (s - sb) / Lb
+                if -math.pi < u < math.pi:
+                    B = 0.5 * hb * (1.0 + math.cos(u))
+                    z += rho * B
+                    dz_ds -= rho * math.pi * hb / Lb * math.sin(u)
+                    dz_dl += drho * B
+        c = self._cross
+        if c:
+            e = min(max(al - CROSS_LINEAR_M, 0.0), CROSS_EASE_M)
+            z += c * sign * (min(al, CROSS_LINEAR_M) + e - e * e / (2 * CROSS_EASE_M))
+            dz_dl += c * (1.0 - e / CROSS_EASE_M)
+        return z, dz_ds, dz_dl
+
+    def _friction_scalar(self, s: float, lat: float) -> float:
+        mu = self.cfg.mu
+        r = PATCH_RAMP_M
+        for a, b, lo, hi, mu_p in self._patches_py:
+            w = (min(max((s - a) / r + 0.5, 0.0), 1.0) * min(max((b - s) / r + 0.5, 0.0), 1.0)
+                 * min(max((lat - lo) / r + 0.5, 0.0), 1.0)
+                 * min(max((hi - lat) / r + 0.5, 0.0), 1.0))
+            mu += w * (mu_p - mu)
+        return mu
+
+    def _ray_cast_fast(
+        self, o: np.ndarray, d: np.ndarray, max_length: float, s_hint: np.ndarray
+    ) -> tuple[np.ndarray, ...] | None:
+        """Per-step path of :meth:`ray_cast` (rays near the road, with hints), in Python
+        scalars: numpy is slower than plain floats on 4 rays. The roughness waves are
+        evaluated once per ray at the origin's xy with value, gradient and Hessian; along
+        the ray the horizontal travel is centimetres, so the quadratic model's error is
+        ~A k^3 (3 cm)^3 < 1e-7 m. None when a ray needs the general path."""
+        k = len(o)
+        route = self.route
+        ol = o.tolist()
+        dl = d.tolist()
+        hints = s_hint.tolist()
+        if self._has_rough:
+            ph = o[:, :2] @ self.rough.k_xy.T + self.rough.phase
+            ca = np.cos(ph) * self.rough.amp
+            wz = ca.sum(axis=1).tolist()
+            wg = (-(np.sin(ph) * self.rough.amp) @ self.rough.k_xy).tolist()
+            wh = (-ca @ self._rough_kk).tolist()
+        else:
+            wz, wg, wh = [0.0] * k, [(0.0, 0.0)] * k, [(0.0, 0.0, 0.0)] * k
+        hit = np.empty(k, dtype=bool)
+        dist_out = np.empty(k)
+        point = np.empty((k, 3))
+        normal = np.empty((k, 3))
+        mu = np.empty(k)
+        s_out = np.empty(k)
+        n_steps = self.ray_newton_steps
+        for j in range(k):
+            x, y, zo = ol[j]
+            dx, dy, dz = dl[j]
+            res = route.project_frame_xy(x, y, hints[j])
+            if res is None:
+                return None
+            s0, l0, tx, ty, kap = res
+            if self._has_hills and abs(l0) > ROAD_HALF_WIDTH_M - 0.5:
+                return None
+            inv = 1.0 / max(1.0 - kap * l0, 0.1)
+            z0 = wz[j]
+            gx0, gy0 = wg[j]
+            hxx, hxy, hyy = wh[j]
+            dist = 0.0
+            s, lat = s0, l0
+            gx = gy = 0.0
+            for _ in range(n_steps):
+                ex, ey = dist * dx, dist * dy
+                s = s0 + (ex * tx + ey * ty) * inv
+                lat = l0 - ex * ty + ey * tx
+                zr, zs, zl = self._road_scalar(s, lat)
+                zw = z0 + gx0 * ex + gy0 * ey + 0.5 * (hxx * ex * ex + 2.0 * hxy * ex * ey
+                                                       + hyy * ey * ey)
+                gs = zs * inv
+                gx = gx0 + hxx * ex + hxy * ey + gs * tx - zl * ty
+                gy = gy0 + hxy * ex + hyy * ey + gs * ty + zl * tx
+                f = zo + dist * dz - zr - zw
+                df = dz - gx * dx - gy * dy
+                dist -= f / (df if df < -1e-3 else -1e-3)
+            ok = 0.0 <= dist <= max_length
+            hit[j] = ok
+            dist_out[j] = dist if ok else max_length
+            point[j] = (x + dist * dx, y + dist * dy, zo + dist * dz)
+            nn = 1.0 / math.sqrt(gx * gx + gy * gy + 1.0)
+            normal[j] = (-gx * nn, -gy * nn, nn)
+            mu[j] = self._friction_scalar(s, lat)
+            s_out[j] = s0
+        self.last_ray_s = s_out
+        return hit, dist_out, point, normal, mu
+
     def ray_cast(
         self,
         origins_w: np.ndarray,
@@ -323,11 +445,16 @@ class Terrain:
         route coordinates linearised about the origin's projection (the horizontal
         travel along a near-vertical ray is centimetres, so the linearisation error is
         ~kappa * (1 cm)^2). The first step uses the surface at the origin's xy, the
-        second the surface at the first estimate: the residual is then ~1e-9 m for the
-        slopes and roughness of the scenarios (``ray_newton_steps`` sets the count).
+        next ones the surface at the previous estimate; after the default three the
+        residual is ~1e-7 m and the normal (taken at the second estimate) is good to
+        ~1e-6 (``ray_newton_steps`` sets the count).
         """
         o = np.asarray(origins_w, dtype=float)
         d = np.asarray(directions_w, dtype=float)
+        if s_hint is not None and np.ndim(max_length) == 0:
+            fast = self._ray_cast_fast(o, d, float(max_length), np.asarray(s_hint, dtype=float))
+            if fast is not None:
+                return fast
         oxy = o[:, :2]
         s0, l0, t, kap = self.route_coords(oxy, s_hint)
         self.last_ray_s = s0
