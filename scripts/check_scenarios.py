@@ -24,11 +24,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from vehiclesim.simulation import PhysicsSim
-
 from vehiclesim.driver import SpeedProfile, speed_target
 from vehiclesim.route import RoutePath
 from vehiclesim.scenario import Scenario, load_scenario, with_overrides
+from vehiclesim.simulation import PhysicsSim
 
 SLIP_DEG = 2.0  # side-slip threshold, deg
 SLIP_VLAT = 0.5  # lateral-velocity threshold, m/s
@@ -95,10 +94,13 @@ def report(scenario: Scenario, d: dict[str, np.ndarray], wheel_radius: float) ->
         quiet &= ~((t > e.t_s - 1.0) & (t < e.t_s + e.duration_s + 15.0))
     for b in scenario.terrain.bumps:
         quiet &= ~((s > b.s_m - 20.0) & (s < b.s_m + 150.0))
-    late = (t > 60.0) & quiet
+    # After 60 s (the paper's acceleration), or 3 s after the first knot in short runs.
+    t_from = min(60.0, profile.t_s[min(1, len(profile.t_s) - 1)] + 3.0)
+    late = (t > t_from) & quiet
     if late.any():
-        print(f"  speed error after 60 s (away from events): rms {np.sqrt(np.mean(err[late]**2)):.3f}"
-              f" m/s, max |err| {np.max(np.abs(err[late])):.3f} m/s")
+        print(f"  speed error after {t_from:g} s (away from events): rms "
+              f"{np.sqrt(np.mean(err[late]**2)):.3f} m/s, max |err| "
+              f"{np.max(np.abs(err[late])):.3f} m/s")
     moving = (v_fwd > 1.0) & quiet
     print(f"  lateral deviation from route (away from events): rms "
           f"{np.sqrt(np.mean(lat[moving]**2)):.3f} m, max {np.max(np.abs(lat[moving])):.3f} m;"

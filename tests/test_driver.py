@@ -336,3 +336,31 @@ def test_from_scenario_holds_the_brake_while_settling_and_returns_commands() -> 
     cmd = driver.commands(0.01, _chassis(float(route.yaw(0.0))))
     assert cmd.brake == 0.0 and cmd.throttle > 0.0
     assert cmd.steer == pytest.approx(0.0, abs=1e-9)
+
+
+# -- real physics ---------------------------------------------------------------------
+
+
+def test_smoke_scenario_on_pybullet_follows_profile_and_route() -> None:
+    """16 s of the smoke scenario on the real PyBullet car (acceleration to 10 m/s, then
+    a 3 % grade): the same requirements as on the kinematic model."""
+    from vehiclesim.scenario import load_scenario
+    from vehiclesim.simulation import PhysicsSim
+
+    sc = load_scenario("smoke")
+    sim = PhysicsSim(sc)
+    sim.settle()
+    rows = []
+    for _ in range(16 * sc.physics.rate_hz):
+        st = sim.step()
+        o = sim.driver.last
+        rows.append((st.t, o.v_forward, o.v_target, o.lateral_m, o.throttle, o.brake))
+    sim.close()
+    t, v, v_t, lat, throttle, brake = np.array(rows).T
+    assert t[-1] == pytest.approx(16.0)
+    # 0.2 m/s: the brief's speed-tracking requirement, from 1 s after the start.
+    assert np.max(np.abs(v - v_t)[t > 1.0]) < 0.2
+    # 0.1 m: the 0.3 m requirement minus margin for roughness; the route is straight here.
+    assert np.max(np.abs(lat)) < 0.1
+    assert np.all(throttle * brake == 0.0)
+    assert np.all(brake[t > 0.5] == 0.0)
