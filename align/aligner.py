@@ -13,7 +13,7 @@ skipped; it never raises.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -91,18 +91,6 @@ class AlignerEstimate:
     nis: dict[str, float]  # mean NIS per measurement (accepted and rejected)
 
 
-@dataclass
-class _Accumulator:
-    T: float = 0.0
-    dtheta: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    dv: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-    def reset(self) -> None:
-        self.T = 0.0
-        self.dtheta = np.zeros(3)
-        self.dv = np.zeros(3)
-
-
 def initial_covariance(cfg: AlignerConfig, lat: float, h: float) -> np.ndarray:
     """P0 (25, 25). The DR starts from the SINS's attitude and position, so the phi and
     phi_D blocks (and the two position blocks) are fully correlated."""
@@ -138,6 +126,8 @@ class Aligner:
         self._dk_hat = 0.0
         self._eps_hat = np.zeros(3)
         self._nabla_hat = np.zeros(3)
+        self._eps_f = (0.0, 0.0, 0.0)
+        self._nabla_f = (0.0, 0.0, 0.0)
         self._dr = DeadReckoning(
             DRState(initial_nav.t, np.array(initial_nav.C_b_n, dtype=float),
                     initial_nav.lat, initial_nav.lon, initial_nav.h),
@@ -150,7 +140,7 @@ class Aligner:
             config.scale_factor_tau, config.speed_noise / math.sqrt(config.speed_rate_hz),
         )
         self._Qc = em.Q_matrix(self._noise)
-        self._acc = _Accumulator()
+        self._acc = [0.0] * 7  # T, sum dtheta_b (3), sum dv_b (3), compensated
         self._t_imu = float(initial_nav.t)
         self._imu_dt: float | None = None
         self._t_update = float(initial_nav.t)
@@ -202,9 +192,10 @@ class Aligner:
 
     def on_imu(self, s: ImuSample) -> None:
         """One IMU interval ending at ``s.t``: navigators, then the filter at its rate."""
-        dth = np.asarray(s.dtheta_b, dtype=float)
-        dvb = np.asarray(s.dv_b, dtype=float)
-        if not (math.isfinite(s.t) and np.all(np.isfinite(dth)) and np.all(np.isfinite(dvb))):
+        # plain floats: numpy calls on 3-vectors would dominate the per-sample cost
+        ax, ay, az = np.asarray(s.dtheta_b, dtype=float).tolist()
+        ux, uy, uz = np.asarray(s.dv_b, dtype=float).tolist()
+        if not math.isfinite(s.t + ax + ay + az + ux + uy + uz):
             self._fault(s.t, "imu_nonfinite", "IMU sample not finite: skipped")
             return
         dt = s.t - self._t_imu
@@ -219,22 +210,27 @@ class Aligner:
             n_missing = round(dt / self._imu_dt) - 1
             self._fault(s.t, "imu_gap", f"IMU gap of {dt:.4f} s ({n_missing} samples "
                         "missing): bridged with the last rates")
-            scale = dt / self._imu_dt
-            dth = dth * scale
-            dvb = dvb * scale
+            k = dt / self._imu_dt
+            ax, ay, az, ux, uy, uz = ax * k, ay * k, az * k, ux * k, uy * k, uz * k
         else:
             # a slowly varying nominal interval (clock jitter) follows the data
             self._imu_dt += 0.01 * (dt - self._imu_dt)
-        dth_c = dth - self._eps_hat * dt
-        dvb_c = dvb - self._nabla_hat * dt
+        ex, ey, ez = self._eps_f
+        bx, by, bz = self._nabla_f
+        dth_c = (ax - ex * dt, ay - ey * dt, az - ez * dt)
+        dvb_c = (ux - bx * dt, uy - by * dt, uz - bz * dt)
         self._sins.propagate(s.t, dth_c, dvb_c)
         speed = 0.0 if self._speed is None else self._speed / (1.0 + self._dk_hat)
         self._dr.propagate(s.t, dth_c, speed)
         self._t_imu = float(s.t)
         acc = self._acc
-        acc.T += dt
-        acc.dtheta += dth_c
-        acc.dv += dvb_c
+        acc[0] += dt
+        acc[1] += dth_c[0]
+        acc[2] += dth_c[1]
+        acc[3] += dth_c[2]
+        acc[4] += dvb_c[0]
+        acc[5] += dvb_c[1]
+        acc[6] += dvb_c[2]
         if s.t - self._t_update >= 1.0 / self.cfg.update_rate_hz - 1e-9:
             self._filter_step(s.t)
 
@@ -245,11 +241,11 @@ class Aligner:
         acc = self._acc
         nav = self._sins.state
         dr = self._dr.state
-        T = acc.T
+        T = acc[0]
         C = nav.C_b_n
-        f_n = C @ (acc.dv / T)
+        f_n = C @ (np.array(acc[4:7]) / T)
         w_in_n = omega_ie_n(nav.lat) + omega_en_n(nav.lat, nav.h, nav.v_n)
-        self._omega_nb_b = acc.dtheta / T - C.T @ w_in_n
+        self._omega_nb_b = np.array(acc[1:4]) / T - C.T @ w_in_n
         C_b_m = rotation_matrix_from_rotvec(self._alpha_hat)
         C_m_b = C_b_m.T
         omega_m = C_b_m @ self._omega_nb_b
@@ -263,7 +259,7 @@ class Aligner:
         Phi, Qd = em.discretize(F, G @ self._Qc @ G.T, T)
         self.P = Phi @ self.P @ Phi.T + Qd
         self._dk_hat *= math.exp(-T / cfg.scale_factor_tau)
-        acc.reset()
+        acc[:] = [0.0] * 7
         self._t_update = t
 
         meas: list[ms.Measurement | None] = []
@@ -304,6 +300,8 @@ class Aligner:
         self._dr.correct(x[em.PHI_D], x[18], x[19], x[20])
         self._eps_hat += x[em.EPS]
         self._nabla_hat += x[em.NABLA]
+        self._eps_f = tuple(self._eps_hat.tolist())
+        self._nabla_f = tuple(self._nabla_hat.tolist())
         self._alpha_hat += x[em.ALPHA]
         self._dk_hat += x[em.I_DK]
         self._dr.set_installation(rotation_matrix_from_rotvec(self._alpha_hat).T)
