@@ -363,22 +363,40 @@ class Terrain:
     ) -> tuple[np.ndarray, ...] | None:
         """Per-step path of :meth:`ray_cast` (rays near the road, with hints), in Python
         scalars: numpy is slower than plain floats on 4 rays. The roughness waves are
-        evaluated once per ray at the origin's xy with value, gradient and Hessian; along
-        the ray the horizontal travel is centimetres, so the quadratic model's error is
-        ~A k^3 (3 cm)^3 < 1e-7 m. None when a ray needs the general path."""
+        evaluated once per ray, with value, gradient and Hessian, at the point where the
+        ray meets the surface without roughness; the true hit is within d_xy x (roughness
+        height), millimetres, of it, so the quadratic model is exact to ~1e-9 m. None when
+        a ray needs the general path."""
         k = len(o)
         route = self.route
         ol = o.tolist()
         dl = d.tolist()
         hints = s_hint.tolist()
+        frames = []
+        anchors = np.empty((k, 2))
+        for j in range(k):
+            x, y, zo = ol[j]
+            dx, dy, dz = dl[j]
+            res = route.project_frame_xy(x, y, hints[j])
+            if res is None:
+                return None
+            if self._has_hills and abs(res[1]) > ROAD_HALF_WIDTH_M - 0.5:
+                return None
+            frames.append(res)
+            # Anchor of the wave model: where the ray meets the road surface without the
+            # roughness (within d_xy x the roughness height of the true hit).
+            drop = (zo - self._road_scalar(res[0], res[1])[0]) / (-dz if dz < -1e-3 else 1e-3)
+            anchors[j, 0] = x + drop * dx
+            anchors[j, 1] = y + drop * dy
         if self._has_rough:
-            ph = o[:, :2] @ self.rough.k_xy.T + self.rough.phase
+            ph = anchors @ self.rough.k_xy.T + self.rough.phase
             ca = np.cos(ph) * self.rough.amp
             wz = ca.sum(axis=1).tolist()
             wg = (-(np.sin(ph) * self.rough.amp) @ self.rough.k_xy).tolist()
             wh = (-ca @ self._rough_kk).tolist()
         else:
             wz, wg, wh = [0.0] * k, [(0.0, 0.0)] * k, [(0.0, 0.0, 0.0)] * k
+        anc = anchors.tolist()
         hit = np.empty(k, dtype=bool)
         dist_out = np.empty(k)
         point = np.empty((k, 3))
@@ -389,12 +407,8 @@ class Terrain:
         for j in range(k):
             x, y, zo = ol[j]
             dx, dy, dz = dl[j]
-            res = route.project_frame_xy(x, y, hints[j])
-            if res is None:
-                return None
-            s0, l0, tx, ty, kap = res
-            if self._has_hills and abs(l0) > ROAD_HALF_WIDTH_M - 0.5:
-                return None
+            s0, l0, tx, ty, kap = frames[j]
+            ax, ay = anc[j]
             inv = 1.0 / max(1.0 - kap * l0, 0.1)
             z0 = wz[j]
             gx0, gy0 = wg[j]
@@ -407,11 +421,12 @@ class Terrain:
                 s = s0 + (ex * tx + ey * ty) * inv
                 lat = l0 - ex * ty + ey * tx
                 zr, zs, zl = self._road_scalar(s, lat)
-                zw = z0 + gx0 * ex + gy0 * ey + 0.5 * (hxx * ex * ex + 2.0 * hxy * ex * ey
-                                                       + hyy * ey * ey)
+                ux, uy = x + ex - ax, y + ey - ay
+                zw = z0 + gx0 * ux + gy0 * uy + 0.5 * (hxx * ux * ux + 2.0 * hxy * ux * uy
+                                                       + hyy * uy * uy)
                 gs = zs * inv
-                gx = gx0 + hxx * ex + hxy * ey + gs * tx - zl * ty
-                gy = gy0 + hxy * ex + hyy * ey + gs * ty + zl * tx
+                gx = gx0 + hxx * ux + hxy * uy + gs * tx - zl * ty
+                gy = gy0 + hxy * ux + hyy * uy + gs * ty + zl * tx
                 f = zo + dist * dz - zr - zw
                 df = dz - gx * dx - gy * dy
                 dist -= f / (df if df < -1e-3 else -1e-3)
