@@ -7,8 +7,8 @@ PyBullet only integrates the chassis rigid body and, when the suspension bottoms
 the car rolls over, collides the chassis box with the ground.
 
 Ground collision: a heightfield tile sampled from the analytic terrain, streamed with
-the car (re-created about the car when it comes within ``TILE_MARGIN_M`` of the tile
-edge). Only the chassis body touches it, so a coarse grid and the seam of a tile change
+the car (its data replaced and the tile re-centred on the car when the car comes within
+``TILE_MARGIN_M`` of the tile edge). Only the chassis body touches it, so a coarse grid and the seam of a tile change
 do not disturb the wheels; memory stays bounded (one tile at a time, ~9 MB).
 
 PyBullet conventions converted here (the names say both ends): quaternions are scalar
@@ -194,21 +194,24 @@ class World:
         xs, ys, z = self.terrain.grid_heights(xy, TILE_SIZE_M, TILE_RESOLUTION_M)
         n = len(xs)
         z_mid = 0.5 * (float(z.min()) + float(z.max()))  # PyBullet re-centres the field
-        shape = pb.createCollisionShape(
-            pb.GEOM_HEIGHTFIELD,
-            meshScale=[TILE_RESOLUTION_M, TILE_RESOLUTION_M, 1.0],
-            heightfieldData=(z - z_mid).ravel().tolist(),
-            numHeightfieldRows=n,
-            numHeightfieldColumns=n,
-            physicsClientId=c,
-        )
-        body = pb.createMultiBody(0, shape, basePosition=[float(xy[0]), float(xy[1]), z_mid],
-                                  physicsClientId=c)
-        pb.changeDynamics(body, -1, lateralFriction=1.0, physicsClientId=c)
-        if self._tile_body is not None:
-            pb.removeBody(self._tile_body, physicsClientId=c)
-            pb.removeCollisionShape(self._tile_shape, physicsClientId=c)
-        self._tile_body, self._tile_shape = body, shape
+        data = (z - z_mid).ravel().tolist()  # row-major: x (columns) varies fastest
+        if self._tile_body is None:
+            self._tile_shape = pb.createCollisionShape(
+                pb.GEOM_HEIGHTFIELD, meshScale=[TILE_RESOLUTION_M, TILE_RESOLUTION_M, 1.0],
+                heightfieldData=data, numHeightfieldRows=n, numHeightfieldColumns=n,
+                physicsClientId=c)
+            self._tile_body = pb.createMultiBody(0, self._tile_shape, physicsClientId=c)
+            pb.changeDynamics(self._tile_body, -1, lateralFriction=1.0, physicsClientId=c)
+        else:
+            # removeBody fails for heightfields in pybullet 3.2.7; replacing the data in
+            # place keeps one shape (bounded memory) and costs well under a millisecond.
+            pb.createCollisionShape(
+                pb.GEOM_HEIGHTFIELD, meshScale=[TILE_RESOLUTION_M, TILE_RESOLUTION_M, 1.0],
+                heightfieldData=data, numHeightfieldRows=n, numHeightfieldColumns=n,
+                replaceHeightfieldIndex=self._tile_shape, physicsClientId=c)
+        pb.resetBasePositionAndOrientation(
+            self._tile_body, [float(xy[0]), float(xy[1]), z_mid], [0.0, 0.0, 0.0, 1.0],
+            physicsClientId=c)
         self.tile_center = np.array(xy, dtype=float)
         self.tiles_built += 1
 
@@ -256,6 +259,12 @@ class World:
             self.car, com_from_m_origin(p_m_w, C_m_w, self.com_m).tolist(),
             quat_xyzw_from_C(C_m_w), physicsClientId=self.cid)
         pb.resetBaseVelocity(self.car, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
+
+    def ground_ray_height(self, xy: np.ndarray) -> float:
+        """Height (m) of the PyBullet ground tile at xy (2,) by a vertical ray (tests)."""
+        x, y = float(xy[0]), float(xy[1])
+        hit = pb.rayTest([x, y, 1e4], [x, y, -1e4], physicsClientId=self.cid)[0]
+        return float(hit[3][2]) if hit[0] == self._tile_body else math.nan
 
     def close(self) -> None:
         if self.cid is not None and pb.isConnected(self.cid):
