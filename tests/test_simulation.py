@@ -1,0 +1,96 @@
+"""The physics loop with real PyBullet: settling, holding on a slope, driving straight."""
+
+import math
+
+import numpy as np
+import pytest
+
+from vehiclesim.scenario import parse_scenario
+from vehiclesim.simulation import PhysicsSim, component_rngs
+from vehiclesim.vehicle import Commands, VehicleParams, static_ride_height
+
+
+def _scenario(**terrain) -> object:
+    return parse_scenario({
+        "name": "test", "duration_s": 20.0,
+        "route": {"segments": [{"length_m": 2000.0}]},
+        "speed_profile": [{"t_s": 0.0, "speed_mps": 0.0}],
+        "terrain": {"roughness_rms_m": 0.0, **terrain},
+    })
+
+
+class ConstantDriver:
+    """Open-loop commands: isolates the physics from the driver's feedback."""
+
+    def __init__(self, cmd: Commands):
+        self.cmd = cmd
+
+    def reset(self) -> None:
+        pass
+
+    def commands(self, t, chassis) -> Commands:
+        return self.cmd
+
+    def chassis_force_w(self, t, chassis) -> np.ndarray:
+        return np.zeros(3)
+
+
+def _euler_pitch_roll(C_m_w: np.ndarray) -> tuple[float, float]:
+    # C = Rz Rx(pitch) Ry(roll): forward axis y_m has z component sin(pitch).
+    return math.asin(C_m_w[2, 1]), math.atan2(-C_m_w[2, 0], C_m_w[2, 2])
+
+
+def test_settles_at_the_static_ride_height_on_flat_ground():
+    sim = PhysicsSim(_scenario(), seed=1, driver=ConstantDriver(Commands(brake=1.0)))
+    st = sim.settle()
+    assert st.t == 0.0
+    # Spring free lengths are set from the static loads, so the car sits at ride height;
+    # 2 mm covers the settling transient's remainder after 2 s (damped suspension).
+    assert st.p_w[2] == pytest.approx(static_ride_height(sim.params), abs=2e-3)
+    pitch, roll = _euler_pitch_roll(st.C_m_w)
+    assert abs(pitch) < math.radians(0.05) and abs(roll) < math.radians(0.05)
+    assert np.linalg.norm(st.v_w) < 1e-3  # m/s: at rest
+    assert st.wheels.in_contact.all()
+    total = float(st.wheels.load.sum())
+    assert total == pytest.approx(sim.params.mass * sim.world.g, rel=0.01)
+    sim.close()
+
+
+def test_holds_on_a_five_percent_slope_with_brakes():
+    sim = PhysicsSim(_scenario(grades=[{"s_start_m": 0.0, "s_end_m": 500.0,
+                                        "grade_percent": 10.0}]),
+                     seed=1, driver=ConstantDriver(Commands(brake=1.0)))
+    st = sim.settle()
+    hp = st.p_w[:2] + st.C_m_w[:2, 1] * 1.35
+    slope = float(np.linalg.norm(sim.terrain.gradient(hp[None])[0]))
+    assert slope >= 0.05  # the car stands on at least 5 % (grade ramp at the start)
+    p0 = st.p_w.copy()
+    for _ in range(int(3.0 / sim.dt)):
+        st = sim.step()
+    assert np.linalg.norm(st.p_w - p0) < 5e-3  # m over 3 s: held, no creep
+    assert np.linalg.norm(st.v_w) < 1e-3
+    sim.close()
+
+
+def test_drives_straight_at_constant_throttle():
+    sim = PhysicsSim(_scenario(), seed=1, driver=ConstantDriver(Commands(brake=1.0)))
+    sim.settle()
+    sim.driver.cmd = Commands(throttle=0.3)
+    for _ in range(int(8.0 / sim.dt)):
+        st = sim.step()
+    speed = float(np.linalg.norm(st.v_w))
+    assert speed > 8.0  # it accelerates (0.3 of 1200 N m per rear wheel)
+    # A symmetric car on a flat road goes straight: no lateral drift, no yaw.
+    s, lat = sim.route.project(st.p_w[:2])
+    assert abs(lat) < 0.05 and s > 30.0
+    yaw = math.atan2(-st.C_m_w[0, 1], st.C_m_w[1, 1])
+    assert abs(yaw - sim.route.yaw(0.0)) < math.radians(0.1)
+    assert np.all(st.wheels.slip_ratio[2:] > 0.0)  # driven wheels slip a little forward
+    sim.close()
+
+
+def test_component_seeds_are_independent_and_reproducible():
+    a, b = component_rngs(5), component_rngs(5)
+    assert a["terrain"].random() == b["terrain"].random()
+    assert component_rngs(5)["terrain"].random() != component_rngs(6)["terrain"].random()
+    assert VehicleParams().mass > 0
