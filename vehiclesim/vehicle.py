@@ -153,8 +153,13 @@ class VehicleParams:
     # Tyre (magic formula, see module docstring).
     fz_nominal: float = 4000.0  # N, Fz0
     p_kx: float = 22.0  # longitudinal slip stiffness per unit load, 1/(unit slip)
-    p_ky1: float = 100.0  # cornering stiffness scale: C_alpha(Fz0) = 0.8 p_ky1 Fz0, 1/rad
+    p_ky1: float = 25.0  # cornering stiffness scale: C_alpha(Fz0) = 0.8 p_ky1 Fz0, 1/rad
     p_ky2: float = 2.0  # load at which C_alpha saturates, in units of Fz0
+    # Effective rear cornering stiffness / front at equal load: wider rear tyres plus
+    # roll and compliance steer, lumped. The brief's rear-biased CoM (44 % front) with
+    # identical tyres oversteers (load saturation of C_alpha); 1.5 gives a mild
+    # understeer gradient of ~0.8 deg/g in the linear range.
+    rear_cornering_factor: float = 1.5
     c_x: float = 1.40  # shape: sliding friction sin(C pi / 2) = 0.81 of the peak
     c_y: float = 1.30  # shape: sliding friction 0.89 of the peak
     e_x: float = 0.0
@@ -186,11 +191,14 @@ class VehicleParams:
             brakes,
             self.hardpoint_height + self.droop_travel,  # longest spring length in contact
             self.hardpoint_height - self.bump_travel,  # spring length at the bump stop
-            (
-                self.fz_nominal, self.p_dx, self.p_dy, self.p_kx,
-                self.p_ky1 * self.fz_nominal, self.p_ky2 * self.fz_nominal,
-                self.c_x, self.c_y, self.e_x, self.e_y,
-                math.tan(0.5 * math.pi / self.c_x), math.tan(0.5 * math.pi / self.c_y),
+            tuple(
+                (
+                    self.fz_nominal, self.p_dx, self.p_dy, self.p_kx,
+                    self.p_ky1 * self.fz_nominal * scale, self.p_ky2 * self.fz_nominal,
+                    self.c_x, self.c_y, self.e_x, self.e_y,
+                    math.tan(0.5 * math.pi / self.c_x), math.tan(0.5 * math.pi / self.c_y),
+                )
+                for scale in (1.0, 1.0, self.rear_cornering_factor, self.rear_cornering_factor)
             ),
         )
         object.__setattr__(self, "_d", d)
@@ -333,7 +341,7 @@ def _tyre(k: tuple, fz: float, mu: float, kappa: float, ta: float) -> tuple[floa
     """Combined-slip magic formula (see the module docstring) for load ``fz`` > 0 N.
 
     Returns (F_x forward, F_y left, dF_x/dkappa clipped >= 0, D_x, D_y, kappa_pk,
-    alpha_pk). ``k`` is ``VehicleParams._d[6]``. One function for speed: it runs four
+    alpha_pk). ``k`` is ``VehicleParams._d[6][wheel]``. One function for speed: it runs four
     times per physics step."""
     fz0, pdx, pdy, pkx, ky1, ky2, cx, cy, ex, ey, tx, ty = k
     mu = max(mu, 1e-3)
@@ -372,13 +380,14 @@ def _tyre(k: tuple, fz: float, mu: float, kappa: float, ta: float) -> tuple[floa
 
 
 def tyre_forces(params: VehicleParams, fz: float, mu: float, kappa: float,
-                tan_alpha: float) -> tuple[float, float]:
+                tan_alpha: float, wheel: int = 0) -> tuple[float, float]:
     """Steady-state tyre forces (N): (F_x along the wheel heading, F_y to the left) for
     load ``fz`` (N), road friction ``mu``, slip ratio ``kappa`` and ``tan(alpha)`` (alpha
-    + when the contact patch slides to the left, so F_y < 0 then)."""
+    + when the contact patch slides to the left, so F_y < 0 then) on ``wheel`` (index in
+    WHEEL_NAMES: the rear tyres are stiffer in cornering, see ``rear_cornering_factor``)."""
     if fz <= 0.0:
         return 0.0, 0.0
-    out = _tyre(params._d[6], fz, mu, kappa, tan_alpha)
+    out = _tyre(params._d[6][wheel], fz, mu, kappa, tan_alpha)
     return out[0], out[1]
 
 
@@ -520,7 +529,7 @@ def wheel_forces(
         # I (omega_n - omega_o) = dt (T_d - r F) - friction, with F linearised about
         # kappa_o: F = F0 + K (kappa_n - kappa_o) + c_low (r omega_n - vx).
         ko = ka0[i]
-        fx_o, fy, kx, dx, dy, kpk, apk = _tyre(tk, fz, mus[i], ko, ta)
+        fx_o, fy, kx, dx, dy, kpk, apk = _tyre(tk[i], fz, mus[i], ko, ta)
         lim = (vl if vl > 0.0 else -vl) / vc
         lim = max(lim, apk)
         if ta > lim or ta < -lim:
