@@ -215,7 +215,7 @@ def test_radar_scale_factor_is_gauss_markov_with_its_correlation_time():
     radar = VirtualRadar(cfg, 1, np.random.default_rng(9))
     for k in range(30000):
         radar.step(_static_row(10.0 * k))
-    t, dK = radar.dK_series()
+    _t, dK = radar.dK_series()
     rho = np.sum(dK[1:] * dK[:-1]) / np.sum(dK[:-1] ** 2)
     tau = -10.0 / math.log(rho)
     assert tau == pytest.approx(300.0, rel=0.20)
