@@ -182,7 +182,7 @@ def _physics_source(scenario: Scenario, seed_seq: np.random.SeedSequence) -> tup
 ]:
     from vehiclesim.simulation import PhysicsSim
 
-    sim = PhysicsSim(scenario, seed_seq)
+    sim = PhysicsSim(scenario, int(seed_seq.generate_state(1)[0]))
     first = sim.settle()
 
     def states() -> Iterator[ChassisState]:
@@ -500,8 +500,21 @@ def _open_recorder(out: Path, scenario: Scenario, sim: Any) -> Any:
 
     rec = Recorder(out / "recording.rrd", "vehiclesim", recording_name=scenario.name)
     if sim is not None:
-        sim.log_static(rec)
+        _log_terrain(rec, sim, scenario)
+    # a full-size car body over the m origin (rear axle centre), RFU
+    rec.log_car_box(np.array([0.9, 2.25, 0.55]), np.array([0.0, 1.35, 0.45]))
     return rec
+
+
+def _log_terrain(rec: Any, sim: Any, scenario: Scenario, tile_m: float = 160.0,
+                 resolution_m: float = 4.0) -> None:
+    """Square terrain tiles centred along the route (drawn once, static)."""
+    route = sim.route
+    length = scenario.route_length_m
+    centres = [route.point(s) for s in np.arange(0.0, length + tile_m, 0.8 * tile_m)]
+    for i, c in enumerate(centres):
+        vertices, faces, colors = sim.terrain.mesh(np.asarray(c), tile_m, resolution_m)
+        rec.log_static_terrain(vertices, faces, colors, tile=i)
 
 
 def _record_truth_signals(recorder: Any, t: float, row: TruthRow) -> None:
