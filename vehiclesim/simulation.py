@@ -124,7 +124,12 @@ class PhysicsSim:
         st = self.state
         C = st.C_m_w
         hp_w = st.p_w + self._hp_m @ C.T
-        v_hp_w = self._v_com + np.cross(self._omega_w, hp_w - self._p_com)
+        r = hp_w - self._p_com
+        w = self._omega_w
+        # omega x r by hand: np.cross costs ~20 us on small arrays.
+        v_hp_w = self._v_com + np.column_stack((w[1] * r[:, 2] - w[2] * r[:, 1],
+                                                w[2] * r[:, 0] - w[0] * r[:, 2],
+                                                w[0] * r[:, 1] - w[1] * r[:, 0]))
         down = np.broadcast_to(-C[:, 2], (4, 3))
         hit, dist, point, normal, mu = self.terrain.ray_cast(hp_w, down, self._ray_len,
                                                              self._s_hint)

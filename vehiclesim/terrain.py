@@ -32,6 +32,7 @@ its 12 m shoulders are always smooth.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -152,12 +153,29 @@ class Terrain:
         self.last_ray_s: np.ndarray | None = None
         self.ray_newton_steps = 3  # the normal is taken at the second estimate
         # Python-float tables for the per-step scalar ray cast.
-        self._grades_py = list(zip(self._g_a.tolist(), self._g_b.tolist(),
-                                   self._g_val.tolist(), self._g_w.tolist(), strict=True))
         self._bumps_py = list(zip(self._b_s.tolist(), self._b_h.tolist(), self._b_L.tolist(),
                                   strict=True))
         self._patches_py = [(p.s_start_m, p.s_end_m, p.lateral_min_m, p.lateral_max_m, p.mu)
                             for p in cfg.patches]
+        # Grade profile as a piecewise-linear g(s) on sorted breakpoints, so the scalar
+        # path costs one bisection whatever the number of grades.
+        if self._g_val.size:
+            h = 0.5 * self._g_w
+            bp = np.unique(np.concatenate((self._g_a - h, self._g_a + h, self._g_b - h,
+                                           self._g_b + h)))
+            Ra, ra = ramp_integral(bp[:, None] - self._g_a, self._g_w)
+            Rb, rb = ramp_integral(bp[:, None] - self._g_b, self._g_w)
+            G = (Ra - Rb) @ self._g_val
+            g = (ra - rb) @ self._g_val
+            slope = np.append(np.diff(g) / np.diff(bp), 0.0)
+            self._grade_bp = bp.tolist()
+            self._grade_rows = np.column_stack((bp, G, g, slope)).tolist()
+        else:
+            self._grade_bp, self._grade_rows = [], []
+        order = np.argsort(self._b_s - 0.5 * self._b_L) if self._b_s.size else np.array([], int)
+        self._bump_starts = (self._b_s - 0.5 * self._b_L)[order].tolist()
+        self._bump_max_len = float(self._b_L.max()) if self._b_L.size else 0.0
+        self._bumps_py = [self._bumps_py[i] for i in order.tolist()]
         k = rough.k_xy
         # Hessian weights of the roughness waves: d2z/dxdx etc. = -sum A k_a k_b cos.
         self._rough_kk = np.column_stack((k[:, 0] ** 2, k[:, 0] * k[:, 1], k[:, 1] ** 2))
@@ -320,13 +338,12 @@ class Terrain:
         :meth:`_surface`)."""
         z = 0.0
         dz_ds = 0.0
-        for a, b, g, w in self._grades_py:
-            h = 0.5 * w
-            va = min(max(s - a + h, 0.0), w)
-            vb = min(max(s - b + h, 0.0), w)
-            z += g * (0.5 * va * va / w + max(s - a - h, 0.0)
-                      - 0.5 * vb * vb / w - max(s - b - h, 0.0))
-            dz_ds += g * (va - vb) / w
+        i = bisect.bisect_right(self._grade_bp, s) - 1
+        if i >= 0:
+            s_k, G_k, g_k, sl = self._grade_rows[i]
+            u = s - s_k
+            z = G_k + u * (g_k + 0.5 * sl * u)
+            dz_ds = g_k + sl * u
         dz_dl = 0.0
         al = -lat if lat < 0.0 else lat
         sign = -1.0 if lat < 0.0 else (1.0 if lat > 0.0 else 0.0)
@@ -334,7 +351,10 @@ class Terrain:
             tt = min(max((al - ROAD_HALF_WIDTH_M) / SHOULDER_M, 0.0), 1.0)
             rho = 1.0 - tt * tt * (3.0 - 2.0 * tt)
             drho = -6.0 * tt * (1.0 - tt) / SHOULDER_M * sign
-            for sb, hb, Lb in self._bumps_py:
+            # Bumps sorted by start: only those starting within one bump length before s.
+            lo = bisect.bisect_left(self._bump_starts, s - self._bump_max_len)
+            hi = bisect.bisect_right(self._bump_starts, s)
+            for sb, hb, Lb in self._bumps_py[lo:hi]:
                 u = 2.0 * math.pi * (s - sb) / Lb
                 if -math.pi < u < math.pi:
                     B = 0.5 * hb * (1.0 + math.cos(u))

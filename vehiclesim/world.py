@@ -65,8 +65,11 @@ def m_origin_from_com(
     com_m: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Position and velocity (3,) of the m origin from the CoM's (rigid body)."""
-    r_w = C_m_w @ com_m  # m origin -> CoM
-    return p_com_w - r_w, v_com_w - np.cross(omega_w, r_w)
+    r = C_m_w @ com_m  # m origin -> CoM
+    w = omega_w
+    w_x_r = np.array((w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2],
+                      w[0] * r[1] - w[1] * r[0]))  # np.cross is slow on (3,) arrays
+    return p_com_w - r, v_com_w - w_x_r
 
 
 def com_from_m_origin(p_m_w: np.ndarray, C_m_w: np.ndarray, com_m: np.ndarray) -> np.ndarray:
