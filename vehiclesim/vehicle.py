@@ -87,6 +87,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -274,9 +275,9 @@ class Contact:
     mu: np.ndarray
 
 
-@dataclass(frozen=True)
-class WheelDynamics:
-    """Wheel states carried between steps, each (4,).
+class WheelDynamics(NamedTuple):
+    """Wheel states carried between steps, each (4,). Immutable (a named tuple: five
+    times cheaper to build than a frozen dataclass, and it is built every step).
 
     omega     rad/s spin (+ rolling forward)
     kappa     relaxed longitudinal slip (the tyre's longitudinal deflection / sigma_x)
@@ -344,7 +345,7 @@ def _tyre(k: tuple, fz: float, mu: float, kappa: float, ta: float) -> tuple[floa
     alpha_pk). ``k`` is ``VehicleParams._d[6][wheel]``. One function for speed: it runs four
     times per physics step."""
     fz0, pdx, pdy, pkx, ky1, ky2, cx, cy, ex, ey, tx, ty = k
-    mu = max(mu, 1e-3)
+    mu = mu if mu > 1e-3 else 1e-3  # noqa: FURB136
     dfz = (fz - fz0) / fz0
     dx = mu * fz * (1.0 + pdx * dfz)
     dy = mu * fz * (1.0 + pdy * dfz)
@@ -376,7 +377,8 @@ def _tyre(k: tuple, fz: float, mu: float, kappa: float, ta: float) -> tuple[floa
     fy0 = dy * math.sin(cy * math.atan(bs))
     # d/dkappa of (x/rho) fx0(rho kpk): secant part (lateral share) + tangent part.
     kk = (y * y / r2) * fx0 / (rho * kpk) + (x * x / r2) * dfx0
-    return (x / rho * fx0, -y / rho * fy0, max(0.0, kk), dx, dy, kpk, apk)
+    kk = kk if kk > 0.0 else 0.0  # noqa: FURB136
+    return (x / rho * fx0, -y / rho * fy0, kk, dx, dy, kpk, apk)
 
 
 def tyre_forces(params: VehicleParams, fz: float, mu: float, kappa: float,
@@ -404,6 +406,11 @@ def _friction_step(denom: float, p_mom: float, t_fric_dt: float) -> float:
     if p_mom < -t_fric_dt:
         return (p_mom + t_fric_dt) / denom
     return 0.0
+
+
+# The per-step code below uses plain floats (numpy on (4,) arrays costs ~1 us per
+# operation) and conditional expressions instead of min()/max() (7x cheaper in CPython):
+# it runs every physics step.
 
 
 def wheel_forces(
@@ -450,9 +457,11 @@ def wheel_forces(
 
     dl, dr = ackermann_angles(p, cmd.steer)
     steer = (dl, dr, 0.0, 0.0)
+    sin_d = (math.sin(dl), math.sin(dr), 0.0, 0.0)
+    cos_d = (math.cos(dl), math.cos(dr), 1.0, 1.0)
     t_drive = _drive_torque(p, cmd.throttle, 0.5 * (om0[2] + om0[3]))
     brake = cmd.brake
-    brake = 0.0 if brake < 0.0 else (min(brake, 1.0))
+    brake = 0.0 if brake < 0.0 else (1.0 if brake > 1.0 else brake)  # noqa: FURB136
 
     # Spring lengths first: the anti-roll bars couple left and right.
     length = [len_max] * 4
@@ -471,9 +480,10 @@ def wheel_forces(
     if use_rate:
         wx, wy, wz = omega_w.tolist()
 
-    force = [0.0] * 12
-    # Output rows: omega, load, slip ratio, slip angle, kappa', tan(alpha').
-    out = [0.0] * 24
+    # One output buffer: omega, load, slip ratio, slip angle, kappa', tan(alpha'),
+    # steer (4 each), then the forces (4 x 3).
+    out = [0.0] * 40
+    out[24:28] = steer
     incon = [False] * 4
     for i in range(4):
         t_d = t_drive if i >= 2 else 0.0
@@ -482,7 +492,7 @@ def wheel_forces(
         if touch[i]:
             n0, n1, n2 = nrm[i]
             zn = z0 * n0 + z1 * n1 + z2 * n2
-            zn = max(zn, 0.1)
+            zn = zn if zn > 0.1 else 0.1  # noqa: FURB136 (the car on its side)
             v0, v1, v2 = vh[i]
             rate = -(v0 * n0 + v1 * n1 + v2 * n2) / zn
             li = length[i]
@@ -499,7 +509,7 @@ def wheel_forces(
             continue
 
         # Tyre axes: heading after steer projected onto the contact plane; left = n x f.
-        sd, cd = math.sin(steer[i]), math.cos(steer[i])
+        sd, cd = sin_d[i], cos_d[i]
         h0 = cd * y0 - sd * x0
         h1 = cd * y1 - sd * x1
         h2 = cd * y2 - sd * x2
@@ -520,7 +530,7 @@ def wheel_forces(
         vx = v0 * f0 + v1 * f1 + v2 * f2
         vl = v0 * l0 + v1 * l1 + v2 * l2
         avx = vx if vx > 0.0 else -vx
-        vc = max(v_clip, avx)
+        vc = avx if avx > v_clip else v_clip  # noqa: FURB136
 
         # Lateral relaxation, backward Euler (unconditionally stable, exact steady
         # state); clipped to the peak slip at low speed (the tyre slides, no wind-up).
@@ -531,7 +541,7 @@ def wheel_forces(
         ko = ka0[i]
         fx_o, fy, kx, dx, dy, kpk, apk = _tyre(tk[i], fz, mus[i], ko, ta)
         lim = (vl if vl > 0.0 else -vl) / vc
-        lim = max(lim, apk)
+        lim = lim if lim > apk else apk  # noqa: FURB136
         if ta > lim or ta < -lim:
             ta = lim if ta > 0.0 else -lim
 
@@ -556,7 +566,7 @@ def wheel_forces(
         ka = a + b * w
         fx = g + hh * w  # the force the wheel saw: F0 + K (kappa_n - kappa_o) + damper
         lim = abs(w * r - vx) / vc
-        lim = max(lim, kpk)
+        lim = lim if lim > kpk else kpk  # noqa: FURB136
         if ka > lim or ka < -lim:
             ka = lim if ka > 0.0 else -lim
 
@@ -576,11 +586,11 @@ def wheel_forces(
                 ka = lim if ka > 0.0 else -lim
 
         incon[i] = True
-        j = 3 * i
-        force[j] = fz * n0 + fx * f0 + fy * l0
-        force[j + 1] = fz * n1 + fx * f1 + fy * l1
-        force[j + 2] = fz * n2 + fx * f2 + fy * l2
-        vden = max(v_eps, avx)
+        j = 28 + 3 * i
+        out[j] = fz * n0 + fx * f0 + fy * l0
+        out[j + 1] = fz * n1 + fx * f1 + fy * l1
+        out[j + 2] = fz * n2 + fx * f2 + fy * l2
+        vden = avx if avx > v_eps else v_eps  # noqa: FURB136
         out[i] = w
         out[4 + i] = fz
         out[8 + i] = (w * r - vx) / vden
@@ -596,6 +606,6 @@ def wheel_forces(
         in_contact=np.array(incon),
         slip_ratio=arr[8:12],
         slip_angle=arr[12:16],
-        steer=np.array(steer),
+        steer=arr[24:28],
     )
-    return np.array(force).reshape(4, 3), WheelDynamics(om, arr[16:20], arr[20:24]), state
+    return arr[28:40].reshape(4, 3), WheelDynamics(om, arr[16:20], arr[20:24]), state
