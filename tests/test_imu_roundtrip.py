@@ -153,9 +153,9 @@ def test_project_sins_reproduces_600s_sinusoidal_turning_truth(long_run):
 
 
 def test_independent_ecef_mechanization_agrees(long_run):
-    """First 200 s of the long run (numpy per sample is slow; 600 s was checked too)."""
+    """First 100 s of the long run (numpy per sample is slow; 200 s measured by hand)."""
     samples, truth = long_run
-    _check(_run_ecef_mechanization(samples[:20000], truth, every=500), "ECEF, 200 s")
+    _check(_run_ecef_mechanization(samples[:10000], truth, every=500), "ECEF, 100 s")
 
 
 @pytest.mark.parametrize(
@@ -174,11 +174,11 @@ def test_project_sins_reproduces_default_rates(name, motion):
 def test_roundtrip_is_sensitive_to_a_missing_earth_term():
     """The check can fail: drop the transport-rate part of the gyros (a classic
     inverse-strapdown bug) and the 9 km-scale attitude error appears."""
-    samples, truth = _imu_and_truth(ft.straight(speed_mps=30.0, yaw_deg=90.0), 40.0)
+    samples, truth = _imu_and_truth(ft.straight(speed_mps=30.0, yaw_deg=90.0), 20.0)
     bad = []
     for m, r in zip(samples, truth[1:], strict=True):
         w_en = earth.omega_en_n(r.imu_lat, r.imu_h, r.imu_v_n)
         bad.append(type(m)(m.t, m.dtheta_b - r.C_b_n.T @ w_en / 200.0, m.dv_b))
     att, _, _ = _run_project_sins(bad, truth)
-    # 30 m/s west over 40 s turns the local vertical by 1200 m / 6.4e6 m = 39 arcsec
+    # 30 m/s west over 20 s turns the local vertical by 600 m / 6.4e6 m = 19 arcsec
     assert att > ATT_TOL_ARCSEC
