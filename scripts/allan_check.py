@@ -2,7 +2,7 @@
 per-sample path (analytic static truth -> TruthBuilder -> VirtualImu), and the radar
 scale-factor correlation time. Prints numbers; takes a few minutes for an hour.
 
-    .venv/bin/python scripts/allan_check.py [--seconds 3600] [--seed 1]
+    PYTHONPATH=. .venv/bin/python scripts/allan_check.py [--seconds 3600] [--seed 1]
 """
 
 from __future__ import annotations

@@ -84,6 +84,11 @@ class VirtualRadar:
         self._dKs.append(dK)
         return SpeedSample(row.t, v * (1.0 + dK) + noise, "radar")
 
+    @property
+    def dK(self) -> float:
+        """The true scale-factor error of the latest sample (0 before the first)."""
+        return self._dK
+
     def dK_series(self) -> tuple[np.ndarray, np.ndarray]:
         """``(t, dK)`` arrays, one entry per emitted sample."""
         return np.array(self._t), np.array(self._dKs)
