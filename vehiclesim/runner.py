@@ -32,7 +32,14 @@ from align.strapdown import NavState
 from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.suite import SensorSuite, TrueSensorErrors
 from vehiclesim.summary import build_summary, write_json_atomic
-from vehiclesim.truth import TruthBuilder, TruthLog, TruthRow
+from vehiclesim.truth import (
+    TruthBuilder,
+    TruthLog,
+    TruthRow,
+    sensor_log_truth_values,
+    truth_log_from_npz,
+    truth_rows,
+)
 from vehiclesim.truth_types import WHEEL_NAMES, ChassisState
 
 DEG = math.pi / 180.0
@@ -191,6 +198,19 @@ def _physics_source(scenario: Scenario, seed_seq: np.random.SeedSequence) -> tup
             yield sim.step()
 
     return states(), sim
+
+
+Row = tuple[TruthRow, np.ndarray, np.ndarray]  # truth, world position, C_m_w
+
+
+def _built_rows(states: Iterable[ChassisState], builder: TruthBuilder) -> Iterator[Row]:
+    for state in states:
+        yield builder.step(state), state.p_w, state.C_m_w
+
+
+def _replayed_rows(path: str | Path, origin: tuple[float, float, float]) -> Iterator[Row]:
+    for row in truth_rows(truth_log_from_npz(path)):
+        yield row, local_xy(row.lat, row.lon, row.h, origin), row.C_m_n
 
 
 class _Scalars:
@@ -390,31 +410,39 @@ def run_scenario(
     record: bool = True,
     progress: ProgressFn | None = None,
     chassis_source: Iterable[ChassisState] | None = None,
+    truth_replay: str | Path | None = None,
     save_physics_truth: bool = True,
 ) -> dict[str, Any]:
-    """Run one scenario live and return its summary (also written to ``summary.json``).
+    """Run one scenario and return its summary (also written to ``summary.json``).
 
-    ``chassis_source``: an iterable of chassis states to use instead of PyBullet (the
-    analytic sources of :mod:`vehiclesim.fake_truth`); it must start at t = 0 and step
-    at the scenario's physics rate.
+    The truth comes from PyBullet (default), from ``chassis_source`` (an iterable of
+    chassis states, e.g. the analytic sources of :mod:`vehiclesim.fake_truth`, starting
+    at t = 0 and stepping at the physics rate), or from ``truth_replay``: the
+    ``truth_physics.npz`` of an earlier run of the same scenario, replayed through fresh
+    sensors (this seed) and the aligner without PyBullet -- how Monte Carlo campaigns
+    vary the sensor noise over one physical drive.
     """
     seed = scenario.seed if seed is None else int(seed)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ss_physics, ss_sensors, ss_align = np.random.SeedSequence(seed).spawn(3)
 
-    sim = None
-    if chassis_source is None:
-        states, sim = _physics_source(scenario, ss_physics)
-    else:
-        states = iter(chassis_source)
-    suite = SensorSuite(scenario, ss_sensors)
-    true_vals = _TrueValues.from_errors(suite.true_errors)
-    truth_log = TruthLog() if save_physics_truth else None
-    builder = TruthBuilder(scenario, truth_log)
     s = scenario.sensors
     o = scenario.origin
     origin = (math.radians(o.lat_deg), math.radians(o.lon_deg), o.h_m)
+    sim = None
+    truth_log = None
+    if truth_replay is not None:
+        rows = _replayed_rows(truth_replay, origin)
+    else:
+        if chassis_source is None:
+            states, sim = _physics_source(scenario, ss_physics)
+        else:
+            states = iter(chassis_source)
+        truth_log = TruthLog() if save_physics_truth else None
+        rows = _built_rows(states, TruthBuilder(scenario, truth_log))
+    suite = SensorSuite(scenario, ss_sensors)
+    true_vals = _TrueValues.from_errors(suite.true_errors)
     config = aligner_config(scenario)
     recorder = _open_recorder(out, scenario, sim) if record else None
     logs: LogWriter | None = None
@@ -424,9 +452,8 @@ def run_scenario(
     pose_every = max(1, scenario.physics.rate_hz // 25)
     t = 0.0
     try:
-        for k, state in enumerate(states):
-            t = state.t
-            row = builder.step(state)
+        for k, (row, p_w, C_m_w) in enumerate(rows):
+            t = row.t
             if session is None:
                 # t = 0: the coarse alignment hands over to the fine alignment
                 nav0 = coarse_given(scenario, row, np.random.default_rng(ss_align))
@@ -439,16 +466,16 @@ def run_scenario(
                 logs = LogWriter(out, meta)
                 session = AlignmentSession(config, nav0, out, recorder, true_vals,
                                            s.imu.rate_hz, progress, scenario.duration_s)
-            for msg in suite.step(state, row):
+            for msg in suite.step(None, row):
                 logs.write(msg)
                 session.feed(msg)
             if session.imu_now:
-                logs.write_truth(_log_truth_values(row))
+                logs.write_truth(sensor_log_truth_values(row))
             session.score(t, row.C_b_n, suite.true_errors.radar.dK,
                           local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin), origin)
             if recorder is not None:
                 if k % pose_every == 0:
-                    recorder.log_pose(t, state.p_w, quat_from_rotation_matrix(state.C_m_w))
+                    recorder.log_pose(t, p_w, quat_from_rotation_matrix(C_m_w))
                     _record_truth_signals(recorder, t, row)
                 # physics events: take-off / landing and slide start / end
                 if row.airborne != was_airborne:
@@ -475,8 +502,9 @@ def run_scenario(
         raise RuntimeError("the chassis source produced no state")
     if truth_log is not None:
         np.savez_compressed(out / "truth_physics.npz", **truth_log.as_dict())
+    source = "live" if truth_replay is None else f"truth replay {truth_replay}"
     summary = session.summary(scenario.name, seed, t, config,
-                              {"ideal_sensors": suite.ideal, "source": "live"})
+                              {"ideal_sensors": suite.ideal, "source": source})
     write_json_atomic(out / "summary.json", summary)
     return summary
 
@@ -484,15 +512,6 @@ def run_scenario(
 def _dk_true(errors: TrueSensorErrors, t: float) -> float | None:
     """The radar's true scale-factor error at its latest sample."""
     return errors.radar.dK
-
-
-def _log_truth_values(row: TruthRow) -> list[float]:
-    """A ``truth.csv`` row of the log format (IMU point, C_b^n)."""
-    q = quat_from_rotation_matrix(row.C_b_n)
-    v = row.imu_v_n
-    sr = row.wheels.slip_ratio
-    return [row.t, row.imu_lat, row.imu_lon, row.imu_h, v[0], v[1], v[2], *q,
-            row.side_slip_deg, float(row.airborne), *sr]
 
 
 def _open_recorder(out: Path, scenario: Scenario, sim: Any) -> Any:

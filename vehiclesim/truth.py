@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -342,3 +343,49 @@ def sensor_log_truth_values(row: TruthRow) -> list[float]:
         *quat_from_C_f(row.C_b_n.tolist()), row.side_slip_deg, float(row.airborne),
         *row.wheels.slip_ratio.tolist(),
     ]
+
+
+def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
+    """The rows of a saved truth log as :class:`TruthRow` again (the inverse of
+    :func:`truth_row_values`), so a saved physics run can be replayed through the
+    sensors and the aligner without PyBullet."""
+    from align.rotations import rotation_matrix_from_quat
+
+    cols = log.columns
+
+    def block(names: tuple[str, ...]) -> np.ndarray:
+        return np.stack([log[n] for n in names], axis=1)
+
+    q_m = block(("q_w", "q_x", "q_y", "q_z"))
+    q_b = block(("imu_q_w", "imu_q_x", "imu_q_y", "imu_q_z"))
+    v = block(("v_e", "v_n", "v_u"))
+    vi = block(("imu_v_e", "imu_v_n", "imu_v_u"))
+    w = block(("omega_x", "omega_y", "omega_z"))
+    wheel = {p: block(_wheel_cols(p)) for p in
+             ("wheel_omega", "load", "contact", "slip_ratio", "slip_angle", "steer")}
+    scalars = {c: log[c] for c in ("t", "lat", "lon", "h", "imu_lat", "imu_lon", "imu_h",
+                                    "side_slip_deg", "airborne") if c in cols}
+    for i in range(len(log)):
+        yield TruthRow(
+            float(scalars["t"][i]), float(scalars["lat"][i]), float(scalars["lon"][i]),
+            float(scalars["h"][i]), v[i], rotation_matrix_from_quat(q_m[i]), w[i],
+            float(scalars["imu_lat"][i]), float(scalars["imu_lon"][i]),
+            float(scalars["imu_h"][i]), vi[i], rotation_matrix_from_quat(q_b[i]),
+            WheelState(
+                omega=wheel["wheel_omega"][i], load=wheel["load"][i],
+                in_contact=wheel["contact"][i] > 0.5, slip_ratio=wheel["slip_ratio"][i],
+                slip_angle=wheel["slip_angle"][i], steer=wheel["steer"][i],
+            ),
+            float(scalars["side_slip_deg"][i]), bool(scalars["airborne"][i] > 0.5),
+        )
+
+
+def truth_log_from_npz(path: str | Path) -> TruthLog:
+    """Load ``truth_physics.npz`` (columns as arrays) written by a live run."""
+    with np.load(path) as z:
+        columns = tuple(c for c in TRUTH_LOG_COLUMNS if c in z.files)
+        data = np.column_stack([z[c] for c in columns])
+    log = TruthLog(columns, chunk_rows=max(1, data.shape[0]))
+    log._data[: data.shape[0]] = data
+    log._n = data.shape[0]
+    return log
