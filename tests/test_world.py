@@ -33,26 +33,58 @@ def world():
 
 
 def test_urdf_named_links_masses_and_inertia(world):
-    c, car = world.cid, world.car
-    names = {pb.getJointInfo(car, j, physicsClientId=c)[1].decode()
-             for j in range(pb.getNumJoints(car, physicsClientId=c))}
-    for w in WHEEL_NAMES:
-        assert {f"suspension_{w}", f"steer_{w}", f"spin_{w}"} <= names
-    steer_fl = pb.getJointInfo(car, world.joint_index["steer_fl"], physicsClientId=c)
-    assert steer_fl[8] == pytest.approx(-math.radians(35.0)) and steer_fl[9] == pytest.approx(
-        math.radians(35.0))
-    p = VehicleParams()
-    mass, _, inertia = pb.getDynamicsInfo(car, -1, physicsClientId=c)[:3]
+    c = pb.connect(pb.DIRECT)
+    try:
+        car = pb.loadURDF(str(CAR_URDF), flags=pb.URDF_USE_INERTIA_FROM_FILE,
+                          physicsClientId=c)
+        joints = {}
+        for j in range(pb.getNumJoints(car, physicsClientId=c)):
+            ji = pb.getJointInfo(car, j, physicsClientId=c)
+            joints[ji[1].decode()] = ji
+        p = VehicleParams()
+        for w in WHEEL_NAMES:
+            assert joints[f"suspension_{w}"][2] == pb.JOINT_PRISMATIC
+            assert joints[f"steer_{w}"][2] == pb.JOINT_REVOLUTE
+            assert joints[f"spin_{w}"][2] == pb.JOINT_REVOLUTE  # continuous: no limits
+            assert joints[f"spin_{w}"][12].decode() == f"wheel_{w}"
+            assert joints[f"suspension_{w}"][8] == pytest.approx(-p.droop_travel)
+            assert joints[f"suspension_{w}"][9] == pytest.approx(p.bump_travel)
+        assert joints["steer_fl"][8] == pytest.approx(-math.radians(35.0))
+        assert joints["steer_fr"][9] == pytest.approx(math.radians(35.0))
+        mass, _, inertia, com = pb.getDynamicsInfo(car, -1, physicsClientId=c)[:4]
+        assert mass == pytest.approx(p.mass)
+        np.testing.assert_allclose(inertia, p.inertia_m)
+        np.testing.assert_allclose(com, p.com_m, atol=1e-9)
+        # Wheel links: no collision shape, negligible mass.
+        for w in WHEEL_NAMES:
+            link = joints[f"spin_{w}"][0]
+            assert pb.getCollisionShapeData(car, link, physicsClientId=c) == ()
+            assert pb.getDynamicsInfo(car, link, physicsClientId=c)[0] < 0.1
+    finally:
+        pb.disconnect(c)
+    # The simulated chassis: one rigid body with the URDF's mass and inertia, no damping.
+    mass, friction, inertia, com = pb.getDynamicsInfo(world.car, -1,
+                                                      physicsClientId=world.cid)[:4]
     assert mass == pytest.approx(p.mass)
     np.testing.assert_allclose(inertia, p.inertia_m)
-    links = sum(pb.getDynamicsInfo(car, j, physicsClientId=c)[0]
-                for j in range(pb.getNumJoints(car, physicsClientId=c)))
-    assert links < 1e-3 * mass  # wheel links are drawing only
+    np.testing.assert_allclose(com, p.com_m, atol=1e-9)
+    assert friction == pytest.approx(0.6)
+    assert pb.getNumJoints(world.car, physicsClientId=world.cid) == 0
     np.testing.assert_allclose(world.hardpoints_m, p.hardpoints_m, atol=1e-9)
     assert world.wheel_radius == pytest.approx(p.wheel_radius)
-    dyn = pb.getDynamicsInfo(car, -1, physicsClientId=c)
-    assert dyn[1] == pytest.approx(0.6)  # chassis lateral friction set
-    assert CAR_URDF.exists()
+    # Body bottom above the ground at rest: collides only when the suspension bottoms out.
+    (frame, half) = world.collision_box_m
+    assert frame[2] - half[2] > -p.wheel_radius + p.bump_travel
+
+
+def test_world_rejects_a_car_that_disagrees_with_the_params():
+    sc = load_scenario("smoke")
+    path = RoutePath.from_scenario(sc.route, 0.0)
+    ter = Terrain.from_scenario(sc.terrain, path, np.random.default_rng(0))
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match="differ"):
+        World(sc, ter, replace(VehicleParams(), wheel_radius=0.33))
 
 
 def test_quaternion_and_com_conversions():

@@ -417,12 +417,8 @@ class Terrain:
         else:
             wz, wg, wh = [0.0] * k, [(0.0, 0.0)] * k, [(0.0, 0.0, 0.0)] * k
         anc = anchors.tolist()
-        hit = np.empty(k, dtype=bool)
-        dist_out = np.empty(k)
-        point = np.empty((k, 3))
-        normal = np.empty((k, 3))
-        mu = np.empty(k)
-        s_out = np.empty(k)
+        # Python lists, converted once at the end: numpy item assignment is slow.
+        hit, dist_out, point, normal, mu, s_out = [], [], [], [], [], []
         n_steps = self.ray_newton_steps
         for j in range(k):
             x, y, zo = ol[j]
@@ -451,15 +447,16 @@ class Terrain:
                 df = dz - gx * dx - gy * dy
                 dist -= f / (df if df < -1e-3 else -1e-3)
             ok = 0.0 <= dist <= max_length
-            hit[j] = ok
-            dist_out[j] = dist if ok else max_length
-            point[j] = (x + dist * dx, y + dist * dy, zo + dist * dz)
+            hit.append(ok)
+            dist_out.append(dist if ok else max_length)
+            point.append((x + dist * dx, y + dist * dy, zo + dist * dz))
             nn = 1.0 / math.sqrt(gx * gx + gy * gy + 1.0)
-            normal[j] = (-gx * nn, -gy * nn, nn)
-            mu[j] = self._friction_scalar(s, lat)
-            s_out[j] = s0
-        self.last_ray_s = s_out
-        return hit, dist_out, point, normal, mu
+            normal.append((-gx * nn, -gy * nn, nn))
+            mu.append(self._friction_scalar(s, lat))
+            s_out.append(s0)
+        self.last_ray_s = np.array(s_out)
+        return (np.array(hit), np.array(dist_out), np.array(point), np.array(normal),
+                np.array(mu))
 
     def ray_cast(
         self,

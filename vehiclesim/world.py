@@ -123,25 +123,36 @@ class World:
         xy0 = np.zeros((1, 2))
         C0 = C_m_w_on_surface(yaw0, terrain.normal(xy0)[0])
         p0 = np.array((0.0, 0.0, float(terrain.height(xy0)[0]))) + C0[:, 2] * static_ride_height(params)
-        self.car = pb.loadURDF(
-            str(urdf_path),
-            basePosition=p0.tolist(),
-            baseOrientation=quat_xyzw_from_C(C0),
-            flags=pb.URDF_USE_INERTIA_FROM_FILE,
-            physicsClientId=c,
-        )
-        # loadURDF places the link frame; PyBullet then reports the CoM frame.
-        self._check_and_read_geometry()
-        pb.changeDynamics(self.car, -1, linearDamping=0.0, angularDamping=0.0,
+        # The URDF is the single source of the car's geometry: load it, check it against
+        # VehicleParams by link/joint name, then simulate its chassis as ONE rigid body
+        # with the URDF's mass, inertia and collision box. The wheel links and their 12
+        # joints are drawing only, and as a multibody they cost ~30-60 us per
+        # stepSimulation against ~2 us for the single body (measured here).
+        urdf_car = pb.loadURDF(str(urdf_path), basePosition=p0.tolist(),
+                               baseOrientation=quat_xyzw_from_C(C0),
+                               flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        try:
+            self._check_and_read_geometry(urdf_car)
+        except ValueError:
+            pb.disconnect(c)
+            raise
+        box = pb.getCollisionShapeData(urdf_car, -1, physicsClientId=c)
+        if len(box) != 1 or box[0][2] != pb.GEOM_BOX:
+            raise ValueError("car URDF: the chassis needs exactly one box collision shape")
+        half = (np.asarray(box[0][3]) / 2.0).tolist()
+        # Reported relative to the CoM frame; createMultiBody wants the link frame.
+        frame_m = (np.asarray(box[0][5]) + self.com_m).tolist()
+        pb.removeBody(urdf_car, physicsClientId=c)
+        shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half,
+                                        collisionFramePosition=frame_m, physicsClientId=c)
+        self.car = pb.createMultiBody(
+            baseMass=self.urdf_mass, baseCollisionShapeIndex=shape,
+            basePosition=p0.tolist(), baseOrientation=quat_xyzw_from_C(C0),
+            baseInertialFramePosition=self._com_list, physicsClientId=c)
+        pb.changeDynamics(self.car, -1, localInertiaDiagonal=self.inertia_diag.tolist(),
+                          linearDamping=0.0, angularDamping=0.0,
                           lateralFriction=CHASSIS_FRICTION, physicsClientId=c)
-        n = pb.getNumJoints(self.car, physicsClientId=c)
-        for j in range(n):
-            pb.changeDynamics(self.car, j, linearDamping=0.0, angularDamping=0.0,
-                              physicsClientId=c)
-        # The wheel links are drawing only: hold every joint still (velocity motors).
-        pb.setJointMotorControlArray(self.car, list(range(n)), pb.VELOCITY_CONTROL,
-                                     targetVelocities=[0.0] * n, forces=[1e3] * n,
-                                     physicsClientId=c)
+        self.collision_box_m = (frame_m, half)
         self._tile_body: int | None = None
         self._tile_shape: int | None = None
         self.tile_center = np.zeros(2)
@@ -150,13 +161,16 @@ class World:
 
     # -- geometry from the URDF ----------------------------------------------------------
 
-    def _check_and_read_geometry(self) -> None:
+    def _check_and_read_geometry(self, car: int) -> None:
+        """Read hardpoints, wheel radius, mass and inertia from the URDF by name and
+        check them against VehicleParams (ValueError when they disagree)."""
         c = self.cid
         info = {}
-        for j in range(pb.getNumJoints(self.car, physicsClientId=c)):
-            ji = pb.getJointInfo(self.car, j, physicsClientId=c)
+        for j in range(pb.getNumJoints(car, physicsClientId=c)):
+            ji = pb.getJointInfo(car, j, physicsClientId=c)
             info[ji[1].decode()] = ji
         self.joint_index = {name: ji[0] for name, ji in info.items()}
+        self.urdf_joints = {name: ji for name, ji in info.items()}
         hard = np.zeros((4, 3))
         centres = np.zeros((4, 3))
         for i, w in enumerate(WHEEL_NAMES):
@@ -168,12 +182,19 @@ class World:
             hard[i] = np.asarray(sus[14]) + self.com_m
             centres[i] = hard[i] + np.asarray(steer[14])
         radii = {}
-        for vs in pb.getVisualShapeData(self.car, physicsClientId=c):
+        for vs in pb.getVisualShapeData(car, physicsClientId=c):
             if vs[2] == pb.GEOM_CYLINDER:
                 radii[vs[1]] = vs[3][1]
         wheel_links = [self.joint_index[f"spin_{w}"] for w in WHEEL_NAMES]
         radius = np.array([radii[k] for k in wheel_links])
-        mass = pb.getDynamicsInfo(self.car, -1, physicsClientId=c)[0]
+        dyn = pb.getDynamicsInfo(car, -1, physicsClientId=c)
+        mass = dyn[0]
+        if np.max(np.abs(np.asarray(dyn[3]) - self.com_m)) > _GEOMETRY_TOL_M:
+            raise ValueError(f"car URDF CoM {dyn[3]} differs from VehicleParams.com_m")
+        link_mass = sum(pb.getDynamicsInfo(car, j, physicsClientId=c)[0]
+                        for j in range(pb.getNumJoints(car, physicsClientId=c)))
+        if link_mass > 1e-3 * mass:
+            raise ValueError("car URDF: wheel links must have negligible mass")
         p = self.params
         if np.max(np.abs(hard - p.hardpoints_m)) > _GEOMETRY_TOL_M:
             raise ValueError(f"car URDF hardpoints {hard} differ from VehicleParams")
@@ -185,7 +206,10 @@ class World:
             raise ValueError(f"car URDF mass {mass} differs from VehicleParams {p.mass}")
         self.hardpoints_m = hard
         self.wheel_radius = float(radius[0])
-        self.inertia_diag = np.asarray(pb.getDynamicsInfo(self.car, -1, physicsClientId=c)[2])
+        self.urdf_mass = float(mass)
+        self.inertia_diag = np.asarray(dyn[2])
+        if np.max(np.abs(self.inertia_diag - np.asarray(p.inertia_m))) > 1e-6 * p.mass:
+            raise ValueError("car URDF inertia differs from VehicleParams.inertia_m")
 
     # -- ground tiles ----------------------------------------------------------------------
 
