@@ -25,7 +25,7 @@ def main() -> None:
     t0 = time.perf_counter()
     sim.settle()
     t_settle = time.perf_counter() - t0
-    n = int(round(seconds / sim.dt))
+    n = round(seconds / sim.dt)
     sim.timing_enabled = True
     t0 = time.perf_counter()
     c0 = time.process_time()

@@ -22,13 +22,13 @@ def _terrain(**cfg) -> Terrain:
     return Terrain.from_scenario(TerrainConfig(**cfg), path, np.random.default_rng(7))
 
 
-FULL = dict(roughness_rms_m=0.02, roughness_min_wavelength_m=3.0, hills_amplitude_m=3.0,
-            cross_slope_percent=3.0,
-            grades=[Grade(s_start_m=40, s_end_m=120, grade_percent=6.0),
+FULL = {"roughness_rms_m": 0.02, "roughness_min_wavelength_m": 3.0, "hills_amplitude_m": 3.0,
+            "cross_slope_percent": 3.0,
+            "grades": [Grade(s_start_m=40, s_end_m=120, grade_percent=6.0),
                     Grade(s_start_m=120, s_end_m=200, grade_percent=-4.0)],
-            bumps=[Bump(s_m=150, height_m=0.15, length_m=4.0)],
-            patches=[FrictionPatch(s_start_m=60, s_end_m=90, mu=0.1, lateral_min_m=-2.0,
-                                   lateral_max_m=1.0)])
+            "bumps": [Bump(s_m=150, height_m=0.15, length_m=4.0)],
+            "patches": [FrictionPatch(s_start_m=60, s_end_m=90, mu=0.1, lateral_min_m=-2.0,
+                                   lateral_max_m=1.0)]}
 
 
 def _road_points(ter: Terrain, n: int, lat_max: float, seed: int = 0):

@@ -18,7 +18,6 @@ Beyond either end the route extends straight along the end tangent, so queries a
 
 from __future__ import annotations
 
-import bisect
 import math
 
 import numpy as np
@@ -79,7 +78,7 @@ class RoutePath:
             self._dkds = np.where(ds > 0, dk / np.where(ds > 0, ds, 1.0), 0.0)
         self._yaw_k = yaw0 + np.concatenate(([0.0], np.cumsum(0.5 * (kappa_k[:-1] + kappa_k[1:]) * ds)))
         self.length_m = float(s_k[-1])
-        n = max(int(math.ceil(self.length_m / spacing_m)), 1)
+        n = max(math.ceil(self.length_m / spacing_m), 1)
         self.spacing_m = self.length_m / n
         self._s = np.linspace(0.0, self.length_m, n + 1)
         self._yaw = self._yaw_analytic(self._s)
@@ -138,7 +137,7 @@ class RoutePath:
         Heading and curvature come from the samples (curvature linear inside a cell, exact
         except in the few cells holding a curvature breakpoint)."""
         L = self.length_m
-        sc = 0.0 if s < 0.0 else (L if s > L else s)
+        sc = 0.0 if s < 0.0 else (min(s, L))
         h = self.spacing_m
         i = int(sc / h)
         if i >= self._n_seg:
@@ -261,7 +260,7 @@ class RoutePath:
             for j in range(k):  # global: chunked nearest-segment search over the route
                 s0[j] = self._global_nearest(xy[j])
         else:
-            w = int(math.ceil(_LOCAL_WINDOW_M / self.spacing_m))
+            w = math.ceil(_LOCAL_WINDOW_M / self.spacing_m)
             i_c = np.clip((np.asarray(s_hint, dtype=float) / self.spacing_m).astype(np.intp), 0, n_seg - 1)
             idx = np.clip(i_c[:, None] + np.arange(-w, w + 1)[None, :], 0, n_seg - 1)  # (k, m)
             a = self._xy[idx]  # (k, m, 2)

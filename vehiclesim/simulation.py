@@ -26,7 +26,7 @@ from vehiclesim.vehicle import (
     resistance_force_w,
     wheel_forces,
 )
-from vehiclesim.world import World, m_origin_from_com, C_from_quat_xyzw
+from vehiclesim.world import C_from_quat_xyzw, World, m_origin_from_com
 
 # Order of the child seeds of the master SeedSequence: append, never reorder.
 SEED_COMPONENTS = ("terrain", "spare")
@@ -94,7 +94,7 @@ class PhysicsSim:
 
     def settle(self) -> ChassisState:
         """Run ``physics.settle_s`` with the brakes on, then set t = 0 (not recorded)."""
-        n = int(round(self.scenario.physics.settle_s / self.dt))
+        n = round(self.scenario.physics.settle_s / self.dt)
         self.t = -n * self.dt
         self.state = self._read_state()
         for _ in range(n):

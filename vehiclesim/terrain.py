@@ -445,7 +445,7 @@ class Terrain:
                 gy = gy0 + hxy * ux + hyy * uy + gs * ty + zl * tx
                 f = zo + dist * dz - zr - zw
                 df = dz - gx * dx - gy * dy
-                dist -= f / (df if df < -1e-3 else -1e-3)
+                dist -= f / (min(-0.001, df))
             ok = 0.0 <= dist <= max_length
             hit.append(ok)
             dist_out.append(dist if ok else max_length)
@@ -518,7 +518,7 @@ class Terrain:
     ]:
         """Heights on a square grid: ``(xs (n,), ys (n,), z (n, n))`` with z[i, j] at
         (xs[j], ys[i]); n = round(size / resolution) + 1 samples per side."""
-        n = int(round(size_m / resolution_m)) + 1
+        n = round(size_m / resolution_m) + 1
         half = 0.5 * (n - 1) * resolution_m
         xs = center_xy[0] - half + resolution_m * np.arange(n)
         ys = center_xy[1] - half + resolution_m * np.arange(n)
@@ -538,7 +538,7 @@ class Terrain:
         (ice light blue, wet dark, gravel brown, snow white).
         """
         center_xy = np.asarray(center_xy, dtype=float)
-        n = int(round(size_m / resolution_m)) + 1
+        n = round(size_m / resolution_m) + 1
         half = 0.5 * (n - 1) * resolution_m
         xs = center_xy[0] - half + resolution_m * np.arange(n)
         ys = center_xy[1] - half + resolution_m * np.arange(n)

@@ -214,11 +214,12 @@ class World:
     # -- ground tiles ----------------------------------------------------------------------
 
     def _update_tile(self, xy: np.ndarray, force: bool = False) -> None:
-        half = 0.5 * TILE_SIZE_M
-        if not force and np.max(np.abs(xy - self.tile_center)) < half - TILE_MARGIN_M:
-            return
+        lim = 0.5 * TILE_SIZE_M - TILE_MARGIN_M
+        x, y = float(xy[0]), float(xy[1])
+        if not force and abs(x - self._tile_x) < lim and abs(y - self._tile_y) < lim:
+            return  # the per-step check, in plain floats
         c = self.cid
-        xs, ys, z = self.terrain.grid_heights(xy, TILE_SIZE_M, TILE_RESOLUTION_M)
+        xs, _ys, z = self.terrain.grid_heights(xy, TILE_SIZE_M, TILE_RESOLUTION_M)
         n = len(xs)
         z_mid = 0.5 * (float(z.min()) + float(z.max()))  # PyBullet re-centres the field
         data = (z - z_mid).ravel().tolist()  # row-major: x (columns) varies fastest
@@ -240,6 +241,7 @@ class World:
             self._tile_body, [float(xy[0]), float(xy[1]), z_mid], [0.0, 0.0, 0.0, 1.0],
             physicsClientId=c)
         self.tile_center = np.array(xy, dtype=float)
+        self._tile_x, self._tile_y = x, y
         self.tiles_built += 1
 
     # -- state and forces ----------------------------------------------------------------
