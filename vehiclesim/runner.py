@@ -61,9 +61,11 @@ ALIGNMENT_COLUMNS: tuple[str, ...] = (
     + tuple(f"nabla_sigma_{a}" for a in "xyz")
     + tuple(f"nabla_true_{a}" for a in "xyz")
     + ("rejected_total",)
+    + ("p_ee", "p_nn", "p_uu", "p_en", "p_eu", "p_nu")
 )
 """``alignment.csv``: angles arcmin, eps deg/h, nabla micro-g, dk dimensionless; the
-``err_*`` are the true residual SINS attitude errors E, N, U (NaN without truth)."""
+``err_*`` are the true residual SINS attitude errors E, N, U (NaN without truth); ``p_*``
+the filter's attitude covariance block (arcmin^2), for NEES."""
 
 ProgressFn = Callable[[float, float, float, np.ndarray | None], None]
 
@@ -159,6 +161,7 @@ def alignment_row(
     err: np.ndarray | None,
     true: _TrueValues | None,
     dk_true: float | None,
+    P_phi: np.ndarray,
 ) -> list[float]:
     """One ``alignment.csv`` row (units of :data:`ALIGNMENT_COLUMNS`)."""
     nan3 = [math.nan] * 3
@@ -178,6 +181,8 @@ def alignment_row(
         *(est.nabla_sigma * MPS2_TO_UG).tolist(),
         *((true.nabla * MPS2_TO_UG).tolist() if true is not None else nan3),
         float(sum(est.rejected.values())),
+        *(np.array([P_phi[0, 0], P_phi[1, 1], P_phi[2, 2], P_phi[0, 1], P_phi[0, 2], P_phi[1, 2]])
+          * am**2).tolist(),
     ]
 
 
@@ -317,7 +322,7 @@ class AlignmentSession:
         est = a.estimate()
         err = None if C_b_n_true is None else misalignment_rad(C_b_n_true, a.nav.C_b_n)
         self.err, self.dk_true = err, dk_true
-        self.table.write_row(alignment_row(est, err, self.true_vals, dk_true))
+        self.table.write_row(alignment_row(est, err, self.true_vals, dk_true, a.P[:3, :3]))
         if err is not None:
             self.history[0].append(t)
             self.history[1].append(err)

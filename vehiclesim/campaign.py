@@ -1,0 +1,223 @@
+"""Monte Carlo campaigns: many seeds of sensor noise over one physical drive.
+
+A campaign drives a scenario once in PyBullet (its own ``scenario.seed`` fixes the
+terrain and hence the drive) and saves the physics-rate truth; every trial then replays
+that truth through freshly drawn sensors (trial seed = its index) and the aligner. So
+the spread over trials is the spread of the alignment over sensor errors, on a drive
+that really happened. Trials run in local worker processes (``workers``); each is a
+pure function of (scenario, variant, seed).
+
+Outputs under ``root``: ``<scenario>/physics/`` (the live run that produced the truth),
+``<scenario>/<variant>/seed_NNN/`` (one replay each: ``alignment.csv``,
+``summary.json``), and :func:`campaign_statistics` turns them into numbers.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from align.logs import read_csv
+from vehiclesim.runner import ALIGNMENT_COLUMNS, run_scenario
+from vehiclesim.scenario import Scenario, parse_scenario, with_overrides
+
+VARIANTS: dict[str, dict[str, object]] = {
+    "full": {},
+    "no-nhc": {"alignment.use_nhc": False},
+    "no-attitude-diff": {"alignment.use_attitude_difference": False},
+    "odometer": {"alignment.aiding": "odometer"},
+}
+"""Named alignment settings a campaign can compare (overrides of the scenario)."""
+
+
+def physics_truth(scenario: Scenario, root: Path) -> Path:
+    """Drive the scenario once (live, with its own seed) unless already done; returns the
+    ``truth_physics.npz`` path. The scenario's JSON is kept beside it, so a changed
+    scenario is driven again."""
+    out = root / scenario.name / "physics"
+    npz = out / "truth_physics.npz"
+    fingerprint = scenario.model_dump_json()
+    stamp = out / "scenario.json"
+    if npz.exists() and stamp.exists() and stamp.read_text() == fingerprint:
+        return npz
+    run_scenario(scenario, seed=scenario.seed, out_dir=out, record=False)
+    stamp.write_text(fingerprint)
+    return npz
+
+
+def _trial(args: tuple[str, dict[str, object], int, str, str]) -> str:
+    scenario_json, overrides, seed, truth, out = args
+    scenario = parse_scenario(json.loads(scenario_json))
+    if overrides:
+        scenario = with_overrides(scenario, **overrides)
+    run_scenario(scenario, seed=seed, out_dir=out, record=False, truth_replay=truth)
+    return out
+
+
+def run_campaign(
+    scenario: Scenario,
+    seeds: Sequence[int],
+    root: str | Path,
+    variants: Sequence[str] = ("full",),
+    workers: int = 2,
+) -> dict[str, list[Path]]:
+    """Run every (variant, seed) replay; returns the trial folders by variant."""
+    root = Path(root)
+    truth = physics_truth(scenario, root)
+    jobs = []
+    for v in variants:
+        for seed in seeds:
+            out = root / scenario.name / v / f"seed_{seed:03d}"
+            jobs.append((scenario.model_dump_json(), VARIANTS[v], int(seed), str(truth), str(out)))
+    if workers <= 1:
+        done = [_trial(j) for j in jobs]
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            done = list(pool.map(_trial, jobs))
+    by_variant: dict[str, list[Path]] = {v: [] for v in variants}
+    for j, out in zip(jobs, done, strict=True):
+        by_variant[next(v for v in variants if VARIANTS[v] == j[1])].append(Path(out))
+    return by_variant
+
+
+# --- statistics ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TrialSeries:
+    t: np.ndarray  # (N,) s
+    err: np.ndarray  # (N, 3) arcmin, E N U
+    sigma: np.ndarray  # (N, 3) arcmin
+    P: np.ndarray  # (N, 3, 3) arcmin^2
+    alpha: np.ndarray  # (N, 3) arcmin estimate
+    alpha_sigma: np.ndarray
+    alpha_true: np.ndarray
+    rejected: np.ndarray  # (N,) cumulative count
+
+
+def read_trial(folder: Path) -> TrialSeries:
+    a = read_csv(folder / "alignment.csv", ALIGNMENT_COLUMNS)
+    col = {c: a[:, i] for i, c in enumerate(ALIGNMENT_COLUMNS)}
+
+    def stack(*names: str) -> np.ndarray:
+        return np.stack([col[n] for n in names], axis=1)
+
+    pe, pn, pu, pen, peu, pnu = (col[c] for c in ("p_ee", "p_nn", "p_uu", "p_en", "p_eu", "p_nu"))
+    P = np.stack([np.stack([pe, pen, peu], 1), np.stack([pen, pn, pnu], 1),
+                  np.stack([peu, pnu, pu], 1)], 1)
+    return TrialSeries(
+        col["t"], stack("err_e", "err_n", "err_u"), stack("sigma_e", "sigma_n", "sigma_u"), P,
+        stack("alpha_x", "alpha_y", "alpha_z"),
+        stack("alpha_sigma_x", "alpha_sigma_y", "alpha_sigma_z"),
+        stack("alpha_true_x", "alpha_true_y", "alpha_true_z"), col["rejected_total"],
+    )
+
+
+def chi2_band(dof: int, n: int, p: float = 0.95) -> tuple[float, float]:
+    """Two-sided band of the average of n chi-square(dof) draws (Wilson-Hilferty)."""
+    from align.kalman import chi2_quantile
+
+    k = dof * n
+    lo = chi2_quantile((1 - p) / 2, k) / n
+    hi = chi2_quantile((1 + p) / 2, k) / n
+    return lo, hi
+
+
+def time_within(t: np.ndarray, err: np.ndarray, limit: float) -> float:
+    """First time after which |err| stays below ``limit`` (nan if never)."""
+    outside = np.nonzero(np.abs(err) >= limit)[0]
+    if len(outside) == 0:
+        return float(t[0])
+    i = outside[-1] + 1
+    return float(t[i]) if i < len(t) else math.nan
+
+
+def campaign_statistics(trials: Sequence[TrialSeries], steady_window_s: float = 100.0
+                        ) -> dict[str, Any]:
+    """Numbers over seeds at the end of the run (arcmin): RMS and max of the error, mean
+    filter sigma, steady-state std (over the last ``steady_window_s``, averaged over
+    seeds), installation angles, attitude NEES against its chi-square band, time to come
+    within 1' (E, N) and 5' (U), rejected updates."""
+    n = len(trials)
+    end_err = np.array([tr.err[-1] for tr in trials])
+    end_sig = np.array([tr.sigma[-1] for tr in trials])
+    end_P = np.array([tr.P[-1] for tr in trials])
+    nees = np.array([e @ np.linalg.solve(P, e) for e, P in zip(end_err, end_P, strict=True)])
+    band = chi2_band(3, n)
+    steady = []
+    for tr in trials:
+        w = tr.t >= tr.t[-1] - steady_window_s
+        steady.append(np.std(tr.err[w], axis=0))
+    al_err = np.array([tr.alpha[-1] - tr.alpha_true[-1] for tr in trials])
+    al_sig = np.array([tr.alpha_sigma[-1] for tr in trials])
+    limits = (1.0, 1.0, 5.0)
+    t_conv = np.array([[time_within(tr.t, tr.err[:, i], limits[i]) for i in range(3)]
+                       for tr in trials])
+    # NEES over time, averaged over seeds, on a common time grid (rows align by index)
+    m = min(len(tr.t) for tr in trials)
+    nees_t = np.mean([[tr.err[k] @ np.linalg.solve(tr.P[k], tr.err[k]) for k in range(m)]
+                      for tr in trials], axis=0)
+    inside = float(np.mean((nees_t >= band[0]) & (nees_t <= band[1])))
+    enu = ("east", "north", "up")
+    xyz = ("x", "y", "z")
+
+    def d(v: np.ndarray, keys: tuple[str, ...] = enu) -> dict[str, float]:
+        return {k: float(x) for k, x in zip(keys, v, strict=True)}
+
+    return {
+        "seeds": n,
+        "t_end_s": float(trials[0].t[-1]),
+        "error_rms_arcmin": d(np.sqrt(np.mean(end_err**2, axis=0))),
+        "error_max_arcmin": d(np.max(np.abs(end_err), axis=0)),
+        "error_mean_arcmin": d(np.mean(end_err, axis=0)),
+        "sigma_mean_arcmin": d(np.mean(end_sig, axis=0)),
+        "rms_over_sigma": d(np.sqrt(np.mean(end_err**2, axis=0)) / np.mean(end_sig, axis=0)),
+        "steady_state_std_arcmin": d(np.mean(steady, axis=0)),
+        "installation_error_rms_arcmin": d(np.sqrt(np.mean(al_err**2, axis=0)), xyz),
+        "installation_sigma_mean_arcmin": d(np.mean(al_sig, axis=0), xyz),
+        "installation_within_3sigma_fraction": d(np.mean(np.abs(al_err) <= 3 * al_sig, axis=0),
+                                                 xyz),
+        "nees_end_mean": float(np.mean(nees)),
+        "nees_band_95": list(band),
+        "nees_time_inside_band_fraction": inside,
+        "time_to_1arcmin_EN_5arcmin_U_s_median": d(_nanmedian(t_conv)),
+        "rejected_updates_mean": float(np.mean([tr.rejected[-1] for tr in trials])),
+        "fraction_up_within": {
+            str(x): float(np.mean(np.abs(end_err[:, 2]) <= x)) for x in (3.2, 3.4, 3.5)
+        },
+    }
+
+
+def load_variant(root: Path, scenario_name: str, variant: str) -> list[TrialSeries]:
+    folders = sorted((root / scenario_name / variant).glob("seed_*"))
+    return [read_trial(f) for f in folders if (f / "summary.json").exists()]
+
+
+def summarize(root: str | Path, scenario_names: Sequence[str], variants: Sequence[str]
+              ) -> dict[str, Mapping[str, Any]]:
+    root = Path(root)
+    out: dict[str, dict[str, Any]] = {}
+    for name in scenario_names:
+        out[name] = {}
+        for v in variants:
+            trials = load_variant(root, name, v)
+            if trials:
+                out[name][v] = campaign_statistics(trials)
+    return out
+
+
+def _nanmedian(x: np.ndarray) -> np.ndarray:
+    """Median over seeds ignoring nan (never converged); nan where no seed converged."""
+    out = np.full(x.shape[1], math.nan)
+    for i in range(x.shape[1]):
+        ok = x[~np.isnan(x[:, i]), i]
+        if len(ok):
+            out[i] = float(np.median(ok))
+    return out
