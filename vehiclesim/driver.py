@@ -50,6 +50,7 @@ from vehiclesim.vehicle import Commands, VehicleParams
 
 G = 9.80665  # m/s^2, only for the resistance feedforward
 _TWO_PI = 2.0 * math.pi
+UNDERSTEER_DEFAULT_RAD_PER_MPS2 = 0.0021  # see gains_from_params
 
 
 # -- speed profile ----------------------------------------------------------------------
@@ -385,7 +386,14 @@ def gains_from_params(params: VehicleParams) -> tuple[SpeedGains, SteerGains]:
         rolling_mps2=params.rolling_resistance * G,
         aero_per_m=0.5 * params.air_density * params.drag_area / m,
     )
-    steer = SteerGains(wheelbase_m=params.wheelbase, max_steer_rad=params.max_steer)
+    steer = SteerGains(
+        wheelbase_m=params.wheelbase,
+        max_steer_rad=params.max_steer,
+        # Measured, not derived: the PyBullet car with the default VehicleParams on dry
+        # road (mu 0.9) ran 0.40 m wide in a 100 m radius turn at 15 m/s (2.25 m/s^2)
+        # without it; 0.0048 rad missing steer / 2.25 m/s^2.
+        understeer_rad_per_mps2=UNDERSTEER_DEFAULT_RAD_PER_MPS2,
+    )
     return speed, steer
 
 
