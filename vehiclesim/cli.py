@@ -26,7 +26,12 @@ output folder (--out DIR):
   alignment.csv    the filter's history at its update rate (error, sigma, estimates, truth)
   recording.rrd    Rerun recording streamed as the run goes (open with: rerun recording.rrd);
                    readable even if the run was killed
-  logs/            the sensor logs (IMU, radar, odometer, baro) for `vehiclesim align`
+  imu.csv radar.csv odometer.csv baro.csv log.json
+                   the sensor logs (align.logs format; DIR itself is a LOGDIR for
+                   `vehiclesim align`)
+  truth.csv        truth of the IMU at every IMU time (lat, lon, h, v ENU, C_b^n quaternion,
+                   slip columns)
+  truth_physics.npz  every physics step: chassis, wheels, slip, IMU point (numpy arrays)
   report/*.png     figures: misalignment error, installation angles, sensor errors
 """
 
