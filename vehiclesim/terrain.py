@@ -176,9 +176,18 @@ class Terrain:
         self._bump_starts = (self._b_s - 0.5 * self._b_L)[order].tolist()
         self._bump_max_len = float(self._b_L.max()) if self._b_L.size else 0.0
         self._bumps_py = [self._bumps_py[i] for i in order.tolist()]
-        k = rough.k_xy
-        # Hessian weights of the roughness waves: d2z/dxdx etc. = -sum A k_a k_b cos.
-        self._rough_kk = np.column_stack((k[:, 0] ** 2, k[:, 0] * k[:, 1], k[:, 1] ** 2))
+        # Roughness value, gradient and Hessian for a few points in two numpy calls:
+        # cos of [phase, phase - pi/2] gives [cos, sin]; one matrix maps them to
+        # (z, dz/dx, dz/dy, d2z/dx2, d2z/dxdy, d2z/dy2).
+        k, A = rough.k_xy, rough.amp
+        self._wave_K2 = np.vstack((k, k)).T.copy()  # (2, 2n)
+        self._wave_ph2 = np.concatenate((rough.phase, rough.phase - 0.5 * np.pi))
+        zeros = np.zeros_like(A)
+        self._wave_M = np.vstack((
+            np.column_stack((A, zeros, zeros, -A * k[:, 0] ** 2, -A * k[:, 0] * k[:, 1],
+                             -A * k[:, 1] ** 2)),
+            np.column_stack((zeros, -A * k[:, 0], -A * k[:, 1], zeros, zeros, zeros)),
+        ))  # (2n, 6)
 
     @classmethod
     def from_scenario(
@@ -393,7 +402,7 @@ class Terrain:
         dl = d.tolist()
         hints = s_hint.tolist()
         frames = []
-        anchors = np.empty((k, 2))
+        anc = []
         for j in range(k):
             x, y, zo = ol[j]
             dx, dy, dz = dl[j]
@@ -406,17 +415,12 @@ class Terrain:
             # Anchor of the wave model: where the ray meets the road surface without the
             # roughness (within d_xy x the roughness height of the true hit).
             drop = (zo - self._road_scalar(res[0], res[1])[0]) / (-dz if dz < -1e-3 else 1e-3)
-            anchors[j, 0] = x + drop * dx
-            anchors[j, 1] = y + drop * dy
+            anc.append((x + drop * dx, y + drop * dy))
         if self._has_rough:
-            ph = anchors @ self.rough.k_xy.T + self.rough.phase
-            ca = np.cos(ph) * self.rough.amp
-            wz = ca.sum(axis=1).tolist()
-            wg = (-(np.sin(ph) * self.rough.amp) @ self.rough.k_xy).tolist()
-            wh = (-ca @ self._rough_kk).tolist()
+            ph = np.array(anc) @ self._wave_K2 + self._wave_ph2
+            waves = (np.cos(ph) @ self._wave_M).tolist()
         else:
-            wz, wg, wh = [0.0] * k, [(0.0, 0.0)] * k, [(0.0, 0.0, 0.0)] * k
-        anc = anchors.tolist()
+            waves = [(0.0,) * 6] * k
         # Python lists, converted once at the end: numpy item assignment is slow.
         hit, dist_out, point, normal, mu, s_out = [], [], [], [], [], []
         n_steps = self.ray_newton_steps
@@ -426,9 +430,7 @@ class Terrain:
             s0, l0, tx, ty, kap = frames[j]
             ax, ay = anc[j]
             inv = 1.0 / max(1.0 - kap * l0, 0.1)
-            z0 = wz[j]
-            gx0, gy0 = wg[j]
-            hxx, hxy, hyy = wh[j]
+            z0, gx0, gy0, hxx, hxy, hyy = waves[j]
             dist = 0.0
             s, lat = s0, l0
             gx = gy = 0.0
