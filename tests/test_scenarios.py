@@ -174,3 +174,35 @@ def test_unknown_scenario_name_lists_the_choices() -> None:
     with pytest.raises(ScenarioError) as exc:
         load_scenario("no-such-scenario")
     assert "smoke" in str(exc.value)
+
+
+def test_trajectory3_disturbances_sit_where_the_car_is_at_their_times() -> None:
+    from vehiclesim.driver import SpeedProfile, profile_distance
+
+    sc = load_scenario("trajectory3")
+    prof = SpeedProfile.from_points(sc.speed_profile)
+    slip_times = sorted({e.t_s for e in sc.events if e.kind in ("steer", "gust")})
+    assert slip_times == [120.0, 270.0, 450.0]
+    for t, patch in zip(slip_times, sorted(sc.terrain.patches, key=lambda p: p.s_start_m)):
+        assert 0.1 <= patch.mu <= 0.15
+        # The whole event (1.5 s) on ice, with 10 m to spare before it for a lagging car.
+        assert patch.s_start_m + 10.0 <= profile_distance(prof, t)
+        assert profile_distance(prof, t + 1.5) <= patch.s_end_m
+    jump_times = (190.0, 380.0, 540.0)
+    for t, bump in zip(jump_times, sorted(sc.terrain.bumps, key=lambda b: b.s_m)):
+        assert bump.s_m == pytest.approx(profile_distance(prof, t))
+
+
+def test_wheel_slip_pedal_events_fire_on_low_friction() -> None:
+    from vehiclesim.driver import SpeedProfile, profile_distance
+
+    sc = load_scenario("wheel-slip")
+    prof = SpeedProfile.from_points(sc.speed_profile)
+    pedal = [e for e in sc.events if e.kind in ("throttle", "brake")]
+    assert {e.kind for e in pedal} == {"throttle", "brake"}
+    for e in pedal:
+        s0, s1 = profile_distance(prof, e.t_s), profile_distance(prof, e.t_s + e.duration_s)
+        assert any(
+            p.mu <= 0.3 and p.s_start_m + 10.0 <= s0 and s1 <= p.s_end_m
+            for p in sc.terrain.patches
+        ), f"{e.kind} event at {e.t_s} s is not on a low-friction patch"
