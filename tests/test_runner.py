@@ -1,0 +1,133 @@
+"""The live loop and its replays: the same messages give the same alignment.
+
+Analytic truth (vehiclesim.fake_truth) keeps these fast; one test drives PyBullet briefly
+for the campaign path.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun.chunk as rrc
+
+from align.logs import read_csv
+from align.rotations import rotation_matrix_from_rotvec
+from vehiclesim import fake_truth as ft
+from vehiclesim import recording as R
+from vehiclesim.campaign import campaign_statistics, load_variant, run_campaign
+from vehiclesim.runner import ALIGNMENT_COLUMNS, align_log, misalignment_rad, run_scenario
+from vehiclesim.scenario import load_scenario, with_overrides
+
+DURATION_S = 12.0
+
+
+def _motion() -> ft.VehicleMotion:
+    # accelerate at 1 m/s^2 while weaving (yaw rate up to ~0.06 rad/s)
+    return ft.VehicleMotion(forward=ft.Profile(c1=1.0), yaw=ft.Profile(amp=0.2, freq_hz=0.05))
+
+
+@pytest.fixture(scope="module")
+def live_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    sc = with_overrides(load_scenario("smoke"), duration_s=DURATION_S)
+    out = tmp_path_factory.mktemp("live")
+    states = _motion().states(sc.duration_s, sc.physics.rate_hz)
+    summary = run_scenario(sc, seed=5, out_dir=out, chassis_source=states, record=True)
+    return out, summary
+
+
+def _alignment(folder: Path) -> np.ndarray:
+    return read_csv(folder / "alignment.csv", ALIGNMENT_COLUMNS)
+
+
+def test_misalignment_convention() -> None:
+    # C_est = (I - [phi x]) C_true for a small phi about each axis
+    C_true = rotation_matrix_from_rotvec(np.array([0.1, -0.2, 0.3]))
+    phi = np.array([2e-4, -1e-4, 3e-4])
+    C_est = (np.eye(3) - np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]],
+                                   [-phi[1], phi[0], 0]])) @ C_true
+    np.testing.assert_allclose(misalignment_rad(C_true, C_est), phi, atol=1e-7)  # 2nd order
+
+
+def test_live_run_writes_every_output(live_run: tuple[Path, dict]) -> None:
+    out, _summary = live_run
+    for name in ("recording.rrd", "summary.json", "alignment.csv", "imu.csv", "radar.csv",
+                 "odometer.csv", "baro.csv", "truth.csv", "log.json", "truth_physics.npz"):
+        assert (out / name).stat().st_size > 0, name
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk["scenario"] == "smoke" and on_disk["seed"] == 5
+    assert on_disk["sim_time_s"] == pytest.approx(DURATION_S)
+    for axis in ("east", "north", "up"):
+        assert np.isfinite(on_disk["misalignment_error_arcmin"][axis])
+        assert on_disk["misalignment_sigma_arcmin"][axis] > 0
+    a = _alignment(out)
+    # one row per filter update (10 Hz) and the error starts near the 1 deg coarse error
+    assert len(a) == pytest.approx(DURATION_S * 10, abs=1)
+    assert np.all(np.abs(a[0, 1:4] - 60.0) < 5.0)
+
+
+def test_recording_of_a_live_run_reads_back(live_run: tuple[Path, dict]) -> None:
+    out, _ = live_run
+    store = rrc.RrdReader(out / "recording.rrd").stream().collect()
+    entity = R.misalignment_error("east")
+    table = store.reader(index="sim_time", contents=f"/{entity}").to_arrow_table()
+    assert table.num_rows == len(_alignment(out))
+
+
+def test_log_replay_reproduces_the_live_alignment(live_run: tuple[Path, dict],
+                                                  tmp_path: Path) -> None:
+    out, summary = live_run
+    replay = align_log(out, tmp_path / "replay", record=False)
+    live, again = _alignment(out), _alignment(tmp_path / "replay")
+    assert live.shape == again.shape
+    # a log carries no sensor-error truth: compare everything the filter produced
+    keep = [i for i, c in enumerate(ALIGNMENT_COLUMNS) if "true" not in c]
+    live, again = live[:, keep], again[:, keep]
+    # CSV round trip of the increments is exact (repr); only summation order may differ
+    np.testing.assert_allclose(again, live, rtol=1e-9, atol=1e-9)
+    assert replay["misalignment_error_arcmin"] == pytest.approx(
+        summary["misalignment_error_arcmin"], abs=1e-9)
+
+
+def test_log_replay_switches_measurements(live_run: tuple[Path, dict], tmp_path: Path) -> None:
+    out, _ = live_run
+    s = align_log(out, tmp_path / "nonhc", record=False, overrides={"alignment.use_nhc": False})
+    assert s["flags"]["nhc"] is False
+    assert not np.allclose(_alignment(tmp_path / "nonhc"), _alignment(out))
+
+
+def test_truth_replay_reproduces_the_live_run(live_run: tuple[Path, dict],
+                                              tmp_path: Path) -> None:
+    out, summary = live_run
+    sc = with_overrides(load_scenario("smoke"), duration_s=DURATION_S)
+    again = run_scenario(sc, seed=5, out_dir=tmp_path / "r", record=False,
+                         truth_replay=out / "truth_physics.npz")
+    # the saved quaternions round-trip to ~1e-16: the errors agree far below an arcsecond
+    for axis in ("east", "north", "up"):
+        assert again["misalignment_error_arcmin"][axis] == pytest.approx(
+            summary["misalignment_error_arcmin"][axis], abs=1e-6)
+
+
+def test_other_seed_other_noise(live_run: tuple[Path, dict], tmp_path: Path) -> None:
+    out, summary = live_run
+    sc = with_overrides(load_scenario("smoke"), duration_s=DURATION_S)
+    other = run_scenario(sc, seed=6, out_dir=tmp_path / "r", record=False,
+                         truth_replay=out / "truth_physics.npz")
+    assert other["misalignment_error_arcmin"] != summary["misalignment_error_arcmin"]
+
+
+def test_campaign_on_a_short_pybullet_drive(tmp_path: Path) -> None:
+    sc = with_overrides(load_scenario("smoke"), duration_s=6.0)
+    folders = run_campaign(sc, seeds=[0, 1], root=tmp_path, variants=["full", "no-nhc"],
+                           workers=1)
+    assert [len(v) for v in folders.values()] == [2, 2]
+    stats = campaign_statistics(load_variant(tmp_path, "smoke", "full"))
+    assert stats["seeds"] == 2
+    assert stats["t_end_s"] == pytest.approx(6.0)
+    lo, hi = stats["nees_band_95"]
+    assert 0 < lo < 3 < hi
+    for axis in ("east", "north", "up"):
+        assert stats["sigma_mean_arcmin"][axis] > 0
+        assert np.isfinite(stats["error_rms_arcmin"][axis])
