@@ -94,3 +94,29 @@ def test_component_seeds_are_independent_and_reproducible():
     assert a["terrain"].random() == b["terrain"].random()
     assert component_rngs(5)["terrain"].random() != component_rngs(6)["terrain"].random()
     assert VehicleParams().mass > 0
+
+
+def test_state_is_the_m_origin_and_consistent_with_its_own_motion():
+    """v_w and omega_wm_m are those of the m origin: finite differences of p_w and C_m_w
+    over one step reproduce them (PyBullet's semi-implicit Euler: x_k+1 = x_k + v_k+1 dt)."""
+    from align.rotations import rotvec_from_rotation_matrix
+
+    sim = PhysicsSim(_scenario(roughness_rms_m=0.01), seed=2,
+                     driver=ConstantDriver(Commands(brake=1.0)))
+    sim.settle()
+    sim.driver.cmd = Commands(throttle=0.4, steer=0.08)
+    for _ in range(int(3.0 / sim.dt)):
+        prev = sim.step()
+    worst_v = worst_w = 0.0
+    for _ in range(200):
+        st = sim.step()
+        v_fd = (st.p_w - prev.p_w) / sim.dt
+        w_fd = rotvec_from_rotation_matrix(st.C_m_w @ prev.C_m_w.T) / sim.dt  # world frame
+        worst_v = max(worst_v, float(np.max(np.abs(v_fd - st.v_w))))
+        worst_w = max(worst_w, float(np.max(np.abs(st.C_m_w.T @ w_fd - st.omega_wm_m))))
+        prev = st
+    assert np.linalg.norm(st.omega_wm_m) > 0.05  # it is turning (rad/s)
+    # The CoM offset r (1.2 m) turns within a step: error ~ |omega|^2 |r| dt = 1e-4 m/s.
+    assert worst_v < 2e-4
+    assert worst_w < 1e-9  # rad/s: PyBullet's rotation update is exact up to rounding
+    sim.close()
