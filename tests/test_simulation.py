@@ -116,6 +116,10 @@ def test_state_is_the_m_origin_and_consistent_with_its_own_motion():
         worst_w = max(worst_w, float(np.max(np.abs(st.C_m_w.T @ w_fd - st.omega_wm_m))))
         prev = st
     assert np.linalg.norm(st.omega_wm_m) > 0.05  # it is turning (rad/s)
+    # The loop's plain-float state read agrees with World.chassis_state (numpy path).
+    ref = sim.world.chassis_state(st.wheels)
+    for name in ("p_w", "v_w", "C_m_w", "omega_wm_m"):
+        np.testing.assert_allclose(getattr(st, name), getattr(ref, name), atol=1e-12)
     # The CoM offset r (1.2 m) turns within a step: error ~ |omega|^2 |r| dt = 1e-4 m/s.
     assert worst_v < 2e-4
     assert worst_w < 1e-9  # rad/s: PyBullet's rotation update is exact up to rounding

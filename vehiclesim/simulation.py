@@ -26,7 +26,7 @@ from vehiclesim.vehicle import (
     resistance_force_w,
     wheel_forces,
 )
-from vehiclesim.world import C_from_quat_xyzw, World, m_origin_from_com
+from vehiclesim.world import C_from_quat_xyzw, World
 
 # Order of the child seeds of the master SeedSequence: append, never reorder.
 SEED_COMPONENTS = ("terrain", "spare")
@@ -70,6 +70,8 @@ class PhysicsSim:
         self.last_cmd = _BRAKES_ON
         self.last_contact: Contact | None = None
         self._hp_m = self.world.hardpoints_m
+        self._hp_list = [tuple(r) for r in self._hp_m.tolist()]
+        self._com_m = tuple(self.world.com_m.tolist())
         self._ray_len = ray_length(self.params)
         self._s_hint = np.array([self.route.project(hp[:2])[0] for hp in self._hp_w_now()])
         self.timing = dict.fromkeys(("state", "raycast", "driver", "vehicle", "step"), 0.0)
@@ -82,15 +84,34 @@ class PhysicsSim:
         return np.asarray(pos) - C @ self.world.com_m + self._hp_m @ C.T
 
     def _read_state(self) -> ChassisState:
+        """Read PyBullet's CoM state and convert it to the m origin, in plain floats
+        (the same maths as :func:`vehiclesim.world.m_origin_from_com`, ~10x cheaper than
+        numpy on 3-vectors); keeps the CoM values for the next step's wheel velocities."""
         pos, q, v, w = self.world.read_com()
-        C = C_from_quat_xyzw(q)
-        self._p_com = np.array(pos)
-        self._v_com = np.array(v)
-        self._omega_w = np.array(w)
-        p_w, v_w = m_origin_from_com(self._p_com, self._v_com, self._omega_w, C,
-                                     self.world.com_m)
-        return ChassisState(t=self.t, p_w=p_w, v_w=v_w, C_m_w=C, omega_wm_m=C.T @ self._omega_w,
-                            wheels=self.wheel_state)
+        x, y, z, s = q
+        c00, c01, c02 = 1 - 2 * (y * y + z * z), 2 * (x * y - s * z), 2 * (x * z + s * y)
+        c10, c11, c12 = 2 * (x * y + s * z), 1 - 2 * (x * x + z * z), 2 * (y * z - s * x)
+        c20, c21, c22 = 2 * (x * z - s * y), 2 * (y * z + s * x), 1 - 2 * (x * x + y * y)
+        self._C_rows = ((c00, c01, c02), (c10, c11, c12), (c20, c21, c22))
+        cx, cy, cz = self._com_m
+        r0 = c00 * cx + c01 * cy + c02 * cz  # m origin -> CoM, in w
+        r1 = c10 * cx + c11 * cy + c12 * cz
+        r2 = c20 * cx + c21 * cy + c22 * cz
+        w0, w1, w2 = w
+        self._pos, self._vel, self._w = pos, v, w
+        p_m = (pos[0] - r0, pos[1] - r1, pos[2] - r2)
+        self._p_m = p_m
+        C = np.array(self._C_rows)
+        return ChassisState(
+            t=self.t,
+            p_w=np.array(p_m),
+            v_w=np.array((v[0] - (w1 * r2 - w2 * r1), v[1] - (w2 * r0 - w0 * r2),
+                          v[2] - (w0 * r1 - w1 * r0))),
+            C_m_w=C,
+            omega_wm_m=np.array((c00 * w0 + c10 * w1 + c20 * w2, c01 * w0 + c11 * w1 + c21 * w2,
+                                 c02 * w0 + c12 * w1 + c22 * w2)),
+            wheels=self.wheel_state,
+        )
 
     def settle(self) -> ChassisState:
         """Run ``physics.settle_s`` with the brakes on, then set t = 0 (not recorded)."""
@@ -122,29 +143,36 @@ class PhysicsSim:
         clock = time.perf_counter
         t0 = clock() if timed else 0.0
         st = self.state
-        C = st.C_m_w
-        hp_w = st.p_w + self._hp_m @ C.T
-        r = hp_w - self._p_com
-        w = self._omega_w
-        # omega x r by hand: np.cross costs ~20 us on small arrays.
-        v_hp_w = self._v_com + np.column_stack((w[1] * r[:, 2] - w[2] * r[:, 1],
-                                                w[2] * r[:, 0] - w[0] * r[:, 2],
-                                                w[0] * r[:, 1] - w[1] * r[:, 0]))
-        down = np.broadcast_to(-C[:, 2], (4, 3))
-        hit, dist, point, normal, mu = self.terrain.ray_cast(hp_w, down, self._ray_len,
-                                                             self._s_hint)
+        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = self._C_rows
+        px, py, pz = self._p_m
+        qx, qy, qz = self._pos
+        vx, vy, vz = self._vel
+        w0, w1, w2 = self._w
+        hp, v_hp = [], []
+        for hx, hy, hz in self._hp_list:
+            x = px + c00 * hx + c01 * hy + c02 * hz
+            y = py + c10 * hx + c11 * hy + c12 * hz
+            z = pz + c20 * hx + c21 * hy + c22 * hz
+            hp.append((x, y, z))
+            rx, ry, rz = x - qx, y - qy, z - qz  # CoM -> hardpoint
+            v_hp.append((vx + w1 * rz - w2 * ry, vy + w2 * rx - w0 * rz, vz + w0 * ry - w1 * rx))
+        down = ((-c02, -c12, -c22),) * 4  # rays along -z_m
+        hit, dist, point, normal, mu = self.terrain.ray_cast(
+            np.array(hp), np.array(down), self._ray_len, self._s_hint)
         self._s_hint = self.terrain.last_ray_s
         contact = Contact(hit=hit, distance=dist, point_w=point, normal_w=normal, mu=mu)
+        C = st.C_m_w
+        omega_w = np.array(self._w)
         t1 = clock() if timed else 0.0
         force_w, self.wheels, self.wheel_state = wheel_forces(
-            self.params, C, v_hp_w, contact, self.wheels, cmd, self.dt, self._omega_w)
-        f_body = resistance_force_w(self.params, self._v_com)
+            self.params, C, np.array(v_hp), contact, self.wheels, cmd, self.dt, omega_w)
+        f_body = resistance_force_w(self.params, np.array(self._vel))
         if extra_force_w is not None:
             f_body = f_body + extra_force_w
         t2 = clock() if timed else 0.0
         world = self.world
         world.apply_forces(force_w, point)
-        world.apply_chassis_force(f_body)
+        world.apply_chassis_force(f_body, self._pos)
         world.step(st.p_w[:2])
         self.t += self.dt
         t3 = clock() if timed else 0.0

@@ -269,10 +269,12 @@ class World:
             if f[0] or f[1] or f[2]:
                 pb.applyExternalForce(car, -1, f, p, frame, physicsClientId=c)
 
-    def apply_chassis_force(self, force_w: np.ndarray) -> None:
-        """A force (3,) N at the CoM for this step (crosswind gust, drag)."""
-        pos, _ = pb.getBasePositionAndOrientation(self.car, physicsClientId=self.cid)
-        pb.applyExternalForce(self.car, -1, force_w.tolist(), pos, pb.WORLD_FRAME,
+    def apply_chassis_force(self, force_w: np.ndarray, com_w: tuple | None = None) -> None:
+        """A force (3,) N at the CoM for this step (crosswind gust, drag); ``com_w`` the
+        CoM position if the caller has it (saves a state read)."""
+        if com_w is None:
+            com_w, _ = pb.getBasePositionAndOrientation(self.car, physicsClientId=self.cid)
+        pb.applyExternalForce(self.car, -1, force_w.tolist(), com_w, pb.WORLD_FRAME,
                               physicsClientId=self.cid)
 
     def step(self, xy_hint: np.ndarray | None = None) -> None:
