@@ -19,10 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from align import earth
+from align._kernels import jit
 from align.messages import ImuSample
 from align.strapdown import (
     _REORTHO_EVERY,
-    Mat9,
     _attitude_f,
     _exp_skew,
     _mat9,
@@ -57,6 +57,7 @@ class DRState:
     h: float
 
 
+@jit
 def _cross(
     a: tuple[float, float, float], b: tuple[float, float, float]
 ) -> tuple[float, float, float]:
@@ -67,6 +68,7 @@ def _cross(
     )
 
 
+@jit
 def _imu_velocity_m_f(
     speed: float,
     w: tuple[float, float, float],
@@ -103,6 +105,7 @@ def imu_velocity_m_from_speed(
     )
 
 
+@jit
 def _position_f(
     lat: float, lon: float, h: float, ve: float, vn: float, vu: float, dt: float
 ) -> tuple[float, float, float]:
@@ -124,6 +127,7 @@ def _position_f(
     )
 
 
+@jit
 def _omega_in_mid(
     lat: float, h: float, ve: float, vn: float, vu: float, dt: float
 ) -> tuple[float, float, float]:
@@ -162,6 +166,62 @@ def dr_update(
     return DRState(state.t + dt, np.array(C1).reshape(3, 3), lat, lon, h)
 
 
+# layout of the DeadReckoning state array: attitude row-major, position, the velocity at
+# the last sample, the previous gyro increment, "has a velocity" flag, the step counter
+_D_C, _D_LAT, _D_LON, _D_H, _D_V, _D_A, _D_HAS_V, _D_N = 0, 9, 10, 11, 12, 15, 18, 19
+_D_SIZE = 20
+# and of its parameter array: C_m_b row-major, radar and IMU lever arms
+_P_CMB, _P_RS, _P_RI = 0, 9, 12
+_P_SIZE = 15
+
+
+@jit
+def _dr_step(
+    d: np.ndarray, p: np.ndarray, ax: float, ay: float, az: float, speed: float, dt: float
+) -> None:
+    """One DR interval in place on the state array ``d`` with parameters ``p``."""
+    px, py, pz = d[15], d[16], d[17]
+    has_v = d[18] != 0.0
+    ve0, vn0, vu0 = (d[12], d[13], d[14]) if has_v else (0.0, 0.0, 0.0)
+    lat, lon, h = d[9], d[10], d[11]
+    wx, wy, wz = _omega_in_mid(lat, h, ve0, vn0, vu0, dt)
+    C0 = (d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8])
+    C1 = _attitude_f(C0, ax, ay, az, px, py, pz, wx * dt, wy * dt, wz * dt)
+
+    # rate of b against n over the interval, then in m (C_b_m = C_m_b^T)
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C0
+    inv = 1.0 / dt
+    ox = ax * inv - (c0 * wx + c3 * wy + c6 * wz)
+    oy = ay * inv - (c1 * wx + c4 * wy + c7 * wz)
+    oz = az * inv - (c2 * wx + c5 * wy + c8 * wz)
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    w_m = (m0 * ox + m3 * oy + m6 * oz, m1 * ox + m4 * oy + m7 * oz,
+           m2 * ox + m5 * oy + m8 * oz)
+    vmx, vmy, vmz = _imu_velocity_m_f(speed, w_m, (p[9], p[10], p[11]),
+                                      (p[12], p[13], p[14]))
+    vbx = m0 * vmx + m1 * vmy + m2 * vmz
+    vby = m3 * vmx + m4 * vmy + m5 * vmz
+    vbz = m6 * vmx + m7 * vmy + m8 * vmz
+    c0, c1, c2, c3, c4, c5, c6, c7, c8 = C1
+    v1e = c0 * vbx + c1 * vby + c2 * vbz
+    v1n = c3 * vbx + c4 * vby + c5 * vbz
+    v1u = c6 * vbx + c7 * vby + c8 * vbz
+    if not has_v:
+        ve0, vn0, vu0 = v1e, v1n, v1u
+    d[9], d[10], d[11] = _position_f(
+        lat, lon, h, 0.5 * (ve0 + v1e), 0.5 * (vn0 + v1n), 0.5 * (vu0 + v1u), dt
+    )
+    n = d[19] + 1.0
+    if n % _REORTHO_EVERY == 0.0:
+        C1 = _reorthonormalize(C1)
+    for i in range(9):
+        d[i] = C1[i]
+    d[12], d[13], d[14] = v1e, v1n, v1u
+    d[15], d[16], d[17] = ax, ay, az
+    d[18] = 1.0
+    d[19] = n
+
+
 class DeadReckoning:
     """Stateful DR: feed each IMU sample with the latest radar speed.
 
@@ -170,12 +230,11 @@ class DeadReckoning:
     r_sensor_m, r_imu_m : (3,) m, radar and IMU lever arms from the rear-axle centre, m
 
     The speed is taken as valid at the end of each IMU interval; the first interval
-    integrates with the velocity at its end (no earlier velocity exists).
+    integrates with the velocity at its end (no earlier velocity exists). The state is
+    held in one float array that the compiled kernel updates in place.
     """
 
-    __slots__ = (
-        "_C", "_Cmb", "_a_prev", "_cache", "_h", "_lat", "_lon", "_n", "_r_i", "_r_s", "_t", "_v",
-    )
+    __slots__ = ("_cache", "_d", "_p", "_t")
 
     def __init__(
         self,
@@ -184,29 +243,33 @@ class DeadReckoning:
         r_sensor_m: np.ndarray | None = None,
         r_imu_m: np.ndarray | None = None,
     ) -> None:
+        self._d = np.zeros(_D_SIZE)
+        self._p = np.zeros(_P_SIZE)
         self._set(state)
         self.set_installation(np.eye(3) if C_m_b is None else C_m_b)
-        self._r_s = (0.0, 0.0, 0.0) if r_sensor_m is None else _vec3(np.asarray(r_sensor_m))
-        self._r_i = (0.0, 0.0, 0.0) if r_imu_m is None else _vec3(np.asarray(r_imu_m))
-        self._a_prev = (0.0, 0.0, 0.0)
-        self._v: tuple[float, float, float] | None = None
-        self._n = 0
+        if r_sensor_m is not None:
+            self._p[_P_RS:_P_RI] = _vec3(np.asarray(r_sensor_m))
+        if r_imu_m is not None:
+            self._p[_P_RI:_P_SIZE] = _vec3(np.asarray(r_imu_m))
 
     def _set(self, state: DRState) -> None:
+        d = self._d
         self._t = float(state.t)
-        self._C: Mat9 = _mat9(np.asarray(state.C_b_n, dtype=float))
-        self._lat, self._lon, self._h = float(state.lat), float(state.lon), float(state.h)
+        d[_D_C:_D_LAT] = np.asarray(state.C_b_n, dtype=float).ravel()
+        d[_D_LAT], d[_D_LON], d[_D_H] = float(state.lat), float(state.lon), float(state.h)
         self._cache: DRState | None = state
 
     def set_installation(self, C_m_b: np.ndarray) -> None:
         """Use a new installation estimate ``C_m_b`` (3, 3) from the next sample on."""
-        self._Cmb: Mat9 = _mat9(np.asarray(C_m_b, dtype=float))
+        self._p[_P_CMB:_P_RS] = np.asarray(C_m_b, dtype=float).ravel()
 
     @property
     def state(self) -> DRState:
         if self._cache is None:
+            d = self._d
             self._cache = DRState(
-                self._t, np.array(self._C).reshape(3, 3), self._lat, self._lon, self._h
+                self._t, d[_D_C:_D_LAT].reshape(3, 3).copy(), float(d[_D_LAT]),
+                float(d[_D_LON]), float(d[_D_H]),
             )
         return self._cache
 
@@ -218,51 +281,14 @@ class DeadReckoning:
     def v_n(self) -> np.ndarray:
         """(3,) m/s, ENU: the DR velocity of the IMU point at the last sample (zeros
         before the first)."""
-        return np.array(self._v if self._v is not None else (0.0, 0.0, 0.0))
+        return self._d[_D_V:_D_A].copy()
 
     def propagate(self, t: float, dtheta_b: np.ndarray, speed: float) -> None:
         """Process the gyro increment over (self.t, t] with the radar speed at t."""
-        dt = t - self._t
-        a = _vec3(dtheta_b)
-        ax, ay, az = a
-        px, py, pz = self._a_prev
-        v_prev = self._v
-        ve0, vn0, vu0 = v_prev if v_prev is not None else (0.0, 0.0, 0.0)
-        wx, wy, wz = _omega_in_mid(self._lat, self._h, ve0, vn0, vu0, dt)
-        C0 = self._C
-        C1 = _attitude_f(C0, ax, ay, az, px, py, pz, wx * dt, wy * dt, wz * dt)
-
-        # rate of b against n over the interval, then in m (C_b_m = C_m_b^T)
-        c0, c1, c2, c3, c4, c5, c6, c7, c8 = C0
-        inv = 1.0 / dt
-        ox = ax * inv - (c0 * wx + c3 * wy + c6 * wz)
-        oy = ay * inv - (c1 * wx + c4 * wy + c7 * wz)
-        oz = az * inv - (c2 * wx + c5 * wy + c8 * wz)
-        m0, m1, m2, m3, m4, m5, m6, m7, m8 = self._Cmb
-        w_m = (m0 * ox + m3 * oy + m6 * oz, m1 * ox + m4 * oy + m7 * oz,
-               m2 * ox + m5 * oy + m8 * oz)
-        vmx, vmy, vmz = _imu_velocity_m_f(float(speed), w_m, self._r_s, self._r_i)
-        vbx = m0 * vmx + m1 * vmy + m2 * vmz
-        vby = m3 * vmx + m4 * vmy + m5 * vmz
-        vbz = m6 * vmx + m7 * vmy + m8 * vmz
-        c0, c1, c2, c3, c4, c5, c6, c7, c8 = C1
-        v1 = (c0 * vbx + c1 * vby + c2 * vbz, c3 * vbx + c4 * vby + c5 * vbz,
-              c6 * vbx + c7 * vby + c8 * vbz)
-        if v_prev is None:
-            v_prev = v1
-        self._lat, self._lon, self._h = _position_f(
-            self._lat, self._lon, self._h,
-            0.5 * (v_prev[0] + v1[0]), 0.5 * (v_prev[1] + v1[1]), 0.5 * (v_prev[2] + v1[2]),
-            dt,
-        )
-        self._C = C1
-        self._v = v1
+        ax, ay, az = _vec3(dtheta_b)
+        _dr_step(self._d, self._p, ax, ay, az, float(speed), t - self._t)
         self._t = t
-        self._a_prev = a
         self._cache = None
-        self._n += 1
-        if self._n % _REORTHO_EVERY == 0:
-            self._C = _reorthonormalize(self._C)
 
     def step(self, imu: ImuSample, speed: float) -> DRState:
         """Process one IMU sample with the radar speed (m/s) valid at ``imu.t``."""
@@ -276,14 +302,13 @@ class DeadReckoning:
                 ``C_b_n <- exp([phi_D x]) C_b_n``
         dlat, dlon : rad; dh : m; ``lat <- lat - dlat`` etc.
         """
+        d = self._d
         R = _exp_skew(*_vec3(phi_D))
-        self._C = _mul(R, self._C)
-        if self._v is not None:
-            # the stored end velocity feeds the next trapezoid: rotate it consistently
-            x, y, z = self._v
-            self._v = (R[0] * x + R[1] * y + R[2] * z, R[3] * x + R[4] * y + R[5] * z,
-                       R[6] * x + R[7] * y + R[8] * z)
-        self._lat -= float(dlat)
-        self._lon -= float(dlon)
-        self._h -= float(dh)
+        d[_D_C:_D_LAT] = _mul(R, _mat9(d[_D_C:_D_LAT]))
+        # the stored end velocity feeds the next trapezoid: rotate it consistently
+        # (it is zero, and stays zero, before the first sample)
+        d[_D_V:_D_A] = np.array(R).reshape(3, 3) @ d[_D_V:_D_A]
+        d[_D_LAT] -= float(dlat)
+        d[_D_LON] -= float(dlon)
+        d[_D_H] -= float(dh)
         self._cache = None

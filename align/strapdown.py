@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from align import earth
+from align._kernels import jit
 from align.messages import ImuSample
 
 _A = earth.A
@@ -74,9 +75,10 @@ class NavState:
 
 
 # ---------------------------------------------------------------------------------
-# float kernels (no numpy in the per-sample path)
+# float kernels (no numpy in the per-sample path; compiled by numba, see align._kernels)
 
 
+@jit
 def _exp_skew(x: float, y: float, z: float) -> Mat9:
     """Row-major ``exp([r x])`` of the rotation vector r = (x, y, z) (Rodrigues)."""
     a2 = x * x + y * y + z * z
@@ -95,6 +97,7 @@ def _exp_skew(x: float, y: float, z: float) -> Mat9:
     )
 
 
+@jit
 def _mul(p: Mat9, q: Mat9) -> Mat9:
     """Row-major 3x3 product p @ q."""
     p0, p1, p2, p3, p4, p5, p6, p7, p8 = p
@@ -106,6 +109,7 @@ def _mul(p: Mat9, q: Mat9) -> Mat9:
     )
 
 
+@jit
 def _attitude_f(
     C: Mat9, ax: float, ay: float, az: float, px: float, py: float, pz: float,
     zx: float, zy: float, zz: float,
@@ -118,6 +122,7 @@ def _attitude_f(
     return _mul(_exp_skew(-zx, -zy, -zz), _mul(C, _exp_skew(rx, ry, rz)))
 
 
+@jit
 def _omega_in(
     lat: float, h: float, ve: float, vn: float
 ) -> tuple[float, float, float, float, float, float, float, float]:
@@ -139,6 +144,7 @@ def _omega_in(
     )
 
 
+@jit
 def _gravity_f(lat: float, h: float) -> float:
     """:func:`align.earth.gravity` in plain floats."""
     s2 = math.sin(lat) ** 2
@@ -146,6 +152,7 @@ def _gravity_f(lat: float, h: float) -> float:
     return g0 * (1.0 - 2.0 / _A * (1.0 + _F + _M_GRAV - 2.0 * _F * s2) * h + 3.0 * h * h / (_A * _A))
 
 
+@jit
 def _sins_f(
     C: Mat9, ve: float, vn: float, vu: float, lat: float, lon: float, h: float,
     a: tuple[float, float, float], u: tuple[float, float, float],
@@ -207,6 +214,7 @@ def _sins_f(
     return C1, ve1, vn1, vu1, lat1, lon1, h1
 
 
+@jit
 def _reorthonormalize(C: Mat9) -> Mat9:
     """One Bjorck step ``1.5 C - 0.5 C C^T C`` towards the nearest rotation.
 
@@ -231,6 +239,34 @@ def _reorthonormalize(C: Mat9) -> Mat9:
 
 
 _REORTHO_EVERY = 256  # steps
+
+# layout of the Strapdown state array (float64): attitude row-major, velocity ENU,
+# position, the previous increments (two-sample corrections), the step counter
+_S_C, _S_V, _S_LAT, _S_LON, _S_H, _S_A, _S_U, _S_N = 0, 9, 12, 13, 14, 15, 18, 21
+_S_SIZE = 22
+
+
+@jit
+def _sins_step(
+    s: np.ndarray, ax: float, ay: float, az: float, ux: float, uy: float, uz: float,
+    dt: float,
+) -> None:
+    """:func:`_sins_f` in place on the state array ``s`` (layout ``_S_*``)."""
+    C = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8])
+    C1, ve, vn, vu, lat, lon, h = _sins_f(
+        C, s[9], s[10], s[11], s[12], s[13], s[14], (ax, ay, az), (ux, uy, uz),
+        (s[15], s[16], s[17]), (s[18], s[19], s[20]), dt,
+    )
+    n = s[21] + 1.0
+    if n % _REORTHO_EVERY == 0.0:
+        C1 = _reorthonormalize(C1)
+    for i in range(9):
+        s[i] = C1[i]
+    s[9], s[10], s[11] = ve, vn, vu
+    s[12], s[13], s[14] = lat, lon, h
+    s[15], s[16], s[17] = ax, ay, az
+    s[18], s[19], s[20] = ux, uy, uz
+    s[21] = n
 
 
 def _mat9(C: np.ndarray) -> Mat9:
@@ -298,35 +334,35 @@ class Strapdown:
     """Stateful SINS: feed :class:`~align.messages.ImuSample` one at a time.
 
     The interval of each sample is ``imu.t - t_previous``; the first sample's interval
-    starts at ``state.t``. The state is held in floats and converted to a
-    :class:`NavState` only when asked for.
+    starts at ``state.t``. The state is held in one float array (the compiled kernel
+    works on it in place) and converted to a :class:`NavState` only when asked for.
 
     Error-state sign convention for :meth:`correct` (that of ``align/__init__``):
     the errors are computed minus true, ``C_b_n_computed = (I - [phi_n x]) C_b_n_true``,
     ``dv_n = v_computed - v_true``, ``dlat = lat_computed - lat_true`` etc.
     """
 
-    __slots__ = ("_C", "_a_prev", "_cache", "_h", "_lat", "_lon", "_n", "_t", "_u_prev", "_v")
+    __slots__ = ("_cache", "_s", "_t")
 
     def __init__(self, state: NavState) -> None:
+        self._s = np.zeros(_S_SIZE)
         self._set(state)
-        self._a_prev = (0.0, 0.0, 0.0)
-        self._u_prev = (0.0, 0.0, 0.0)
-        self._n = 0
 
     def _set(self, state: NavState) -> None:
+        s = self._s
         self._t = float(state.t)
-        self._C = _mat9(np.asarray(state.C_b_n, dtype=float))
-        self._v = _vec3(np.asarray(state.v_n, dtype=float))
-        self._lat, self._lon, self._h = float(state.lat), float(state.lon), float(state.h)
+        s[_S_C:_S_V] = np.asarray(state.C_b_n, dtype=float).ravel()
+        s[_S_V:_S_LAT] = np.asarray(state.v_n, dtype=float)
+        s[_S_LAT], s[_S_LON], s[_S_H] = float(state.lat), float(state.lon), float(state.h)
         self._cache: NavState | None = state
 
     @property
     def state(self) -> NavState:
         if self._cache is None:
+            s = self._s
             self._cache = NavState(
-                self._t, np.array(self._C).reshape(3, 3), np.array(self._v),
-                self._lat, self._lon, self._h,
+                self._t, s[_S_C:_S_V].reshape(3, 3).copy(), s[_S_V:_S_LAT].copy(),
+                float(s[_S_LAT]), float(s[_S_LON]), float(s[_S_H]),
             )
         return self._cache
 
@@ -341,21 +377,11 @@ class Strapdown:
 
     def propagate(self, t: float, dtheta_b: np.ndarray, dv_b: np.ndarray) -> None:
         """Process the increments over (self.t, t] without building a NavState."""
-        a = _vec3(dtheta_b)
-        u = _vec3(dv_b)
-        dt = t - self._t
-        self._C, ve, vn, vu, self._lat, self._lon, self._h = _sins_f(
-            self._C, *self._v, self._lat, self._lon, self._h, a, u,
-            self._a_prev, self._u_prev, dt,
-        )
-        self._v = (ve, vn, vu)
+        ax, ay, az = _vec3(dtheta_b)
+        ux, uy, uz = _vec3(dv_b)
+        _sins_step(self._s, ax, ay, az, ux, uy, uz, t - self._t)
         self._t = t
-        self._a_prev = a
-        self._u_prev = u
         self._cache = None
-        self._n += 1
-        if self._n % _REORTHO_EVERY == 0:
-            self._C = _reorthonormalize(self._C)
 
     def step(self, imu: ImuSample) -> NavState:
         """Process one IMU sample and return the state at ``imu.t``."""
@@ -372,12 +398,10 @@ class Strapdown:
         dv_n  : (3,) m/s, ENU; ``v_n <- v_n - dv_n``
         dlat, dlon : rad; dh : m; ``lat <- lat - dlat`` etc.
         """
-        px, py, pz = _vec3(phi_n)
-        self._C = _mul(_exp_skew(px, py, pz), self._C)
-        ex, ey, ez = _vec3(dv_n)
-        ve, vn, vu = self._v
-        self._v = (ve - ex, vn - ey, vu - ez)
-        self._lat -= float(dlat)
-        self._lon -= float(dlon)
-        self._h -= float(dh)
+        s = self._s
+        s[_S_C:_S_V] = _mul(_exp_skew(*_vec3(phi_n)), _mat9(s[_S_C:_S_V]))
+        s[_S_V:_S_LAT] -= np.asarray(dv_n, dtype=float)
+        s[_S_LAT] -= float(dlat)
+        s[_S_LON] -= float(dlon)
+        s[_S_H] -= float(dh)
         self._cache = None
