@@ -17,6 +17,8 @@ import os
 from collections.abc import Callable
 from typing import TypeVar
 
+import numpy as np
+
 try:
     import numba
 except ImportError:  # pragma: no cover - numba is a dependency; this is the escape hatch
@@ -33,3 +35,171 @@ def jit(fn: _F) -> _F:
     if ENABLED:
         return numba.njit(cache=True)(fn)  # type: ignore[no-any-return]
     return fn
+
+
+# --- the filter's dense kernels (explicit loops; used only when ENABLED) ----------------
+# References: align.error_model.discretize + Phi P Phi^T + Qd, and align.kalman.correct.
+# F, Phi and G Q G^T are sparse (a 25-state model of coupled 3x3 blocks): the products
+# skip zero left factors, which leaves the sums, in order, those of a dense loop.
+
+
+@jit
+def _matmul_sparse_left(A, B, out):  # type: ignore[no-untyped-def]
+    """``out = A @ B`` (all float64 2-D), skipping the zeros of A."""
+    n, m = A.shape
+    p = B.shape[1]
+    for i in range(n):
+        for j in range(p):
+            out[i, j] = 0.0
+        for k in range(m):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(p):
+                    out[i, j] += a * B[k, j]
+
+
+@jit
+def predict_covariance(P, F, GQGt, dt, work):  # type: ignore[no-untyped-def]
+    """P <- Phi P Phi^T + Qd in place, with ``Phi, Qd = discretize(F, GQGt, dt)``.
+
+    P, F, GQGt (n, n); work (4, n, n) scratch. Phi = I + F dt + (F dt)^2 / 2, Qd =
+    dt/2 (Phi GQGt Phi^T + GQGt) symmetrized; Phi X Phi^T is formed as
+    ``Phi (Phi X)^T`` (X symmetric), two products with the sparse Phi on the left.
+    """
+    n = P.shape[0]
+    Fdt, Phi, T, U = work[0], work[1], work[2], work[3]
+    for i in range(n):
+        for j in range(n):
+            Fdt[i, j] = F[i, j] * dt
+    _matmul_sparse_left(Fdt, Fdt, T)
+    for i in range(n):
+        for j in range(n):
+            Phi[i, j] = Fdt[i, j] + 0.5 * T[i, j]
+        Phi[i, i] += 1.0
+    # Qd, into U (Fdt is free now)
+    _matmul_sparse_left(Phi, GQGt, T)
+    _matmul_sparse_left(Phi, T.T, Fdt)
+    for i in range(n):
+        for j in range(n):
+            U[i, j] = 0.5 * dt * (Fdt[i, j] + GQGt[i, j])
+    for i in range(n):
+        for j in range(i + 1, n):
+            q = 0.5 * (U[i, j] + U[j, i])
+            U[i, j] = q
+            U[j, i] = q
+    _matmul_sparse_left(Phi, P, T)
+    _matmul_sparse_left(Phi, T.T, Fdt)
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = Fdt[i, j] + U[i, j]
+
+
+@jit
+def joseph_correct(x, P, z, H, R, gate, work):  # type: ignore[no-untyped-def]
+    """Gated Joseph-form update of x (n,), P (n, n) in place; see align.kalman.correct.
+
+    z (m,), H (m, n), R (m, m), gate: NIS threshold (< 0: no gate); work (2, n, n)
+    scratch. Returns ``(nis, status)``: 0 accepted, 1 rejected by the gate (x, P
+    untouched), 2 innovation covariance not positive definite (untouched, nis NaN).
+    ``(I - K H) P (I - K H)^T`` is evaluated as ``A = P - K (H P)``,
+    ``A - (A H^T) K^T``: the same product, at O(n^2 m) instead of O(n^3).
+    """
+    m, n = H.shape
+    PHt = np.zeros((n, m))
+    for i in range(n):
+        for k in range(n):
+            p = P[i, k]
+            for r in range(m):
+                PHt[i, r] += p * H[r, k]
+    S = np.zeros((m, m))
+    for r in range(m):
+        for c in range(m):
+            s = R[r, c]
+            for k in range(n):
+                s += H[r, k] * PHt[k, c]
+            S[r, c] = s
+    for r in range(m):
+        for c in range(r + 1, m):
+            s = 0.5 * (S[r, c] + S[c, r])
+            S[r, c] = s
+            S[c, r] = s
+    # Cholesky S = L L^T
+    L = np.zeros((m, m))
+    for r in range(m):
+        for c in range(r + 1):
+            s = S[r, c]
+            for k in range(c):
+                s -= L[r, k] * L[c, k]
+            if r == c:
+                if not s > 0.0:
+                    return np.nan, 2
+                L[r, r] = np.sqrt(s)
+            else:
+                L[r, c] = s / L[c, c]
+    innov = np.empty(m)
+    for r in range(m):
+        s = z[r]
+        for k in range(n):
+            s -= H[r, k] * x[k]
+        innov[r] = s
+    w = np.empty(m)
+    for r in range(m):
+        s = innov[r]
+        for k in range(r):
+            s -= L[r, k] * w[k]
+        w[r] = s / L[r, r]
+    nis = 0.0
+    for r in range(m):
+        nis += w[r] * w[r]
+    if gate >= 0.0 and not nis <= gate:
+        return nis, 1
+    # K = PHt S^-1, row by row: solve L L^T k = PHt[i]
+    K = np.empty((n, m))
+    y = np.empty(m)
+    for i in range(n):
+        for r in range(m):
+            s = PHt[i, r]
+            for k in range(r):
+                s -= L[r, k] * y[k]
+            y[r] = s / L[r, r]
+        for r in range(m - 1, -1, -1):
+            s = y[r]
+            for k in range(r + 1, m):
+                s -= L[k, r] * K[i, k]
+            K[i, r] = s / L[r, r]
+    for i in range(n):
+        s = 0.0
+        for r in range(m):
+            s += K[i, r] * innov[r]
+        x[i] += s
+    A, B = work[0], work[1]
+    for i in range(n):  # A = P - K (H P), H P = PHt^T (P symmetric)
+        for j in range(n):
+            s = P[i, j]
+            for r in range(m):
+                s -= K[i, r] * PHt[j, r]
+            A[i, j] = s
+    AHt = np.zeros((n, m))
+    for i in range(n):
+        for k in range(n):
+            a = A[i, k]
+            if a != 0.0:
+                for r in range(m):
+                    AHt[i, r] += a * H[r, k]
+    KR = np.zeros((n, m))
+    for i in range(n):
+        for r in range(m):
+            s = 0.0
+            for c in range(m):
+                s += K[i, c] * R[c, r]
+            KR[i, r] = s
+    for i in range(n):  # B = A - (A H^T) K^T + K R K^T
+        for j in range(n):
+            s = A[i, j]
+            for r in range(m):
+                s += KR[i, r] * K[j, r] - AHt[i, r] * K[j, r]
+            B[i, j] = s
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = 0.5 * (B[i, j] + B[j, i])
+    return nis, 0

@@ -18,6 +18,7 @@ from typing import Literal
 
 import numpy as np
 
+from align import _kernels
 from align import error_model as em
 from align import measurements as ms
 from align.dead_reckoning import DeadReckoning, DRState, imu_velocity_m_from_speed
@@ -156,6 +157,8 @@ class Aligner:
         self._nis_n: dict[str, int] = dict.fromkeys(self.rejected, 0)
         self.faults: dict[str, int] = {}
         self._gates = {m: chi2_quantile(config.gate_probability, m) for m in (1, 2, 3)}
+        self._work = np.zeros((4, em.N_STATES, em.N_STATES))  # scratch of the kernels
+        self._lin: tuple = ()  # linearisation of the last _predict, for _update
 
     # --- input ------------------------------------------------------------------------
 
@@ -237,6 +240,11 @@ class Aligner:
     # --- filter -----------------------------------------------------------------------
 
     def _filter_step(self, t: float) -> None:
+        self._predict(t)
+        self._update(t)
+
+    def _predict(self, t: float) -> None:
+        """Time update over the accumulated interval; linearisation kept for _update."""
         cfg = self.cfg
         acc = self._acc
         nav = self._sins.state
@@ -256,42 +264,65 @@ class Aligner:
         F = em.F_matrix(nav, dr, f_n, v_dr_n, v_imu_m, speed, C_m_b,
                         cfg.scale_factor_tau, lever)
         G = em.G_matrix(nav, dr, C_m_b)
-        Phi, Qd = em.discretize(F, G @ self._Qc @ G.T, T)
-        self.P = Phi @ self.P @ Phi.T + Qd
+        GQGt = G @ self._Qc @ G.T
+        if _kernels.ENABLED:
+            _kernels.predict_covariance(self.P, F, GQGt, T, self._work)
+        else:
+            Phi, Qd = em.discretize(F, GQGt, T)
+            self.P = Phi @ self.P @ Phi.T + Qd
         self._dk_hat *= math.exp(-T / cfg.scale_factor_tau)
         acc[:] = [0.0] * 7
         self._t_update = t
+        self._lin = (nav, dr, v_imu_m, speed, C_b_m, C_m_b, lever)
 
+    def _measurements(self, t: float) -> list[ms.Measurement | None]:
+        cfg = self.cfg
+        nav, dr, v_imu_m, speed, C_b_m, C_m_b, lever = self._lin
         meas: list[ms.Measurement | None] = []
         if cfg.use_attitude_difference:
-            meas.append(ms.attitude_measurement(C, dr.C_b_n, cfg.attitude_difference_sigma))
+            meas.append(ms.attitude_measurement(nav.C_b_n, dr.C_b_n,
+                                                cfg.attitude_difference_sigma))
         if cfg.use_velocity_difference and self._speed is not None:
             meas.append(ms.velocity_measurement(nav.v_n, dr.C_b_n, v_imu_m, speed, C_m_b,
                                                 cfg.speed_noise, lever))
         if cfg.use_nhc:
-            meas.append(ms.nhc_measurement(C, nav.v_n, C_b_m, self._omega_nb_b, self._r_i,
-                                           cfg.nhc_sigma))
+            meas.append(ms.nhc_measurement(nav.C_b_n, nav.v_n, C_b_m, self._omega_nb_b,
+                                           self._r_i, cfg.nhc_sigma))
         if cfg.use_baro and self._baro is not None and t - self._t_baro < 1.0:
             meas.append(ms.baro_measurement(
                 nav.h, self._baro.height, math.hypot(cfg.baro_noise, cfg.baro_bias_sigma)))
             self._baro = None
+        return meas
+
+    def _update(self, t: float) -> None:
+        """Sequential gated updates (each gated on the P left by the previous one), then
+        the closed-loop feedback."""
         x, P = self.x, self.P
-        for m in meas:
+        for m in self._measurements(t):
             if m is None:
                 continue
-            try:
-                res = correct(x, P, m.z, m.H, m.R, gate=self._gates.get(m.z.size))
-            except np.linalg.LinAlgError:
+            gate = self._gates.get(m.z.size)
+            if _kernels.ENABLED:
+                nis, status = _kernels.joseph_correct(
+                    x, P, m.z, m.H, m.R, -1.0 if gate is None else gate, self._work)
+                accepted = status == 0
+            else:
+                try:
+                    res = correct(x, P, m.z, m.H, m.R, gate=gate)
+                except np.linalg.LinAlgError:
+                    status = 2
+                else:
+                    status, nis, accepted = 0, res.nis, res.accepted
+                    x, P = res.x, res.P
+            if status == 2:
                 self._fault(t, "numerical", f"{m.name}: innovation covariance not PD: "
                             "skipped")
                 continue
-            self._nis_sum[m.name] += res.nis
+            self._nis_sum[m.name] += nis
             self._nis_n[m.name] += 1
-            if not res.accepted:
+            if not accepted:
                 self.rejected[m.name] += 1
-                self.rejections.append((float(t), m.name, res.nis))
-                continue
-            x, P = res.x, res.P
+                self.rejections.append((float(t), m.name, nis))
         self.P = P
         self._feedback(x)
 
