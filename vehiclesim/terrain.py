@@ -239,17 +239,21 @@ class Terrain:
     def _project_bulk(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest route point for many points without hints (tiles, meshes)."""
         route = self.route
-        pts = route.samples_xy
+        # Coarse search on every 10th sample (5 m), then project_many's +/- 6 m window
+        # refines: 10x cheaper than searching all samples, same answer near the route.
+        stride = 10
+        pts = route.samples_xy[::stride]
         centre = xy.mean(axis=0)
         radius = float(np.max(np.linalg.norm(xy - centre, axis=1)))
         d_c = np.linalg.norm(pts - centre, axis=1)
         # Any point's nearest sample lies within d(centre) + 2 radius of the centre.
-        cand = np.flatnonzero(d_c <= d_c.min() + 2.0 * radius + 2.0 * route.spacing_m)
+        cand = np.flatnonzero(d_c <= d_c.min() + 2.0 * radius + 2.0 * stride * route.spacing_m)
+        pc = pts[cand]
         s = np.empty(len(xy))
         for lo in range(0, len(xy), 2048):  # bounded memory: 2048 x candidates
             q = xy[lo : lo + 2048]
-            d2 = ((q[:, None, :] - pts[cand][None, :, :]) ** 2).sum(axis=2)
-            s[lo : lo + 2048] = cand[np.argmin(d2, axis=1)] * route.spacing_m
+            d2 = (q[:, None, 0] - pc[None, :, 0]) ** 2 + (q[:, None, 1] - pc[None, :, 1]) ** 2
+            s[lo : lo + 2048] = cand[np.argmin(d2, axis=1)] * (stride * route.spacing_m)
         s_out, lat = route.project_many(xy, s)
         # Far from the route Newton with curvature is not needed (nor always unique): one
         # straight-line step from the nearest sample keeps s continuous there.

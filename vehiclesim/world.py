@@ -31,9 +31,9 @@ from vehiclesim.truth_types import WHEEL_NAMES, ChassisState, WheelState
 from vehiclesim.vehicle import VehicleParams, static_ride_height
 
 CAR_URDF = Path(__file__).resolve().parent.parent / "assets" / "car.urdf"
-TILE_SIZE_M = 128.0  # m, side of the streamed ground tile
+TILE_SIZE_M = 160.0  # m, side of the streamed ground tile (81^2 samples, ~13 MB)
 TILE_RESOLUTION_M = 2.0  # m, heightfield grid spacing (chassis collision only)
-TILE_MARGIN_M = 40.0  # m: re-centre when the car is closer than this to the tile edge
+TILE_MARGIN_M = 30.0  # m: re-centre when the car is closer than this to the tile edge
 CHASSIS_FRICTION = 0.6  # body-on-ground sliding friction (product with ground's 1.0)
 _GEOMETRY_TOL_M = 1e-4  # m: URDF geometry must match VehicleParams to this
 
@@ -219,6 +219,13 @@ class World:
         if not force and abs(x - self._tile_x) < lim and abs(y - self._tile_y) < lim:
             return  # the per-step check, in plain floats
         c = self.cid
+        if not force:
+            # Centre the new tile ahead of the car (along its motion since the last tile),
+            # so it drives ~2 x (half - margin) before the next rebuild.
+            dx, dy = x - self._tile_x, y - self._tile_y
+            norm = math.hypot(dx, dy)
+            x, y = x + lim * dx / norm, y + lim * dy / norm
+        xy = np.array((x, y))
         xs, _ys, z = self.terrain.grid_heights(xy, TILE_SIZE_M, TILE_RESOLUTION_M)
         n = len(xs)
         z_mid = 0.5 * (float(z.min()) + float(z.max()))  # PyBullet re-centres the field
