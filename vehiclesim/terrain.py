@@ -152,6 +152,7 @@ class Terrain:
         self._has_rough = cfg.roughness_rms_m > 0.0
         self.last_ray_s: np.ndarray | None = None
         self.ray_newton_steps = 3  # the normal is taken at the second estimate
+        self.fast_ray_newton_steps = 2  # from the roughness-free hit (see _ray_cast_fast)
         # Python-float tables for the per-step scalar ray cast.
         self._bumps_py = list(zip(self._b_s.tolist(), self._b_h.tolist(), self._b_L.tolist(),
                                   strict=True))
@@ -407,6 +408,7 @@ class Terrain:
         hints = s_hint.tolist()
         frames = []
         anc = []
+        drops = []
         for j in range(k):
             x, y, zo = ol[j]
             dx, dy, dz = dl[j]
@@ -420,6 +422,7 @@ class Terrain:
             # roughness (within d_xy x the roughness height of the true hit).
             drop = (zo - self._road_scalar(res[0], res[1])[0]) / (-dz if dz < -1e-3 else 1e-3)
             anc.append((x + drop * dx, y + drop * dy))
+            drops.append(drop)
         if self._has_rough:
             ph = np.array(anc) @ self._wave_K2 + self._wave_ph2
             waves = (np.cos(ph) @ self._wave_M).tolist()
@@ -427,7 +430,7 @@ class Terrain:
             waves = [(0.0,) * 6] * k
         # Python lists, converted once at the end: numpy item assignment is slow.
         hit, dist_out, point, normal, mu, s_out = [], [], [], [], [], []
-        n_steps = self.ray_newton_steps
+        n_steps = self.fast_ray_newton_steps
         for j in range(k):
             x, y, zo = ol[j]
             dx, dy, dz = dl[j]
@@ -435,7 +438,7 @@ class Terrain:
             ax, ay = anc[j]
             inv = 1.0 / max(1.0 - kap * l0, 0.1)
             z0, gx0, gy0, hxx, hxy, hyy = waves[j]
-            dist = 0.0
+            dist = drops[j]  # start at the roughness-free hit: Newton needs 2 steps
             s, lat = s0, l0
             gx = gy = 0.0
             for _ in range(n_steps):
