@@ -1,15 +1,22 @@
 """The PyBullet world: the one module that imports pybullet.
 
 DIRECT mode only. The car is ``assets/car.urdf`` (link frame = the m frame, see
-:mod:`vehiclesim`); its wheels are virtual (``vehiclesim.vehicle`` computes the wheel
-forces from analytic ray casts against :class:`vehiclesim.terrain.Terrain`), so
-PyBullet only integrates the chassis rigid body and, when the suspension bottoms out or
-the car rolls over, collides the chassis box with the ground.
+:mod:`vehiclesim`). Its geometry is read back by link and joint NAME (hardpoints from
+the ``suspension_*`` joint origins, wheel centres from ``steer_*``, the radius from the
+``wheel_*`` cylinders, mass, CoM and inertia from the chassis link) and checked against
+:class:`vehiclesim.vehicle.VehicleParams`. The wheels are virtual (``vehiclesim.vehicle``
+computes their forces from analytic ray casts against :class:`vehiclesim.terrain.Terrain`),
+so PyBullet simulates the chassis as ONE rigid body with the URDF's mass, inertia and
+collision box (the 12 wheel joints as a multibody cost 30-60 us per step for nothing),
+with damping 0, and collides that box with the ground only when the suspension bottoms
+out or the car rolls over.
 
-Ground collision: a heightfield tile sampled from the analytic terrain, streamed with
-the car (its data replaced and the tile re-centred on the car when the car comes within
-``TILE_MARGIN_M`` of the tile edge). Only the chassis body touches it, so a coarse grid and the seam of a tile change
-do not disturb the wheels; memory stays bounded (one tile at a time, ~9 MB).
+Ground collision: one heightfield tile (160 m, 2 m grid) sampled from the analytic
+terrain and streamed with the car: when the car comes within ``TILE_MARGIN_M`` of the
+edge, the tile's data are replaced in place (``removeBody`` fails on heightfields in
+pybullet 3.2.7) and it is re-centred ahead of the car, about every 100 m of driving,
+~50 ms each. Only the chassis touches it, so its coarse grid and the seams do not
+disturb the wheels; memory stays bounded (one tile, ~13 MB).
 
 PyBullet conventions converted here (the names say both ends): quaternions are scalar
 last ``[x, y, z, w]`` (ours: scalar first); the base pose and velocity PyBullet reports
