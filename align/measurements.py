@@ -76,16 +76,18 @@ def nhc_velocity(
     ``v_axle = v_imu - omega_nb x r_imu`` (all in m). Zero when there is no slip or jump.
     """
     v_imu_m = C_b_m @ (C_b_n.T @ v_n)
-    omega_nb_m = C_b_m @ omega_nb_b
-    v_axle_m = v_imu_m - np.cross(omega_nb_m, r_imu_m)
-    return np.array([v_axle_m[0], v_axle_m[2]])
+    wx, wy, wz = (C_b_m @ omega_nb_b).tolist()
+    rx, ry, rz = np.asarray(r_imu_m, dtype=float).tolist()
+    # x and z of v_imu_m - omega_nb_m x r_imu_m (np.cross costs ~20 us per call)
+    return np.array([v_imu_m[0] - (wy * rz - wz * ry), v_imu_m[2] - (wx * ry - wy * rx)])
 
 
 # --- builders ---------------------------------------------------------------------------
 
 
 def _finite(*arrays: object) -> bool:
-    return all(np.all(np.isfinite(a)) for a in arrays)
+    # one ufunc per argument and no np.all wrapper: this runs for every update
+    return all(bool(np.isfinite(a).all()) for a in arrays)
 
 
 def attitude_measurement(

@@ -149,3 +149,39 @@ def test_gating_counts_an_nhc_outlier() -> None:
             nav.C_b_n.T @ np.array([0.0, 0.0, 9.7966]) / IMU_HZ))
     assert al.rejected["nhc"] == n_before + 1
     assert al.rejections[-1][1] == "nhc" and al.rejections[-1][2] > 100.0
+
+
+def test_compiled_filter_matches_numpy_reference(monkeypatch) -> None:
+    """The numba kernels (structured predict, O(n^2 m) Joseph) against the numpy
+    reference path (em.discretize, Phi P Phi^T, kalman.correct), same input stream with
+    a speed spike and a turn: same estimates, sigmas, NIS and counts."""
+    from align import _kernels
+
+    if not _kernels.ENABLED:
+        pytest.skip("numba switched off: only the reference path exists")
+
+    def tamper(k, msgs):  # the same NHC outlier in both runs: gating must agree
+        if k == 1200:
+            return [SpeedSample(m.t, m.speed + 2.5) if isinstance(m, SpeedSample) else m
+                    for m in msgs]
+        return msgs
+
+    cfg = AlignerConfig(gate_probability=0.99)  # a tight gate rejects some samples
+    fast, _ = _run(70.0, cfg, tamper)
+    monkeypatch.setattr(_kernels, "ENABLED", False)
+    ref, _ = _run(70.0, cfg, tamper)
+    a, b = fast.estimate(), ref.estimate()
+    # ~1e-16 per operation, a closed loop of 700 updates: 1e-9 relative is the contract
+    rel = 1e-9
+    for name in ("phi_sigma", "alpha", "alpha_sigma", "eps", "eps_sigma", "nabla",
+                 "nabla_sigma"):
+        x, y = getattr(a, name), getattr(b, name)
+        np.testing.assert_allclose(x, y, rtol=rel, atol=rel * np.max(np.abs(y)), err_msg=name)
+    assert a.dK == pytest.approx(b.dK, rel=rel)
+    np.testing.assert_allclose(fast.P, ref.P, rtol=0, atol=rel * np.max(np.abs(ref.P)))
+    np.testing.assert_allclose(fast.nav.C_b_n, ref.nav.C_b_n, rtol=0, atol=rel)
+    assert a.rejected == b.rejected and sum(a.rejected.values()) > 0
+    for k in a.nis:
+        # NIS is dimensionless, gates are ~7..20: 1e-6 absolute; relative would fail on a
+        # noise-free measurement whose innovation is rounding noise (NIS ~1e-7)
+        assert a.nis[k] == pytest.approx(b.nis[k], rel=1e-9, abs=1e-6), k

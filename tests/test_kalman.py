@@ -77,3 +77,46 @@ def test_gating_rejects_10_sigma_outlier() -> None:
     ok = correct(np.zeros(2), P, np.array([1.0 * S_sigma]), H, R, gate=gate)
     assert ok.accepted
     assert ok.whitened[0] == pytest.approx(1.0)
+
+
+def test_compiled_kernels_match_the_numpy_reference() -> None:
+    """align._kernels (numba loops) against discretize + Phi P Phi^T + Qd and correct."""
+    from align import _kernels
+    from align.error_model import discretize
+
+    if not _kernels.ENABLED:
+        pytest.skip("numba switched off")
+    rng = np.random.default_rng(7)
+    n = 25
+    A = rng.normal(size=(n, n))
+    P = A @ A.T + np.eye(n)
+    F = rng.normal(size=(n, n)) * (rng.random((n, n)) < 0.2) * 1e-2  # sparse, like F
+    G = rng.normal(size=(n, 8)) * (rng.random((n, 8)) < 0.3)
+    GQGt = G @ G.T
+    work = np.zeros((4, n, n))
+    Phi, Qd = discretize(F, GQGt, 0.1)
+    ref = Phi @ P @ Phi.T + Qd
+    P1 = P.copy()
+    _kernels.predict_covariance(P1, F, GQGt, 0.1, work)
+    # only summation order differs: a few ulp of the largest element
+    scale = np.max(np.abs(ref))
+    np.testing.assert_allclose(P1, ref, rtol=0, atol=1e-14 * scale)
+    for m in (1, 2, 3):
+        x = rng.normal(size=n)
+        z = rng.normal(size=m)
+        H = rng.normal(size=(m, n))
+        R = np.eye(m) * 0.3
+        res = correct(x, P, z, H, R, gate=1e9)
+        x1, P2 = x.copy(), P.copy()
+        nis, status = _kernels.joseph_correct(x1, P2, z, H, R, 1e9, work)
+        assert status == 0
+        assert nis == pytest.approx(res.nis, rel=1e-12)
+        np.testing.assert_allclose(x1, res.x, rtol=0, atol=1e-12 * np.max(np.abs(res.x)))
+        np.testing.assert_allclose(P2, res.P, rtol=0, atol=1e-12 * np.max(np.abs(res.P)))
+        # a gate below the NIS rejects and leaves x, P untouched
+        x2, P3 = x.copy(), P.copy()
+        assert _kernels.joseph_correct(x2, P3, z, H, R, 0.5 * res.nis, work)[1] == 1
+        assert np.array_equal(x2, x) and np.array_equal(P3, P)
+    # an indefinite innovation covariance is reported, not used
+    bad = -np.eye(1) * 1e6
+    assert _kernels.joseph_correct(x.copy(), P.copy(), z[:1], H[:1], bad, -1.0, work)[1] == 2
