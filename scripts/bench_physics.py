@@ -44,7 +44,8 @@ def main() -> None:
     rest = total - sum(us.values())
     print(f"  {'other':8s} {rest:7.1f} us/step   (total {total:.1f} us/step)")
     print(f"final t = {st.t:.1f} s, position {st.p_w.round(1)}, tiles built "
-          f"{sim.world.tiles_built}, route s = {sim.driver.last.s_m:.0f} m, "
+          f"{sim.world.tiles_built}, slow-path ray casts {sim.terrain.ray_fallbacks}, "
+          f"route s = {sim.driver.last.s_m:.0f} m, "
           f"lateral {sim.driver.last.lateral_m:+.3f} m")
     sim.close()
 

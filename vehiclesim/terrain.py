@@ -153,6 +153,7 @@ class Terrain:
         self.last_ray_s: np.ndarray | None = None
         self.ray_newton_steps = 3  # the normal is taken at the second estimate
         self.fast_ray_newton_steps = 2  # from the roughness-free hit (see _ray_cast_fast)
+        self.ray_fallbacks = 0  # hinted ray casts that needed the general (numpy) path
         # Python-float tables for the per-step scalar ray cast.
         self._bumps_py = list(zip(self._b_s.tolist(), self._b_h.tolist(), self._b_L.tolist(),
                                   strict=True))
@@ -496,6 +497,7 @@ class Terrain:
             fast = self._ray_cast_fast(o, d, float(max_length), np.asarray(s_hint, dtype=float))
             if fast is not None:
                 return fast
+            self.ray_fallbacks += 1  # off the road with hills, or a hint far off
         oxy = o[:, :2]
         s0, l0, t, kap = self.route_coords(oxy, s_hint)
         self.last_ray_s = s0
