@@ -13,7 +13,6 @@ import argparse
 import time
 from pathlib import Path
 
-
 from vehiclesim.consistency import navigation_consistency
 from vehiclesim.scenario import load_scenario, with_overrides
 from vehiclesim.truth import TruthBuilder, truth_log_from_npz, truth_rows
@@ -37,7 +36,7 @@ def main() -> None:
         sim = PhysicsSim(sc, sc.seed)
         builder = TruthBuilder(sc)
         first = sim.settle()
-        n = int(round(sc.duration_s * sc.physics.rate_hz))
+        n = round(sc.duration_s * sc.physics.rate_hz)
 
         def drive():
             yield builder.step(first)
