@@ -116,11 +116,17 @@ def test_brake_is_held_at_standstill_with_zero_target() -> None:
 
 def test_integrator_is_frozen_while_the_pedal_is_saturated() -> None:
     g = SpeedGains()
-    # A huge speed error saturates the throttle: the integral must not grow.
+    # A huge speed error saturates the demand: the integral must not grow, and the
+    # throttle gives the demand limit, not more.
     _, _, integ = speed_control(30.0, 0.0, 0.0 + 1.0, 0.0, 0.01, g)
     throttle, _, integ2 = speed_control(30.0, 0.0, 1.0, integ, 0.01, g)
-    assert throttle == 1.0
+    assert throttle == pytest.approx(g.max_accel_mps2 / g.accel_full_throttle_mps2)
     assert integ2 == integ == 0.0
+    # With a demand limit above the pedal's authority the pedal saturates instead.
+    g_hard = SpeedGains(max_accel_mps2=100.0)
+    throttle, _, integ3 = speed_control(30.0, 0.0, 1.0, 0.0, 0.01, g_hard)
+    assert throttle == 1.0
+    assert integ3 == 0.0
     # A small error integrates, and the integral is clamped.
     integ = 0.0
     for _ in range(100000):
@@ -364,3 +370,17 @@ def test_smoke_scenario_on_pybullet_follows_profile_and_route() -> None:
     assert np.max(np.abs(lat)) < 0.1
     assert np.all(throttle * brake == 0.0)
     assert np.all(brake[t > 0.5] == 0.0)
+
+
+def test_traction_control_fades_the_throttle_with_drive_slip() -> None:
+    sc = _scenario([{"length_m": 500.0}], [(0.0, 0.0), (10.0, 10.0), (20.0, 10.0)])
+    route = RoutePath.from_scenario(sc.route, 0.0)
+    g = SpeedGains()
+    throttles = []
+    for slip in (0.0, g.tc_slip_start, g.tc_slip_start + 0.5 * g.tc_slip_band,
+                 g.tc_slip_start + g.tc_slip_band, 1.0):
+        d = Driver.from_scenario(sc, route, speed_gains=g, steer_gains=SteerGains())
+        throttles.append(d.step(5.0, 0.0, 12.5, 0.0, 5.0, 0.0, slip).throttle)
+    full = throttles[0]
+    assert full > 0.0
+    np.testing.assert_allclose(throttles, [full, full, 0.5 * full, 0.0, 0.0], atol=1e-12)

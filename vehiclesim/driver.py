@@ -183,6 +183,14 @@ class SpeedGains:
     aero_per_m: float = 2.5e-4  # aero drag deceleration / v^2, 1/m
     coast_band_mps2: float = 0.05  # demands in (-band, 0] use neither pedal
     stop_speed_mps: float = 0.3  # below this with a zero target: hold the brake
+    # A driver does not floor it to catch up: the feedback demand is clamped to these.
+    max_accel_mps2: float = 2.0
+    max_decel_mps2: float = 5.0
+    # Traction control: the throttle fades out as the driven wheels' slip ratio rises
+    # from tc_slip_start to tc_slip_start + tc_slip_band (a spinning rear axle on ice
+    # otherwise throws the car round while the controller catches up after a braking).
+    tc_slip_start: float = 0.08
+    tc_slip_band: float = 0.12
     hold_brake: float = 0.4  # pedal fraction held at standstill
 
 
@@ -251,17 +259,19 @@ def speed_control(
     a_target    : slope of the target, m/s^2 (feedforward)
     integ       : integral of the speed error, m (state)
     dt          : step, s
-    Returns ``(throttle, brake, integ_new)``. Anti-windup: the integral is clamped and
-    frozen while the pedal it would push further is saturated.
+    Returns ``(throttle, brake, integ_new)``. The demand is clamped to
+    [-max_decel, max_accel]. Anti-windup: the integral is clamped and frozen while the
+    demand or the pedal it would push further is saturated.
     """
     if v_target <= 0.0 and a_target <= 0.0 and abs(v) < gains.stop_speed_mps:
         return 0.0, gains.hold_brake, 0.0
     err = v_target - v
     a_ff = a_target + driving_resistance(v, gains)
-    a_unsat = a_ff + gains.kp * err + gains.ki * integ
-    throttle, brake = pedals_from_accel(a_unsat, gains, v)
-    saturated_up = throttle >= 1.0 and err > 0.0
-    saturated_down = brake >= 1.0 and err < 0.0
+    a_raw = a_ff + gains.kp * err + gains.ki * integ
+    a_cmd = min(max(a_raw, -gains.max_decel_mps2), gains.max_accel_mps2)
+    throttle, brake = pedals_from_accel(a_cmd, gains, v)
+    saturated_up = (throttle >= 1.0 or a_raw > gains.max_accel_mps2) and err > 0.0
+    saturated_down = (brake >= 1.0 or a_raw < -gains.max_decel_mps2) and err < 0.0
     if not (saturated_up or saturated_down):
         lim = gains.integ_limit_mps2 / gains.ki if gains.ki > 0.0 else 0.0
         integ = min(max(integ + err * dt, -lim), lim)
@@ -473,9 +483,11 @@ class Driver:
         yaw: float,
         v_forward: float,
         yaw_rate: float = 0.0,
+        drive_slip: float = 0.0,
     ) -> DriverOutput:
         """One control step from a planar state: rear-axle position x, y (m, w), yaw
-        (rad, CCW from north), forward speed (m/s), yaw rate (rad/s, + left)."""
+        (rad, CCW from north), forward speed (m/s), yaw rate (rad/s, + left), and the
+        largest slip ratio of the driven wheels (for the traction control)."""
         st = self.state
         dt = self.default_dt if st.t_prev is None else max(t - st.t_prev, 0.0)
         st.t_prev = t
@@ -489,6 +501,8 @@ class Driver:
             throttle, brake, st.speed_integ_m = speed_control(
                 v_t, a_t, v_forward, st.speed_integ_m, dt, sg
             )
+            if drive_slip > sg.tc_slip_start and throttle > 0.0:
+                throttle *= max(0.0, 1.0 - (drive_slip - sg.tc_slip_start) / sg.tc_slip_band)
         else:
             throttle, brake = forced  # the integrator stays frozen
 
@@ -530,7 +544,10 @@ class Driver:
         x, y, _ = chassis.p_w.tolist()
         v_forward = ve * c01 + vn * c11 + vu * c21  # along y_m
         yaw_rate = c20 * wx + c21 * wy + c22 * wz  # about the world vertical
-        out = self.step(t, x, y, math.atan2(-c01, c11), v_forward, yaw_rate)
+        _, _, sr_rl, sr_rr = chassis.wheels.slip_ratio.tolist()  # rear-wheel drive
+        out = self.step(
+            t, x, y, math.atan2(-c01, c11), v_forward, yaw_rate, max(sr_rr, sr_rl)
+        )
         return Commands(throttle=out.throttle, brake=out.brake, steer=out.steer_rad)
 
     def chassis_force_w(self, t: float, chassis: ChassisState) -> np.ndarray:
