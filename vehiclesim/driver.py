@@ -11,7 +11,11 @@ Speed (longitudinal)
     frozen integrator (anti-windup). The acceleration demand maps to throttle above zero
     and to brake below a small coast band, so the two pedals are never pressed together
     and a demand near zero does not chatter between them. With a zero target and the
-    car (nearly) stopped the brake is held and the integrator cleared.
+    car (nearly) stopped the brake is held and the integrator cleared. The demand is
+    clamped (+2 / -5 m/s^2: a driver catching up after a braking does not floor it),
+    and a traction control fades the throttle out as the rear (driven) wheels' slip
+    ratio passes 8 % (without it a rear-driven car recovering speed on ice spins round).
+    Gains are in :class:`SpeedGains`; the pedal authorities come from VehicleParams.
 
 Path (lateral)
     Reference point: the rear axle centre (the m-frame origin), whose path curvature in
