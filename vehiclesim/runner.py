@@ -449,7 +449,10 @@ def run_scenario(
     suite = SensorSuite(scenario, ss_sensors)
     true_vals = _TrueValues.from_errors(suite.true_errors)
     config = aligner_config(scenario)
-    recorder = _open_recorder(out, scenario, sim) if record else None
+    recorder = _open_recorder(out, scenario) if record else None
+    tiles = (_TerrainTiles(sim, scenario.route_length_m)
+             if recorder is not None and sim is not None else None)
+    s_travelled = 0.0
     logs: LogWriter | None = None
     session: AlignmentSession | None = None
     was_airborne = False
@@ -480,6 +483,10 @@ def run_scenario(
                           local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin), origin)
             if recorder is not None:
                 if k % pose_every == 0:
+                    s_travelled += float(np.linalg.norm(row.v_n[:2])) * pose_every * (
+                        1.0 / scenario.physics.rate_hz)
+                    if tiles is not None:
+                        tiles.update(recorder, s_travelled)
                     recorder.log_pose(t, p_w, quat_from_rotation_matrix(C_m_w))
                     _record_truth_signals(recorder, t, row)
                 # physics events: take-off / landing and slide start / end
@@ -519,26 +526,32 @@ def _dk_true(errors: TrueSensorErrors, t: float) -> float | None:
     return errors.radar.dK
 
 
-def _open_recorder(out: Path, scenario: Scenario, sim: Any) -> Any:
+def _open_recorder(out: Path, scenario: Scenario) -> Any:
     from vehiclesim.recording import Recorder
 
     rec = Recorder(out / "recording.rrd", "vehiclesim", recording_name=scenario.name)
-    if sim is not None:
-        _log_terrain(rec, sim, scenario)
     # a full-size car body over the m origin (rear axle centre), RFU
     rec.log_car_box(np.array([0.9, 2.25, 0.55]), np.array([0.0, 1.35, 0.45]))
     return rec
 
 
-def _log_terrain(rec: Any, sim: Any, scenario: Scenario, tile_m: float = 160.0,
-                 resolution_m: float = 4.0) -> None:
-    """Square terrain tiles centred along the route (drawn once, static)."""
-    route = sim.route
-    length = scenario.route_length_m
-    centres = [route.point(s) for s in np.arange(0.0, length + tile_m, 0.8 * tile_m)]
-    for i, c in enumerate(centres):
-        vertices, faces, colors = sim.terrain.mesh(np.asarray(c), tile_m, resolution_m)
-        rec.log_static_terrain(vertices, faces, colors, tile=i)
+class _TerrainTiles:
+    """Terrain mesh tiles along the route, logged (static) as the car approaches them, so
+    a short run of a long route draws only what it reaches and the cost is spread."""
+
+    def __init__(self, sim: Any, length_m: float, tile_m: float = 160.0,
+                 resolution_m: float = 4.0, ahead_m: float = 300.0) -> None:
+        self.sim, self.tile_m, self.resolution_m, self.ahead_m = sim, tile_m, resolution_m, ahead_m
+        self.s_centres = np.arange(0.0, length_m + tile_m, 0.8 * tile_m)
+        self.next = 0
+
+    def update(self, rec: Any, s_travelled: float) -> None:
+        while self.next < len(self.s_centres) and \
+                self.s_centres[self.next] - 0.5 * self.tile_m < s_travelled + self.ahead_m:
+            c = np.asarray(self.sim.route.point(float(self.s_centres[self.next])))
+            vertices, faces, colors = self.sim.terrain.mesh(c, self.tile_m, self.resolution_m)
+            rec.log_static_terrain(vertices, faces, colors, tile=self.next)
+            self.next += 1
 
 
 def _record_truth_signals(recorder: Any, t: float, row: TruthRow) -> None:
