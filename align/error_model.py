@@ -37,6 +37,7 @@ from typing import Protocol
 
 import numpy as np
 
+from align._kernels import jit
 from align.earth import E2, OMEGA_IE, gravity, radii
 from align.rotations import skew
 
@@ -98,19 +99,54 @@ class NoiseModel:
     speed_psd: float
 
 
+# --- the model, in the numpy subset that numba compiles -----------------------------------
+# One implementation: with align._kernels.ENABLED these functions are compiled (the
+# aligner calls the fillers from its compiled filter step), otherwise they run as plain
+# numpy. No ``@`` inside (numba would need scipy's BLAS for it): ``_mm``/``_mv`` are
+# the 3x3 products. Block offsets are ints because numba cannot freeze slice globals.
+
+_PHI, _DV, _DPOS, _EPS, _NABLA, _PHI_D, _DPOS_D, _ALPHA = 0, 3, 6, 9, 12, 15, 18, 21
+
+_radii = jit(radii)
+_gravity = jit(gravity)
+_skew = jit(skew)
+
+
+@jit
+def _mm(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A @ B`` for 3x3 matrices."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+    return out
+
+
+@jit
+def _mv(A: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``A @ v`` for a 3x3 matrix and a 3-vector."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = A[i, 0] * v[0] + A[i, 1] * v[1] + A[i, 2] * v[2]
+    return out
+
+
+@jit
 def _geometry(lat: float, h: float) -> tuple[float, float, float, float, float]:
-    R_M, R_N = radii(lat)
+    R_M, R_N = _radii(lat)
     return R_M + h, R_N + h, np.sin(lat), np.cos(lat), np.tan(lat)
 
 
+@jit
 def _radius_slopes(lat: float) -> tuple[float, float]:
     """``(dR_M/dlat, dR_N/dlat)``, m/rad."""
-    R_M, R_N = radii(lat)
+    R_M, R_N = _radii(lat)
     s, c = np.sin(lat), np.cos(lat)
     w2 = 1.0 - E2 * s * s
     return 3.0 * R_M * E2 * s * c / w2, R_N * E2 * s * c / w2
 
 
+@jit
 def _rate_partials(
     lat: float, h: float, v_n: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -132,6 +168,7 @@ def _rate_partials(
     return w_ie, w_en, M_v, d_lat_en, d_h_en
 
 
+@jit
 def _position_rows(lat: float, h: float, v_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Partials of [dlat/dt, dlon/dt, dh/dt] wrt velocity (3x3) and [lat, lon, h] (3x3)."""
     Rm, Rn, _, cL, tL = _geometry(lat, h)
@@ -148,6 +185,20 @@ def _position_rows(lat: float, h: float, v_n: np.ndarray) -> tuple[np.ndarray, n
     return A_v, A_p
 
 
+@jit
+def _lever_arm_alpha_partial(
+    omega_nb_m: np.ndarray, r_sensor_m: np.ndarray, r_imu_m: np.ndarray
+) -> np.ndarray:
+    E_y = np.zeros((3, 3))
+    E_y[1, 1] = 1.0
+    return _mm(_mm(E_y, _skew(r_sensor_m)) - _skew(r_imu_m), _skew(omega_nb_m))
+
+
+def _f3(v: object) -> np.ndarray:
+    """A C-contiguous float64 copy-if-needed: one compiled signature for every caller."""
+    return np.ascontiguousarray(v, dtype=np.float64)
+
+
 def lever_arm_alpha_partial(
     omega_nb_m: np.ndarray, r_sensor_m: np.ndarray, r_imu_m: np.ndarray
 ) -> np.ndarray:
@@ -157,9 +208,22 @@ def lever_arm_alpha_partial(
     ``d omega_m = [omega_m x] alpha``, ``d v_imu_m = (e_y e_y^T [r_s x] - [r_i x])
     [omega_m x] alpha``. About 1 % of the direct term at 0.1 rad/s and 2.5 m.
     """
-    E_y = np.zeros((3, 3))
-    E_y[1, 1] = 1.0
-    return (E_y @ skew(r_sensor_m) - skew(r_imu_m)) @ skew(omega_nb_m)
+    return _lever_arm_alpha_partial(_f3(omega_nb_m), _f3(r_sensor_m), _f3(r_imu_m))
+
+
+@jit
+def _dr_velocity_error_partials(
+    C_b_n: np.ndarray,
+    v_n: np.ndarray,
+    v_imu_m: np.ndarray,
+    speed: float,
+    C_m_b: np.ndarray,
+    lever_alpha: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    d_phi = _skew(v_n)
+    d_alpha = -_mm(C_b_n, _skew(v_imu_m)) + _mm(C_b_n, _mm(C_m_b, lever_alpha))
+    d_dk = speed * _mv(C_b_n, C_m_b[:, 1])
+    return d_phi, d_alpha, d_dk
 
 
 def dr_velocity_error_partials(
@@ -176,12 +240,84 @@ def dr_velocity_error_partials(
     speed at the sensor point (what dK scales); ``C_m_b``: m to b (current estimate);
     ``lever_alpha``: :func:`lever_arm_alpha_partial` (None: lever-arm term neglected).
     """
-    d_phi = skew(v_n)
-    d_alpha = -C_b_n @ skew(v_imu_m)
-    if lever_alpha is not None:
-        d_alpha = d_alpha + C_b_n @ (C_m_b @ lever_alpha)
-    d_dk = speed * (C_b_n @ C_m_b[:, 1])
-    return d_phi, d_alpha, d_dk
+    lever = np.zeros((3, 3)) if lever_alpha is None else _f3(lever_alpha)
+    return _dr_velocity_error_partials(
+        _f3(C_b_n), _f3(v_n), _f3(v_imu_m), float(speed), _f3(C_m_b), lever
+    )
+
+
+@jit
+def fill_F(
+    F: np.ndarray,
+    C: np.ndarray,
+    v: np.ndarray,
+    lat: float,
+    h: float,
+    f_n: np.ndarray,
+    C_D: np.ndarray,
+    latD: float,
+    hD: float,
+    v_dr_n: np.ndarray,
+    v_imu_m: np.ndarray,
+    speed: float,
+    C_m_b: np.ndarray,
+    tau_dk: float,
+    lever_alpha: np.ndarray,
+) -> None:
+    """Write F (25, 25) in place; see :func:`F_matrix` (C, v, lat, h: SINS; C_D, latD,
+    hD: DR; every array C-contiguous float64)."""
+    F[:, :] = 0.0
+    w_ie, w_en, M_v, d_lat_en, d_h_en = _rate_partials(lat, h, v)
+    sL, cL = np.sin(lat), np.cos(lat)
+    d_lat_ie = np.array([0.0, -OMEGA_IE * sL, OMEGA_IE * cL])
+    w_in = w_ie + w_en
+
+    # attitude: dphi/dt = phi x w_in + d(w_in) - C eps
+    F[_PHI:_PHI + 3, _PHI:_PHI + 3] = -_skew(w_in)
+    F[_PHI:_PHI + 3, _DV:_DV + 3] = M_v
+    F[_PHI:_PHI + 3, 6] = d_lat_ie + d_lat_en
+    F[_PHI:_PHI + 3, 8] = d_h_en
+    F[_PHI:_PHI + 3, _EPS:_EPS + 3] = -C
+
+    # velocity: f x phi + v x (2 dw_ie + dw_en) - (2 w_ie + w_en) x dv + C nabla + dg
+    Sv = _skew(v)
+    F[_DV:_DV + 3, _PHI:_PHI + 3] = _skew(f_n)
+    F[_DV:_DV + 3, _DV:_DV + 3] = _mm(Sv, M_v) - _skew(2.0 * w_ie + w_en)
+    F[_DV:_DV + 3, 6] = _mv(Sv, 2.0 * d_lat_ie + d_lat_en)
+    F[_DV:_DV + 3, 8] = _mv(Sv, d_h_en)
+    # normal gravity g_n = [0, 0, -g(lat, h)]: central differences of the Earth model
+    dg_dlat = (_gravity(lat + 1e-5, h) - _gravity(lat - 1e-5, h)) / 2e-5
+    dg_dh = (_gravity(lat, h + 1.0) - _gravity(lat, h - 1.0)) / 2.0
+    F[5, 6] -= dg_dlat
+    F[5, 8] -= dg_dh
+    F[_DV:_DV + 3, _NABLA:_NABLA + 3] = C
+
+    A_v, A_p = _position_rows(lat, h, v)
+    F[_DPOS:_DPOS + 3, _DV:_DV + 3] = A_v
+    F[_DPOS:_DPOS + 3, _DPOS:_DPOS + 3] = A_p
+
+    # DR: same gyros; its velocity error is algebraic in phi_D, alpha, dK
+    w_ie_D, w_en_D, M_vD, d_lat_enD, d_h_enD = _rate_partials(latD, hD, v_dr_n)
+    sLD, cLD = np.sin(latD), np.cos(latD)
+    d_lat_ieD = np.array([0.0, -OMEGA_IE * sLD, OMEGA_IE * cLD])
+    J_phi, J_alpha, J_dk = _dr_velocity_error_partials(
+        C_D, v_dr_n, v_imu_m, speed, C_m_b, lever_alpha
+    )
+
+    F[_PHI_D:_PHI_D + 3, _PHI_D:_PHI_D + 3] = -_skew(w_ie_D + w_en_D) + _mm(M_vD, J_phi)
+    F[_PHI_D:_PHI_D + 3, _ALPHA:_ALPHA + 3] = _mm(M_vD, J_alpha)
+    F[_PHI_D:_PHI_D + 3, I_DK] = _mv(M_vD, J_dk)
+    F[_PHI_D:_PHI_D + 3, 18] = d_lat_ieD + d_lat_enD
+    F[_PHI_D:_PHI_D + 3, 20] = d_h_enD
+    F[_PHI_D:_PHI_D + 3, _EPS:_EPS + 3] = -C_D
+
+    A_vD, A_pD = _position_rows(latD, hD, v_dr_n)
+    F[_DPOS_D:_DPOS_D + 3, _PHI_D:_PHI_D + 3] = _mm(A_vD, J_phi)
+    F[_DPOS_D:_DPOS_D + 3, _ALPHA:_ALPHA + 3] = _mm(A_vD, J_alpha)
+    F[_DPOS_D:_DPOS_D + 3, I_DK] = _mv(A_vD, J_dk)
+    F[_DPOS_D:_DPOS_D + 3, _DPOS_D:_DPOS_D + 3] = A_pD
+
+    F[I_DK, I_DK] = -1.0 / tau_dk
 
 
 def F_matrix(
@@ -203,65 +339,29 @@ def F_matrix(
     speed   aiding speed at the sensor point, m/s; C_m_b: current m-to-b estimate
     tau_dk  scale-factor correlation time, s
     lever_alpha  :func:`lever_arm_alpha_partial` of the current rate and lever arms
+                 (None: the lever-arm term is neglected)
     """
-    F = np.zeros((N_STATES, N_STATES))
-    C = nav.C_b_n
-    v = nav.v_n
-    lat, h = nav.lat, nav.h
-    w_ie, w_en, M_v, d_lat_en, d_h_en = _rate_partials(lat, h, v)
-    sL, cL = np.sin(lat), np.cos(lat)
-    d_lat_ie = np.array([0.0, -OMEGA_IE * sL, OMEGA_IE * cL])
-    w_in = w_ie + w_en
-
-    # attitude: dphi/dt = phi x w_in + d(w_in) - C eps
-    F[PHI, PHI] = -skew(w_in)
-    F[PHI, DV] = M_v
-    F[PHI, 6] = d_lat_ie + d_lat_en
-    F[PHI, 8] = d_h_en
-    F[PHI, EPS] = -C
-
-    # velocity: f x phi + v x (2 dw_ie + dw_en) - (2 w_ie + w_en) x dv + C nabla + dg
-    Sv = skew(v)
-    F[DV, PHI] = skew(f_n)
-    F[DV, DV] = Sv @ M_v - skew(2.0 * w_ie + w_en)
-    F[DV, 6] = Sv @ (2.0 * d_lat_ie + d_lat_en)
-    F[DV, 8] = Sv @ d_h_en
-    # normal gravity g_n = [0, 0, -g(lat, h)]: central differences of the Earth model
-    dg_dlat = (gravity(lat + 1e-5, h) - gravity(lat - 1e-5, h)) / 2e-5
-    dg_dh = (gravity(lat, h + 1.0) - gravity(lat, h - 1.0)) / 2.0
-    F[5, 6] -= dg_dlat
-    F[5, 8] -= dg_dh
-    F[DV, NABLA] = C
-
-    A_v, A_p = _position_rows(lat, h, v)
-    F[DPOS, DV] = A_v
-    F[DPOS, DPOS] = A_p
-
-    # DR: same gyros; its velocity error is algebraic in phi_D, alpha, dK
-    C_D = dr.C_b_n
-    latD, hD = dr.lat, dr.h
-    w_ie_D, w_en_D, M_vD, d_lat_enD, d_h_enD = _rate_partials(latD, hD, v_dr_n)
-    sLD, cLD = np.sin(latD), np.cos(latD)
-    d_lat_ieD = np.array([0.0, -OMEGA_IE * sLD, OMEGA_IE * cLD])
-    J_phi, J_alpha, J_dk = dr_velocity_error_partials(
-        C_D, v_dr_n, v_imu_m, speed, C_m_b, lever_alpha
+    F = np.empty((N_STATES, N_STATES))
+    lever = np.zeros((3, 3)) if lever_alpha is None else _f3(lever_alpha)
+    fill_F(
+        F, _f3(nav.C_b_n), _f3(nav.v_n), float(nav.lat), float(nav.h), _f3(f_n),
+        _f3(dr.C_b_n), float(dr.lat), float(dr.h), _f3(v_dr_n), _f3(v_imu_m),
+        float(speed), _f3(C_m_b), float(tau_dk), lever,
     )
-
-    F[PHI_D, PHI_D] = -skew(w_ie_D + w_en_D) + M_vD @ J_phi
-    F[PHI_D, ALPHA] = M_vD @ J_alpha
-    F[PHI_D, I_DK] = M_vD @ J_dk
-    F[PHI_D, 18] = d_lat_ieD + d_lat_enD
-    F[PHI_D, 20] = d_h_enD
-    F[PHI_D, EPS] = -C_D
-
-    A_vD, A_pD = _position_rows(latD, hD, v_dr_n)
-    F[DPOS_D, PHI_D] = A_vD @ J_phi
-    F[DPOS_D, ALPHA] = A_vD @ J_alpha
-    F[DPOS_D, I_DK] = A_vD @ J_dk
-    F[DPOS_D, DPOS_D] = A_pD
-
-    F[I_DK, I_DK] = -1.0 / tau_dk
     return F
+
+
+@jit
+def fill_G(G: np.ndarray, C: np.ndarray, C_D: np.ndarray, latD: float, hD: float,
+           C_m_b: np.ndarray) -> None:
+    """Write G (25, 8) in place; see :func:`G_matrix` (C: SINS, C_D: DR attitude)."""
+    G[:, :] = 0.0
+    G[_PHI:_PHI + 3, 0:3] = -C  # W_GYRO
+    G[_PHI_D:_PHI_D + 3, 0:3] = -C_D
+    G[_DV:_DV + 3, 3:6] = C  # W_ACCEL
+    G[I_DK, W_DK] = 1.0
+    A_vD, _ = _position_rows(latD, hD, np.zeros(3))
+    G[_DPOS_D:_DPOS_D + 3, W_SPEED] = _mv(A_vD, _mv(C_D, C_m_b[:, 1]))
 
 
 def G_matrix(nav: _Nav, dr: _Dr, dr_C_m_b: np.ndarray) -> np.ndarray:
@@ -270,13 +370,8 @@ def G_matrix(nav: _Nav, dr: _Dr, dr_C_m_b: np.ndarray) -> np.ndarray:
     Gyro noise is the same physical noise in both navigators, so it drives phi and
     phi_D through the same columns (their difference carries none of it).
     """
-    G = np.zeros((N_STATES, N_NOISE))
-    G[PHI, W_GYRO] = -nav.C_b_n
-    G[PHI_D, W_GYRO] = -dr.C_b_n
-    G[DV, W_ACCEL] = nav.C_b_n
-    G[I_DK, W_DK] = 1.0
-    A_vD, _ = _position_rows(dr.lat, dr.h, np.zeros(3))
-    G[DPOS_D, W_SPEED] = A_vD @ (dr.C_b_n @ dr_C_m_b[:, 1])
+    G = np.empty((N_STATES, N_NOISE))
+    fill_G(G, _f3(nav.C_b_n), _f3(dr.C_b_n), float(dr.lat), float(dr.h), _f3(dr_C_m_b))
     return G
 
 

@@ -12,21 +12,27 @@ Sign conventions: those of :mod:`align.error_model` (errors are computed - true;
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from align._kernels import jit
 from align.error_model import (
-    ALPHA,
+    _ALPHA,
+    _DV,
+    _PHI,
+    _PHI_D,
     DPOS,
-    DV,
     I_DK,
     N_STATES,
-    PHI,
-    PHI_D,
-    dr_velocity_error_partials,
+    _dr_velocity_error_partials,
+    _f3,
+    _mm,
+    _mv,
+    _skew,
 )
-from align.rotations import rotvec_from_rotation_matrix, skew
+from align.rotations import rotvec_from_rotation_matrix
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,14 +58,32 @@ def attitude_difference(C_b_n_sins: np.ndarray, C_b_n_dr: np.ndarray) -> np.ndar
     return rotvec_from_rotation_matrix(C_b_n_dr @ C_b_n_sins.T)
 
 
+@jit
+def _dr_velocity_n(C_b_n_dr: np.ndarray, C_m_b: np.ndarray, v_imu_m: np.ndarray) -> np.ndarray:
+    return _mv(C_b_n_dr, _mv(C_m_b, v_imu_m))
+
+
 def dr_velocity_n(C_b_n_dr: np.ndarray, C_m_b: np.ndarray, v_imu_m: np.ndarray) -> np.ndarray:
     """DR velocity of the IMU point in n, m/s: ``C_b_n_D C_m_b v_imu_m``, shape (3,)."""
-    return C_b_n_dr @ (C_m_b @ v_imu_m)
+    return _dr_velocity_n(_f3(C_b_n_dr), _f3(C_m_b), _f3(v_imu_m))
 
 
 def velocity_difference(v_sins_n: np.ndarray, v_dr_n: np.ndarray) -> np.ndarray:
     """SINS minus DR velocity, ENU, m/s, shape (3,)."""
     return v_sins_n - v_dr_n
+
+
+@jit
+def _nhc_velocity(
+    C_b_n: np.ndarray, v_n: np.ndarray, C_b_m: np.ndarray, omega_nb_b: np.ndarray,
+    r_imu_m: np.ndarray,
+) -> np.ndarray:
+    v_imu_m = _mv(C_b_m, _mv(C_b_n.T, v_n))
+    w = _mv(C_b_m, omega_nb_b)
+    wx, wy, wz = w[0], w[1], w[2]
+    rx, ry, rz = r_imu_m[0], r_imu_m[1], r_imu_m[2]
+    # x and z of v_imu_m - omega_nb_m x r_imu_m
+    return np.array([v_imu_m[0] - (wy * rz - wz * ry), v_imu_m[2] - (wx * ry - wy * rx)])
 
 
 def nhc_velocity(
@@ -75,32 +99,79 @@ def nhc_velocity(
     estimate and moved to the rear axle (where the constraint holds) with
     ``v_axle = v_imu - omega_nb x r_imu`` (all in m). Zero when there is no slip or jump.
     """
-    v_imu_m = C_b_m @ (C_b_n.T @ v_n)
-    wx, wy, wz = (C_b_m @ omega_nb_b).tolist()
-    rx, ry, rz = np.asarray(r_imu_m, dtype=float).tolist()
-    # x and z of v_imu_m - omega_nb_m x r_imu_m (np.cross costs ~20 us per call)
-    return np.array([v_imu_m[0] - (wy * rz - wz * ry), v_imu_m[2] - (wx * ry - wy * rx)])
+    return _nhc_velocity(_f3(C_b_n), _f3(v_n), _f3(C_b_m), _f3(omega_nb_b), _f3(r_imu_m))
 
 
-# --- builders ---------------------------------------------------------------------------
+# --- row fillers (compiled with the filter) and builders --------------------------------
+# The fillers write z and H into the caller's arrays (the aligner's compiled update uses
+# preallocated ones) and return False, writing nothing, for non-finite inputs; the
+# builders wrap them into a Measurement.
 
 
-def _finite(*arrays: object) -> bool:
-    # one ufunc per argument and no np.all wrapper: this runs for every update
-    return all(bool(np.isfinite(a).all()) for a in arrays)
+@jit
+def fill_velocity(
+    z: np.ndarray, H: np.ndarray, v_sins_n: np.ndarray, C_b_n_dr: np.ndarray,
+    v_imu_m: np.ndarray, speed: float, C_m_b: np.ndarray, lever_alpha: np.ndarray,
+) -> bool:
+    """z (3,), H (3, 25) of :func:`velocity_measurement`."""
+    if not (np.isfinite(v_sins_n).all() and np.isfinite(C_b_n_dr).all()
+            and np.isfinite(v_imu_m).all() and np.isfinite(speed)):
+        return False
+    v_dr = _dr_velocity_n(C_b_n_dr, C_m_b, v_imu_m)
+    z[:] = v_sins_n - v_dr
+    J_phi, J_alpha, J_dk = _dr_velocity_error_partials(
+        C_b_n_dr, v_dr, v_imu_m, speed, C_m_b, lever_alpha
+    )
+    H[:, :] = 0.0
+    for i in range(3):
+        H[i, _DV + i] = 1.0
+    H[:, _PHI_D:_PHI_D + 3] = -J_phi
+    H[:, _ALPHA:_ALPHA + 3] = -J_alpha
+    H[:, I_DK] = -J_dk
+    return True
+
+
+@jit
+def fill_nhc(
+    z: np.ndarray, H: np.ndarray, C_b_n: np.ndarray, v_n: np.ndarray, C_b_m: np.ndarray,
+    omega_nb_b: np.ndarray, r_imu_m: np.ndarray,
+) -> bool:
+    """z (2,), H (2, 25) of :func:`nhc_measurement`."""
+    if not (np.isfinite(C_b_n).all() and np.isfinite(v_n).all()
+            and np.isfinite(C_b_m).all() and np.isfinite(omega_nb_b).all()):
+        return False
+    z[:] = _nhc_velocity(C_b_n, v_n, C_b_m, omega_nb_b, r_imu_m)
+    C_n_m = _mm(C_b_m, C_b_n.T)
+    v_imu_m = _mv(C_n_m, v_n)
+    omega_m = _mv(C_b_m, omega_nb_b)
+    H_phi = -_mm(C_n_m, _skew(v_n))
+    H_alpha = _skew(v_imu_m) + _mm(_skew(r_imu_m), _skew(omega_m))
+    H[:, :] = 0.0
+    for k in range(2):  # rows x and z of the m-frame velocity error
+        row = 2 * k
+        H[k, _DV:_DV + 3] = C_n_m[row]
+        H[k, _PHI:_PHI + 3] = H_phi[row]
+        H[k, _ALPHA:_ALPHA + 3] = H_alpha[row]
+    return True
 
 
 def attitude_measurement(
     C_b_n_sins: np.ndarray, C_b_n_dr: np.ndarray, sigma_rad: float
 ) -> Measurement | None:
     """SINS-minus-DR attitude (3): H = [I on phi, -I on phi_D]."""
-    if not _finite(C_b_n_sins, C_b_n_dr):
+    if not (np.isfinite(C_b_n_sins).all() and np.isfinite(C_b_n_dr).all()):
         return None
     z = attitude_difference(C_b_n_sins, C_b_n_dr)
+    return Measurement("attitude", z, attitude_H(), np.eye(3) * sigma_rad**2)
+
+
+def attitude_H() -> np.ndarray:
+    """H (3, 25) of the attitude difference: I on phi, -I on phi_D."""
     H = np.zeros((3, N_STATES))
-    H[:, PHI] = np.eye(3)
-    H[:, PHI_D] = -np.eye(3)
-    return Measurement("attitude", z, H, np.eye(3) * sigma_rad**2)
+    for i in range(3):
+        H[i, _PHI + i] = 1.0
+        H[i, _PHI_D + i] = -1.0
+    return H
 
 
 def velocity_measurement(
@@ -118,18 +189,11 @@ def velocity_measurement(
     ``speed``: that speed at the sensor point. ``dz = dv - dv_D(phi_D, alpha, dK)``;
     ``lever_alpha``: see :func:`align.error_model.lever_arm_alpha_partial`.
     """
-    if not _finite(v_sins_n, C_b_n_dr, v_imu_m, speed):
+    z, H = np.empty(3), np.empty((3, N_STATES))
+    lever = np.zeros((3, 3)) if lever_alpha is None else _f3(lever_alpha)
+    if not fill_velocity(z, H, _f3(v_sins_n), _f3(C_b_n_dr), _f3(v_imu_m), float(speed),
+                         _f3(C_m_b), lever):
         return None
-    v_dr = dr_velocity_n(C_b_n_dr, C_m_b, v_imu_m)
-    z = velocity_difference(v_sins_n, v_dr)
-    J_phi, J_alpha, J_dk = dr_velocity_error_partials(
-        C_b_n_dr, v_dr, v_imu_m, speed, C_m_b, lever_alpha
-    )
-    H = np.zeros((3, N_STATES))
-    H[:, DV] = np.eye(3)
-    H[:, PHI_D] = -J_phi
-    H[:, ALPHA] = -J_alpha
-    H[:, I_DK] = -J_dk
     return Measurement("velocity", z, H, np.eye(3) * sigma_mps**2)
 
 
@@ -146,23 +210,15 @@ def nhc_measurement(
     First order: ``dv_axle_m = C_n_m dv - C_n_m [v_n x] phi + ([v_imu_m x]
     + [r x][omega_m x]) alpha``; rows x and z.
     """
-    if not _finite(C_b_n, v_n, C_b_m, omega_nb_b):
+    z, H = np.empty(2), np.empty((2, N_STATES))
+    if not fill_nhc(z, H, _f3(C_b_n), _f3(v_n), _f3(C_b_m), _f3(omega_nb_b), _f3(r_imu_m)):
         return None
-    z = nhc_velocity(C_b_n, v_n, C_b_m, omega_nb_b, r_imu_m)
-    C_n_m = C_b_m @ C_b_n.T
-    v_imu_m = C_n_m @ v_n
-    omega_m = C_b_m @ omega_nb_b
-    H3 = np.zeros((3, N_STATES))
-    H3[:, DV] = C_n_m
-    H3[:, PHI] = -C_n_m @ skew(v_n)
-    H3[:, ALPHA] = skew(v_imu_m) + skew(np.asarray(r_imu_m, dtype=float)) @ skew(omega_m)
-    H = H3[[0, 2]]
     return Measurement("nhc", z, H, np.eye(2) * sigma_mps**2)
 
 
 def baro_measurement(h_sins: float, height: float, sigma_m: float) -> Measurement | None:
     """SINS height minus barometric height (1)."""
-    if not _finite(h_sins, height):
+    if not (math.isfinite(h_sins) and math.isfinite(height)):
         return None
     H = np.zeros((1, N_STATES))
     H[0, DPOS.start + 2] = 1.0
