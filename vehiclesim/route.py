@@ -22,11 +22,77 @@ import math
 
 import numpy as np
 
+from align._kernels import jit
 from vehiclesim.scenario import Route
 
 _LOCAL_WINDOW_M = 6.0  # m: how far from the hint project() searches along the route
 _NEWTON_STEPS = 3  # refinements on the analytic curve after the polyline search
 _MAX_NEWTON = 8  # scalar path: iterations from the hint before falling back to a search
+
+
+# -- compiled scalar kernels (align._kernels.jit: numba, or plain Python without it) -----
+# The route table ``rows`` (n + 1, 7) holds per sample: s, x, y, tx, ty, yaw, kappa; ``h``
+# is the sample spacing (m) and ``L`` the route length (m).
+
+
+@jit
+def route_frame(rows, h, L, s):  # type: ignore[no-untyped-def]
+    """Route point, unit tangent and curvature at route distance s (m):
+    ``(x, y, tx, ty, kappa)``, w frame (straight extensions beyond the ends).
+
+    Heading and curvature come from the samples (curvature linear inside a cell, exact
+    except in the few cells holding a curvature breakpoint); the position is the cubic
+    Hermite interpolant with the sample tangents."""
+    sc = 0.0 if s < 0.0 else (L if L < s else s)
+    n_seg = rows.shape[0] - 1
+    i = int(sc / h)
+    if i >= n_seg:
+        i = n_seg - 1
+    s0, x0, y0, tx0, ty0, yaw0, k0 = rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 3], \
+        rows[i, 4], rows[i, 5], rows[i, 6]
+    x1, y1, tx1, ty1, k1 = rows[i + 1, 1], rows[i + 1, 2], rows[i + 1, 3], rows[i + 1, 4], \
+        rows[i + 1, 6]
+    v = sc - s0
+    u = v / h
+    dk = (k1 - k0) * u
+    yaw = yaw0 + v * (k0 + 0.5 * dk)
+    tx, ty = -math.sin(yaw), math.cos(yaw)
+    u2 = u * u
+    u3 = u2 * u
+    h00 = 2 * u3 - 3 * u2 + 1
+    h10 = (u3 - 2 * u2 + u) * h
+    h01 = -2 * u3 + 3 * u2
+    h11 = (u3 - u2) * h
+    x = h00 * x0 + h10 * tx0 + h01 * x1 + h11 * tx1
+    y = h00 * y0 + h10 * ty0 + h01 * y1 + h11 * ty1
+    e = s - sc  # straight extension beyond an end (tangent constant there)
+    if e != 0.0:
+        return x + e * tx, y + e * ty, tx, ty, 0.0
+    return x, y, tx, ty, k0 + dk
+
+
+@jit
+def route_project(rows, h, L, x, y, s_hint):  # type: ignore[no-untyped-def]
+    """Foot point of (x, y) (m, w) on the route by Newton from ``s_hint`` (m):
+    ``(ok, s, lateral, tx, ty, kappa)`` (lateral + left of travel; tangent and curvature
+    at the foot point). ``ok`` is False when Newton does not converge or the point is
+    near a centre of curvature (no unique foot point)."""
+    s = s_hint
+    for _ in range(_MAX_NEWTON):
+        px, py, tx, ty, kappa = route_frame(rows, h, L, s)
+        rx, ry = x - px, y - py
+        lat = tx * ry - ty * rx
+        # Newton on f(s) = (xy - p(s)) . t(s): f'(s) = -(1 - kappa * lateral).
+        denom = 1.0 - kappa * lat
+        if denom < 0.2:
+            return False, s, lat, tx, ty, kappa
+        ds = (rx * tx + ry * ty) / denom
+        s += ds
+        if -1e-6 < ds < 1e-6:
+            # The lateral offset changes by O(ds^2 kappa) over this last step, and
+            # the tangent by kappa ds (< 1e-7).
+            return True, s, lat, tx, ty, kappa
+    return False, s, 0.0, 0.0, 0.0, 0.0
 
 
 def curvature_breakpoints(route: Route) -> tuple[np.ndarray, np.ndarray]:
@@ -87,10 +153,9 @@ class RoutePath:
         self._xy = self._integrate_positions()
         self._dir_end = self._tan[-1].copy()
         self._xy_end = self._xy[-1].copy()
-        # Python-float copies for the scalar fast path (numpy scalar indexing is slow).
-        self._n_seg = n
-        self._s_list = self._s.tolist()
-        self._rows = np.column_stack((self._xy, self._tan, self._yaw, self._kappa)).tolist()
+        # The table of the compiled scalar kernels (route_frame, route_project).
+        self.table = np.ascontiguousarray(
+            np.column_stack((self._s, self._xy, self._tan, self._yaw, self._kappa)))
 
     @classmethod
     def from_scenario(cls, route: Route, heading_deg: float, spacing_m: float = 0.5) -> RoutePath:
@@ -132,35 +197,9 @@ class RoutePath:
         return xy_fine[inv[: len(self._s)]]
 
     def _point_scalar(self, s: float) -> tuple[float, float, float, float, float]:
-        """Fast scalar ``(x, y, tx, ty, kappa)``: point, unit tangent, curvature (~1 us).
-
-        Heading and curvature come from the samples (curvature linear inside a cell, exact
-        except in the few cells holding a curvature breakpoint)."""
-        L = self.length_m
-        sc = 0.0 if s < 0.0 else (min(s, L))
-        h = self.spacing_m
-        i = int(sc / h)
-        if i >= self._n_seg:
-            i = self._n_seg - 1
-        x0, y0, tx0, ty0, yaw0, k0 = self._rows[i]
-        x1, y1, tx1, ty1, _, k1 = self._rows[i + 1]
-        v = sc - self._s_list[i]
-        u = v / h
-        dk = (k1 - k0) * u
-        yaw = yaw0 + v * (k0 + 0.5 * dk)
-        tx, ty = -math.sin(yaw), math.cos(yaw)
-        u2 = u * u
-        u3 = u2 * u
-        h00 = 2 * u3 - 3 * u2 + 1
-        h10 = (u3 - 2 * u2 + u) * h
-        h01 = -2 * u3 + 3 * u2
-        h11 = (u3 - u2) * h
-        x = h00 * x0 + h10 * tx0 + h01 * x1 + h11 * tx1
-        y = h00 * y0 + h10 * ty0 + h01 * y1 + h11 * ty1
-        e = s - sc  # straight extension beyond an end (tangent constant there)
-        if e != 0.0:
-            return x + e * tx, y + e * ty, tx, ty, 0.0
-        return x, y, tx, ty, k0 + dk
+        """Fast scalar ``(x, y, tx, ty, kappa)``: point, unit tangent, curvature
+        (:func:`route_frame`)."""
+        return route_frame(self.table, self.spacing_m, self.length_m, s)
 
     # -- public queries -----------------------------------------------------------------
 
@@ -230,23 +269,11 @@ class RoutePath:
         self, x: float, y: float, s_hint: float
     ) -> tuple[float, float, float, float, float] | None:
         """Like :meth:`project_xy` and also the route's unit tangent and curvature there:
-        ``(s, lateral, tx, ty, kappa)``; None when Newton from the hint fails."""
-        s = s_hint
-        for _ in range(_MAX_NEWTON):
-            px, py, tx, ty, kappa = self._point_scalar(s)
-            rx, ry = x - px, y - py
-            lat = tx * ry - ty * rx
-            # Newton on f(s) = (xy - p(s)) . t(s): f'(s) = -(1 - kappa * lateral).
-            denom = 1.0 - kappa * lat
-            if denom < 0.2:  # near the centre of curvature: no unique foot point
-                return None
-            ds = (rx * tx + ry * ty) / denom
-            s += ds
-            if -1e-6 < ds < 1e-6:
-                # The lateral offset changes by O(ds^2 kappa) over this last step, and
-                # the tangent by kappa ds (< 1e-7).
-                return s, lat, tx, ty, kappa
-        return None
+        ``(s, lateral, tx, ty, kappa)``; None when Newton from the hint fails
+        (:func:`route_project`)."""
+        ok, s, lat, tx, ty, kappa = route_project(self.table, self.spacing_m, self.length_m,
+                                                  x, y, s_hint)
+        return (s, lat, tx, ty, kappa) if ok else None
 
     def project_many(
         self, xy: np.ndarray, s_hint: np.ndarray | None = None

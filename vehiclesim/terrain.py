@@ -32,13 +32,13 @@ its 12 m shoulders are always smooth.
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from vehiclesim.route import RoutePath
+from align._kernels import jit
+from vehiclesim.route import RoutePath, route_project
 from vehiclesim.scenario import Terrain as TerrainConfig
 
 GRADE_RAMP_M = 20.0  # m: longest vertical-curve length at a grade change
@@ -50,6 +50,197 @@ PATCH_RAMP_M = 0.5  # m: friction blend at patch edges
 N_ROUGH_WAVES = 16
 N_HILL_WAVES = 6
 _NEAR_ROUTE_M = 15.0  # m: points closer than this get the exact (Newton) projection
+
+# -- compiled scalar kernels of the per-step ray cast -----------------------------------
+# One float64 table holds the road model for the kernels (see Terrain.kernel_table):
+# a header of _T_HEADER numbers, then the rows of the grade profile (bp, G, g, slope:
+# piecewise-quadratic G(s) on sorted breakpoints), the bumps sorted by start (start,
+# s_m, height_m, length_m), the roughness waves (kx, ky, phase, A, -A kx, -A ky, -A kx^2,
+# -A kx ky, -A ky^2) and the friction patches (s_start, s_end, lat_min, lat_max, mu).
+_T_HEADER = 8  # n_grade, n_bump, n_wave, n_patch, bump_max_len, cross, has_hills, mu
+_T_GRADE, _T_BUMP, _T_WAVE, _T_PATCH = 4, 4, 9, 5  # columns
+
+
+@jit
+def _unpack_table(tab):  # type: ignore[no-untyped-def]
+    """Views of the kernel table: (grades, bumps, waves, patches, bump_max_len, cross,
+    has_hills, mu)."""
+    ng, nb, nw, npa = int(tab[0]), int(tab[1]), int(tab[2]), int(tab[3])
+    i = _T_HEADER
+    grades = tab[i:i + ng * _T_GRADE].reshape((ng, _T_GRADE))
+    i += ng * _T_GRADE
+    bumps = tab[i:i + nb * _T_BUMP].reshape((nb, _T_BUMP))
+    i += nb * _T_BUMP
+    waves = tab[i:i + nw * _T_WAVE].reshape((nw, _T_WAVE))
+    i += nw * _T_WAVE
+    patches = tab[i:i + npa * _T_PATCH].reshape((npa, _T_PATCH))
+    return grades, bumps, waves, patches, tab[4], tab[5], tab[6] != 0.0, tab[7]
+
+
+@jit
+def _count_le(rows, x):  # type: ignore[no-untyped-def]
+    """Number of leading rows with rows[:, 0] <= x (column 0 sorted): bisect_right."""
+    lo, hi = 0, rows.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x < rows[mid, 0]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+@jit
+def _count_lt(rows, x):  # type: ignore[no-untyped-def]
+    """Number of leading rows with rows[:, 0] < x (column 0 sorted): bisect_left."""
+    lo, hi = 0, rows.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if rows[mid, 0] < x:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@jit
+def road_height(grades, bumps, bump_max_len, cross, s, lat):  # type: ignore[no-untyped-def]
+    """Road part of the height (grades, bumps, cross slope; no hills, no roughness):
+    ``(z, dz/ds, dz/dl)`` (m, 1, 1) at route coordinates (s, l), scalar (the model of
+    :meth:`Terrain._surface`)."""
+    z = 0.0
+    dz_ds = 0.0
+    i = _count_le(grades, s) - 1
+    if i >= 0:
+        u = s - grades[i, 0]
+        z = grades[i, 1] + u * (grades[i, 2] + 0.5 * grades[i, 3] * u)
+        dz_ds = grades[i, 2] + grades[i, 3] * u
+    dz_dl = 0.0
+    al = -lat if lat < 0.0 else lat
+    sign = -1.0 if lat < 0.0 else (1.0 if lat > 0.0 else 0.0)
+    if bumps.shape[0] > 0 and al < ROAD_HALF_WIDTH_M + SHOULDER_M:
+        tt = min(max((al - ROAD_HALF_WIDTH_M) / SHOULDER_M, 0.0), 1.0)
+        rho = 1.0 - tt * tt * (3.0 - 2.0 * tt)
+        drho = -6.0 * tt * (1.0 - tt) / SHOULDER_M * sign
+        # Bumps sorted by start: only those starting within one bump length before s.
+        for j in range(_count_lt(bumps, s - bump_max_len), _count_le(bumps, s)):
+            sb, hb, Lb = bumps[j, 1], bumps[j, 2], bumps[j, 3]
+            u = 2.0 * math.pi * (s - sb) / Lb
+            if -math.pi < u < math.pi:
+                B = 0.5 * hb * (1.0 + math.cos(u))
+                z += rho * B
+                dz_ds -= rho * math.pi * hb / Lb * math.sin(u)
+                dz_dl += drho * B
+    if cross != 0.0:
+        e = min(max(al - CROSS_LINEAR_M, 0.0), CROSS_EASE_M)
+        z += cross * sign * (min(al, CROSS_LINEAR_M) + e - e * e / (2 * CROSS_EASE_M))
+        dz_dl += cross * (1.0 - e / CROSS_EASE_M)
+    return z, dz_ds, dz_dl
+
+
+@jit
+def road_friction(patches, mu, s, lat):  # type: ignore[no-untyped-def]
+    """Friction mu at route coordinates (s, l): ``mu`` with the patches blended in over
+    PATCH_RAMP_M (the model of :meth:`Terrain._friction_sl`)."""
+    r = PATCH_RAMP_M
+    for j in range(patches.shape[0]):
+        a, b, lo, hi, mu_p = (patches[j, 0], patches[j, 1], patches[j, 2], patches[j, 3],
+                              patches[j, 4])
+        w = (min(max((s - a) / r + 0.5, 0.0), 1.0) * min(max((b - s) / r + 0.5, 0.0), 1.0)
+             * min(max((lat - lo) / r + 0.5, 0.0), 1.0)
+             * min(max((hi - lat) / r + 0.5, 0.0), 1.0))
+        mu += w * (mu_p - mu)
+    return mu
+
+
+@jit
+def _waves_at(waves, x, y):  # type: ignore[no-untyped-def]
+    """Roughness at (x, y): value, gradient and Hessian ``(z, zx, zy, zxx, zxy, zyy)``."""
+    z = zx = zy = hxx = hxy = hyy = 0.0
+    for j in range(waves.shape[0]):
+        ph = x * waves[j, 0] + y * waves[j, 1] + waves[j, 2]
+        c = math.cos(ph)
+        sn = math.sin(ph)
+        z += waves[j, 3] * c
+        zx += waves[j, 4] * sn
+        zy += waves[j, 5] * sn
+        hxx += waves[j, 6] * c
+        hxy += waves[j, 7] * c
+        hyy += waves[j, 8] * c
+    return z, zx, zy, hxx, hxy, hyy
+
+
+@jit
+def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, tab, n_steps,
+                  out):  # type: ignore[no-untyped-def]
+    """Per-step ray cast of :meth:`Terrain.ray_cast` for k rays near the road, with hints.
+
+    o, d (k, 3) ray origins (m) and unit directions, w; max_length m; s_hint (k,) route
+    distances near the rays; route_rows, h, L the route table (:func:`route_frame`);
+    tab the terrain kernel table; n_steps Newton steps. Fills ``out`` (k, 10) with hit,
+    distance (max_length where no hit), point_w (3), normal_w (3), mu and the origin's
+    route distance (the next hint). Returns False (``out`` incomplete) when a ray needs
+    the general path: a hint that does not converge, or hills near the ray.
+
+    The roughness waves are evaluated once per ray, with value, gradient and Hessian,
+    at the point where the ray meets the surface without roughness; the true hit is
+    within d_xy x (roughness height), millimetres, of it, so the quadratic model is
+    exact to ~1e-9 m. Newton starts at that roughness-free hit, so two steps suffice.
+    """
+    grades, bumps, waves, patches, bump_max_len, cross, has_hills, mu0 = _unpack_table(tab)
+    k = o.shape[0]
+    frames = np.empty((k, 5))  # s0, l0, tx, ty, kappa of each ray origin
+    for j in range(k):
+        ok, s0, l0, tx, ty, kap = route_project(route_rows, h, L, o[j, 0], o[j, 1], s_hint[j])
+        if not ok:
+            return False
+        if has_hills and abs(l0) > ROAD_HALF_WIDTH_M - 0.5:
+            return False
+        frames[j, 0], frames[j, 1], frames[j, 2], frames[j, 3], frames[j, 4] = \
+            s0, l0, tx, ty, kap
+    for j in range(k):
+        x, y, zo = o[j, 0], o[j, 1], o[j, 2]
+        dx, dy, dz = d[j, 0], d[j, 1], d[j, 2]
+        s0, l0, tx, ty, kap = frames[j, 0], frames[j, 1], frames[j, 2], frames[j, 3], \
+            frames[j, 4]
+        # Anchor of the wave model: where the ray meets the road surface without the
+        # roughness (within d_xy x the roughness height of the true hit).
+        drop = (zo - road_height(grades, bumps, bump_max_len, cross, s0, l0)[0]) / (
+            -dz if dz < -1e-3 else 1e-3)
+        ax, ay = x + drop * dx, y + drop * dy
+        z0, gx0, gy0, hxx, hxy, hyy = _waves_at(waves, ax, ay)
+        inv = 1.0 / max(1.0 - kap * l0, 0.1)
+        dist = drop
+        s, lat = s0, l0
+        gx = gy = 0.0
+        for _ in range(n_steps):
+            ex, ey = dist * dx, dist * dy
+            s = s0 + (ex * tx + ey * ty) * inv
+            lat = l0 - ex * ty + ey * tx
+            zr, zs, zl = road_height(grades, bumps, bump_max_len, cross, s, lat)
+            ux, uy = x + ex - ax, y + ey - ay
+            zw = z0 + gx0 * ux + gy0 * uy + 0.5 * (hxx * ux * ux + 2.0 * hxy * ux * uy
+                                                   + hyy * uy * uy)
+            gs = zs * inv
+            gx = gx0 + hxx * ux + hxy * uy + gs * tx - zl * ty
+            gy = gy0 + hxy * ux + hyy * uy + gs * ty + zl * tx
+            f = zo + dist * dz - zr - zw
+            df = dz - gx * dx - gy * dy
+            dist -= f / (min(-0.001, df))
+        ok = 0.0 <= dist <= max_length
+        nn = 1.0 / math.sqrt(gx * gx + gy * gy + 1.0)
+        out[j, 0] = 1.0 if ok else 0.0
+        out[j, 1] = dist if ok else max_length
+        out[j, 2] = x + dist * dx
+        out[j, 3] = y + dist * dy
+        out[j, 4] = zo + dist * dz
+        out[j, 5] = -gx * nn
+        out[j, 6] = -gy * nn
+        out[j, 7] = nn
+        out[j, 8] = road_friction(patches, mu0, s, lat)
+        out[j, 9] = s0
+    return True
+
 
 SURFACE_RGBA = {
     "road": (70, 70, 75, 255),
@@ -154,42 +345,42 @@ class Terrain:
         self.ray_newton_steps = 3  # the normal is taken at the second estimate
         self.fast_ray_newton_steps = 2  # from the roughness-free hit (see _ray_cast_fast)
         self.ray_fallbacks = 0  # hinted ray casts that needed the general (numpy) path
-        # Python-float tables for the per-step scalar ray cast.
-        self._bumps_py = list(zip(self._b_s.tolist(), self._b_h.tolist(), self._b_L.tolist(),
-                                  strict=True))
-        self._patches_py = [(p.s_start_m, p.s_end_m, p.lateral_min_m, p.lateral_max_m, p.mu)
-                            for p in cfg.patches]
-        # Grade profile as a piecewise-linear g(s) on sorted breakpoints, so the scalar
-        # path costs one bisection whatever the number of grades.
+        self.kernel_table = self._kernel_table()
+
+    def _kernel_table(self) -> np.ndarray:
+        """The road model as one float64 array for the compiled kernels (layout: see
+        ``_unpack_table``)."""
+        cfg = self.cfg
         if self._g_val.size:
+            # Grade profile as a piecewise-quadratic G(s) on sorted breakpoints, so the
+            # scalar path costs one bisection whatever the number of grades.
             h = 0.5 * self._g_w
             bp = np.unique(np.concatenate((self._g_a - h, self._g_a + h, self._g_b - h,
                                            self._g_b + h)))
             Ra, ra = ramp_integral(bp[:, None] - self._g_a, self._g_w)
             Rb, rb = ramp_integral(bp[:, None] - self._g_b, self._g_w)
-            G = (Ra - Rb) @ self._g_val
             g = (ra - rb) @ self._g_val
             slope = np.append(np.diff(g) / np.diff(bp), 0.0)
-            self._grade_bp = bp.tolist()
-            self._grade_rows = np.column_stack((bp, G, g, slope)).tolist()
+            grades = np.column_stack((bp, (Ra - Rb) @ self._g_val, g, slope))
         else:
-            self._grade_bp, self._grade_rows = [], []
-        order = np.argsort(self._b_s - 0.5 * self._b_L) if self._b_s.size else np.array([], int)
-        self._bump_starts = (self._b_s - 0.5 * self._b_L)[order].tolist()
-        self._bump_max_len = float(self._b_L.max()) if self._b_L.size else 0.0
-        self._bumps_py = [self._bumps_py[i] for i in order.tolist()]
-        # Roughness value, gradient and Hessian for a few points in two numpy calls:
-        # cos of [phase, phase - pi/2] gives [cos, sin]; one matrix maps them to
-        # (z, dz/dx, dz/dy, d2z/dx2, d2z/dxdy, d2z/dy2).
-        k, A = rough.k_xy, rough.amp
-        self._wave_K2 = np.vstack((k, k)).T.copy()  # (2, 2n)
-        self._wave_ph2 = np.concatenate((rough.phase, rough.phase - 0.5 * np.pi))
-        zeros = np.zeros_like(A)
-        self._wave_M = np.vstack((
-            np.column_stack((A, zeros, zeros, -A * k[:, 0] ** 2, -A * k[:, 0] * k[:, 1],
-                             -A * k[:, 1] ** 2)),
-            np.column_stack((zeros, -A * k[:, 0], -A * k[:, 1], zeros, zeros, zeros)),
-        ))  # (2n, 6)
+            grades = np.zeros((0, _T_GRADE))
+        start = self._b_s - 0.5 * self._b_L
+        order = np.argsort(start)
+        bumps = np.column_stack((start, self._b_s, self._b_h, self._b_L))[order]
+        if self._has_rough:
+            k, A, ph = self.rough.k_xy, self.rough.amp, self.rough.phase
+            kx, ky = k[:, 0], k[:, 1]
+            waves = np.column_stack((kx, ky, ph, A, -A * kx, -A * ky, -A * kx**2,
+                                     -A * kx * ky, -A * ky**2))
+        else:
+            waves = np.zeros((0, _T_WAVE))
+        patches = np.array([(p.s_start_m, p.s_end_m, p.lateral_min_m, p.lateral_max_m, p.mu)
+                            for p in cfg.patches], dtype=float).reshape(-1, _T_PATCH)
+        header = (len(grades), len(bumps), len(waves), len(patches),
+                  float(self._b_L.max()) if self._b_L.size else 0.0, self._cross,
+                  1.0 if self._has_hills else 0.0, cfg.mu)
+        return np.concatenate((np.array(header, dtype=float), grades.ravel(), bumps.ravel(),
+                               waves.ravel(), patches.ravel()))
 
     @classmethod
     def from_scenario(
@@ -347,126 +538,19 @@ class Terrain:
 
     # -- ray casts -------------------------------------------------------------------
 
-    def _road_scalar(self, s: float, lat: float) -> tuple[float, float, float]:
-        """Road part of the height (grades, bumps, cross slope; no hills, no roughness):
-        ``(z, dz/ds, dz/dl)`` at route coordinates (s, l), scalar (same model as
-        :meth:`_surface`)."""
-        z = 0.0
-        dz_ds = 0.0
-        i = bisect.bisect_right(self._grade_bp, s) - 1
-        if i >= 0:
-            s_k, G_k, g_k, sl = self._grade_rows[i]
-            u = s - s_k
-            z = G_k + u * (g_k + 0.5 * sl * u)
-            dz_ds = g_k + sl * u
-        dz_dl = 0.0
-        al = -lat if lat < 0.0 else lat
-        sign = -1.0 if lat < 0.0 else (1.0 if lat > 0.0 else 0.0)
-        if self._bumps_py and al < ROAD_HALF_WIDTH_M + SHOULDER_M:
-            tt = min(max((al - ROAD_HALF_WIDTH_M) / SHOULDER_M, 0.0), 1.0)
-            rho = 1.0 - tt * tt * (3.0 - 2.0 * tt)
-            drho = -6.0 * tt * (1.0 - tt) / SHOULDER_M * sign
-            # Bumps sorted by start: only those starting within one bump length before s.
-            lo = bisect.bisect_left(self._bump_starts, s - self._bump_max_len)
-            hi = bisect.bisect_right(self._bump_starts, s)
-            for sb, hb, Lb in self._bumps_py[lo:hi]:
-                u = 2.0 * math.pi * (s - sb) / Lb
-                if -math.pi < u < math.pi:
-                    B = 0.5 * hb * (1.0 + math.cos(u))
-                    z += rho * B
-                    dz_ds -= rho * math.pi * hb / Lb * math.sin(u)
-                    dz_dl += drho * B
-        c = self._cross
-        if c:
-            e = min(max(al - CROSS_LINEAR_M, 0.0), CROSS_EASE_M)
-            z += c * sign * (min(al, CROSS_LINEAR_M) + e - e * e / (2 * CROSS_EASE_M))
-            dz_dl += c * (1.0 - e / CROSS_EASE_M)
-        return z, dz_ds, dz_dl
-
-    def _friction_scalar(self, s: float, lat: float) -> float:
-        mu = self.cfg.mu
-        r = PATCH_RAMP_M
-        for a, b, lo, hi, mu_p in self._patches_py:
-            w = (min(max((s - a) / r + 0.5, 0.0), 1.0) * min(max((b - s) / r + 0.5, 0.0), 1.0)
-                 * min(max((lat - lo) / r + 0.5, 0.0), 1.0)
-                 * min(max((hi - lat) / r + 0.5, 0.0), 1.0))
-            mu += w * (mu_p - mu)
-        return mu
-
     def _ray_cast_fast(
         self, o: np.ndarray, d: np.ndarray, max_length: float, s_hint: np.ndarray
     ) -> tuple[np.ndarray, ...] | None:
-        """Per-step path of :meth:`ray_cast` (rays near the road, with hints), in Python
-        scalars: numpy is slower than plain floats on 4 rays. The roughness waves are
-        evaluated once per ray, with value, gradient and Hessian, at the point where the
-        ray meets the surface without roughness; the true hit is within d_xy x (roughness
-        height), millimetres, of it, so the quadratic model is exact to ~1e-9 m. None when
-        a ray needs the general path."""
-        k = len(o)
+        """Per-step path of :meth:`ray_cast` (rays near the road, with hints): the
+        compiled :func:`ray_cast_road`. None when a ray needs the general path."""
         route = self.route
-        ol = o.tolist()
-        dl = d.tolist()
-        hints = s_hint.tolist()
-        frames = []
-        anc = []
-        drops = []
-        for j in range(k):
-            x, y, zo = ol[j]
-            dx, dy, dz = dl[j]
-            res = route.project_frame_xy(x, y, hints[j])
-            if res is None:
-                return None
-            if self._has_hills and abs(res[1]) > ROAD_HALF_WIDTH_M - 0.5:
-                return None
-            frames.append(res)
-            # Anchor of the wave model: where the ray meets the road surface without the
-            # roughness (within d_xy x the roughness height of the true hit).
-            drop = (zo - self._road_scalar(res[0], res[1])[0]) / (-dz if dz < -1e-3 else 1e-3)
-            anc.append((x + drop * dx, y + drop * dy))
-            drops.append(drop)
-        if self._has_rough:
-            ph = np.array(anc) @ self._wave_K2 + self._wave_ph2
-            waves = (np.cos(ph) @ self._wave_M).tolist()
-        else:
-            waves = [(0.0,) * 6] * k
-        # Python lists, converted once at the end: numpy item assignment is slow.
-        hit, dist_out, point, normal, mu, s_out = [], [], [], [], [], []
-        n_steps = self.fast_ray_newton_steps
-        for j in range(k):
-            x, y, zo = ol[j]
-            dx, dy, dz = dl[j]
-            s0, l0, tx, ty, kap = frames[j]
-            ax, ay = anc[j]
-            inv = 1.0 / max(1.0 - kap * l0, 0.1)
-            z0, gx0, gy0, hxx, hxy, hyy = waves[j]
-            dist = drops[j]  # start at the roughness-free hit: Newton needs 2 steps
-            s, lat = s0, l0
-            gx = gy = 0.0
-            for _ in range(n_steps):
-                ex, ey = dist * dx, dist * dy
-                s = s0 + (ex * tx + ey * ty) * inv
-                lat = l0 - ex * ty + ey * tx
-                zr, zs, zl = self._road_scalar(s, lat)
-                ux, uy = x + ex - ax, y + ey - ay
-                zw = z0 + gx0 * ux + gy0 * uy + 0.5 * (hxx * ux * ux + 2.0 * hxy * ux * uy
-                                                       + hyy * uy * uy)
-                gs = zs * inv
-                gx = gx0 + hxx * ux + hxy * uy + gs * tx - zl * ty
-                gy = gy0 + hxy * ux + hyy * uy + gs * ty + zl * tx
-                f = zo + dist * dz - zr - zw
-                df = dz - gx * dx - gy * dy
-                dist -= f / (min(-0.001, df))
-            ok = 0.0 <= dist <= max_length
-            hit.append(ok)
-            dist_out.append(dist if ok else max_length)
-            point.append((x + dist * dx, y + dist * dy, zo + dist * dz))
-            nn = 1.0 / math.sqrt(gx * gx + gy * gy + 1.0)
-            normal.append((-gx * nn, -gy * nn, nn))
-            mu.append(self._friction_scalar(s, lat))
-            s_out.append(s0)
-        self.last_ray_s = np.array(s_out)
-        return (np.array(hit), np.array(dist_out), np.array(point), np.array(normal),
-                np.array(mu))
+        out = np.empty((len(o), 10))
+        if not ray_cast_road(o, d, max_length, s_hint, route.table, route.spacing_m,
+                             route.length_m, self.kernel_table, self.fast_ray_newton_steps,
+                             out):
+            return None
+        self.last_ray_s = out[:, 9].copy()
+        return out[:, 0] != 0.0, out[:, 1], out[:, 2:5], out[:, 5:8], out[:, 8]
 
     def ray_cast(
         self,
@@ -494,7 +578,8 @@ class Terrain:
         o = np.asarray(origins_w, dtype=float)
         d = np.asarray(directions_w, dtype=float)
         if s_hint is not None and np.ndim(max_length) == 0:
-            fast = self._ray_cast_fast(o, d, float(max_length), np.asarray(s_hint, dtype=float))
+            fast = self._ray_cast_fast(np.ascontiguousarray(o), np.ascontiguousarray(d),
+                                       float(max_length), np.asarray(s_hint, dtype=float))
             if fast is not None:
                 return fast
             self.ray_fallbacks += 1  # off the road with hills, or a hint far off
