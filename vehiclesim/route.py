@@ -43,7 +43,7 @@ def route_frame(rows, h, L, s):  # type: ignore[no-untyped-def]
     Heading and curvature come from the samples (curvature linear inside a cell, exact
     except in the few cells holding a curvature breakpoint); the position is the cubic
     Hermite interpolant with the sample tangents."""
-    sc = 0.0 if s < 0.0 else (L if L < s else s)
+    sc = 0.0 if s < 0.0 else min(s, L)
     n_seg = rows.shape[0] - 1
     i = int(sc / h)
     if i >= n_seg:
