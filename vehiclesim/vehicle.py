@@ -91,6 +91,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from align._kernels import jit
 from vehiclesim.truth_types import WHEEL_NAMES, WheelState
 
 __all__ = [
@@ -175,6 +176,10 @@ class VehicleParams:
     v_eps: float = 0.5  # m/s, floor of |v_x| in the diagnostic slip ratio and angle
     # Derived (filled in __post_init__).
     _d: tuple = field(init=False, repr=False, compare=False)
+    # (4, 16) per wheel: spring, damper, free length, brake torque, then the 12 tyre
+    # numbers of _tyre; (23,) car_table: the scalars named by the _P_* indices.
+    wheel_table: np.ndarray = field(init=False, repr=False, compare=False)
+    car_table: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         lf = self.wheelbase - self.com_ahead_of_rear_axle
@@ -203,6 +208,21 @@ class VehicleParams:
             ),
         )
         object.__setattr__(self, "_d", d)
+        # The same numbers as float64 tables for the compiled step (wheel_step).
+        wheel_tab = np.array([(springs[i], dampers[i], free[i], brakes[i], *d[6][i])
+                              for i in range(4)])
+        car_tab = np.array((
+            self.wheel_radius, self.wheel_inertia, self.sigma_x, self.sigma_y, self.v_low,
+            self.v_clip, self.v_eps, self.low_speed_damping,
+            self.rolling_resistance * self.wheel_radius, d[4], d[5], self.anti_roll_front,
+            self.anti_roll_rear, self.bump_stop_rate, self.bump_stop_progression,
+            self.max_steer, self.wheelbase, self.track_front / 2.0, self.max_drive_torque,
+            self.max_power, self.omega_max, self.air_density, self.drag_area,
+        ))
+        wheel_tab.flags.writeable = False
+        car_tab.flags.writeable = False
+        object.__setattr__(self, "wheel_table", wheel_tab)
+        object.__setattr__(self, "car_table", car_tab)
 
     @property
     def hardpoints_m(self) -> np.ndarray:
@@ -302,9 +322,14 @@ def ackermann_angles(params: VehicleParams, steer: float) -> tuple[float, float]
     """Road-wheel angles (left, right) in rad (+ left) for a bicycle angle ``steer``
     (clipped to ``params.max_steer``): both front wheel axes pass through the turn
     centre on the rear axle line, so the inner wheel steers more."""
-    s = min(max(steer, -params.max_steer), params.max_steer)
+    return _ackermann(params.max_steer, params.wheelbase, params.track_front / 2.0, steer)
+
+
+@jit
+def _ackermann(max_steer, L, half, steer):  # type: ignore[no-untyped-def]
+    """:func:`ackermann_angles` from the wheelbase L and half the front track (m)."""
+    s = min(max(steer, -max_steer), max_steer)
     t = math.tan(s)
-    L, half = params.wheelbase, params.track_front / 2.0
     # tan(delta_l) = L / (R - half) with R = L / tan(s) the turn radius (+ left).
     return math.atan(L * t / (L - half * t)), math.atan(L * t / (L + half * t))
 
@@ -312,16 +337,19 @@ def ackermann_angles(params: VehicleParams, steer: float) -> tuple[float, float]
 def drive_torques(params: VehicleParams, throttle: float, omega: np.ndarray) -> float:
     """Drive torque (N m) on each rear wheel: open differential, torque and power limits
     and a rev limiter on the mean driven wheel speed (``omega`` (4,) rad/s)."""
-    return _drive_torque(params, throttle, 0.5 * (float(omega[2]) + float(omega[3])))
+    return _drive_torque(params.max_drive_torque, params.max_power, params.omega_max,
+                         throttle, 0.5 * (float(omega[2]) + float(omega[3])))
 
 
-def _drive_torque(p: VehicleParams, throttle: float, w_mean: float) -> float:
+@jit
+def _drive_torque(max_torque, max_power, omega_max, throttle, w_mean):  # type: ignore[no-untyped-def]
+    """Drive torque (N m) per rear wheel at mean driven wheel speed ``w_mean`` (rad/s)."""
     aw = abs(w_mean)
-    t = p.max_drive_torque
-    if aw * t * 2.0 > p.max_power:
-        t = p.max_power / (2.0 * aw)
+    t = max_torque
+    if aw * t * 2.0 > max_power:
+        t = max_power / (2.0 * aw)
     # Linear fade over the last 5 % of the rev range: a hard cut would chatter.
-    fade = (p.omega_max - aw) / (0.05 * p.omega_max)
+    fade = (omega_max - aw) / (0.05 * omega_max)
     if fade < 1.0:
         t *= max(fade, 0.0)
     return throttle * t
@@ -332,19 +360,29 @@ def resistance_force_w(params: VehicleParams, v_w: np.ndarray,
     """Aerodynamic drag (3,) N on the chassis, to apply at the CoM (``v_w`` (3,) m/s of the
     CoM, ``wind_w`` (3,) m/s air velocity). Rolling resistance is in the wheels."""
     va = v_w if wind_w is None else v_w - wind_w
-    return -0.5 * params.air_density * params.drag_area * float(np.linalg.norm(va)) * va
+    return np.array(drag_force_w(params.air_density, params.drag_area, float(va[0]),
+                                 float(va[1]), float(va[2])))
+
+
+@jit
+def drag_force_w(air_density, drag_area, vx, vy, vz):  # type: ignore[no-untyped-def]
+    """Aerodynamic drag ``(Fx, Fy, Fz)`` N, w, for the air-relative velocity (m/s, w)."""
+    c = -0.5 * air_density * drag_area * math.sqrt(vx * vx + vy * vy + vz * vz)
+    return c * vx, c * vy, c * vz
 
 
 # --------------------------------------------------------------------------- tyre
 
 
-def _tyre(k: tuple, fz: float, mu: float, kappa: float, ta: float) -> tuple[float, ...]:
+@jit
+def _tyre(k, fz, mu, kappa, ta):  # type: ignore[no-untyped-def]
     """Combined-slip magic formula (see the module docstring) for load ``fz`` > 0 N.
 
     Returns (F_x forward, F_y left, dF_x/dkappa clipped >= 0, D_x, D_y, kappa_pk,
-    alpha_pk). ``k`` is ``VehicleParams._d[6][wheel]``. One function for speed: it runs four
-    times per physics step."""
-    fz0, pdx, pdy, pkx, ky1, ky2, cx, cy, ex, ey, tx, ty = k
+    alpha_pk). ``k`` (12,) is ``VehicleParams.wheel_table[wheel, 4:]`` (the numbers of
+    ``VehicleParams._d[6][wheel]``). One function for speed: it runs four times per step."""
+    fz0, pdx, pdy, pkx, ky1, ky2 = k[0], k[1], k[2], k[3], k[4], k[5]
+    cx, cy, ex, ey, tx, ty = k[6], k[7], k[8], k[9], k[10], k[11]
     mu = mu if mu > 1e-3 else 1e-3  # noqa: FURB136
     dfz = (fz - fz0) / fz0
     dx = mu * fz * (1.0 + pdx * dfz)
@@ -363,7 +401,7 @@ def _tyre(k: tuple, fz: float, mu: float, kappa: float, ta: float) -> tuple[floa
     rho = math.sqrt(r2)
     # Longitudinal curve at the equivalent slip s = rho kpk, so B s = rho tx; and slope.
     bs = rho * tx
-    if ex:
+    if ex != 0.0:
         psi = bs - ex * (bs - math.atan(bs))
         dpsi = bx * (1.0 - ex * (1.0 - 1.0 / (1.0 + bs * bs)))
     else:
@@ -372,7 +410,7 @@ def _tyre(k: tuple, fz: float, mu: float, kappa: float, ta: float) -> tuple[floa
     fx0 = dx * math.sin(phi)
     dfx0 = dx * math.cos(phi) * cx / (1.0 + psi * psi) * dpsi
     bs = rho * ty
-    if ey:
+    if ey != 0.0:
         bs -= ey * (bs - math.atan(bs))
     fy0 = dy * math.sin(cy * math.atan(bs))
     # d/dkappa of (x/rho) fx0(rho kpk): secant part (lateral share) + tangent part.
@@ -389,14 +427,15 @@ def tyre_forces(params: VehicleParams, fz: float, mu: float, kappa: float,
     WHEEL_NAMES: the rear tyres are stiffer in cornering, see ``rear_cornering_factor``)."""
     if fz <= 0.0:
         return 0.0, 0.0
-    out = _tyre(params._d[6][wheel], fz, mu, kappa, tan_alpha)
+    out = _tyre(params.wheel_table[wheel, 4:], fz, mu, kappa, tan_alpha)
     return out[0], out[1]
 
 
 # --------------------------------------------------------------------------- step
 
 
-def _friction_step(denom: float, p_mom: float, t_fric_dt: float) -> float:
+@jit
+def _friction_step(denom, p_mom, t_fric_dt):  # type: ignore[no-untyped-def]
     """Implicit Coulomb friction on a wheel: the new omega (rad/s) from the friction-free
     angular momentum ``p_mom = I omega_o + dt * torques`` (kg m^2/s), the friction impulse
     bound ``t_fric_dt`` (N m s) and ``denom = I + dt r dF/domega`` (kg m^2). Friction
@@ -408,108 +447,91 @@ def _friction_step(denom: float, p_mom: float, t_fric_dt: float) -> float:
     return 0.0
 
 
-# The per-step code below uses plain floats (numpy on (4,) arrays costs ~1 us per
-# operation) and conditional expressions instead of min()/max() (7x cheaper in CPython):
-# it runs every physics step.
+# Indices of VehicleParams.car_table (the scalars of the compiled step).
+(_P_R, _P_INERTIA, _P_SIG_X, _P_SIG_Y, _P_V_LOW, _P_V_CLIP, _P_V_EPS, _P_C_LOW, _P_F_RR_R,
+ _P_LEN_MAX, _P_LEN_BUMP, _P_ARB_F, _P_ARB_R, _P_BS_RATE, _P_BS_PROG, _P_MAX_STEER,
+ _P_WHEELBASE, _P_HALF_TRACK_F, _P_MAX_TORQUE, _P_MAX_POWER, _P_OMEGA_MAX, _P_AIR_DENSITY,
+ _P_DRAG_AREA) = range(23)
+
+# Layout of the (44,) output of wheel_step: blocks of 4 (one value per wheel), then the
+# forces (4 x 3), then in_contact (1.0 / 0.0).
+W_OMEGA, W_LOAD, W_SLIP_RATIO, W_SLIP_ANGLE, W_KAPPA, W_TAN_ALPHA, W_STEER = (
+    0, 4, 8, 12, 16, 20, 24)
+W_FORCE, W_IN_CONTACT, W_SIZE = 28, 40, 44
 
 
-def wheel_forces(
-    params: VehicleParams,
-    C_m_w: np.ndarray,
-    v_hardpoint_w: np.ndarray,
-    contact: Contact,
-    wheels: WheelDynamics,
-    cmd: Commands,
-    dt: float,
-    omega_w: np.ndarray | None = None,
-) -> tuple[np.ndarray, WheelDynamics, WheelState]:
-    """One physics step of the four wheels (pure: inputs are not modified).
+@jit
+def wheel_step(wheel_tab, car_tab, C_m_w, v_hp_w, hit, dist, normal_w, mu, omega, kappa,
+               tan_alpha, throttle, brake, steer, dt, use_rate, wx, wy, wz,
+               out):  # type: ignore[no-untyped-def]
+    """The compiled body of :func:`wheel_forces` (same arguments as arrays and floats).
 
-    C_m_w         (3, 3) chassis attitude, m to w
-    v_hardpoint_w (4, 3) m/s, velocity of each hardpoint (chassis-fixed point), w
-    contact       ray-cast results (see :class:`Contact`)
-    wheels        wheel states at the start of the step
-    cmd           driver commands held over the step
-    dt            s, step length
-    omega_w       optional (3,) rad/s chassis angular rate in w (see module docstring)
-
-    Returns ``force_w`` (4, 3) N to apply at ``contact.point_w`` (suspension and tyre
-    together; zero rows for wheels out of contact), the wheel states at the end of the
-    step and the diagnostics.
+    wheel_tab (4, 16), car_tab (23,): ``VehicleParams.wheel_table``, ``.car_table``;
+    C_m_w (3, 3); v_hp_w (4, 3) m/s; hit (4,) bool, dist (4,) m, normal_w (4, 3), mu (4,)
+    the contacts; omega, kappa, tan_alpha (4,) the wheel states at the start of the step;
+    throttle, brake, steer the commands; dt s; use_rate with (wx, wy, wz) rad/s the
+    chassis rate in w. Fills ``out`` (W_SIZE,) (layout: the W_* offsets).
     """
-    p = params
-    springs, dampers, free, brakes, len_max, len_bump, tk = p._d
-    r = p.wheel_radius
-    inertia = p.wheel_inertia
-    sig_x, sig_y = p.sigma_x, p.sigma_y
-    v_low, v_clip, v_eps = p.v_low, p.v_clip, p.v_eps
-    c_low0 = p.low_speed_damping
-    f_rr_r = p.rolling_resistance * r
-    (x0, y0, z0), (x1, y1, z1), (x2, y2, z2) = C_m_w.tolist()
-    vh = v_hardpoint_w.tolist()
-    hit = contact.hit.tolist()
-    dist = contact.distance.tolist()
-    nrm = contact.normal_w.tolist()
-    mus = contact.mu.tolist()
-    om0 = wheels.omega.tolist()
-    ka0 = wheels.kappa.tolist()
-    ta0 = wheels.tan_alpha.tolist()
+    r = car_tab[_P_R]
+    inertia = car_tab[_P_INERTIA]
+    sig_x, sig_y = car_tab[_P_SIG_X], car_tab[_P_SIG_Y]
+    v_low, v_clip, v_eps = car_tab[_P_V_LOW], car_tab[_P_V_CLIP], car_tab[_P_V_EPS]
+    c_low0 = car_tab[_P_C_LOW]
+    f_rr_r = car_tab[_P_F_RR_R]
+    len_max, len_bump = car_tab[_P_LEN_MAX], car_tab[_P_LEN_BUMP]
+    x0, y0, z0 = C_m_w[0, 0], C_m_w[0, 1], C_m_w[0, 2]
+    x1, y1, z1 = C_m_w[1, 0], C_m_w[1, 1], C_m_w[1, 2]
+    x2, y2, z2 = C_m_w[2, 0], C_m_w[2, 1], C_m_w[2, 2]
 
-    dl, dr = ackermann_angles(p, cmd.steer)
-    steer = (dl, dr, 0.0, 0.0)
-    sin_d = (math.sin(dl), math.sin(dr), 0.0, 0.0)
-    cos_d = (math.cos(dl), math.cos(dr), 1.0, 1.0)
-    t_drive = _drive_torque(p, cmd.throttle, 0.5 * (om0[2] + om0[3]))
-    brake = cmd.brake
+    dl, dr = _ackermann(car_tab[_P_MAX_STEER], car_tab[_P_WHEELBASE],
+                        car_tab[_P_HALF_TRACK_F], steer)
+    t_drive = _drive_torque(car_tab[_P_MAX_TORQUE], car_tab[_P_MAX_POWER],
+                            car_tab[_P_OMEGA_MAX], throttle, 0.5 * (omega[2] + omega[3]))
     brake = 0.0 if brake < 0.0 else (1.0 if brake > 1.0 else brake)  # noqa: FURB136
 
     # Spring lengths first: the anti-roll bars couple left and right.
-    length = [len_max] * 4
-    touch = [False] * 4
+    length = np.full(4, len_max)
+    touch = np.zeros(4, np.bool_)
     for i in range(4):
         if hit[i]:
             li = dist[i] - r
             if li <= len_max:
                 length[i] = li
                 touch[i] = True
-    arb_f = p.anti_roll_front * (length[1] - length[0])  # = k (x_l - x_r)
-    arb_r = p.anti_roll_rear * (length[3] - length[2])
-    arb = (arb_f, -arb_f, arb_r, -arb_r)
+    arb_f = car_tab[_P_ARB_F] * (length[1] - length[0])  # = k (x_l - x_r)
+    arb_r = car_tab[_P_ARB_R] * (length[3] - length[2])
 
-    use_rate = omega_w is not None
-    if use_rate:
-        wx, wy, wz = omega_w.tolist()
-
-    # One output buffer: omega, load, slip ratio, slip angle, kappa', tan(alpha'),
-    # steer (4 each), then the forces (4 x 3).
-    out = [0.0] * 40
-    out[24:28] = steer
-    incon = [False] * 4
+    out[:] = 0.0
+    out[W_STEER], out[W_STEER + 1] = dl, dr
     for i in range(4):
-        t_d = t_drive if i >= 2 else 0.0
-        t_b = brake * brakes[i]
+        front = i < 2
+        sd = math.sin(dl if i == 0 else dr) if front else 0.0
+        cd = math.cos(dl if i == 0 else dr) if front else 1.0
+        t_d = 0.0 if front else t_drive
+        t_b = brake * wheel_tab[i, 3]
+        arb = (arb_f if i == 0 else -arb_f) if front else (arb_r if i == 2 else -arb_r)
         fz = 0.0
+        n0 = n1 = n2 = v0 = v1 = v2 = 0.0
         if touch[i]:
-            n0, n1, n2 = nrm[i]
+            n0, n1, n2 = normal_w[i, 0], normal_w[i, 1], normal_w[i, 2]
             zn = z0 * n0 + z1 * n1 + z2 * n2
             zn = zn if zn > 0.1 else 0.1  # noqa: FURB136 (the car on its side)
-            v0, v1, v2 = vh[i]
+            v0, v1, v2 = v_hp_w[i, 0], v_hp_w[i, 1], v_hp_w[i, 2]
             rate = -(v0 * n0 + v1 * n1 + v2 * n2) / zn
             li = length[i]
-            fs = springs[i] * (free[i] - li) + dampers[i] * rate + arb[i]
+            fs = wheel_tab[i, 0] * (wheel_tab[i, 2] - li) + wheel_tab[i, 1] * rate + arb
             if li < len_bump:
                 db = len_bump - li
-                q = db / p.bump_stop_progression
-                fs += p.bump_stop_rate * db * (1.0 + q * q)
+                q = db / car_tab[_P_BS_PROG]
+                fs += car_tab[_P_BS_RATE] * db * (1.0 + q * q)
             if fs > 0.0:
                 fz = fs / zn
         if fz <= 0.0:
             # Out of contact (or unloaded): the wheel spins under its torques only.
-            out[i] = _friction_step(inertia, inertia * om0[i] + dt * t_d, dt * t_b)
+            out[W_OMEGA + i] = _friction_step(inertia, inertia * omega[i] + dt * t_d, dt * t_b)
             continue
 
         # Tyre axes: heading after steer projected onto the contact plane; left = n x f.
-        sd, cd = sin_d[i], cos_d[i]
         h0 = cd * y0 - sd * x0
         h1 = cd * y1 - sd * x1
         h2 = cd * y2 - sd * x2
@@ -534,12 +556,12 @@ def wheel_forces(
 
         # Lateral relaxation, backward Euler (unconditionally stable, exact steady
         # state); clipped to the peak slip at low speed (the tyre slides, no wind-up).
-        ta = (sig_y * ta0[i] + dt * vl) / (sig_y + dt * avx)
+        ta = (sig_y * tan_alpha[i] + dt * vl) / (sig_y + dt * avx)
         # Longitudinal: kappa_n = a + b omega_n (relaxation, backward Euler) and
         # I (omega_n - omega_o) = dt (T_d - r F) - friction, with F linearised about
         # kappa_o: F = F0 + K (kappa_n - kappa_o) + c_low (r omega_n - vx).
-        ko = ka0[i]
-        fx_o, fy, kx, dx, dy, kpk, apk = _tyre(tk[i], fz, mus[i], ko, ta)
+        ko = kappa[i]
+        fx_o, fy, kx, dx, dy, kpk, apk = _tyre(wheel_tab[i, 4:], fz, mu[i], ko, ta)
         lim = (vl if vl > 0.0 else -vl) / vc
         lim = lim if lim > apk else apk  # noqa: FURB136
         if ta > lim or ta < -lim:
@@ -561,7 +583,7 @@ def wheel_forces(
         g = fx_o + kx * (a - ko) - c_low * vx
         hh = kx * b + c_low * r
         t_fric_dt = dt * (t_b + f_rr_r * fz)
-        w = _friction_step(inertia + dt * r * hh, inertia * om0[i] + dt * (t_d - r * g),
+        w = _friction_step(inertia + dt * r * hh, inertia * omega[i] + dt * (t_d - r * g),
                            t_fric_dt)
         ka = a + b * w
         fx = g + hh * w  # the force the wheel saw: F0 + K (kappa_n - kappa_o) + damper
@@ -580,32 +602,76 @@ def wheel_forces(
             sc = 1.0 / math.sqrt(e2)
             fx *= sc
             fy *= sc
-            w = _friction_step(inertia, inertia * om0[i] + dt * (t_d - r * fx), t_fric_dt)
+            w = _friction_step(inertia, inertia * omega[i] + dt * (t_d - r * fx), t_fric_dt)
             ka = a + b * w
             if ka > lim or ka < -lim:
                 ka = lim if ka > 0.0 else -lim
 
-        incon[i] = True
-        j = 28 + 3 * i
+        j = W_FORCE + 3 * i
         out[j] = fz * n0 + fx * f0 + fy * l0
         out[j + 1] = fz * n1 + fx * f1 + fy * l1
         out[j + 2] = fz * n2 + fx * f2 + fy * l2
         vden = avx if avx > v_eps else v_eps  # noqa: FURB136
-        out[i] = w
-        out[4 + i] = fz
-        out[8 + i] = (w * r - vx) / vden
-        out[12 + i] = math.atan2(vl, vden)
-        out[16 + i] = ka
-        out[20 + i] = ta
+        out[W_OMEGA + i] = w
+        out[W_LOAD + i] = fz
+        out[W_SLIP_RATIO + i] = (w * r - vx) / vden
+        out[W_SLIP_ANGLE + i] = math.atan2(vl, vden)
+        out[W_KAPPA + i] = ka
+        out[W_TAN_ALPHA + i] = ta
+        out[W_IN_CONTACT + i] = 1.0
 
-    arr = np.array(out)
-    om = arr[0:4]
+
+def wheel_outputs(out: np.ndarray) -> tuple[np.ndarray, WheelDynamics, WheelState]:
+    """``(force_w (4, 3), WheelDynamics, WheelState)`` as views of a :func:`wheel_step`
+    output (W_SIZE,)."""
+    om = out[W_OMEGA:W_OMEGA + 4]
     state = WheelState(
         omega=om,
-        load=arr[4:8],
-        in_contact=np.array(incon),
-        slip_ratio=arr[8:12],
-        slip_angle=arr[12:16],
-        steer=arr[24:28],
+        load=out[W_LOAD:W_LOAD + 4],
+        in_contact=out[W_IN_CONTACT:W_IN_CONTACT + 4] != 0.0,
+        slip_ratio=out[W_SLIP_RATIO:W_SLIP_RATIO + 4],
+        slip_angle=out[W_SLIP_ANGLE:W_SLIP_ANGLE + 4],
+        steer=out[W_STEER:W_STEER + 4],
     )
-    return arr[28:40].reshape(4, 3), WheelDynamics(om, arr[16:20], arr[20:24]), state
+    dyn = WheelDynamics(om, out[W_KAPPA:W_KAPPA + 4], out[W_TAN_ALPHA:W_TAN_ALPHA + 4])
+    return out[W_FORCE:W_FORCE + 12].reshape(4, 3), dyn, state
+
+
+def _f64(a: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def wheel_forces(
+    params: VehicleParams,
+    C_m_w: np.ndarray,
+    v_hardpoint_w: np.ndarray,
+    contact: Contact,
+    wheels: WheelDynamics,
+    cmd: Commands,
+    dt: float,
+    omega_w: np.ndarray | None = None,
+) -> tuple[np.ndarray, WheelDynamics, WheelState]:
+    """One physics step of the four wheels (pure: inputs are not modified).
+
+    C_m_w         (3, 3) chassis attitude, m to w
+    v_hardpoint_w (4, 3) m/s, velocity of each hardpoint (chassis-fixed point), w
+    contact       ray-cast results (see :class:`Contact`)
+    wheels        wheel states at the start of the step
+    cmd           driver commands held over the step
+    dt            s, step length
+    omega_w       optional (3,) rad/s chassis angular rate in w (see module docstring)
+
+    Returns ``force_w`` (4, 3) N to apply at ``contact.point_w`` (suspension and tyre
+    together; zero rows for wheels out of contact), the wheel states at the end of the
+    step and the diagnostics. The maths is :func:`wheel_step` (compiled).
+    """
+    use_rate = omega_w is not None
+    wx, wy, wz = (float(omega_w[0]), float(omega_w[1]), float(omega_w[2])) if use_rate \
+        else (0.0, 0.0, 0.0)
+    out = np.empty(W_SIZE)
+    wheel_step(params.wheel_table, params.car_table, _f64(C_m_w), _f64(v_hardpoint_w),
+               np.ascontiguousarray(contact.hit, dtype=np.bool_), _f64(contact.distance),
+               _f64(contact.normal_w), _f64(contact.mu), _f64(wheels.omega),
+               _f64(wheels.kappa), _f64(wheels.tan_alpha), float(cmd.throttle),
+               float(cmd.brake), float(cmd.steer), float(dt), use_rate, wx, wy, wz, out)
+    return wheel_outputs(out)
