@@ -275,6 +275,10 @@ def smoothness() -> dict:
     t0, t1 = 20.0, 45.0
     print(f"\n== 1. Smoothness at a steady 15 m/s, straight (window t = {t0:.0f}-{t1:.0f} s, "
           f"{t1 - t0:.0f} s; ramp 0 -> 15 m/s over 10 s before) ==")
+    print("   real car (good paved road, 15 m/s): vertical acceleration ~0.1-0.3 m/s^2 rms with the "
+          "body bounce at 1-1.5 Hz\n   and wheel hop at 10-15 Hz; pitch / roll rate ~0.3-1.5 deg/s "
+          "std; plus engine/driveline vibration\n   > 20 Hz of ~0.05-0.5 m/s^2 at a body-mounted "
+          "IMU (absent here: no engine, no unsprung mass)")
     default_rms = 0.01  # scenario.Terrain default roughness_rms_m
     for grade in (0.0, 5.0):
         for rms in (default_rms, 0.0):
@@ -339,13 +343,14 @@ def traction() -> dict:
     # Rear tyre force: m a + drag + rolling (all 4 wheels) shared by the 2 driven wheels.
     drag = 0.5 * PARAMS.air_density * PARAMS.drag_area * (v**2).mean()
     fx = 0.5 * (PARAMS.mass * a + drag + PARAMS.rolling_resistance * PARAMS.mass * G)
-    print(f"\n== 2a. Traction: 0.2 g ramp on a dry road (mu 0.9), window t = {t0:.0f}-{t1:.0f} s, "
+    print(f"\n== 2a. Traction: 0.2 g (open-loop throttle) on a dry road (mu 0.9), window t = {t0:.0f}-{t1:.0f} s, "
           f"{v.min():.1f}-{v.max():.1f} m/s [{r.wall_s:.1f} s wall]")
     print(f"   measured acceleration {a:.3f} m/s^2 ({a / G:.3f} g)")
     print(f"   rear (driven) slip ratio {rear * 100:.2f} % (min {r.slip_ratio[m][:, 2:].min() * 100:.2f}"
           f", max {r.slip_ratio[m][:, 2:].max() * 100:.2f} %); front (free) {front * 100:+.3f} %")
     print(f"   rear load {fz_r:.0f} N/wheel, tyre force ~{fx:.0f} N/wheel -> mu used {fx / fz_r:.3f},"
           f" slip stiffness {fx / rear / fz_r:.1f} Fz per unit slip")
+    print("   real car: longitudinal slip stiffness ~15-30 Fz per unit slip -> ~1-2.5 % slip at 0.2 g")
     return {"a": a, "rear": rear, "front": front, "fx": fx, "fz": fz_r}
 
 
@@ -391,6 +396,9 @@ def steady_turn() -> dict:
     print(f"   effective cornering stiffness per tyre: front {fy_f / math.radians(-sa_f) / 1e3:.0f}"
           f" kN/rad, rear {fy_r / math.radians(-sa_r) / 1e3:.0f} kN/rad (Fy {fy_f:.0f} / "
           f"{fy_r:.0f} N); body roll {roll:+.2f} deg = {abs(roll) / (ay_kin / G):.1f} deg/g")
+    print("   real sedan: cornering stiffness 60-100 kN/rad per tyre at nominal load, slip angles "
+          "~0.5-1.5 deg at 0.3 g,\n   understeer gradient ~1-4 deg/g, roll gradient ~4-7 deg/g; "
+          "CoM side slip ~ l_r / R - alpha_r")
     return {"beta_rear": beta_r, "beta_cg": beta_cg, "sa_front": sa_f, "sa_rear": sa_r, "ay": ay,
                 "steer_excess": steer - ack, "roll_deg": roll}
 
@@ -425,6 +433,9 @@ def ice_throttle() -> dict:
     print(f"   acceleration {a:.3f} m/s^2 (rear-axle grip limit ~ mu g x rear load share "
           f"{0.1 * G * LR / PARAMS.wheelbase:.3f}); after it (5 s): max |side slip| "
           f"{ss:.2f} deg, max |yaw rate| {yaw:.2f} deg/s")
+    print("   real RWD car, no traction control: the rear wheels flare to several times the road "
+          "speed (rev limiter);\n   on a real road asymmetries then kick the tail out, here the "
+          "straight, smooth, symmetric road keeps it straight")
     return {"sr_mean": sr.mean(), "sr_max": sr.max(), "a": a, "side_slip_max": ss}
 
 
@@ -447,6 +458,8 @@ def brake(mu: float, v0: float) -> dict:
           f"(|omega r| < 0.1 v): {_fmt3(locked_frac, '{:.2f}')}")
     print(f"   deceleration {a:.3f} m/s^2 = {a / (mu * G):.3f} mu g (mu g = {mu * G:.3f}); "
           f"slip ratio {_fmt3(r.slip_ratio[m].mean(axis=0), '{:+.2f}')}")
+    print("   real car without ABS: all wheels lock (slip -1); locked-tyre (sliding) friction "
+          "~0.7-0.9 of the peak: ~0.7-0.8 g dry, ~0.05-0.1 g ice")
     return {"decel": a, "ratio": a / (mu * G), "wr_over_v_max": (wr / v[:, None]).max(),
                 "locked_frac": locked_frac.min()}
 
@@ -478,6 +491,9 @@ def steer_pulse(mu: float, deg: float = 5.0) -> dict:
           f"max |slip angle| fl fr rl rr {_fmt3(sa, '{:.2f}')} deg")
     print(f"   max horizontal CoM acceleration (0.1 s mean) {a_cg:.3f} m/s^2 = "
           f"{a_cg / (mu * G):.2f} mu g")
+    print("   real car: lateral acceleration saturates at ~mu g; an understeering sedan ploughs "
+          "(front slip angles large,\n   yaw rate far below v tan(d) / L) when the demand "
+          "exceeds the grip; on a dry road it follows the steering")
     return {"ay": ay, "ay_ratio": ay / (mu * G), "side_slip_max": ss, "v_lat_max": vl,
                 "a_cg_ratio": a_cg / (mu * G)}
 
@@ -511,6 +527,8 @@ def ice_in_turn() -> dict:
           f" steer {np.degrees(r.steer[m][-1]):.1f} deg")
     print(f"   max |slip angle| fl fr rl rr {_fmt3(np.abs(sa).max(axis=0), '{:.2f}')} deg; side slip "
           f"(rear axle) range {r.side_slip_deg[m].min():+.2f} .. {r.side_slip_deg[m].max():+.2f} deg")
+    print("   real car: runs wide on the ice (terminal understeer) with the acceleration at "
+          "~mu g and a growing side slip")
     return {"a_cg_ratio": a_cg[m].max() / (0.1 * G), "offset_end": r.lateral_m[m][-1]}
 
 
@@ -538,6 +556,8 @@ def power_oversteer() -> dict:
     print(f"   side slip at +0.5 / 1.0 / 1.5 s: "
           f"{_fmt3(np.interp(t_on + np.array([0.5, 1.0, 1.5]), r.t, r.side_slip_deg), '{:+.2f}')}"
           f" deg; max horizontal CoM acceleration {a_cg / (0.1 * G):.2f} mu g")
+    print("   real RWD car: full throttle in a turn on ice swings the tail out: side slip grows "
+          "to a spin unless countersteered")
     return {"side_slip_max": abs(ss[i_max]), "v_lat_max": np.abs(vl).max()}
 
 
