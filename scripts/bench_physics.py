@@ -1,9 +1,11 @@
 """Wall time of the physics loop, split by phase.
 
 Usage: .venv/bin/python scripts/bench_physics.py [SCENARIO] [SECONDS]
-(default: trajectory2, 600 s). Prints microseconds per step for the ray cast, the
-vehicle model, PyBullet (forces + stepSimulation + tile streaming), the state read and
-the driver, and the real-time factor.
+(default: trajectory2, 600 s). Prints microseconds per step for the wheels (the
+compiled kernel: hardpoints, the four terrain ray casts, the tyre/suspension model,
+drag), PyBullet (forces + stepSimulation + tile streaming), the state read and
+conversion, and the driver, and the real-time factor. The first run on a machine also
+compiles the numba kernels (cached in __pycache__ afterwards): that time is in "init".
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ def main() -> None:
     print(f"init {t_init:.2f} s, settle {t_settle:.2f} s, run {wall:.2f} s wall, "
           f"{cpu:.2f} s CPU (real-time factor {seconds / wall:.1f}x wall, "
           f"{seconds / cpu:.1f}x CPU; CPU < wall means other processes shared the cores)")
-    for k in ("raycast", "vehicle", "step", "state", "driver"):
+    for k in ("wheels", "step", "state", "driver"):
         print(f"  {k:8s} {us[k]:7.1f} us/step")
     rest = total - sum(us.values())
     print(f"  {'other':8s} {rest:7.1f} us/step   (total {total:.1f} us/step)")

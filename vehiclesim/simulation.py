@@ -4,6 +4,14 @@
 parameters and wheel states, and the driver. One master seed is split with
 ``numpy.random.SeedSequence`` into per-component generators, so adding a component
 never changes another's random numbers.
+
+Per step, everything between two PyBullet calls is one compiled kernel,
+:func:`wheels_step` (hardpoint kinematics, the four terrain ray casts, the wheel model,
+drag): numpy and Python floats cost microseconds per operation on 3-vectors, and the
+physics must run 30x real time. The kernel reuses the module kernels
+(:func:`vehiclesim.terrain.ray_cast_road`, :func:`vehiclesim.vehicle.wheel_step`), so
+the maths exists once; when a ray leaves the fast path the step falls back to
+``Terrain.ray_cast`` and ``wheel_forces`` (the same maths, numpy around it).
 """
 
 from __future__ import annotations
@@ -12,19 +20,36 @@ import time
 
 import numpy as np
 
+from align._kernels import jit
 from vehiclesim.driver import Driver
 from vehiclesim.route import RoutePath
 from vehiclesim.scenario import Scenario
-from vehiclesim.terrain import Terrain
+from vehiclesim.terrain import (
+    RAY_DIST,
+    RAY_HIT,
+    RAY_MU,
+    RAY_NORMAL,
+    RAY_S,
+    RAY_SIZE,
+    Terrain,
+    ray_cast_road,
+    ray_outputs,
+)
 from vehiclesim.truth_types import ChassisState, WheelState
 from vehiclesim.vehicle import (
+    _P_AIR_DENSITY,
+    _P_DRAG_AREA,
+    W_SIZE,
     Commands,
     Contact,
     VehicleParams,
+    drag_force_w,
     initial_wheel_dynamics,
     ray_length,
     resistance_force_w,
     wheel_forces,
+    wheel_outputs,
+    wheel_step,
 )
 from vehiclesim.world import C_from_quat_xyzw, World
 
@@ -39,6 +64,113 @@ def component_rngs(seed: int) -> dict[str, np.random.Generator]:
     return {name: np.random.default_rng(ss) for name, ss in zip(SEED_COMPONENTS, children)}
 
 
+# Layout of the chassis buffer filled by chassis_from_com (ChassisState views into it).
+S_P, S_V, S_C, S_OMEGA_M, S_COM, S_V_COM, S_OMEGA_W, S_SIZE = 0, 3, 6, 15, 18, 21, 24, 27
+# Layout of the per-step output of wheels_step.
+O_WHEEL = 0  # (W_SIZE,) vehiclesim.vehicle.wheel_step output
+O_RAY = O_WHEEL + W_SIZE  # (4, RAY_SIZE) vehiclesim.terrain.ray_cast_road output
+O_HP = O_RAY + 4 * RAY_SIZE  # (4, 3) hardpoints, w
+O_V_HP = O_HP + 12  # (4, 3) hardpoint velocities, w
+O_BODY = O_V_HP + 12  # (3,) force at the CoM (drag + extra), w
+O_SIZE = O_BODY + 3
+
+
+@jit
+def chassis_from_com(pos, q, v, w, com_m, out):  # type: ignore[no-untyped-def]
+    """PyBullet's CoM state -> the m origin's (the maths of
+    :func:`vehiclesim.world.m_origin_from_com`), into ``out`` (S_SIZE,).
+
+    pos (3,) CoM position m, q (4,) quaternion xyzw (scalar last), v (3,) CoM velocity
+    m/s, w (3,) omega_w rad/s (all w); com_m (3,) the CoM in m. ``out`` gets p_w, v_w,
+    C_m_w (row-major), omega_wm_m, then the CoM position, velocity and omega_w."""
+    x, y, z, s = q[0], q[1], q[2], q[3]
+    c00, c01, c02 = 1 - 2 * (y * y + z * z), 2 * (x * y - s * z), 2 * (x * z + s * y)
+    c10, c11, c12 = 2 * (x * y + s * z), 1 - 2 * (x * x + z * z), 2 * (y * z - s * x)
+    c20, c21, c22 = 2 * (x * z - s * y), 2 * (y * z + s * x), 1 - 2 * (x * x + y * y)
+    cx, cy, cz = com_m[0], com_m[1], com_m[2]
+    r0 = c00 * cx + c01 * cy + c02 * cz  # m origin -> CoM, in w
+    r1 = c10 * cx + c11 * cy + c12 * cz
+    r2 = c20 * cx + c21 * cy + c22 * cz
+    w0, w1, w2 = w[0], w[1], w[2]
+    out[S_P], out[S_P + 1], out[S_P + 2] = pos[0] - r0, pos[1] - r1, pos[2] - r2
+    out[S_V] = v[0] - (w1 * r2 - w2 * r1)
+    out[S_V + 1] = v[1] - (w2 * r0 - w0 * r2)
+    out[S_V + 2] = v[2] - (w0 * r1 - w1 * r0)
+    out[S_C], out[S_C + 1], out[S_C + 2] = c00, c01, c02
+    out[S_C + 3], out[S_C + 4], out[S_C + 5] = c10, c11, c12
+    out[S_C + 6], out[S_C + 7], out[S_C + 8] = c20, c21, c22
+    out[S_OMEGA_M] = c00 * w0 + c10 * w1 + c20 * w2
+    out[S_OMEGA_M + 1] = c01 * w0 + c11 * w1 + c21 * w2
+    out[S_OMEGA_M + 2] = c02 * w0 + c12 * w1 + c22 * w2
+    for i in range(3):
+        out[S_COM + i] = pos[i]
+        out[S_V_COM + i] = v[i]
+        out[S_OMEGA_W + i] = w[i]
+
+
+@jit
+def hardpoints_w(chassis, hp_m, p_hp_w, v_hp_w):  # type: ignore[no-untyped-def]
+    """Hardpoint positions p_hp_w (4, 3) m and velocities v_hp_w (4, 3) m/s, w, of the
+    chassis-fixed points hp_m (4, 3) (m frame), from a chassis buffer (S_SIZE,)."""
+    px, py, pz = chassis[S_P], chassis[S_P + 1], chassis[S_P + 2]
+    qx, qy, qz = chassis[S_COM], chassis[S_COM + 1], chassis[S_COM + 2]
+    vx, vy, vz = chassis[S_V_COM], chassis[S_V_COM + 1], chassis[S_V_COM + 2]
+    w0, w1, w2 = chassis[S_OMEGA_W], chassis[S_OMEGA_W + 1], chassis[S_OMEGA_W + 2]
+    c = chassis[S_C:S_C + 9]
+    for i in range(4):
+        hx, hy, hz = hp_m[i, 0], hp_m[i, 1], hp_m[i, 2]
+        x = px + c[0] * hx + c[1] * hy + c[2] * hz
+        y = py + c[3] * hx + c[4] * hy + c[5] * hz
+        z = pz + c[6] * hx + c[7] * hy + c[8] * hz
+        p_hp_w[i, 0], p_hp_w[i, 1], p_hp_w[i, 2] = x, y, z
+        rx, ry, rz = x - qx, y - qy, z - qz  # CoM -> hardpoint
+        v_hp_w[i, 0] = vx + w1 * rz - w2 * ry
+        v_hp_w[i, 1] = vy + w2 * rx - w0 * rz
+        v_hp_w[i, 2] = vz + w0 * ry - w1 * rx
+
+
+@jit
+def wheels_step(chassis, hp_m, route_rows, h, L, terrain_tab, n_steps, ray_len, s_hint,
+                wheel_tab, car_tab, omega, kappa, tan_alpha, throttle, brake, steer, dt,
+                extra_force_w, out):  # type: ignore[no-untyped-def]
+    """Everything of one physics step between reading the chassis and applying forces.
+
+    chassis (S_SIZE,) the chassis buffer; hp_m (4, 3) hardpoints in m; route_rows, h, L
+    the route table; terrain_tab, n_steps the terrain kernel table and Newton steps;
+    ray_len m the suspension ray; s_hint (4,) the rays' route distances last step;
+    wheel_tab, car_tab the vehicle tables; omega, kappa, tan_alpha (4,) wheel states;
+    throttle, brake, steer the commands; dt s; extra_force_w (3,) N at the CoM (gust).
+    Fills ``out`` (O_SIZE,) (layout: the O_* offsets). Returns False, with only the
+    hardpoints filled, when a ray needs the general ray cast (``Terrain.ray_cast``).
+    """
+    p_hp = out[O_HP:O_HP + 12].reshape((4, 3))
+    v_hp = out[O_V_HP:O_V_HP + 12].reshape((4, 3))
+    hardpoints_w(chassis, hp_m, p_hp, v_hp)
+    down = np.empty((4, 3))  # rays along -z_m
+    for i in range(4):
+        down[i, 0] = -chassis[S_C + 2]
+        down[i, 1] = -chassis[S_C + 5]
+        down[i, 2] = -chassis[S_C + 8]
+    ray = out[O_RAY:O_RAY + 4 * RAY_SIZE].reshape((4, RAY_SIZE))
+    if not ray_cast_road(p_hp, down, ray_len, s_hint, route_rows, h, L, terrain_tab,
+                         n_steps, ray):
+        return False
+    hit = ray[:, RAY_HIT] != 0.0
+    dist = np.ascontiguousarray(ray[:, RAY_DIST])
+    normal_w = np.ascontiguousarray(ray[:, RAY_NORMAL:RAY_NORMAL + 3])
+    mu = np.ascontiguousarray(ray[:, RAY_MU])
+    C_m_w = np.ascontiguousarray(chassis[S_C:S_C + 9]).reshape((3, 3))
+    wheel_step(wheel_tab, car_tab, C_m_w, v_hp, hit, dist, normal_w, mu, omega, kappa,
+               tan_alpha, throttle, brake, steer, dt, True, chassis[S_OMEGA_W],
+               chassis[S_OMEGA_W + 1], chassis[S_OMEGA_W + 2], out[O_WHEEL:O_WHEEL + W_SIZE])
+    fx, fy, fz = drag_force_w(car_tab[_P_AIR_DENSITY], car_tab[_P_DRAG_AREA],
+                              chassis[S_V_COM], chassis[S_V_COM + 1], chassis[S_V_COM + 2])
+    out[O_BODY] = fx + extra_force_w[0]
+    out[O_BODY + 1] = fy + extra_force_w[1]
+    out[O_BODY + 2] = fz + extra_force_w[2]
+    return True
+
+
 def _no_contact_wheels() -> WheelState:
     z = np.zeros(4)
     return WheelState(omega=z, load=z, in_contact=np.zeros(4, bool), slip_ratio=z,
@@ -48,8 +180,9 @@ def _no_contact_wheels() -> WheelState:
 class PhysicsSim:
     """The car on the terrain, driven along the route: ``settle()`` then ``step()``.
 
-    ``timing`` accumulates wall time (s) per phase: state, raycast, driver, vehicle,
-    step (for scripts/bench_physics.py).
+    ``timing`` accumulates wall time (s) per phase: state (PyBullet read and
+    conversion), wheels (the compiled ray casts + wheel model), driver, step (forces,
+    stepSimulation, ground tiles), for scripts/bench_physics.py.
     """
 
     def __init__(self, scenario: Scenario, seed: int | None = None,
@@ -69,12 +202,12 @@ class PhysicsSim:
         self.wheel_state = _no_contact_wheels()
         self.last_cmd = _BRAKES_ON
         self.last_contact: Contact | None = None
-        self._hp_m = self.world.hardpoints_m
-        self._hp_list = [tuple(r) for r in self._hp_m.tolist()]
-        self._com_m = tuple(self.world.com_m.tolist())
+        self._hp_m = np.ascontiguousarray(self.world.hardpoints_m, dtype=float)
+        self._com_m = np.ascontiguousarray(self.world.com_m, dtype=float)
         self._ray_len = ray_length(self.params)
+        self._no_force = np.zeros(3)
         self._s_hint = np.array([self.route.project(hp[:2])[0] for hp in self._hp_w_now()])
-        self.timing = dict.fromkeys(("state", "raycast", "driver", "vehicle", "step"), 0.0)
+        self.timing = dict.fromkeys(("state", "wheels", "driver", "step"), 0.0)
         self.timing_enabled = False
         self.state = self._read_state()
 
@@ -84,32 +217,20 @@ class PhysicsSim:
         return np.asarray(pos) - C @ self.world.com_m + self._hp_m @ C.T
 
     def _read_state(self) -> ChassisState:
-        """Read PyBullet's CoM state and convert it to the m origin, in plain floats
-        (the same maths as :func:`vehiclesim.world.m_origin_from_com`, ~10x cheaper than
-        numpy on 3-vectors); keeps the CoM values for the next step's wheel velocities."""
+        """Read PyBullet's CoM state and convert it to the m origin
+        (:func:`chassis_from_com`); the buffer also keeps the CoM values for the next
+        step's hardpoint velocities. The state's arrays are views of a fresh buffer."""
         pos, q, v, w = self.world.read_com()
-        x, y, z, s = q
-        c00, c01, c02 = 1 - 2 * (y * y + z * z), 2 * (x * y - s * z), 2 * (x * z + s * y)
-        c10, c11, c12 = 2 * (x * y + s * z), 1 - 2 * (x * x + z * z), 2 * (y * z - s * x)
-        c20, c21, c22 = 2 * (x * z - s * y), 2 * (y * z + s * x), 1 - 2 * (x * x + y * y)
-        self._C_rows = ((c00, c01, c02), (c10, c11, c12), (c20, c21, c22))
-        cx, cy, cz = self._com_m
-        r0 = c00 * cx + c01 * cy + c02 * cz  # m origin -> CoM, in w
-        r1 = c10 * cx + c11 * cy + c12 * cz
-        r2 = c20 * cx + c21 * cy + c22 * cz
-        w0, w1, w2 = w
-        self._pos, self._vel, self._w = pos, v, w
-        p_m = (pos[0] - r0, pos[1] - r1, pos[2] - r2)
-        self._p_m = p_m
-        C = np.array(self._C_rows)
+        buf = np.empty(S_SIZE)
+        chassis_from_com(pos, q, v, w, self._com_m, buf)
+        self._chassis = buf
+        self._com_w = pos
         return ChassisState(
             t=self.t,
-            p_w=np.array(p_m),
-            v_w=np.array((v[0] - (w1 * r2 - w2 * r1), v[1] - (w2 * r0 - w0 * r2),
-                          v[2] - (w0 * r1 - w1 * r0))),
-            C_m_w=C,
-            omega_wm_m=np.array((c00 * w0 + c10 * w1 + c20 * w2, c01 * w0 + c11 * w1 + c21 * w2,
-                                 c02 * w0 + c12 * w1 + c22 * w2)),
+            p_w=buf[S_P:S_P + 3],
+            v_w=buf[S_V:S_V + 3],
+            C_m_w=buf[S_C:S_C + 9].reshape(3, 3),
+            omega_wm_m=buf[S_OMEGA_M:S_OMEGA_M + 3],
             wheels=self.wheel_state,
         )
 
@@ -132,60 +253,69 @@ class PhysicsSim:
         if self.timing_enabled:
             t0 = time.perf_counter()
             cmd = self.driver.commands(self.t, st)
+            gust = self.driver.chassis_force_w(self.t, st)
             self.timing["driver"] += time.perf_counter() - t0
         else:
             cmd = self.driver.commands(self.t, st)
-        gust = self.driver.chassis_force_w(self.t, st)
+            gust = self.driver.chassis_force_w(self.t, st)
         return self._advance(cmd, gust)
 
     def _advance(self, cmd: Commands, extra_force_w: np.ndarray | None = None) -> ChassisState:
         timed = self.timing_enabled
         clock = time.perf_counter
         t0 = clock() if timed else 0.0
-        st = self.state
-        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = self._C_rows
-        px, py, pz = self._p_m
-        qx, qy, qz = self._pos
-        vx, vy, vz = self._vel
-        w0, w1, w2 = self._w
-        hp, v_hp = [], []
-        for hx, hy, hz in self._hp_list:
-            x = px + c00 * hx + c01 * hy + c02 * hz
-            y = py + c10 * hx + c11 * hy + c12 * hz
-            z = pz + c20 * hx + c21 * hy + c22 * hz
-            hp.append((x, y, z))
-            rx, ry, rz = x - qx, y - qy, z - qz  # CoM -> hardpoint
-            v_hp.append((vx + w1 * rz - w2 * ry, vy + w2 * rx - w0 * rz, vz + w0 * ry - w1 * rx))
-        down = ((-c02, -c12, -c22),) * 4  # rays along -z_m
-        hit, dist, point, normal, mu = self.terrain.ray_cast(
-            np.array(hp), np.array(down), self._ray_len, self._s_hint)
-        self._s_hint = self.terrain.last_ray_s
-        contact = Contact(hit=hit, distance=dist, point_w=point, normal_w=normal, mu=mu)
-        C = st.C_m_w
-        omega_w = np.array(self._w)
+        p, wd = self.params, self.wheels
+        route, terrain = self.route, self.terrain
+        extra = self._no_force if extra_force_w is None else extra_force_w
+        out = np.empty(O_SIZE)
+        if wheels_step(self._chassis, self._hp_m, route.table, route.spacing_m,
+                       route.length_m, terrain.kernel_table, terrain.fast_ray_newton_steps,
+                       self._ray_len, self._s_hint, p.wheel_table, p.car_table, wd.omega,
+                       wd.kappa, wd.tan_alpha, float(cmd.throttle), float(cmd.brake),
+                       float(cmd.steer), self.dt, extra, out):
+            ray = out[O_RAY:O_RAY + 4 * RAY_SIZE].reshape(4, RAY_SIZE)
+            self._s_hint = ray[:, RAY_S]
+            hit, dist, point, normal, mu = ray_outputs(ray)
+            force_w, self.wheels, self.wheel_state = wheel_outputs(out[O_WHEEL:O_WHEEL + W_SIZE])
+            f_body = out[O_BODY:O_BODY + 3]
+        else:
+            hit, dist, point, normal, mu, force_w, f_body = self._advance_general(cmd, extra, out)
+        self.last_cmd = cmd
+        self.last_contact = Contact(hit=hit, distance=dist, point_w=point, normal_w=normal,
+                                    mu=mu)
         t1 = clock() if timed else 0.0
-        force_w, self.wheels, self.wheel_state = wheel_forces(
-            self.params, C, np.array(v_hp), contact, self.wheels, cmd, self.dt, omega_w)
-        f_body = resistance_force_w(self.params, np.array(self._vel))
-        if extra_force_w is not None:
-            f_body = f_body + extra_force_w
-        t2 = clock() if timed else 0.0
         world = self.world
         world.apply_forces(force_w, point)
-        world.apply_chassis_force(f_body, self._pos)
-        world.step(st.p_w[:2])
+        world.apply_chassis_force(f_body, self._com_w)
+        world.step(self.state.p_w[:2])
         self.t += self.dt
-        t3 = clock() if timed else 0.0
-        self.last_cmd, self.last_contact = cmd, contact
+        t2 = clock() if timed else 0.0
         self.state = self._read_state()
         if timed:
-            t4 = clock()
+            t3 = clock()
             tm = self.timing
-            tm["raycast"] += t1 - t0
-            tm["vehicle"] += t2 - t1
-            tm["step"] += t3 - t2
-            tm["state"] += t4 - t3
+            tm["wheels"] += t1 - t0
+            tm["step"] += t2 - t1
+            tm["state"] += t3 - t2
         return self.state
+
+    def _advance_general(self, cmd: Commands, extra_force_w: np.ndarray,
+                         out: np.ndarray) -> tuple[np.ndarray, ...]:
+        """The wheels of a step whose rays left the compiled fast path: the general
+        ``Terrain.ray_cast`` and :func:`wheel_forces` (``out`` holds the hardpoints)."""
+        p_hp = out[O_HP:O_HP + 12].reshape(4, 3)
+        v_hp = out[O_V_HP:O_V_HP + 12].reshape(4, 3)
+        C = self.state.C_m_w
+        down = np.tile(-C[:, 2], (4, 1))  # rays along -z_m
+        hit, dist, point, normal, mu = self.terrain.ray_cast(
+            p_hp, down, self._ray_len, self._s_hint)
+        self._s_hint = self.terrain.last_ray_s
+        contact = Contact(hit=hit, distance=dist, point_w=point, normal_w=normal, mu=mu)
+        omega_w = self._chassis[S_OMEGA_W:S_OMEGA_W + 3]
+        force_w, self.wheels, self.wheel_state = wheel_forces(
+            self.params, C, v_hp, contact, self.wheels, cmd, self.dt, omega_w)
+        f_body = resistance_force_w(self.params, self._chassis[S_V_COM:S_V_COM + 3])
+        return hit, dist, point, normal, mu, force_w, f_body + extra_force_w
 
     def close(self) -> None:
         self.world.close()

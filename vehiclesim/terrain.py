@@ -59,6 +59,9 @@ _NEAR_ROUTE_M = 15.0  # m: points closer than this get the exact (Newton) projec
 # -A kx ky, -A ky^2) and the friction patches (s_start, s_end, lat_min, lat_max, mu).
 _T_HEADER = 8  # n_grade, n_bump, n_wave, n_patch, bump_max_len, cross, has_hills, mu
 _T_GRADE, _T_BUMP, _T_WAVE, _T_PATCH = 4, 4, 9, 5  # columns
+# Columns of the (k, RAY_SIZE) output of ray_cast_road: hit (1.0 / 0.0), distance along
+# the ray, point_w (3), normal_w (3), mu, the ray origin's route distance (next hint).
+RAY_HIT, RAY_DIST, RAY_POINT, RAY_NORMAL, RAY_MU, RAY_S, RAY_SIZE = 0, 1, 2, 5, 8, 9, 10
 
 
 @jit
@@ -177,10 +180,11 @@ def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, tab, n_steps,
 
     o, d (k, 3) ray origins (m) and unit directions, w; max_length m; s_hint (k,) route
     distances near the rays; route_rows, h, L the route table (:func:`route_frame`);
-    tab the terrain kernel table; n_steps Newton steps. Fills ``out`` (k, 10) with hit,
-    distance (max_length where no hit), point_w (3), normal_w (3), mu and the origin's
-    route distance (the next hint). Returns False (``out`` incomplete) when a ray needs
-    the general path: a hint that does not converge, or hills near the ray.
+    tab the terrain kernel table; n_steps Newton steps. Fills ``out`` (k, RAY_SIZE) with
+    hit, distance (max_length where no hit), point_w (3), normal_w (3), mu and the origin's
+    route distance (the next hint; layout: the RAY_* columns). Returns False (``out``
+    incomplete) when a ray needs the general path: a hint that does not converge, or
+    hills near the ray.
 
     The roughness waves are evaluated once per ray, with value, gradient and Hessian,
     at the point where the ray meets the surface without roughness; the true hit is
@@ -229,17 +233,24 @@ def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, tab, n_steps,
             dist -= f / (min(-0.001, df))
         ok = 0.0 <= dist <= max_length
         nn = 1.0 / math.sqrt(gx * gx + gy * gy + 1.0)
-        out[j, 0] = 1.0 if ok else 0.0
-        out[j, 1] = dist if ok else max_length
-        out[j, 2] = x + dist * dx
-        out[j, 3] = y + dist * dy
-        out[j, 4] = zo + dist * dz
-        out[j, 5] = -gx * nn
-        out[j, 6] = -gy * nn
-        out[j, 7] = nn
-        out[j, 8] = road_friction(patches, mu0, s, lat)
-        out[j, 9] = s0
+        out[j, RAY_HIT] = 1.0 if ok else 0.0
+        out[j, RAY_DIST] = dist if ok else max_length
+        out[j, RAY_POINT] = x + dist * dx
+        out[j, RAY_POINT + 1] = y + dist * dy
+        out[j, RAY_POINT + 2] = zo + dist * dz
+        out[j, RAY_NORMAL] = -gx * nn
+        out[j, RAY_NORMAL + 1] = -gy * nn
+        out[j, RAY_NORMAL + 2] = nn
+        out[j, RAY_MU] = road_friction(patches, mu0, s, lat)
+        out[j, RAY_S] = s0
     return True
+
+
+def ray_outputs(out: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``(hit, distance, point_w, normal_w, mu)`` (views, hit a new bool array) of a
+    :func:`ray_cast_road` output (k, RAY_SIZE)."""
+    return (out[:, RAY_HIT] != 0.0, out[:, RAY_DIST], out[:, RAY_POINT:RAY_POINT + 3],
+            out[:, RAY_NORMAL:RAY_NORMAL + 3], out[:, RAY_MU])
 
 
 SURFACE_RGBA = {
@@ -544,13 +555,13 @@ class Terrain:
         """Per-step path of :meth:`ray_cast` (rays near the road, with hints): the
         compiled :func:`ray_cast_road`. None when a ray needs the general path."""
         route = self.route
-        out = np.empty((len(o), 10))
+        out = np.empty((len(o), RAY_SIZE))
         if not ray_cast_road(o, d, max_length, s_hint, route.table, route.spacing_m,
                              route.length_m, self.kernel_table, self.fast_ray_newton_steps,
                              out):
             return None
-        self.last_ray_s = out[:, 9].copy()
-        return out[:, 0] != 0.0, out[:, 1], out[:, 2:5], out[:, 5:8], out[:, 8]
+        self.last_ray_s = out[:, RAY_S].copy()
+        return ray_outputs(out)
 
     def ray_cast(
         self,
