@@ -95,6 +95,21 @@ def predict_covariance(P, F, GQGt, dt, work):  # type: ignore[no-untyped-def]
 
 
 @jit
+def noise_covariance(G, q, out):  # type: ignore[no-untyped-def]
+    """``out = G diag(q) G^T`` (n, n) for G (n, k), q (k,), skipping the zeros of G."""
+    n, k = G.shape
+    for i in range(n):
+        for j in range(n):
+            out[i, j] = 0.0
+    for c in range(k):
+        for i in range(n):
+            gi = G[i, c] * q[c]
+            if gi != 0.0:
+                for j in range(n):
+                    out[i, j] += gi * G[j, c]
+
+
+@jit
 def joseph_correct(x, P, z, H, R, gate, work):  # type: ignore[no-untyped-def]
     """Gated Joseph-form update of x (n,), P (n, n) in place; see align.kalman.correct.
 
@@ -102,21 +117,25 @@ def joseph_correct(x, P, z, H, R, gate, work):  # type: ignore[no-untyped-def]
     scratch. Returns ``(nis, status)``: 0 accepted, 1 rejected by the gate (x, P
     untouched), 2 innovation covariance not positive definite (untouched, nis NaN).
     ``(I - K H) P (I - K H)^T`` is evaluated as ``A = P - K (H P)``,
-    ``A - (A H^T) K^T``: the same product, at O(n^2 m) instead of O(n^3).
+    ``A - (A H^T) K^T``: the same product, at O(n^2 m) instead of O(n^3). The rows of H
+    are sparse (a few 3x3 blocks): products with H run over its non-zeros only.
     """
     m, n = H.shape
-    PHt = np.zeros((n, m))
-    for i in range(n):
+    HP = np.zeros((m, n))  # = (P H^T)^T, P symmetric; rows contiguous
+    for r in range(m):
         for k in range(n):
-            p = P[i, k]
-            for r in range(m):
-                PHt[i, r] += p * H[r, k]
-    S = np.zeros((m, m))
+            h = H[r, k]
+            if h != 0.0:
+                for j in range(n):
+                    HP[r, j] += h * P[k, j]
+    S = np.empty((m, m))
     for r in range(m):
         for c in range(m):
             s = R[r, c]
             for k in range(n):
-                s += H[r, k] * PHt[k, c]
+                h = H[r, k]
+                if h != 0.0:
+                    s += h * HP[c, k]
             S[r, c] = s
     for r in range(m):
         for c in range(r + 1, m):
@@ -153,12 +172,12 @@ def joseph_correct(x, P, z, H, R, gate, work):  # type: ignore[no-untyped-def]
         nis += w[r] * w[r]
     if gate >= 0.0 and not nis <= gate:
         return nis, 1
-    # K = PHt S^-1, row by row: solve L L^T k = PHt[i]
+    # K = P H^T S^-1, row by row: solve L L^T k = (H P)[:, i]
     K = np.empty((n, m))
     y = np.empty(m)
     for i in range(n):
         for r in range(m):
-            s = PHt[i, r]
+            s = HP[r, i]
             for k in range(r):
                 s -= L[r, k] * y[k]
             y[r] = s / L[r, r]
@@ -173,19 +192,20 @@ def joseph_correct(x, P, z, H, R, gate, work):  # type: ignore[no-untyped-def]
             s += K[i, r] * innov[r]
         x[i] += s
     A, B = work[0], work[1]
-    for i in range(n):  # A = P - K (H P), H P = PHt^T (P symmetric)
+    for i in range(n):  # A = P - K (H P)
         for j in range(n):
-            s = P[i, j]
-            for r in range(m):
-                s -= K[i, r] * PHt[j, r]
-            A[i, j] = s
+            A[i, j] = P[i, j]
+        for r in range(m):
+            kr = K[i, r]
+            for j in range(n):
+                A[i, j] -= kr * HP[r, j]
     AHt = np.zeros((n, m))
-    for i in range(n):
+    for r in range(m):
         for k in range(n):
-            a = A[i, k]
-            if a != 0.0:
-                for r in range(m):
-                    AHt[i, r] += a * H[r, k]
+            h = H[r, k]
+            if h != 0.0:
+                for i in range(n):
+                    AHt[i, r] += A[i, k] * h
     KR = np.zeros((n, m))
     for i in range(n):
         for r in range(m):
@@ -197,7 +217,7 @@ def joseph_correct(x, P, z, H, R, gate, work):  # type: ignore[no-untyped-def]
         for j in range(n):
             s = A[i, j]
             for r in range(m):
-                s += KR[i, r] * K[j, r] - AHt[i, r] * K[j, r]
+                s += (KR[i, r] - AHt[i, r]) * K[j, r]
             B[i, j] = s
     for i in range(n):
         for j in range(n):

@@ -21,12 +21,18 @@ import numpy as np
 from align import _kernels
 from align import error_model as em
 from align import measurements as ms
-from align.dead_reckoning import DeadReckoning, DRState, imu_velocity_m_from_speed
-from align.earth import omega_en_n, omega_ie_n, radii
+from align._kernels import jit
+from align.dead_reckoning import (
+    DeadReckoning,
+    DRState,
+    _dr_correct,
+    _dr_step,
+    _imu_velocity_m_f,
+)
+from align.earth import radii
 from align.kalman import chi2_quantile, correct
 from align.messages import BaroSample, ImuSample, SpeedSample
-from align.rotations import rotation_matrix_from_rotvec
-from align.strapdown import NavState, Strapdown
+from align.strapdown import NavState, Strapdown, _exp_skew, _sins_correct, _sins_step
 
 DEG = math.pi / 180.0
 ARCMIN = DEG / 60.0
@@ -35,6 +41,99 @@ G0 = 9.80665
 
 def _vec(x: tuple[float, float, float]) -> np.ndarray:
     return np.array(x, dtype=float)
+
+
+# --- compiled steps (numba when align._kernels.ENABLED; plain Python otherwise) --------
+# They work on the navigators' state arrays (layouts in align.strapdown and
+# align.dead_reckoning) and on the aligner's own arrays:
+# acc: T, sum dtheta_b (3), sum dv_b (3) of the compensated increments since the last
+# filter step; est: the feedback so far, eps_hat (3), nabla_hat (3), alpha_hat (3), dK_hat.
+_E_EPS, _E_NABLA, _E_ALPHA, _E_DK = 0, 3, 6, 9
+_E_SIZE = 10
+
+
+@jit
+def _imu_step(
+    s: np.ndarray, d: np.ndarray, p: np.ndarray, acc: np.ndarray, est: np.ndarray,
+    ax: float, ay: float, az: float, ux: float, uy: float, uz: float, dt: float,
+    speed: float,
+) -> None:
+    """One IMU interval: compensate the increments, run SINS and DR, accumulate.
+
+    ``speed``: the raw aiding speed at the sensor point (0 before the first one), m/s;
+    the DR uses it divided by ``1 + dK_hat``.
+    """
+    ax -= est[0] * dt
+    ay -= est[1] * dt
+    az -= est[2] * dt
+    ux -= est[3] * dt
+    uy -= est[4] * dt
+    uz -= est[5] * dt
+    _sins_step(s, ax, ay, az, ux, uy, uz, dt)
+    _dr_step(d, p, ax, ay, az, speed / (1.0 + est[_E_DK]), dt)
+    acc[0] += dt
+    acc[1] += ax
+    acc[2] += ay
+    acc[3] += az
+    acc[4] += ux
+    acc[5] += uy
+    acc[6] += uz
+
+
+@jit
+def _linearize(
+    F: np.ndarray, G: np.ndarray, s: np.ndarray, d: np.ndarray, acc: np.ndarray,
+    est: np.ndarray, speed: float, r_s: np.ndarray, r_i: np.ndarray, tau_dk: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """F and G at the current estimates and the interval means; see Aligner._predict.
+
+    Returns ``(C_b_m, C_m_b, v_imu_m, lever_alpha, omega_nb_b, speed_compensated)``,
+    the linearisation the measurement rows use.
+    """
+    T = acc[0]
+    C = s[0:9].reshape((3, 3))
+    v = s[9:12]
+    lat, h = s[12], s[14]
+    f_n = em._mv(C, acc[4:7] / T)
+    w_ie, w_en, _, _, _ = em._rate_partials(lat, h, v)
+    omega_nb_b = acc[1:4] / T - em._mv(C.T, w_ie + w_en)
+    C_b_m = np.array(_exp_skew(est[6], est[7], est[8])).reshape((3, 3))
+    C_m_b = np.ascontiguousarray(C_b_m.T)
+    omega_m = em._mv(C_b_m, omega_nb_b)
+    spd = speed / (1.0 + est[_E_DK])
+    v_imu_m = np.array(_imu_velocity_m_f(
+        spd, (omega_m[0], omega_m[1], omega_m[2]), (r_s[0], r_s[1], r_s[2]),
+        (r_i[0], r_i[1], r_i[2])))
+    C_D = d[0:9].reshape((3, 3))
+    v_dr_n = em._mv(C_D, em._mv(C_m_b, v_imu_m))
+    lever = em._lever_arm_alpha_partial(omega_m, r_s, r_i)
+    em.fill_F(F, C, v, lat, h, f_n, C_D, d[9], d[11], v_dr_n, v_imu_m, spd, C_m_b,
+              tau_dk, lever)
+    em.fill_G(G, C, C_D, d[9], d[11], C_m_b)
+    return C_b_m, C_m_b, v_imu_m, lever, omega_nb_b, spd
+
+
+@jit
+def _feedback(
+    x: np.ndarray, s: np.ndarray, d: np.ndarray, p: np.ndarray, est: np.ndarray
+) -> None:
+    """Closed loop: apply every estimate, then reset x to zero.
+
+    SINS attitude, velocity, position; DR attitude, position; gyro and accelerometer
+    compensation; installation (the DR's C_m_b follows) and scale factor.
+    """
+    _sins_correct(s, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
+    _dr_correct(d, x[15], x[16], x[17], x[18], x[19], x[20])
+    for i in range(6):  # eps 9:12, nabla 12:15
+        est[_E_EPS + i] += x[9 + i]
+    for i in range(3):
+        est[_E_ALPHA + i] += x[21 + i]
+    est[_E_DK] += x[em.I_DK]
+    C_b_m = _exp_skew(est[6], est[7], est[8])
+    for i in range(3):  # the DR's parameter array starts with C_m_b = C_b_m^T
+        for j in range(3):
+            p[3 * i + j] = C_b_m[3 * j + i]
+    x[:] = 0.0
 
 
 @dataclass(frozen=True)
@@ -123,12 +222,7 @@ class Aligner:
         self._sins = Strapdown(initial_nav)
         self._r_i = _vec(config.r_imu_m)
         self._r_s = _vec(config.r_sensor_m)
-        self._alpha_hat = np.zeros(3)
-        self._dk_hat = 0.0
-        self._eps_hat = np.zeros(3)
-        self._nabla_hat = np.zeros(3)
-        self._eps_f = (0.0, 0.0, 0.0)
-        self._nabla_f = (0.0, 0.0, 0.0)
+        self._est = np.zeros(_E_SIZE)  # feedback so far, layout _E_*
         self._dr = DeadReckoning(
             DRState(initial_nav.t, np.array(initial_nav.C_b_n, dtype=float),
                     initial_nav.lat, initial_nav.lon, initial_nav.h),
@@ -140,8 +234,8 @@ class Aligner:
             config.gyro_arw, config.accel_vrw, config.scale_factor_sigma,
             config.scale_factor_tau, config.speed_noise / math.sqrt(config.speed_rate_hz),
         )
-        self._Qc = em.Q_matrix(self._noise)
-        self._acc = [0.0] * 7  # T, sum dtheta_b (3), sum dv_b (3), compensated
+        self._q = np.diag(em.Q_matrix(self._noise)).copy()  # Q is diagonal
+        self._acc = np.zeros(7)  # T, sum dtheta_b (3), sum dv_b (3), compensated
         self._t_imu = float(initial_nav.t)
         self._imu_dt: float | None = None
         self._t_update = float(initial_nav.t)
@@ -149,7 +243,9 @@ class Aligner:
         self._t_speed = -math.inf
         self._baro: BaroSample | None = None
         self._t_baro = -math.inf
-        self._omega_nb_b = np.zeros(3)
+        self._F = np.zeros((em.N_STATES, em.N_STATES))
+        self._G = np.zeros((em.N_STATES, em.N_NOISE))
+        self._GQGt = np.zeros((em.N_STATES, em.N_STATES))
         self.events: list[tuple[float, str]] = []
         self.rejections: list[tuple[float, str, float]] = []
         self.rejected: dict[str, int] = {"attitude": 0, "velocity": 0, "nhc": 0, "baro": 0}
@@ -218,22 +314,12 @@ class Aligner:
         else:
             # a slowly varying nominal interval (clock jitter) follows the data
             self._imu_dt += 0.01 * (dt - self._imu_dt)
-        ex, ey, ez = self._eps_f
-        bx, by, bz = self._nabla_f
-        dth_c = (ax - ex * dt, ay - ey * dt, az - ez * dt)
-        dvb_c = (ux - bx * dt, uy - by * dt, uz - bz * dt)
-        self._sins.propagate(s.t, dth_c, dvb_c)
-        speed = 0.0 if self._speed is None else self._speed / (1.0 + self._dk_hat)
-        self._dr.propagate(s.t, dth_c, speed)
+        sins, dr = self._sins, self._dr
+        _imu_step(sins._s, dr._d, dr._p, self._acc, self._est, ax, ay, az, ux, uy, uz, dt,
+                  0.0 if self._speed is None else self._speed)
+        sins.advanced_to(s.t)
+        dr.advanced_to(s.t)
         self._t_imu = float(s.t)
-        acc = self._acc
-        acc[0] += dt
-        acc[1] += dth_c[0]
-        acc[2] += dth_c[1]
-        acc[3] += dth_c[2]
-        acc[4] += dvb_c[0]
-        acc[5] += dvb_c[1]
-        acc[6] += dvb_c[2]
         if s.t - self._t_update >= 1.0 / self.cfg.update_rate_hz - 1e-9:
             self._filter_step(s.t)
 
@@ -247,46 +333,38 @@ class Aligner:
         """Time update over the accumulated interval; linearisation kept for _update."""
         cfg = self.cfg
         acc = self._acc
-        nav = self._sins.state
-        dr = self._dr.state
-        T = acc[0]
-        C = nav.C_b_n
-        f_n = C @ (np.array(acc[4:7]) / T)
-        w_in_n = omega_ie_n(nav.lat) + omega_en_n(nav.lat, nav.h, nav.v_n)
-        self._omega_nb_b = np.array(acc[1:4]) / T - C.T @ w_in_n
-        C_b_m = rotation_matrix_from_rotvec(self._alpha_hat)
-        C_m_b = C_b_m.T
-        omega_m = C_b_m @ self._omega_nb_b
-        speed = 0.0 if self._speed is None else self._speed / (1.0 + self._dk_hat)
-        v_imu_m = imu_velocity_m_from_speed(speed, omega_m, self._r_s, self._r_i)
-        v_dr_n = dr.C_b_n @ (C_m_b @ v_imu_m)
-        lever = em.lever_arm_alpha_partial(omega_m, self._r_s, self._r_i)
-        F = em.F_matrix(nav, dr, f_n, v_dr_n, v_imu_m, speed, C_m_b,
-                        cfg.scale_factor_tau, lever)
-        G = em.G_matrix(nav, dr, C_m_b)
-        GQGt = G @ self._Qc @ G.T
+        T = float(acc[0])
+        speed = 0.0 if self._speed is None else self._speed
+        self._lin = _linearize(self._F, self._G, self._sins._s, self._dr._d, acc,
+                               self._est, speed, self._r_s, self._r_i,
+                               cfg.scale_factor_tau)
         if _kernels.ENABLED:
-            _kernels.predict_covariance(self.P, F, GQGt, T, self._work)
+            GQGt = self._GQGt
+            _kernels.noise_covariance(self._G, self._q, GQGt)
+            _kernels.predict_covariance(self.P, self._F, GQGt, T, self._work)
         else:
-            Phi, Qd = em.discretize(F, GQGt, T)
+            GQGt = self._G @ np.diag(self._q) @ self._G.T
+            Phi, Qd = em.discretize(self._F, GQGt, T)
             self.P = Phi @ self.P @ Phi.T + Qd
-        self._dk_hat *= math.exp(-T / cfg.scale_factor_tau)
-        acc[:] = [0.0] * 7
+        # the scale factor's Markov mean decays over the interval
+        self._est[_E_DK] *= math.exp(-T / cfg.scale_factor_tau)
+        acc[:] = 0.0
         self._t_update = t
-        self._lin = (nav, dr, v_imu_m, speed, C_b_m, C_m_b, lever)
 
     def _measurements(self, t: float) -> list[ms.Measurement | None]:
         cfg = self.cfg
-        nav, dr, v_imu_m, speed, C_b_m, C_m_b, lever = self._lin
+        C_b_m, C_m_b, v_imu_m, lever, omega_nb_b, speed = self._lin
+        nav = self._sins.state
+        C_dr = self._dr.state.C_b_n
         meas: list[ms.Measurement | None] = []
         if cfg.use_attitude_difference:
-            meas.append(ms.attitude_measurement(nav.C_b_n, dr.C_b_n,
+            meas.append(ms.attitude_measurement(nav.C_b_n, C_dr,
                                                 cfg.attitude_difference_sigma))
         if cfg.use_velocity_difference and self._speed is not None:
-            meas.append(ms.velocity_measurement(nav.v_n, dr.C_b_n, v_imu_m, speed, C_m_b,
+            meas.append(ms.velocity_measurement(nav.v_n, C_dr, v_imu_m, speed, C_m_b,
                                                 cfg.speed_noise, lever))
         if cfg.use_nhc:
-            meas.append(ms.nhc_measurement(nav.C_b_n, nav.v_n, C_b_m, self._omega_nb_b,
+            meas.append(ms.nhc_measurement(nav.C_b_n, nav.v_n, C_b_m, omega_nb_b,
                                            self._r_i, cfg.nhc_sigma))
         if cfg.use_baro and self._baro is not None and t - self._t_baro < 1.0:
             meas.append(ms.baro_measurement(
@@ -327,16 +405,10 @@ class Aligner:
         self._feedback(x)
 
     def _feedback(self, x: np.ndarray) -> None:
-        self._sins.correct(x[em.PHI], x[em.DV], x[6], x[7], x[8])
-        self._dr.correct(x[em.PHI_D], x[18], x[19], x[20])
-        self._eps_hat += x[em.EPS]
-        self._nabla_hat += x[em.NABLA]
-        self._eps_f = tuple(self._eps_hat.tolist())
-        self._nabla_f = tuple(self._nabla_hat.tolist())
-        self._alpha_hat += x[em.ALPHA]
-        self._dk_hat += x[em.I_DK]
-        self._dr.set_installation(rotation_matrix_from_rotvec(self._alpha_hat).T)
-        self.x = np.zeros(em.N_STATES)
+        _feedback(x, self._sins._s, self._dr._d, self._dr._p, self._est)
+        self._sins.advanced_to(self._t_imu)  # corrected in place: drop the caches
+        self._dr.advanced_to(self._t_imu)
+        self.x = x  # zeroed in place
 
     # --- output -----------------------------------------------------------------------
 
@@ -351,16 +423,17 @@ class Aligner:
 
     def estimate(self) -> AlignerEstimate:
         sig = np.sqrt(np.maximum(np.diag(self.P), 0.0))
+        est = self._est
         return AlignerEstimate(
             t=self._t_imu,
             phi_sigma=sig[em.PHI].copy(),
-            alpha=self._alpha_hat.copy(),
+            alpha=est[_E_ALPHA:_E_DK].copy(),
             alpha_sigma=sig[em.ALPHA].copy(),
-            dK=self._dk_hat,
+            dK=float(est[_E_DK]),
             dK_sigma=float(sig[em.I_DK]),
-            eps=self._eps_hat.copy(),
+            eps=est[_E_EPS:_E_NABLA].copy(),
             eps_sigma=sig[em.EPS].copy(),
-            nabla=self._nabla_hat.copy(),
+            nabla=est[_E_NABLA:_E_ALPHA].copy(),
             nabla_sigma=sig[em.NABLA].copy(),
             rejected=dict(self.rejected),
             nis={k: (self._nis_sum[k] / self._nis_n[k] if self._nis_n[k] else float("nan"))

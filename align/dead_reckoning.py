@@ -222,6 +222,26 @@ def _dr_step(
     d[19] = n
 
 
+@jit
+def _dr_correct(
+    d: np.ndarray, px: float, py: float, pz: float, dlat: float, dlon: float, dh: float
+) -> None:
+    """:meth:`DeadReckoning.correct` on the state array ``d`` (layout ``_D_*``)."""
+    R = _exp_skew(px, py, pz)
+    C1 = _mul(R, (d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8]))
+    for i in range(9):
+        d[i] = C1[i]
+    # the stored end velocity feeds the next trapezoid: rotate it consistently
+    # (it is zero, and stays zero, before the first sample)
+    ve, vn, vu = d[12], d[13], d[14]
+    d[12] = R[0] * ve + R[1] * vn + R[2] * vu
+    d[13] = R[3] * ve + R[4] * vn + R[5] * vu
+    d[14] = R[6] * ve + R[7] * vn + R[8] * vu
+    d[9] -= dlat
+    d[10] -= dlon
+    d[11] -= dh
+
+
 class DeadReckoning:
     """Stateful DR: feed each IMU sample with the latest radar speed.
 
@@ -290,6 +310,12 @@ class DeadReckoning:
         self._t = t
         self._cache = None
 
+    def advanced_to(self, t: float) -> None:
+        """The state array was advanced in place to ``t`` by a fused kernel (the
+        aligner's per-sample step): take the time, drop the cached state."""
+        self._t = t
+        self._cache = None
+
     def step(self, imu: ImuSample, speed: float) -> DRState:
         """Process one IMU sample with the radar speed (m/s) valid at ``imu.t``."""
         self.propagate(imu.t, imu.dtheta_b, speed)
@@ -302,13 +328,5 @@ class DeadReckoning:
                 ``C_b_n <- exp([phi_D x]) C_b_n``
         dlat, dlon : rad; dh : m; ``lat <- lat - dlat`` etc.
         """
-        d = self._d
-        R = _exp_skew(*_vec3(phi_D))
-        d[_D_C:_D_LAT] = _mul(R, _mat9(d[_D_C:_D_LAT]))
-        # the stored end velocity feeds the next trapezoid: rotate it consistently
-        # (it is zero, and stays zero, before the first sample)
-        d[_D_V:_D_A] = np.array(R).reshape(3, 3) @ d[_D_V:_D_A]
-        d[_D_LAT] -= float(dlat)
-        d[_D_LON] -= float(dlon)
-        d[_D_H] -= float(dh)
+        _dr_correct(self._d, *_vec3(phi_D), float(dlat), float(dlon), float(dh))
         self._cache = None

@@ -269,6 +269,24 @@ def _sins_step(
     s[21] = n
 
 
+@jit
+def _sins_correct(
+    s: np.ndarray, px: float, py: float, pz: float, dve: float, dvn: float, dvu: float,
+    dlat: float, dlon: float, dh: float,
+) -> None:
+    """:meth:`Strapdown.correct` on the state array ``s`` (layout ``_S_*``)."""
+    C = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8])
+    C1 = _mul(_exp_skew(px, py, pz), C)
+    for i in range(9):
+        s[i] = C1[i]
+    s[9] -= dve
+    s[10] -= dvn
+    s[11] -= dvu
+    s[12] -= dlat
+    s[13] -= dlon
+    s[14] -= dh
+
+
 def _mat9(C: np.ndarray) -> Mat9:
     return tuple(C.ravel().tolist())  # type: ignore[return-value]
 
@@ -383,6 +401,12 @@ class Strapdown:
         self._t = t
         self._cache = None
 
+    def advanced_to(self, t: float) -> None:
+        """The state array was advanced in place to ``t`` by a fused kernel (the
+        aligner's per-sample step): take the time, drop the cached state."""
+        self._t = t
+        self._cache = None
+
     def step(self, imu: ImuSample) -> NavState:
         """Process one IMU sample and return the state at ``imu.t``."""
         self.propagate(imu.t, imu.dtheta_b, imu.dv_b)
@@ -398,10 +422,6 @@ class Strapdown:
         dv_n  : (3,) m/s, ENU; ``v_n <- v_n - dv_n``
         dlat, dlon : rad; dh : m; ``lat <- lat - dlat`` etc.
         """
-        s = self._s
-        s[_S_C:_S_V] = _mul(_exp_skew(*_vec3(phi_n)), _mat9(s[_S_C:_S_V]))
-        s[_S_V:_S_LAT] -= np.asarray(dv_n, dtype=float)
-        s[_S_LAT] -= float(dlat)
-        s[_S_LON] -= float(dlon)
-        s[_S_H] -= float(dh)
+        _sins_correct(self._s, *_vec3(phi_n), *_vec3(dv_n), float(dlat), float(dlon),
+                      float(dh))
         self._cache = None

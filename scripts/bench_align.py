@@ -4,8 +4,9 @@ The stream is a live run of an analytic sinusoidal drive (weaving, pitching, rol
 changing speed; vehiclesim.fake_truth) through the virtual sensors (IMU 200 Hz, radar
 50 Hz, baro 10 Hz), written once as a sensor log and read back, so every run times the
 same messages. Prints samples/s and microseconds per IMU sample for a clean run, then the
-split (SINS, DR, filter predict, filter update) from a second, instrumented run (the
-timers add a little; the clean run is the number that counts).
+split (filter predict, filter update, the per-sample path) from a second, instrumented
+run (the timers add a little; the clean run is the number that counts). The machine is
+shared: the load average is printed with the numbers.
 
 Usage: .venv/bin/python scripts/bench_align.py [--duration 600] [--log DIR] [--regen]
 """
@@ -62,27 +63,6 @@ def feed(aligner: Aligner, msgs: list) -> float:
     return time.perf_counter() - t0
 
 
-class _Timed:
-    """Proxy that accumulates the wall time of one method of the wrapped object."""
-
-    def __init__(self, obj: object, method: str) -> None:
-        self._obj = obj
-        self._fn = getattr(obj, method)
-        self.seconds = 0.0
-        self.calls = 0
-        setattr(self, method, self._timed)
-
-    def _timed(self, *args: object) -> object:
-        t0 = time.perf_counter()
-        out = self._fn(*args)
-        self.seconds += time.perf_counter() - t0
-        self.calls += 1
-        return out
-
-    def __getattr__(self, name: str) -> object:
-        return getattr(self._obj, name)
-
-
 def _timed_method(obj: object, name: str) -> list[float]:
     """Replace a bound method of ``obj`` by a timed one; returns [seconds, calls]."""
     fn = getattr(obj, name)
@@ -122,26 +102,19 @@ def main() -> None:
     print(f"clean run      {n_imu / best:10.0f} IMU samples/s  {us:7.2f} us/sample")
 
     al = Aligner(config, nav0)
-    sins = _Timed(al._sins, "propagate")
-    dr = _Timed(al._dr, "propagate")
-    al._sins, al._dr = sins, dr  # type: ignore[assignment]
-    split = hasattr(al, "_predict")
-    filt = {name: _timed_method(al, name)
-            for name in (("_predict", "_update") if split else ("_filter_step",))}
+    filt = {name: _timed_method(al, name) for name in ("_predict", "_update")}
     total = feed(al, msgs)
-    parts = {"SINS": sins.seconds, "DR": dr.seconds}
-    parts.update({name.strip("_"): acc[0] for name, acc in filt.items()})
     print(f"instrumented   {n_imu / total:10.0f} IMU samples/s  "
           f"{total / n_imu * 1e6:7.2f} us/sample; per IMU sample:")
-    for name, sec in parts.items():
-        print(f"  {name:12s} {sec / n_imu * 1e6:7.2f} us")
-    rest = total - sum(parts.values())
-    print(f"  {'on_imu rest':12s} {rest / n_imu * 1e6:7.2f} us (checks, accumulation, timers)")
     for name, acc in filt.items():
-        print(f"  {name.strip('_')}: {acc[1]} calls, {acc[0] / max(acc[1], 1) * 1e6:.0f} us "
-              "per call")
+        print(f"  {name.strip('_'):12s} {acc[0] / n_imu * 1e6:7.2f} us  ({acc[1]} calls, "
+              f"{acc[0] / max(acc[1], 1) * 1e6:.0f} us per call)")
+    rest = total - sum(acc[0] for acc in filt.values())
+    print(f"  {'per sample':12s} {rest / n_imu * 1e6:7.2f} us (checks, fused SINS + DR + "
+          "accumulation kernel, speed/baro messages, timers)")
     est = al.estimate()
     print(f"final: rejected {est.rejected}, dK {est.dK:.3e}, alpha {est.alpha}")
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":
