@@ -175,3 +175,30 @@ def test_discretize_matches_matrix_exponential() -> None:
                  + [1e-3] * 3 + [1e-6, 1e-6, 10.0] + [1e-3] * 3 + [1e-3])
     scaled = (Phi - expm(F * 0.1)) * D[None, :] / D[:, None]
     np.testing.assert_allclose(scaled, 0.0, atol=1e-6)
+
+
+def test_compiled_F_and_G_match_the_interpreted_code() -> None:
+    """fill_F / fill_G are one implementation: numba-compiled against the same source run
+    by Python (the ALIGN_NUMBA=0 path), at the turning point with lever arm and alpha."""
+    from align import _kernels
+
+    if not _kernels.ENABLED:
+        pytest.skip("numba switched off: only the interpreted code exists")
+    nav, dr = _initial(OPERATING_POINTS["turning"])
+    C_b_m = rotation_matrix_from_rotvec(ALPHA_TRUE)
+    omega_m = C_b_m @ np.array([0.01, -0.02, 0.1])
+    v_m = imu_velocity_m_from_speed(12.0, omega_m, R_SENSOR, R_IMU)
+    lever = em.lever_arm_alpha_partial(omega_m, R_SENSOR, R_IMU)
+    args = (np.ascontiguousarray(nav.C_b_n), nav.v_n, nav.lat, nav.h, np.array([0.3, -1.0, 9.8]),
+            np.ascontiguousarray(dr.C_b_n), dr.lat + 1e-6, dr.h + 2.0, nav.v_n + 0.01, v_m,
+            12.0, np.ascontiguousarray(C_b_m.T), 300.0, lever)
+    F_c, F_p = np.zeros((25, 25)), np.zeros((25, 25))
+    em.fill_F(F_c, *args)
+    em.fill_F.py_func(F_p, *args)
+    # same operations in the same order; only libm sin/cos/tan may differ by an ulp
+    np.testing.assert_allclose(F_c, F_p, rtol=1e-9, atol=0.0)
+    assert np.count_nonzero(F_p) > 100  # the check covers the filled blocks
+    G_c, G_p = np.zeros((25, 8)), np.zeros((25, 8))
+    em.fill_G(G_c, args[0], args[5], args[6], args[7], args[11])
+    em.fill_G.py_func(G_p, args[0], args[5], args[6], args[7], args[11])
+    np.testing.assert_allclose(G_c, G_p, rtol=1e-9, atol=0.0)

@@ -117,6 +117,12 @@ def test_compiled_kernels_match_the_numpy_reference() -> None:
         x2, P3 = x.copy(), P.copy()
         assert _kernels.joseph_correct(x2, P3, z, H, R, 0.5 * res.nis, work)[1] == 1
         assert np.array_equal(x2, x) and np.array_equal(P3, P)
+    # G diag(q) G^T of the sparse-G kernel against numpy (sums of at most 8 products)
+    q = rng.random(8)
+    out = np.empty((n, n))
+    _kernels.noise_covariance(G, q, out)
+    ref_q = G @ np.diag(q) @ G.T
+    np.testing.assert_allclose(out, ref_q, rtol=0, atol=1e-14 * np.max(np.abs(ref_q)))
     # an indefinite innovation covariance is reported, not used
     bad = -np.eye(1) * 1e6
     assert _kernels.joseph_correct(x.copy(), P.copy(), z[:1], H[:1], bad, -1.0, work)[1] == 2

@@ -128,3 +128,25 @@ def test_nhc_zero_on_truth_and_builders_reject_nonfinite() -> None:
     assert ms.baro_measurement(400.0, float("inf"), 1.0) is None
     b = ms.baro_measurement(401.0, 400.0, 1.0)
     assert b is not None and b.z[0] == pytest.approx(1.0) and b.H[0, 8] == 1.0
+
+
+def test_compiled_rows_match_the_interpreted_code() -> None:
+    """fill_velocity / fill_nhc compiled against the same source run by Python."""
+    from align import _kernels
+
+    if not _kernels.ENABLED:
+        pytest.skip("numba switched off: only the interpreted code exists")
+    C_s, v_s, C_d, C_b_m_hat, speed, v_imu_m, omega_b = _computed(
+        POINTS["climbing"], _dx(np.random.default_rng(3)))
+    lever = em.lever_arm_alpha_partial(C_b_m_hat @ omega_b, R_SENSOR, R_IMU)
+    C_m_b = np.ascontiguousarray(C_b_m_hat.T)
+    for fill, args, m in (
+        (ms.fill_velocity, (v_s, C_d, v_imu_m, speed, C_m_b, lever), 3),
+        (ms.fill_nhc, (C_s, v_s, C_b_m_hat, omega_b, R_IMU), 2),
+    ):
+        zc, Hc, zp, Hp = np.zeros(m), np.zeros((m, 25)), np.zeros(m), np.zeros((m, 25))
+        assert fill(zc, Hc, *args) and fill.py_func(zp, Hp, *args)
+        # same operations in the same order: 1e-9 relative is the contract
+        np.testing.assert_allclose(zc, zp, rtol=1e-9, atol=0.0)
+        np.testing.assert_allclose(Hc, Hp, rtol=1e-9, atol=0.0)
+        assert np.count_nonzero(Hp) >= 3 * m
