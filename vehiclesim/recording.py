@@ -130,8 +130,17 @@ SERIES = _series_table()
 def default_blueprint() -> rrb.Blueprint:
     """3D scene and event log on the left; tabs of time series on the right."""
 
+    # the whole run on the x axis (the viewer's default follows the cursor in a ~50 s window)
+    whole_run = rrb.TimeAxis(
+        view_range=rrb.TimeRange(
+            start=rrb.TimeRangeBoundary.infinite(), end=rrb.TimeRangeBoundary.infinite()
+        )
+    )
+
     def ts(origin: str, name: str) -> rrb.TimeSeriesView:
-        return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=rrb.PlotLegend("RightTop"))
+        return rrb.TimeSeriesView(
+            origin=origin, name=name, plot_legend=rrb.PlotLegend("RightTop"), axis_x=whole_run
+        )
 
     scene = rrb.Spatial3DView(
         origin=WORLD,
