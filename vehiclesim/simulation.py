@@ -29,6 +29,7 @@ from vehiclesim.terrain import (
     RAY_HIT,
     RAY_MU,
     RAY_NORMAL,
+    RAY_POINT,
     RAY_S,
     RAY_SIZE,
     Terrain,
@@ -39,6 +40,7 @@ from vehiclesim.truth_types import ChassisState, WheelState
 from vehiclesim.vehicle import (
     _P_AIR_DENSITY,
     _P_DRAG_AREA,
+    W_FORCE,
     W_SIZE,
     Commands,
     Contact,
@@ -71,8 +73,9 @@ O_WHEEL = 0  # (W_SIZE,) vehiclesim.vehicle.wheel_step output
 O_RAY = O_WHEEL + W_SIZE  # (4, RAY_SIZE) vehiclesim.terrain.ray_cast_road output
 O_HP = O_RAY + 4 * RAY_SIZE  # (4, 3) hardpoints, w
 O_V_HP = O_HP + 12  # (4, 3) hardpoint velocities, w
-O_BODY = O_V_HP + 12  # (3,) force at the CoM (drag + extra), w
-O_SIZE = O_BODY + 3
+O_APPLY = O_V_HP + 12  # (5, 6) forces (N) and their points (m), w, to apply in order:
+# the four wheels at their contacts, then drag + extra force at the CoM
+O_SIZE = O_APPLY + 30
 
 
 @jit
@@ -163,11 +166,18 @@ def wheels_step(chassis, hp_m, route_rows, h, L, terrain_tab, n_steps, ray_len, 
     wheel_step(wheel_tab, car_tab, C_m_w, v_hp, hit, dist, normal_w, mu, omega, kappa,
                tan_alpha, throttle, brake, steer, dt, True, chassis[S_OMEGA_W],
                chassis[S_OMEGA_W + 1], chassis[S_OMEGA_W + 2], out[O_WHEEL:O_WHEEL + W_SIZE])
+    apply = out[O_APPLY:O_APPLY + 30].reshape((5, 6))
+    for i in range(4):
+        for j in range(3):
+            apply[i, j] = out[O_WHEEL + W_FORCE + 3 * i + j]
+            apply[i, 3 + j] = ray[i, RAY_POINT + j]
     fx, fy, fz = drag_force_w(car_tab[_P_AIR_DENSITY], car_tab[_P_DRAG_AREA],
                               chassis[S_V_COM], chassis[S_V_COM + 1], chassis[S_V_COM + 2])
-    out[O_BODY] = fx + extra_force_w[0]
-    out[O_BODY + 1] = fy + extra_force_w[1]
-    out[O_BODY + 2] = fz + extra_force_w[2]
+    apply[4, 0] = fx + extra_force_w[0]
+    apply[4, 1] = fy + extra_force_w[1]
+    apply[4, 2] = fz + extra_force_w[2]
+    for j in range(3):
+        apply[4, 3 + j] = chassis[S_COM + j]
     return True
 
 
@@ -201,7 +211,7 @@ class PhysicsSim:
         self.wheels = initial_wheel_dynamics(self.params)
         self.wheel_state = _no_contact_wheels()
         self.last_cmd = _BRAKES_ON
-        self.last_contact: Contact | None = None
+        self._last_contact: Contact | np.ndarray | None = None
         self._hp_m = np.ascontiguousarray(self.world.hardpoints_m, dtype=float)
         self._com_m = np.ascontiguousarray(self.world.com_m, dtype=float)
         self._ray_len = ray_length(self.params)
@@ -224,7 +234,6 @@ class PhysicsSim:
         buf = np.empty(S_SIZE)
         chassis_from_com(pos, q, v, w, self._com_m, buf)
         self._chassis = buf
-        self._com_w = pos
         return ChassisState(
             t=self.t,
             p_w=buf[S_P:S_P + 3],
@@ -275,18 +284,15 @@ class PhysicsSim:
                        float(cmd.steer), self.dt, extra, out):
             ray = out[O_RAY:O_RAY + 4 * RAY_SIZE].reshape(4, RAY_SIZE)
             self._s_hint = ray[:, RAY_S]
-            hit, dist, point, normal, mu = ray_outputs(ray)
-            force_w, self.wheels, self.wheel_state = wheel_outputs(out[O_WHEEL:O_WHEEL + W_SIZE])
-            f_body = out[O_BODY:O_BODY + 3]
+            self._last_contact = ray  # a Contact only when asked for (last_contact)
+            _, self.wheels, self.wheel_state = wheel_outputs(out[O_WHEEL:O_WHEEL + W_SIZE])
+            apply = out[O_APPLY:O_APPLY + 30].reshape(5, 6)
         else:
-            hit, dist, point, normal, mu, force_w, f_body = self._advance_general(cmd, extra, out)
+            apply = self._advance_general(cmd, extra, out)
         self.last_cmd = cmd
-        self.last_contact = Contact(hit=hit, distance=dist, point_w=point, normal_w=normal,
-                                    mu=mu)
         t1 = clock() if timed else 0.0
         world = self.world
-        world.apply_forces(force_w, point)
-        world.apply_chassis_force(f_body, self._com_w)
+        world.apply_forces(apply[:, :3], apply[:, 3:])
         world.step(self.state.p_w[:2])
         self.t += self.dt
         t2 = clock() if timed else 0.0
@@ -300,9 +306,10 @@ class PhysicsSim:
         return self.state
 
     def _advance_general(self, cmd: Commands, extra_force_w: np.ndarray,
-                         out: np.ndarray) -> tuple[np.ndarray, ...]:
+                         out: np.ndarray) -> np.ndarray:
         """The wheels of a step whose rays left the compiled fast path: the general
-        ``Terrain.ray_cast`` and :func:`wheel_forces` (``out`` holds the hardpoints)."""
+        ``Terrain.ray_cast`` and :func:`wheel_forces` (``out`` holds the hardpoints).
+        Returns the (5, 6) forces and points to apply (see O_APPLY)."""
         p_hp = out[O_HP:O_HP + 12].reshape(4, 3)
         v_hp = out[O_V_HP:O_V_HP + 12].reshape(4, 3)
         C = self.state.C_m_w
@@ -311,11 +318,25 @@ class PhysicsSim:
             p_hp, down, self._ray_len, self._s_hint)
         self._s_hint = self.terrain.last_ray_s
         contact = Contact(hit=hit, distance=dist, point_w=point, normal_w=normal, mu=mu)
+        self._last_contact = contact
         omega_w = self._chassis[S_OMEGA_W:S_OMEGA_W + 3]
         force_w, self.wheels, self.wheel_state = wheel_forces(
             self.params, C, v_hp, contact, self.wheels, cmd, self.dt, omega_w)
         f_body = resistance_force_w(self.params, self._chassis[S_V_COM:S_V_COM + 3])
-        return hit, dist, point, normal, mu, force_w, f_body + extra_force_w
+        apply = out[O_APPLY:O_APPLY + 30].reshape(5, 6)
+        apply[:4, :3], apply[:4, 3:] = force_w, point
+        apply[4, :3] = f_body + extra_force_w
+        apply[4, 3:] = self._chassis[S_COM:S_COM + 3]
+        return apply
+
+    @property
+    def last_contact(self) -> Contact | None:
+        """The ray casts of the last step (None before the first)."""
+        c = self._last_contact
+        if c is None or isinstance(c, Contact):
+            return c
+        hit, dist, point, normal, mu = ray_outputs(c)
+        return Contact(hit=hit, distance=dist, point_w=point, normal_w=normal, mu=mu)
 
     def close(self) -> None:
         self.world.close()
