@@ -95,6 +95,90 @@ def route_project(rows, h, L, x, y, s_hint):  # type: ignore[no-untyped-def]
     return False, s, 0.0, 0.0, 0.0, 0.0
 
 
+@jit
+def _yaw_kappa_exact(knots, L, s):  # type: ignore[no-untyped-def]
+    """Analytic heading and curvature at s (m) from the curvature breakpoints ``knots``
+    (n, 4): s_k, kappa_k, dkappa/ds, yaw_k. Heading constant beyond the ends, curvature
+    0 there (the maths of RoutePath._yaw_analytic and .curvature)."""
+    n = knots.shape[0]
+    lo, hi = 0, n  # bisect_right on s_k
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if s < knots[mid, 0]:
+            hi = mid
+        else:
+            lo = mid + 1
+    i = min(max(lo - 1, 0), n - 2)
+    sc = min(max(s, 0.0), L)
+    u = sc - knots[i, 0]
+    yaw = knots[i, 3] + u * (knots[i, 1] + 0.5 * knots[i, 2] * u)
+    kappa = 0.0 if (s < 0.0 or s > L) else knots[i, 1] + knots[i, 2] * u
+    return yaw, kappa
+
+
+@jit
+def _point_exact(rows, h, L, s):  # type: ignore[no-untyped-def]
+    """Route position (x, y) at s (m): cubic Hermite on the samples with their exact
+    tangents, straight beyond the ends (the maths of RoutePath.point)."""
+    n = rows.shape[0]
+    sc = min(max(s, 0.0), L)
+    i = min(int(sc / h), n - 2)
+    u = (sc - rows[i, 0]) / h
+    u2 = u * u
+    u3 = u2 * u
+    h00 = 2 * u3 - 3 * u2 + 1
+    h10 = u3 - 2 * u2 + u
+    h01 = -2 * u3 + 3 * u2
+    h11 = u3 - u2
+    x = h00 * rows[i, 1] + (h * h10) * rows[i, 3] + h01 * rows[i + 1, 1] \
+        + (h * h11) * rows[i + 1, 3]
+    y = h00 * rows[i, 2] + (h * h10) * rows[i, 4] + h01 * rows[i + 1, 2] \
+        + (h * h11) * rows[i + 1, 4]
+    before = min(s, 0.0)
+    after = max(s - L, 0.0)
+    x = x + before * rows[0, 3] + after * rows[n - 1, 3]
+    y = y + before * rows[0, 4] + after * rows[n - 1, 4]
+    return x, y
+
+
+@jit
+def route_project_many(rows, knots, h, L, xy, s_start, window, out):  # type: ignore[no-untyped-def]
+    """Foot points of many points: ``out`` (k, 2) gets (s, lateral) of each xy (k, 2).
+
+    With ``window`` > 0 the nearest polyline segment within +/- window samples of
+    s_start (k,) starts Newton, else s_start itself does; then _NEWTON_STEPS Newton
+    steps on the exact curve (the maths of RoutePath.project_many)."""
+    n_seg = rows.shape[0] - 1
+    for j in range(xy.shape[0]):
+        px, py = xy[j, 0], xy[j, 1]
+        s = s_start[j]
+        if window > 0:
+            i_c = min(max(int(s / h), 0), n_seg - 1)
+            best = np.inf
+            for m in range(-window, window + 1):
+                i = min(max(i_c + m, 0), n_seg - 1)
+                ax, ay = rows[i, 1], rows[i, 2]
+                dx, dy = rows[i + 1, 1] - ax, rows[i + 1, 2] - ay
+                rx, ry = px - ax, py - ay
+                t = min(max((rx * dx + ry * dy) / (dx * dx + dy * dy), 0.0), 1.0)
+                ex, ey = rx - t * dx, ry - t * dy
+                e2 = ex * ex + ey * ey
+                if e2 < best:  # the first of equal distances, as argmin
+                    best = e2
+                    s = rows[i, 0] + t * h
+        for it in range(_NEWTON_STEPS + 1):
+            yaw, kappa = _yaw_kappa_exact(knots, L, s)
+            tx, ty = -math.sin(yaw), math.cos(yaw)
+            qx, qy = _point_exact(rows, h, L, s)
+            rx, ry = px - qx, py - qy
+            lat = tx * ry - ty * rx
+            out[j, 1] = lat
+            if it == _NEWTON_STEPS:
+                break
+            s = s + (rx * tx + ry * ty) / max(1.0 - kappa * lat, 0.2)
+        out[j, 0] = s
+
+
 def curvature_breakpoints(route: Route) -> tuple[np.ndarray, np.ndarray]:
     """Piecewise-linear curvature profile of a scenario route.
 
@@ -156,6 +240,9 @@ class RoutePath:
         # The table of the compiled scalar kernels (route_frame, route_project).
         self.table = np.ascontiguousarray(
             np.column_stack((self._s, self._xy, self._tan, self._yaw, self._kappa)))
+        # The curvature breakpoints (s_k, kappa_k, dkappa/ds, yaw_k) for the exact heading.
+        self._knots = np.ascontiguousarray(np.column_stack(
+            (s_k, kappa_k, np.append(self._dkds, 0.0), self._yaw_k)))
 
     @classmethod
     def from_scenario(cls, route: Route, heading_deg: float, spacing_m: float = 0.5) -> RoutePath:
@@ -279,38 +366,20 @@ class RoutePath:
         self, xy: np.ndarray, s_hint: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised :meth:`project`: ``xy`` (k, 2), ``s_hint`` (k,) or None -> (k,), (k,)."""
-        xy = np.asarray(xy, dtype=float)
+        xy = np.ascontiguousarray(xy, dtype=float)
         k = xy.shape[0]
-        n_seg = len(self._s) - 1
         if s_hint is None:
             s0 = np.empty(k)
             for j in range(k):  # global: chunked nearest-segment search over the route
                 s0[j] = self._global_nearest(xy[j])
+            window = 0
         else:
-            w = math.ceil(_LOCAL_WINDOW_M / self.spacing_m)
-            i_c = np.clip((np.asarray(s_hint, dtype=float) / self.spacing_m).astype(np.intp), 0, n_seg - 1)
-            idx = np.clip(i_c[:, None] + np.arange(-w, w + 1)[None, :], 0, n_seg - 1)  # (k, m)
-            a = self._xy[idx]  # (k, m, 2)
-            d = self._xy[idx + 1] - a
-            r = xy[:, None, :] - a
-            L2 = np.einsum("kmi,kmi->km", d, d)
-            t = np.clip(np.einsum("kmi,kmi->km", r, d) / L2, 0.0, 1.0)
-            e = r - t[..., None] * d
-            best = np.argmin(np.einsum("kmi,kmi->km", e, e), axis=1)
-            rows = np.arange(k)
-            s0 = self._s[idx[rows, best]] + t[rows, best] * self.spacing_m
-        # Newton on the exact curve: move s until the offset is normal to the tangent.
-        s = s0
-        for _ in range(_NEWTON_STEPS):
-            tan = self.tangent(s)
-            rel = xy - self.point(s)
-            lat = tan[:, 0] * rel[:, 1] - tan[:, 1] * rel[:, 0]
-            denom = np.maximum(1.0 - self.curvature(s) * lat, 0.2)
-            s = s + np.einsum("ki,ki->k", rel, tan) / denom
-        tan = self.tangent(s)
-        rel = xy - self.point(s)
-        lateral = tan[:, 0] * rel[:, 1] - tan[:, 1] * rel[:, 0]
-        return s, lateral
+            s0 = np.ascontiguousarray(s_hint, dtype=float)
+            window = math.ceil(_LOCAL_WINDOW_M / self.spacing_m)
+        out = np.empty((k, 2))
+        route_project_many(self.table, self._knots, self.spacing_m, self.length_m, xy, s0,
+                           window, out)
+        return out[:, 0], out[:, 1]
 
     def _global_nearest(self, p: np.ndarray) -> float:
         a = self._xy[:-1]
