@@ -1,0 +1,59 @@
+"""Every script under scripts/ runs, with a short duration, so docs and code cannot drift.
+
+These check that a script starts, does its work and prints; the numbers they measure
+are checked by the module tests (and quoted in the issues' closing notes).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPTS = ROOT / "scripts"
+
+
+def _cases(tmp: str) -> dict[str, list[str]]:
+    return {
+        "allan_check.py": ["--seconds", "60"],
+        "bench_align.py": ["--duration", "10", "--log", f"{tmp}/bench_align_log", "--regen"],
+        "bench_nav.py": ["2000"],
+        "bench_physics.py": ["smoke", "2"],
+        "bench_recording.py": ["--duration", "20"],
+        "bench_run.py": ["smoke", "--duration", "3", "--out", f"{tmp}/bench_run"],
+        "characterize_physics.py": ["--only", "ice-brake"],
+        "check_consistency.py": ["smoke", "--duration", "3"],
+        "check_scenarios.py": ["smoke", "--until", "3"],
+        "covariance_limit.py": [],
+        "monte_carlo.py": ["smoke", "--duration", "3", "--seeds", "2", "--workers", "1",
+                           "--root", f"{tmp}/mc"],
+        "tyre_curves.py": [],
+    }
+
+
+def test_every_script_has_a_case() -> None:
+    have = {p.name for p in SCRIPTS.glob("*.py")}
+    assert have - set(_cases("x")) == {"make_car_urdf.py"}  # tested below, in-process
+
+
+@pytest.mark.parametrize("script", sorted(_cases("x")))
+def test_script_runs(script: str, tmp_path: Path) -> None:
+    args = _cases(str(tmp_path))[script]
+    proc = subprocess.run([sys.executable, str(SCRIPTS / script), *args], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip(), "a script must print what it measured"
+
+
+def test_make_car_urdf_reproduces_the_committed_urdf(tmp_path: Path) -> None:
+    spec = importlib.util.spec_from_file_location("make_car_urdf", SCRIPTS / "make_car_urdf.py")
+    module = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(module)
+    module.OUT = tmp_path / "car.urdf"
+    module.main()
+    assert module.OUT.read_text() == (ROOT / "assets" / "car.urdf").read_text()
