@@ -73,9 +73,31 @@ O_WHEEL = 0  # (W_SIZE,) vehiclesim.vehicle.wheel_step output
 O_RAY = O_WHEEL + W_SIZE  # (4, RAY_SIZE) vehiclesim.terrain.ray_cast_road output
 O_HP = O_RAY + 4 * RAY_SIZE  # (4, 3) hardpoints, w
 O_V_HP = O_HP + 12  # (4, 3) hardpoint velocities, w
-O_APPLY = O_V_HP + 12  # (5, 6) forces (N) and their points (m), w, to apply in order:
-# the four wheels at their contacts, then drag + extra force at the CoM
-O_SIZE = O_APPLY + 30
+O_APPLY = O_V_HP + 12  # (5, 6) forces (N) and their points (m), w: the four wheels at
+# their contacts, then drag + extra force at the CoM
+O_WRENCH = O_APPLY + 30  # (6,) their sum: force (N) and torque about the CoM (N m), w
+O_SIZE = O_WRENCH + 6
+
+
+@jit
+def wrench_about_com(apply, com_w, out):  # type: ignore[no-untyped-def]
+    """Sum of forces at points, ``apply`` (n, 6) rows (F_w, p_w), as a force and a torque
+    about the CoM com_w (3,): ``out`` (6,) = (F, sum (p - com) x F), N and N m, w.
+
+    The same sums, in the same order, as PyBullet's accumulation of applyExternalForce
+    calls (force += F; torque += (p - com) x F): one force and one torque call replace
+    five force calls (measured: body rates equal to 1e-17 rad/s after a step)."""
+    fx = fy = fz = tx = ty = tz = 0.0
+    for i in range(apply.shape[0]):
+        f0, f1, f2 = apply[i, 0], apply[i, 1], apply[i, 2]
+        r0, r1, r2 = apply[i, 3] - com_w[0], apply[i, 4] - com_w[1], apply[i, 5] - com_w[2]
+        fx += f0
+        fy += f1
+        fz += f2
+        tx += r1 * f2 - r2 * f1
+        ty += r2 * f0 - r0 * f2
+        tz += r0 * f1 - r1 * f0
+    out[0], out[1], out[2], out[3], out[4], out[5] = fx, fy, fz, tx, ty, tz
 
 
 @jit
@@ -178,6 +200,7 @@ def wheels_step(chassis, hp_m, route_rows, h, L, terrain_tab, n_steps, ray_len, 
     apply[4, 2] = fz + extra_force_w[2]
     for j in range(3):
         apply[4, 3 + j] = chassis[S_COM + j]
+    wrench_about_com(apply, chassis[S_COM:S_COM + 3], out[O_WRENCH:O_WRENCH + 6])
     return True
 
 
@@ -234,6 +257,7 @@ class PhysicsSim:
         buf = np.empty(S_SIZE)
         chassis_from_com(pos, q, v, w, self._com_m, buf)
         self._chassis = buf
+        self._com_w = pos
         return ChassisState(
             t=self.t,
             p_w=buf[S_P:S_P + 3],
@@ -286,13 +310,12 @@ class PhysicsSim:
             self._s_hint = ray[:, RAY_S]
             self._last_contact = ray  # a Contact only when asked for (last_contact)
             _, self.wheels, self.wheel_state = wheel_outputs(out[O_WHEEL:O_WHEEL + W_SIZE])
-            apply = out[O_APPLY:O_APPLY + 30].reshape(5, 6)
         else:
-            apply = self._advance_general(cmd, extra, out)
+            self._advance_general(cmd, extra, out)
         self.last_cmd = cmd
         t1 = clock() if timed else 0.0
         world = self.world
-        world.apply_forces(apply[:, :3], apply[:, 3:])
+        world.apply_wrench(out[O_WRENCH:O_WRENCH + 6], self._com_w)
         world.step(self.state.p_w[:2])
         self.t += self.dt
         t2 = clock() if timed else 0.0
@@ -306,10 +329,10 @@ class PhysicsSim:
         return self.state
 
     def _advance_general(self, cmd: Commands, extra_force_w: np.ndarray,
-                         out: np.ndarray) -> np.ndarray:
+                         out: np.ndarray) -> None:
         """The wheels of a step whose rays left the compiled fast path: the general
-        ``Terrain.ray_cast`` and :func:`wheel_forces` (``out`` holds the hardpoints).
-        Returns the (5, 6) forces and points to apply (see O_APPLY)."""
+        ``Terrain.ray_cast`` and :func:`wheel_forces` (``out`` holds the hardpoints);
+        fills the O_APPLY and O_WRENCH blocks of ``out``."""
         p_hp = out[O_HP:O_HP + 12].reshape(4, 3)
         v_hp = out[O_V_HP:O_V_HP + 12].reshape(4, 3)
         C = self.state.C_m_w
@@ -327,7 +350,7 @@ class PhysicsSim:
         apply[:4, :3], apply[:4, 3:] = force_w, point
         apply[4, :3] = f_body + extra_force_w
         apply[4, 3:] = self._chassis[S_COM:S_COM + 3]
-        return apply
+        wrench_about_com(apply, self._chassis[S_COM:S_COM + 3], out[O_WRENCH:O_WRENCH + 6])
 
     @property
     def last_contact(self) -> Contact | None:

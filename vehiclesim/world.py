@@ -283,6 +283,15 @@ class World:
             if f[0] or f[1] or f[2]:
                 pb.applyExternalForce(car, -1, f, p, frame, physicsClientId=c)
 
+    def apply_wrench(self, wrench_w: np.ndarray, com_w: tuple) -> None:
+        """A force and a torque about the CoM, ``wrench_w`` (6,) = (N, N m) in w, for this
+        step (all forces of a step summed: two calls instead of one per force);
+        ``com_w`` the CoM position (3,) m."""
+        f0, f1, f2, t0, t1, t2 = wrench_w.tolist()
+        c, car, frame = self.cid, self.car, pb.WORLD_FRAME
+        pb.applyExternalForce(car, -1, (f0, f1, f2), com_w, frame, physicsClientId=c)
+        pb.applyExternalTorque(car, -1, (t0, t1, t2), frame, physicsClientId=c)
+
     def apply_chassis_force(self, force_w: np.ndarray, com_w: tuple | None = None) -> None:
         """A force (3,) N at the CoM for this step (crosswind gust, drag); ``com_w`` the
         CoM position if the caller has it (saves a state read)."""
