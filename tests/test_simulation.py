@@ -124,3 +124,58 @@ def test_state_is_the_m_origin_and_consistent_with_its_own_motion():
     assert worst_v < 2e-4
     assert worst_w < 1e-9  # rad/s: PyBullet's rotation update is exact up to rounding
     sim.close()
+
+
+def test_compiled_step_matches_the_numpy_path():
+    """The per-step kernel (hinted ray casts, wheel model, drag, one wrench) against the
+    numpy composition of the same models: the general ray cast without hints (numpy
+    surface, bulk projection), wheel_forces, resistance_force_w, per-force torques."""
+    from vehiclesim.scenario import Bump, FrictionPatch
+    from vehiclesim.vehicle import Contact, ray_length, resistance_force_w, wheel_forces
+
+    sc = _scenario(roughness_rms_m=0.01, cross_slope_percent=2.0,
+                   bumps=[Bump(s_m=12.0, height_m=0.05, length_m=3.0)],
+                   patches=[FrictionPatch(s_start_m=5.0, s_end_m=30.0, mu=0.3,
+                                          lateral_min_m=-0.5, lateral_max_m=3.0)])
+    sim = PhysicsSim(sc, seed=3, driver=ConstantDriver(Commands(brake=1.0)))
+    sim.settle()
+    sim.driver.cmd = cmd = Commands(throttle=0.5, steer=0.05)
+    p = sim.params
+    hp_m, com_m = sim.world.hardpoints_m, sim.world.com_m
+    checked = 0
+    for k in range(int(4.0 / sim.dt)):
+        st, wheels = sim.state, sim.wheels
+        if k % 40 == 0:
+            C = st.C_m_w
+            omega_w = C @ st.omega_wm_m
+            hp_w = st.p_w + hp_m @ C.T
+            v_hp = st.v_w + np.cross(omega_w, hp_w - st.p_w)
+            ref = sim.terrain.ray_cast(hp_w, np.tile(-C[:, 2], (4, 1)), ray_length(p))
+            contact = Contact(*ref)
+            force_w, dyn, _ = wheel_forces(p, C, v_hp, contact, wheels, cmd, sim.dt, omega_w)
+            com_w = st.p_w + C @ com_m
+            f_ref = force_w.sum(axis=0) + resistance_force_w(
+                p, st.v_w + np.cross(omega_w, com_w - st.p_w))
+            t_ref = np.cross(contact.point_w - com_w, force_w).sum(axis=0)
+        sim.step()
+        if k % 40 == 0:
+            got = sim.last_contact
+            assert np.array_equal(got.hit, contact.hit)
+            # Hinted (2 Newton steps from the roughness-free hit, quadratic wave model
+            # exact to ~1e-9 m) vs general (3 Newton steps from the origin) ray cast.
+            np.testing.assert_allclose(got.distance, contact.distance, atol=1e-9)
+            # The general path's normal is taken at its second estimate: 1e-9 m x the
+            # roughness curvature (< 1 /m), plus rounding.
+            np.testing.assert_allclose(got.normal_w, contact.normal_w, atol=1e-8)
+            np.testing.assert_allclose(got.mu, contact.mu, atol=1e-9)  # ramp 2 /m x 1e-9 m
+            # 1e-9 m x 36 kN/m springs + 1e-8 x 5 kN loads per wheel, four wheels: 1e-4 N;
+            # torques: that at ~2 m levers.
+            np.testing.assert_allclose(sim.last_wrench_w[:3], f_ref, atol=1e-4)
+            np.testing.assert_allclose(sim.last_wrench_w[3:], t_ref, atol=2e-4)
+            # 1e-4 N x r 0.31 m x dt / I_w 1 kg m^2, with margin: 1e-6 rad/s.
+            np.testing.assert_allclose(sim.wheels.omega, dyn.omega, atol=1e-6)
+            checked += 1
+    assert checked == 40
+    assert float(np.linalg.norm(sim.state.v_w)) > 3.0  # it drove (m/s)
+    assert sim.terrain.ray_fallbacks == 0  # every step took the compiled path
+    sim.close()

@@ -126,3 +126,39 @@ def test_mesh_shapes_and_patch_colour():
     np.testing.assert_allclose(v[:, 2], ter.height(v[:, :2].astype(float)), atol=1e-5)
     centre = np.argmin(np.linalg.norm(v[:, :2] - ter.route.point(75.0), axis=1))
     assert tuple(c[centre]) == (190, 225, 255, 255)  # ice, light blue
+
+
+def test_compiled_kernels_equal_their_python_source():
+    """numba's compiled route projection and road ray cast and the same functions run as
+    Python agree (ALIGN_NUMBA=0 runs the Python)."""
+    from vehiclesim.route import route_project_many
+    from vehiclesim.terrain import RAY_SIZE, ray_cast_road
+
+    t = _terrain(**{k: v for k, v in FULL.items() if k != "hills_amplitude_m"})
+    route = t.route
+    rng = np.random.default_rng(5)
+    s = rng.uniform(0.0, route.length_m, 64)
+    tan = route.tangent(s)
+    xy = route.point(s) + rng.uniform(-4, 4, 64)[:, None] * np.column_stack((-tan[:, 1], tan[:, 0]))
+    hint = np.ascontiguousarray(s + rng.normal(0, 1.0, 64))
+    a, b = np.empty((64, 2)), np.empty((64, 2))
+    for window in (0, 12):
+        route_project_many(route.table, route._knots, route.spacing_m, route.length_m,
+                           np.ascontiguousarray(xy), hint, window, a)
+        getattr(route_project_many, "py_func", route_project_many)(
+            route.table, route._knots, route.spacing_m, route.length_m,
+            np.ascontiguousarray(xy), hint, window, b)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)  # m; last-bit rounding only
+    o = np.column_stack((xy, t.height(xy) + 0.6))
+    d = np.tile([0.0, 0.0, -1.0], (64, 1)) + rng.normal(0, 0.05, (64, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    ra, rb = np.empty((64, RAY_SIZE)), np.empty((64, RAY_SIZE))
+    args = (o, d, 0.66, np.ascontiguousarray(s), route.table, route.spacing_m,
+            route.length_m, t.kernel_table, 2)
+    assert ray_cast_road(*args, ra)
+    assert getattr(ray_cast_road, "py_func", ray_cast_road)(*args, rb)
+    np.testing.assert_allclose(ra, rb, rtol=0, atol=1e-9)  # m, unit normals, mu, s
+    # And the kernel's hits lie on the numpy surface model.
+    hit = ra[:, 0] != 0.0
+    assert hit.all()
+    np.testing.assert_allclose(ra[:, 4], t.height(ra[:, 2:4]), atol=RAY_TOL_M)

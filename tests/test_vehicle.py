@@ -374,3 +374,28 @@ def test_cornering_has_side_slip_and_slides_at_the_limit():
         rig.step(Commands(steer=math.radians(8.0)))
         a.append(np.linalg.norm(rig.accel[:2]))
     assert max(a) <= mu * G * 1.05  # 5 %: load sensitivity at light loads raises mu
+
+
+def test_compiled_wheel_step_equals_its_python_source():
+    """numba's compiled wheel_step and the same function run as Python agree (the escape
+    hatch ALIGN_NUMBA=0 runs the Python), on random contacts, slips and commands."""
+    from vehiclesim.vehicle import W_SIZE, wheel_step
+
+    py = getattr(wheel_step, "py_func", wheel_step)
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        C = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+        C = C * np.sign(np.linalg.det(C))
+        normal = np.tile([0.0, 0.0, 1.0], (4, 1)) + rng.normal(0, 0.05, (4, 3))
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        args = (P.wheel_table, P.car_table, C, rng.normal(0, 10, (4, 3)),
+                rng.random(4) < 0.8, rng.uniform(0.4, 0.7, 4), normal, rng.uniform(0.1, 1, 4),
+                rng.normal(0, 50, 4), rng.normal(0, 0.1, 4), rng.normal(0, 0.1, 4),
+                float(rng.random()), float(rng.random() * (rng.random() < 0.3)),
+                float(rng.normal(0, 0.2)), DT, True, *rng.normal(0, 0.5, 3).tolist())
+        a, b = np.empty(W_SIZE), np.empty(W_SIZE)
+        wheel_step(*args, a)
+        py(*args, b)
+        # The same operations in the same order; libm and numba may round differently
+        # in the last bit (transcendentals), amplified by at most the slip stiffness.
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)

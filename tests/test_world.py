@@ -127,3 +127,32 @@ def test_ground_tile_follows_the_terrain_and_streams(world):
     assert world.tiles_built == built + 1
     p = world.tile_center + np.array([-20.0, 32.0])
     assert world.ground_ray_height(p) == pytest.approx(float(ter.height(p[None])[0]), abs=2e-3)
+
+
+def test_wrench_equals_the_forces_it_sums(world):
+    """One force + one torque about the CoM (apply_wrench, as the physics loop applies
+    its forces) moves the car exactly like the forces applied one by one."""
+    from vehiclesim.simulation import wrench_about_com
+
+    rng = np.random.default_rng(2)
+    p0 = np.array((0.0, 0.0, 5.0))  # in the air: no ground contact to differ
+    C0 = np.eye(3)
+    forces = rng.normal(0.0, 3000.0, (5, 3))
+    offsets = rng.normal(0.0, 1.5, (5, 3))  # application points about the CoM, m
+    rates = []
+    for use_wrench in (False, True):
+        world.reset_pose(p0, C0)
+        pos, _, _, _ = world.read_com()
+        points = np.asarray(pos) + offsets
+        if use_wrench:
+            out = np.empty(6)
+            wrench_about_com(np.hstack((forces, points)), np.asarray(pos), out)
+            world.apply_wrench(out, pos)
+        else:
+            world.apply_forces(forces, points)
+        world.step()
+        _, _, v, w = world.read_com()
+        rates.append(np.array(v + w))
+    # The same sums in the same order as PyBullet's: equal to rounding (m/s, rad/s).
+    np.testing.assert_allclose(rates[0], rates[1], rtol=0, atol=1e-12)
+    assert np.linalg.norm(rates[0][3:]) > 1e-3  # the torques did turn it

@@ -313,6 +313,7 @@ class PhysicsSim:
         else:
             self._advance_general(cmd, extra, out)
         self.last_cmd = cmd
+        self._out = out
         t1 = clock() if timed else 0.0
         world = self.world
         world.apply_wrench(out[O_WRENCH:O_WRENCH + 6], self._com_w)
@@ -351,6 +352,12 @@ class PhysicsSim:
         apply[4, :3] = f_body + extra_force_w
         apply[4, 3:] = self._chassis[S_COM:S_COM + 3]
         wrench_about_com(apply, self._chassis[S_COM:S_COM + 3], out[O_WRENCH:O_WRENCH + 6])
+
+    @property
+    def last_wrench_w(self) -> np.ndarray:
+        """(6,) the force (N) and torque about the CoM (N m), w, applied in the last step
+        (wheels, drag and extra force together)."""
+        return self._out[O_WRENCH:O_WRENCH + 6].copy()
 
     @property
     def last_contact(self) -> Contact | None:

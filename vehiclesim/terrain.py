@@ -157,6 +157,23 @@ def road_friction(patches, mu, s, lat):  # type: ignore[no-untyped-def]
 
 
 @jit
+def nearest_point(xy, pts):  # type: ignore[no-untyped-def]
+    """Index (k,) of the nearest of pts (m, 2) to each of xy (k, 2) (the first of equal
+    distances, as numpy's argmin)."""
+    idx = np.empty(xy.shape[0], np.int64)
+    for j in range(xy.shape[0]):
+        best = np.inf
+        for i in range(pts.shape[0]):
+            dx = xy[j, 0] - pts[i, 0]
+            dy = xy[j, 1] - pts[i, 1]
+            d2 = dx * dx + dy * dy
+            if d2 < best:
+                best = d2
+                idx[j] = i
+    return idx
+
+
+@jit
 def _waves_at(waves, x, y):  # type: ignore[no-untyped-def]
     """Roughness at (x, y): value, gradient and Hessian ``(z, zx, zy, zxx, zxy, zyy)``."""
     z = zx = zy = hxx = hxy = hyy = 0.0
@@ -452,12 +469,8 @@ class Terrain:
         d_c = np.linalg.norm(pts - centre, axis=1)
         # Any point's nearest sample lies within d(centre) + 2 radius of the centre.
         cand = np.flatnonzero(d_c <= d_c.min() + 2.0 * radius + 2.0 * stride * route.spacing_m)
-        pc = pts[cand]
-        s = np.empty(len(xy))
-        for lo in range(0, len(xy), 2048):  # bounded memory: 2048 x candidates
-            q = xy[lo : lo + 2048]
-            d2 = (q[:, None, 0] - pc[None, :, 0]) ** 2 + (q[:, None, 1] - pc[None, :, 1]) ** 2
-            s[lo : lo + 2048] = cand[np.argmin(d2, axis=1)] * (stride * route.spacing_m)
+        s = cand[nearest_point(np.ascontiguousarray(xy), np.ascontiguousarray(pts[cand]))] * (
+            stride * route.spacing_m)
         s_out, lat = route.project_many(xy, s)
         # Far from the route Newton with curvature is not needed (nor always unique): one
         # straight-line step from the nearest sample keeps s continuous there.

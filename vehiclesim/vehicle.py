@@ -628,7 +628,7 @@ def wheel_outputs(out: np.ndarray) -> tuple[np.ndarray, WheelDynamics, WheelStat
     state = WheelState(
         omega=om,
         load=out[W_LOAD:W_LOAD + 4],
-        in_contact=out[W_IN_CONTACT:W_IN_CONTACT + 4] != 0.0,
+        in_contact=out[W_IN_CONTACT:W_IN_CONTACT + 4].astype(np.bool_),  # 1.0 / 0.0
         slip_ratio=out[W_SLIP_RATIO:W_SLIP_RATIO + 4],
         slip_angle=out[W_SLIP_ANGLE:W_SLIP_ANGLE + 4],
         steer=out[W_STEER:W_STEER + 4],
