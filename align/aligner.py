@@ -157,7 +157,12 @@ class AlignerConfig:
     position_sigma: float = 15.0
     velocity_sigma: float = 0.1
     attitude_difference_sigma: float = 2.0 * ARCMIN / 60.0  # 2 arcsec: same gyros
-    nhc_sigma: float = 0.05  # m/s: real tyres slip a little
+    # the non-holonomic constraint's own error (measured on the project's car, trajectory 1:
+    # lateral 0.003 m/s straight, vertical 0.018 m/s of body bounce correlated over ~0.5 s
+    # plus a ride-pitch offset; in turns the rear slip angle, see constraint_sigmas)
+    nhc_lateral_sigma: float = 0.02  # m/s
+    nhc_vertical_sigma: float = 0.05  # m/s
+    nhc_slip_gain: float = 0.004  # s^2/m: rear slip angle per lateral acceleration
     baro_noise: float = 0.5
     baro_bias_sigma: float = 0.0  # not a state: added to the baro noise
     r_imu_m: tuple[float, float, float] = (0.0, 1.35, 0.3)
@@ -360,12 +365,21 @@ class Aligner:
         if cfg.use_attitude_difference:
             meas.append(ms.attitude_measurement(nav.C_b_n, C_dr,
                                                 cfg.attitude_difference_sigma))
+        sig_lat, sig_vert = ms.constraint_sigmas(
+            float((C_b_m @ omega_nb_b)[2]), speed, cfg.nhc_lateral_sigma,
+            cfg.nhc_vertical_sigma, cfg.nhc_slip_gain)
         if cfg.use_velocity_difference and self._speed is not None:
-            meas.append(ms.velocity_measurement(nav.v_n, C_dr, v_imu_m, speed, C_m_b,
-                                                cfg.speed_noise, lever))
+            m = ms.velocity_measurement(nav.v_n, C_dr, v_imu_m, speed, C_m_b,
+                                        cfg.speed_noise, lever)
+            if m is not None:
+                m = ms.velocity_noise_along_track(m, C_dr @ C_m_b, cfg.speed_noise, sig_lat,
+                                                  sig_vert, along_track_only=cfg.use_nhc)
+            meas.append(m)
         if cfg.use_nhc:
-            meas.append(ms.nhc_measurement(nav.C_b_n, nav.v_n, C_b_m, omega_nb_b,
-                                           self._r_i, cfg.nhc_sigma))
+            m = ms.nhc_measurement(nav.C_b_n, nav.v_n, C_b_m, omega_nb_b, self._r_i, 1.0)
+            if m is not None:
+                m = ms.Measurement(m.name, m.z, m.H, np.diag([sig_lat**2, sig_vert**2]))
+            meas.append(m)
         if cfg.use_baro and self._baro is not None and t - self._t_baro < 1.0:
             meas.append(ms.baro_measurement(
                 nav.h, self._baro.height, math.hypot(cfg.baro_noise, cfg.baro_bias_sigma)))

@@ -197,6 +197,47 @@ def velocity_measurement(
     return Measurement("velocity", z, H, np.eye(3) * sigma_mps**2)
 
 
+def constraint_sigmas(
+    omega_z: float, speed: float, sigma_lateral: float, sigma_vertical: float, slip_gain: float
+) -> tuple[float, float]:
+    """How wrong the non-holonomic constraint is now: (lateral, vertical) sigma, m/s.
+
+    Real tyres corner with a slip angle: the rear axle slides sideways by about
+    ``slip_gain * a_lat * V`` with ``a_lat = omega_z V`` (``slip_gain``, s^2/m, is the rear
+    slip angle per lateral acceleration; 0.0037 measured on the project's car, 0.62 deg
+    at 0.3 g). That is added to the straight-line level ``sigma_lateral``.
+    """
+    turn = slip_gain * abs(omega_z) * speed * speed
+    return math.hypot(sigma_lateral, turn), sigma_vertical
+
+
+def velocity_noise_along_track(
+    m: Measurement,
+    C_m_n: np.ndarray,
+    sigma_speed: float,
+    sigma_lateral: float,
+    sigma_vertical: float,
+    along_track_only: bool,
+) -> Measurement:
+    """Give the SINS-minus-DR velocity the noise it really has.
+
+    The DR velocity lies along the vehicle's forward axis (column 1 of ``C_m_n``, the
+    DR's vehicle axes in ENU): the aiding sensor's noise ``sigma_speed`` acts only along
+    it; across it the DR velocity is the non-holonomic constraint, wrong only by what the
+    tyres and suspension break (``sigma_lateral`` along x_m, ``sigma_vertical`` along
+    z_m). When the explicit constraint is also used, the across-track rows would count
+    the same information twice (and make the filter overconfident): ``along_track_only``
+    keeps the one along-track row.
+    """
+    r, u, w = C_m_n[:, 0], C_m_n[:, 1], C_m_n[:, 2]
+    if along_track_only:
+        return Measurement(m.name, np.array([u @ m.z]), (u @ m.H)[None, :],
+                           np.array([[sigma_speed**2]]))
+    R = (sigma_speed**2 * np.outer(u, u) + sigma_lateral**2 * np.outer(r, r)
+         + sigma_vertical**2 * np.outer(w, w))
+    return Measurement(m.name, m.z, m.H, R)
+
+
 def nhc_measurement(
     C_b_n: np.ndarray,
     v_n: np.ndarray,

@@ -76,10 +76,16 @@ def run(turn: bool, cfg: AlignerConfig) -> dict[str, float]:
         G = em.G_matrix(nav, dr, C_b_m.T)
         Phi, Qd = em.discretize(F, G @ Qc @ G.T, dt)
         P = Phi @ P @ Phi.T + Qd
+        # the aligner's measurement model: velocity along track, constraint across it
+        sig_lat, sig_vert = ms.constraint_sigmas(yaw_rate, speed, cfg.nhc_lateral_sigma,
+                                                 cfg.nhc_vertical_sigma, cfg.nhc_slip_gain)
+        vel = ms.velocity_measurement(v_n, C, v_imu_m, radar, C_b_m.T, cfg.speed_noise, lever)
+        nhc = ms.nhc_measurement(C, v_n, C_b_m, w_m, r_i, 1.0)
         meas = [
             ms.attitude_measurement(C, C, cfg.attitude_difference_sigma),
-            ms.velocity_measurement(v_n, C, v_imu_m, radar, C_b_m.T, cfg.speed_noise, lever),
-            ms.nhc_measurement(C, v_n, C_b_m, w_m, r_i, cfg.nhc_sigma),
+            ms.velocity_noise_along_track(vel, C @ C_b_m.T, cfg.speed_noise, sig_lat, sig_vert,
+                                          along_track_only=True),
+            ms.Measurement(nhc.name, nhc.z, nhc.H, np.diag([sig_lat**2, sig_vert**2])),
             ms.baro_measurement(h, h, cfg.baro_noise),
         ]
         x = np.zeros(em.N_STATES)
@@ -93,8 +99,8 @@ def run(turn: bool, cfg: AlignerConfig) -> dict[str, float]:
 
 def main() -> None:
     cfg = AlignerConfig()
-    print("1-sigma at 600 s, arcmin (34 deg N, paper sensor grades, nhc_sigma "
-          f"{cfg.nhc_sigma} m/s, attitude-difference sigma "
+    print("1-sigma at 600 s, arcmin (34 deg N, paper sensor grades, constraint sigma "
+          f"{cfg.nhc_lateral_sigma}/{cfg.nhc_vertical_sigma} m/s lateral/vertical, attitude-difference sigma "
           f"{cfg.attitude_difference_sigma / ARCMIN * 60:.1f} arcsec)")
     print(f"{'trajectory':<22}{'phi_E':>8}{'phi_N':>8}{'phi_U':>8}{'alpha_x':>9}{'alpha_z':>9}")
     for name, turn in (("straight", False), ("90 deg turn at 350 s", True)):

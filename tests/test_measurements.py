@@ -150,3 +150,31 @@ def test_compiled_rows_match_the_interpreted_code() -> None:
         np.testing.assert_allclose(zc, zp, rtol=1e-9, atol=0.0)
         np.testing.assert_allclose(Hc, Hp, rtol=1e-9, atol=0.0)
         assert np.count_nonzero(Hp) >= 3 * m
+
+
+def test_velocity_noise_along_track_only_where_the_sensor_measures() -> None:
+    # R: the aiding noise along the vehicle axis, the constraint's across it; the explicit
+    # constraint being on leaves only the along-track row (no information counted twice)
+    rng = np.random.default_rng(3)
+    m = ms.Measurement("velocity", rng.normal(size=3), rng.normal(size=(3, 25)), np.eye(3))
+    C_m_n = rotation_matrix_from_rotvec(np.array([0.02, -0.01, 0.6]))
+    right, fwd, up = C_m_n.T
+    full = ms.velocity_noise_along_track(m, C_m_n, 0.1, 0.02, 0.05, along_track_only=False)
+    assert fwd @ full.R @ fwd == pytest.approx(0.1**2)
+    assert right @ full.R @ right == pytest.approx(0.02**2)
+    assert up @ full.R @ up == pytest.approx(0.05**2)
+    assert right @ full.R @ fwd == pytest.approx(0.0, abs=1e-15)
+    one = ms.velocity_noise_along_track(m, C_m_n, 0.1, 0.02, 0.05, along_track_only=True)
+    assert one.z.shape == (1,) and one.H.shape == (1, 25)
+    assert one.z[0] == pytest.approx(fwd @ m.z)
+    np.testing.assert_allclose(one.H[0], fwd @ m.H)
+    assert one.R[0, 0] == pytest.approx(0.1**2)
+
+
+def test_constraint_sigma_grows_with_lateral_acceleration() -> None:
+    lat0, vert = ms.constraint_sigmas(0.0, 15.0, 0.02, 0.05, 0.004)
+    assert (lat0, vert) == (pytest.approx(0.02), 0.05)
+    # a 0.3 g turn at 12.1 m/s (omega 0.243 rad/s): rear slip ~0.6 deg -> ~0.14 m/s sideways
+    lat, _ = ms.constraint_sigmas(0.243, 12.1, 0.02, 0.05, 0.004)
+    assert 0.12 < lat < 0.16
+    assert ms.constraint_sigmas(-0.243, 12.1, 0.02, 0.05, 0.004)[0] == pytest.approx(lat)
