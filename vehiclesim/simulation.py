@@ -307,7 +307,7 @@ class PhysicsSim:
                        wd.kappa, wd.tan_alpha, float(cmd.throttle), float(cmd.brake),
                        float(cmd.steer), self.dt, extra, out):
             ray = out[O_RAY:O_RAY + 4 * RAY_SIZE].reshape(4, RAY_SIZE)
-            self._s_hint = ray[:, RAY_S]
+            self._s_hint = ray[:, RAY_S].copy()  # contiguous: one compiled signature
             self._last_contact = ray  # a Contact only when asked for (last_contact)
             _, self.wheels, self.wheel_state = wheel_outputs(out[O_WHEEL:O_WHEEL + W_SIZE])
         else:
