@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vehiclesim.truth_types import ChassisState, WheelState
+from vehiclesim.vehicle import VehicleParams
 
 DEG = math.pi / 180.0
 CAR_MASS_KG = 1500.0  # only for the nominal wheel loads
@@ -77,7 +78,7 @@ class VehicleMotion:
     vertical: Profile = field(default_factory=Profile)
     rear_slip_ratio: Callable[[float], float] = _zero
     airborne: Callable[[float], bool] = _false
-    wheel_radius_m: float = 0.33
+    wheel_radius_m: float = VehicleParams().wheel_radius
 
     def attitude(self, t: float) -> np.ndarray:
         """``C_m_w`` (3, 3) at t."""

@@ -14,8 +14,10 @@ import numpy as np
 from align.messages import SpeedSample
 from vehiclesim.scenario import Odometer as OdometerConfig
 from vehiclesim.truth import TruthRow
+from vehiclesim.vehicle import VehicleParams
 
-DEFAULT_WHEEL_RADIUS_M = 0.33  # the project's car; pass the URDF value when it differs
+# the project's car (VehicleParams, checked against the URDF by the world)
+DEFAULT_WHEEL_RADIUS_M = VehicleParams().wheel_radius
 _RL, _RR = 2, 3  # indices in WHEEL_NAMES
 
 
