@@ -29,7 +29,7 @@ from align.dead_reckoning import (
     _dr_step,
     _imu_velocity_m_f,
 )
-from align.earth import radii
+from align.earth import gravity_n, radii
 from align.kalman import chi2_quantile, correct
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.strapdown import NavState, Strapdown, _exp_skew, _sins_correct, _sins_step
@@ -84,10 +84,10 @@ def _imu_step(
 def _linearize(
     F: np.ndarray, G: np.ndarray, s: np.ndarray, d: np.ndarray, acc: np.ndarray,
     est: np.ndarray, speed: float, r_s: np.ndarray, r_i: np.ndarray, tau_dk: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """F and G at the current estimates and the interval means; see Aligner._predict.
 
-    Returns ``(C_b_m, C_m_b, v_imu_m, lever_alpha, omega_nb_b, speed_compensated)``,
+    Returns ``(C_b_m, C_m_b, v_imu_m, lever_alpha, omega_nb_b, speed_compensated, f_n)``,
     the linearisation the measurement rows use.
     """
     T = acc[0]
@@ -110,7 +110,7 @@ def _linearize(
     em.fill_F(F, C, v, lat, h, f_n, C_D, d[9], d[11], v_dr_n, v_imu_m, spd, C_m_b,
               tau_dk, lever)
     em.fill_G(G, C, C_D, d[9], d[11], C_m_b)
-    return C_b_m, C_m_b, v_imu_m, lever, omega_nb_b, spd
+    return C_b_m, C_m_b, v_imu_m, lever, omega_nb_b, spd, f_n
 
 
 @jit
@@ -163,6 +163,7 @@ class AlignerConfig:
     nhc_lateral_sigma: float = 0.02  # m/s
     nhc_vertical_sigma: float = 0.05  # m/s
     nhc_slip_gain: float = 0.004  # s^2/m: rear slip angle per lateral acceleration
+    nhc_pitch_gain: float = 0.0025  # s^2/m: body pitch per longitudinal acceleration
     baro_noise: float = 0.5
     baro_bias_sigma: float = 0.0  # not a state: added to the baro noise
     r_imu_m: tuple[float, float, float] = (0.0, 1.35, 0.3)
@@ -358,16 +359,18 @@ class Aligner:
 
     def _measurements(self, t: float) -> list[ms.Measurement | None]:
         cfg = self.cfg
-        C_b_m, C_m_b, v_imu_m, lever, omega_nb_b, speed = self._lin
+        C_b_m, C_m_b, v_imu_m, lever, omega_nb_b, speed, f_n = self._lin
         nav = self._sins.state
         C_dr = self._dr.state.C_b_n
         meas: list[ms.Measurement | None] = []
+        # kinematic forward acceleration (Coriolis is ~1e-3 m/s^2, negligible here)
+        a_forward = float((f_n + gravity_n(nav.lat, nav.h)) @ (nav.C_b_n @ C_m_b[:, 1]))
         if cfg.use_attitude_difference:
             meas.append(ms.attitude_measurement(nav.C_b_n, C_dr,
                                                 cfg.attitude_difference_sigma))
         sig_lat, sig_vert = ms.constraint_sigmas(
-            float((C_b_m @ omega_nb_b)[2]), speed, cfg.nhc_lateral_sigma,
-            cfg.nhc_vertical_sigma, cfg.nhc_slip_gain)
+            float((C_b_m @ omega_nb_b)[2]), a_forward, speed, cfg.nhc_lateral_sigma,
+            cfg.nhc_vertical_sigma, cfg.nhc_slip_gain, cfg.nhc_pitch_gain)
         if cfg.use_velocity_difference and self._speed is not None:
             m = ms.velocity_measurement(nav.v_n, C_dr, v_imu_m, speed, C_m_b,
                                         cfg.speed_noise, lever)

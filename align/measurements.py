@@ -198,17 +198,27 @@ def velocity_measurement(
 
 
 def constraint_sigmas(
-    omega_z: float, speed: float, sigma_lateral: float, sigma_vertical: float, slip_gain: float
+    omega_z: float,
+    a_forward: float,
+    speed: float,
+    sigma_lateral: float,
+    sigma_vertical: float,
+    slip_gain: float,
+    pitch_gain: float,
 ) -> tuple[float, float]:
     """How wrong the non-holonomic constraint is now: (lateral, vertical) sigma, m/s.
 
     Real tyres corner with a slip angle: the rear axle slides sideways by about
     ``slip_gain * a_lat * V`` with ``a_lat = omega_z V`` (``slip_gain``, s^2/m, is the rear
     slip angle per lateral acceleration; 0.0037 measured on the project's car, 0.62 deg
-    at 0.3 g). That is added to the straight-line level ``sigma_lateral``.
+    at 0.3 g). The body squats and dives on its suspension under longitudinal
+    acceleration, so the velocity leaves the chassis plane by ``pitch_gain * a_fwd * V``
+    (``pitch_gain``, s^2/m, the pitch per longitudinal acceleration). Each is added to
+    the steady level ``sigma_lateral`` / ``sigma_vertical``.
     """
     turn = slip_gain * abs(omega_z) * speed * speed
-    return math.hypot(sigma_lateral, turn), sigma_vertical
+    squat = pitch_gain * abs(a_forward) * abs(speed)
+    return math.hypot(sigma_lateral, turn), math.hypot(sigma_vertical, squat)
 
 
 def velocity_noise_along_track(

@@ -77,8 +77,9 @@ def run(turn: bool, cfg: AlignerConfig) -> dict[str, float]:
         Phi, Qd = em.discretize(F, G @ Qc @ G.T, dt)
         P = Phi @ P @ Phi.T + Qd
         # the aligner's measurement model: velocity along track, constraint across it
-        sig_lat, sig_vert = ms.constraint_sigmas(yaw_rate, speed, cfg.nhc_lateral_sigma,
-                                                 cfg.nhc_vertical_sigma, cfg.nhc_slip_gain)
+        sig_lat, sig_vert = ms.constraint_sigmas(yaw_rate, acc, speed, cfg.nhc_lateral_sigma,
+                                                 cfg.nhc_vertical_sigma, cfg.nhc_slip_gain,
+                                                 cfg.nhc_pitch_gain)
         vel = ms.velocity_measurement(v_n, C, v_imu_m, radar, C_b_m.T, cfg.speed_noise, lever)
         nhc = ms.nhc_measurement(C, v_n, C_b_m, w_m, r_i, 1.0)
         meas = [

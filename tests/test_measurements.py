@@ -172,9 +172,18 @@ def test_velocity_noise_along_track_only_where_the_sensor_measures() -> None:
 
 
 def test_constraint_sigma_grows_with_lateral_acceleration() -> None:
-    lat0, vert = ms.constraint_sigmas(0.0, 15.0, 0.02, 0.05, 0.004)
-    assert (lat0, vert) == (pytest.approx(0.02), 0.05)
+    lat0, vert = ms.constraint_sigmas(0.0, 0.0, 15.0, 0.02, 0.05, 0.004, 0.0025)
+    assert (lat0, vert) == (pytest.approx(0.02), pytest.approx(0.05))
     # a 0.3 g turn at 12.1 m/s (omega 0.243 rad/s): rear slip ~0.6 deg -> ~0.14 m/s sideways
-    lat, _ = ms.constraint_sigmas(0.243, 12.1, 0.02, 0.05, 0.004)
+    lat, _ = ms.constraint_sigmas(0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)
     assert 0.12 < lat < 0.16
-    assert ms.constraint_sigmas(-0.243, 12.1, 0.02, 0.05, 0.004)[0] == pytest.approx(lat)
+    assert ms.constraint_sigmas(-0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)[0] == \
+        pytest.approx(lat)
+
+
+def test_constraint_sigma_vertical_grows_with_longitudinal_acceleration() -> None:
+    # braking at 0.5 g from 20 m/s: the body dives ~0.7 deg -> ~0.25 m/s out of plane
+    _, vert = ms.constraint_sigmas(0.0, -4.9, 20.0, 0.02, 0.05, 0.0025, 0.0025)
+    assert 0.2 < vert < 0.3
+    assert ms.constraint_sigmas(0.0, 4.9, 20.0, 0.02, 0.05, 0.0025, 0.0025)[1] == \
+        pytest.approx(vert)
