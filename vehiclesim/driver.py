@@ -36,18 +36,26 @@ Events (``scenario.events``)
     limiter, so it reaches the wheels as scripted; ``gust`` is a lateral force on the
     chassis (N, + to the right of the car) with the same smooth edges, returned by
     :meth:`Driver.chassis_force_w`.
+
+Compiled
+    The per-step maths are float kernels compiled by :func:`align._kernels.jit` (numba,
+    or plain Python with ``ALIGN_NUMBA=0``); :meth:`Driver.step` is one kernel call.
+    The public functions below (``speed_control(..., gains)``, ``pulse_shape``, ...)
+    call the same kernels: gains, profile, route curve and events are handed to them as
+    float arrays (``SpeedGains.array``, ``EventSchedule.array``, ...), laid out by the
+    index constants next to each kernel.
 """
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from vehiclesim.route import RoutePath, curvature_breakpoints
+from align._kernels import jit
+from vehiclesim.route import RoutePath, _yaw_kappa_exact, curvature_breakpoints, route_project
 from vehiclesim.scenario import DriverEvent, Route, Scenario, SpeedPoint
 from vehiclesim.truth_types import ChassisState
 from vehiclesim.vehicle import Commands, VehicleParams
@@ -57,48 +65,77 @@ _TWO_PI = 2.0 * math.pi
 UNDERSTEER_DEFAULT_RAD_PER_MPS2 = 0.0021  # see gains_from_params
 
 
+def _frozen_array(obj: object, name: str, value: np.ndarray) -> None:
+    """Set the derived kernel array of a frozen dataclass (read-only: it mirrors the
+    fields it was built from)."""
+    value = np.ascontiguousarray(value, dtype=float)
+    value.flags.writeable = False
+    object.__setattr__(obj, name, value)
+
+
 # -- speed profile ----------------------------------------------------------------------
 
 
 @dataclass(frozen=True, slots=True)
 class SpeedProfile:
     """Knots of a piecewise-linear speed profile: times ``t_s`` (s, strictly increasing)
-    and speeds ``v_mps`` (m/s). Constant before the first and after the last knot."""
+    and speeds ``v_mps`` (m/s). Constant before the first and after the last knot.
+    ``array`` (2, n): the same knots for the kernels (row 0 times, row 1 speeds)."""
 
     t_s: tuple[float, ...]
     v_mps: tuple[float, ...]
+    array: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        _frozen_array(self, "array", np.array((self.t_s, self.v_mps), dtype=float))
 
     @classmethod
     def from_points(cls, points: Sequence[SpeedPoint]) -> SpeedProfile:
         return cls(tuple(p.t_s for p in points), tuple(p.speed_mps for p in points))
 
 
-def _knot_index(profile: SpeedProfile, t: float) -> int:
-    """Index i of the piece [t_i, t_i+1] holding t; -1 before, len-1 after the knots."""
-    return bisect.bisect_right(profile.t_s, t) - 1
+@jit
+def _knot_index(t_k, t):  # type: ignore[no-untyped-def]
+    """Index i of the piece [t_i, t_i+1] of the knot times t_k (n,) holding t; -1
+    before, n-1 after the knots (``bisect_right(t_k, t) - 1``)."""
+    lo, hi = 0, t_k.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if t < t_k[mid]:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo - 1
+
+
+@jit
+def _profile_at(knots, t):  # type: ignore[no-untyped-def]
+    """Target speed (m/s) and its slope (m/s^2) at time t (s) from the profile knots
+    (2, n) (:attr:`SpeedProfile.array`). Outside the knots: the end speed, slope 0; at a
+    knot the slope of the piece that starts there."""
+    t_k, v_k = knots[0], knots[1]
+    n = t_k.shape[0]
+    i = _knot_index(t_k, t)
+    if i < 0:
+        return v_k[0], 0.0
+    if i >= n - 1:
+        return v_k[n - 1], 0.0
+    t0, t1 = t_k[i], t_k[i + 1]
+    v0, v1 = v_k[i], v_k[i + 1]
+    return v0 + (v1 - v0) * (t - t0) / (t1 - t0), (v1 - v0) / (t1 - t0)
 
 
 def speed_target(profile: SpeedProfile, t: float | np.ndarray) -> float | np.ndarray:
     """Target speed (m/s) at time t (s); vectorised for an ndarray of times."""
     if isinstance(t, np.ndarray):
         return np.interp(t, profile.t_s, profile.v_mps)
-    i = _knot_index(profile, t)
-    if i < 0:
-        return profile.v_mps[0]
-    if i >= len(profile.t_s) - 1:
-        return profile.v_mps[-1]
-    t0, t1 = profile.t_s[i], profile.t_s[i + 1]
-    v0, v1 = profile.v_mps[i], profile.v_mps[i + 1]
-    return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+    return _profile_at(profile.array, float(t))[0]
 
 
 def speed_target_accel(profile: SpeedProfile, t: float) -> float:
     """Slope of the target speed (m/s^2) at time t; 0 outside the knots. At a knot the
     slope of the piece that starts there."""
-    i = _knot_index(profile, t)
-    if i < 0 or i >= len(profile.t_s) - 1:
-        return 0.0
-    return (profile.v_mps[i + 1] - profile.v_mps[i]) / (profile.t_s[i + 1] - profile.t_s[i])
+    return _profile_at(profile.array, float(t))[1]
 
 
 def profile_distance(profile: SpeedProfile, t: float | np.ndarray) -> float | np.ndarray:
@@ -122,17 +159,20 @@ def profile_distance(profile: SpeedProfile, t: float | np.ndarray) -> float | np
 # -- route curvature and heading, scalar -----------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, eq=False)
 class PathCurve:
-    """Scalar (pure Python, ~1 us) curvature and heading of a route, for the per-step
-    path: the same piecewise-linear curvature as :class:`RoutePath`
-    (:func:`curvature_breakpoints`), whose vectorised queries cost ~10 us per scalar call.
-    Beyond the ends the curvature is 0 and the heading constant (straight extensions)."""
+    """Scalar curvature and heading of a route for the per-step path: the same
+    piecewise-linear curvature as :class:`RoutePath` (:func:`curvature_breakpoints`),
+    evaluated by the route's compiled ``_yaw_kappa_exact``. Beyond the ends the
+    curvature is 0 and the heading constant (straight extensions).
 
-    s_k: tuple[float, ...]
-    kappa_k: tuple[float, ...]
-    dkds: tuple[float, ...]
-    yaw_k: tuple[float, ...]
+    knots    (n, 4): s_k (m), kappa_k (1/m), dkappa/ds per piece (1/m^2, last row 0),
+             yaw_k (rad, CCW from north), the layout of ``RoutePath``'s breakpoints
+    length_m the last s_k
+    """
+
+    knots: np.ndarray
+    length_m: float
 
     @classmethod
     def from_route(cls, route: Route, yaw0: float) -> PathCurve:
@@ -144,26 +184,17 @@ class PathCurve:
             ds = s_l[i + 1] - s_l[i]
             dkds.append((k_l[i + 1] - k_l[i]) / ds if ds > 0.0 else 0.0)
             yaw_k.append(yaw_k[-1] + 0.5 * (k_l[i] + k_l[i + 1]) * ds)
-        return cls(tuple(s_l), tuple(k_l), tuple(dkds), tuple(yaw_k))
-
-    def _piece(self, s: float) -> int:
-        i = bisect.bisect_right(self.s_k, s) - 1
-        n = len(self.dkds)
-        return 0 if i < 0 else (n - 1 if i >= n else i)
+        knots = np.ascontiguousarray(np.column_stack((s_l, k_l, [*dkds, 0.0], yaw_k)))
+        knots.flags.writeable = False
+        return cls(knots, s_l[-1])
 
     def curvature(self, s: float) -> float:
         """1/m, + left."""
-        if s < 0.0 or s > self.s_k[-1]:
-            return 0.0
-        i = self._piece(s)
-        return self.kappa_k[i] + self.dkds[i] * (s - self.s_k[i])
+        return _yaw_kappa_exact(self.knots, self.length_m, float(s))[1]
 
     def yaw(self, s: float) -> float:
         """Direction of travel, rad, CCW from north (unwrapped)."""
-        s = min(max(s, 0.0), self.s_k[-1])
-        i = self._piece(s)
-        u = s - self.s_k[i]
-        return self.yaw_k[i] + u * (self.kappa_k[i] + 0.5 * self.dkds[i] * u)
+        return _yaw_kappa_exact(self.knots, self.length_m, float(s))[0]
 
 
 # -- gains ------------------------------------------------------------------------------
@@ -175,6 +206,7 @@ class SpeedGains:
 
     The pedal authorities say what a full pedal does on a dry level road: they turn an
     acceleration demand into a pedal fraction and come from the vehicle's parameters.
+    ``array``: the settings in field order, for the kernels (indices ``SG_*``).
     """
 
     kp: float = 1.5  # (m/s^2) per (m/s)
@@ -196,11 +228,22 @@ class SpeedGains:
     tc_slip_start: float = 0.08
     tc_slip_band: float = 0.12
     hold_brake: float = 0.4  # pedal fraction held at standstill
+    array: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        _frozen_array(self, "array", [getattr(self, f.name) for f in fields(self)[:-1]])
+
+
+(SG_KP, SG_KI, SG_INTEG_LIMIT, SG_ACCEL_FULL, SG_POWER_PER_MASS, SG_DECEL_FULL, SG_ROLLING,
+ SG_AERO, SG_COAST_BAND, SG_STOP_SPEED, SG_MAX_ACCEL, SG_MAX_DECEL, SG_TC_START, SG_TC_BAND,
+ SG_HOLD_BRAKE) = range(15)
+N_SG = 15
 
 
 @dataclass(frozen=True, slots=True)
 class SteerGains:
-    """Lateral controller settings (angles are road-wheel angles, rad)."""
+    """Lateral controller settings (angles are road-wheel angles, rad).
+    ``array``: the settings in field order, for the kernels (indices ``TG_*``)."""
 
     wheelbase_m: float = 2.7
     max_steer_rad: float = math.radians(35.0)
@@ -214,26 +257,57 @@ class SteerGains:
     integ_max_offset_m: float = 0.25  # integrate only this close: no windup in transients
     preview_s: float = 0.15  # curvature feedforward taken this far ahead in time
     yaw_rate_damping_s: float = 0.0  # rad of steer per rad/s of yaw-rate error
+    array: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        _frozen_array(self, "array", [getattr(self, f.name) for f in fields(self)[:-1]])
 
 
-# -- pure control laws ------------------------------------------------------------------
+(TG_WHEELBASE, TG_MAX_STEER, TG_MAX_RATE, TG_UNDERSTEER, TG_LOOKAHEAD_MIN, TG_LOOKAHEAD_TIME,
+ TG_ZETA, TG_KI_LAT, TG_INTEG_LIMIT, TG_INTEG_MAX_OFFSET, TG_PREVIEW, TG_YAW_RATE_DAMPING
+ ) = range(12)
+N_TG = 12
+assert len(fields(SpeedGains)) == N_SG + 1 and len(fields(SteerGains)) == N_TG + 1
+
+
+# -- pure control laws (kernels take the gains as their ``array``) ----------------------
+
+
+@jit
+def _driving_resistance(v, g):  # type: ignore[no-untyped-def]
+    av = abs(v)
+    roll = g[SG_ROLLING] * min(av / 0.5, 1.0)  # no rolling resistance at rest
+    return roll + g[SG_AERO] * av * av
 
 
 def driving_resistance(v: float, gains: SpeedGains) -> float:
     """Level-road resistance as a deceleration (m/s^2, >= 0) at forward speed v (m/s)."""
+    return _driving_resistance(float(v), gains.array)
+
+
+@jit
+def _throttle_authority(v, g):  # type: ignore[no-untyped-def]
+    a = g[SG_ACCEL_FULL]
     av = abs(v)
-    roll = gains.rolling_mps2 * min(av / 0.5, 1.0)  # no rolling resistance at rest
-    return roll + gains.aero_per_m * av * av
+    if av * a > g[SG_POWER_PER_MASS]:
+        a = g[SG_POWER_PER_MASS] / av
+    return a
 
 
 def throttle_authority(v: float, gains: SpeedGains) -> float:
     """Acceleration (m/s^2) of full throttle at speed v (m/s), resistance aside: the
     torque limit, or the power limit above the speed where they meet."""
-    a = gains.accel_full_throttle_mps2
-    av = abs(v)
-    if av * a > gains.power_per_mass_w_kg:
-        a = gains.power_per_mass_w_kg / av
-    return a
+    return _throttle_authority(float(v), gains.array)
+
+
+@jit
+def _pedals_from_accel(a_cmd, g, v):  # type: ignore[no-untyped-def]
+    if a_cmd > 0.0:
+        return min(a_cmd / _throttle_authority(v, g), 1.0), 0.0
+    a_brake = -a_cmd - g[SG_COAST_BAND]
+    if a_brake > 0.0:
+        return 0.0, min(a_brake / g[SG_DECEL_FULL], 1.0)
+    return 0.0, 0.0
 
 
 def pedals_from_accel(a_cmd: float, gains: SpeedGains, v: float = 0.0) -> tuple[float, float]:
@@ -241,12 +315,24 @@ def pedals_from_accel(a_cmd: float, gains: SpeedGains, v: float = 0.0) -> tuple[
     includes the resistance, at speed v (m/s): throttle above 0, brake below
     -coast_band, neither between. Continuous in a_cmd, so a demand hovering near zero
     cannot chatter."""
-    if a_cmd > 0.0:
-        return min(a_cmd / throttle_authority(v, gains), 1.0), 0.0
-    a_brake = -a_cmd - gains.coast_band_mps2
-    if a_brake > 0.0:
-        return 0.0, min(a_brake / gains.decel_full_brake_mps2, 1.0)
-    return 0.0, 0.0
+    return _pedals_from_accel(float(a_cmd), gains.array, float(v))
+
+
+@jit
+def _speed_control(v_target, a_target, v, integ, dt, g):  # type: ignore[no-untyped-def]
+    if v_target <= 0.0 and a_target <= 0.0 and abs(v) < g[SG_STOP_SPEED]:
+        return 0.0, g[SG_HOLD_BRAKE], 0.0
+    err = v_target - v
+    a_ff = a_target + _driving_resistance(v, g)
+    a_raw = a_ff + g[SG_KP] * err + g[SG_KI] * integ
+    a_cmd = min(max(a_raw, -g[SG_MAX_DECEL]), g[SG_MAX_ACCEL])
+    throttle, brake = _pedals_from_accel(a_cmd, g, v)
+    saturated_up = (throttle >= 1.0 or a_raw > g[SG_MAX_ACCEL]) and err > 0.0
+    saturated_down = (brake >= 1.0 or a_raw < -g[SG_MAX_DECEL]) and err < 0.0
+    if not (saturated_up or saturated_down):
+        lim = g[SG_INTEG_LIMIT] / g[SG_KI] if g[SG_KI] > 0.0 else 0.0
+        integ = min(max(integ + err * dt, -lim), lim)
+    return throttle, brake, integ
 
 
 def speed_control(
@@ -267,54 +353,61 @@ def speed_control(
     [-max_decel, max_accel]. Anti-windup: the integral is clamped and frozen while the
     demand or the pedal it would push further is saturated.
     """
-    if v_target <= 0.0 and a_target <= 0.0 and abs(v) < gains.stop_speed_mps:
-        return 0.0, gains.hold_brake, 0.0
-    err = v_target - v
-    a_ff = a_target + driving_resistance(v, gains)
-    a_raw = a_ff + gains.kp * err + gains.ki * integ
-    a_cmd = min(max(a_raw, -gains.max_decel_mps2), gains.max_accel_mps2)
-    throttle, brake = pedals_from_accel(a_cmd, gains, v)
-    saturated_up = (throttle >= 1.0 or a_raw > gains.max_accel_mps2) and err > 0.0
-    saturated_down = (brake >= 1.0 or a_raw < -gains.max_decel_mps2) and err < 0.0
-    if not (saturated_up or saturated_down):
-        lim = gains.integ_limit_mps2 / gains.ki if gains.ki > 0.0 else 0.0
-        integ = min(max(integ + err * dt, -lim), lim)
-    return throttle, brake, integ
+    return _speed_control(float(v_target), float(a_target), float(v), float(integ),
+                          float(dt), gains.array)
+
+
+@jit
+def _lookahead_m(v, g):  # type: ignore[no-untyped-def]
+    return max(g[TG_LOOKAHEAD_MIN], g[TG_LOOKAHEAD_TIME] * abs(v))
 
 
 def lookahead_m(v: float, gains: SteerGains) -> float:
     """Speed-scheduled look-ahead distance (m) at forward speed v (m/s)."""
-    return max(gains.lookahead_min_m, gains.lookahead_time_s * abs(v))
+    return _lookahead_m(float(v), gains.array)
+
+
+@jit
+def _steer_feedforward(kappa, v, g):  # type: ignore[no-untyped-def]
+    return math.atan(g[TG_WHEELBASE] * kappa) + g[TG_UNDERSTEER] * v * v * kappa
 
 
 def steer_feedforward(kappa: float, v: float, gains: SteerGains) -> float:
     """Road-wheel angle (rad, + left) that holds path curvature kappa (1/m, + left) at
     speed v: Ackermann ``atan(L kappa)`` plus the understeer allowance ``K_us v^2 kappa``."""
-    return math.atan(gains.wheelbase_m * kappa) + gains.understeer_rad_per_mps2 * v * v * kappa
+    return _steer_feedforward(float(kappa), float(v), gains.array)
+
+
+@jit
+def _steer_feedback(lateral_m, heading_err_rad, v, g):  # type: ignore[no-untyped-def]
+    ld = _lookahead_m(v, g)
+    k_e = g[TG_WHEELBASE] / (ld * ld)
+    k_psi = 2.0 * g[TG_ZETA] * g[TG_WHEELBASE] / ld
+    return k_psi * heading_err_rad - k_e * lateral_m
 
 
 def steer_feedback(lateral_m: float, heading_err_rad: float, v: float, gains: SteerGains) -> float:
     """Feedback road-wheel angle (rad, + left) for a lateral offset (m, + left of the
     route) and a heading error (rad, route yaw minus car yaw, + when the route turns
     left of the car)."""
-    ld = lookahead_m(v, gains)
-    k_e = gains.wheelbase_m / (ld * ld)
-    k_psi = 2.0 * gains.zeta * gains.wheelbase_m / ld
-    return k_psi * heading_err_rad - k_e * lateral_m
+    return _steer_feedback(float(lateral_m), float(heading_err_rad), float(v), gains.array)
 
 
-def rate_limit(previous: float, target: float, max_rate: float, dt: float) -> float:
+@jit
+def rate_limit(previous, target, max_rate, dt):  # type: ignore[no-untyped-def]
     """Move from previous towards target by at most max_rate * dt."""
     step = max_rate * dt
     return min(max(target, previous - step), previous + step)
 
 
-def wrap_angle(a: float) -> float:
+@jit
+def wrap_angle(a):  # type: ignore[no-untyped-def]
     """Angle wrapped to [-pi, pi), rad."""
     return (a + math.pi) % _TWO_PI - math.pi
 
 
-def pulse_shape(t: float, t0: float, duration: float, edge_s: float) -> float:
+@jit
+def pulse_shape(t, t0, duration, edge_s):  # type: ignore[no-untyped-def]
     """Smooth pulse in [0, 1]: 0 outside [t0, t0 + duration], raised-cosine ramps of
     ``edge_s`` (clipped to half the duration) at both ends, 1 between."""
     u = t - t0
@@ -331,17 +424,27 @@ def pulse_shape(t: float, t0: float, duration: float, edge_s: float) -> float:
 
 # -- events -----------------------------------------------------------------------------
 
+EV_THROTTLE, EV_BRAKE, EV_STEER, EV_GUST = 0, 1, 2, 3  # kind codes of EventSchedule.array
+
 
 @dataclass(frozen=True, slots=True)
 class EventSchedule:
     """The scenario's events split by kind, as (t0, duration, magnitude) float tuples
-    sorted by start (steer magnitudes converted to rad)."""
+    sorted by start (steer magnitudes converted to rad). ``array`` (m, 4): all of them
+    as rows (kind code ``EV_*``, t0, duration, magnitude), by kind, in the same order."""
 
     throttle: tuple[tuple[float, float, float], ...] = ()
     brake: tuple[tuple[float, float, float], ...] = ()
     steer: tuple[tuple[float, float, float], ...] = ()
     gust: tuple[tuple[float, float, float], ...] = ()
     edge_s: float = 0.3  # raised-cosine edge of steer pulses and gusts
+    array: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        rows = [(code, *row) for code, kind in ((EV_THROTTLE, self.throttle),
+                                                (EV_BRAKE, self.brake), (EV_STEER, self.steer),
+                                                (EV_GUST, self.gust)) for row in kind]
+        _frozen_array(self, "array", np.array(rows, dtype=float).reshape(len(rows), 4))
 
     @classmethod
     def from_events(cls, events: Sequence[DriverEvent], edge_s: float = 0.3) -> EventSchedule:
@@ -353,34 +456,152 @@ class EventSchedule:
                    edge_s)
 
 
+@jit
+def _pedal_override(events, t):  # type: ignore[no-untyped-def]
+    """(forced, throttle, brake) from the event rows (m, 4) at time t: the first brake
+    event active at t wins, else the first throttle event."""
+    for kind in (EV_BRAKE, EV_THROTTLE):
+        for j in range(events.shape[0]):
+            t0, dur, mag = events[j, 1], events[j, 2], events[j, 3]
+            if events[j, 0] == kind and t0 <= t < t0 + dur:
+                if kind == EV_BRAKE:
+                    return True, 0.0, mag
+                return True, mag, 0.0
+    return False, 0.0, 0.0
+
+
 def pedal_override(schedule: EventSchedule, t: float) -> tuple[float, float] | None:
     """(throttle, brake) forced by a throttle or brake event active at t, else None.
     When both kinds overlap, the brake wins (and the throttle is released)."""
-    for t0, dur, mag in schedule.brake:
-        if t0 <= t < t0 + dur:
-            return 0.0, mag
-    for t0, dur, mag in schedule.throttle:
-        if t0 <= t < t0 + dur:
-            return mag, 0.0
-    return None
+    forced, throttle, brake = _pedal_override(schedule.array, float(t))
+    return (throttle, brake) if forced else None
 
 
-def _pulse_sum(rows: tuple[tuple[float, float, float], ...], t: float, edge_s: float) -> float:
+@jit
+def _pulse_sum(events, kind, t, edge_s):  # type: ignore[no-untyped-def]
+    """Sum of the smooth pulses of the event rows (m, 4) of one kind at time t."""
     total = 0.0
-    for t0, dur, mag in rows:
-        if t0 < t < t0 + dur:
+    for j in range(events.shape[0]):
+        t0, dur, mag = events[j, 1], events[j, 2], events[j, 3]
+        if events[j, 0] == kind and t0 < t < t0 + dur:
             total += mag * pulse_shape(t, t0, dur, edge_s)
     return total
 
 
 def steer_pulse(schedule: EventSchedule, t: float) -> float:
     """Road-wheel angle added by steer events at t, rad (+ left)."""
-    return _pulse_sum(schedule.steer, t, schedule.edge_s)
+    return _pulse_sum(schedule.array, EV_STEER, float(t), schedule.edge_s)
 
 
 def gust_force(schedule: EventSchedule, t: float) -> float:
     """Lateral gust force at t, N (+ to the right of the car)."""
-    return _pulse_sum(schedule.gust, t, schedule.edge_s)
+    return _pulse_sum(schedule.array, EV_GUST, float(t), schedule.edge_s)
+
+
+# -- one control step -------------------------------------------------------------------
+
+# The driver's constant table (params): speed gains, steer gains, scalars, then the
+# profile knots (2, n_p), the route curve knots (n_k, 4) and the event rows (n_e, 4).
+P_SPEED = 0
+P_STEER = N_SG
+(P_DEFAULT_DT, P_EDGE, P_ROUTE_H, P_ROUTE_L, P_CURVE_L, P_N_PROFILE, P_N_KNOTS,
+ P_N_EVENTS) = range(N_SG + N_TG, N_SG + N_TG + 8)
+P_DATA = N_SG + N_TG + 8
+
+# The driver's working array (io): state kept between steps, a projection supplied by
+# the caller, and what the last step decided.
+(IO_S, IO_SPEED_INTEG, IO_LAT_INTEG, IO_STEER_CTRL, IO_T_PREV,  # state; t_prev NaN: none
+ IO_GIVEN, IO_GIVEN_S, IO_GIVEN_LAT,  # IO_GIVEN 1: use (IO_GIVEN_S, IO_GIVEN_LAT) once
+ IO_THROTTLE, IO_BRAKE, IO_STEER, IO_PULSE, IO_V_TARGET, IO_V_FORWARD, IO_LATERAL,
+ IO_HEAD_ERR, IO_OVERRIDDEN) = range(17)
+N_IO = 17
+
+
+@jit
+def driver_step(params, rows, io, t, x, y, yaw, v_forward, yaw_rate,  # type: ignore[no-untyped-def]
+                drive_slip):
+    """One control step (the maths of :meth:`Driver.step`), in place on ``io``.
+
+    params (P_DATA + ...,) the constant table; rows: the route table of
+    :func:`route_project`; io (N_IO,) state in, state and outputs out. Planar state:
+    rear-axle x, y (m, w), yaw (rad, CCW from north), forward speed (m/s), yaw rate
+    (rad/s, + left), the driven wheels' largest slip ratio. Returns False, leaving io
+    untouched, when the route projection from the previous s fails: the caller then
+    supplies one (IO_GIVEN) and calls again.
+    """
+    if io[IO_GIVEN] != 0.0:
+        s, lat = io[IO_GIVEN_S], io[IO_GIVEN_LAT]
+        io[IO_GIVEN] = 0.0
+    else:
+        ok, s, lat, _, _, _ = route_project(rows, params[P_ROUTE_H], params[P_ROUTE_L], x, y,
+                                            io[IO_S])
+        if not ok:
+            return False
+    sg = params[P_SPEED:P_SPEED + N_SG]
+    tg = params[P_STEER:P_STEER + N_TG]
+    n_p, n_k, n_e = int(params[P_N_PROFILE]), int(params[P_N_KNOTS]), int(params[P_N_EVENTS])
+    o = P_DATA
+    profile = params[o:o + 2 * n_p].reshape((2, n_p))
+    o += 2 * n_p
+    knots = params[o:o + 4 * n_k].reshape((n_k, 4))
+    o += 4 * n_k
+    events = params[o:o + 4 * n_e].reshape((n_e, 4))
+    edge_s, curve_l = params[P_EDGE], params[P_CURVE_L]
+
+    t_prev = io[IO_T_PREV]
+    dt = params[P_DEFAULT_DT] if math.isnan(t_prev) else max(t - t_prev, 0.0)
+    io[IO_T_PREV] = t
+
+    # Longitudinal.
+    v_t, a_t = _profile_at(profile, t)
+    forced, throttle, brake = _pedal_override(events, t)
+    if not forced:  # else the integrator stays frozen
+        throttle, brake, io[IO_SPEED_INTEG] = _speed_control(v_t, a_t, v_forward,
+                                                             io[IO_SPEED_INTEG], dt, sg)
+        tc0 = sg[SG_TC_START]
+        if drive_slip > tc0 and throttle > 0.0:
+            throttle *= max(0.0, 1.0 - (drive_slip - tc0) / sg[SG_TC_BAND])
+
+    # Lateral.
+    io[IO_S] = s
+    yaw_s, kappa_s = _yaw_kappa_exact(knots, curve_l, s)
+    head_err = wrap_angle(yaw_s - yaw)
+    kappa_ff = _yaw_kappa_exact(knots, curve_l, s + tg[TG_PREVIEW] * max(v_forward, 0.0))[1]
+    v = max(v_forward, 0.0)
+    if abs(lat) < tg[TG_INTEG_MAX_OFFSET] and v > 1.0:
+        lim = tg[TG_INTEG_LIMIT] / tg[TG_KI_LAT] if tg[TG_KI_LAT] > 0.0 else 0.0
+        io[IO_LAT_INTEG] = min(max(io[IO_LAT_INTEG] + lat * dt, -lim), lim)
+    delta = (
+        _steer_feedforward(kappa_ff, v, tg)
+        + _steer_feedback(lat, head_err, v, tg)
+        - tg[TG_KI_LAT] * io[IO_LAT_INTEG]
+        - tg[TG_YAW_RATE_DAMPING] * (yaw_rate - v * kappa_s)
+    )
+    max_steer = tg[TG_MAX_STEER]
+    delta = min(max(delta, -max_steer), max_steer)
+    io[IO_STEER_CTRL] = rate_limit(io[IO_STEER_CTRL], delta, tg[TG_MAX_RATE], dt)
+    pulse = _pulse_sum(events, EV_STEER, t, edge_s)
+    steer = io[IO_STEER_CTRL] + pulse
+    steer = min(max(steer, -max_steer), max_steer)
+
+    io[IO_THROTTLE], io[IO_BRAKE], io[IO_STEER], io[IO_PULSE] = throttle, brake, steer, pulse
+    io[IO_V_TARGET], io[IO_V_FORWARD], io[IO_LATERAL] = v_t, v_forward, lat
+    io[IO_HEAD_ERR], io[IO_OVERRIDDEN] = head_err, 1.0 if forced else 0.0
+    return True
+
+
+@jit
+def driver_commands(params, rows, io, t, C_m_w, v_w, omega_wm_m, p_w,  # type: ignore[no-untyped-def]
+                    slip_ratio):
+    """:func:`driver_step` from the chassis truth (the arrays of a ChassisState):
+    forward speed along y_m, yaw rate about the world vertical, heading from C_m_w, the
+    rear (driven) wheels' slip. Returns (ok, throttle, brake, steer)."""
+    c01, c11, c21 = C_m_w[0, 1], C_m_w[1, 1], C_m_w[2, 1]
+    v_forward = v_w[0] * c01 + v_w[1] * c11 + v_w[2] * c21
+    yaw_rate = C_m_w[2, 0] * omega_wm_m[0] + c21 * omega_wm_m[1] + C_m_w[2, 2] * omega_wm_m[2]
+    ok = driver_step(params, rows, io, t, p_w[0], p_w[1], math.atan2(-c01, c11), v_forward,
+                     yaw_rate, max(slip_ratio[3], slip_ratio[2]))
+    return ok, io[IO_THROTTLE], io[IO_BRAKE], io[IO_STEER]
 
 
 # -- the stateful shell -----------------------------------------------------------------
@@ -438,12 +659,34 @@ class DriverOutput:
     overridden: bool = False
 
 
-@dataclass(slots=True)
+def _driver_params(route: RoutePath, curve: PathCurve, profile: SpeedProfile,
+                   schedule: EventSchedule, speed_gains: SpeedGains, steer_gains: SteerGains,
+                   default_dt: float) -> np.ndarray:
+    """The constant table of :func:`driver_step` (layout: the ``P_*`` indices)."""
+    data = (profile.array.ravel(), curve.knots.ravel(), schedule.array.ravel())
+    params = np.empty(P_DATA + sum(d.size for d in data))
+    params[P_SPEED:P_SPEED + N_SG] = speed_gains.array
+    params[P_STEER:P_STEER + N_TG] = steer_gains.array
+    params[P_DEFAULT_DT], params[P_EDGE] = default_dt, schedule.edge_s
+    params[P_ROUTE_H], params[P_ROUTE_L] = route.spacing_m, route.length_m
+    params[P_CURVE_L] = curve.length_m
+    params[P_N_PROFILE] = profile.array.shape[1]
+    params[P_N_KNOTS] = curve.knots.shape[0]
+    params[P_N_EVENTS] = schedule.array.shape[0]
+    params[P_DATA:] = np.concatenate(data)
+    params.flags.writeable = False
+    return params
+
+
+@dataclass(frozen=True, slots=True, eq=False)
 class Driver:
     """Follows the route and the speed profile; applies the scheduled events.
 
     Call :meth:`commands` once per physics step with increasing t (s; t < 0 during
     settling, when the brake is held), and :meth:`chassis_force_w` for the gust force.
+    Each step is one call of the compiled :func:`driver_step` on the constant table
+    built here from the fields (frozen: they cannot drift from it) and the working
+    array holding the state; :attr:`state` and :attr:`last` read it back.
     """
 
     route: RoutePath
@@ -453,8 +696,15 @@ class Driver:
     speed_gains: SpeedGains = SpeedGains()
     steer_gains: SteerGains = SteerGains()
     default_dt: float = 1.0 / 400.0
-    state: DriverState = field(default_factory=DriverState)
-    last: DriverOutput = field(default_factory=DriverOutput)
+    _params: np.ndarray = field(init=False, repr=False, compare=False)
+    _io: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_params", _driver_params(
+            self.route, self.curve, self.profile, self.schedule, self.speed_gains,
+            self.steer_gains, self.default_dt))
+        object.__setattr__(self, "_io", np.zeros(N_IO))
+        self.reset()
 
     @classmethod
     def from_scenario(
@@ -477,7 +727,31 @@ class Driver:
         )
 
     def reset(self) -> None:
-        self.state = DriverState()
+        self._io[:] = 0.0
+        self._io[IO_T_PREV] = math.nan
+
+    @property
+    def state(self) -> DriverState:
+        """A copy of what the driver remembers between steps."""
+        io = self._io.tolist()
+        t_prev = io[IO_T_PREV]
+        return DriverState(io[IO_S], io[IO_SPEED_INTEG], io[IO_LAT_INTEG], io[IO_STEER_CTRL],
+                           None if math.isnan(t_prev) else t_prev)
+
+    @property
+    def last(self) -> DriverOutput:
+        """What the last step decided (a copy)."""
+        io = self._io.tolist()
+        return DriverOutput(io[IO_THROTTLE], io[IO_BRAKE], io[IO_STEER], io[IO_PULSE],
+                            io[IO_V_TARGET], io[IO_V_FORWARD], io[IO_S], io[IO_LATERAL],
+                            io[IO_HEAD_ERR], io[IO_OVERRIDDEN] != 0.0)
+
+    def _give_projection(self, x: float, y: float) -> None:
+        """The general route projection for the next step, when Newton from the
+        previous s failed."""
+        s, lat = self.route.project(np.array((x, y)))
+        io = self._io
+        io[IO_GIVEN], io[IO_GIVEN_S], io[IO_GIVEN_LAT] = 1.0, s, lat
 
     def step(
         self,
@@ -492,72 +766,28 @@ class Driver:
         """One control step from a planar state: rear-axle position x, y (m, w), yaw
         (rad, CCW from north), forward speed (m/s), yaw rate (rad/s, + left), and the
         largest slip ratio of the driven wheels (for the traction control)."""
-        st = self.state
-        dt = self.default_dt if st.t_prev is None else max(t - st.t_prev, 0.0)
-        st.t_prev = t
-        sg, tg = self.speed_gains, self.steer_gains
-
-        # Longitudinal.
-        v_t = speed_target(self.profile, t)
-        a_t = speed_target_accel(self.profile, t)
-        forced = pedal_override(self.schedule, t)
-        if forced is None:
-            throttle, brake, st.speed_integ_m = speed_control(
-                v_t, a_t, v_forward, st.speed_integ_m, dt, sg
-            )
-            if drive_slip > sg.tc_slip_start and throttle > 0.0:
-                throttle *= max(0.0, 1.0 - (drive_slip - sg.tc_slip_start) / sg.tc_slip_band)
-        else:
-            throttle, brake = forced  # the integrator stays frozen
-
-        # Lateral.
-        proj = self.route.project_xy(x, y, st.s_m)
-        s, lat = proj if proj is not None else self.route.project(np.array((x, y)))
-        st.s_m = s
-        curve = self.curve
-        head_err = wrap_angle(curve.yaw(s) - yaw)
-        kappa_ff = curve.curvature(s + tg.preview_s * max(v_forward, 0.0))
-        v = max(v_forward, 0.0)
-        if abs(lat) < tg.integ_max_offset_m and v > 1.0:
-            lim = tg.integ_limit_rad / tg.ki_lat if tg.ki_lat > 0.0 else 0.0
-            st.lat_integ_ms = min(max(st.lat_integ_ms + lat * dt, -lim), lim)
-        delta = (
-            steer_feedforward(kappa_ff, v, tg)
-            + steer_feedback(lat, head_err, v, tg)
-            - tg.ki_lat * st.lat_integ_ms
-            - tg.yaw_rate_damping_s * (yaw_rate - v * curve.curvature(s))
-        )
-        delta = min(max(delta, -tg.max_steer_rad), tg.max_steer_rad)
-        st.steer_rad = rate_limit(st.steer_rad, delta, tg.max_rate_rad_s, dt)
-        pulse = steer_pulse(self.schedule, t)
-        steer = st.steer_rad + pulse
-        steer = min(max(steer, -tg.max_steer_rad), tg.max_steer_rad)
-
-        out = self.last
-        out.throttle, out.brake, out.steer_rad, out.steer_pulse_rad = throttle, brake, steer, pulse
-        out.v_target, out.v_forward, out.s_m, out.lateral_m = v_t, v_forward, s, lat
-        out.heading_err_rad, out.overridden = head_err, forced is not None
-        return out
+        args = (self._params, self.route.table, self._io, float(t), float(x), float(y),
+                float(yaw), float(v_forward), float(yaw_rate), float(drive_slip))
+        if not driver_step(*args):
+            self._give_projection(x, y)
+            driver_step(*args)
+        return self.last
 
     def commands(self, t: float, chassis: ChassisState) -> Commands:
         """Pedals and steering for this physics step from the chassis truth."""
-        # tolist(): Python floats, several times cheaper than numpy scalar indexing.
-        (_, c01, _), (_, c11, _), (c20, c21, c22) = chassis.C_m_w.tolist()
-        ve, vn, vu = chassis.v_w.tolist()
-        wx, wy, wz = chassis.omega_wm_m.tolist()
-        x, y, _ = chassis.p_w.tolist()
-        v_forward = ve * c01 + vn * c11 + vu * c21  # along y_m
-        yaw_rate = c20 * wx + c21 * wy + c22 * wz  # about the world vertical
-        _, _, sr_rl, sr_rr = chassis.wheels.slip_ratio.tolist()  # rear-wheel drive
-        out = self.step(
-            t, x, y, math.atan2(-c01, c11), v_forward, yaw_rate, max(sr_rr, sr_rl)
-        )
-        return Commands(throttle=out.throttle, brake=out.brake, steer=out.steer_rad)
+        args = (self._params, self.route.table, self._io, t, chassis.C_m_w, chassis.v_w,
+                chassis.omega_wm_m, chassis.p_w, chassis.wheels.slip_ratio)
+        ok, throttle, brake, steer = driver_commands(*args)
+        if not ok:
+            p = chassis.p_w
+            self._give_projection(float(p[0]), float(p[1]))
+            ok, throttle, brake, steer = driver_commands(*args)
+        return Commands(throttle, brake, steer)
 
     def chassis_force_w(self, t: float, chassis: ChassisState) -> np.ndarray:
         """Gust force on the chassis, world frame, N, shape (3,): horizontal, along the
         car's right axis (+ magnitude pushes to the right)."""
-        f = gust_force(self.schedule, t)
+        f = _pulse_sum(self.schedule.array, EV_GUST, t, self.schedule.edge_s)
         if f == 0.0:
             return np.zeros(3)
         C = chassis.C_m_w
