@@ -8,12 +8,16 @@ import math
 import numpy as np
 import pytest
 
+import align._kernels as kernels
+import vehiclesim.driver as driver_mod
 from vehiclesim.driver import (
     Driver,
+    EventSchedule,
     PathCurve,
     SpeedGains,
     SpeedProfile,
     SteerGains,
+    gust_force,
     pedal_override,
     pedals_from_accel,
     profile_distance,
@@ -384,3 +388,156 @@ def test_traction_control_fades_the_throttle_with_drive_slip() -> None:
     full = throttles[0]
     assert full > 0.0
     np.testing.assert_allclose(throttles, [full, full, 0.5 * full, 0.0, 0.0], atol=1e-12)
+
+
+
+# -- the compiled kernels -------------------------------------------------------------
+
+needs_numba = pytest.mark.skipif(not kernels.ENABLED,
+                                 reason="kernels not compiled (ALIGN_NUMBA=0 or no numba)")
+
+
+def _python_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Swap every compiled kernel the driver module calls (its own and the route's it
+    imports) for its Python source: the driver then runs interpreted."""
+    for name, obj in list(vars(driver_mod).items()):
+        if hasattr(obj, "py_func"):
+            monkeypatch.setattr(driver_mod, name, obj.py_func)
+    assert not hasattr(driver_mod.driver_commands, "py_func")
+
+
+@needs_numba
+def test_compiled_control_laws_match_their_python_source() -> None:
+    rng = np.random.default_rng(7)
+    sg, tg = SpeedGains().array, SteerGains(understeer_rad_per_mps2=0.002).array
+    events = EventSchedule(throttle=((1.0, 2.0, 0.7),), brake=((2.5, 1.0, 0.4),),
+                           steer=((1.5, 1.0, 0.05), (2.0, 0.8, -0.02)),
+                           gust=((0.5, 3.0, 900.0),)).array
+    cases = [
+        (driver_mod._speed_control, lambda: (rng.uniform(-1, 20), rng.uniform(-2, 2),
+                                             rng.uniform(-1, 20), rng.uniform(-5, 5),
+                                             rng.uniform(0, 0.01), sg)),
+        (driver_mod._pedals_from_accel, lambda: (rng.uniform(-12, 8), sg, rng.uniform(-5, 40))),
+        (driver_mod._steer_feedforward, lambda: (rng.uniform(-0.05, 0.05), rng.uniform(0, 30),
+                                                 tg)),
+        (driver_mod._steer_feedback, lambda: (rng.uniform(-3, 3), rng.uniform(-0.5, 0.5),
+                                              rng.uniform(-2, 30), tg)),
+        (driver_mod._profile_at, lambda: (PROFILE.array, rng.uniform(-5, 45))),
+        (driver_mod._pedal_override, lambda: (events, rng.uniform(0, 4))),
+        (driver_mod._pulse_sum, lambda: (events, float(rng.integers(0, 4)), rng.uniform(0, 4),
+                                         0.3)),
+        (pulse_shape, lambda: (rng.uniform(-1, 3), 0.0, 2.0, rng.uniform(0, 1.5))),
+        (driver_mod.wrap_angle, lambda: (rng.uniform(-20, 20),)),
+        (rate_limit, lambda: (rng.uniform(-1, 1), rng.uniform(-1, 1), 0.5, rng.uniform(0, 0.1))),
+    ]
+    for kernel, draw in cases:
+        for _ in range(300):
+            args = draw()
+            compiled = np.atleast_1d(np.asarray(kernel(*args), dtype=float))
+            python = np.atleast_1d(np.asarray(kernel.py_func(*args), dtype=float))
+            # 1e-12: the same source, compiled without fast-math; only libm may differ.
+            np.testing.assert_allclose(compiled, python, rtol=1e-12, atol=1e-12,
+                                       err_msg=kernel.__name__)
+
+
+@needs_numba
+def test_compiled_driver_matches_its_python_source_on_the_kinematic_car(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    events = [
+        {"t_s": 12.0, "duration_s": 1.0, "kind": "throttle", "magnitude": 0.6},
+        {"t_s": 15.0, "duration_s": 1.0, "kind": "brake", "magnitude": 0.5},
+        {"t_s": 17.0, "duration_s": 1.5, "kind": "steer", "magnitude": -2.0},
+    ]
+    sc = _scenario(TURN, [(0.0, 0.0), (8.0, 10.0), (25.0, 10.0), (30.0, 0.0), (32.0, 0.0)],
+                   events, origin={"heading_deg": 45.0})
+    compiled, _ = _simulate(sc, start_offset_m=0.3)
+    _python_path(monkeypatch)
+    python, _ = _simulate(sc, start_offset_m=0.3)
+    # Every output of every step; 1e-12: the same source (the loop would amplify a
+    # wrong branch or formula far beyond that).
+    np.testing.assert_allclose(compiled, python, rtol=1e-12, atol=1e-12)
+
+
+def test_projection_fallback_when_newton_from_the_previous_s_fails() -> None:
+    # A point at the centre of the 90-degree turn has no unique foot point: Newton from
+    # the previous s gives up and the driver takes the route's global search.
+    sc = _scenario(TURN, [(0.0, 5.0), (10.0, 5.0)])
+    route = RoutePath.from_scenario(sc.route, 0.0)
+    driver = Driver.from_scenario(sc, route, speed_gains=SpeedGains(), steer_gains=SteerGains())
+    s_mid = 80.0 + 60.0
+    radius = 120.0 / (math.pi / 2)
+    x, y = route.point(s_mid) + radius * np.array((-math.cos(route.yaw(s_mid)),
+                                                    -math.sin(route.yaw(s_mid))))
+    assert route.project_xy(float(x), float(y), 0.0) is None
+    out = driver.step(1.0, float(x), float(y), 0.0, 5.0)
+    s, lat = route.project(np.array((x, y)))
+    assert (out.s_m, out.lateral_m) == (s, lat)
+    assert driver.state.s_m == s
+    # The next step starts Newton from there again.
+    out = driver.step(1.01, 0.0, 10.0, 0.0, 5.0)
+    assert out.s_m == pytest.approx(10.0, abs=1e-9)
+
+
+def test_gust_force_of_the_stepped_time_equals_the_fresh_one() -> None:
+    sc = _scenario([{"length_m": 400.0}], [(0.0, 10.0), (10.0, 10.0)],
+                   [{"t_s": 2.0, "duration_s": 1.0, "kind": "gust", "magnitude": -1200.0}])
+    route = RoutePath.from_scenario(sc.route, 0.0)
+    driver = Driver.from_scenario(sc, route)
+    chassis = _chassis(0.0, 10.0)
+    for t in np.arange(1.5, 3.5, 0.05):
+        expected = gust_force(driver.schedule, float(t)) * np.array((1.0, 0.0, 0.0))
+        fresh = driver.chassis_force_w(float(t), chassis)  # not the stepped time
+        driver.commands(float(t), chassis)
+        stepped = driver.chassis_force_w(float(t), chassis)
+        assert np.array_equal(fresh, expected) and np.array_equal(stepped, expected)
+    assert gust_force(driver.schedule, 2.5) == -1200.0
+
+
+@needs_numba
+def test_compiled_driver_matches_its_python_source_on_pybullet(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """26 s of the smoke scenario with every event kind on the real car: the compiled
+    and the interpreted driver command the same and leave the car in the same state."""
+    from vehiclesim.scenario import load_scenario
+    from vehiclesim.simulation import PhysicsSim
+
+    doc = load_scenario("smoke").model_dump()
+    doc["events"] = [
+        {"t_s": 11.0, "duration_s": 1.0, "kind": "throttle", "magnitude": 0.6},
+        {"t_s": 14.0, "duration_s": 1.0, "kind": "brake", "magnitude": 0.5},
+        {"t_s": 18.0, "duration_s": 1.5, "kind": "steer", "magnitude": 2.0},
+        {"t_s": 22.0, "duration_s": 1.5, "kind": "gust", "magnitude": 1500.0},
+    ]
+    sc = parse_scenario(doc)
+
+    def run() -> tuple[np.ndarray, np.ndarray]:
+        """Per step: t, throttle, brake, steer, |gust| (N), the applied wrench (6); and
+        the final state."""
+        sim = PhysicsSim(sc)
+        sim.settle()
+        rows = []
+        for _ in range(26 * sc.physics.rate_hz):
+            t = sim.t
+            gust = np.linalg.norm(sim.driver.chassis_force_w(t, sim.state))
+            st = sim.step()
+            c = sim.last_cmd
+            rows.append((t, c.throttle, c.brake, c.steer, gust, *sim.last_wrench_w))
+        sim.close()
+        return np.array(rows), np.concatenate((st.p_w, st.v_w, st.C_m_w.ravel(),
+                                               st.omega_wm_m))
+
+    rows_c, final_c = run()
+    _python_path(monkeypatch)
+    rows_p, final_p = run()
+    # 1e-12 on the commands, 1e-9 relative on the forces and the final state: the same
+    # source; contact physics would amplify any difference in a command far beyond these.
+    np.testing.assert_allclose(rows_c[:, :5], rows_p[:, :5], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(rows_c[:, 5:], rows_p[:, 5:], rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(final_c, final_p, rtol=1e-9, atol=1e-9)
+    # Every event kind acted: pedals forced, the steer pulse and the gust applied.
+    t, throttle, brake, steer, gust = rows_c[:, :5].T
+    assert np.all(throttle[(t >= 11.0) & (t < 12.0)] == 0.6)
+    assert np.all(brake[(t >= 14.0) & (t < 15.0)] == 0.5)
+    assert np.max(steer[(t > 18.3) & (t < 19.2)]) > math.radians(1.5)
+    assert np.max(gust) == pytest.approx(1500.0)
+    assert np.all(gust[(t <= 22.0) | (t >= 23.5)] == 0.0)

@@ -513,8 +513,9 @@ P_DATA = N_SG + N_TG + 8
 (IO_S, IO_SPEED_INTEG, IO_LAT_INTEG, IO_STEER_CTRL, IO_T_PREV,  # state; t_prev NaN: none
  IO_GIVEN, IO_GIVEN_S, IO_GIVEN_LAT,  # IO_GIVEN 1: use (IO_GIVEN_S, IO_GIVEN_LAT) once
  IO_THROTTLE, IO_BRAKE, IO_STEER, IO_PULSE, IO_V_TARGET, IO_V_FORWARD, IO_LATERAL,
- IO_HEAD_ERR, IO_OVERRIDDEN) = range(17)
-N_IO = 17
+ IO_HEAD_ERR, IO_OVERRIDDEN,
+ IO_GUST) = range(18)  # the gust force (N) at t_prev, for chassis_force_w at the same t
+N_IO = 18
 
 
 @jit
@@ -587,6 +588,7 @@ def driver_step(params, rows, io, t, x, y, yaw, v_forward, yaw_rate,  # type: ig
     io[IO_THROTTLE], io[IO_BRAKE], io[IO_STEER], io[IO_PULSE] = throttle, brake, steer, pulse
     io[IO_V_TARGET], io[IO_V_FORWARD], io[IO_LATERAL] = v_t, v_forward, lat
     io[IO_HEAD_ERR], io[IO_OVERRIDDEN] = head_err, 1.0 if forced else 0.0
+    io[IO_GUST] = _pulse_sum(events, EV_GUST, t, edge_s)
     return True
 
 
@@ -787,7 +789,10 @@ class Driver:
     def chassis_force_w(self, t: float, chassis: ChassisState) -> np.ndarray:
         """Gust force on the chassis, world frame, N, shape (3,): horizontal, along the
         car's right axis (+ magnitude pushes to the right)."""
-        f = _pulse_sum(self.schedule.array, EV_GUST, t, self.schedule.edge_s)
+        io = self._io
+        f = io[IO_GUST]
+        if io[IO_T_PREV] != t:  # not the time of the last step
+            f = _pulse_sum(self.schedule.array, EV_GUST, float(t), self.schedule.edge_s)
         if f == 0.0:
             return np.zeros(3)
         C = chassis.C_m_w
