@@ -28,8 +28,9 @@ from align.dead_reckoning import (
     _dr_correct,
     _dr_step,
     _imu_velocity_m_f,
+    imu_velocity_m_from_speed,
 )
-from align.earth import gravity_n, radii
+from align.earth import omega_en_n, omega_ie_n, radii
 from align.kalman import chi2_quantile, correct
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.strapdown import NavState, Strapdown, _exp_skew, _sins_correct, _sins_step
@@ -163,7 +164,11 @@ class AlignerConfig:
     nhc_lateral_sigma: float = 0.02  # m/s
     nhc_vertical_sigma: float = 0.05  # m/s
     nhc_slip_gain: float = 0.004  # s^2/m: rear slip angle per lateral acceleration
-    nhc_pitch_gain: float = 0.0025  # s^2/m: body pitch per longitudinal acceleration
+    nhc_pitch_gain: float = 0.0025  # s^2/m: body pitch per longitudinal force per mass
+    # The frame in which the constraint holds moves a little against the chassis (ride
+    # pitch with the drive force and grade, slip-angle yaw): a random walk on alpha,
+    # rad/sqrt(s), lets the filter follow it instead of blaming the SINS attitude.
+    installation_random_walk: float = 0.0
     baro_noise: float = 0.5
     baro_bias_sigma: float = 0.0  # not a state: added to the baro noise
     r_imu_m: tuple[float, float, float] = (0.0, 1.35, 0.3)
@@ -261,6 +266,7 @@ class Aligner:
         self._gates = {m: chi2_quantile(config.gate_probability, m) for m in (1, 2, 3)}
         self._work = np.zeros((4, em.N_STATES, em.N_STATES))  # scratch of the kernels
         self._lin: tuple = ()  # linearisation of the last _predict, for _update
+        self._rate_b = (0.0, 0.0, 0.0)  # latest IMU body rate, rad/s
 
     # --- input ------------------------------------------------------------------------
 
@@ -320,6 +326,9 @@ class Aligner:
         else:
             # a slowly varying nominal interval (clock jitter) follows the data
             self._imu_dt += 0.01 * (dt - self._imu_dt)
+        # the latest body rate, for lever arms at the update instant (the interval mean
+        # lags body bounce at 1-2 Hz by half an update interval: ~0.02 m/s at 1.35 m)
+        self._rate_b = (ax / dt, ay / dt, az / dt)
         sins, dr = self._sins, self._dr
         _imu_step(sins._s, dr._d, dr._p, self._acc, self._est, ax, ay, az, ux, uy, uz, dt,
                   0.0 if self._speed is None else self._speed)
@@ -352,6 +361,10 @@ class Aligner:
             GQGt = self._G @ np.diag(self._q) @ self._G.T
             Phi, Qd = em.discretize(self._F, GQGt, T)
             self.P = Phi @ self.P @ Phi.T + Qd
+        if cfg.installation_random_walk > 0.0:
+            q = cfg.installation_random_walk**2 * T
+            for i in range(em.ALPHA.start, em.ALPHA.stop):
+                self.P[i, i] += q
         # the scale factor's Markov mean decays over the interval
         self._est[_E_DK] *= math.exp(-T / cfg.scale_factor_tau)
         acc[:] = 0.0
@@ -359,12 +372,20 @@ class Aligner:
 
     def _measurements(self, t: float) -> list[ms.Measurement | None]:
         cfg = self.cfg
-        C_b_m, C_m_b, v_imu_m, lever, omega_nb_b, speed, f_n = self._lin
+        C_b_m, C_m_b, _, _, _, speed, f_n = self._lin
         nav = self._sins.state
+        # velocities are compared at the update instant: lever arms with the latest rate
+        omega_in_n = omega_ie_n(nav.lat) + omega_en_n(nav.lat, nav.h, nav.v_n)
+        omega_nb_b = (np.array(self._rate_b) - self._est[_E_EPS:_E_NABLA]
+                      - nav.C_b_n.T @ omega_in_n)
+        omega_m = C_b_m @ omega_nb_b
+        v_imu_m = imu_velocity_m_from_speed(speed, omega_m, self._r_s, self._r_i)
+        lever = em.lever_arm_alpha_partial(omega_m, self._r_s, self._r_i)
         C_dr = self._dr.state.C_b_n
         meas: list[ms.Measurement | None] = []
-        # kinematic forward acceleration (Coriolis is ~1e-3 m/s^2, negligible here)
-        a_forward = float((f_n + gravity_n(nav.lat, nav.h)) @ (nav.C_b_n @ C_m_b[:, 1]))
+        # the body squats with the drive force: the specific force along the vehicle axis
+        # (acceleration plus the grade's share of gravity), not the kinematic acceleration
+        a_forward = float(f_n @ (nav.C_b_n @ C_m_b[:, 1]))
         if cfg.use_attitude_difference:
             meas.append(ms.attitude_measurement(nav.C_b_n, C_dr,
                                                 cfg.attitude_difference_sigma))

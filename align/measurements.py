@@ -211,10 +211,11 @@ def constraint_sigmas(
     Real tyres corner with a slip angle: the rear axle slides sideways by about
     ``slip_gain * a_lat * V`` with ``a_lat = omega_z V`` (``slip_gain``, s^2/m, is the rear
     slip angle per lateral acceleration; 0.0037 measured on the project's car, 0.62 deg
-    at 0.3 g). The body squats and dives on its suspension under longitudinal
-    acceleration, so the velocity leaves the chassis plane by ``pitch_gain * a_fwd * V``
-    (``pitch_gain``, s^2/m, the pitch per longitudinal acceleration). Each is added to
-    the steady level ``sigma_lateral`` / ``sigma_vertical``.
+    at 0.3 g). The body squats and dives on its suspension with the drive and brake
+    force, so the velocity leaves the chassis plane by ``pitch_gain * a_forward * V``
+    (``a_forward``: specific force along the vehicle axis, m/s^2, i.e. acceleration plus
+    the grade's share of gravity; ``pitch_gain``, s^2/m, the body pitch per unit of it).
+    Each is added to the steady level ``sigma_lateral`` / ``sigma_vertical``.
     """
     turn = slip_gain * abs(omega_z) * speed * speed
     squat = pitch_gain * abs(a_forward) * abs(speed)
