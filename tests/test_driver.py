@@ -541,3 +541,30 @@ def test_compiled_driver_matches_its_python_source_on_pybullet(
     assert np.max(steer[(t > 18.3) & (t < 19.2)]) > math.radians(1.5)
     assert np.max(gust) == pytest.approx(1500.0)
     assert np.all(gust[(t <= 22.0) | (t >= 23.5)] == 0.0)
+
+
+def test_gain_indices_of_the_kernels_name_the_right_fields() -> None:
+    from dataclasses import fields, replace
+
+    d = driver_mod
+    speed = {d.SG_KP: "kp", d.SG_KI: "ki", d.SG_INTEG_LIMIT: "integ_limit_mps2",
+             d.SG_ACCEL_FULL: "accel_full_throttle_mps2",
+             d.SG_POWER_PER_MASS: "power_per_mass_w_kg", d.SG_DECEL_FULL: "decel_full_brake_mps2",
+             d.SG_ROLLING: "rolling_mps2", d.SG_AERO: "aero_per_m",
+             d.SG_COAST_BAND: "coast_band_mps2", d.SG_STOP_SPEED: "stop_speed_mps",
+             d.SG_MAX_ACCEL: "max_accel_mps2", d.SG_MAX_DECEL: "max_decel_mps2",
+             d.SG_TC_START: "tc_slip_start", d.SG_TC_BAND: "tc_slip_band",
+             d.SG_HOLD_BRAKE: "hold_brake"}
+    steer = {d.TG_WHEELBASE: "wheelbase_m", d.TG_MAX_STEER: "max_steer_rad",
+             d.TG_MAX_RATE: "max_rate_rad_s", d.TG_UNDERSTEER: "understeer_rad_per_mps2",
+             d.TG_LOOKAHEAD_MIN: "lookahead_min_m", d.TG_LOOKAHEAD_TIME: "lookahead_time_s",
+             d.TG_ZETA: "zeta", d.TG_KI_LAT: "ki_lat", d.TG_INTEG_LIMIT: "integ_limit_rad",
+             d.TG_INTEG_MAX_OFFSET: "integ_max_offset_m", d.TG_PREVIEW: "preview_s",
+             d.TG_YAW_RATE_DAMPING: "yaw_rate_damping_s"}
+    for cls, index in ((SpeedGains, speed), (SteerGains, steer)):
+        names = [f.name for f in fields(cls) if f.name != "array"]
+        assert sorted(index) == list(range(len(names)))
+        # Distinct values: each index must read its own field (also after replace()).
+        g = replace(cls(), **{n: 10.0 + k for k, n in enumerate(names)})
+        for i, name in index.items():
+            assert g.array[i] == getattr(g, name), name
