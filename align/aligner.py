@@ -164,7 +164,13 @@ class AlignerConfig:
     nhc_lateral_sigma: float = 0.02  # m/s
     nhc_vertical_sigma: float = 0.05  # m/s
     nhc_slip_gain: float = 0.004  # s^2/m: rear slip angle per lateral acceleration
-    nhc_pitch_gain: float = 0.0025  # s^2/m: body pitch per longitudinal force per mass
+    # Body squat on the suspension: the chassis pitches by gain * a_forward (rad; a_forward
+    # the specific force along the vehicle axis, m/s^2), so the constraint's vertical
+    # velocity is -gain * a_forward * V, removed before the update. A property of the car:
+    # 0.00366 and 0.00361 rad/(m/s^2) fitted to the truth of trajectories 1 and 2 (the
+    # constant 0.6' ride pitch is left to alpha_x). pitch_gain adds the model's uncertainty.
+    nhc_squat_gain: float = 0.0036
+    nhc_pitch_gain: float = 0.001
     # The frame in which the constraint holds moves a little against the chassis (ride
     # pitch with the drive force and grade, slip-angle yaw): a random walk on alpha,
     # rad/sqrt(s), lets the filter follow it instead of blaming the SINS attitude.
@@ -386,6 +392,7 @@ class Aligner:
         # the body squats with the drive force: the specific force along the vehicle axis
         # (acceleration plus the grade's share of gravity), not the kinematic acceleration
         a_forward = float(f_n @ (nav.C_b_n @ C_m_b[:, 1]))
+        v_squat = -cfg.nhc_squat_gain * a_forward * speed  # expected rear-axle v_z in m
         if cfg.use_attitude_difference:
             meas.append(ms.attitude_measurement(nav.C_b_n, C_dr,
                                                 cfg.attitude_difference_sigma))
@@ -396,13 +403,16 @@ class Aligner:
             m = ms.velocity_measurement(nav.v_n, C_dr, v_imu_m, speed, C_m_b,
                                         cfg.speed_noise, lever)
             if m is not None:
-                m = ms.velocity_noise_along_track(m, C_dr @ C_m_b, cfg.speed_noise, sig_lat,
+                C_m_n_dr = C_dr @ C_m_b
+                m = ms.Measurement(m.name, m.z - v_squat * C_m_n_dr[:, 2], m.H, m.R)
+                m = ms.velocity_noise_along_track(m, C_m_n_dr, cfg.speed_noise, sig_lat,
                                                   sig_vert, along_track_only=cfg.use_nhc)
             meas.append(m)
         if cfg.use_nhc:
             m = ms.nhc_measurement(nav.C_b_n, nav.v_n, C_b_m, omega_nb_b, self._r_i, 1.0)
             if m is not None:
-                m = ms.Measurement(m.name, m.z, m.H, np.diag([sig_lat**2, sig_vert**2]))
+                m = ms.Measurement(m.name, m.z - np.array([0.0, v_squat]), m.H,
+                                   np.diag([sig_lat**2, sig_vert**2]))
             meas.append(m)
         if cfg.use_baro and self._baro is not None and t - self._t_baro < 1.0:
             meas.append(ms.baro_measurement(
