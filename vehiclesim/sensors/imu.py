@@ -35,6 +35,7 @@ import numpy as np
 
 from align import earth
 from align.messages import ImuSample
+from align.strapdown import _gravity_f  # the navigator's own gravity: one formula
 from vehiclesim.scenario import Imu as ImuConfig
 from vehiclesim.truth import TruthRow
 
@@ -43,20 +44,9 @@ DEG = math.pi / 180.0
 
 _A = earth.A
 _E2 = earth.E2
-_F = earth.F
 _OMEGA_IE = earth.OMEGA_IE
-_G_EQ = earth.G_EQUATOR
-_K_SOM = earth._K_SOMIGLIANA
-_M_GRAV = earth._M
 
 Vec3 = tuple[float, float, float]
-
-
-def _gravity_f(lat: float, h: float) -> float:
-    """:func:`align.earth.gravity` in plain floats."""
-    s2 = math.sin(lat) ** 2
-    g0 = _G_EQ * (1.0 + _K_SOM * s2) / math.sqrt(1.0 - _E2 * s2)
-    return g0 * (1.0 - 2.0 / _A * (1.0 + _F + _M_GRAV - 2.0 * _F * s2) * h + 3.0 * h * h / (_A * _A))
 
 
 def inverse_strapdown_step_f(
