@@ -521,11 +521,6 @@ def run_scenario(
     return summary
 
 
-def _dk_true(errors: TrueSensorErrors, t: float) -> float | None:
-    """The radar's true scale-factor error at its latest sample."""
-    return errors.radar.dK
-
-
 def _open_recorder(out: Path, scenario: Scenario) -> Any:
     from vehiclesim.recording import Recorder
 

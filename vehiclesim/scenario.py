@@ -9,6 +9,7 @@ allowed range (pydantic does the validation).
 
 from __future__ import annotations
 
+import itertools
 import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
@@ -218,7 +219,7 @@ class Scenario(_Model):
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:
         times = [p.t_s for p in self.speed_profile]
-        if any(b <= a for a, b in zip(times, times[1:])):
+        if any(b <= a for a, b in itertools.pairwise(times)):
             raise ValueError("speed_profile: t_s must be strictly increasing")
         rate = self.physics.rate_hz
         for name in ("imu", "radar", "odometer", "baro"):

@@ -39,8 +39,8 @@ Conventions (DESIGN.md section 3)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
