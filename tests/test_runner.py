@@ -18,7 +18,14 @@ from align.rotations import rotation_matrix_from_rotvec
 from vehiclesim import fake_truth as ft
 from vehiclesim import recording as R
 from vehiclesim.campaign import campaign_statistics, load_variant, run_campaign
-from vehiclesim.runner import ALIGNMENT_COLUMNS, align_log, misalignment_rad, run_scenario
+from vehiclesim.runner import (
+    ALIGNMENT_COLUMNS,
+    ARCMIN,
+    _initial_attitude_sigma,
+    align_log,
+    misalignment_rad,
+    run_scenario,
+)
 from vehiclesim.scenario import load_scenario, with_overrides
 
 DURATION_S = 12.0
@@ -131,3 +138,49 @@ def test_campaign_on_a_short_pybullet_drive(tmp_path: Path) -> None:
     for axis in ("east", "north", "up"):
         assert stats["sigma_mean_arcmin"][axis] > 0
         assert np.isfinite(stats["error_rms_arcmin"][axis])
+
+
+def _static_scenario(duration_s: float = 14.0, coarse_s: float = 6.0):
+    sc = with_overrides(load_scenario("smoke"), duration_s=duration_s)
+    data = sc.model_dump()
+    data["speed_profile"] = [{"t_s": 0.0, "speed_mps": 0.0}, {"t_s": coarse_s, "speed_mps": 0.0},
+                             {"t_s": duration_s, "speed_mps": 8.0}]
+    data["alignment"]["coarse"] = "static"
+    data["alignment"]["coarse_duration_s"] = coarse_s
+    from vehiclesim.scenario import parse_scenario
+
+    return parse_scenario(data)
+
+
+def test_static_coarse_alignment_then_fine_alignment(tmp_path: Path) -> None:
+    sc = _static_scenario()
+    motion = ft.VehicleMotion(forward=ft.Profile(c1=1.0))
+
+    def states():  # at rest for the coarse period, then accelerating straight
+        for s in motion.states(sc.duration_s, sc.physics.rate_hz):
+            t = max(0.0, s.t - 6.0)
+            moved = motion.state(t)
+            yield type(s)(s.t, s.p_w, moved.v_w, moved.C_m_w, moved.omega_wm_m, moved.wheels)
+
+    live = run_scenario(sc, seed=2, out_dir=tmp_path / "live", chassis_source=states(),
+                        record=False)
+    a = _alignment(tmp_path / "live")
+    assert a[0, 0] > 6.0  # the fine alignment starts after the coarse period
+    # the coarse accuracy the filter is started with (level ~ accel bias / g, heading ~
+    # (drift + ARW over 6 s) / (omega_ie cos L), both doubled): within 3 undoubled sigma
+    sigma = np.array(_initial_attitude_sigma(sc)) / 2.0 / ARCMIN
+    assert np.all(np.abs(a[0, 1:4]) < 3.0 * sigma)
+    assert sigma[2] < 60.0  # and that is far better than the 1 deg of the given protocol
+    replay = align_log(tmp_path / "live", tmp_path / "replay", record=False)
+    assert replay["misalignment_error_arcmin"] == pytest.approx(
+        live["misalignment_error_arcmin"], abs=1e-9)
+
+
+def test_static_coarse_needs_the_car_at_rest() -> None:
+    from vehiclesim.scenario import ScenarioError, parse_scenario
+
+    data = load_scenario("smoke").model_dump()
+    data["alignment"]["coarse"] = "static"
+    data["alignment"]["coarse_duration_s"] = 20.0  # smoke moves from t = 0
+    with pytest.raises(ScenarioError, match="at rest"):
+        parse_scenario(data)

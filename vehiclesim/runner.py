@@ -24,7 +24,7 @@ import numpy as np
 
 from align.aligner import Aligner, AlignerConfig, AlignerEstimate
 from align.coarse import perturbed_attitude
-from align.earth import radii
+from align.earth import OMEGA_IE, radii
 from align.logs import CsvStreamWriter, LogWriter, make_metadata, read_sensor_log
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.rotations import quat_from_rotation_matrix, rotvec_from_rotation_matrix
@@ -93,7 +93,7 @@ def aligner_config(scenario: Scenario) -> AlignerConfig:
         speed_rate_hz=float(speed.rate_hz),
         scale_factor_sigma=max(speed.scale_factor_sigma, 1e-5),
         scale_factor_tau=s.radar.scale_factor_correlation_s if not odometer else 1e5,
-        attitude_sigma=tuple(max(abs(x), 0.05) * DEG for x in a.initial_attitude_error_deg),
+        attitude_sigma=_initial_attitude_sigma(scenario),
         position_sigma=max(a.initial_position_error_m, 1.0),
         baro_noise=max(s.baro.noise_m, 0.05),
         baro_bias_sigma=s.baro.bias_sigma_m,
@@ -107,6 +107,25 @@ def aligner_config(scenario: Scenario) -> AlignerConfig:
         update_rate_hz=a.update_rate_hz,
         aiding=a.aiding,
     )
+
+
+def _initial_attitude_sigma(scenario: Scenario) -> tuple[float, float, float]:
+    """E, N, U sigma (rad) of the coarse attitude the fine alignment starts from.
+
+    Given coarse error: its size. Static coarse alignment: its own accuracy, level
+    ~ accelerometer bias / g, heading ~ (gyro drift + ARW over the period) /
+    (omega_ie cos L), doubled for margin -- a 1 deg prior on an 8' heading lets the
+    first few radar-noise innovations tilt the SINS by ~10'.
+    """
+    a, imu = scenario.alignment, scenario.sensors.imu
+    if a.coarse == "given":
+        return tuple(max(abs(x), 0.05) * DEG for x in a.initial_attitude_error_deg)
+    level = 2.0 * max(imu.accel_bias_sigma_g, 1e-5) + 2.0 * imu.accel_vrw_g_per_sqrt_hz / \
+        math.sqrt(a.coarse_duration_s)
+    drift = (max(imu.gyro_bias_sigma_deg_per_h, 1e-3) + imu.gyro_arw_deg_per_sqrt_h
+             * 60.0 / math.sqrt(a.coarse_duration_s)) * DEG / 3600.0
+    heading = 2.0 * drift / (OMEGA_IE * math.cos(math.radians(scenario.origin.lat_deg)))
+    return (level, level, min(heading, math.pi / 2))
 
 
 def coarse_given(scenario: Scenario, row: TruthRow, rng: np.random.Generator) -> NavState:
@@ -128,6 +147,20 @@ def coarse_given(scenario: Scenario, row: TruthRow, rng: np.random.Generator) ->
         lon=row.imu_lon + d_e / ((R_N + row.imu_h) * math.cos(row.imu_lat)),
         h=row.imu_h,
     )
+
+
+def coarse_static(samples: list[ImuSample], origin_deg: dict[str, float]) -> NavState:
+    """The analytic coarse alignment on IMU samples taken at rest (gravity + Earth rate),
+    at rest (v = 0) at the given origin (``lat_deg``, ``lon_deg``, ``h_m``: the position a
+    user would enter); the fine alignment starts at the last sample's time. Used live and
+    on a log, so both start identically."""
+    from align.coarse import coarse_align
+
+    if len(samples) < 2:
+        raise ValueError("static coarse alignment needs at least two IMU samples")
+    lat = math.radians(origin_deg["lat_deg"])
+    return NavState(samples[-1].t, coarse_align(samples, lat), np.zeros(3), lat,
+                    math.radians(origin_deg["lon_deg"]), float(origin_deg["h_m"]))
 
 
 def local_xy(lat: float, lon: float, h: float, origin: tuple[float, float, float]) -> np.ndarray:
@@ -455,6 +488,9 @@ def run_scenario(
     s_travelled = 0.0
     logs: LogWriter | None = None
     session: AlignmentSession | None = None
+    static = scenario.alignment.coarse == "static"
+    coarse_imu: list[ImuSample] = []
+    nav0: NavState | None = None
     was_airborne = False
     slipping = False
     pose_every = max(1, scenario.physics.rate_hz // 25)
@@ -462,23 +498,36 @@ def run_scenario(
     try:
         for k, (row, p_w, C_m_w) in enumerate(rows):
             t = row.t
-            if session is None:
-                # t = 0: the coarse alignment hands over to the fine alignment
-                nav0 = coarse_given(scenario, row, np.random.default_rng(ss_align))
+            if logs is None:
+                if not static:
+                    nav0 = coarse_given(scenario, row, np.random.default_rng(ss_align))
                 meta = make_metadata(
                     scenario.name, s.imu.rate_hz, s.imu.lever_arm_m, s.radar.rate_hz,
                     s.radar.lever_arm_m, s.odometer.rate_hz, s.baro.rate_hz,
                     o.lat_deg, o.lon_deg, o.h_m, seed=seed, ideal_sensors=suite.ideal,
-                    initial_nav=nav_to_dict(nav0), aligner_config=asdict(config),
+                    aligner_config=asdict(config), coarse_s=scenario.alignment.coarse_duration_s,
+                    **({} if nav0 is None else {"initial_nav": nav_to_dict(nav0)}),
                 )
                 logs = LogWriter(out, meta)
+            messages = suite.step(None, row)
+            imu_step = False
+            for msg in messages:
+                logs.write(msg)
+                imu_step |= isinstance(msg, ImuSample)
+            if imu_step:
+                logs.write_truth(sensor_log_truth_values(row))
+            if session is None:
+                if nav0 is None:  # static coarse alignment: collect until the period ends
+                    coarse_imu.extend(m for m in messages if isinstance(m, ImuSample))
+                    if t < scenario.alignment.coarse_duration_s - 1e-9:
+                        continue
+                    nav0 = coarse_static(coarse_imu, meta["origin"])
+                    messages = []  # consumed by the coarse alignment
+                # the coarse alignment hands over to the fine alignment
                 session = AlignmentSession(config, nav0, out, recorder, true_vals,
                                            s.imu.rate_hz, progress, scenario.duration_s)
-            for msg in suite.step(None, row):
-                logs.write(msg)
+            for msg in messages:
                 session.feed(msg)
-            if session.imu_now:
-                logs.write_truth(sensor_log_truth_values(row))
             session.score(t, row.C_b_n, suite.true_errors.radar.dK,
                           local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin), origin)
             if recorder is not None:
@@ -581,8 +630,6 @@ def align_log(
     ``coarse_s`` seconds (the car must stand still then). ``truth.csv``, when present,
     scores the result; without it the errors are null.
     """
-    from align.coarse import coarse_align
-
     messages, meta, truth = read_sensor_log(logdir)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -598,10 +645,7 @@ def align_log(
             raise ValueError(f"{logdir}/log.json: needs 'initial_nav' or 'origin' (lat_deg, "
                              "lon_deg, h_m) to start the navigation")
         coarse_s = float(meta.get("coarse_s", 30.0))
-        lat0 = math.radians(origin_d["lat_deg"])
-        static = [m for m in imu if m.t <= imu[0].t + coarse_s]
-        nav0 = NavState(static[-1].t, coarse_align(static, lat0), np.zeros(3), lat0,
-                        math.radians(origin_d["lon_deg"]), float(origin_d["h_m"]))
+        nav0 = coarse_static([m for m in imu if m.t <= coarse_s + 1e-9], origin_d)
         messages = [m for m in messages if m.t > nav0.t]
     origin = (nav0.lat, nav0.lon, nav0.h)
     if origin_d:

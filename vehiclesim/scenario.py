@@ -221,6 +221,17 @@ class Scenario(_Model):
         times = [p.t_s for p in self.speed_profile]
         if any(b <= a for a, b in itertools.pairwise(times)):
             raise ValueError("speed_profile: t_s must be strictly increasing")
+        a = self.alignment
+        if a.coarse == "static":
+            if a.coarse_duration_s >= self.duration_s:
+                raise ValueError("alignment.coarse_duration_s must be shorter than duration_s")
+            moving = [p for p in self.speed_profile if p.t_s <= a.coarse_duration_s
+                      and p.speed_mps > 0.0]
+            nxt = [p for p in self.speed_profile if p.t_s > a.coarse_duration_s]
+            if moving or not nxt or (self.speed_profile[0].t_s > 0.0):
+                raise ValueError(
+                    "alignment.coarse = 'static' needs the car at rest: speed_profile must "
+                    f"be 0 m/s from t = 0 to coarse_duration_s = {a.coarse_duration_s} s")
         rate = self.physics.rate_hz
         for name in ("imu", "radar", "odometer", "baro"):
             r = getattr(self.sensors, name).rate_hz
