@@ -184,3 +184,35 @@ def test_static_coarse_needs_the_car_at_rest() -> None:
     data["alignment"]["coarse_duration_s"] = 20.0  # smoke moves from t = 0
     with pytest.raises(ScenarioError, match="at rest"):
         parse_scenario(data)
+
+
+def test_faulty_log_is_reported_and_survived(live_run: tuple[Path, dict], tmp_path: Path) -> None:
+    # a log with a NaN row, a duplicated and an out-of-order time stamp, a 0.5 s IMU gap
+    # and a radar spike still aligns; every defect is reported, nothing crashes
+    import shutil
+
+    out, summary = live_run
+    bad = tmp_path / "bad"
+    shutil.copytree(out, bad)
+    lines = (bad / "imu.csv").read_text().splitlines(keepends=True)
+    header, rows = lines[0], lines[1:]
+    rows[500] = rows[500].split(",")[0] + ",nan,0,0,0,0,0\n"
+    rows.insert(800, rows[800])  # duplicate
+    rows[900], rows[901] = rows[901], rows[900]  # out of order
+    del rows[1200:1300]  # a 0.5 s gap
+    (bad / "imu.csv").write_text(header + "".join(rows))
+    radar = (bad / "radar.csv").read_text().splitlines(keepends=True)
+    t, _ = radar[300].split(",")
+    radar[300] = f"{t},250.0\n"  # a spike
+    (bad / "radar.csv").write_text("".join(radar))
+
+    s = align_log(bad, tmp_path / "out", record=False)
+    kinds = " ".join(s["log_issues"])
+    for kind in ("nan", "duplicate", "out_of_order", "gap"):
+        assert kind in kinds, kind
+    assert s["sensor_fault_kinds"].get("speed_spike", 0) >= 1
+    assert s["sensor_fault_kinds"].get("imu_gap", 0) >= 1
+    # the attitude still ends near the clean replay's (the gap is bridged, the rest dropped)
+    for axis in ("east", "north"):
+        assert abs(s["misalignment_error_arcmin"][axis]
+                   - summary["misalignment_error_arcmin"][axis]) < 1.0
