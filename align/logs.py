@@ -365,7 +365,7 @@ def clean_series(
         return data
     finite = np.isfinite(data).all(axis=1)
     for i in np.flatnonzero(~finite)[:50]:
-        cols = [j + 1 for j in np.flatnonzero(~np.isfinite(data[i]))]
+        cols = [int(j) + 1 for j in np.flatnonzero(~np.isfinite(data[i]))]  # 1-based
         issues.append(LogIssue(file, int(i) + 2, "nan", f"non-finite value in column(s) {cols}"))
     n_bad = int((~finite).sum())
     if n_bad > 50:
@@ -380,7 +380,7 @@ def clean_series(
         prev = running[j - 1]
         kind = "duplicate" if t[j] == prev else "out_of_order"
         issues.append(
-            LogIssue(file, int(idx[j]) + 2, kind, f"t = {t[j]!r} after t = {prev!r}; dropped")
+            LogIssue(file, int(idx[j]) + 2, kind, f"t = {float(t[j])!r} after t = {float(prev)!r}; dropped")
         )
     if (~keep).sum() > 50:
         issues.append(LogIssue(file, 0, "out_of_order", f"{int((~keep).sum())} rows dropped"))
@@ -393,7 +393,7 @@ def clean_series(
             issues.append(
                 LogIssue(
                     file, int(idx[j + 1]) + 2, "gap",
-                    f"{dts[j]:.6g} s between t = {out[j, 0]!r} and t = {out[j + 1, 0]!r} "
+                    f"{dts[j]:.6g} s between t = {float(out[j, 0])!r} and t = {float(out[j + 1, 0])!r} "
                     f"(nominal {nominal:.6g} s)",
                 )
             )
