@@ -124,6 +124,8 @@ def test_every_series_in_the_blueprint_is_styled() -> None:
         R.WHEEL_SLIP,
         R.SIDE_SLIP,
         R.REJECTED,
+        R.IMU_RATE,
+        R.IMU_FORCE,
     )
     for entity in R.SERIES:
         assert entity.startswith(groups), entity

@@ -81,6 +81,9 @@ def test_recording_of_a_live_run_reads_back(live_run: tuple[Path, dict]) -> None
     entity = R.misalignment_error("east")
     table = store.reader(index="sim_time", contents=f"/{entity}").to_arrow_table()
     assert table.num_rows == len(_alignment(out))
+    # the raw IMU signals at 25 Hz (every 8th of the 200 Hz samples)
+    imu = store.reader(index="sim_time", contents=f"/{R.IMU_RATE}/z").to_arrow_table()
+    assert imu.num_rows == pytest.approx(25 * DURATION_S, abs=2)
 
 
 def test_log_replay_reproduces_the_live_alignment(live_run: tuple[Path, dict],

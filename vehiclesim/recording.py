@@ -71,6 +71,8 @@ HEIGHT = "plots/height"  # /baro|truth, m
 WHEEL_SLIP = "plots/wheel_slip"  # /<wheel>, slip ratio (-)
 SIDE_SLIP = "plots/side_slip"  # /angle, deg
 REJECTED = "plots/rejected_updates"  # /total, count
+IMU_RATE = "plots/imu_rate"  # /<x|y|z>, deg/s: gyro increments / interval (IMU frame)
+IMU_FORCE = "plots/imu_specific_force"  # /<x|y|z>, m/s^2: accelerometer increments / interval
 
 
 def estimate(group: str, axis: str | None = None) -> str:
@@ -121,6 +123,9 @@ def _series_table() -> dict[str, tuple[str, tuple[int, int, int], float]]:
         s[f"{WHEEL_SLIP}/{w}"] = (f"{w} slip ratio [-]", rgb, 1.0)
     s[f"{SIDE_SLIP}/angle"] = ("side-slip angle [deg]", (150, 60, 200), 1.5)
     s[f"{REJECTED}/total"] = ("rejected updates (total)", (220, 50, 47), 1.5)
+    for a in AXES_XYZ:
+        s[f"{IMU_RATE}/{a}"] = (f"gyro {a} [deg/s]", _AXIS_RGB[a], 1.0)
+        s[f"{IMU_FORCE}/{a}"] = (f"accelerometer {a} [m/s^2]", _AXIS_RGB[a], 1.0)
     return s
 
 
@@ -167,6 +172,8 @@ def default_blueprint() -> rrb.Blueprint:
     )
     signals = rrb.Vertical(
         ts(SPEED, "Speed [m/s]"),
+        ts(IMU_RATE, "IMU angular rate [deg/s]"),
+        ts(IMU_FORCE, "IMU specific force [m/s^2]"),
         ts(HEIGHT, "Height [m]"),
         ts(WHEEL_SLIP, "Wheel slip ratio"),
         ts(SIDE_SLIP, "Side-slip angle [deg]"),

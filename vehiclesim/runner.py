@@ -312,6 +312,8 @@ class AlignmentSession:
         self.progress = progress
         self.duration_s = duration_s
         self.imu_per_output = max(1, round(imu_rate_hz / config.update_rate_hz))
+        self.imu_rate_hz = float(imu_rate_hz)
+        self.imu_per_raw = max(1, round(imu_rate_hz / 25.0))
         self.n_imu = 0
         self.imu_now = False
         self.err: np.ndarray | None = None
@@ -327,6 +329,8 @@ class AlignmentSession:
             a.on_imu(msg)
             self.imu_now = True
             self.n_imu += 1
+            if self.recorder is not None and self.n_imu % self.imu_per_raw == 0:
+                self._record_imu(msg)
         elif isinstance(msg, SpeedSample):
             if msg.source == self.config.aiding:
                 a.on_speed(msg)
@@ -336,6 +340,16 @@ class AlignmentSession:
             a.on_baro(msg)
             if self.recorder is not None:
                 self.recorder.log_scalars(msg.t, {f"{_rec().HEIGHT}/baro": msg.height})
+
+    def _record_imu(self, msg: ImuSample) -> None:
+        """Raw IMU signals at ~25 Hz: increments over the interval / its length."""
+        r = _rec()
+        dt = 1.0 / self.imu_rate_hz
+        rate = np.degrees(np.asarray(msg.dtheta_b)) / dt
+        force = np.asarray(msg.dv_b) / dt
+        values = {f"{r.IMU_RATE}/{ax}": float(rate[i]) for i, ax in enumerate(r.AXES_XYZ)}
+        values.update({f"{r.IMU_FORCE}/{ax}": float(force[i]) for i, ax in enumerate(r.AXES_XYZ)})
+        self.recorder.log_scalars(msg.t, values)
 
     def score(
         self,
