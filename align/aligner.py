@@ -175,6 +175,10 @@ class AlignerConfig:
     # pitch with the drive force and grade, slip-angle yaw): a random walk on alpha,
     # rad/sqrt(s), lets the filter follow it instead of blaming the SINS attitude.
     installation_random_walk: float = 0.0
+    # alpha_y (rotation about the direction of motion) is unobservable: it reaches the
+    # measurements only through small lever-arm terms, which then pick up model errors
+    # (its estimate wandered 6-24' on the paper's trajectories). Off: it is not updated.
+    estimate_alpha_y: bool = False
     baro_noise: float = 0.5
     baro_bias_sigma: float = 0.0  # not a state: added to the baro noise
     r_imu_m: tuple[float, float, float] = (0.0, 1.35, 0.3)
@@ -427,6 +431,8 @@ class Aligner:
         for m in self._measurements(t):
             if m is None:
                 continue
+            if not self.cfg.estimate_alpha_y:
+                m.H[:, em.ALPHA.start + 1] = 0.0
             gate = self._gates.get(m.z.size)
             if _kernels.ENABLED:
                 nis, status = _kernels.joseph_correct(

@@ -219,3 +219,11 @@ def test_faulty_log_is_reported_and_survived(live_run: tuple[Path, dict], tmp_pa
     for axis in ("east", "north"):
         assert abs(s["misalignment_error_arcmin"][axis]
                    - summary["misalignment_error_arcmin"][axis]) < 1.0
+
+
+def test_unobservable_installation_y_is_not_estimated(live_run: tuple[Path, dict]) -> None:
+    _, summary = live_run
+    inst = summary["installation_angle_arcmin"]
+    assert abs(inst["estimate"]["y"]) < 0.01  # never updated
+    assert inst["sigma"]["y"] == pytest.approx(15.0, rel=1e-3)  # stays at its prior
+    assert inst["sigma"]["x"] < 15.0 and inst["sigma"]["z"] < 15.0  # x and z are estimated
