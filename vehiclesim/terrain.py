@@ -633,11 +633,11 @@ class Terrain:
 
     # -- drawing ---------------------------------------------------------------------
 
-    def grid_heights(self, center_xy: np.ndarray, size_m: float, resolution_m: float) -> tuple[
-        np.ndarray, np.ndarray, np.ndarray
+    def _sample_grid(self, center_xy: np.ndarray, size_m: float, resolution_m: float) -> tuple[
+        int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
     ]:
-        """Heights on a square grid: ``(xs (n,), ys (n,), z (n, n))`` with z[i, j] at
-        (xs[j], ys[i]); n = round(size / resolution) + 1 samples per side."""
+        """``(n, xs, ys, xy (n*n, 2), s, lateral, z)`` on a square grid of n samples a side."""
+        center_xy = np.asarray(center_xy, dtype=float)
         n = round(size_m / resolution_m) + 1
         half = 0.5 * (n - 1) * resolution_m
         xs = center_xy[0] - half + resolution_m * np.arange(n)
@@ -646,6 +646,14 @@ class Terrain:
         xy = np.column_stack((X.ravel(), Y.ravel()))
         s, lat, t, kap = self.route_coords(xy)
         z, _ = self._surface(xy, s, lat, t, kap)
+        return n, xs, ys, xy, s, lat, z
+
+    def grid_heights(self, center_xy: np.ndarray, size_m: float, resolution_m: float) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray
+    ]:
+        """Heights on a square grid: ``(xs (n,), ys (n,), z (n, n))`` with z[i, j] at
+        (xs[j], ys[i]); n = round(size / resolution) + 1 samples per side."""
+        n, xs, ys, _, _, _, z = self._sample_grid(center_xy, size_m, resolution_m)
         return xs, ys, z.reshape(n, n)
 
     def mesh(
@@ -657,15 +665,7 @@ class Terrain:
         vertex colours (n*n, 4) uint8 RGBA: ground, road, and friction patches
         (ice light blue, wet dark, gravel brown, snow white).
         """
-        center_xy = np.asarray(center_xy, dtype=float)
-        n = round(size_m / resolution_m) + 1
-        half = 0.5 * (n - 1) * resolution_m
-        xs = center_xy[0] - half + resolution_m * np.arange(n)
-        ys = center_xy[1] - half + resolution_m * np.arange(n)
-        X, Y = np.meshgrid(xs, ys)
-        xy = np.column_stack((X.ravel(), Y.ravel()))
-        s, lat, t, kap = self.route_coords(xy)
-        z, _ = self._surface(xy, s, lat, t, kap)
+        n, _, _, xy, s, lat, z = self._sample_grid(center_xy, size_m, resolution_m)
         vertices = np.column_stack((xy, z)).astype(np.float32)
         i = np.arange(n - 1)
         a = (i[:, None] * n + i[None, :]).ravel()
