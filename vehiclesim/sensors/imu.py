@@ -33,18 +33,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from align import earth
 from align.messages import ImuSample
-from align.strapdown import _gravity_f  # the navigator's own gravity: one formula
+
+# the navigator's own Earth model: one formula for the IMU and the SINS
+from align.strapdown import _gravity_f, _omega_in
 from vehiclesim.scenario import Imu as ImuConfig
 from vehiclesim.truth import TruthRow
 
 G0 = 9.80665  # m/s^2, the "g" of sensor specifications
 DEG = math.pi / 180.0
 
-_A = earth.A
-_E2 = earth.E2
-_OMEGA_IE = earth.OMEGA_IE
 
 Vec3 = tuple[float, float, float]
 
@@ -83,14 +81,7 @@ def inverse_strapdown_step_f(
     ve = 0.5 * (v0[0] + v1[0])
     vn = 0.5 * (v0[1] + v1[1])
     vu = 0.5 * (v0[2] + v1[2])
-    sl = math.sin(lat)
-    cl = math.cos(lat)
-    w2 = 1.0 - _E2 * sl * sl
-    rn = _A / math.sqrt(w2)
-    rmh = rn * (1.0 - _E2) / w2 + h
-    rnh = rn + h
-    wie_n, wie_u = _OMEGA_IE * cl, _OMEGA_IE * sl
-    wen_e, wen_n, wen_u = -vn / rmh, ve / rnh, ve * sl / (cl * rnh)
+    wie_n, wie_u, wen_e, wen_n, wen_u, _, _, _ = _omega_in(lat, h, ve, vn)
 
     # z = C_n_b0 omega_in_n dt
     ie, in_, iu = wen_e * dt, (wie_n + wen_n) * dt, (wie_u + wen_u) * dt

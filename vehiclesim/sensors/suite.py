@@ -99,16 +99,8 @@ class SensorSuite:
         """Messages of this step. ``chassis_state`` is accepted for symmetry with the
         physics loop; everything needed is in ``truth_row`` (built from it)."""
         out: list[ImuSample | SpeedSample | BaroSample] = []
-        m = self.imu.step(truth_row)
-        if m is not None:
-            out.append(m)
-        m = self.radar.step(truth_row)
-        if m is not None:
-            out.append(m)
-        m = self.odometer.step(truth_row)
-        if m is not None:
-            out.append(m)
-        m = self.baro.step(truth_row)
-        if m is not None:
-            out.append(m)
+        for sensor in (self.imu, self.radar, self.odometer, self.baro):
+            m = sensor.step(truth_row)
+            if m is not None:
+                out.append(m)
         return out
