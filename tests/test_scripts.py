@@ -38,7 +38,8 @@ def _cases(tmp: str) -> dict[str, list[str]]:
 
 def test_every_script_has_a_case() -> None:
     have = {p.name for p in SCRIPTS.glob("*.py")}
-    assert have - set(_cases("x")) == {"make_car_urdf.py"}  # tested below, in-process
+    # make_car_urdf runs in-process below; golden_summaries is run by tests/test_golden.py
+    assert have - set(_cases("x")) == {"make_car_urdf.py", "golden_summaries.py"}
 
 
 def _saved_truth(folder: Path) -> None:
