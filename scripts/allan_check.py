@@ -14,12 +14,12 @@ import time
 import numpy as np
 
 from align.messages import ImuSample
-from vehiclesim import fake_truth as ft
+from vehiclesim.truth import analytic as ft
 from vehiclesim.scenario import Radar as RadarConfig
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite, VirtualRadar
 from vehiclesim.sensors.imu import G0
-from vehiclesim.truth import TruthBuilder, TruthRow
+from vehiclesim.truth.builder import TruthBuilder, TruthRow
 
 
 def overlapping_adev(rate: np.ndarray, dt: float, m: int) -> float:

@@ -1,7 +1,7 @@
 """Throughput of the navigation + filter path: Aligner.on_imu on a realistic 600 s stream.
 
 The stream is a live run of an analytic sinusoidal drive (weaving, pitching, rolling,
-changing speed; vehiclesim.fake_truth) through the virtual sensors (IMU 200 Hz, radar
+changing speed; vehiclesim.truth.analytic) through the virtual sensors (IMU 200 Hz, radar
 50 Hz, baro 10 Hz), written once as a sensor log and read back, so every run times the
 same messages. Prints samples/s and microseconds per IMU sample for a clean run, then the
 split (filter predict, filter update, the per-sample path) from a second, instrumented
@@ -29,7 +29,7 @@ from align.strapdown import NavState
 
 def make_log(directory: Path, duration_s: float) -> None:
     """A live run of the sinusoidal analytic drive, sensor log only (no recording)."""
-    from vehiclesim.fake_truth import sinusoidal
+    from vehiclesim.truth.analytic import sinusoidal
     from vehiclesim.runner import run_scenario
     from vehiclesim.scenario import load_scenario, with_overrides
 

@@ -14,7 +14,7 @@ import sys
 import time
 
 from vehiclesim.scenario import load_scenario
-from vehiclesim.simulation import PhysicsSim
+from vehiclesim.physics.simulation import PhysicsSim
 
 
 def main() -> None:

@@ -1,4 +1,4 @@
-"""Cost of recording a synthetic 600 s run with vehiclesim.recording.Recorder.
+"""Cost of recording a synthetic 600 s run with vehiclesim.output.recording.Recorder.
 
 Logs what the runner logs: ~30 scalar series at the filter rate, the car pose and three
 path points at the pose rate, a few events. Prints wall time, rows/s, us per call and
@@ -16,9 +16,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout
-from vehiclesim import recording as R
-
-
+from vehiclesim.output import recording as R
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=600.0, help="simulated s")

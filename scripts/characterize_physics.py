@@ -31,9 +31,9 @@ import numpy as np
 
 from vehiclesim.scenario import Scenario, parse_scenario
 from vehiclesim.sensors.imu import inverse_strapdown_step_f
-from vehiclesim.simulation import PhysicsSim
-from vehiclesim.truth import TruthBuilder
-from vehiclesim.vehicle import Commands, VehicleParams
+from vehiclesim.physics.simulation import PhysicsSim
+from vehiclesim.truth.builder import TruthBuilder
+from vehiclesim.physics.vehicle import Commands, VehicleParams
 
 G = 9.80665  # m/s^2, for "g" in the printout
 PARAMS = VehicleParams()

@@ -13,9 +13,9 @@ import argparse
 import time
 from pathlib import Path
 
-from vehiclesim.consistency import navigation_consistency
+from vehiclesim.analysis.consistency import navigation_consistency
 from vehiclesim.scenario import load_scenario, with_overrides
-from vehiclesim.truth import TruthBuilder, truth_log_from_npz, truth_rows
+from vehiclesim.truth.builder import TruthBuilder, truth_log_from_npz, truth_rows
 
 
 def main() -> None:
@@ -31,7 +31,7 @@ def main() -> None:
     if args.truth is not None:
         rows = (r for r in truth_rows(truth_log_from_npz(args.truth)) if r.t <= sc.duration_s)
     else:
-        from vehiclesim.simulation import PhysicsSim
+        from vehiclesim.physics.simulation import PhysicsSim
 
         sim = PhysicsSim(sc, sc.seed)
         builder = TruthBuilder(sc)

@@ -24,10 +24,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from vehiclesim.driver import SpeedProfile, speed_target
-from vehiclesim.route import RoutePath
+from vehiclesim.physics.driver import SpeedProfile, speed_target
+from vehiclesim.physics.route import RoutePath
 from vehiclesim.scenario import Scenario, load_scenario, with_overrides
-from vehiclesim.simulation import PhysicsSim
+from vehiclesim.physics.simulation import PhysicsSim
 
 SLIP_DEG = 2.0  # side-slip threshold, deg
 SLIP_VLAT = 0.5  # lateral-velocity threshold, m/s
@@ -170,7 +170,7 @@ def main() -> None:
     ap.add_argument("--until", type=float, default=None, help="stop after this many s")
     ap.add_argument("--seed", type=int, default=None)
     args = ap.parse_args()
-    from vehiclesim.vehicle import VehicleParams
+    from vehiclesim.physics.vehicle import VehicleParams
 
     r = VehicleParams().wheel_radius
     for name in args.scenarios:

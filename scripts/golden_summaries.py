@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from vehiclesim import fake_truth as ft
+from vehiclesim.truth import analytic as ft
 from vehiclesim.runner import align_log, run_scenario
 from vehiclesim.scenario import load_scenario, parse_scenario, with_overrides
 

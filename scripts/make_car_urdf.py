@@ -1,8 +1,8 @@
-"""Write assets/car.urdf from the defaults of vehiclesim.vehicle.VehicleParams.
+"""Write assets/car.urdf from the defaults of vehiclesim.physics.vehicle.VehicleParams.
 
 The URDF link frame of the chassis is the m frame (x right, y forward, z up, origin at
 the rear axle centre at static ride height). Wheel links carry visuals only (no
-collision, negligible mass): the raycast model in vehiclesim.vehicle supplies the wheel
+collision, negligible mass): the raycast model in vehiclesim.physics.vehicle supplies the wheel
 physics. Joint origins hold the geometry world.py reads back by name:
 suspension_* origin = hardpoint (strut top), steer_* origin = hardpoint -> wheel centre.
 Run: .venv/bin/python scripts/make_car_urdf.py
@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from vehiclesim.vehicle import VehicleParams
+from vehiclesim.physics.vehicle import VehicleParams
 
 OUT = Path(__file__).resolve().parent.parent / "assets" / "car.urdf"
 LENGTH, WIDTH, HEIGHT = 4.5, 1.8, 1.45  # m, body

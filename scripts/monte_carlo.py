@@ -3,7 +3,7 @@
     .venv/bin/python scripts/monte_carlo.py trajectory1 trajectory2 trajectory3 \
         --seeds 10 --variants full no-nhc no-attitude-diff --root out/mc --workers 2
 
-Prints, per scenario and variant, the statistics of vehiclesim.campaign (arcmin) and
+Prints, per scenario and variant, the statistics of vehiclesim.analysis.campaign (arcmin) and
 writes them to ROOT/statistics.json. Heavy: a 600 s scenario is one PyBullet drive plus
 one replay per seed and variant.
 """
@@ -15,7 +15,7 @@ import json
 import time
 from pathlib import Path
 
-from vehiclesim.campaign import VARIANTS, run_campaign, summarize
+from vehiclesim.analysis.campaign import VARIANTS, run_campaign, summarize
 from vehiclesim.scenario import load_scenario, with_overrides
 
 

@@ -16,7 +16,7 @@ import timeit
 
 import numpy as np
 
-from vehiclesim.vehicle import (
+from vehiclesim.physics.vehicle import (
     Commands,
     Contact,
     VehicleParams,

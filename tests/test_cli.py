@@ -16,7 +16,7 @@ import pytest
 
 from vehiclesim import cli
 from vehiclesim.scenario import scenario_names
-from vehiclesim.summary import (
+from vehiclesim.output.summary import (
     RAD_TO_ARCMIN,
     build_summary,
     steady_state_std,

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import pytest
 
-from vehiclesim.consistency import navigation_consistency
+from vehiclesim.analysis.consistency import navigation_consistency
 from vehiclesim.scenario import load_scenario, with_overrides
-from vehiclesim.simulation import PhysicsSim
-from vehiclesim.truth import TruthBuilder
+from vehiclesim.physics.simulation import PhysicsSim
+from vehiclesim.truth.builder import TruthBuilder
 
 # the thresholds over 600 s; a shorter drive must meet them with margin
 SINS_ATTITUDE_ARCSEC = 10.0

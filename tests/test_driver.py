@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import align._kernels as kernels
-import vehiclesim.driver as driver_mod
-from vehiclesim.driver import (
+import vehiclesim.physics.driver as driver_mod
+from vehiclesim.physics.driver import (
     Driver,
     EventSchedule,
     PathCurve,
@@ -28,9 +28,9 @@ from vehiclesim.driver import (
     speed_target_accel,
     steer_feedforward,
 )
-from vehiclesim.route import RoutePath
+from vehiclesim.physics.route import RoutePath
 from vehiclesim.scenario import parse_scenario
-from vehiclesim.truth_types import ChassisState, WheelState
+from vehiclesim.truth.types import ChassisState, WheelState
 
 G = 9.80665
 
@@ -333,7 +333,7 @@ def test_events_apply_in_their_windows_only() -> None:
 
 def test_from_scenario_holds_the_brake_while_settling_and_returns_commands() -> None:
     from vehiclesim.scenario import load_scenario
-    from vehiclesim.vehicle import Commands, VehicleParams
+    from vehiclesim.physics.vehicle import Commands, VehicleParams
 
     sc = load_scenario("smoke")
     route = RoutePath.from_scenario(sc.route, sc.origin.heading_deg)
@@ -355,7 +355,7 @@ def test_smoke_scenario_on_pybullet_follows_profile_and_route() -> None:
     """16 s of the smoke scenario on the real PyBullet car (acceleration to 10 m/s, then
     a 3 % grade): the same requirements as on the kinematic model."""
     from vehiclesim.scenario import load_scenario
-    from vehiclesim.simulation import PhysicsSim
+    from vehiclesim.physics.simulation import PhysicsSim
 
     sc = load_scenario("smoke")
     sim = PhysicsSim(sc)
@@ -499,7 +499,7 @@ def test_compiled_driver_matches_its_python_source_on_pybullet(
     """26 s of the smoke scenario with every event kind on the real car: the compiled
     and the interpreted driver command the same and leave the car in the same state."""
     from vehiclesim.scenario import load_scenario
-    from vehiclesim.simulation import PhysicsSim
+    from vehiclesim.physics.simulation import PhysicsSim
 
     doc = load_scenario("smoke").model_dump()
     doc["events"] = [

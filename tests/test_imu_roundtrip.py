@@ -17,10 +17,10 @@ import pytest
 from align import earth
 from align.rotations import rotation_matrix_from_rotvec, rotvec_from_rotation_matrix, skew
 from align.strapdown import NavState, Strapdown
-from vehiclesim import fake_truth as ft
+from vehiclesim.truth import analytic as ft
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite
-from vehiclesim.truth import TruthBuilder
+from vehiclesim.truth.builder import TruthBuilder
 
 ATT_TOL_ARCSEC = 10.0  # brief: a few arcsec, far below the arcminute-level alignment errors
 VEL_TOL = 0.02  # m/s, brief

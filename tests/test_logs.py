@@ -16,10 +16,10 @@ from align.logs import (
     read_sensor_log,
 )
 from align.messages import BaroSample, ImuSample, SpeedSample
-from vehiclesim import fake_truth as ft
+from vehiclesim.truth import analytic as ft
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite
-from vehiclesim.truth import TruthBuilder, sensor_log_truth_values
+from vehiclesim.truth.builder import TruthBuilder, sensor_log_truth_values
 
 
 def _write_log(directory, duration_s=1.0):

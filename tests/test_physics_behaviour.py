@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from vehiclesim.scenario import Scenario, parse_scenario
-from vehiclesim.simulation import PhysicsSim
-from vehiclesim.truth import TruthBuilder
-from vehiclesim.truth_types import ChassisState
-from vehiclesim.vehicle import Commands, VehicleParams
+from vehiclesim.physics.simulation import PhysicsSim
+from vehiclesim.truth.builder import TruthBuilder
+from vehiclesim.truth.types import ChassisState
+from vehiclesim.physics.vehicle import Commands, VehicleParams
 
 G = 9.80665
 PARAMS = VehicleParams()

@@ -14,8 +14,7 @@ import pyarrow as pa
 import pytest
 import rerun.chunk as rrc
 
-from vehiclesim import recording as R
-
+from vehiclesim.output import recording as R
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -135,7 +134,7 @@ def test_every_series_in_the_blueprint_is_styled() -> None:
 _WRITER = textwrap.dedent(
     """
     import sys, time
-    from vehiclesim import recording as R
+    from vehiclesim.output import recording as R
     rec = R.Recorder(sys.argv[1], "killed", send_interval_s=0.2)
     t, sent = 0.0, 0
     while True:  # 100 Hz of simulated time; killed from outside

@@ -10,7 +10,7 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from vehiclesim.report import load_run, make_report, read_alignment_csv, run_labels
+from vehiclesim.output.report import load_run, make_report, read_alignment_csv, run_labels
 
 AXES = ("x", "y", "z")
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from vehiclesim.route import RoutePath
+from vehiclesim.physics.route import RoutePath
 from vehiclesim.scenario import Route, RouteSegment
 
 POS_TOL_M = 1e-3  # m: sample interpolation at a curvature step is ~1e-4 m

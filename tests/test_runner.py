@@ -1,6 +1,6 @@
 """The live loop and its replays: the same messages give the same alignment.
 
-Analytic truth (vehiclesim.fake_truth) keeps these fast; one test drives PyBullet briefly
+Analytic truth (vehiclesim.truth.analytic) keeps these fast; one test drives PyBullet briefly
 for the campaign path.
 """
 
@@ -15,9 +15,9 @@ import rerun.chunk as rrc
 
 from align.logs import read_csv
 from align.rotations import rotation_matrix_from_rotvec
-from vehiclesim import fake_truth as ft
-from vehiclesim import recording as R
-from vehiclesim.campaign import campaign_statistics, load_variant, run_campaign
+from vehiclesim.truth import analytic as ft
+from vehiclesim.output import recording as R
+from vehiclesim.analysis.campaign import campaign_statistics, load_variant, run_campaign
 from vehiclesim.runner import (
     ALIGNMENT_COLUMNS,
     ARCMIN,

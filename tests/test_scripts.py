@@ -44,7 +44,7 @@ def test_every_script_has_a_case() -> None:
 
 def _saved_truth(folder: Path) -> None:
     """A short analytic drive's truth_physics.npz, for the scripts that read one."""
-    from vehiclesim import fake_truth as ft
+    from vehiclesim.truth import analytic as ft
     from vehiclesim.runner import run_scenario
     from vehiclesim.scenario import load_scenario, with_overrides
 

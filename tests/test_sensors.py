@@ -10,12 +10,12 @@ import pytest
 
 from align import earth
 from align.messages import BaroSample, ImuSample, SpeedSample
-from vehiclesim import fake_truth as ft
+from vehiclesim.truth import analytic as ft
 from vehiclesim.scenario import Radar as RadarConfig
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite, VirtualRadar
 from vehiclesim.sensors.imu import G0, ImuErrors, NormalStream, apply_imu_errors
-from vehiclesim.truth import TruthBuilder, TruthRow
+from vehiclesim.truth.builder import TruthBuilder, TruthRow
 
 
 def _scenario(**sensors):

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from vehiclesim.scenario import parse_scenario
-from vehiclesim.simulation import PhysicsSim, component_rngs
-from vehiclesim.vehicle import Commands, VehicleParams, static_ride_height
+from vehiclesim.physics.simulation import PhysicsSim, component_rngs
+from vehiclesim.physics.vehicle import Commands, VehicleParams, static_ride_height
 
 
 def _scenario(**terrain) -> object:
@@ -131,7 +131,7 @@ def test_compiled_step_matches_the_numpy_path():
     numpy composition of the same models: the general ray cast without hints (numpy
     surface, bulk projection), wheel_forces, resistance_force_w, per-force torques."""
     from vehiclesim.scenario import Bump, FrictionPatch
-    from vehiclesim.vehicle import Contact, ray_length, resistance_force_w, wheel_forces
+    from vehiclesim.physics.vehicle import Contact, ray_length, resistance_force_w, wheel_forces
 
     sc = _scenario(roughness_rms_m=0.01, cross_slope_percent=2.0,
                    bumps=[Bump(s_m=12.0, height_m=0.05, length_m=3.0)],

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from vehiclesim.route import RoutePath
+from vehiclesim.physics.route import RoutePath
 from vehiclesim.scenario import Bump, FrictionPatch, Grade, Route, RouteSegment
 from vehiclesim.scenario import Terrain as TerrainConfig
-from vehiclesim.terrain import Terrain
+from vehiclesim.physics.terrain import Terrain
 
 ROUTE = Route(segments=[RouteSegment(length_m=80.0), RouteSegment(length_m=120.0, turn_deg=60.0),
                         RouteSegment(length_m=300.0)], transition_m=20.0)
@@ -131,8 +131,8 @@ def test_mesh_shapes_and_patch_colour():
 def test_compiled_kernels_equal_their_python_source():
     """numba's compiled route projection and road ray cast and the same functions run as
     Python agree (ALIGN_NUMBA=0 runs the Python)."""
-    from vehiclesim.route import route_project_many
-    from vehiclesim.terrain import RAY_SIZE, ray_cast_road
+    from vehiclesim.physics.route import route_project_many
+    from vehiclesim.physics.terrain import RAY_SIZE, ray_cast_road
 
     t = _terrain(**{k: v for k, v in FULL.items() if k != "hills_amplitude_m"})
     route = t.route

@@ -11,9 +11,9 @@ from scipy.integrate import solve_ivp
 
 from align import earth
 from align.rotations import rotation_matrix_from_quat
-from vehiclesim import fake_truth as ft
+from vehiclesim.truth import analytic as ft
 from vehiclesim.scenario import parse_scenario
-from vehiclesim.truth import ARCMIN, TruthBuilder, TruthLog
+from vehiclesim.truth.builder import ARCMIN, TruthBuilder, TruthLog
 
 
 def _scenario(**imu):

@@ -1,4 +1,4 @@
-"""Pure-maths tests of vehiclesim.vehicle: tyre curves, steering, wheel spin, and the
+"""Pure-maths tests of vehiclesim.physics.vehicle: tyre curves, steering, wheel spin, and the
 car's behaviour on a rigid rig (a rigid body without roll and pitch on a plane) driven
 by the real wheel_forces. No PyBullet here: the physics-in-the-loop checks live with
 the world."""
@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from vehiclesim.vehicle import (
+from vehiclesim.physics.vehicle import (
     Commands,
     Contact,
     VehicleParams,
@@ -379,7 +379,7 @@ def test_cornering_has_side_slip_and_slides_at_the_limit():
 def test_compiled_wheel_step_equals_its_python_source():
     """numba's compiled wheel_step and the same function run as Python agree (the escape
     hatch ALIGN_NUMBA=0 runs the Python), on random contacts, slips and commands."""
-    from vehiclesim.vehicle import W_SIZE, wheel_step
+    from vehiclesim.physics.vehicle import W_SIZE, wheel_step
 
     py = getattr(wheel_step, "py_func", wheel_step)
     rng = np.random.default_rng(11)

@@ -7,12 +7,12 @@ import pybullet as pb
 import pytest
 
 from align.rotations import C_b_n_from_euler, quat_from_rotation_matrix
-from vehiclesim.route import RoutePath
+from vehiclesim.physics.route import RoutePath
 from vehiclesim.scenario import load_scenario, with_overrides
-from vehiclesim.terrain import Terrain
-from vehiclesim.truth_types import WHEEL_NAMES
-from vehiclesim.vehicle import VehicleParams
-from vehiclesim.world import (
+from vehiclesim.physics.terrain import Terrain
+from vehiclesim.truth.types import WHEEL_NAMES
+from vehiclesim.physics.vehicle import VehicleParams
+from vehiclesim.physics.world import (
     CAR_URDF,
     C_from_quat_xyzw,
     World,
@@ -132,7 +132,7 @@ def test_ground_tile_follows_the_terrain_and_streams(world):
 def test_wrench_equals_the_forces_it_sums(world):
     """One force + one torque about the CoM (apply_wrench, as the physics loop applies
     its forces) moves the car exactly like the forces applied one by one."""
-    from vehiclesim.simulation import wrench_about_com
+    from vehiclesim.physics.simulation import wrench_about_com
 
     rng = np.random.default_rng(2)
     p0 = np.array((0.0, 0.0, 5.0))  # in the air: no ground contact to differ

@@ -6,7 +6,7 @@ w  the PyBullet world frame, x East, y North, z Up (flat, constant gravity); it 
    integrated from the chassis velocity, never read from the flat world.
 The vehicle frame m has its origin at the rear axle centre (midpoint of the rear wheel
 centres at static ride height): lever arms in scenario files are m-frame offsets from
-that point. Only ``vehiclesim.world`` imports pybullet; only ``vehiclesim.recording``
+that point. Only ``vehiclesim.physics.world`` imports pybullet; only ``vehiclesim.output.recording``
 imports rerun.
 """
 

@@ -277,7 +277,7 @@ def _progress(args: argparse.Namespace) -> Progress | None:
 
 def _finish(summary: Mapping[str, Any], out_dir: Path, args: argparse.Namespace) -> None:
     if not args.no_report and (out_dir / "alignment.csv").exists():
-        from vehiclesim.report import make_report
+        from vehiclesim.output.report import make_report
 
         make_report([out_dir], out_dir / "report")
     print(format_results(summary))
@@ -365,7 +365,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     for d in args.dirs:
         if not (d / "alignment.csv").exists():
             raise UsageError(f"argument DIR: {d} has no alignment.csv (not a run folder)")
-    from vehiclesim.report import make_report
+    from vehiclesim.output.report import make_report
 
     for p in make_report(list(args.dirs), args.out):
         print(p)

@@ -31,8 +31,8 @@ from align.rotations import quat_from_rotation_matrix, rotvec_from_rotation_matr
 from align.strapdown import NavState
 from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.suite import SensorSuite, TrueSensorErrors
-from vehiclesim.summary import build_summary, write_json_atomic
-from vehiclesim.truth import (
+from vehiclesim.output.summary import build_summary, write_json_atomic
+from vehiclesim.truth.builder import (
     TruthBuilder,
     TruthLog,
     TruthRow,
@@ -40,7 +40,7 @@ from vehiclesim.truth import (
     truth_log_from_npz,
     truth_rows,
 )
-from vehiclesim.truth_types import WHEEL_NAMES, ChassisState
+from vehiclesim.truth.types import WHEEL_NAMES, ChassisState
 
 DEG = math.pi / 180.0
 ARCMIN = DEG / 60.0
@@ -225,7 +225,7 @@ def alignment_row(
 def _physics_source(scenario: Scenario, seed_seq: np.random.SeedSequence) -> tuple[
     Iterator[ChassisState], Any
 ]:
-    from vehiclesim.simulation import PhysicsSim
+    from vehiclesim.physics.simulation import PhysicsSim
 
     sim = PhysicsSim(scenario, int(seed_seq.generate_state(1)[0]))
     first = sim.settle()
@@ -255,8 +255,7 @@ class _Scalars:
     """Collects the recording's plot values for one filter update (entity -> value)."""
 
     def __init__(self) -> None:
-        from vehiclesim import recording as r
-
+        from vehiclesim.output import recording as r
         self.r = r
 
     def alignment(self, est: AlignerEstimate, err: np.ndarray | None,
@@ -438,8 +437,7 @@ class AlignmentSession:
 
 
 def _rec() -> Any:
-    from vehiclesim import recording
-
+    from vehiclesim.output import recording
     return recording
 
 
@@ -468,7 +466,7 @@ def run_scenario(
     """Run one scenario and return its summary (also written to ``summary.json``).
 
     The truth comes from PyBullet (default), from ``chassis_source`` (an iterable of
-    chassis states, e.g. the analytic sources of :mod:`vehiclesim.fake_truth`, starting
+    chassis states, e.g. the analytic sources of :mod:`vehiclesim.truth.analytic`, starting
     at t = 0 and stepping at the physics rate), or from ``truth_replay``: the
     ``truth_physics.npz`` of an earlier run of the same scenario, replayed through fresh
     sensors (this seed) and the aligner without PyBullet -- how Monte Carlo campaigns
@@ -585,7 +583,7 @@ def run_scenario(
 
 
 def _open_recorder(out: Path, scenario: Scenario) -> Any:
-    from vehiclesim.recording import Recorder
+    from vehiclesim.output.recording import Recorder
 
     rec = Recorder(out / "recording.rrd", "vehiclesim", recording_name=scenario.name)
     # a full-size car body over the m origin (rear axle centre), RFU
@@ -613,8 +611,7 @@ class _TerrainTiles:
 
 
 def _record_truth_signals(recorder: Any, t: float, row: TruthRow) -> None:
-    from vehiclesim import recording as r
-
+    from vehiclesim.output import recording as r
     values = {f"{r.WHEEL_SLIP}/{w}": float(row.wheels.slip_ratio[i])
               for i, w in enumerate(WHEEL_NAMES)}
     values[f"{r.SIDE_SLIP}/angle"] = row.side_slip_deg
@@ -667,7 +664,7 @@ def align_log(
                   float(origin_d["h_m"]))
     recorder = None
     if record:
-        from vehiclesim.recording import Recorder
+        from vehiclesim.output.recording import Recorder
 
         recorder = Recorder(out / "recording.rrd", "vehiclesim",
                             recording_name=f"{meta.get('scenario', 'log')} (replay)")

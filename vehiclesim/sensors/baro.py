@@ -12,7 +12,7 @@ import numpy as np
 from align.messages import BaroSample
 from vehiclesim.scenario import Baro as BaroConfig
 from vehiclesim.sensors.radar import gauss_markov_step
-from vehiclesim.truth import TruthRow
+from vehiclesim.truth.builder import TruthRow
 
 
 class VirtualBaro:

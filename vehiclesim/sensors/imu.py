@@ -38,7 +38,7 @@ from align.messages import ImuSample
 # the navigator's own Earth model: one formula for the IMU and the SINS
 from align.strapdown import _gravity_f, _omega_in
 from vehiclesim.scenario import Imu as ImuConfig
-from vehiclesim.truth import TruthRow
+from vehiclesim.truth.builder import TruthRow
 
 G0 = 9.80665  # m/s^2, the "g" of sensor specifications
 DEG = math.pi / 180.0

@@ -13,8 +13,8 @@ import numpy as np
 
 from align.messages import SpeedSample
 from vehiclesim.scenario import Odometer as OdometerConfig
-from vehiclesim.truth import TruthRow
-from vehiclesim.vehicle import VehicleParams
+from vehiclesim.truth.builder import TruthRow
+from vehiclesim.physics.vehicle import VehicleParams
 
 # the project's car (VehicleParams, checked against the URDF by the world)
 DEFAULT_WHEEL_RADIUS_M = VehicleParams().wheel_radius

@@ -20,7 +20,7 @@ import numpy as np
 
 from align.messages import SpeedSample
 from vehiclesim.scenario import Radar as RadarConfig
-from vehiclesim.truth import TruthRow
+from vehiclesim.truth.builder import TruthRow
 
 
 def gauss_markov_step(x: float, dt: float, sigma: float, tau: float, n: float) -> float:

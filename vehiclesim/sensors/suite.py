@@ -13,8 +13,8 @@ from vehiclesim.sensors.baro import VirtualBaro
 from vehiclesim.sensors.imu import ImuErrors, VirtualImu
 from vehiclesim.sensors.odometer import DEFAULT_WHEEL_RADIUS_M, VirtualOdometer
 from vehiclesim.sensors.radar import VirtualRadar
-from vehiclesim.truth import ARCMIN, C_b_m_from_installation, TruthRow
-from vehiclesim.truth_types import ChassisState
+from vehiclesim.truth.builder import ARCMIN, C_b_m_from_installation, TruthRow
+from vehiclesim.truth.types import ChassisState
 
 SENSOR_NAMES = ("imu", "radar", "odometer", "baro")
 

@@ -22,7 +22,7 @@ from align.messages import ImuSample, SpeedSample
 from align.strapdown import NavState, Strapdown
 from vehiclesim.scenario import Scenario, with_overrides
 from vehiclesim.sensors.suite import SensorSuite
-from vehiclesim.truth import TruthRow
+from vehiclesim.truth.builder import TruthRow
 
 ARCSEC = math.pi / (180.0 * 3600.0)
 

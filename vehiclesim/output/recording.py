@@ -32,7 +32,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from vehiclesim.truth_types import WHEEL_NAMES
+from vehiclesim.truth.types import WHEEL_NAMES
 
 # --- entity paths -----------------------------------------------------------------
 WORLD = "world"

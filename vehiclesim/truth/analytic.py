@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vehiclesim.truth_types import ChassisState, WheelState
-from vehiclesim.vehicle import VehicleParams
+from vehiclesim.truth.types import ChassisState, WheelState
+from vehiclesim.physics.vehicle import VehicleParams
 
 DEG = math.pi / 180.0
 CAR_MASS_KG = 1500.0  # only for the nominal wheel loads

@@ -9,7 +9,7 @@ Per step, everything between two PyBullet calls is one compiled kernel,
 :func:`wheels_step` (hardpoint kinematics, the four terrain ray casts, the wheel model,
 drag): numpy and Python floats cost microseconds per operation on 3-vectors, and the
 physics must run 30x real time. The kernel reuses the module kernels
-(:func:`vehiclesim.terrain.ray_cast_road`, :func:`vehiclesim.vehicle.wheel_step`), so
+(:func:`vehiclesim.physics.terrain.ray_cast_road`, :func:`vehiclesim.physics.vehicle.wheel_step`), so
 the maths exists once; when a ray leaves the fast path the step falls back to
 ``Terrain.ray_cast`` and ``wheel_forces`` (the same maths, numpy around it).
 """
@@ -21,10 +21,10 @@ import time
 import numpy as np
 
 from align._kernels import jit
-from vehiclesim.driver import Driver
-from vehiclesim.route import RoutePath
+from vehiclesim.physics.driver import Driver
+from vehiclesim.physics.route import RoutePath
 from vehiclesim.scenario import Scenario
-from vehiclesim.terrain import (
+from vehiclesim.physics.terrain import (
     RAY_DIST,
     RAY_HIT,
     RAY_MU,
@@ -36,8 +36,8 @@ from vehiclesim.terrain import (
     ray_cast_road,
     ray_outputs,
 )
-from vehiclesim.truth_types import ChassisState, WheelState
-from vehiclesim.vehicle import (
+from vehiclesim.truth.types import ChassisState, WheelState
+from vehiclesim.physics.vehicle import (
     _P_AIR_DENSITY,
     _P_DRAG_AREA,
     W_FORCE,
@@ -53,7 +53,7 @@ from vehiclesim.vehicle import (
     wheel_outputs,
     wheel_step,
 )
-from vehiclesim.world import C_from_quat_xyzw, World
+from vehiclesim.physics.world import C_from_quat_xyzw, World
 
 # Order of the child seeds of the master SeedSequence: append, never reorder.
 SEED_COMPONENTS = ("terrain", "spare")
@@ -69,8 +69,8 @@ def component_rngs(seed: int) -> dict[str, np.random.Generator]:
 # Layout of the chassis buffer filled by chassis_from_com (ChassisState views into it).
 S_P, S_V, S_C, S_OMEGA_M, S_COM, S_V_COM, S_OMEGA_W, S_SIZE = 0, 3, 6, 15, 18, 21, 24, 27
 # Layout of the per-step output of wheels_step.
-O_WHEEL = 0  # (W_SIZE,) vehiclesim.vehicle.wheel_step output
-O_RAY = O_WHEEL + W_SIZE  # (4, RAY_SIZE) vehiclesim.terrain.ray_cast_road output
+O_WHEEL = 0  # (W_SIZE,) vehiclesim.physics.vehicle.wheel_step output
+O_RAY = O_WHEEL + W_SIZE  # (4, RAY_SIZE) vehiclesim.physics.terrain.ray_cast_road output
 O_HP = O_RAY + 4 * RAY_SIZE  # (4, 3) hardpoints, w
 O_V_HP = O_HP + 12  # (4, 3) hardpoint velocities, w
 O_APPLY = O_V_HP + 12  # (5, 6) forces (N) and their points (m), w: the four wheels at
@@ -103,7 +103,7 @@ def wrench_about_com(apply, com_w, out):  # type: ignore[no-untyped-def]
 @jit
 def chassis_from_com(pos, q, v, w, com_m, out):  # type: ignore[no-untyped-def]
     """PyBullet's CoM state -> the m origin's (the maths of
-    :func:`vehiclesim.world.m_origin_from_com`), into ``out`` (S_SIZE,).
+    :func:`vehiclesim.physics.world.m_origin_from_com`), into ``out`` (S_SIZE,).
 
     pos (3,) CoM position m, q (4,) quaternion xyzw (scalar last), v (3,) CoM velocity
     m/s, w (3,) omega_w rad/s (all w); com_m (3,) the CoM in m. ``out`` gets p_w, v_w,

@@ -55,10 +55,10 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from align._kernels import jit
-from vehiclesim.route import RoutePath, _yaw_kappa_exact, curvature_breakpoints, route_project
+from vehiclesim.physics.route import RoutePath, _yaw_kappa_exact, curvature_breakpoints, route_project
 from vehiclesim.scenario import DriverEvent, Route, Scenario, SpeedPoint
-from vehiclesim.truth_types import ChassisState
-from vehiclesim.vehicle import Commands, VehicleParams
+from vehiclesim.truth.types import ChassisState
+from vehiclesim.physics.vehicle import Commands, VehicleParams
 
 G = 9.80665  # m/s^2, only for the resistance feedforward
 _TWO_PI = 2.0 * math.pi

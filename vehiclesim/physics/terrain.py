@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from align._kernels import jit
-from vehiclesim.route import RoutePath, route_project
+from vehiclesim.physics.route import RoutePath, route_project
 from vehiclesim.scenario import Terrain as TerrainConfig
 
 GRADE_RAMP_M = 20.0  # m: longest vertical-curve length at a grade change

@@ -4,8 +4,8 @@ DIRECT mode only. The car is ``assets/car.urdf`` (link frame = the m frame, see
 :mod:`vehiclesim`). Its geometry is read back by link and joint NAME (hardpoints from
 the ``suspension_*`` joint origins, wheel centres from ``steer_*``, the radius from the
 ``wheel_*`` cylinders, mass, CoM and inertia from the chassis link) and checked against
-:class:`vehiclesim.vehicle.VehicleParams`. The wheels are virtual (``vehiclesim.vehicle``
-computes their forces from analytic ray casts against :class:`vehiclesim.terrain.Terrain`),
+:class:`vehiclesim.physics.vehicle.VehicleParams`. The wheels are virtual (``vehiclesim.physics.vehicle``
+computes their forces from analytic ray casts against :class:`vehiclesim.physics.terrain.Terrain`),
 so PyBullet simulates the chassis as ONE rigid body with the URDF's mass, inertia and
 collision box (the 12 wheel joints as a multibody cost 30-60 us per step for nothing),
 with damping 0, and collides that box with the ground only when the suspension bottoms
@@ -33,11 +33,11 @@ import pybullet as pb
 
 from align.earth import gravity
 from vehiclesim.scenario import Scenario
-from vehiclesim.terrain import Terrain
-from vehiclesim.truth_types import WHEEL_NAMES, ChassisState, WheelState
-from vehiclesim.vehicle import VehicleParams, static_ride_height
+from vehiclesim.physics.terrain import Terrain
+from vehiclesim.truth.types import WHEEL_NAMES, ChassisState, WheelState
+from vehiclesim.physics.vehicle import VehicleParams, static_ride_height
 
-CAR_URDF = Path(__file__).resolve().parent.parent / "assets" / "car.urdf"
+CAR_URDF = Path(__file__).resolve().parents[2] / "assets" / "car.urdf"
 TILE_SIZE_M = 160.0  # m, side of the streamed ground tile (81^2 samples, ~13 MB)
 TILE_RESOLUTION_M = 2.0  # m, heightfield grid spacing (chassis collision only)
 TILE_MARGIN_M = 30.0  # m: re-centre when the car is closer than this to the tile edge

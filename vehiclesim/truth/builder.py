@@ -1,6 +1,6 @@
 """Ground truth in the project's conventions, from the physics' chassis states.
 
-:class:`TruthBuilder` turns the stream of :class:`~vehiclesim.truth_types.ChassisState`
+:class:`TruthBuilder` turns the stream of :class:`~vehiclesim.truth.types.ChassisState`
 (one per physics step) into :class:`TruthRow` records; :class:`TruthLog` stores them
 column-wise and writes / reads CSV.
 
@@ -49,7 +49,7 @@ from align import earth
 from align.logs import CsvStreamWriter, LogFormatError, read_csv
 from align.rotations import rotation_matrix_from_rotvec
 from vehiclesim.scenario import Scenario
-from vehiclesim.truth_types import WHEEL_NAMES, ChassisState, WheelState
+from vehiclesim.truth.types import WHEEL_NAMES, ChassisState, WheelState
 
 ARCMIN = math.pi / (180.0 * 60.0)
 SIDE_SLIP_MIN_SPEED = 0.1  # m/s: below, the velocity direction is noise

@@ -92,7 +92,7 @@ from typing import NamedTuple
 import numpy as np
 
 from align._kernels import jit
-from vehiclesim.truth_types import WHEEL_NAMES, WheelState
+from vehiclesim.truth.types import WHEEL_NAMES, WheelState
 
 __all__ = [
     "WHEEL_NAMES",

@@ -1,0 +1,1 @@
+"""Studies over runs: Monte Carlo campaigns and the navigation consistency check."""
