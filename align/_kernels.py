@@ -1,4 +1,4 @@
-"""The compilation switch for the per-sample and per-update kernels.
+"""The filter's dense loop kernels (the compilation switch itself is :mod:`compiled`).
 
 The navigation and filter kernels are plain-float / explicit-loop Python that numba
 compiles (``cache=True``: compiled once per machine into ``__pycache__``). Calling numpy
@@ -13,28 +13,11 @@ numpy reference functions (:func:`align.error_model.discretize`,
 
 from __future__ import annotations
 
-import os
-from collections.abc import Callable
-from typing import TypeVar
-
 import numpy as np
 
-try:
-    import numba
-except ImportError:  # pragma: no cover - numba is a dependency; this is the escape hatch
-    numba = None
+from compiled import ENABLED, jit
 
-ENABLED: bool = numba is not None and os.environ.get("ALIGN_NUMBA", "1") != "0"
-"""True when the kernels are compiled (numba importable and not switched off)."""
-
-_F = TypeVar("_F", bound=Callable[..., object])
-
-
-def jit(fn: _F) -> _F:
-    """``numba.njit(cache=True)`` when :data:`ENABLED`, else ``fn`` itself."""
-    if ENABLED:
-        return numba.njit(cache=True)(fn)  # type: ignore[no-any-return]
-    return fn
+__all__ = ["ENABLED", "jit", "joseph_correct", "noise_covariance", "predict_covariance"]
 
 
 # --- the filter's dense kernels (explicit loops; used only when ENABLED) ----------------

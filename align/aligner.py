@@ -21,7 +21,7 @@ import numpy as np
 from align import _kernels
 from align import error_model as em
 from align import measurements as ms
-from align._kernels import jit
+from compiled import jit
 from align.dead_reckoning import (
     DeadReckoning,
     DRState,

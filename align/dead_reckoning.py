@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from align import earth
-from align._kernels import jit
+from compiled import jit
 from align.messages import ImuSample
 from align.strapdown import (
     _REORTHO_EVERY,

@@ -37,7 +37,7 @@ from typing import Protocol
 
 import numpy as np
 
-from align._kernels import jit
+from compiled import jit
 from align.earth import E2, OMEGA_IE, gravity, radii
 from align.rotations import skew
 

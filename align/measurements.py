@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from align._kernels import jit
+from compiled import jit
 from align.error_model import (
     _ALPHA,
     _DV,

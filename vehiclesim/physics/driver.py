@@ -54,7 +54,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from align._kernels import jit
+from compiled import jit
 from vehiclesim.physics.route import RoutePath, _yaw_kappa_exact, curvature_breakpoints, route_project
 from vehiclesim.scenario import DriverEvent, Route, Scenario, SpeedPoint
 from vehiclesim.truth.types import ChassisState

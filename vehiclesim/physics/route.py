@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from align._kernels import jit
+from compiled import jit
 from vehiclesim.scenario import Route
 
 _LOCAL_WINDOW_M = 6.0  # m: how far from the hint project() searches along the route

@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from align._kernels import jit
+from compiled import jit
 from vehiclesim.physics.driver import Driver
 from vehiclesim.physics.route import RoutePath
 from vehiclesim.scenario import Scenario

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from align._kernels import jit
+from compiled import jit
 from vehiclesim.physics.route import RoutePath, route_project
 from vehiclesim.scenario import Terrain as TerrainConfig
 

@@ -91,7 +91,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from align._kernels import jit
+from compiled import jit
 from vehiclesim.truth.types import WHEEL_NAMES, WheelState
 
 __all__ = [
