@@ -21,19 +21,19 @@ import numpy as np
 from align import _kernels
 from align import error_model as em
 from align import measurements as ms
-from compiled import jit
 from align.dead_reckoning import (
     DeadReckoning,
     DRState,
     _dr_correct,
     _dr_step,
     _imu_velocity_m_f,
-    imu_velocity_m_from_speed,
 )
-from align.earth import omega_en_n, omega_ie_n, radii
+from align.earth import radii
 from align.kalman import chi2_quantile, correct
 from align.messages import BaroSample, ImuSample, SpeedSample
-from align.strapdown import NavState, Strapdown, _exp_skew, _sins_correct, _sins_step
+from align.rotations import exp_skew_f
+from align.strapdown import NavState, Strapdown, _sins_correct, _sins_step
+from compiled import jit
 
 DEG = math.pi / 180.0
 ARCMIN = DEG / 60.0
@@ -98,7 +98,7 @@ def _linearize(
     f_n = em._mv(C, acc[4:7] / T)
     w_ie, w_en, _, _, _ = em._rate_partials(lat, h, v)
     omega_nb_b = acc[1:4] / T - em._mv(C.T, w_ie + w_en)
-    C_b_m = np.array(_exp_skew(est[6], est[7], est[8])).reshape((3, 3))
+    C_b_m = np.array(exp_skew_f(est[6], est[7], est[8])).reshape((3, 3))
     C_m_b = np.ascontiguousarray(C_b_m.T)
     omega_m = em._mv(C_b_m, omega_nb_b)
     spd = speed / (1.0 + est[_E_DK])
@@ -130,7 +130,7 @@ def _feedback(
     for i in range(3):
         est[_E_ALPHA + i] += x[21 + i]
     est[_E_DK] += x[em.I_DK]
-    C_b_m = _exp_skew(est[6], est[7], est[8])
+    C_b_m = exp_skew_f(est[6], est[7], est[8])
     for i in range(3):  # the DR's parameter array starts with C_m_b = C_b_m^T
         for j in range(3):
             p[3 * i + j] = C_b_m[3 * j + i]
@@ -276,6 +276,7 @@ class Aligner:
         self._gates = {m: chi2_quantile(config.gate_probability, m) for m in (1, 2, 3)}
         self._work = np.zeros((4, em.N_STATES, em.N_STATES))  # scratch of the kernels
         self._lin: tuple = ()  # linearisation of the last _predict, for _update
+        self._models = ms.measurement_models(config)  # the enabled ones, in update order
         self._rate_b = (0.0, 0.0, 0.0)  # latest IMU body rate, rad/s
 
     # --- input ------------------------------------------------------------------------
@@ -381,48 +382,19 @@ class Aligner:
         self._t_update = t
 
     def _measurements(self, t: float) -> list[ms.Measurement | None]:
+        """Each enabled model at the point of this update (None: unavailable)."""
         cfg = self.cfg
         C_b_m, C_m_b, _, _, _, speed, f_n = self._lin
-        nav = self._sins.state
-        # velocities are compared at the update instant: lever arms with the latest rate
-        omega_in_n = omega_ie_n(nav.lat) + omega_en_n(nav.lat, nav.h, nav.v_n)
-        omega_nb_b = (np.array(self._rate_b) - self._est[_E_EPS:_E_NABLA]
-                      - nav.C_b_n.T @ omega_in_n)
-        omega_m = C_b_m @ omega_nb_b
-        v_imu_m = imu_velocity_m_from_speed(speed, omega_m, self._r_s, self._r_i)
-        lever = em.lever_arm_alpha_partial(omega_m, self._r_s, self._r_i)
-        C_dr = self._dr.state.C_b_n
-        meas: list[ms.Measurement | None] = []
-        # the body squats with the drive force: the specific force along the vehicle axis
-        # (acceleration plus the grade's share of gravity), not the kinematic acceleration
-        a_forward = float(f_n @ (nav.C_b_n @ C_m_b[:, 1]))
-        v_squat = -cfg.nhc_squat_gain * a_forward * speed  # expected rear-axle v_z in m
-        if cfg.use_attitude_difference:
-            meas.append(ms.attitude_measurement(nav.C_b_n, C_dr,
-                                                cfg.attitude_difference_sigma))
-        sig_lat, sig_vert = ms.constraint_sigmas(
-            float((C_b_m @ omega_nb_b)[2]), a_forward, speed, cfg.nhc_lateral_sigma,
-            cfg.nhc_vertical_sigma, cfg.nhc_slip_gain, cfg.nhc_pitch_gain)
-        if cfg.use_velocity_difference and self._speed is not None:
-            m = ms.velocity_measurement(nav.v_n, C_dr, v_imu_m, speed, C_m_b,
-                                        cfg.speed_noise, lever)
-            if m is not None:
-                C_m_n_dr = C_dr @ C_m_b
-                m = ms.Measurement(m.name, m.z - v_squat * C_m_n_dr[:, 2], m.H, m.R)
-                m = ms.velocity_noise_along_track(m, C_m_n_dr, cfg.speed_noise, sig_lat,
-                                                  sig_vert, along_track_only=cfg.use_nhc)
-            meas.append(m)
-        if cfg.use_nhc:
-            m = ms.nhc_measurement(nav.C_b_n, nav.v_n, C_b_m, omega_nb_b, self._r_i, 1.0)
-            if m is not None:
-                m = ms.Measurement(m.name, m.z - np.array([0.0, v_squat]), m.H,
-                                   np.diag([sig_lat**2, sig_vert**2]))
-            meas.append(m)
+        baro_height = None
         if cfg.use_baro and self._baro is not None and t - self._t_baro < 1.0:
-            meas.append(ms.baro_measurement(
-                nav.h, self._baro.height, math.hypot(cfg.baro_noise, cfg.baro_bias_sigma)))
+            baro_height = self._baro.height
             self._baro = None
-        return meas
+        nav = self._sins.state
+        point = ms.linearization_point(
+            t, nav.C_b_n, nav.v_n, nav.lat, nav.h, self._dr.state.C_b_n, C_b_m, C_m_b,
+            speed, f_n, np.array(self._rate_b) - self._est[_E_EPS:_E_NABLA], self._r_s,
+            self._r_i, speed_valid=self._speed is not None, baro_height=baro_height)
+        return [model.measure(point) for model in self._models]
 
     def _update(self, t: float) -> None:
         """Sequential gated updates (each gated on the P left by the previous one), then

@@ -1,10 +1,17 @@
-"""Measurement builders ``(z, H, R)`` for the 25-state filter (paper section 4).
+"""Measurement models of the 25-state filter (paper section 4).
 
-Each measurement has its nonlinear function (what is computed from the navigators'
-outputs) written separately from its builder, so the tests can finite-difference it
-against the H rows. Builders return ``None`` when the measurement is unavailable
-(non-finite inputs). The innovation is ``z - H x``; in the closed-loop filter x is zero
-after each reset, so the innovation is ``z`` itself.
+Every model answers one interface, :class:`MeasurementModel`: ``name``; ``evaluate(p)``,
+the nonlinear measurement z computed from the navigators' outputs; ``jacobian(p)``, its
+H (m, 25); ``covariance(p)``, R (m, m); and ``measure(p)``, the three as one
+:class:`Measurement` or ``None`` when the measurement is unavailable (non-finite inputs,
+no aiding speed yet, no fresh barometer sample). ``p`` is the :class:`LinearizationPoint`
+of the update, built by :func:`linearization_point` from what the aligner holds; the
+models' own parameters (noise sigmas, the constraint's slip, pitch and squat gains) are
+fixed when :func:`measurement_models` builds them from the configuration.
+
+The innovation is ``z - H x``; in the closed-loop filter x is zero after each reset, so
+the innovation is ``z`` itself. The tests finite-difference every ``evaluate`` against its
+``jacobian``.
 
 Sign conventions: those of :mod:`align.error_model` (errors are computed - true;
 ``alpha`` is ``alpha_true - alpha_hat``; ``C_b_m = rotation_matrix_from_rotvec(alpha)``).
@@ -13,11 +20,14 @@ Sign conventions: those of :mod:`align.error_model` (errors are computed - true;
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from compiled import jit
+from align.dead_reckoning import imu_velocity_m_from_speed
+from align.earth import omega_en_n, omega_ie_n
 from align.error_model import (
     _ALPHA,
     _DV,
@@ -31,8 +41,13 @@ from align.error_model import (
     _mm,
     _mv,
     _skew,
+    lever_arm_alpha_partial,
 )
 from align.rotations import rotvec_from_rotation_matrix
+from compiled import jit
+
+if TYPE_CHECKING:
+    from align.aligner import AlignerConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -240,13 +255,27 @@ def velocity_noise_along_track(
     the same information twice (and make the filter overconfident): ``along_track_only``
     keeps the one along-track row.
     """
-    r, u, w = C_m_n[:, 0], C_m_n[:, 1], C_m_n[:, 2]
+    R = _velocity_covariance(C_m_n, sigma_speed, sigma_lateral, sigma_vertical,
+                             along_track_only)
     if along_track_only:
-        return Measurement(m.name, np.array([u @ m.z]), (u @ m.H)[None, :],
-                           np.array([[sigma_speed**2]]))
-    R = (sigma_speed**2 * np.outer(u, u) + sigma_lateral**2 * np.outer(r, r)
-         + sigma_vertical**2 * np.outer(w, w))
+        u = C_m_n[:, 1]
+        return Measurement(m.name, np.array([u @ m.z]), (u @ m.H)[None, :], R)
     return Measurement(m.name, m.z, m.H, R)
+
+
+def _velocity_covariance(
+    C_m_n: np.ndarray,
+    sigma_speed: float,
+    sigma_lateral: float,
+    sigma_vertical: float,
+    along_track_only: bool,
+) -> np.ndarray:
+    """R of :func:`velocity_noise_along_track`: (1, 1) along track only, else (3, 3)."""
+    if along_track_only:
+        return np.array([[sigma_speed**2]])
+    r, u, w = C_m_n[:, 0], C_m_n[:, 1], C_m_n[:, 2]
+    return (sigma_speed**2 * np.outer(u, u) + sigma_lateral**2 * np.outer(r, r)
+            + sigma_vertical**2 * np.outer(w, w))
 
 
 def nhc_measurement(
@@ -275,3 +304,296 @@ def baro_measurement(h_sins: float, height: float, sigma_m: float) -> Measuremen
     H = np.zeros((1, N_STATES))
     H[0, DPOS.start + 2] = 1.0
     return Measurement("baro", np.array([h_sins - height]), H, np.array([[sigma_m**2]]))
+
+
+# --- the linearisation point and the measurement models ---------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class LinearizationPoint:
+    """What the measurement models read at one filter update (SI units).
+
+    t            the update instant, s
+    C_b_n        SINS attitude, b to ENU (3, 3)
+    v_n          SINS velocity of the IMU point, ENU, m/s (3,)
+    h            SINS height, m
+    C_b_n_dr     DR attitude, b to ENU (3, 3)
+    C_b_m, C_m_b the current installation estimate, b to m and m to b (3, 3)
+    speed        the aiding speed at the sensor point divided by ``1 + dK_hat``, m/s
+    speed_valid  False until the first aiding speed has arrived (``speed`` is then 0)
+    omega_nb_b   body rate against the local level at the update instant, b, rad/s: the
+                 latest compensated gyro rate minus the Earth and transport rate
+    omega_nb_m   the same in m, ``C_b_m omega_nb_b``
+    v_imu_m      IMU-point velocity in m from ``speed`` and the lever arms, m/s (3,)
+    lever_alpha  partial of ``v_imu_m`` wrt alpha (3, 3), see
+                 :func:`align.error_model.lever_arm_alpha_partial`
+    f_n          specific force in n, mean over the filter interval, m/s^2 (3,)
+    a_forward    specific force along the vehicle axis y_m (acceleration plus the grade's
+                 share of gravity), m/s^2
+    baro_height  barometric height of a fresh sample, m; None when there is none
+    """
+
+    t: float
+    C_b_n: np.ndarray
+    v_n: np.ndarray
+    h: float
+    C_b_n_dr: np.ndarray
+    C_b_m: np.ndarray
+    C_m_b: np.ndarray
+    speed: float
+    speed_valid: bool
+    omega_nb_b: np.ndarray
+    omega_nb_m: np.ndarray
+    v_imu_m: np.ndarray
+    lever_alpha: np.ndarray
+    f_n: np.ndarray
+    a_forward: float
+    baro_height: float | None
+
+
+def linearization_point(
+    t: float,
+    C_b_n: np.ndarray,
+    v_n: np.ndarray,
+    lat: float,
+    h: float,
+    C_b_n_dr: np.ndarray,
+    C_b_m: np.ndarray,
+    C_m_b: np.ndarray,
+    speed: float,
+    f_n: np.ndarray,
+    omega_ib_b: np.ndarray,
+    r_sensor_m: np.ndarray,
+    r_imu_m: np.ndarray,
+    *,
+    speed_valid: bool = True,
+    baro_height: float | None = None,
+) -> LinearizationPoint:
+    """The point of one update from the navigators' values.
+
+    ``C_b_n``, ``v_n``, ``lat``, ``h``: the SINS; ``C_b_n_dr``: the DR; ``C_b_m``,
+    ``C_m_b``: the installation estimate; ``speed``: the compensated aiding speed;
+    ``f_n``: the interval's mean specific force in n; ``omega_ib_b``: the latest gyro
+    rate, compensated (velocities are compared at the update instant, so the lever arms
+    use it rather than the interval mean, which lags body bounce at 1-2 Hz by half an
+    update interval: ~0.02 m/s at 1.35 m); ``r_sensor_m``, ``r_imu_m``: the lever arms.
+    """
+    omega_in_n = omega_ie_n(lat) + omega_en_n(lat, h, v_n)
+    omega_nb_b = omega_ib_b - C_b_n.T @ omega_in_n
+    omega_nb_m = C_b_m @ omega_nb_b
+    return LinearizationPoint(
+        t=float(t), C_b_n=C_b_n, v_n=v_n, h=h, C_b_n_dr=C_b_n_dr, C_b_m=C_b_m,
+        C_m_b=C_m_b, speed=speed, speed_valid=speed_valid, omega_nb_b=omega_nb_b,
+        omega_nb_m=omega_nb_m,
+        v_imu_m=imu_velocity_m_from_speed(speed, omega_nb_m, r_sensor_m, r_imu_m),
+        lever_alpha=lever_arm_alpha_partial(omega_nb_m, r_sensor_m, r_imu_m),
+        f_n=f_n,
+        # the body squats with the drive force: the specific force along the vehicle
+        # axis, not the kinematic acceleration
+        a_forward=float(f_n @ (C_b_n @ C_m_b[:, 1])),
+        baro_height=baro_height,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class ConstraintDeviation:
+    """How the car departs from the non-holonomic constraint at the rear axle.
+
+    A known part: the body squats and dives on its suspension with the drive and brake
+    force, pitching by ``squat_gain * a_forward`` (rad), so the rear axle moves along z_m
+    at :meth:`squat_velocity` ``= -squat_gain * a_forward * V``. The two models that rest
+    on the constraint (the explicit constraint and the DR velocity, which assumes motion
+    along y_m) subtract it from z; H holds it constant (its own state dependence, through
+    alpha and dK, is of order ``squat_gain |f| |alpha| V``). An uncertain part, R: the
+    steady levels ``sigma_lateral``, ``sigma_vertical`` plus the slip in turns and the
+    unmodelled pitch, see :func:`constraint_sigmas` (``slip_gain``, ``pitch_gain``).
+    """
+
+    sigma_lateral: float
+    sigma_vertical: float
+    slip_gain: float
+    pitch_gain: float
+    squat_gain: float
+
+    def squat_velocity(self, p: LinearizationPoint) -> float:
+        """Expected rear-axle velocity along z_m, m/s."""
+        return -self.squat_gain * p.a_forward * p.speed
+
+    def sigmas(self, p: LinearizationPoint) -> tuple[float, float]:
+        """(lateral, vertical) sigma of the constraint now, m/s."""
+        return constraint_sigmas(float(p.omega_nb_m[2]), p.a_forward, p.speed,
+                                 self.sigma_lateral, self.sigma_vertical, self.slip_gain,
+                                 self.pitch_gain)
+
+
+class MeasurementModel(ABC):
+    """One measurement of the filter: ``name``, z, H, R at a linearisation point."""
+
+    __slots__ = ()
+    name: ClassVar[str]
+
+    @abstractmethod
+    def available(self, p: LinearizationPoint) -> bool:
+        """False when the inputs are missing or not finite (then ``measure`` is None)."""
+
+    @abstractmethod
+    def evaluate(self, p: LinearizationPoint) -> np.ndarray:
+        """The nonlinear measurement z (m,) from the navigators' values."""
+
+    @abstractmethod
+    def jacobian(self, p: LinearizationPoint) -> np.ndarray:
+        """H (m, 25): ``dz = H dx`` to first order in the error state."""
+
+    @abstractmethod
+    def covariance(self, p: LinearizationPoint) -> np.ndarray:
+        """R (m, m)."""
+
+    def measure(self, p: LinearizationPoint) -> Measurement | None:
+        """z, H and R as one :class:`Measurement`; None when not :meth:`available`."""
+        if not self.available(p):
+            return None
+        return Measurement(self.name, self.evaluate(p), self.jacobian(p), self.covariance(p))
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeDifference(MeasurementModel):
+    """SINS-minus-DR attitude (3), rad: H = [I on phi, -I on phi_D]; R = sigma^2 I."""
+
+    sigma_rad: float
+    name: ClassVar[str] = "attitude"
+
+    def available(self, p: LinearizationPoint) -> bool:
+        return bool(np.isfinite(p.C_b_n).all() and np.isfinite(p.C_b_n_dr).all())
+
+    def evaluate(self, p: LinearizationPoint) -> np.ndarray:
+        return attitude_difference(p.C_b_n, p.C_b_n_dr)
+
+    def jacobian(self, p: LinearizationPoint) -> np.ndarray:
+        return attitude_H()
+
+    def covariance(self, p: LinearizationPoint) -> np.ndarray:
+        return np.eye(3) * self.sigma_rad**2
+
+
+@dataclass(frozen=True, slots=True)
+class VelocityDifference(MeasurementModel):
+    """SINS-minus-DR velocity, ENU (3) or along the vehicle axis only (1), m/s.
+
+    The DR velocity ``C_b_n_D C_m_b v_imu_m`` assumes the rear axle moves along y_m; the
+    constraint's known deviation (body squat, along z_m of the DR) is removed from z.
+    ``dz = dv - dv_D(phi_D, alpha, dK)``. R: ``sigma_speed`` along the vehicle axis (the
+    aiding sensor), the constraint's sigmas across it; ``along_track_only`` (when the
+    explicit constraint is used too, so as not to count it twice) keeps the one
+    along-track row, see :func:`velocity_noise_along_track`.
+    """
+
+    sigma_speed: float
+    constraint: ConstraintDeviation
+    along_track_only: bool
+    name: ClassVar[str] = "velocity"
+
+    def available(self, p: LinearizationPoint) -> bool:
+        return bool(p.speed_valid and np.isfinite(p.v_n).all()
+                    and np.isfinite(p.C_b_n_dr).all() and np.isfinite(p.v_imu_m).all()
+                    and math.isfinite(p.speed))
+
+    def evaluate(self, p: LinearizationPoint) -> np.ndarray:
+        C_m_n = p.C_b_n_dr @ p.C_m_b
+        z = velocity_difference(p.v_n, dr_velocity_n(p.C_b_n_dr, p.C_m_b, p.v_imu_m))
+        z = z - self.constraint.squat_velocity(p) * C_m_n[:, 2]
+        if self.along_track_only:
+            return np.array([C_m_n[:, 1] @ z])
+        return z
+
+    def jacobian(self, p: LinearizationPoint) -> np.ndarray:
+        z, H = np.empty(3), np.empty((3, N_STATES))
+        if not fill_velocity(z, H, _f3(p.v_n), _f3(p.C_b_n_dr), _f3(p.v_imu_m),
+                             float(p.speed), _f3(p.C_m_b), _f3(p.lever_alpha)):
+            raise ValueError("velocity difference: inputs not finite")
+        if self.along_track_only:
+            return ((p.C_b_n_dr @ p.C_m_b)[:, 1] @ H)[None, :]
+        return H
+
+    def covariance(self, p: LinearizationPoint) -> np.ndarray:
+        C_m_n = p.C_b_n_dr @ p.C_m_b
+        if self.along_track_only:
+            return _velocity_covariance(C_m_n, self.sigma_speed, 0.0, 0.0, True)
+        sig_lat, sig_vert = self.constraint.sigmas(p)
+        return _velocity_covariance(C_m_n, self.sigma_speed, sig_lat, sig_vert, False)
+
+
+@dataclass(frozen=True, slots=True)
+class NonHolonomic(MeasurementModel):
+    """Non-holonomic constraint (2): lateral (x_m) and vertical (z_m) rear-axle velocity,
+    minus the constraint's known deviation (body squat, along z_m), m/s.
+
+    ``r_imu_m``: the IMU's offset from the rear-axle centre, m. H: see
+    :func:`nhc_measurement`; R: ``diag(constraint.sigmas(p)^2)``.
+    """
+
+    r_imu_m: tuple[float, float, float]
+    constraint: ConstraintDeviation
+    name: ClassVar[str] = "nhc"
+
+    def available(self, p: LinearizationPoint) -> bool:
+        return bool(np.isfinite(p.C_b_n).all() and np.isfinite(p.v_n).all()
+                    and np.isfinite(p.C_b_m).all() and np.isfinite(p.omega_nb_b).all())
+
+    def evaluate(self, p: LinearizationPoint) -> np.ndarray:
+        z = nhc_velocity(p.C_b_n, p.v_n, p.C_b_m, p.omega_nb_b, np.array(self.r_imu_m))
+        return z - np.array([0.0, self.constraint.squat_velocity(p)])
+
+    def jacobian(self, p: LinearizationPoint) -> np.ndarray:
+        z, H = np.empty(2), np.empty((2, N_STATES))
+        if not fill_nhc(z, H, _f3(p.C_b_n), _f3(p.v_n), _f3(p.C_b_m), _f3(p.omega_nb_b),
+                        _f3(self.r_imu_m)):
+            raise ValueError("non-holonomic constraint: inputs not finite")
+        return H
+
+    def covariance(self, p: LinearizationPoint) -> np.ndarray:
+        sig_lat, sig_vert = self.constraint.sigmas(p)
+        return np.diag([sig_lat**2, sig_vert**2])
+
+
+@dataclass(frozen=True, slots=True)
+class BaroHeight(MeasurementModel):
+    """SINS height minus barometric height (1), m; ``sigma_m`` its noise (bias included)."""
+
+    sigma_m: float
+    name: ClassVar[str] = "baro"
+
+    def available(self, p: LinearizationPoint) -> bool:
+        return (p.baro_height is not None and math.isfinite(p.h)
+                and math.isfinite(p.baro_height))
+
+    def evaluate(self, p: LinearizationPoint) -> np.ndarray:
+        assert p.baro_height is not None
+        return np.array([p.h - p.baro_height])
+
+    def jacobian(self, p: LinearizationPoint) -> np.ndarray:
+        H = np.zeros((1, N_STATES))
+        H[0, DPOS.start + 2] = 1.0
+        return H
+
+    def covariance(self, p: LinearizationPoint) -> np.ndarray:
+        return np.array([[self.sigma_m**2]])
+
+
+def measurement_models(cfg: AlignerConfig) -> tuple[MeasurementModel, ...]:
+    """The enabled models of ``cfg``, in the order the filter applies them (attitude,
+    velocity, constraint, barometer); the two constraint users share one deviation."""
+    constraint = ConstraintDeviation(cfg.nhc_lateral_sigma, cfg.nhc_vertical_sigma,
+                                     cfg.nhc_slip_gain, cfg.nhc_pitch_gain,
+                                     cfg.nhc_squat_gain)
+    models: list[MeasurementModel] = []
+    if cfg.use_attitude_difference:
+        models.append(AttitudeDifference(cfg.attitude_difference_sigma))
+    if cfg.use_velocity_difference:
+        models.append(VelocityDifference(cfg.speed_noise, constraint,
+                                         along_track_only=cfg.use_nhc))
+    if cfg.use_nhc:
+        r = tuple(float(c) for c in cfg.r_imu_m)
+        models.append(NonHolonomic((r[0], r[1], r[2]), constraint))
+    if cfg.use_baro:
+        models.append(BaroHeight(math.hypot(cfg.baro_noise, cfg.baro_bias_sigma)))
+    return tuple(models)
