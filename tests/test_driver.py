@@ -409,10 +409,11 @@ def _python_path(monkeypatch: pytest.MonkeyPatch) -> None:
 @needs_numba
 def test_compiled_control_laws_match_their_python_source() -> None:
     rng = np.random.default_rng(7)
-    sg, tg = SpeedGains().array, SteerGains(understeer_rad_per_mps2=0.002).array
+    sg = SpeedGains().record[0]
+    tg = SteerGains(understeer_rad_per_mps2=0.002).record[0]
     events = EventSchedule(throttle=((1.0, 2.0, 0.7),), brake=((2.5, 1.0, 0.4),),
                            steer=((1.5, 1.0, 0.05), (2.0, 0.8, -0.02)),
-                           gust=((0.5, 3.0, 900.0),)).array
+                           gust=((0.5, 3.0, 900.0),)).tables
     cases = [
         (driver_mod._speed_control, lambda: (rng.uniform(-1, 20), rng.uniform(-2, 2),
                                              rng.uniform(-1, 20), rng.uniform(-5, 5),
@@ -423,8 +424,8 @@ def test_compiled_control_laws_match_their_python_source() -> None:
         (driver_mod._steer_feedback, lambda: (rng.uniform(-3, 3), rng.uniform(-0.5, 0.5),
                                               rng.uniform(-2, 30), tg)),
         (driver_mod._profile_at, lambda: (PROFILE.array, rng.uniform(-5, 45))),
-        (driver_mod._pedal_override, lambda: (events, rng.uniform(0, 4))),
-        (driver_mod._pulse_sum, lambda: (events, float(rng.integers(0, 4)), rng.uniform(0, 4),
+        (driver_mod._pedal_override, lambda: (events[0], events[1], rng.uniform(0, 4))),
+        (driver_mod._pulse_sum, lambda: (events[int(rng.integers(0, 4))], rng.uniform(0, 4),
                                          0.3)),
         (pulse_shape, lambda: (rng.uniform(-1, 3), 0.0, 2.0, rng.uniform(0, 1.5))),
         (driver_mod.wrap_angle, lambda: (rng.uniform(-20, 20),)),
@@ -493,6 +494,7 @@ def test_gust_force_of_the_stepped_time_equals_the_fresh_one() -> None:
     assert gust_force(driver.schedule, 2.5) == -1200.0
 
 
+@pytest.mark.slow
 @needs_numba
 def test_compiled_driver_matches_its_python_source_on_pybullet(
         monkeypatch: pytest.MonkeyPatch) -> None:
@@ -541,30 +543,3 @@ def test_compiled_driver_matches_its_python_source_on_pybullet(
     assert np.max(steer[(t > 18.3) & (t < 19.2)]) > math.radians(1.5)
     assert np.max(gust) == pytest.approx(1500.0)
     assert np.all(gust[(t <= 22.0) | (t >= 23.5)] == 0.0)
-
-
-def test_gain_indices_of_the_kernels_name_the_right_fields() -> None:
-    from dataclasses import fields, replace
-
-    d = driver_mod
-    speed = {d.SG_KP: "kp", d.SG_KI: "ki", d.SG_INTEG_LIMIT: "integ_limit_mps2",
-             d.SG_ACCEL_FULL: "accel_full_throttle_mps2",
-             d.SG_POWER_PER_MASS: "power_per_mass_w_kg", d.SG_DECEL_FULL: "decel_full_brake_mps2",
-             d.SG_ROLLING: "rolling_mps2", d.SG_AERO: "aero_per_m",
-             d.SG_COAST_BAND: "coast_band_mps2", d.SG_STOP_SPEED: "stop_speed_mps",
-             d.SG_MAX_ACCEL: "max_accel_mps2", d.SG_MAX_DECEL: "max_decel_mps2",
-             d.SG_TC_START: "tc_slip_start", d.SG_TC_BAND: "tc_slip_band",
-             d.SG_HOLD_BRAKE: "hold_brake"}
-    steer = {d.TG_WHEELBASE: "wheelbase_m", d.TG_MAX_STEER: "max_steer_rad",
-             d.TG_MAX_RATE: "max_rate_rad_s", d.TG_UNDERSTEER: "understeer_rad_per_mps2",
-             d.TG_LOOKAHEAD_MIN: "lookahead_min_m", d.TG_LOOKAHEAD_TIME: "lookahead_time_s",
-             d.TG_ZETA: "zeta", d.TG_KI_LAT: "ki_lat", d.TG_INTEG_LIMIT: "integ_limit_rad",
-             d.TG_INTEG_MAX_OFFSET: "integ_max_offset_m", d.TG_PREVIEW: "preview_s",
-             d.TG_YAW_RATE_DAMPING: "yaw_rate_damping_s"}
-    for cls, index in ((SpeedGains, speed), (SteerGains, steer)):
-        names = [f.name for f in fields(cls) if f.name != "array"]
-        assert sorted(index) == list(range(len(names)))
-        # Distinct values: each index must read its own field (also after replace()).
-        g = replace(cls(), **{n: 10.0 + k for k, n in enumerate(names)})
-        for i, name in index.items():
-            assert g.array[i] == getattr(g, name), name

@@ -41,9 +41,10 @@ Compiled
     The per-step maths are float kernels compiled by :func:`align._kernels.jit` (numba,
     or plain Python with ``ALIGN_NUMBA=0``); :meth:`Driver.step` is one kernel call.
     The public functions below (``speed_control(..., gains)``, ``pulse_shape``, ...)
-    call the same kernels: gains, profile, route curve and events are handed to them as
-    float arrays (``SpeedGains.array``, ``EventSchedule.array``, ...), laid out by the
-    index constants next to each kernel.
+    call the same kernels. Gains and the driver's state are numpy structured records
+    whose dtypes are generated from the dataclasses (:func:`record_dtype`): a kernel
+    reads ``g["kp"]`` (numba records, or numpy's when uncompiled); the profile, route
+    curve and events are arrays (``SpeedProfile.array``, ``EventSchedule.tables``).
 """
 
 from __future__ import annotations
@@ -65,12 +66,27 @@ _TWO_PI = 2.0 * math.pi
 UNDERSTEER_DEFAULT_RAD_PER_MPS2 = 0.0021  # see gains_from_params
 
 
-def _frozen_array(obj: object, name: str, value: np.ndarray) -> None:
+def _frozen_array(obj: object, name: str, value: np.ndarray, dtype: object = float) -> None:
     """Set the derived kernel array of a frozen dataclass (read-only: it mirrors the
     fields it was built from)."""
-    value = np.ascontiguousarray(value, dtype=float)
+    value = np.ascontiguousarray(value, dtype=dtype)
     value.flags.writeable = False
     object.__setattr__(obj, name, value)
+
+
+def record_dtype(cls: type) -> np.dtype:
+    """Structured dtype with one float64 field per init field of the dataclass cls, in
+    field order: the kernels' view of its instances (``rec["kp"]``)."""
+    return np.dtype([(f.name, np.float64) for f in fields(cls) if f.init])
+
+
+def _frozen_record(obj: object) -> None:
+    """Set ``obj.record``: a read-only 1-element structured array of obj's init fields
+    (dtype :func:`record_dtype`); kernels take ``record[0]``."""
+    dt = record_dtype(type(obj))
+    rec = np.array([tuple(getattr(obj, n) for n in dt.names)], dtype=dt)
+    rec.flags.writeable = False
+    object.__setattr__(obj, "record", rec)
 
 
 # -- speed profile ----------------------------------------------------------------------
@@ -206,7 +222,7 @@ class SpeedGains:
 
     The pedal authorities say what a full pedal does on a dry level road: they turn an
     acceleration demand into a pedal fraction and come from the vehicle's parameters.
-    ``array``: the settings in field order, for the kernels (indices ``SG_*``).
+    ``record``: the settings as a structured record, for the kernels.
     """
 
     kp: float = 1.5  # (m/s^2) per (m/s)
@@ -228,22 +244,16 @@ class SpeedGains:
     tc_slip_start: float = 0.08
     tc_slip_band: float = 0.12
     hold_brake: float = 0.4  # pedal fraction held at standstill
-    array: np.ndarray = field(init=False, repr=False, compare=False)
+    record: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        _frozen_array(self, "array", [getattr(self, f.name) for f in fields(self)[:-1]])
-
-
-(SG_KP, SG_KI, SG_INTEG_LIMIT, SG_ACCEL_FULL, SG_POWER_PER_MASS, SG_DECEL_FULL, SG_ROLLING,
- SG_AERO, SG_COAST_BAND, SG_STOP_SPEED, SG_MAX_ACCEL, SG_MAX_DECEL, SG_TC_START, SG_TC_BAND,
- SG_HOLD_BRAKE) = range(15)
-N_SG = 15
+        _frozen_record(self)
 
 
 @dataclass(frozen=True, slots=True)
 class SteerGains:
     """Lateral controller settings (angles are road-wheel angles, rad).
-    ``array``: the settings in field order, for the kernels (indices ``TG_*``)."""
+    ``record``: the settings as a structured record, for the kernels."""
 
     wheelbase_m: float = 2.7
     max_steer_rad: float = math.radians(35.0)
@@ -257,56 +267,49 @@ class SteerGains:
     integ_max_offset_m: float = 0.25  # integrate only this close: no windup in transients
     preview_s: float = 0.15  # curvature feedforward taken this far ahead in time
     yaw_rate_damping_s: float = 0.0  # rad of steer per rad/s of yaw-rate error
-    array: np.ndarray = field(init=False, repr=False, compare=False)
+    record: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        _frozen_array(self, "array", [getattr(self, f.name) for f in fields(self)[:-1]])
+        _frozen_record(self)
 
 
-(TG_WHEELBASE, TG_MAX_STEER, TG_MAX_RATE, TG_UNDERSTEER, TG_LOOKAHEAD_MIN, TG_LOOKAHEAD_TIME,
- TG_ZETA, TG_KI_LAT, TG_INTEG_LIMIT, TG_INTEG_MAX_OFFSET, TG_PREVIEW, TG_YAW_RATE_DAMPING
- ) = range(12)
-N_TG = 12
-assert len(fields(SpeedGains)) == N_SG + 1 and len(fields(SteerGains)) == N_TG + 1
-
-
-# -- pure control laws (kernels take the gains as their ``array``) ----------------------
+# -- pure control laws (kernels take the gains as their ``record[0]``) ------------------
 
 
 @jit
 def _driving_resistance(v, g):  # type: ignore[no-untyped-def]
     av = abs(v)
-    roll = g[SG_ROLLING] * min(av / 0.5, 1.0)  # no rolling resistance at rest
-    return roll + g[SG_AERO] * av * av
+    roll = g["rolling_mps2"] * min(av / 0.5, 1.0)  # no rolling resistance at rest
+    return roll + g["aero_per_m"] * av * av
 
 
 def driving_resistance(v: float, gains: SpeedGains) -> float:
     """Level-road resistance as a deceleration (m/s^2, >= 0) at forward speed v (m/s)."""
-    return _driving_resistance(float(v), gains.array)
+    return _driving_resistance(float(v), gains.record[0])
 
 
 @jit
 def _throttle_authority(v, g):  # type: ignore[no-untyped-def]
-    a = g[SG_ACCEL_FULL]
+    a = g["accel_full_throttle_mps2"]
     av = abs(v)
-    if av * a > g[SG_POWER_PER_MASS]:
-        a = g[SG_POWER_PER_MASS] / av
+    if av * a > g["power_per_mass_w_kg"]:
+        a = g["power_per_mass_w_kg"] / av
     return a
 
 
 def throttle_authority(v: float, gains: SpeedGains) -> float:
     """Acceleration (m/s^2) of full throttle at speed v (m/s), resistance aside: the
     torque limit, or the power limit above the speed where they meet."""
-    return _throttle_authority(float(v), gains.array)
+    return _throttle_authority(float(v), gains.record[0])
 
 
 @jit
 def _pedals_from_accel(a_cmd, g, v):  # type: ignore[no-untyped-def]
     if a_cmd > 0.0:
         return min(a_cmd / _throttle_authority(v, g), 1.0), 0.0
-    a_brake = -a_cmd - g[SG_COAST_BAND]
+    a_brake = -a_cmd - g["coast_band_mps2"]
     if a_brake > 0.0:
-        return 0.0, min(a_brake / g[SG_DECEL_FULL], 1.0)
+        return 0.0, min(a_brake / g["decel_full_brake_mps2"], 1.0)
     return 0.0, 0.0
 
 
@@ -315,22 +318,22 @@ def pedals_from_accel(a_cmd: float, gains: SpeedGains, v: float = 0.0) -> tuple[
     includes the resistance, at speed v (m/s): throttle above 0, brake below
     -coast_band, neither between. Continuous in a_cmd, so a demand hovering near zero
     cannot chatter."""
-    return _pedals_from_accel(float(a_cmd), gains.array, float(v))
+    return _pedals_from_accel(float(a_cmd), gains.record[0], float(v))
 
 
 @jit
 def _speed_control(v_target, a_target, v, integ, dt, g):  # type: ignore[no-untyped-def]
-    if v_target <= 0.0 and a_target <= 0.0 and abs(v) < g[SG_STOP_SPEED]:
-        return 0.0, g[SG_HOLD_BRAKE], 0.0
+    if v_target <= 0.0 and a_target <= 0.0 and abs(v) < g["stop_speed_mps"]:
+        return 0.0, g["hold_brake"], 0.0
     err = v_target - v
     a_ff = a_target + _driving_resistance(v, g)
-    a_raw = a_ff + g[SG_KP] * err + g[SG_KI] * integ
-    a_cmd = min(max(a_raw, -g[SG_MAX_DECEL]), g[SG_MAX_ACCEL])
+    a_raw = a_ff + g["kp"] * err + g["ki"] * integ
+    a_cmd = min(max(a_raw, -g["max_decel_mps2"]), g["max_accel_mps2"])
     throttle, brake = _pedals_from_accel(a_cmd, g, v)
-    saturated_up = (throttle >= 1.0 or a_raw > g[SG_MAX_ACCEL]) and err > 0.0
-    saturated_down = (brake >= 1.0 or a_raw < -g[SG_MAX_DECEL]) and err < 0.0
+    saturated_up = (throttle >= 1.0 or a_raw > g["max_accel_mps2"]) and err > 0.0
+    saturated_down = (brake >= 1.0 or a_raw < -g["max_decel_mps2"]) and err < 0.0
     if not (saturated_up or saturated_down):
-        lim = g[SG_INTEG_LIMIT] / g[SG_KI] if g[SG_KI] > 0.0 else 0.0
+        lim = g["integ_limit_mps2"] / g["ki"] if g["ki"] > 0.0 else 0.0
         integ = min(max(integ + err * dt, -lim), lim)
     return throttle, brake, integ
 
@@ -354,35 +357,35 @@ def speed_control(
     demand or the pedal it would push further is saturated.
     """
     return _speed_control(float(v_target), float(a_target), float(v), float(integ),
-                          float(dt), gains.array)
+                          float(dt), gains.record[0])
 
 
 @jit
 def _lookahead_m(v, g):  # type: ignore[no-untyped-def]
-    return max(g[TG_LOOKAHEAD_MIN], g[TG_LOOKAHEAD_TIME] * abs(v))
+    return max(g["lookahead_min_m"], g["lookahead_time_s"] * abs(v))
 
 
 def lookahead_m(v: float, gains: SteerGains) -> float:
     """Speed-scheduled look-ahead distance (m) at forward speed v (m/s)."""
-    return _lookahead_m(float(v), gains.array)
+    return _lookahead_m(float(v), gains.record[0])
 
 
 @jit
 def _steer_feedforward(kappa, v, g):  # type: ignore[no-untyped-def]
-    return math.atan(g[TG_WHEELBASE] * kappa) + g[TG_UNDERSTEER] * v * v * kappa
+    return math.atan(g["wheelbase_m"] * kappa) + g["understeer_rad_per_mps2"] * v * v * kappa
 
 
 def steer_feedforward(kappa: float, v: float, gains: SteerGains) -> float:
     """Road-wheel angle (rad, + left) that holds path curvature kappa (1/m, + left) at
     speed v: Ackermann ``atan(L kappa)`` plus the understeer allowance ``K_us v^2 kappa``."""
-    return _steer_feedforward(float(kappa), float(v), gains.array)
+    return _steer_feedforward(float(kappa), float(v), gains.record[0])
 
 
 @jit
 def _steer_feedback(lateral_m, heading_err_rad, v, g):  # type: ignore[no-untyped-def]
     ld = _lookahead_m(v, g)
-    k_e = g[TG_WHEELBASE] / (ld * ld)
-    k_psi = 2.0 * g[TG_ZETA] * g[TG_WHEELBASE] / ld
+    k_e = g["wheelbase_m"] / (ld * ld)
+    k_psi = 2.0 * g["zeta"] * g["wheelbase_m"] / ld
     return k_psi * heading_err_rad - k_e * lateral_m
 
 
@@ -390,7 +393,7 @@ def steer_feedback(lateral_m: float, heading_err_rad: float, v: float, gains: St
     """Feedback road-wheel angle (rad, + left) for a lateral offset (m, + left of the
     route) and a heading error (rad, route yaw minus car yaw, + when the route turns
     left of the car)."""
-    return _steer_feedback(float(lateral_m), float(heading_err_rad), float(v), gains.array)
+    return _steer_feedback(float(lateral_m), float(heading_err_rad), float(v), gains.record[0])
 
 
 @jit
@@ -424,27 +427,31 @@ def pulse_shape(t, t0, duration, edge_s):  # type: ignore[no-untyped-def]
 
 # -- events -----------------------------------------------------------------------------
 
-EV_THROTTLE, EV_BRAKE, EV_STEER, EV_GUST = 0, 1, 2, 3  # kind codes of EventSchedule.array
+EVENT_DTYPE = np.dtype([("t0", np.float64), ("duration", np.float64),
+                        ("magnitude", np.float64)])  # a row of EventSchedule.tables
 
 
 @dataclass(frozen=True, slots=True)
 class EventSchedule:
     """The scenario's events split by kind, as (t0, duration, magnitude) float tuples
-    sorted by start (steer magnitudes converted to rad). ``array`` (m, 4): all of them
-    as rows (kind code ``EV_*``, t0, duration, magnitude), by kind, in the same order."""
+    sorted by start (steer magnitudes converted to rad). ``tables``: the same four kinds
+    as read-only structured arrays (dtype :data:`EVENT_DTYPE`) for the kernels, in the
+    order (throttle, brake, steer, gust)."""
 
     throttle: tuple[tuple[float, float, float], ...] = ()
     brake: tuple[tuple[float, float, float], ...] = ()
     steer: tuple[tuple[float, float, float], ...] = ()
     gust: tuple[tuple[float, float, float], ...] = ()
     edge_s: float = 0.3  # raised-cosine edge of steer pulses and gusts
-    array: np.ndarray = field(init=False, repr=False, compare=False)
+    tables: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        rows = [(code, *row) for code, kind in ((EV_THROTTLE, self.throttle),
-                                                (EV_BRAKE, self.brake), (EV_STEER, self.steer),
-                                                (EV_GUST, self.gust)) for row in kind]
-        _frozen_array(self, "array", np.array(rows, dtype=float).reshape(len(rows), 4))
+        tabs = []
+        for rows in (self.throttle, self.brake, self.steer, self.gust):
+            tab = np.array([tuple(r) for r in rows], dtype=EVENT_DTYPE)
+            tab.flags.writeable = False
+            tabs.append(tab)
+        object.__setattr__(self, "tables", tuple(tabs))
 
     @classmethod
     def from_events(cls, events: Sequence[DriverEvent], edge_s: float = 0.3) -> EventSchedule:
@@ -457,153 +464,161 @@ class EventSchedule:
 
 
 @jit
-def _pedal_override(events, t):  # type: ignore[no-untyped-def]
-    """(forced, throttle, brake) from the event rows (m, 4) at time t: the first brake
-    event active at t wins, else the first throttle event."""
-    for kind in (EV_BRAKE, EV_THROTTLE):
-        for j in range(events.shape[0]):
-            t0, dur, mag = events[j, 1], events[j, 2], events[j, 3]
-            if events[j, 0] == kind and t0 <= t < t0 + dur:
-                if kind == EV_BRAKE:
-                    return True, 0.0, mag
-                return True, mag, 0.0
+def _pedal_override(throttles, brakes, t):  # type: ignore[no-untyped-def]
+    """(forced, throttle, brake) from the throttle and brake event tables at time t:
+    the first brake event active at t wins, else the first throttle event."""
+    for j in range(brakes.shape[0]):
+        e = brakes[j]
+        if e["t0"] <= t < e["t0"] + e["duration"]:
+            return True, 0.0, e["magnitude"]
+    for j in range(throttles.shape[0]):
+        e = throttles[j]
+        if e["t0"] <= t < e["t0"] + e["duration"]:
+            return True, e["magnitude"], 0.0
     return False, 0.0, 0.0
 
 
 def pedal_override(schedule: EventSchedule, t: float) -> tuple[float, float] | None:
     """(throttle, brake) forced by a throttle or brake event active at t, else None.
     When both kinds overlap, the brake wins (and the throttle is released)."""
-    forced, throttle, brake = _pedal_override(schedule.array, float(t))
+    thr, brk, _, _ = schedule.tables
+    forced, throttle, brake = _pedal_override(thr, brk, float(t))
     return (throttle, brake) if forced else None
 
 
 @jit
-def _pulse_sum(events, kind, t, edge_s):  # type: ignore[no-untyped-def]
-    """Sum of the smooth pulses of the event rows (m, 4) of one kind at time t."""
+def _pulse_sum(events, t, edge_s):  # type: ignore[no-untyped-def]
+    """Sum of the smooth pulses of an event table (one kind) at time t."""
     total = 0.0
     for j in range(events.shape[0]):
-        t0, dur, mag = events[j, 1], events[j, 2], events[j, 3]
-        if events[j, 0] == kind and t0 < t < t0 + dur:
-            total += mag * pulse_shape(t, t0, dur, edge_s)
+        e = events[j]
+        t0, dur = e["t0"], e["duration"]
+        if t0 < t < t0 + dur:
+            total += e["magnitude"] * pulse_shape(t, t0, dur, edge_s)
     return total
 
 
 def steer_pulse(schedule: EventSchedule, t: float) -> float:
     """Road-wheel angle added by steer events at t, rad (+ left)."""
-    return _pulse_sum(schedule.array, EV_STEER, float(t), schedule.edge_s)
+    return _pulse_sum(schedule.tables[2], float(t), schedule.edge_s)
 
 
 def gust_force(schedule: EventSchedule, t: float) -> float:
     """Lateral gust force at t, N (+ to the right of the car)."""
-    return _pulse_sum(schedule.array, EV_GUST, float(t), schedule.edge_s)
+    return _pulse_sum(schedule.tables[3], float(t), schedule.edge_s)
 
 
 # -- one control step -------------------------------------------------------------------
 
-# The driver's constant table (params): speed gains, steer gains, scalars, then the
-# profile knots (2, n_p), the route curve knots (n_k, 4) and the event rows (n_e, 4).
-P_SPEED = 0
-P_STEER = N_SG
-(P_DEFAULT_DT, P_EDGE, P_ROUTE_H, P_ROUTE_L, P_CURVE_L, P_N_PROFILE, P_N_KNOTS,
- P_N_EVENTS) = range(N_SG + N_TG, N_SG + N_TG + 8)
-P_DATA = N_SG + N_TG + 8
+# The driver's constants (one record): the gains and the scalars the step needs. The
+# profile knots, the route curve knots and the event tables are passed as arrays.
+PARAMS_DTYPE = np.dtype([
+    ("speed", record_dtype(SpeedGains)),
+    ("steer", record_dtype(SteerGains)),
+    ("default_dt", np.float64),  # s: the step used when there is no previous one
+    ("edge_s", np.float64),  # EventSchedule.edge_s
+    ("route_h", np.float64),  # RoutePath.spacing_m
+    ("route_l", np.float64),  # RoutePath.length_m
+    ("curve_l", np.float64),  # PathCurve.length_m
+])
 
-# The driver's working array (io): state kept between steps, a projection supplied by
+# The driver's working record (io): state kept between steps, a projection supplied by
 # the caller, and what the last step decided.
-(IO_S, IO_SPEED_INTEG, IO_LAT_INTEG, IO_STEER_CTRL, IO_T_PREV,  # state; t_prev NaN: none
- IO_GIVEN, IO_GIVEN_S, IO_GIVEN_LAT,  # IO_GIVEN 1: use (IO_GIVEN_S, IO_GIVEN_LAT) once
- IO_THROTTLE, IO_BRAKE, IO_STEER, IO_PULSE, IO_V_TARGET, IO_V_FORWARD, IO_LATERAL,
- IO_HEAD_ERR, IO_OVERRIDDEN,
- IO_GUST) = range(18)  # the gust force (N) at t_prev, for chassis_force_w at the same t
-N_IO = 18
+IO_DTYPE = np.dtype([
+    ("s", np.float64), ("speed_integ", np.float64), ("lat_integ", np.float64),
+    ("steer_ctrl", np.float64), ("t_prev", np.float64),  # state; t_prev NaN: none
+    ("given", np.bool_), ("given_s", np.float64), ("given_lat", np.float64),  # use once
+    ("throttle", np.float64), ("brake", np.float64), ("steer", np.float64),
+    ("pulse", np.float64), ("v_target", np.float64), ("v_forward", np.float64),
+    ("lateral", np.float64), ("head_err", np.float64), ("overridden", np.bool_),
+    ("gust", np.float64),  # the gust force (N) at t_prev, for chassis_force_w at the same t
+])
 
 
 @jit
-def driver_step(params, rows, io, t, x, y, yaw, v_forward, yaw_rate,  # type: ignore[no-untyped-def]
-                drive_slip):
+def driver_step(params, profile, knots, throttles, brakes, steers, gusts,  # type: ignore[no-untyped-def]
+                rows, io, t, x, y, yaw, v_forward, yaw_rate, drive_slip):
     """One control step (the maths of :meth:`Driver.step`), in place on ``io``.
 
-    params (P_DATA + ...,) the constant table; rows: the route table of
-    :func:`route_project`; io (N_IO,) state in, state and outputs out. Planar state:
-    rear-axle x, y (m, w), yaw (rad, CCW from north), forward speed (m/s), yaw rate
-    (rad/s, + left), the driven wheels' largest slip ratio. Returns False, leaving io
-    untouched, when the route projection from the previous s fails: the caller then
-    supplies one (IO_GIVEN) and calls again.
+    params (1,) PARAMS_DTYPE the constants; profile (2, n) the speed profile knots
+    (:attr:`SpeedProfile.array`); knots the route curve (:attr:`PathCurve.knots`); the
+    four event tables (:attr:`EventSchedule.tables`); rows: the route table of
+    :func:`route_project`; io (1,) IO_DTYPE state in, state and outputs out. Planar
+    state: rear-axle x, y (m, w), yaw (rad, CCW from north), forward speed (m/s), yaw
+    rate (rad/s, + left), the driven wheels' largest slip ratio. Returns False, leaving
+    io untouched, when the route projection from the previous s fails: the caller then
+    supplies one (``given``) and calls again.
     """
-    if io[IO_GIVEN] != 0.0:
-        s, lat = io[IO_GIVEN_S], io[IO_GIVEN_LAT]
-        io[IO_GIVEN] = 0.0
+    p = params[0]
+    w = io[0]
+    if w["given"]:
+        s, lat = w["given_s"], w["given_lat"]
+        w["given"] = False
     else:
-        ok, s, lat, _, _, _ = route_project(rows, params[P_ROUTE_H], params[P_ROUTE_L], x, y,
-                                            io[IO_S])
+        ok, s, lat, _, _, _ = route_project(rows, p["route_h"], p["route_l"], x, y, w["s"])
         if not ok:
             return False
-    sg = params[P_SPEED:P_SPEED + N_SG]
-    tg = params[P_STEER:P_STEER + N_TG]
-    n_p, n_k, n_e = int(params[P_N_PROFILE]), int(params[P_N_KNOTS]), int(params[P_N_EVENTS])
-    o = P_DATA
-    profile = params[o:o + 2 * n_p].reshape((2, n_p))
-    o += 2 * n_p
-    knots = params[o:o + 4 * n_k].reshape((n_k, 4))
-    o += 4 * n_k
-    events = params[o:o + 4 * n_e].reshape((n_e, 4))
-    edge_s, curve_l = params[P_EDGE], params[P_CURVE_L]
+    sg = p["speed"]
+    tg = p["steer"]
+    edge_s, curve_l = p["edge_s"], p["curve_l"]
 
-    t_prev = io[IO_T_PREV]
-    dt = params[P_DEFAULT_DT] if math.isnan(t_prev) else max(t - t_prev, 0.0)
-    io[IO_T_PREV] = t
+    t_prev = w["t_prev"]
+    dt = p["default_dt"] if math.isnan(t_prev) else max(t - t_prev, 0.0)
+    w["t_prev"] = t
 
     # Longitudinal.
     v_t, a_t = _profile_at(profile, t)
-    forced, throttle, brake = _pedal_override(events, t)
+    forced, throttle, brake = _pedal_override(throttles, brakes, t)
     if not forced:  # else the integrator stays frozen
-        throttle, brake, io[IO_SPEED_INTEG] = _speed_control(v_t, a_t, v_forward,
-                                                             io[IO_SPEED_INTEG], dt, sg)
-        tc0 = sg[SG_TC_START]
+        throttle, brake, w["speed_integ"] = _speed_control(v_t, a_t, v_forward,
+                                                           w["speed_integ"], dt, sg)
+        tc0 = sg["tc_slip_start"]
         if drive_slip > tc0 and throttle > 0.0:
-            throttle *= max(0.0, 1.0 - (drive_slip - tc0) / sg[SG_TC_BAND])
+            throttle *= max(0.0, 1.0 - (drive_slip - tc0) / sg["tc_slip_band"])
 
     # Lateral.
-    io[IO_S] = s
+    w["s"] = s
     yaw_s, kappa_s = _yaw_kappa_exact(knots, curve_l, s)
     head_err = wrap_angle(yaw_s - yaw)
-    kappa_ff = _yaw_kappa_exact(knots, curve_l, s + tg[TG_PREVIEW] * max(v_forward, 0.0))[1]
+    kappa_ff = _yaw_kappa_exact(knots, curve_l, s + tg["preview_s"] * max(v_forward, 0.0))[1]
     v = max(v_forward, 0.0)
-    if abs(lat) < tg[TG_INTEG_MAX_OFFSET] and v > 1.0:
-        lim = tg[TG_INTEG_LIMIT] / tg[TG_KI_LAT] if tg[TG_KI_LAT] > 0.0 else 0.0
-        io[IO_LAT_INTEG] = min(max(io[IO_LAT_INTEG] + lat * dt, -lim), lim)
+    if abs(lat) < tg["integ_max_offset_m"] and v > 1.0:
+        lim = tg["integ_limit_rad"] / tg["ki_lat"] if tg["ki_lat"] > 0.0 else 0.0
+        w["lat_integ"] = min(max(w["lat_integ"] + lat * dt, -lim), lim)
     delta = (
         _steer_feedforward(kappa_ff, v, tg)
         + _steer_feedback(lat, head_err, v, tg)
-        - tg[TG_KI_LAT] * io[IO_LAT_INTEG]
-        - tg[TG_YAW_RATE_DAMPING] * (yaw_rate - v * kappa_s)
+        - tg["ki_lat"] * w["lat_integ"]
+        - tg["yaw_rate_damping_s"] * (yaw_rate - v * kappa_s)
     )
-    max_steer = tg[TG_MAX_STEER]
+    max_steer = tg["max_steer_rad"]
     delta = min(max(delta, -max_steer), max_steer)
-    io[IO_STEER_CTRL] = rate_limit(io[IO_STEER_CTRL], delta, tg[TG_MAX_RATE], dt)
-    pulse = _pulse_sum(events, EV_STEER, t, edge_s)
-    steer = io[IO_STEER_CTRL] + pulse
+    w["steer_ctrl"] = rate_limit(w["steer_ctrl"], delta, tg["max_rate_rad_s"], dt)
+    pulse = _pulse_sum(steers, t, edge_s)
+    steer = w["steer_ctrl"] + pulse
     steer = min(max(steer, -max_steer), max_steer)
 
-    io[IO_THROTTLE], io[IO_BRAKE], io[IO_STEER], io[IO_PULSE] = throttle, brake, steer, pulse
-    io[IO_V_TARGET], io[IO_V_FORWARD], io[IO_LATERAL] = v_t, v_forward, lat
-    io[IO_HEAD_ERR], io[IO_OVERRIDDEN] = head_err, 1.0 if forced else 0.0
-    io[IO_GUST] = _pulse_sum(events, EV_GUST, t, edge_s)
+    w["throttle"], w["brake"], w["steer"], w["pulse"] = throttle, brake, steer, pulse
+    w["v_target"], w["v_forward"], w["lateral"] = v_t, v_forward, lat
+    w["head_err"], w["overridden"] = head_err, forced
+    w["gust"] = _pulse_sum(gusts, t, edge_s)
     return True
 
 
 @jit
-def driver_commands(params, rows, io, t, C_m_w, v_w, omega_wm_m, p_w,  # type: ignore[no-untyped-def]
-                    slip_ratio):
+def driver_commands(params, profile, knots, throttles, brakes, steers,  # type: ignore[no-untyped-def]
+                    gusts, rows, io, t, C_m_w, v_w, omega_wm_m, p_w, slip_ratio):
     """:func:`driver_step` from the chassis truth (the arrays of a ChassisState):
     forward speed along y_m, yaw rate about the world vertical, heading from C_m_w, the
-    rear (driven) wheels' slip. Returns (ok, throttle, brake, steer)."""
+    rear (driven) wheels' slip. Returns (ok, throttle, brake, steer, gust)."""
     c01, c11, c21 = C_m_w[0, 1], C_m_w[1, 1], C_m_w[2, 1]
     v_forward = v_w[0] * c01 + v_w[1] * c11 + v_w[2] * c21
     yaw_rate = C_m_w[2, 0] * omega_wm_m[0] + c21 * omega_wm_m[1] + C_m_w[2, 2] * omega_wm_m[2]
-    ok = driver_step(params, rows, io, t, p_w[0], p_w[1], math.atan2(-c01, c11), v_forward,
-                     yaw_rate, max(slip_ratio[3], slip_ratio[2]))
-    return ok, io[IO_THROTTLE], io[IO_BRAKE], io[IO_STEER]
+    ok = driver_step(params, profile, knots, throttles, brakes, steers, gusts, rows, io, t,
+                     p_w[0], p_w[1], math.atan2(-c01, c11), v_forward, yaw_rate,
+                     max(slip_ratio[3], slip_ratio[2]))
+    w = io[0]
+    return ok, w["throttle"], w["brake"], w["steer"], w["gust"]
 
 
 # -- the stateful shell -----------------------------------------------------------------
@@ -661,21 +676,16 @@ class DriverOutput:
     overridden: bool = False
 
 
-def _driver_params(route: RoutePath, curve: PathCurve, profile: SpeedProfile,
-                   schedule: EventSchedule, speed_gains: SpeedGains, steer_gains: SteerGains,
+def _driver_params(route: RoutePath, curve: PathCurve, schedule: EventSchedule,
+                   speed_gains: SpeedGains, steer_gains: SteerGains,
                    default_dt: float) -> np.ndarray:
-    """The constant table of :func:`driver_step` (layout: the ``P_*`` indices)."""
-    data = (profile.array.ravel(), curve.knots.ravel(), schedule.array.ravel())
-    params = np.empty(P_DATA + sum(d.size for d in data))
-    params[P_SPEED:P_SPEED + N_SG] = speed_gains.array
-    params[P_STEER:P_STEER + N_TG] = steer_gains.array
-    params[P_DEFAULT_DT], params[P_EDGE] = default_dt, schedule.edge_s
-    params[P_ROUTE_H], params[P_ROUTE_L] = route.spacing_m, route.length_m
-    params[P_CURVE_L] = curve.length_m
-    params[P_N_PROFILE] = profile.array.shape[1]
-    params[P_N_KNOTS] = curve.knots.shape[0]
-    params[P_N_EVENTS] = schedule.array.shape[0]
-    params[P_DATA:] = np.concatenate(data)
+    """The constants record of :func:`driver_step` (PARAMS_DTYPE), read-only."""
+    params = np.zeros(1, PARAMS_DTYPE)
+    p = params[0]
+    p["speed"], p["steer"] = speed_gains.record[0], steer_gains.record[0]
+    p["default_dt"], p["edge_s"] = default_dt, schedule.edge_s
+    p["route_h"], p["route_l"] = route.spacing_m, route.length_m
+    p["curve_l"] = curve.length_m
     params.flags.writeable = False
     return params
 
@@ -698,14 +708,18 @@ class Driver:
     speed_gains: SpeedGains = SpeedGains()
     steer_gains: SteerGains = SteerGains()
     default_dt: float = 1.0 / 400.0
-    _params: np.ndarray = field(init=False, repr=False, compare=False)
+    _tables: tuple = field(init=False, repr=False, compare=False)  # the kernels' constants
     _io: np.ndarray = field(init=False, repr=False, compare=False)
+    _gust: list = field(init=False, repr=False, compare=False)  # [t, N] of the last step
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "_params", _driver_params(
-            self.route, self.curve, self.profile, self.schedule, self.speed_gains,
-            self.steer_gains, self.default_dt))
-        object.__setattr__(self, "_io", np.zeros(N_IO))
+        params = _driver_params(self.route, self.curve, self.schedule, self.speed_gains,
+                                self.steer_gains, self.default_dt)
+        object.__setattr__(self, "_tables", (
+            params, self.profile.array, self.curve.knots, *self.schedule.tables,
+            self.route.table))
+        object.__setattr__(self, "_io", np.zeros(1, IO_DTYPE))
+        object.__setattr__(self, "_gust", [math.nan, 0.0])
         self.reset()
 
     @classmethod
@@ -729,31 +743,34 @@ class Driver:
         )
 
     def reset(self) -> None:
-        self._io[:] = 0.0
-        self._io[IO_T_PREV] = math.nan
+        io = self._io
+        io[:] = np.zeros(1, IO_DTYPE)
+        io["t_prev"] = math.nan
+        self._gust[0], self._gust[1] = math.nan, 0.0
 
     @property
     def state(self) -> DriverState:
         """A copy of what the driver remembers between steps."""
-        io = self._io.tolist()
-        t_prev = io[IO_T_PREV]
-        return DriverState(io[IO_S], io[IO_SPEED_INTEG], io[IO_LAT_INTEG], io[IO_STEER_CTRL],
-                           None if math.isnan(t_prev) else t_prev)
+        w = self._io[0]
+        t_prev = float(w["t_prev"])
+        return DriverState(float(w["s"]), float(w["speed_integ"]), float(w["lat_integ"]),
+                           float(w["steer_ctrl"]), None if math.isnan(t_prev) else t_prev)
 
     @property
     def last(self) -> DriverOutput:
         """What the last step decided (a copy)."""
-        io = self._io.tolist()
-        return DriverOutput(io[IO_THROTTLE], io[IO_BRAKE], io[IO_STEER], io[IO_PULSE],
-                            io[IO_V_TARGET], io[IO_V_FORWARD], io[IO_S], io[IO_LATERAL],
-                            io[IO_HEAD_ERR], io[IO_OVERRIDDEN] != 0.0)
+        w = self._io[0]
+        return DriverOutput(float(w["throttle"]), float(w["brake"]), float(w["steer"]),
+                            float(w["pulse"]), float(w["v_target"]), float(w["v_forward"]),
+                            float(w["s"]), float(w["lateral"]), float(w["head_err"]),
+                            bool(w["overridden"]))
 
     def _give_projection(self, x: float, y: float) -> None:
         """The general route projection for the next step, when Newton from the
         previous s failed."""
         s, lat = self.route.project(np.array((x, y)))
-        io = self._io
-        io[IO_GIVEN], io[IO_GIVEN_S], io[IO_GIVEN_LAT] = 1.0, s, lat
+        w = self._io[0]
+        w["given"], w["given_s"], w["given_lat"] = True, s, lat
 
     def step(
         self,
@@ -768,31 +785,32 @@ class Driver:
         """One control step from a planar state: rear-axle position x, y (m, w), yaw
         (rad, CCW from north), forward speed (m/s), yaw rate (rad/s, + left), and the
         largest slip ratio of the driven wheels (for the traction control)."""
-        args = (self._params, self.route.table, self._io, float(t), float(x), float(y),
-                float(yaw), float(v_forward), float(yaw_rate), float(drive_slip))
+        args = (*self._tables, self._io, float(t), float(x), float(y), float(yaw),
+                float(v_forward), float(yaw_rate), float(drive_slip))
         if not driver_step(*args):
             self._give_projection(x, y)
             driver_step(*args)
+        self._gust[0], self._gust[1] = float(t), float(self._io[0]["gust"])
         return self.last
 
     def commands(self, t: float, chassis: ChassisState) -> Commands:
         """Pedals and steering for this physics step from the chassis truth."""
-        args = (self._params, self.route.table, self._io, t, chassis.C_m_w, chassis.v_w,
-                chassis.omega_wm_m, chassis.p_w, chassis.wheels.slip_ratio)
-        ok, throttle, brake, steer = driver_commands(*args)
+        args = (*self._tables, self._io, t, chassis.C_m_w, chassis.v_w, chassis.omega_wm_m,
+                chassis.p_w, chassis.wheels.slip_ratio)
+        ok, throttle, brake, steer, gust = driver_commands(*args)
         if not ok:
             p = chassis.p_w
             self._give_projection(float(p[0]), float(p[1]))
-            ok, throttle, brake, steer = driver_commands(*args)
+            ok, throttle, brake, steer, gust = driver_commands(*args)
+        self._gust[0], self._gust[1] = t, gust
         return Commands(throttle, brake, steer)
 
     def chassis_force_w(self, t: float, chassis: ChassisState) -> np.ndarray:
         """Gust force on the chassis, world frame, N, shape (3,): horizontal, along the
         car's right axis (+ magnitude pushes to the right)."""
-        io = self._io
-        f = io[IO_GUST]
-        if io[IO_T_PREV] != t:  # not the time of the last step
-            f = _pulse_sum(self.schedule.array, EV_GUST, float(t), self.schedule.edge_s)
+        t_last, f = self._gust
+        if t_last != t:  # not the time of the last step
+            f = _pulse_sum(self.schedule.tables[3], float(t), self.schedule.edge_s)
         if f == 0.0:
             return np.zeros(3)
         C = chassis.C_m_w
