@@ -13,13 +13,16 @@ accelerometer bias ``nabla_n`` and gyro drift ``eps_n`` resolved in n:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
 
-from align.earth import OMEGA_IE
+from align.earth import OMEGA_IE, radii
 from align.messages import ImuSample
 from align.rotations import rotation_matrix_from_rotvec
+from align.strapdown import NavState
+from align.units import DEG
 
 
 def _triad(u1: np.ndarray, u2: np.ndarray) -> np.ndarray:
@@ -76,3 +79,54 @@ def perturbed_attitude(C_b_n_true: np.ndarray, phi_n: np.ndarray) -> np.ndarray:
     paper's "given coarse error" protocol (e.g. 1 deg about each axis).
     """
     return rotation_matrix_from_rotvec(-np.asarray(phi_n, dtype=float)) @ C_b_n_true
+
+
+def given_coarse_alignment(
+    truth: NavState, phi_n: np.ndarray, position_error_m: float, bearing: float
+) -> NavState:
+    """The coarse-error protocol of simulation studies: the true navigation state with the
+    attitude rotated by ``phi_n`` (3,) rad about E, N, U, the horizontal position moved
+    ``position_error_m`` towards ``bearing`` (rad, clockwise from north), velocity exact
+    (the car stands still)."""
+    d_e = position_error_m * math.sin(bearing)
+    d_n = position_error_m * math.cos(bearing)
+    R_M, R_N = radii(truth.lat)
+    return NavState(
+        t=truth.t,
+        C_b_n=perturbed_attitude(truth.C_b_n, phi_n),
+        v_n=np.array(truth.v_n, dtype=float),
+        lat=truth.lat + d_n / (R_M + truth.h),
+        lon=truth.lon + d_e / ((R_N + truth.h) * math.cos(truth.lat)),
+        h=truth.h,
+    )
+
+
+def static_coarse_alignment(
+    samples: Sequence[ImuSample], lat: float, lon: float, h: float
+) -> NavState:
+    """The analytic coarse alignment on IMU samples taken at rest, at rest (v = 0) at the
+    given position (rad, rad, m: what a user enters); the fine alignment starts at the
+    last sample's time."""
+    if len(samples) < 2:
+        raise ValueError("static coarse alignment needs at least two IMU samples")
+    return NavState(samples[-1].t, coarse_align(samples, lat), np.zeros(3), lat, lon, h)
+
+
+def static_coarse_accuracy(
+    accel_bias_sigma_g: float,
+    accel_vrw_g_per_sqrt_hz: float,
+    gyro_drift_sigma_deg_per_h: float,
+    gyro_arw_deg_per_sqrt_h: float,
+    duration_s: float,
+    lat: float,
+) -> tuple[float, float]:
+    """1-sigma (level, heading) accuracy, rad, of :func:`coarse_align` over ``duration_s``.
+
+    Level ~ (accelerometer bias + VRW averaged over the period) / g; heading ~ (gyro drift
+    + ARW averaged over the period) / (omega_ie cos L), from the first-order errors in the
+    module docstring.
+    """
+    level = accel_bias_sigma_g + accel_vrw_g_per_sqrt_hz / math.sqrt(duration_s)
+    drift = (gyro_drift_sigma_deg_per_h + gyro_arw_deg_per_sqrt_h * 60.0
+             / math.sqrt(duration_s)) * DEG / 3600.0
+    return level, drift / (OMEGA_IE * math.cos(lat))

@@ -38,6 +38,7 @@ from typing import Any, Self
 import numpy as np
 
 from align.messages import BaroSample, ImuSample, SpeedSample
+from align.strapdown import NavState
 
 FORMAT_NAME = "radar-align-sensor-log"
 FORMAT_VERSION = 1
@@ -478,3 +479,16 @@ def read_sensor_log(
         truth = {c: t_arr[:, j].copy() for j, c in enumerate(TRUTH_COLUMNS)}
     meta["issues"] = issues
     return messages, meta, truth
+
+
+def nav_to_dict(nav: NavState) -> dict[str, Any]:
+    """A navigation state as ``log.json``'s ``initial_nav`` (SI, radians)."""
+    return {"t": nav.t, "C_b_n": np.asarray(nav.C_b_n).tolist(), "v_n": list(map(float, nav.v_n)),
+            "lat": nav.lat, "lon": nav.lon, "h": nav.h}
+
+
+def nav_from_dict(d: dict[str, Any]) -> NavState:
+    """The inverse of :func:`nav_to_dict`."""
+    return NavState(float(d["t"]), np.array(d["C_b_n"], dtype=float),
+                    np.array(d["v_n"], dtype=float), float(d["lat"]), float(d["lon"]),
+                    float(d["h"]))

@@ -30,7 +30,7 @@ from align.strapdown import NavState
 def make_log(directory: Path, duration_s: float) -> None:
     """A live run of the sinusoidal analytic drive, sensor log only (no recording)."""
     from vehiclesim.truth.analytic import sinusoidal
-    from vehiclesim.runner import run_scenario
+    from vehiclesim.pipeline import run_scenario
     from vehiclesim.scenario import load_scenario, with_overrides
 
     sc = with_overrides(load_scenario("smoke"), duration_s=duration_s)
@@ -40,10 +40,11 @@ def make_log(directory: Path, duration_s: float) -> None:
 
 
 def load_stream(directory: Path) -> tuple[list, AlignerConfig, NavState]:
-    from vehiclesim.runner import _config_from_log, nav_from_dict
+    from align.logs import nav_from_dict
+    from vehiclesim.pipeline import config_from_log
 
     messages, meta, _ = read_sensor_log(directory)
-    config = _config_from_log(meta, {})
+    config = config_from_log(meta, {})
     msgs = [m for m in messages
             if not isinstance(m, SpeedSample) or m.source == config.aiding]
     return msgs, config, nav_from_dict(meta["initial_nav"])

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout
+from vehiclesim.output import paths as P
 from vehiclesim.output import recording as R
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
@@ -41,7 +42,7 @@ def main() -> None:
                 b = time.perf_counter()
                 p = np.array([0.0, 15.0 * t, 0.0])
                 rec.log_pose(t, p, q)
-                for name in R.PATH_NAMES:
+                for name in P.PATH_NAMES:
                     rec.log_path_point(t, name, p)
                 t_scalars += b - a
                 t_pose += time.perf_counter() - b
@@ -52,7 +53,7 @@ def main() -> None:
     rows = n * (len(entities) + 1)
     print(
         f"simulated {args.duration:.0f} s at {args.rate_hz:.0f} Hz: {n} steps, "
-        f"{len(entities)} scalar series + pose + {len(R.PATH_NAMES)} paths"
+        f"{len(entities)} scalar series + pose + {len(P.PATH_NAMES)} paths"
     )
     print(f"wall time           {wall:8.2f} s  ({args.duration / wall:.0f}x real time)")
     print(f"rows logged         {rows:8d}  ({rows / wall:,.0f} rows/s)")

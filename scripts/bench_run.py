@@ -16,7 +16,7 @@ import os
 import time
 from pathlib import Path
 
-from vehiclesim.runner import run_scenario
+from vehiclesim.pipeline import run_scenario
 from vehiclesim.scenario import load_scenario, with_overrides
 
 

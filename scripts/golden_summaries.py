@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from vehiclesim.truth import analytic as ft
-from vehiclesim.runner import align_log, run_scenario
+from vehiclesim.pipeline import align_log, run_scenario
 from vehiclesim.scenario import load_scenario, parse_scenario, with_overrides
 
 VOLATILE = ("created_utc", "wall_time_s", "real_time_factor", "source")

@@ -115,9 +115,9 @@ def test_run_passes_overrides_to_the_runner(
         calls.append({"scenario": scenario, **kw})
         return _summary(scenario=scenario.name, seed=kw["seed"])
 
-    fake = types.ModuleType("vehiclesim.runner")
+    fake = types.ModuleType("vehiclesim.pipeline")
     fake.run_scenario = run_scenario  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "vehiclesim.runner", fake)
+    monkeypatch.setitem(sys.modules, "vehiclesim.pipeline", fake)
     out = tmp_path / "out"
     argv = ["run", "smoke", "--out", str(out), "--seed", "11", "--duration", "12.5"]
     argv += ["--no-nhc", "--aiding", "odometer", "--ideal-sensors", "--no-record"]

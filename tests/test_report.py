@@ -10,7 +10,8 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from vehiclesim.output.report import load_run, make_report, read_alignment_csv, run_labels
+from vehiclesim.output.report import load_run, make_report, run_labels
+from vehiclesim.output.table import read_alignment_table
 
 AXES = ("x", "y", "z")
 
@@ -55,7 +56,7 @@ def write_synthetic_run(
 def test_read_alignment_csv_empty_cells_are_nan(tmp_path: Path) -> None:
     rng = np.random.default_rng(0)
     run = write_synthetic_run(tmp_path / "a", rng, nhc=True, n=5, truth=False)
-    cols = read_alignment_csv(run / "alignment.csv")
+    cols = read_alignment_table(run / "alignment.csv")
     assert cols["t"].tolist() == [0.0, 1.0, 2.0, 3.0, 4.0]
     assert np.isnan(cols["err_e"]).all()
     assert np.isfinite(cols["sigma_e"]).all()
@@ -72,6 +73,7 @@ def test_labels_come_from_the_differing_flag(tmp_path: Path) -> None:
     assert len(set(labels)) == 2 and "a" in labels[0] and "c" in labels[1]
 
 
+@pytest.mark.slow
 def test_make_report_writes_readable_pngs(tmp_path: Path) -> None:
     rng = np.random.default_rng(2)
     runs = [

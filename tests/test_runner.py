@@ -16,16 +16,13 @@ import rerun.chunk as rrc
 from align.logs import read_csv
 from align.rotations import rotation_matrix_from_rotvec
 from vehiclesim.truth import analytic as ft
-from vehiclesim.output import recording as R
+from align.units import ARCMIN
 from vehiclesim.analysis.campaign import campaign_statistics, load_variant, run_campaign
-from vehiclesim.runner import (
-    ALIGNMENT_COLUMNS,
-    ARCMIN,
-    _initial_attitude_sigma,
-    align_log,
-    misalignment_rad,
-    run_scenario,
-)
+from vehiclesim.output import paths as R
+from vehiclesim.output.table import ALIGNMENT_COLUMNS
+from vehiclesim.pipeline import align_log, run_scenario
+from vehiclesim.pipeline.filter_config import initial_attitude_sigma
+from vehiclesim.pipeline.session import misalignment_rad
 from vehiclesim.scenario import load_scenario, with_overrides
 
 DURATION_S = 12.0
@@ -128,6 +125,7 @@ def test_other_seed_other_noise(live_run: tuple[Path, dict], tmp_path: Path) -> 
     assert other["misalignment_error_arcmin"] != summary["misalignment_error_arcmin"]
 
 
+@pytest.mark.slow
 def test_campaign_on_a_short_pybullet_drive(tmp_path: Path) -> None:
     sc = with_overrides(load_scenario("smoke"), duration_s=6.0)
     folders = run_campaign(sc, seeds=[0, 1], root=tmp_path, variants=["full", "no-nhc"],
@@ -171,7 +169,7 @@ def test_static_coarse_alignment_then_fine_alignment(tmp_path: Path) -> None:
     assert a[0, 0] > 6.0  # the fine alignment starts after the coarse period
     # the coarse accuracy the filter is started with (level ~ accel bias / g, heading ~
     # (drift + ARW over 6 s) / (omega_ie cos L), both doubled): within 3 undoubled sigma
-    sigma = np.array(_initial_attitude_sigma(sc)) / 2.0 / ARCMIN
+    sigma = np.array(initial_attitude_sigma(sc)) / 2.0 / ARCMIN
     assert np.all(np.abs(a[0, 1:4]) < 3.0 * sigma)
     assert sigma[2] < 60.0  # and that is far better than the 1 deg of the given protocol
     replay = align_log(tmp_path / "live", tmp_path / "replay", record=False)

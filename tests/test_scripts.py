@@ -45,7 +45,7 @@ def test_every_script_has_a_case() -> None:
 def _saved_truth(folder: Path) -> None:
     """A short analytic drive's truth_physics.npz, for the scripts that read one."""
     from vehiclesim.truth import analytic as ft
-    from vehiclesim.runner import run_scenario
+    from vehiclesim.pipeline import run_scenario
     from vehiclesim.scenario import load_scenario, with_overrides
 
     sc = with_overrides(load_scenario("smoke"), duration_s=8.0)
@@ -54,6 +54,7 @@ def _saved_truth(folder: Path) -> None:
                  chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("script", sorted(_cases("x")))
 def test_script_runs(script: str, tmp_path: Path) -> None:
     args = _cases(str(tmp_path))[script]

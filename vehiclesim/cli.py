@@ -296,7 +296,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if overrides:
         scenario = with_overrides(scenario, **overrides)
     out_dir = args.out or Path("out") / scenario.name
-    from vehiclesim.runner import run_scenario
+    from vehiclesim.pipeline import run_scenario
 
     progress = _progress(args)
     try:
@@ -321,7 +321,7 @@ def cmd_align(args: argparse.Namespace) -> int:
         raise UsageError("argument --out: required for align (a folder other than LOGDIR)")
     if args.out.resolve() == args.logdir.resolve():
         raise UsageError("argument --out: must differ from LOGDIR (its results would be lost)")
-    from vehiclesim.runner import align_log
+    from vehiclesim.pipeline import align_log
 
     progress = _progress(args)
     try:

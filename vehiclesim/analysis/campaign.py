@@ -24,8 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from align.logs import read_csv
-from vehiclesim.runner import ALIGNMENT_COLUMNS, run_scenario
+from vehiclesim.output.table import FILE_NAME as TABLE_FILE
+from vehiclesim.output.table import read_alignment_table
+from vehiclesim.pipeline import run_scenario
 from vehiclesim.scenario import Scenario, parse_scenario, with_overrides
 
 VARIANTS: dict[str, dict[str, object]] = {
@@ -103,8 +104,7 @@ class TrialSeries:
 
 
 def read_trial(folder: Path) -> TrialSeries:
-    a = read_csv(folder / "alignment.csv", ALIGNMENT_COLUMNS)
-    col = {c: a[:, i] for i, c in enumerate(ALIGNMENT_COLUMNS)}
+    col = read_alignment_table(folder / TABLE_FILE)
 
     def stack(*names: str) -> np.ndarray:
         return np.stack([col[n] for n in names], axis=1)

@@ -13,7 +13,8 @@ Inputs are plain arrays in the project's conventions (``align`` docstring): posi
 the PyBullet world w (x East, y North, z Up, metres), quaternions scalar first
 ``[w, x, y, z]``. Rerun wants ``[x, y, z, w]``; the conversion happens here only.
 
-Entity paths are module constants so the runner, the tests and the blueprint agree.
+Entity paths live in :mod:`vehiclesim.output.paths` (no rerun import) so the pipeline, the
+tests and the blueprint agree.
 Every scalar series is its own entity holding one value per row; its label, colour and
 unit are set once by static ``SeriesLines`` (see :data:`SERIES`). A value that is not
 finite (e.g. a truth that does not exist) is dropped from the column, leaving a gap.
@@ -26,64 +27,42 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import Self
+from typing import Any, Self
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from vehiclesim.truth.types import WHEEL_NAMES
-
-# --- entity paths -----------------------------------------------------------------
-WORLD = "world"
-TERRAIN = "world/terrain"  # Mesh3D tiles: world/terrain/tile_000, ...
-CAR = "world/car"  # Transform3D: m frame (rear axle centre, RFU) in w
-CAR_BODY = "world/car/body"  # static Boxes3D in the m frame
-PATHS = "world/paths"  # LineStrips3D segments: world/paths/<name>/seg_00000, ...
-PATH_NAMES = ("truth", "sins", "dr")
-EVENTS = "events"  # TextLog
-PLOTS = "plots"
-
-AXES_ENU = ("east", "north", "up")
-AXES_XYZ = ("x", "y", "z")
-WHEELS = WHEEL_NAMES  # fl, fr, rl, rr
-
-# Misalignment estimation error (true residual SINS attitude error) and the filter's bounds.
-MISALIGNMENT = "plots/misalignment_error"
-
-
-def misalignment_error(axis: str) -> str:
-    """Entity of the misalignment estimation error about ``axis`` (east/north/up), arcmin."""
-    return f"{MISALIGNMENT}/{axis}/error"
-
-
-def misalignment_bound(axis: str, sign: str) -> str:
-    """Entity of the filter's +3 sigma (``sign="plus"``) or -3 sigma bound, arcmin."""
-    return f"{MISALIGNMENT}/{axis}/{sign}_3sigma"
-
-
-INSTALLATION = "plots/installation_angle"  # /<x|y|z>/estimate|truth, arcmin
-RADAR_SCALE = "plots/radar_scale_factor"  # /estimate|truth, ppm
-GYRO_DRIFT = "plots/gyro_drift"  # /<x|y|z>/estimate|truth, deg/h
-ACCEL_BIAS = "plots/accel_bias"  # /<x|y|z>/estimate|truth, micro-g
-SPEED = "plots/speed"  # /radar|odometer|truth, m/s
-HEIGHT = "plots/height"  # /baro|truth, m
-WHEEL_SLIP = "plots/wheel_slip"  # /<wheel>, slip ratio (-)
-SIDE_SLIP = "plots/side_slip"  # /angle, deg
-REJECTED = "plots/rejected_updates"  # /total, count
-IMU_RATE = "plots/imu_rate"  # /<x|y|z>, deg/s: gyro increments / interval (IMU frame)
-IMU_FORCE = "plots/imu_specific_force"  # /<x|y|z>, m/s^2: accelerometer increments / interval
-
-
-def estimate(group: str, axis: str | None = None) -> str:
-    """Entity of an estimate in ``group`` (INSTALLATION, GYRO_DRIFT, ...), optional axis."""
-    return f"{group}/{axis}/estimate" if axis else f"{group}/estimate"
-
-
-def truth(group: str, axis: str | None = None) -> str:
-    """Entity of the truth matching :func:`estimate`."""
-    return f"{group}/{axis}/truth" if axis else f"{group}/truth"
-
+from align.rotations import quat_from_rotation_matrix
+from align.units import ARCMIN, MPS2_TO_UG, RADPS_TO_DEGPH
+from vehiclesim.output.paths import (
+    ACCEL_BIAS,
+    AXES_ENU,
+    AXES_XYZ,
+    CAR,
+    CAR_BODY,
+    EVENTS,
+    GYRO_DRIFT,
+    HEIGHT,
+    IMU_FORCE,
+    IMU_RATE,
+    INSTALLATION,
+    MISALIGNMENT,
+    PATHS,
+    RADAR_SCALE,
+    REJECTED,
+    SIDE_SLIP,
+    SPEED,
+    TERRAIN,
+    WHEEL_SLIP,
+    WHEELS,
+    WORLD,
+    misalignment_bound,
+    misalignment_error,
+)
+from vehiclesim.output.paths import estimate as estimate_path
+from vehiclesim.output.paths import truth as truth_path
+from vehiclesim.truth.geodesy import local_xy
 
 _AXIS_RGB = {
     "x": (220, 50, 47),
@@ -110,10 +89,10 @@ def _series_table() -> dict[str, tuple[str, tuple[int, int, int], float]]:
         s[misalignment_bound(a, "minus")] = ("-3 sigma", _GREY, 1.0)
     for group, unit in ((INSTALLATION, "arcmin"), (GYRO_DRIFT, "deg/h"), (ACCEL_BIAS, "ug")):
         for a in AXES_XYZ:
-            s[estimate(group, a)] = (f"{a} estimate [{unit}]", _AXIS_RGB[a], 2.0)
-            s[truth(group, a)] = (f"{a} truth [{unit}]", _lighter(_AXIS_RGB[a]), 1.5)
-    s[estimate(RADAR_SCALE)] = ("estimate [ppm]", _AXIS_RGB["z"], 2.0)
-    s[truth(RADAR_SCALE)] = ("truth [ppm]", _lighter(_AXIS_RGB["z"]), 1.5)
+            s[estimate_path(group, a)] = (f"{a} estimate [{unit}]", _AXIS_RGB[a], 2.0)
+            s[truth_path(group, a)] = (f"{a} truth [{unit}]", _lighter(_AXIS_RGB[a]), 1.5)
+    s[estimate_path(RADAR_SCALE)] = ("estimate [ppm]", _AXIS_RGB["z"], 2.0)
+    s[truth_path(RADAR_SCALE)] = ("truth [ppm]", _lighter(_AXIS_RGB["z"]), 1.5)
     s[f"{SPEED}/truth"] = ("true speed [m/s]", (40, 40, 40), 1.5)
     s[f"{SPEED}/radar"] = ("radar [m/s]", (38, 110, 210), 1.0)
     s[f"{SPEED}/odometer"] = ("odometer [m/s]", (230, 120, 20), 1.0)
@@ -423,3 +402,150 @@ class Recorder:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+# --- the run's sink ---------------------------------------------------------------------
+
+RAW_IMU_RATE_HZ = 25.0  # raw IMU signals in the Signals tab: enough to see bounce and turns
+POSE_RATE_HZ = 25  # car pose and truth signals
+SLIDE_SIDE_SLIP_DEG = 2.0  # an event when the side slip exceeds this ...
+SLIDE_MIN_SPEED_MPS = 2.0  # ... at more than this speed
+
+
+class _TerrainTiles:
+    """Terrain mesh tiles along the route, logged (static) as the car approaches them, so
+    a short run of a long route draws only what it reaches and the cost is spread."""
+
+    def __init__(self, scenery: Any, length_m: float, tile_m: float = 160.0,
+                 resolution_m: float = 4.0, ahead_m: float = 300.0) -> None:
+        self.scenery, self.tile_m, self.resolution_m = scenery, tile_m, resolution_m
+        self.ahead_m = ahead_m
+        self.s_centres = np.arange(0.0, length_m + tile_m, 0.8 * tile_m)
+        self.next = 0
+
+    def update(self, rec: Recorder, s_travelled: float) -> None:
+        while self.next < len(self.s_centres) and \
+                self.s_centres[self.next] - 0.5 * self.tile_m < s_travelled + self.ahead_m:
+            c = np.asarray(self.scenery.route.point(float(self.s_centres[self.next])))
+            vertices, faces, colors = self.scenery.terrain.mesh(c, self.tile_m, self.resolution_m)
+            rec.log_static_terrain(vertices, faces, colors, tile=self.next)
+            self.next += 1
+
+
+def alignment_scalars(estimate: Any, true: Any) -> dict[str, float]:
+    """Plot values of one estimate (entity -> value, in the legend's unit); ``true`` the
+    run's :class:`~vehiclesim.output.table.TrueSensorValues` or None."""
+    est, err = estimate.filter, estimate.error
+    am = 1.0 / ARCMIN
+    out: dict[str, float] = {}
+    for i, ax in enumerate(AXES_ENU):
+        if err is not None:
+            out[misalignment_error(ax)] = float(err[i] * am)
+        out[misalignment_bound(ax, "plus")] = float(3 * est.phi_sigma[i] * am)
+        out[misalignment_bound(ax, "minus")] = float(-3 * est.phi_sigma[i] * am)
+    for i, ax in enumerate(AXES_XYZ):
+        out[estimate_path(INSTALLATION, ax)] = float(est.alpha[i] * am)
+        out[estimate_path(GYRO_DRIFT, ax)] = float(est.eps[i] * RADPS_TO_DEGPH)
+        out[estimate_path(ACCEL_BIAS, ax)] = float(est.nabla[i] * MPS2_TO_UG)
+        if true is not None:
+            out[truth_path(INSTALLATION, ax)] = float(true.alpha[i] * am)
+            out[truth_path(GYRO_DRIFT, ax)] = float(true.eps[i] * RADPS_TO_DEGPH)
+            out[truth_path(ACCEL_BIAS, ax)] = float(true.nabla[i] * MPS2_TO_UG)
+    out[estimate_path(RADAR_SCALE)] = float(est.dK * 1e6)
+    dk_true = None if estimate.truth is None else estimate.truth.dk_true
+    if dk_true is not None:
+        out[truth_path(RADAR_SCALE)] = float(dk_true * 1e6)
+    out[f"{REJECTED}/total"] = float(sum(est.rejected.values()))
+    return out
+
+
+class RecordingSink:
+    """Streams a run into ``recording.rrd``: car pose, terrain, paths, sensor signals,
+    estimates against truth and their 3-sigma bounds, events (see
+    :class:`vehiclesim.pipeline.frames.Sink`)."""
+
+    def __init__(self, path: Path, name: str, origin: tuple[float, float, float],
+                 imu_rate_hz: float, physics_rate_hz: float | None, true_values: Any,
+                 scenery: Any = None, route_length_m: float = 0.0,
+                 notes: tuple[str, ...] = ()) -> None:
+        self.rec = Recorder(path, "vehiclesim", recording_name=name)
+        # a full-size car body over the m origin (rear axle centre), RFU
+        self.rec.log_car_box(np.array([0.9, 2.25, 0.55]), np.array([0.0, 1.35, 0.45]))
+        self._origin = origin
+        self._true = true_values
+        self._imu_dt = 1.0 / imu_rate_hz
+        self._imu_per_raw = max(1, round(imu_rate_hz / RAW_IMU_RATE_HZ))
+        self._n_imu = 0
+        self._pose_every = max(1, round((physics_rate_hz or POSE_RATE_HZ) / POSE_RATE_HZ))
+        self._pose_dt = 1.0 / (physics_rate_hz or POSE_RATE_HZ)
+        self._n_frames = 0
+        self._tiles = None if scenery is None else _TerrainTiles(scenery, route_length_m)
+        self._s_travelled = 0.0
+        self._airborne = False
+        self._sliding = False
+        for note in notes:
+            self.rec.log_event(0.0, note, "WARN")
+
+    def on_frame(self, frame: Any) -> None:
+        for msg in frame.messages:
+            self._log_message(msg)
+        truth = frame.truth
+        if truth is None or truth.row is None:
+            return
+        if self._n_frames % self._pose_every == 0:
+            self._log_pose(truth)
+        self._n_frames += 1
+        self._log_physics_events(frame.t, truth.row)
+
+    def _log_message(self, msg: Any) -> None:
+        if hasattr(msg, "dtheta_b"):  # IMU: raw signals, increments / interval
+            self._n_imu += 1
+            if self._n_imu % self._imu_per_raw == 0:
+                rate = np.degrees(np.asarray(msg.dtheta_b)) / self._imu_dt
+                force = np.asarray(msg.dv_b) / self._imu_dt
+                values = {f"{IMU_RATE}/{ax}": float(rate[i]) for i, ax in enumerate(AXES_XYZ)}
+                values.update({f"{IMU_FORCE}/{ax}": float(force[i])
+                               for i, ax in enumerate(AXES_XYZ)})
+                self.rec.log_scalars(msg.t, values)
+        elif hasattr(msg, "speed"):
+            self.rec.log_scalars(msg.t, {f"{SPEED}/{msg.source}": msg.speed})
+        else:
+            self.rec.log_scalars(msg.t, {f"{HEIGHT}/baro": msg.height})
+
+    def _log_pose(self, truth: Any) -> None:
+        row = truth.row
+        self._s_travelled += float(np.linalg.norm(row.v_n[:2])) * self._pose_every * self._pose_dt
+        if self._tiles is not None:
+            self._tiles.update(self.rec, self._s_travelled)
+        self.rec.log_pose(row.t, truth.car_w, quat_from_rotation_matrix(truth.C_m_w))
+        values = {f"{WHEEL_SLIP}/{w}": float(row.wheels.slip_ratio[i])
+                  for i, w in enumerate(WHEELS)}
+        values[f"{SIDE_SLIP}/angle"] = row.side_slip_deg
+        values[f"{SPEED}/truth"] = float(row.C_m_n[:, 1] @ row.v_n)
+        self.rec.log_scalars(row.t, values)
+
+    def _log_physics_events(self, t: float, row: Any) -> None:
+        """Take-off and landing; a slide's start and end."""
+        if row.airborne != self._airborne:
+            self.rec.log_event(t, "jump: all wheels off the ground" if row.airborne
+                               else "landing", "WARN" if row.airborne else "INFO")
+            self._airborne = row.airborne
+        slide = (abs(row.side_slip_deg) > SLIDE_SIDE_SLIP_DEG
+                 and float(np.hypot(*row.v_n[:2])) > SLIDE_MIN_SPEED_MPS)
+        if slide != self._sliding:
+            self.rec.log_event(t, f"side slip {row.side_slip_deg:+.1f} deg" if slide
+                               else "side slip over", "WARN" if slide else "INFO")
+            self._sliding = slide
+
+    def on_estimate(self, estimate: Any) -> None:
+        t = estimate.t
+        self.rec.log_scalars(t, alignment_scalars(estimate, self._true))
+        if estimate.truth is not None:
+            self.rec.log_path_point(t, "truth", estimate.truth.imu_w)
+        self.rec.log_path_point(t, "sins", local_xy(*estimate.sins_llh, self._origin))
+        self.rec.log_path_point(t, "dr", local_xy(*estimate.dr_llh, self._origin))
+        for te, text, level in estimate.events:
+            self.rec.log_event(te, text, level)
+
+    def close(self, result: Any) -> None:
+        self.rec.close()

@@ -22,7 +22,6 @@ constraint" / "without constraint" from the summary flags), else by folder name.
 
 from __future__ import annotations
 
-import csv
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,7 +33,9 @@ matplotlib.use("Agg")  # headless: no display on CI or here
 import matplotlib.pyplot as plt
 import numpy as np
 
-ALIGNMENT_CSV = "alignment.csv"
+from vehiclesim.output.table import FILE_NAME as TABLE_FILE
+from vehiclesim.output.table import read_alignment_table
+
 SUMMARY_JSON = "summary.json"
 
 _ENU = (("e", "East"), ("n", "North"), ("u", "Up"))
@@ -61,34 +62,14 @@ class Run:
         return c is not None and bool(np.isfinite(c).any())
 
 
-def read_alignment_csv(path: Path) -> dict[str, np.ndarray]:
-    """``alignment.csv`` -> column name -> (N,) float64 array (empty cells as NaN)."""
-    with open(path, newline="", encoding="utf-8") as f:
-        reader = csv.reader(f)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise ValueError(f"{path}: empty file, expected a header line") from None
-        if "t" not in header:
-            raise ValueError(f"{path}: no 't' column (header: {', '.join(header)})")
-        rows = [r for r in reader if r]
-    data = np.full((len(rows), len(header)), np.nan)
-    for i, r in enumerate(rows):
-        for j, cell in enumerate(r[: len(header)]):
-            cell = cell.strip()
-            if cell:
-                data[i, j] = float(cell)
-    return {h: data[:, j] for j, h in enumerate(header)}
-
-
 def load_run(folder: Path) -> Run:
     folder = Path(folder)
-    csv_path = folder / ALIGNMENT_CSV
+    csv_path = folder / TABLE_FILE
     if not csv_path.exists():
-        raise FileNotFoundError(f"{folder}: no {ALIGNMENT_CSV} (is this a run folder?)")
+        raise FileNotFoundError(f"{folder}: no {TABLE_FILE} (is this a run folder?)")
     summary_path = folder / SUMMARY_JSON
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
-    return Run(folder, read_alignment_csv(csv_path), summary)
+    return Run(folder, read_alignment_table(csv_path), summary)
 
 
 def _describe(key: str, value: Any) -> str:

@@ -1,0 +1,149 @@
+"""The sinks of a run that need no viewer: sensor logs, the alignment table, the summary
+and the progress line. (The Rerun recording's sink lives in :mod:`vehiclesim.output.recording`,
+the one module that imports rerun.) See :class:`vehiclesim.pipeline.frames.Sink`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from align.aligner import AlignerConfig
+from align.logs import CsvStreamWriter, LogWriter
+from align.messages import ImuSample
+from align.units import ARCMIN
+from vehiclesim.output.summary import build_summary, write_json_atomic
+from vehiclesim.output.table import (
+    ALIGNMENT_COLUMNS,
+    FILE_NAME,
+    TrueSensorValues,
+    alignment_row,
+)
+from vehiclesim.pipeline.frames import Estimate, Frame, RunResult
+from vehiclesim.truth.builder import sensor_log_truth_values
+
+ProgressFn = Callable[[float, float, float, np.ndarray | None], None]
+"""progress(t s, duration s, wall time s, misalignment error arcmin (3,) or None)."""
+
+
+class SensorLogSink:
+    """The sensor messages and the IMU-point truth in the open log format of
+    :mod:`align.logs` (``imu.csv``, ``radar.csv``, ..., ``truth.csv``, ``log.json``)."""
+
+    def __init__(self, out: Path, metadata: dict[str, Any]) -> None:
+        self._writer = LogWriter(out, metadata)
+
+    def on_frame(self, frame: Frame) -> None:
+        imu_step = False
+        for msg in frame.messages:
+            self._writer.write(msg)
+            imu_step |= isinstance(msg, ImuSample)
+        if imu_step and frame.truth is not None and frame.truth.row is not None:
+            self._writer.write_truth(sensor_log_truth_values(frame.truth.row))
+
+    def on_estimate(self, estimate: Estimate) -> None:
+        pass
+
+    def close(self, result: RunResult | None) -> None:
+        self._writer.close()
+
+
+class AlignmentTableSink:
+    """``alignment.csv``: one row per estimate (:mod:`vehiclesim.output.table`)."""
+
+    def __init__(self, out: Path, true_values: TrueSensorValues | None) -> None:
+        self._table = CsvStreamWriter(out / FILE_NAME, ALIGNMENT_COLUMNS)
+        self._true = true_values
+
+    def on_frame(self, frame: Frame) -> None:
+        pass
+
+    def on_estimate(self, estimate: Estimate) -> None:
+        dk_true = None if estimate.truth is None else estimate.truth.dk_true
+        self._table.write_row(alignment_row(estimate.filter, estimate.error, self._true,
+                                            dk_true, estimate.P_phi))
+
+    def close(self, result: RunResult | None) -> None:
+        self._table.close()
+
+
+class SummarySink:
+    """``summary.json``, written atomically when the run ends well (never for a failed
+    run). Keeps the error history for the steady-state and 3-sigma statistics."""
+
+    def __init__(self, out: Path, scenario: str, seed: int | None, config: AlignerConfig,
+                 true_values: TrueSensorValues | None, extra: Mapping[str, Any]) -> None:
+        self.path = out / "summary.json"
+        self._scenario, self._seed, self._config = scenario, seed, config
+        self._true = true_values
+        self._extra = dict(extra)
+        self._t: list[float] = []
+        self._err: list[np.ndarray] = []
+        self._sigma: list[np.ndarray] = []
+        self._wall0 = time.perf_counter()
+        self.summary: dict[str, Any] | None = None
+
+    def on_frame(self, frame: Frame) -> None:
+        pass
+
+    def on_estimate(self, estimate: Estimate) -> None:
+        if estimate.error is not None:
+            self._t.append(estimate.t)
+            self._err.append(estimate.error)
+            self._sigma.append(estimate.filter.phi_sigma)
+
+    def close(self, result: RunResult | None) -> None:
+        if result is None:
+            return
+        est, c, tv = result.final, self._config, self._true
+        history = ((np.array(self._t), np.array(self._err), np.array(self._sigma))
+                   if self._t else None)
+        self.summary = build_summary(
+            scenario=self._scenario,
+            seed=self._seed,
+            sim_time_s=result.t_end,
+            wall_time_s=time.perf_counter() - self._wall0,
+            misalignment_error_rad=result.error,
+            misalignment_sigma_rad=est.phi_sigma,
+            installation_estimate_rad=est.alpha,
+            installation_sigma_rad=est.alpha_sigma,
+            installation_truth_rad=None if tv is None else tv.alpha,
+            rejected_updates=est.rejected,
+            aiding=c.aiding,
+            flags={
+                "nhc": c.use_nhc,
+                "attitude_difference": c.use_attitude_difference,
+                "velocity_difference": c.use_velocity_difference,
+                "baro": c.use_baro,
+            },
+            sensor_faults=sum(result.faults.values()),
+            radar_scale_factor=(est.dK, est.dK_sigma, result.dk_true),
+            gyro_drift_radps=(est.eps, est.eps_sigma, None if tv is None else tv.eps),
+            accel_bias_mps2=(est.nabla, est.nabla_sigma, None if tv is None else tv.nabla),
+            error_history=history,
+            extra={"sensor_fault_kinds": dict(result.faults), **self._extra},
+        )
+        write_json_atomic(self.path, self.summary)
+
+
+class ProgressSink:
+    """Calls ``progress`` (see :data:`ProgressFn`) at every estimate."""
+
+    def __init__(self, progress: ProgressFn, duration_s: float) -> None:
+        self._progress = progress
+        self._duration_s = duration_s
+        self._wall0 = time.perf_counter()
+
+    def on_frame(self, frame: Frame) -> None:
+        pass
+
+    def on_estimate(self, estimate: Estimate) -> None:
+        err = None if estimate.error is None else estimate.error / ARCMIN
+        self._progress(estimate.t, self._duration_s, time.perf_counter() - self._wall0, err)
+
+    def close(self, result: RunResult | None) -> None:
+        pass

@@ -1,0 +1,7 @@
+"""The run pipeline: sources of frames (PyBullet, analytic or saved truth through the
+virtual sensors; recorded logs), the alignment session, and the loop that feeds the
+sinks (logs, table, recording, summary, progress)."""
+
+from vehiclesim.pipeline.run import align_log, config_from_log, drive, run_scenario
+
+__all__ = ["align_log", "config_from_log", "drive", "run_scenario"]

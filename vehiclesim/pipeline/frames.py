@@ -1,0 +1,102 @@
+"""What flows through a run: frames in, estimates out, and the sinks that consume both.
+
+A :class:`Frame` is one instant: its time, the sensor messages stamped with it and, when
+a truth exists, the :class:`FrameTruth` that scores the filter and draws the car. Sources
+(PyBullet, an analytic motion, a saved truth, a recorded log) produce frames; the
+alignment session turns them into :class:`Estimate` records at the filter's output rate;
+sinks (logs, table, recording, summary, progress) consume frames and estimates, and end
+with the run's :class:`RunResult` (or ``None`` when the run failed).
+
+Frames: ``C_b_n`` IMU to ENU; positions ``*_w`` in the flat world frame w (x East,
+y North, z Up, m, about the run's origin); ``C_m_w`` vehicle frame to w.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from align.aligner import AlignerEstimate
+from align.messages import BaroSample, ImuSample, SpeedSample
+from vehiclesim.truth.builder import TruthRow
+
+Message = ImuSample | SpeedSample | BaroSample
+
+
+@dataclass(frozen=True, slots=True)
+class FrameTruth:
+    """The truth at one instant, as far as the source knows it.
+
+    C_b_n   : (3, 3) true IMU attitude
+    imu_w   : (3,) m, IMU point in w (for the truth path)
+    dk_true : the radar's true scale-factor error now (None on a log)
+    row     : the full physics truth (None on a log: only ``truth.csv``'s columns)
+    car_w, C_m_w : (3,), (3, 3) the m origin and the vehicle frame in w (None on a log)
+    """
+
+    C_b_n: np.ndarray
+    imu_w: np.ndarray
+    dk_true: float | None = None
+    row: TruthRow | None = None
+    car_w: np.ndarray | None = None
+    C_m_w: np.ndarray | None = None
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """One instant ``t`` (s): the messages stamped with it, in source order, and its truth."""
+
+    t: float
+    messages: Sequence[Message]
+    truth: FrameTruth | None
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """The filter after an IMU step at its output rate.
+
+    filter   : the aligner's estimates and sigmas
+    error    : (3,) rad, true residual misalignment E, N, U (None without truth)
+    P_phi    : (3, 3) rad^2, the attitude block of the covariance
+    sins_llh, dr_llh : (lat rad, lon rad, h m) of the SINS and the DR
+    truth    : the frame's truth (None without)
+    events   : (t, text, level) raised by the filter since the previous estimate
+    """
+
+    filter: AlignerEstimate
+    error: np.ndarray | None
+    P_phi: np.ndarray
+    sins_llh: tuple[float, float, float]
+    dr_llh: tuple[float, float, float]
+    truth: FrameTruth | None
+    events: tuple[tuple[float, str, str], ...]
+
+    @property
+    def t(self) -> float:
+        return self.filter.t
+
+
+@dataclass(frozen=True, slots=True)
+class RunResult:
+    """How a run ended: the final filter state, the last scored error and truth of the
+    scale factor, the faults the filter counted, and the simulated end time."""
+
+    t_end: float
+    final: AlignerEstimate
+    error: np.ndarray | None
+    dk_true: float | None
+    faults: dict[str, int]
+
+
+class Sink(Protocol):
+    """Consumes a run as it goes. ``close(None)`` means the run failed: a sink then keeps
+    what it wrote readable and claims nothing."""
+
+    def on_frame(self, frame: Frame) -> None: ...
+
+    def on_estimate(self, estimate: Estimate) -> None: ...
+
+    def close(self, result: RunResult | None) -> None: ...

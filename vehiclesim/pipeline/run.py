@@ -1,0 +1,270 @@
+"""One run loop for live runs and replays: frames -> alignment session -> sinks.
+
+A live run drives a truth source (PyBullet by default, an analytic motion, or the saved
+physics truth of an earlier run) through the virtual sensors; a log replay reads a
+recorded sensor log. Both then go through :func:`drive`: every frame to every sink, the
+session's estimates to every sink, and the result (or ``None`` if the run failed) to
+every sink's ``close``. One run is a pure function of the scenario and its seed: the
+master seed is split with ``numpy.random.SeedSequence`` into physics, sensor and
+coarse-alignment streams.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from align.aligner import AlignerConfig
+from align.coarse import given_coarse_alignment
+from align.logs import make_metadata, nav_from_dict, nav_to_dict, read_sensor_log
+from align.messages import ImuSample
+from align.strapdown import NavState
+from align.units import DEG
+from vehiclesim.output.sinks import (
+    AlignmentTableSink,
+    ProgressFn,
+    ProgressSink,
+    SensorLogSink,
+    SummarySink,
+)
+from vehiclesim.output.table import TrueSensorValues
+from vehiclesim.pipeline.filter_config import aligner_config
+from vehiclesim.pipeline.frames import Frame, RunResult, Sink
+from vehiclesim.pipeline.session import AlignmentSession, KnownStart, Start, StaticStart
+from vehiclesim.pipeline.sources import (
+    ChassisSource,
+    PhysicsSource,
+    SavedTruthSource,
+    TruthSource,
+    TruthStep,
+    log_frames,
+    sensed_frames,
+)
+from vehiclesim.scenario import Scenario
+from vehiclesim.sensors.suite import SensorSuite
+from vehiclesim.truth.builder import TruthLog
+from vehiclesim.truth.types import ChassisState
+
+
+def drive(frames: Iterable[Frame], start: Start, config: AlignerConfig, imu_rate_hz: float,
+          sinks: list[Sink], end_s: float = math.inf) -> RunResult:
+    """The loop: frames to the sinks, through the coarse alignment's hand-over to the
+    session, its estimates to the sinks; ends after the frame at ``end_s`` (s)."""
+    session: AlignmentSession | None = None
+    result: RunResult | None = None
+    t = math.nan
+    try:
+        for frame in frames:
+            t = frame.t
+            for sink in sinks:
+                sink.on_frame(frame)
+            if session is None:
+                nav0, consumed = start.offer(frame)
+                if nav0 is not None:
+                    session = AlignmentSession(config, nav0, imu_rate_hz)
+                if session is None or consumed:
+                    continue
+            estimate = session.step(frame)
+            if estimate is not None:
+                for sink in sinks:
+                    sink.on_estimate(estimate)
+            if t >= end_s - 1e-9:
+                break
+        if session is None:
+            raise RuntimeError("the source produced no frame to start the alignment from")
+        result = session.result(t)
+    finally:
+        for sink in sinks:
+            sink.close(result)
+    return result
+
+
+def true_sensor_values(suite: SensorSuite) -> TrueSensorValues:
+    e = suite.true_errors
+    return TrueSensorValues(np.asarray(e.installation_rad, dtype=float),
+                            np.asarray(e.imu.gyro_bias_b, dtype=float),
+                            np.asarray(e.imu.accel_bias_b, dtype=float))
+
+
+def _given_start(scenario: Scenario, first: TruthStep, ss_align: np.random.SeedSequence) -> NavState:
+    """The paper's protocol on the first truth row: the IMU truth rotated by the configured
+    coarse error, the horizontal position off by the configured distance in a seeded
+    random direction."""
+    a, row = scenario.alignment, first.row
+    truth = NavState(row.t, row.C_b_n, row.imu_v_n, row.imu_lat, row.imu_lon, row.imu_h)
+    bearing = np.random.default_rng(ss_align).uniform(0.0, 2.0 * math.pi)
+    return given_coarse_alignment(truth, np.asarray(a.initial_attitude_error_deg, dtype=float)
+                                  * DEG, a.initial_position_error_m, bearing)
+
+
+def _truth_source(scenario: Scenario, ss_physics: np.random.SeedSequence, origin: Any,
+                  chassis_source: Iterable[ChassisState] | None,
+                  truth_replay: str | Path | None, truth_log: TruthLog | None) -> TruthSource:
+    if truth_replay is not None:
+        return SavedTruthSource(truth_replay, origin)
+    if chassis_source is not None:
+        return ChassisSource(scenario, chassis_source, truth_log)
+    return PhysicsSource(scenario, int(ss_physics.generate_state(1)[0]), truth_log)
+
+
+def _log_metadata(scenario: Scenario, seed: int, suite: SensorSuite, config: AlignerConfig,
+                  nav0: NavState | None) -> dict[str, Any]:
+    s, o = scenario.sensors, scenario.origin
+    return make_metadata(
+        scenario.name, s.imu.rate_hz, s.imu.lever_arm_m, s.radar.rate_hz,
+        s.radar.lever_arm_m, s.odometer.rate_hz, s.baro.rate_hz,
+        o.lat_deg, o.lon_deg, o.h_m, seed=seed, ideal_sensors=suite.ideal,
+        aligner_config=asdict(config), coarse_s=scenario.alignment.coarse_duration_s,
+        **({} if nav0 is None else {"initial_nav": nav_to_dict(nav0)}),
+    )
+
+
+def run_scenario(
+    scenario: Scenario,
+    seed: int | None = None,
+    out_dir: str | Path = "out/run",
+    *,
+    record: bool = True,
+    progress: ProgressFn | None = None,
+    chassis_source: Iterable[ChassisState] | None = None,
+    truth_replay: str | Path | None = None,
+    save_physics_truth: bool = True,
+) -> dict[str, Any]:
+    """Run one scenario and return its summary (also written to ``summary.json``).
+
+    The truth comes from PyBullet (default), from ``chassis_source`` (chassis states
+    starting at t = 0 at the physics rate, e.g. :mod:`vehiclesim.truth.analytic`), or from
+    ``truth_replay``: the ``truth_physics.npz`` of an earlier run of the same scenario,
+    replayed through fresh sensors (this seed) and the aligner without PyBullet.
+    """
+    seed = scenario.seed if seed is None else int(seed)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    ss_physics, ss_sensors, ss_align = np.random.SeedSequence(seed).spawn(3)
+    o = scenario.origin
+    origin = (math.radians(o.lat_deg), math.radians(o.lon_deg), o.h_m)
+    truth_log = TruthLog() if save_physics_truth and truth_replay is None else None
+    source = _truth_source(scenario, ss_physics, origin, chassis_source, truth_replay, truth_log)
+    try:
+        steps = source.steps()
+        first = next(steps, None)
+        if first is None:
+            raise RuntimeError("the chassis source produced no state")
+        suite = SensorSuite(scenario, ss_sensors)
+        true_values = true_sensor_values(suite)
+        config = aligner_config(scenario)
+        if scenario.alignment.coarse == "static":
+            nav0, start = None, StaticStart(scenario.alignment.coarse_duration_s, *origin)
+        else:
+            nav0 = _given_start(scenario, first, ss_align)
+            start = KnownStart(nav0)
+        extra = {"ideal_sensors": suite.ideal,
+                 "source": "live" if truth_replay is None else f"truth replay {truth_replay}"}
+        summary = SummarySink(out, scenario.name, seed, config, true_values, extra)
+        sinks: list[Sink] = [SensorLogSink(out, _log_metadata(scenario, seed, suite, config, nav0)),
+                             AlignmentTableSink(out, true_values)]
+        if record:
+            sinks.append(_recording_sink(out, scenario, origin, true_values, source))
+        if progress is not None:
+            sinks.append(ProgressSink(progress, scenario.duration_s))
+        sinks.append(summary)  # last: summary.json is written after every other file
+        frames = sensed_frames(itertools.chain([first], steps), suite, origin)
+        drive(frames, start, config, scenario.sensors.imu.rate_hz, sinks, scenario.duration_s)
+    finally:
+        source.close()
+    if truth_log is not None:
+        np.savez_compressed(out / "truth_physics.npz", **truth_log.as_dict())
+    assert summary.summary is not None
+    return summary.summary
+
+
+def _recording_sink(out: Path, scenario: Scenario, origin: Any, true_values: TrueSensorValues,
+                    source: TruthSource) -> Sink:
+    from vehiclesim.output.recording import RecordingSink  # rerun: only when recording
+
+    return RecordingSink(out / "recording.rrd", scenario.name, origin,
+                         scenario.sensors.imu.rate_hz, scenario.physics.rate_hz, true_values,
+                         source.scenery, scenario.route_length_m)
+
+
+def align_log(
+    logdir: str | Path,
+    out_dir: str | Path,
+    *,
+    overrides: dict[str, object] | None = None,
+    record: bool = True,
+    progress: ProgressFn | None = None,
+) -> dict[str, Any]:
+    """Run the aligner on a recorded sensor log (the :mod:`align.logs` format).
+
+    The filter model comes from the log's ``aligner_config`` (written by a live run) or,
+    for a user's own log, from the defaults (the paper's sensor grades) with the lever
+    arms of ``log.json``; ``overrides`` (``{"alignment.use_nhc": False, ...}``, as from the
+    command line) switch measurement sets and the aiding. The initial attitude is the
+    log's ``initial_nav`` or, without it, a static coarse alignment over the first
+    ``coarse_s`` seconds (the car must stand still then). ``truth.csv``, when present,
+    scores the result; without it the errors are null.
+    """
+    messages, meta, truth = read_sensor_log(logdir)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    config = config_from_log(meta, overrides or {})
+    if not any(isinstance(m, ImuSample) for m in messages):
+        raise ValueError(f"{logdir}: no IMU samples")
+    origin_d = meta.get("origin") or {}
+    if "initial_nav" in meta:
+        nav0 = nav_from_dict(meta["initial_nav"])
+        start: Start = KnownStart(nav0)
+        origin = (nav0.lat, nav0.lon, nav0.h)
+    elif not origin_d:
+        raise ValueError(f"{logdir}/log.json: needs 'initial_nav' or 'origin' (lat_deg, "
+                         "lon_deg, h_m) to start the navigation")
+    else:
+        start = StaticStart(float(meta.get("coarse_s", 30.0)), math.radians(origin_d["lat_deg"]),
+                            math.radians(origin_d["lon_deg"]), float(origin_d["h_m"]))
+    if origin_d:
+        origin = (math.radians(origin_d["lat_deg"]), math.radians(origin_d["lon_deg"]),
+                  float(origin_d["h_m"]))
+    issues = [str(x) for x in meta.get("issues", [])]
+    name = str(meta.get("scenario", "log"))
+    imu_rate = float(meta["sensors"]["imu"]["rate_hz"])
+    summary = SummarySink(out, name, meta.get("seed"), config, None,
+                          {"source": f"log {Path(logdir)}", "log_issues": issues[:100]})
+    sinks: list[Sink] = [AlignmentTableSink(out, None)]
+    if record:
+        from vehiclesim.output.recording import RecordingSink  # rerun: only when recording
+
+        sinks.append(RecordingSink(out / "recording.rrd", f"{name} (replay)", origin, imu_rate,
+                                   None, None, notes=tuple(f"log: {i}" for i in issues)))
+    if progress is not None:
+        sinks.append(ProgressSink(progress, messages[-1].t if messages else 0.0))
+    sinks.append(summary)
+    drive(log_frames(messages, truth, origin), start, config, imu_rate, sinks)
+    assert summary.summary is not None
+    return summary.summary
+
+
+def config_from_log(meta: dict[str, Any], overrides: dict[str, object]) -> AlignerConfig:
+    """The filter model of a log: its ``aligner_config``, the lever arms of ``log.json``
+    for what it lacks, then the command line's ``overrides`` (``alignment.<field>``)."""
+    names = {f for f in AlignerConfig.__dataclass_fields__}
+    given = {k: (tuple(v) if isinstance(v, list) else v)
+             for k, v in (meta.get("aligner_config") or {}).items() if k in names}
+    sensors = meta.get("sensors", {})
+    given.setdefault("r_imu_m", tuple(sensors.get("imu", {}).get("lever_arm_m", (0, 0, 0))))
+    given.setdefault("r_sensor_m",
+                     tuple(sensors.get("radar", {}).get("lever_arm_m", (0, 0, 0))))
+    for key, value in overrides.items():
+        field = key.removeprefix("alignment.")
+        if field not in names:
+            raise ValueError(f"override {key!r}: not an aligner setting")
+        given[field] = value
+    if overrides.get("alignment.aiding") == "odometer":
+        given["r_sensor_m"] = (0.0, 0.0, 0.0)  # the odometer measures at the rear axle
+    return AlignerConfig(**given)

@@ -1,0 +1,114 @@
+"""The aligner fed frame by frame, from the coarse alignment's hand-over to the end.
+
+A :class:`Start` decides when the fine alignment begins and from which navigation state:
+a state known in advance (the given coarse error, or a log's ``initial_nav``), or the
+static coarse alignment over the first seconds at rest (the frames of that period are
+consumed by it). :class:`AlignmentSession` then passes each frame's messages to the
+:class:`~align.aligner.Aligner` (only the configured aiding speed reaches it) and, after
+an IMU step at the filter's output rate, scores it against the frame's truth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from align.aligner import Aligner, AlignerConfig
+from align.coarse import static_coarse_alignment
+from align.messages import BaroSample, ImuSample, SpeedSample
+from align.rotations import rotvec_from_rotation_matrix
+from align.strapdown import NavState
+from vehiclesim.pipeline.frames import Estimate, Frame, FrameTruth, RunResult
+
+
+def misalignment_rad(C_b_n_true: np.ndarray, C_b_n_est: np.ndarray) -> np.ndarray:
+    """phi (3,) E, N, U of the estimate against the truth: ``C_est = (I - [phi x]) C_true``."""
+    return rotvec_from_rotation_matrix(C_b_n_true @ C_b_n_est.T)
+
+
+class KnownStart:
+    """The fine alignment starts at the first frame from a state known in advance."""
+
+    def __init__(self, nav: NavState) -> None:
+        self.nav = nav
+
+    def offer(self, frame: Frame) -> tuple[NavState | None, bool]:
+        """(start state, whether the frame was consumed by the coarse alignment)."""
+        return self.nav, False
+
+
+@dataclass
+class StaticStart:
+    """Static coarse alignment over ``duration_s`` of IMU samples at rest, at the given
+    position (rad, rad, m); the frame that completes the period is consumed by it."""
+
+    duration_s: float
+    lat: float
+    lon: float
+    h: float
+    samples: list[ImuSample] = field(default_factory=list)
+
+    def offer(self, frame: Frame) -> tuple[NavState | None, bool]:
+        self.samples.extend(m for m in frame.messages if isinstance(m, ImuSample))
+        if frame.t < self.duration_s - 1e-9:
+            return None, True
+        return static_coarse_alignment(self.samples, self.lat, self.lon, self.h), True
+
+
+Start = KnownStart | StaticStart
+
+
+class AlignmentSession:
+    """The aligner, scored at its output rate; see the module docstring."""
+
+    def __init__(self, config: AlignerConfig, initial_nav: NavState, imu_rate_hz: float) -> None:
+        self.aligner = Aligner(config, initial_nav)
+        self.config = config
+        self.imu_per_output = max(1, round(imu_rate_hz / config.update_rate_hz))
+        self.n_imu = 0
+        self._n_events = 0
+        self._n_rejections = 0
+        self._error: np.ndarray | None = None
+        self._dk_true: float | None = None
+
+    def step(self, frame: Frame) -> Estimate | None:
+        """Feed the frame's messages; an :class:`Estimate` when an IMU step of this frame
+        falls on the output rate."""
+        a = self.aligner
+        imu_step = False
+        for msg in frame.messages:
+            if isinstance(msg, ImuSample):
+                a.on_imu(msg)
+                self.n_imu += 1
+                imu_step = True
+            elif isinstance(msg, SpeedSample):
+                if msg.source == self.config.aiding:
+                    a.on_speed(msg)
+            elif isinstance(msg, BaroSample):
+                a.on_baro(msg)
+        if not imu_step or self.n_imu % self.imu_per_output:
+            return None
+        return self._estimate(frame.truth)
+
+    def _estimate(self, truth: FrameTruth | None) -> Estimate:
+        a = self.aligner
+        error = None if truth is None else misalignment_rad(truth.C_b_n, a.nav.C_b_n)
+        self._error, self._dk_true = error, None if truth is None else truth.dk_true
+        nav, dr = a.nav, a.dr
+        return Estimate(a.estimate(), error, a.P[:3, :3].copy(), (nav.lat, nav.lon, nav.h),
+                        (dr.lat, dr.lon, dr.h), truth, self._new_events())
+
+    def _new_events(self) -> tuple[tuple[float, str, str], ...]:
+        a = self.aligner
+        out = [(te, f"sensor fault: {text}", "WARN") for te, text in a.events[self._n_events:]]
+        out += [(tr, f"rejected {name} update (NIS {nis:.1f})", "WARN")
+                for tr, name, nis in a.rejections[self._n_rejections:]]
+        self._n_events, self._n_rejections = len(a.events), len(a.rejections)
+        return tuple(out)
+
+    def result(self, t_end: float) -> RunResult:
+        """The run's end at ``t_end`` (s): final estimate, the last scored error and
+        scale-factor truth, the faults counted."""
+        return RunResult(t_end, self.aligner.estimate(), self._error, self._dk_true,
+                         dict(self.aligner.faults))

@@ -1,0 +1,165 @@
+"""Where frames come from: truth sources (PyBullet, an analytic motion, a saved physics
+truth) through the virtual sensors, or a recorded sensor log.
+
+A :class:`TruthStep` is one physics step: the truth row in our conventions plus the car's
+pose in the flat world frame w for drawing. :func:`sensed_frames` turns truth steps into
+frames through a :class:`~vehiclesim.sensors.suite.SensorSuite`; :func:`log_frames` makes
+frames of a recorded log's messages (grouped by time stamp) and its ``truth.csv``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from align.messages import ImuSample
+from align.rotations import rotation_matrix_from_quat
+from vehiclesim.physics.route import RoutePath
+from vehiclesim.physics.terrain import Terrain
+from vehiclesim.pipeline.frames import Frame, FrameTruth, Message
+from vehiclesim.scenario import Scenario
+from vehiclesim.sensors.suite import SensorSuite
+from vehiclesim.truth.builder import (
+    TruthBuilder,
+    TruthLog,
+    TruthRow,
+    truth_log_from_npz,
+    truth_rows,
+)
+from vehiclesim.truth.geodesy import Origin, local_xy
+from vehiclesim.truth.types import ChassisState
+
+
+@dataclass(frozen=True, slots=True)
+class TruthStep:
+    """One physics step: ``row`` (our conventions), the m origin ``car_w`` (3,) m and the
+    vehicle frame ``C_m_w`` (3, 3) in the flat world frame w."""
+
+    row: TruthRow
+    car_w: np.ndarray
+    C_m_w: np.ndarray
+
+
+@dataclass(frozen=True)
+class Scenery:
+    """What the recording draws around the car: the route and its terrain."""
+
+    route: RoutePath
+    terrain: Terrain
+
+
+class PhysicsSource:
+    """The PyBullet car driving the scenario; ``truth_log`` (if given) keeps every step."""
+
+    def __init__(self, scenario: Scenario, seed: int, truth_log: TruthLog | None) -> None:
+        from vehiclesim.physics.simulation import PhysicsSim  # starts a PyBullet client
+
+        self.sim = PhysicsSim(scenario, seed)
+        self.scenery: Scenery | None = Scenery(self.sim.route, self.sim.terrain)
+        self._builder = TruthBuilder(scenario, truth_log)
+
+    def steps(self) -> Iterator[TruthStep]:
+        state = self.sim.settle()
+        while True:
+            yield _built(self._builder, state)
+            state = self.sim.step()
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+class ChassisSource:
+    """Chassis states from elsewhere (an analytic motion of :mod:`vehiclesim.truth.analytic`),
+    starting at t = 0 and stepping at the physics rate."""
+
+    scenery: Scenery | None = None
+
+    def __init__(self, scenario: Scenario, states: Iterable[ChassisState],
+                 truth_log: TruthLog | None) -> None:
+        self._states = states
+        self._builder = TruthBuilder(scenario, truth_log)
+
+    def steps(self) -> Iterator[TruthStep]:
+        for state in self._states:
+            yield _built(self._builder, state)
+
+    def close(self) -> None:
+        pass
+
+
+class SavedTruthSource:
+    """The ``truth_physics.npz`` of an earlier run of the same scenario, step by step."""
+
+    scenery: Scenery | None = None
+
+    def __init__(self, path: str | Path, origin: Origin) -> None:
+        self.path = Path(path)
+        self._origin = origin
+
+    def steps(self) -> Iterator[TruthStep]:
+        for row in truth_rows(truth_log_from_npz(self.path)):
+            yield TruthStep(row, local_xy(row.lat, row.lon, row.h, self._origin), row.C_m_n)
+
+    def close(self) -> None:
+        pass
+
+
+TruthSource = PhysicsSource | ChassisSource | SavedTruthSource
+
+
+def _built(builder: TruthBuilder, state: ChassisState) -> TruthStep:
+    return TruthStep(builder.step(state), state.p_w, state.C_m_w)
+
+
+def sensed_frames(steps: Iterable[TruthStep], suite: SensorSuite, origin: Origin) -> Iterator[Frame]:
+    """Each truth step through the virtual sensors: the messages of that instant and the
+    truth that scores them (the radar's scale factor as drawn for this step)."""
+    for step in steps:
+        row = step.row
+        messages = suite.step(None, row)
+        truth = FrameTruth(row.C_b_n, local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin),
+                           suite.true_errors.radar.dK, row, step.car_w, step.C_m_w)
+        yield Frame(row.t, messages, truth)
+
+
+def log_frames(messages: list[Message], truth: dict[str, np.ndarray] | None,
+               origin: Origin) -> Iterator[Frame]:
+    """A recorded log's messages (in time order) grouped by time stamp; the truth of an
+    IMU instant comes from ``truth.csv`` where a row has that time (within 1 us)."""
+    lookup = _TruthLookup(truth, origin)
+    i = 0
+    while i < len(messages):
+        t = messages[i].t
+        j = i + 1
+        while j < len(messages) and messages[j].t == t:
+            j += 1
+        group = messages[i:j]
+        has_imu = any(isinstance(m, ImuSample) for m in group)
+        yield Frame(t, group, lookup(t) if has_imu else None)
+        i = j
+
+
+class _TruthLookup:
+    """t -> FrameTruth from ``truth.csv`` columns (exact time match), or None."""
+
+    def __init__(self, truth: dict[str, Any] | None, origin: Origin) -> None:
+        self._t = None if truth is None or len(truth.get("t", [])) == 0 else truth["t"]
+        self._truth = truth
+        self._origin = origin
+        if self._t is not None:
+            self._q = np.stack([truth["q_w"], truth["q_x"], truth["q_y"], truth["q_z"]], axis=1)
+
+    def __call__(self, t: float) -> FrameTruth | None:
+        if self._t is None:
+            return None
+        i = int(np.searchsorted(self._t, t))
+        if i >= len(self._t) or abs(self._t[i] - t) > 1e-6:
+            return None
+        tr = self._truth
+        imu_w = local_xy(float(tr["lat"][i]), float(tr["lon"][i]), float(tr["h"][i]),
+                         self._origin)
+        return FrameTruth(rotation_matrix_from_quat(self._q[i]), imu_w)
