@@ -12,36 +12,32 @@ from __future__ import annotations
 import numpy as np
 
 from align.messages import SpeedSample
-from vehiclesim.scenario import Odometer as OdometerConfig
-from vehiclesim.truth.builder import TruthRow
 from vehiclesim.physics.vehicle import VehicleParams
+from vehiclesim.scenario import Odometer as OdometerConfig
+from vehiclesim.sensors.base import DecimatingSensor
+from vehiclesim.truth.builder import TruthRow
 
 # the project's car (VehicleParams, checked against the URDF by the world)
 DEFAULT_WHEEL_RADIUS_M = VehicleParams().wheel_radius
 _RL, _RR = 2, 3  # indices in WHEEL_NAMES
 
 
-class VirtualOdometer:
+class VirtualOdometer(DecimatingSensor[SpeedSample]):
     """Feed every physics step's TruthRow; get an odometer SpeedSample at its rate."""
+
+    name = "odometer"
 
     def __init__(
         self, cfg: OdometerConfig, physics_rate_hz: int, rng: np.random.Generator,
         ideal: bool = False, wheel_radius_m: float = DEFAULT_WHEEL_RADIUS_M,
     ) -> None:
-        if physics_rate_hz % cfg.rate_hz:
-            raise ValueError("odometer rate must divide the physics rate")
-        self.decimation = physics_rate_hz // cfg.rate_hz
+        super().__init__(cfg.rate_hz, physics_rate_hz)
         self.wheel_radius_m = float(wheel_radius_m)
         self.scale_factor = 0.0 if ideal else float(rng.normal(0.0, cfg.scale_factor_sigma))
         self.noise_mps = 0.0 if ideal else float(cfg.noise_mps)
         self._rng = rng
-        self._k = 0
 
-    def step(self, row: TruthRow) -> SpeedSample | None:
-        k = self._k
-        self._k += 1
-        if k % self.decimation:
-            return None
+    def sample(self, row: TruthRow) -> SpeedSample:
         w = row.wheels.omega
         v = 0.5 * float(w[_RL] + w[_RR]) * self.wheel_radius_m * (1.0 + self.scale_factor)
         if self.noise_mps:

@@ -1,0 +1,81 @@
+"""What the sample-and-hold sensors (radar, odometer, barometer) share: sampling every
+n-th physics step, and the first-order Gauss-Markov errors they drift with.
+
+The IMU is not one of them: it integrates over its interval (increments), see
+:mod:`vehiclesim.sensors.imu`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Generic, TypeVar
+
+import numpy as np
+
+from vehiclesim.truth.builder import TruthRow
+
+M = TypeVar("M")
+
+
+def gauss_markov_step(x: float, dt: float, sigma: float, tau: float, n: float) -> float:
+    """Exact discrete step of dx/dt = -x/tau + w with stationary std ``sigma``;
+    ``n`` is a standard normal draw."""
+    phi = math.exp(-dt / tau)
+    return phi * x + sigma * math.sqrt(max(0.0, 1.0 - phi * phi)) * n
+
+
+class GaussMarkovError:
+    """A first-order Gauss-Markov error (stationary std ``sigma``, correlation time
+    ``tau`` s), exactly discretised at the sample times and started from its stationary
+    distribution; keeps its history for scoring."""
+
+    def __init__(self, sigma: float, tau: float) -> None:
+        self.sigma, self.tau = sigma, tau
+        self.value = 0.0
+        self._t_last: float | None = None
+        self._t: list[float] = []
+        self._values: list[float] = []
+
+    def step(self, t: float, n: float) -> float:
+        """The error at time ``t`` (s) with the standard normal draw ``n``."""
+        if self._t_last is None:
+            x = self.sigma * n
+        else:
+            x = gauss_markov_step(self.value, t - self._t_last, self.sigma, self.tau, n)
+        return self.hold(t, x)
+
+    def hold(self, t: float, x: float) -> float:
+        """Set the error at ``t`` to ``x`` (an ideal sensor holds it at zero)."""
+        self.value = x
+        self._t_last = t
+        self._t.append(t)
+        self._values.append(x)
+        return x
+
+    def series(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(t, value)`` arrays, one entry per sample."""
+        return np.array(self._t), np.array(self._values)
+
+
+class DecimatingSensor(Generic[M]):
+    """Samples every ``physics_rate_hz / rate_hz``-th physics step, from step 0 on;
+    subclasses give :meth:`sample`."""
+
+    name = "sensor"
+
+    def __init__(self, rate_hz: int, physics_rate_hz: int) -> None:
+        if physics_rate_hz % rate_hz:
+            raise ValueError(f"{self.name} rate must divide the physics rate")
+        self.decimation = physics_rate_hz // rate_hz
+        self._k = 0
+
+    def step(self, row: TruthRow) -> M | None:
+        """Feed every physics step's truth row; a message at the sensor's rate."""
+        k = self._k
+        self._k += 1
+        if k % self.decimation:
+            return None
+        return self.sample(row)
+
+    def sample(self, row: TruthRow) -> M:
+        raise NotImplementedError
