@@ -96,24 +96,37 @@ def route_project(rows, h, L, x, y, s_hint):  # type: ignore[no-untyped-def]
 
 
 @jit
-def _yaw_kappa_exact(knots, L, s):  # type: ignore[no-untyped-def]
-    """Analytic heading and curvature at s (m) from the curvature breakpoints ``knots``
-    (n, 4): s_k, kappa_k, dkappa/ds, yaw_k. Heading constant beyond the ends, curvature
-    0 there (the maths of RoutePath._yaw_analytic and .curvature)."""
-    n = knots.shape[0]
-    lo, hi = 0, n  # bisect_right on s_k
+def _count_le(rows, x):  # type: ignore[no-untyped-def]
+    """Number of leading rows with rows[:, 0] <= x (column 0 sorted): bisect_right."""
+    lo, hi = 0, rows.shape[0]
     while lo < hi:
         mid = (lo + hi) // 2
-        if s < knots[mid, 0]:
+        if x < rows[mid, 0]:
             hi = mid
         else:
             lo = mid + 1
-    i = min(max(lo - 1, 0), n - 2)
+    return lo
+
+
+@jit
+def _yaw_kappa_exact(knots, L, s):  # type: ignore[no-untyped-def]
+    """Analytic heading and curvature at s (m) from the curvature breakpoints ``knots``
+    (n, 4): s_k, kappa_k, dkappa/ds, yaw_k. Heading constant beyond the ends, curvature
+    0 there (RoutePath.yaw and .curvature, over arrays: :func:`_yaw_kappa_many`)."""
+    n = knots.shape[0]
+    i = min(max(_count_le(knots, s) - 1, 0), n - 2)
     sc = min(max(s, 0.0), L)
     u = sc - knots[i, 0]
     yaw = knots[i, 3] + u * (knots[i, 1] + 0.5 * knots[i, 2] * u)
     kappa = 0.0 if (s < 0.0 or s > L) else knots[i, 1] + knots[i, 2] * u
     return yaw, kappa
+
+
+@jit
+def _yaw_kappa_many(knots, L, s, yaw, kappa):  # type: ignore[no-untyped-def]
+    """:func:`_yaw_kappa_exact` of each s (k,) into yaw (k,) and kappa (k,)."""
+    for j in range(s.shape[0]):
+        yaw[j], kappa[j] = _yaw_kappa_exact(knots, L, s[j])
 
 
 @jit
@@ -139,6 +152,13 @@ def _point_exact(rows, h, L, s):  # type: ignore[no-untyped-def]
     x = x + before * rows[0, 3] + after * rows[n - 1, 3]
     y = y + before * rows[0, 4] + after * rows[n - 1, 4]
     return x, y
+
+
+@jit
+def _points_exact(rows, h, L, s, out):  # type: ignore[no-untyped-def]
+    """:func:`_point_exact` of each s (k,) into out (k, 2)."""
+    for j in range(s.shape[0]):
+        out[j, 0], out[j, 1] = _point_exact(rows, h, L, s[j])
 
 
 @jit
@@ -220,19 +240,20 @@ class RoutePath:
 
     def __init__(self, s_k: np.ndarray, kappa_k: np.ndarray, yaw0: float, spacing_m: float):
         self._s_k = s_k
-        self._kappa_k = kappa_k
         # Slope of curvature per piece and the heading at each breakpoint (exact integral).
         ds = np.diff(s_k)
         dk = np.diff(kappa_k)
         with np.errstate(divide="ignore", invalid="ignore"):
-            self._dkds = np.where(ds > 0, dk / np.where(ds > 0, ds, 1.0), 0.0)
-        self._yaw_k = yaw0 + np.concatenate(([0.0], np.cumsum(0.5 * (kappa_k[:-1] + kappa_k[1:]) * ds)))
+            dkds = np.where(ds > 0, dk / np.where(ds > 0, ds, 1.0), 0.0)
+        yaw_k = yaw0 + np.concatenate(([0.0], np.cumsum(0.5 * (kappa_k[:-1] + kappa_k[1:]) * ds)))
+        # The curvature breakpoints (s_k, kappa_k, dkappa/ds, yaw_k) for the exact heading.
+        self._knots = np.ascontiguousarray(np.column_stack(
+            (s_k, kappa_k, np.append(dkds, 0.0), yaw_k)))
         self.length_m = float(s_k[-1])
         n = max(math.ceil(self.length_m / spacing_m), 1)
         self.spacing_m = self.length_m / n
         self._s = np.linspace(0.0, self.length_m, n + 1)
-        self._yaw = self._yaw_analytic(self._s)
-        self._kappa = self._kappa_analytic(self._s)
+        self._yaw, self._kappa = self._yaw_kappa(self._s)
         self._tan = direction_from_yaw(self._yaw)
         self._xy = self._integrate_positions()
         self._dir_end = self._tan[-1].copy()
@@ -240,9 +261,6 @@ class RoutePath:
         # The table of the compiled scalar kernels (route_frame, route_project).
         self.table = np.ascontiguousarray(
             np.column_stack((self._s, self._xy, self._tan, self._yaw, self._kappa)))
-        # The curvature breakpoints (s_k, kappa_k, dkappa/ds, yaw_k) for the exact heading.
-        self._knots = np.ascontiguousarray(np.column_stack(
-            (s_k, kappa_k, np.append(self._dkds, 0.0), self._yaw_k)))
 
     @classmethod
     def from_scenario(cls, route: Route, heading_deg: float, spacing_m: float = 0.5) -> RoutePath:
@@ -253,21 +271,14 @@ class RoutePath:
 
     # -- analytic heading and curvature -------------------------------------------------
 
-    def _piece(self, s: np.ndarray) -> np.ndarray:
-        i = np.searchsorted(self._s_k, s, side="right") - 1
-        return np.clip(i, 0, len(self._s_k) - 2)
-
-    def _kappa_analytic(self, s: np.ndarray) -> np.ndarray:
-        i = self._piece(s)
-        u = np.clip(s, 0.0, self.length_m) - self._s_k[i]
-        return self._kappa_k[i] + self._dkds[i] * u
-
-    def _yaw_analytic(self, s: np.ndarray) -> np.ndarray:
-        i = self._piece(s)
-        sc = np.clip(s, 0.0, self.length_m)
-        u = sc - self._s_k[i]
-        # The clip makes the heading constant on the straight extensions.
-        return self._yaw_k[i] + u * (self._kappa_k[i] + 0.5 * self._dkds[i] * u)
+    def _yaw_kappa(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Analytic heading and curvature (0 beyond the ends) at s, arrays of s's shape
+        (:func:`_yaw_kappa_exact`)."""
+        s = np.asarray(s, dtype=float)
+        flat = np.ascontiguousarray(s.reshape(-1))
+        yaw, kappa = np.empty(flat.shape[0]), np.empty(flat.shape[0])
+        _yaw_kappa_many(self._knots, self.length_m, flat, yaw, kappa)
+        return yaw.reshape(s.shape), kappa.reshape(s.shape)
 
     def _integrate_positions(self) -> np.ndarray:
         # Integrate on the uniform grid refined by the curvature breakpoints, so the
@@ -275,10 +286,10 @@ class RoutePath:
         # O(h^3 dkappa/ds) per step, and the heading at the samples is exact, so errors do
         # not accumulate.
         s_fine, inv = np.unique(np.concatenate((self._s, self._s_k)), return_inverse=True)
-        yaw = self._yaw_analytic(s_fine)
+        yaw = self._yaw_kappa(s_fine)[0]
         dyaw = np.diff(yaw)
         chord = np.diff(s_fine) * np.sinc(dyaw / (2.0 * np.pi))  # sinc(x) = sin(pi x)/(pi x)
-        mid = direction_from_yaw(self._yaw_analytic(0.5 * (s_fine[:-1] + s_fine[1:])))
+        mid = direction_from_yaw(self._yaw_kappa(0.5 * (s_fine[:-1] + s_fine[1:]))[0])
         xy_fine = np.zeros((len(s_fine), 2))
         xy_fine[1:] = np.cumsum(chord[:, None] * mid, axis=0)
         return xy_fine[inv[: len(self._s)]]
@@ -292,43 +303,25 @@ class RoutePath:
 
     def curvature(self, s: np.ndarray | float) -> np.ndarray | float:
         """Curvature at route distance s (m), 1/m, + left; 0 beyond the ends."""
-        s_arr = np.asarray(s, dtype=float)
-        k = np.where((s_arr < 0.0) | (s_arr > self.length_m), 0.0, self._kappa_analytic(s_arr))
+        k = self._yaw_kappa(s)[1]
         return float(k) if k.ndim == 0 else k
 
     def yaw(self, s: np.ndarray | float) -> np.ndarray | float:
         """Direction of travel as the project's yaw psi (rad, CCW from north), unwrapped."""
-        y = self._yaw_analytic(np.asarray(s, dtype=float))
+        y = self._yaw_kappa(s)[0]
         return float(y) if y.ndim == 0 else y
 
     def tangent(self, s: np.ndarray | float) -> np.ndarray:
         """Unit direction of travel in w, shape (2,) (or (k, 2) for an array of s)."""
-        return direction_from_yaw(self._yaw_analytic(np.asarray(s, dtype=float)))
+        return direction_from_yaw(self._yaw_kappa(s)[0])
 
     def point(self, s: np.ndarray | float) -> np.ndarray:
         """Position on the route in w (x East, y North), m, shape (2,) or (k, 2)."""
         s_arr = np.asarray(s, dtype=float)
-        sc = np.clip(s_arr, 0.0, self.length_m)
-        h = self.spacing_m
-        i = np.minimum((sc / h).astype(np.intp), len(self._s) - 2)
-        u = (sc - self._s[i]) / h
-        u2 = u * u
-        u3 = u2 * u
-        h00 = 2 * u3 - 3 * u2 + 1
-        h10 = u3 - 2 * u2 + u
-        h01 = -2 * u3 + 3 * u2
-        h11 = u3 - u2
-        p = (
-            h00[..., None] * self._xy[i]
-            + (h * h10)[..., None] * self._tan[i]
-            + h01[..., None] * self._xy[i + 1]
-            + (h * h11)[..., None] * self._tan[i + 1]
-        )
-        # Straight extensions: the clip put these points at the ends.
-        before = np.minimum(s_arr, 0.0)
-        after = np.maximum(s_arr - self.length_m, 0.0)
-        p = p + before[..., None] * self._tan[0] + after[..., None] * self._dir_end
-        return p
+        flat = np.ascontiguousarray(s_arr.reshape(-1))
+        p = np.empty((flat.shape[0], 2))
+        _points_exact(self.table, self.spacing_m, self.length_m, flat, p)
+        return p.reshape((*s_arr.shape, 2))
 
     def project(self, xy: np.ndarray, s_hint: float | None = None) -> tuple[float, float]:
         """Closest route point to ``xy`` (shape (2,), m, w): ``(s, lateral)``.

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from compiled import jit
-from vehiclesim.physics.route import RoutePath, route_project
+from vehiclesim.physics.route import RoutePath, _count_le, route_project
 from vehiclesim.scenario import Terrain as TerrainConfig
 
 GRADE_RAMP_M = 20.0  # m: longest vertical-curve length at a grade change
@@ -78,19 +78,6 @@ def _unpack_table(tab):  # type: ignore[no-untyped-def]
     i += nw * _T_WAVE
     patches = tab[i:i + npa * _T_PATCH].reshape((npa, _T_PATCH))
     return grades, bumps, waves, patches, tab[4], tab[5], tab[6] != 0.0, tab[7]
-
-
-@jit
-def _count_le(rows, x):  # type: ignore[no-untyped-def]
-    """Number of leading rows with rows[:, 0] <= x (column 0 sorted): bisect_right."""
-    lo, hi = 0, rows.shape[0]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if x < rows[mid, 0]:
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo
 
 
 @jit
