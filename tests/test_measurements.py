@@ -1,108 +1,316 @@
-"""Every H against central finite differences of its nonlinear measurement function.
+"""Every measurement model's H against central finite differences of its ``evaluate``.
 
-Errors are injected in the filter's convention (attitude on the rotation, not on Euler
-angles): ``C_computed = exp(-[phi x]) C_true``, ``alpha_hat = alpha_true - alpha``,
-``speed_used = (1 + dK) speed``.
+Errors are injected on the navigators' values in the filter's convention, attitude on the
+rotation (not on Euler angles): ``C_computed = (I - [phi x]) C_true`` (exactly
+``exp(-[phi x])``), the same for the DR with phi_D and for the installation,
+``C_b_m_hat = exp(-[alpha x]) C_b_m_true`` (alpha = true - estimate); velocity and
+position additively; ``speed_used = (1 + dK) speed``; the gyro and accelerometer
+residuals eps, nabla on the compensated rate and specific force. The linearisation
+point is then built from those values by :func:`align.measurements.linearization_point`,
+as the aligner builds it.
 """
 
 from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
 
 import numpy as np
 import pytest
 
 from align import error_model as em
 from align import measurements as ms
+from align.aligner import AlignerConfig
 from align.dead_reckoning import imu_velocity_m_from_speed
+from align.earth import omega_en_n, omega_ie_n
 from align.rotations import C_b_n_from_euler, rotation_matrix_from_rotvec
 
 R_IMU = np.array([0.1, 1.35, 0.3])
 R_SENSOR = np.array([0.0, 2.5, 0.2])
 ALPHA_TRUE = np.radians(np.array([3.0, 10.0, 5.0]) / 60.0)
+LAT, H0, G = math.radians(34.0), 400.0, 9.8
 
-# (pitch, roll, yaw, speed, omega_nb_b)
+
+class Operating(NamedTuple):
+    """The true motion: attitude (rad), sensor-point speed (m/s), body rate against the
+    local level (b, rad/s), acceleration along the vehicle axis (m/s^2)."""
+
+    pitch: float
+    roll: float
+    yaw: float
+    speed: float
+    omega_nb_b: np.ndarray
+    accel: float
+
+
 POINTS = {
-    "straight": (0.0, 0.0, 0.4, 15.0, np.zeros(3)),
-    "turning": (0.01, -0.02, 2.0, 12.0, np.array([0.0, 0.0, 0.1])),
-    "climbing": (0.08, 0.03, -1.0, 10.0, np.array([0.01, 0.0, -0.02])),
-    "stationary": (0.0, 0.01, 0.0, 0.0, np.zeros(3)),
+    "stationary": Operating(0.0, 0.01, 0.0, 0.0, np.zeros(3), 0.0),
+    "straight": Operating(0.0, 0.0, 0.4, 15.0, np.zeros(3), 1.0),
+    "turning": Operating(0.01, -0.02, 2.0, 12.0, np.array([0.0, 0.0, 0.1]), -0.5),
+    "climbing": Operating(0.08, 0.03, -1.0, 10.0, np.array([0.01, 0.0, -0.02]), 0.8),
 }
-# first-order truncation after the central difference is O(dx^3); with the sizes below
-# the residual is < 1e-9 relative, so agreement to 1e-6 of the largest term is a real check
-RTOL = 1e-6
-ABS_FLOOR = 1e-12  # rounding of velocities of ~15 m/s and angles of ~1 rad
+
+
+def _point(op: Operating, dx: np.ndarray) -> ms.LinearizationPoint:
+    """The linearisation point of navigators whose errors are ``dx``."""
+    C = C_b_n_from_euler(op.pitch, op.roll, op.yaw)
+    C_b_m = rotation_matrix_from_rotvec(ALPHA_TRUE)
+    omega_m = C_b_m @ op.omega_nb_b
+    v_n = C @ C_b_m.T @ imu_velocity_m_from_speed(op.speed, omega_m, R_SENSOR, R_IMU)
+    # specific force: along-track and centripetal acceleration, plus gravity's reaction
+    f_b = C_b_m.T @ np.array([-omega_m[2] * op.speed, op.accel, 0.0]) + C.T @ [0.0, 0.0, G]
+    omega_ib_b = op.omega_nb_b + C.T @ (omega_ie_n(LAT) + omega_en_n(LAT, H0, v_n))
+    C_s = rotation_matrix_from_rotvec(-dx[em.PHI]) @ C
+    C_d = rotation_matrix_from_rotvec(-dx[em.PHI_D]) @ C
+    C_b_m_hat = rotation_matrix_from_rotvec(-dx[em.ALPHA]) @ C_b_m
+    return ms.linearization_point(
+        0.0, C_s, v_n + dx[em.DV], LAT + dx[em.DPOS][0], H0 + dx[em.DPOS][2], C_d,
+        C_b_m_hat, np.ascontiguousarray(C_b_m_hat.T), (1.0 + dx[em.I_DK]) * op.speed,
+        C_s @ (f_b + dx[em.NABLA]), omega_ib_b + dx[em.EPS], R_SENSOR, R_IMU,
+        baro_height=H0,
+    )
 
 
 def _dx(rng: np.random.Generator) -> np.ndarray:
+    """Every state perturbed, at sizes where second order is far below first."""
     dx = np.zeros(em.N_STATES)
     dx[em.PHI] = rng.normal(size=3) * 1e-4
     dx[em.DV] = rng.normal(size=3) * 1e-2
     dx[em.DPOS] = [1e-7, -1e-7, 0.5]
+    dx[em.EPS] = rng.normal(size=3) * 1e-7  # ~0.02 deg/h
+    dx[em.NABLA] = rng.normal(size=3) * 1e-3  # ~100 micro-g
     dx[em.PHI_D] = rng.normal(size=3) * 1e-4
+    dx[em.DPOS_D] = [1e-7, -1e-7, 0.3]
     dx[em.ALPHA] = rng.normal(size=3) * 1e-4
     dx[em.I_DK] = 1e-4
     return dx
 
 
-def _truth(point):
-    pitch, roll, yaw, speed, omega_b = point
-    C = C_b_n_from_euler(pitch, roll, yaw)
-    C_b_m = rotation_matrix_from_rotvec(ALPHA_TRUE)
-    v_m = imu_velocity_m_from_speed(speed, C_b_m @ omega_b, R_SENSOR, R_IMU)
-    return C, C @ C_b_m.T @ v_m, speed, omega_b
+# --- the models as the aligner builds them, and what each H leaves out ------------------
+# truncation  all: the central difference leaves O(dx^3); with the sizes above that is
+#             < 1e-9 of the largest term, so 1e-6 of it (+ 1e-12 for rounding of
+#             velocities of ~15 m/s) is a real check. attitude and baro need nothing else.
+# body rate   velocity, nhc: H treats omega_nb_b as a known input. The point recomputes it
+#             from the computed attitude, velocity, position (Earth and transport rate)
+#             and the gyro residual eps, and it moves the lever-arm velocities by
+#             |d omega| |r| (|r_imu| for the constraint, + |r_sensor| for the DR velocity).
+# installation  velocity: its alpha columns use C_b_n_D [v_imu_m x] where the exact
+#             partial is C_m_n_D [v_imu_m x] = C_b_n_D C_m_b [v_imu_m x]; the omitted
+#             C_b_n_D (C_m_b - I) [v_imu_m x] alpha, at most |alpha_hat| |alpha| |v_imu_m|
+#             (~1e-5 m/s here), is added for each dx (the constraint's H is exact here);
+#             what is left of the alpha residual is O(dx^3), inside the truncation term.
+# squat       H holds the constraint's known deviation -squat_gain a_forward V constant:
+#             a_forward moves with alpha (|f| |alpha|) and nabla, V with dK; in the DR
+#             velocity its direction z_m of the DR also turns with phi_D and alpha. The
+#             along-track row is orthogonal to z_m and does not see it. Bound:
+#             gain V ((|f| |alpha| + |nabla|)(1 + |dK|) + |a_forward| |dK|)
+#             (+ |v_squat| (|phi_D| + |alpha|) for the DR velocity).
+RTOL = 1e-6
+ABS_FLOOR = 1e-12
+
+_CFG = AlignerConfig(r_imu_m=tuple(R_IMU), r_sensor_m=tuple(R_SENSOR))
 
 
-def _computed(point, dx):
-    C, v_n, speed, omega_b = _truth(point)
-    C_s = rotation_matrix_from_rotvec(-dx[em.PHI]) @ C
-    C_d = rotation_matrix_from_rotvec(-dx[em.PHI_D]) @ C
-    C_b_m_hat = rotation_matrix_from_rotvec(ALPHA_TRUE - dx[em.ALPHA])
-    speed_c = (1.0 + dx[em.I_DK]) * speed
-    v_imu_m = imu_velocity_m_from_speed(speed_c, C_b_m_hat @ omega_b, R_SENSOR, R_IMU)
-    return C_s, v_n + dx[em.DV], C_d, C_b_m_hat, speed_c, v_imu_m, omega_b
+def _models(**changes: object) -> dict[str, ms.MeasurementModel]:
+    return {m.name: m for m in ms.measurement_models(dataclasses.replace(_CFG, **changes))}
 
 
-def _z(name: str, point, dx) -> np.ndarray:
-    C_s, v_s, C_d, C_b_m_hat, _, v_imu_m, omega_b = _computed(point, dx)
-    if name == "attitude":
-        return ms.attitude_difference(C_s, C_d)
-    if name == "velocity":
-        return ms.velocity_difference(v_s, ms.dr_velocity_n(C_d, C_b_m_hat.T, v_imu_m))
-    if name == "nhc":
-        return ms.nhc_velocity(C_s, v_s, C_b_m_hat, omega_b, R_IMU)
-    raise ValueError(name)
+class Case(NamedTuple):
+    model: ms.MeasurementModel
+    rate_arm: float = 0.0  # m, see "body rate"
+    installation: bool = False
+    squat_direction_turns: bool = False  # the velocity's z_m of the DR
 
 
-def _measurement(name: str, point) -> ms.Measurement:
-    C_s, v_s, C_d, C_b_m_hat, speed, v_imu_m, omega_b = _computed(point, np.zeros(em.N_STATES))
-    if name == "attitude":
-        return ms.attitude_measurement(C_s, C_d, 1e-5)
-    if name == "velocity":
-        lever = em.lever_arm_alpha_partial(C_b_m_hat @ omega_b, R_SENSOR, R_IMU)
-        return ms.velocity_measurement(v_s, C_d, v_imu_m, speed, C_b_m_hat.T, 0.1, lever)
-    if name == "nhc":
-        return ms.nhc_measurement(C_s, v_s, C_b_m_hat, omega_b, R_IMU, 0.1)
-    raise ValueError(name)
+_ARM_NHC = float(np.linalg.norm(R_IMU))
+_ARM_DR = float(np.linalg.norm(R_IMU) + np.linalg.norm(R_SENSOR))
+CASES = {
+    "attitude": Case(_models()["attitude"]),
+    "baro": Case(_models()["baro"]),
+    "velocity_along_track": Case(_models()["velocity"], _ARM_DR, installation=True),
+    "velocity": Case(_models(use_nhc=False, nhc_squat_gain=0.0)["velocity"], _ARM_DR,
+                     installation=True),
+    "velocity_squat": Case(_models(use_nhc=False)["velocity"], _ARM_DR, installation=True,
+                           squat_direction_turns=True),
+    "nhc": Case(_models(nhc_squat_gain=0.0)["nhc"], _ARM_NHC),
+    "nhc_squat": Case(_models()["nhc"], _ARM_NHC),
+}
+
+
+def _squat_gain(model: ms.MeasurementModel) -> float:
+    constraint = getattr(model, "constraint", None)
+    if constraint is None or getattr(model, "along_track_only", False):
+        return 0.0
+    return float(constraint.squat_gain)
+
+
+def _tolerance(case: Case, op: Operating, dx: np.ndarray, lin: np.ndarray) -> float:
+    p0, pp, pm = _point(op, np.zeros(em.N_STATES)), _point(op, dx), _point(op, -dx)
+    tol = RTOL * float(np.max(np.abs(lin))) + ABS_FLOOR
+    d_omega = 0.5 * (np.linalg.norm(pp.omega_nb_b - p0.omega_nb_b)
+                     + np.linalg.norm(pm.omega_nb_b - p0.omega_nb_b))
+    tol += case.rate_arm * d_omega
+    d_alpha = float(np.linalg.norm(dx[em.ALPHA]))
+    if case.installation:  # the omitted C_m_b of the alpha columns, for this dx
+        omitted = p0.C_b_n_dr @ (p0.C_m_b - np.eye(3)) @ np.cross(p0.v_imu_m, dx[em.ALPHA])
+        if getattr(case.model, "along_track_only", False):
+            omitted = (p0.C_b_n_dr @ p0.C_m_b)[:, 1] @ omitted
+        tol += float(np.max(np.abs(omitted)))
+    gain = _squat_gain(case.model)
+    if gain:
+        dK = abs(dx[em.I_DK])
+        f = float(np.linalg.norm(p0.f_n))
+        d_aV = op.speed * ((f * d_alpha + np.linalg.norm(dx[em.NABLA])) * (1.0 + dK)
+                           + abs(p0.a_forward) * dK)
+        tol += gain * d_aV
+        if case.squat_direction_turns:
+            v_squat = abs(case.model.constraint.squat_velocity(p0))  # type: ignore[attr-defined]
+            tol += v_squat * (np.linalg.norm(dx[em.PHI_D]) + d_alpha)
+    return tol
+
+
+BLOCKS = {"all": slice(0, em.N_STATES), "phi": em.PHI, "dv": em.DV, "dpos": em.DPOS,
+          "eps": em.EPS, "nabla": em.NABLA, "phi_D": em.PHI_D, "dpos_D": em.DPOS_D,
+          "alpha": em.ALPHA, "dK": em.DK}
+
+
+def _block_of(j: int) -> str:
+    return next(b for b, sl in BLOCKS.items() if b != "all" and sl.start <= j < sl.stop)
+
+
+def _residual(case: Case, op: Operating, H: np.ndarray, dx: np.ndarray) -> tuple[float, float]:
+    """``max |(z(dx) - z(-dx)) / 2 - H dx|`` and the case's tolerance for it."""
+    model = case.model
+    dz = 0.5 * (model.evaluate(_point(op, dx)) - model.evaluate(_point(op, -dx)))
+    lin = H @ dx
+    return float(np.max(np.abs(dz - lin))), _tolerance(case, op, dx, lin)
+
+
+def _check(case_name: str, point_name: str, H: np.ndarray | None = None) -> None:
+    """Assert ``z(dx) - z(-dx) = 2 H dx`` within the case's tolerance, for three dx, each
+    whole and block by block (a block alone is checked against its own tolerance terms:
+    a wrong small entry is not hidden by another block's neglected terms)."""
+    case, op = CASES[case_name], POINTS[point_name]
+    if H is None:
+        H = case.model.jacobian(_point(op, np.zeros(em.N_STATES)))
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        full = _dx(rng)
+        for block, sl in BLOCKS.items():
+            dx = np.zeros(em.N_STATES)
+            dx[sl] = full[sl]
+            err, tol = _residual(case, op, H, dx)
+            assert err <= tol, (f"{case_name} at {point_name}, {block}: "
+                                f"|dz - H dx| = {err:.3g} > {tol:.3g}")
 
 
 @pytest.mark.parametrize("point_name", list(POINTS))
-@pytest.mark.parametrize("name", ["attitude", "velocity", "nhc"])
-def test_H_against_finite_differences(name: str, point_name: str) -> None:
-    point = POINTS[point_name]
-    rng = np.random.default_rng(7)
-    m = _measurement(name, point)
-    z0 = _z(name, point, np.zeros(em.N_STATES))
-    np.testing.assert_allclose(m.z, z0, atol=1e-12)
-    for _ in range(3):
-        dx = _dx(rng)
-        dz = 0.5 * (_z(name, point, dx) - _z(name, point, -dx))
-        lin = m.H @ dx
-        # alpha is fed back additively (alpha_hat += x_alpha) while H treats it as a
-        # rotation composed with C_b_m: the two differ by a rotation of at most
-        # |alpha_true| |alpha| / 2 (BCH), which turns a velocity of |v|
-        speed = np.linalg.norm(_truth(point)[1])
-        bch = 0.5 * np.linalg.norm(ALPHA_TRUE) * np.linalg.norm(dx[em.ALPHA]) * speed
-        tol = RTOL * np.max(np.abs(lin)) + bch + ABS_FLOOR
-        assert np.all(np.abs(dz - lin) <= tol), f"{name} at {point_name}: {dz} vs {lin}"
+@pytest.mark.parametrize("case_name", list(CASES))
+def test_H_against_finite_differences(case_name: str, point_name: str) -> None:
+    _check(case_name, point_name)
+
+
+@pytest.mark.parametrize("point_name", list(POINTS))
+@pytest.mark.parametrize("case_name", list(CASES))
+def test_negative_control_one_flipped_sign_fails(case_name: str, point_name: str) -> None:
+    """The check has teeth: flip the sign of the H entry that moves z most, and it fails."""
+    p0 = _point(POINTS[point_name], np.zeros(em.N_STATES))
+    H = CASES[case_name].model.jacobian(p0).copy()
+    dx = _dx(np.random.default_rng(7))  # the first dx of _check
+    i, j = np.unravel_index(np.argmax(np.abs(H * dx)), H.shape)
+    H[i, j] = -H[i, j]
+    with pytest.raises(AssertionError, match="dz - H dx"):
+        _check(case_name, point_name, H)
+
+
+@pytest.mark.parametrize("point_name", list(POINTS))
+@pytest.mark.parametrize("case_name", ["attitude", "baro", "velocity_along_track", "velocity",
+                                       "nhc"])
+def test_negative_control_every_entry_that_matters(case_name: str, point_name: str) -> None:
+    """Without the squat (whose neglected state dependence, ~1e-5 m/s, is the loosest
+    tolerance; H is the same with it), every H entry that moves z by more than 1e-6 (m/s
+    or rad) at the first dx is verified: flipped alone, its block's check fails."""
+    case, op = CASES[case_name], POINTS[point_name]
+    H_ref = case.model.jacobian(_point(op, np.zeros(em.N_STATES)))
+    full = _dx(np.random.default_rng(7))
+    flipped = 0
+    for i, j in zip(*np.nonzero(np.abs(H_ref * full) > 1e-6), strict=True):
+        dx = np.zeros(em.N_STATES)
+        dx[BLOCKS[_block_of(int(j))]] = full[BLOCKS[_block_of(int(j))]]
+        H = H_ref.copy()
+        H[i, j] = -H[i, j]
+        err, tol = _residual(case, op, H, dx)
+        assert err > tol, f"{case_name} at {point_name}: H[{i}, {j}] flipped not detected"
+        flipped += 1
+    assert flipped >= H_ref.shape[0]  # at least one entry per row
+
+
+@pytest.mark.parametrize("point_name", list(POINTS))
+@pytest.mark.parametrize("case_name", list(CASES))
+def test_measure_is_evaluate_jacobian_covariance(case_name: str, point_name: str) -> None:
+    """measure() composes the three; the truth satisfies every model (squat aside)."""
+    model = CASES[case_name].model
+    p = _point(POINTS[point_name], np.zeros(em.N_STATES))
+    m = model.measure(p)
+    assert m is not None and m.name == model.name
+    np.testing.assert_array_equal(m.z, model.evaluate(p))
+    np.testing.assert_array_equal(m.H, model.jacobian(p))
+    np.testing.assert_array_equal(m.R, model.covariance(p))
+    n = m.z.size
+    assert m.H.shape == (n, em.N_STATES) and m.R.shape == (n, n)
+    np.testing.assert_allclose(m.R, m.R.T, rtol=0.0, atol=0.0)
+    assert np.all(np.linalg.eigvalsh(m.R) > 0.0)
+    if not _squat_gain(model):
+        np.testing.assert_allclose(m.z, 0.0, atol=1e-12)
+
+
+def test_squat_is_the_constraint_deviation() -> None:
+    """The known squat velocity is removed from the constraint's z_m row (and from the DR
+    velocity along its z_m), nothing else changes; with the gain 0 nothing is removed."""
+    p = _point(POINTS["climbing"], np.zeros(em.N_STATES))
+    gain = _CFG.nhc_squat_gain
+    assert gain > 0.0 and p.speed > 0.0 and abs(p.a_forward) > 1.0  # 0.8 m/s^2 + the grade
+    expected = -gain * p.a_forward * p.speed
+    assert CASES["nhc_squat"].model.constraint.squat_velocity(p) == pytest.approx(expected)  # type: ignore[attr-defined]
+    dz = CASES["nhc_squat"].model.evaluate(p) - CASES["nhc"].model.evaluate(p)
+    np.testing.assert_allclose(dz, [0.0, -expected], rtol=1e-12, atol=1e-15)
+    dz = CASES["velocity_squat"].model.evaluate(p) - CASES["velocity"].model.evaluate(p)
+    np.testing.assert_allclose(dz, -expected * (p.C_b_n_dr @ p.C_m_b)[:, 2], rtol=1e-12,
+                               atol=1e-15)
+    for a, b in (("nhc", "nhc_squat"), ("velocity", "velocity_squat")):
+        np.testing.assert_array_equal(CASES[a].model.jacobian(p), CASES[b].model.jacobian(p))
+        np.testing.assert_array_equal(CASES[a].model.covariance(p),
+                                      CASES[b].model.covariance(p))
+
+
+def test_measurement_models_follow_the_configuration() -> None:
+    assert [m.name for m in ms.measurement_models(_CFG)] == ["attitude", "velocity", "nhc",
+                                                              "baro"]
+    assert [m.name for m in ms.measurement_models(dataclasses.replace(
+        _CFG, use_attitude_difference=False, use_baro=False))] == ["velocity", "nhc"]
+    vel = _models(use_nhc=False)["velocity"]
+    assert isinstance(vel, ms.VelocityDifference) and not vel.along_track_only
+    assert isinstance(_models()["velocity"], ms.VelocityDifference)
+    assert _models()["velocity"].along_track_only  # type: ignore[attr-defined]
+    baro = _models(baro_noise=0.3, baro_bias_sigma=0.4)["baro"]
+    assert isinstance(baro, ms.BaroHeight) and baro.sigma_m == pytest.approx(0.5)
+
+
+def test_models_unavailable_without_their_inputs() -> None:
+    p = _point(POINTS["turning"], np.zeros(em.N_STATES))
+    models = _models()
+    assert models["baro"].measure(dataclasses.replace(p, baro_height=None)) is None
+    assert models["baro"].measure(dataclasses.replace(p, baro_height=math.inf)) is None
+    assert models["velocity"].measure(dataclasses.replace(p, speed_valid=False)) is None
+    nan_v = dataclasses.replace(p, v_n=p.v_n * np.nan)
+    for name in ("velocity", "nhc"):
+        assert models[name].measure(nan_v) is None
+    nan_dr = dataclasses.replace(p, C_b_n_dr=p.C_b_n_dr * np.nan)
+    for name in ("attitude", "velocity"):
+        assert models[name].measure(nan_dr) is None
+    b = models["baro"].measure(dataclasses.replace(p, h=H0 + 1.0))
+    assert b is not None and b.z[0] == pytest.approx(1.0) and b.H[0, 8] == 1.0
 
 
 def test_attitude_difference_is_phi_minus_phi_D() -> None:
@@ -116,15 +324,15 @@ def test_attitude_difference_is_phi_minus_phi_D() -> None:
     np.testing.assert_allclose(z, phi - phi_d, atol=5e-6)
 
 
-def test_nhc_zero_on_truth_and_builders_reject_nonfinite() -> None:
-    point = POINTS["turning"]
-    C, v_n, _, omega_b = _truth(point)
-    C_b_m = rotation_matrix_from_rotvec(ALPHA_TRUE)
-    # the truth satisfies the constraint at the rear axle (lever arm included)
-    np.testing.assert_allclose(ms.nhc_velocity(C, v_n, C_b_m, omega_b, R_IMU), 0.0, atol=1e-12)
-    # without the lever arm a 0.1 rad/s turn reads 0.135 m/s lateral
-    assert abs(ms.nhc_velocity(C, v_n, C_b_m, omega_b, np.zeros(3))[0]) > 0.1
-    assert ms.nhc_measurement(C, v_n * np.nan, C_b_m, omega_b, R_IMU, 0.1) is None
+def test_nhc_needs_the_lever_arm_and_builders_reject_nonfinite() -> None:
+    p = _point(POINTS["turning"], np.zeros(em.N_STATES))
+    # the truth satisfies the constraint at the rear axle (lever arm included, see
+    # test_measure_is_evaluate_jacobian_covariance); without it a 0.1 rad/s turn reads
+    # 0.135 m/s lateral
+    assert abs(ms.nhc_velocity(p.C_b_n, p.v_n, p.C_b_m, p.omega_nb_b, np.zeros(3))[0]) > 0.1
+    # the stand-alone builders (used by scripts/covariance_limit.py)
+    assert ms.nhc_measurement(p.C_b_n, p.v_n * np.nan, p.C_b_m, p.omega_nb_b, R_IMU,
+                              0.1) is None
     assert ms.baro_measurement(400.0, float("inf"), 1.0) is None
     b = ms.baro_measurement(401.0, 400.0, 1.0)
     assert b is not None and b.z[0] == pytest.approx(1.0) and b.H[0, 8] == 1.0
@@ -136,13 +344,10 @@ def test_compiled_rows_match_the_interpreted_code() -> None:
 
     if not _kernels.ENABLED:
         pytest.skip("numba switched off: only the interpreted code exists")
-    C_s, v_s, C_d, C_b_m_hat, speed, v_imu_m, omega_b = _computed(
-        POINTS["climbing"], _dx(np.random.default_rng(3)))
-    lever = em.lever_arm_alpha_partial(C_b_m_hat @ omega_b, R_SENSOR, R_IMU)
-    C_m_b = np.ascontiguousarray(C_b_m_hat.T)
+    p = _point(POINTS["climbing"], _dx(np.random.default_rng(3)))
     for fill, args, m in (
-        (ms.fill_velocity, (v_s, C_d, v_imu_m, speed, C_m_b, lever), 3),
-        (ms.fill_nhc, (C_s, v_s, C_b_m_hat, omega_b, R_IMU), 2),
+        (ms.fill_velocity, (p.v_n, p.C_b_n_dr, p.v_imu_m, p.speed, p.C_m_b, p.lever_alpha), 3),
+        (ms.fill_nhc, (p.C_b_n, p.v_n, p.C_b_m, p.omega_nb_b, R_IMU), 2),
     ):
         zc, Hc, zp, Hp = np.zeros(m), np.zeros((m, 25)), np.zeros(m), np.zeros((m, 25))
         assert fill(zc, Hc, *args) and fill.py_func(zp, Hp, *args)
