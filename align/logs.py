@@ -33,7 +33,7 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Self
+from typing import Any, Self, TypedDict
 
 import numpy as np
 
@@ -102,6 +102,54 @@ class LogIssue:
 
 # ---------------------------------------------------------------------------------
 # writing
+
+class SensorInfo(TypedDict, total=False):
+    """One sensor's entry in ``log.json``: rate (Hz) and, for IMU and radar, the lever arm
+    (m, m frame from the rear-axle centre)."""
+
+    rate_hz: float
+    lever_arm_m: list[float]
+
+
+class OriginInfo(TypedDict):
+    """Approximate start position (deg, deg, m): stands for an external position fix."""
+
+    lat_deg: float
+    lon_deg: float
+    h_m: float
+
+
+class NavInfo(TypedDict):
+    """A navigation state in ``log.json`` (SI, radians; ``C_b_n`` row-major 3x3)."""
+
+    t: float
+    C_b_n: list[list[float]]
+    v_n: list[float]
+    lat: float
+    lon: float
+    h: float
+
+
+class LogMetadata(TypedDict, total=False):
+    """``log.json``: what the aligner needs besides the samples. ``format``,
+    ``format_version`` and ``sensors`` are always there; a live run adds its scenario,
+    seed, the filter settings (``aligner_config``) and the coarse alignment
+    (``initial_nav`` or ``coarse_s``); the reader adds ``issues``."""
+
+    format: str
+    format_version: int
+    scenario: str
+    units_and_frames: dict[str, str]
+    columns: dict[str, list[str]]
+    sensors: dict[str, SensorInfo]
+    origin: OriginInfo
+    initial_nav: NavInfo
+    coarse_s: float
+    seed: int
+    ideal_sensors: bool
+    aligner_config: dict[str, object]
+    issues: list[LogIssue]
+
 
 
 def format_row(values: Iterable[float]) -> str:
@@ -182,13 +230,13 @@ def make_metadata(
     origin_lon_deg: float | None = None,
     origin_h_m: float | None = None,
     **extra: Any,
-) -> dict[str, Any]:
+) -> LogMetadata:
     """The ``log.json`` content: what the aligner needs besides the samples.
 
     Lever arms are m-frame offsets from the rear axle centre, m. The origin (approximate
     start position, deg and m) stands for an external position fix.
     """
-    meta: dict[str, Any] = {
+    meta: LogMetadata = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
         "scenario": scenario_name,
@@ -221,7 +269,7 @@ class LogWriter:
     def __init__(
         self,
         directory: str | Path,
-        metadata: dict[str, Any],
+        metadata: LogMetadata,
         with_truth: bool = True,
         flush_interval_s: float = 1.0,
     ) -> None:
@@ -403,7 +451,7 @@ def clean_series(
 
 def read_sensor_log(
     directory: str | Path,
-) -> tuple[list[ImuSample | SpeedSample | BaroSample], dict[str, Any], dict[str, np.ndarray] | None]:
+) -> tuple[list[ImuSample | SpeedSample | BaroSample], LogMetadata, dict[str, np.ndarray] | None]:
     """Read a log folder.
 
     Returns ``(messages, metadata, truth)``:
@@ -423,7 +471,7 @@ def read_sensor_log(
     if not meta_path.exists():
         raise LogFormatError(f"{meta_path}: missing (not a sensor log folder?)")
     try:
-        meta: dict[str, Any] = json.loads(meta_path.read_text())
+        meta: LogMetadata = json.loads(meta_path.read_text())
     except json.JSONDecodeError as err:
         raise LogFormatError(f"{meta_path}: line {err.lineno}, column {err.colno}: {err.msg}") from None
     if meta.get("format") != FORMAT_NAME:
@@ -481,13 +529,13 @@ def read_sensor_log(
     return messages, meta, truth
 
 
-def nav_to_dict(nav: NavState) -> dict[str, Any]:
+def nav_to_dict(nav: NavState) -> NavInfo:
     """A navigation state as ``log.json``'s ``initial_nav`` (SI, radians)."""
     return {"t": nav.t, "C_b_n": np.asarray(nav.C_b_n).tolist(), "v_n": list(map(float, nav.v_n)),
             "lat": nav.lat, "lon": nav.lon, "h": nav.h}
 
 
-def nav_from_dict(d: dict[str, Any]) -> NavState:
+def nav_from_dict(d: NavInfo) -> NavState:
     """The inverse of :func:`nav_to_dict`."""
     return NavState(float(d["t"]), np.array(d["C_b_n"], dtype=float),
                     np.array(d["v_n"], dtype=float), float(d["lat"]), float(d["lon"]),

@@ -20,11 +20,10 @@ from align.dead_reckoning import DeadReckoning, DRState
 from align.earth import radii
 from align.messages import ImuSample, SpeedSample
 from align.strapdown import NavState, Strapdown
+from align.units import ARCSEC
 from vehiclesim.scenario import Scenario, with_overrides
 from vehiclesim.sensors.suite import SensorSuite
 from vehiclesim.truth.builder import TruthRow
-
-ARCSEC = math.pi / (180.0 * 3600.0)
 
 
 @dataclass(frozen=True)

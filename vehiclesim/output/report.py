@@ -33,6 +33,7 @@ matplotlib.use("Agg")  # headless: no display on CI or here
 import matplotlib.pyplot as plt
 import numpy as np
 
+from vehiclesim.output.summary import RunSummary
 from vehiclesim.output.table import FILE_NAME as TABLE_FILE
 from vehiclesim.output.table import read_alignment_table
 
@@ -49,7 +50,7 @@ class Run:
 
     folder: Path
     columns: dict[str, np.ndarray]
-    summary: dict[str, Any]
+    summary: RunSummary
     label: str = ""
 
     def col(self, name: str) -> np.ndarray:

@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 
 from align.aligner import AlignerConfig
-from align.logs import CsvStreamWriter, LogWriter
+from align.logs import CsvStreamWriter, LogMetadata, LogWriter
 from align.messages import ImuSample
 from align.units import ARCMIN
-from vehiclesim.output.summary import build_summary, write_json_atomic
+from vehiclesim.output.summary import RunSummary, build_summary, write_json_atomic
 from vehiclesim.output.table import (
     ALIGNMENT_COLUMNS,
     FILE_NAME,
@@ -34,7 +34,7 @@ class SensorLogSink:
     """The sensor messages and the IMU-point truth in the open log format of
     :mod:`align.logs` (``imu.csv``, ``radar.csv``, ..., ``truth.csv``, ``log.json``)."""
 
-    def __init__(self, out: Path, metadata: dict[str, Any]) -> None:
+    def __init__(self, out: Path, metadata: LogMetadata) -> None:
         self._writer = LogWriter(out, metadata)
 
     def on_frame(self, frame: Frame) -> None:
@@ -85,7 +85,7 @@ class SummarySink:
         self._err: list[np.ndarray] = []
         self._sigma: list[np.ndarray] = []
         self._wall0 = time.perf_counter()
-        self.summary: dict[str, Any] | None = None
+        self.summary: RunSummary | None = None
 
     def on_frame(self, frame: Frame) -> None:
         pass

@@ -15,18 +15,62 @@ import tempfile
 from collections.abc import Mapping
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
 from align import __version__
-
-RAD_TO_ARCMIN = 180.0 / math.pi * 60.0
-RADPS_TO_DEGPH = 180.0 / math.pi * 3600.0
-G0 = 9.80665  # standard gravity, m/s^2: the unit "g" of sensor specifications
-MPS2_TO_UG = 1e6 / G0
+from align.units import MPS2_TO_UG, RAD_TO_ARCMIN, RADPS_TO_DEGPH
 
 SCHEMA_VERSION = 1
+
+
+Axes = dict[str, float | None]  # east/north/up or x/y/z -> value in the key's unit
+
+
+class EstimateTriplet(TypedDict):
+    estimate: Axes
+    sigma: Axes
+    truth: Axes
+
+
+class ScalarTriplet(TypedDict):
+    estimate: float | None
+    sigma: float | None
+    truth: float | None
+
+
+class RunSummary(TypedDict, total=False):
+    """``summary.json``; units in the key names, ``None`` where a quantity does not exist."""
+
+    schema_version: int
+    version: str
+    created_utc: str
+    scenario: str
+    seed: int | None
+    sim_time_s: float
+    wall_time_s: float
+    real_time_factor: float | None
+    aiding: str | None
+    flags: dict[str, bool]
+    misalignment_error_arcmin: Axes
+    misalignment_sigma_arcmin: Axes
+    installation_angle_arcmin: EstimateTriplet
+    rejected_updates: dict[str, int]
+    rejected_updates_total: int
+    accepted_updates: dict[str, int]
+    sensor_faults: int
+    sensor_fault_kinds: dict[str, int]
+    radar_scale_factor_ppm: ScalarTriplet
+    gyro_drift_deg_per_h: EstimateTriplet
+    accel_bias_ug: EstimateTriplet
+    misalignment_steady_state_std_arcmin: Axes
+    steady_state_window_s: float
+    misalignment_within_3sigma_fraction: Axes
+    ideal_sensors: bool
+    source: str
+    log_issues: list[str]
+
 
 
 def _vec(x: np.ndarray | None, keys: tuple[str, ...], scale: float) -> dict[str, float | None]:
@@ -44,7 +88,7 @@ _XYZ = ("x", "y", "z")
 
 def _triplet(
     est: np.ndarray | None, sigma: np.ndarray | None, true: np.ndarray | None, scale: float
-) -> dict[str, dict[str, float | None]]:
+) -> EstimateTriplet:
     return {
         "estimate": _vec(est, _XYZ, scale),
         "sigma": _vec(sigma, _XYZ, scale),
@@ -105,7 +149,7 @@ def build_summary(
     error_history: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     steady_state_window_s: float = 100.0,
     extra: Mapping[str, Any] | None = None,
-) -> dict[str, Any]:
+) -> RunSummary:
     """The summary dict (JSON-ready, validated).
 
     Angles in rad: ``misalignment_error_rad`` (3,) E, N, U true residual SINS attitude
@@ -211,6 +255,6 @@ def write_json_atomic(path: str | Path, data: Mapping[str, Any]) -> Path:
     return path
 
 
-def read_summary(path: str | Path) -> dict[str, Any]:
+def read_summary(path: str | Path) -> RunSummary:
     """Load a summary.json."""
     return json.loads(Path(path).read_text(encoding="utf-8"))

@@ -22,7 +22,7 @@ import numpy as np
 
 from align.aligner import AlignerConfig
 from align.coarse import given_coarse_alignment
-from align.logs import make_metadata, nav_from_dict, nav_to_dict, read_sensor_log
+from align.logs import LogMetadata, make_metadata, nav_from_dict, nav_to_dict, read_sensor_log
 from align.messages import ImuSample
 from align.strapdown import NavState
 from align.units import DEG
@@ -33,6 +33,7 @@ from vehiclesim.output.sinks import (
     SensorLogSink,
     SummarySink,
 )
+from vehiclesim.output.summary import RunSummary
 from vehiclesim.output.table import TrueSensorValues
 from vehiclesim.pipeline.filter_config import aligner_config
 from vehiclesim.pipeline.frames import Frame, RunResult, Sink
@@ -114,7 +115,7 @@ def _truth_source(scenario: Scenario, ss_physics: np.random.SeedSequence, origin
 
 
 def _log_metadata(scenario: Scenario, seed: int, suite: SensorSuite, config: AlignerConfig,
-                  nav0: NavState | None) -> dict[str, Any]:
+                  nav0: NavState | None) -> LogMetadata:
     s, o = scenario.sensors, scenario.origin
     return make_metadata(
         scenario.name, s.imu.rate_hz, s.imu.lever_arm_m, s.radar.rate_hz,
@@ -135,7 +136,7 @@ def run_scenario(
     chassis_source: Iterable[ChassisState] | None = None,
     truth_replay: str | Path | None = None,
     save_physics_truth: bool = True,
-) -> dict[str, Any]:
+) -> RunSummary:
     """Run one scenario and return its summary (also written to ``summary.json``).
 
     The truth comes from PyBullet (default), from ``chassis_source`` (chassis states
@@ -200,7 +201,7 @@ def align_log(
     overrides: dict[str, object] | None = None,
     record: bool = True,
     progress: ProgressFn | None = None,
-) -> dict[str, Any]:
+) -> RunSummary:
     """Run the aligner on a recorded sensor log (the :mod:`align.logs` format).
 
     The filter model comes from the log's ``aligner_config`` (written by a live run) or,
@@ -250,7 +251,7 @@ def align_log(
     return summary.summary
 
 
-def config_from_log(meta: dict[str, Any], overrides: dict[str, object]) -> AlignerConfig:
+def config_from_log(meta: LogMetadata, overrides: dict[str, object]) -> AlignerConfig:
     """The filter model of a log: its ``aligner_config``, the lever arms of ``log.json``
     for what it lacks, then the command line's ``overrides`` (``alignment.<field>``)."""
     names = {f for f in AlignerConfig.__dataclass_fields__}

@@ -21,10 +21,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from vehiclesim.truth.types import ChassisState, WheelState
+from align.units import DEG
 from vehiclesim.physics.vehicle import VehicleParams
+from vehiclesim.truth.types import ChassisState, WheelState
 
-DEG = math.pi / 180.0
 CAR_MASS_KG = 1500.0  # only for the nominal wheel loads
 
 # shared read-only arrays (ChassisState is frozen; nobody writes into these)
