@@ -18,20 +18,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from align import earth
-from compiled import jit
+from align.earth import omega_in_f, radii_f
 from align.messages import ImuSample
+from align.rotations import exp_skew_f, mat9, mul_f
 from align.strapdown import (
     _REORTHO_EVERY,
     _attitude_f,
-    _exp_skew,
-    _mat9,
-    _mul,
-    _omega_in,
     _reorthonormalize,
     _vec3,
     attitude_update,
 )
+from compiled import jit
 
 __all__ = [
     "DRState",
@@ -40,10 +37,6 @@ __all__ = [
     "dr_update",
     "imu_velocity_m_from_speed",
 ]
-
-_A = earth.A
-_E2 = earth.E2
-
 
 @dataclass(frozen=True, slots=True)
 class DRState:
@@ -111,15 +104,10 @@ def _position_f(
 ) -> tuple[float, float, float]:
     """Curvilinear position update with the mean ENU velocity, radii at mid-interval."""
     hd = 0.5 * dt
-    s0 = math.sin(lat)
-    w2 = 1.0 - _E2 * s0 * s0
-    rn0 = _A / math.sqrt(w2)
-    lat_m = lat + hd * vn / (rn0 * (1.0 - _E2) / w2 + h)
+    rm0, _ = radii_f(lat)
+    lat_m = lat + hd * vn / (rm0 + h)
     h_m = h + hd * vu
-    s = math.sin(lat_m)
-    w2 = 1.0 - _E2 * s * s
-    rn = _A / math.sqrt(w2)
-    rm = rn * (1.0 - _E2) / w2
+    rm, rn = radii_f(lat_m)
     return (
         lat + dt * vn / (rm + h_m),
         lon + dt * ve / ((rn + h_m) * math.cos(lat_m)),
@@ -132,10 +120,9 @@ def _omega_in_mid(
     lat: float, h: float, ve: float, vn: float, vu: float, dt: float
 ) -> tuple[float, float, float]:
     """omega_in_n at the mid-interval position extrapolated with velocity v."""
-    s0 = math.sin(lat)
-    w2 = 1.0 - _E2 * s0 * s0
-    rmh = _A * (1.0 - _E2) / (w2 * math.sqrt(w2)) + h
-    wie_n, wie_u, wen_e, wen_n, wen_u, _, _, _ = _omega_in(
+    rm, _ = radii_f(lat)
+    rmh = rm + h
+    wie_n, wie_u, wen_e, wen_n, wen_u, _, _, _ = omega_in_f(
         lat + 0.5 * dt * vn / rmh, h + 0.5 * dt * vu, ve, vn
     )
     return wen_e, wie_n + wen_n, wie_u + wen_u
@@ -160,7 +147,7 @@ def dr_update(
     px, py, pz = _vec3(dtheta_prev_b)
     wx, wy, wz = _omega_in_mid(state.lat, state.h, ve, vn, vu, dt)
     C1 = _attitude_f(
-        _mat9(state.C_b_n), ax, ay, az, px, py, pz, wx * dt, wy * dt, wz * dt
+        mat9(state.C_b_n), ax, ay, az, px, py, pz, wx * dt, wy * dt, wz * dt
     )
     lat, lon, h = _position_f(state.lat, state.lon, state.h, ve, vn, vu, dt)
     return DRState(state.t + dt, np.array(C1).reshape(3, 3), lat, lon, h)
@@ -227,8 +214,8 @@ def _dr_correct(
     d: np.ndarray, px: float, py: float, pz: float, dlat: float, dlon: float, dh: float
 ) -> None:
     """:meth:`DeadReckoning.correct` on the state array ``d`` (layout ``_D_*``)."""
-    R = _exp_skew(px, py, pz)
-    C1 = _mul(R, (d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8]))
+    R = exp_skew_f(px, py, pz)
+    C1 = mul_f(R, (d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8]))
     for i in range(9):
         d[i] = C1[i]
     # the stored end velocity feeds the next trapezoid: rotate it consistently

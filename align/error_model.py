@@ -37,9 +37,9 @@ from typing import Protocol
 
 import numpy as np
 
-from compiled import jit
-from align.earth import E2, OMEGA_IE, gravity, radii
+from align.earth import OMEGA_IE, gravity_f, omega_in_f, radii_f, radius_slopes_f
 from align.rotations import skew
+from compiled import jit
 
 N_STATES = 25
 PHI = slice(0, 3)
@@ -100,15 +100,13 @@ class NoiseModel:
 
 
 # --- the model, in the numpy subset that numba compiles -----------------------------------
-# One implementation: with align._kernels.ENABLED these functions are compiled (the
+# One implementation: with compiled.ENABLED these functions are compiled (the
 # aligner calls the fillers from its compiled filter step), otherwise they run as plain
 # numpy. No ``@`` inside (numba would need scipy's BLAS for it): ``_mm``/``_mv`` are
 # the 3x3 products. Block offsets are ints because numba cannot freeze slice globals.
 
 _PHI, _DV, _DPOS, _EPS, _NABLA, _PHI_D, _DPOS_D, _ALPHA = 0, 3, 6, 9, 12, 15, 18, 21
 
-_radii = jit(radii)
-_gravity = jit(gravity)
 _skew = jit(skew)
 
 
@@ -133,17 +131,8 @@ def _mv(A: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 @jit
 def _geometry(lat: float, h: float) -> tuple[float, float, float, float, float]:
-    R_M, R_N = _radii(lat)
+    R_M, R_N = radii_f(lat)
     return R_M + h, R_N + h, np.sin(lat), np.cos(lat), np.tan(lat)
-
-
-@jit
-def _radius_slopes(lat: float) -> tuple[float, float]:
-    """``(dR_M/dlat, dR_N/dlat)``, m/rad."""
-    R_M, R_N = _radii(lat)
-    s, c = np.sin(lat), np.cos(lat)
-    w2 = 1.0 - E2 * s * s
-    return 3.0 * R_M * E2 * s * c / w2, R_N * E2 * s * c / w2
 
 
 @jit
@@ -155,11 +144,12 @@ def _rate_partials(
     Returns (w_ie, w_en, M_v, d_lat, d_h): ``d omega_en = M_v dv + d_lat dlat + d_h dh``
     (the latitude slope of R_M, R_N included).
     """
-    Rm, Rn, sL, cL, tL = _geometry(lat, h)
-    dRm, dRn = _radius_slopes(lat)
+    Rm, Rn, _, cL, tL = _geometry(lat, h)
+    dRm, dRn = radius_slopes_f(lat)
     vE, vN = v_n[0], v_n[1]
-    w_ie = np.array([0.0, OMEGA_IE * cL, OMEGA_IE * sL])
-    w_en = np.array([-vN / Rm, vE / Rn, vE * tL / Rn])
+    wie_n, wie_u, wen_e, wen_n, wen_u, _, _, _ = omega_in_f(lat, h, vE, vN)
+    w_ie = np.array([0.0, wie_n, wie_u])
+    w_en = np.array([wen_e, wen_n, wen_u])
     M_v = np.array([[0.0, -1.0 / Rm, 0.0], [1.0 / Rn, 0.0, 0.0], [tL / Rn, 0.0, 0.0]])
     d_lat_en = np.array(
         [vN * dRm / Rm**2, -vE * dRn / Rn**2, vE / (Rn * cL * cL) - vE * tL * dRn / Rn**2]
@@ -172,7 +162,7 @@ def _rate_partials(
 def _position_rows(lat: float, h: float, v_n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Partials of [dlat/dt, dlon/dt, dh/dt] wrt velocity (3x3) and [lat, lon, h] (3x3)."""
     Rm, Rn, _, cL, tL = _geometry(lat, h)
-    dRm, dRn = _radius_slopes(lat)
+    dRm, dRn = radius_slopes_f(lat)
     vE, vN = v_n[0], v_n[1]
     A_v = np.array([[0.0, 1.0 / Rm, 0.0], [1.0 / (Rn * cL), 0.0, 0.0], [0.0, 0.0, 1.0]])
     A_p = np.array(
@@ -286,8 +276,8 @@ def fill_F(
     F[_DV:_DV + 3, 6] = _mv(Sv, 2.0 * d_lat_ie + d_lat_en)
     F[_DV:_DV + 3, 8] = _mv(Sv, d_h_en)
     # normal gravity g_n = [0, 0, -g(lat, h)]: central differences of the Earth model
-    dg_dlat = (_gravity(lat + 1e-5, h) - _gravity(lat - 1e-5, h)) / 2e-5
-    dg_dh = (_gravity(lat, h + 1.0) - _gravity(lat, h - 1.0)) / 2.0
+    dg_dlat = (gravity_f(lat + 1e-5, h) - gravity_f(lat - 1e-5, h)) / 2e-5
+    dg_dh = (gravity_f(lat, h + 1.0) - gravity_f(lat, h - 1.0)) / 2.0
     F[5, 6] -= dg_dlat
     F[5, 8] -= dg_dh
     F[_DV:_DV + 3, _NABLA:_NABLA + 3] = C

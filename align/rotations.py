@@ -3,13 +3,89 @@
 Conventions are those of the package docstring: ``C_a_b`` projects frame a into b,
 quaternions are scalar first ``[w, x, y, z]`` with the Hamilton product, and
 ``C_b_n = Rz(psi) @ Rx(theta) @ Ry(gamma)`` (pitch about x, roll about y, yaw about z).
+
+The scalar kernels ``*_f`` work on row-major 3x3 matrices as 9-tuples of floats
+(:data:`Mat9`) and are compiled by :func:`compiled.jit`; the navigators and the truth
+builder call them per sample, and the numpy functions of the same rotation wrap them.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
+from compiled import jit
+
 _SMALL_ANGLE = 1e-8  # rad: below this the series forms are exact to double precision
+_SMALL2 = _SMALL_ANGLE**2  # rad^2: below, the 2nd-order series of exp is exact
+
+Mat9 = tuple[float, float, float, float, float, float, float, float, float]
+"""A 3x3 matrix, row-major, as a tuple of 9 floats."""
+
+
+# --- scalar kernels ------------------------------------------------------------------
+
+
+@jit
+def exp_skew_f(x: float, y: float, z: float) -> Mat9:
+    """Row-major ``exp([r x])`` of the rotation vector r = (x, y, z) (Rodrigues)."""
+    a2 = x * x + y * y + z * z
+    if a2 < _SMALL2:
+        s, c = 1.0, 0.5
+    else:
+        a = math.sqrt(a2)
+        s = math.sin(a) / a
+        sh = math.sin(0.5 * a)
+        c = 2.0 * sh * sh / a2  # (1 - cos a) / a^2 without cancellation
+    # I + s K + c K^2, K^2 = r r^T - a2 I
+    return (
+        1.0 + c * (x * x - a2), c * x * y - s * z, c * x * z + s * y,
+        c * x * y + s * z, 1.0 + c * (y * y - a2), c * y * z - s * x,
+        c * x * z - s * y, c * y * z + s * x, 1.0 + c * (z * z - a2),
+    )
+
+
+@jit
+def mul_f(p: Mat9, q: Mat9) -> Mat9:
+    """Row-major 3x3 product p @ q."""
+    p0, p1, p2, p3, p4, p5, p6, p7, p8 = p
+    q0, q1, q2, q3, q4, q5, q6, q7, q8 = q
+    return (
+        p0 * q0 + p1 * q3 + p2 * q6, p0 * q1 + p1 * q4 + p2 * q7, p0 * q2 + p1 * q5 + p2 * q8,
+        p3 * q0 + p4 * q3 + p5 * q6, p3 * q1 + p4 * q4 + p5 * q7, p3 * q2 + p4 * q5 + p5 * q8,
+        p6 * q0 + p7 * q3 + p8 * q6, p6 * q1 + p7 * q4 + p8 * q7, p6 * q2 + p7 * q5 + p8 * q8,
+    )
+
+
+@jit
+def quat_from_matrix_f(C: Mat9) -> tuple[float, float, float, float]:
+    """``q_a_b`` (scalar first, w >= 0) from the row-major ``C_a_b``; Shepperd's stable
+    branch choice (the largest of trace and diagonal, the first on a tie)."""
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = C
+    tr = c00 + c11 + c22
+    m = max(tr, c00, c11, c22)
+    if m == tr:
+        r = math.sqrt(1.0 + tr)
+        q = (0.5 * r, (c21 - c12) / (2 * r), (c02 - c20) / (2 * r), (c10 - c01) / (2 * r))
+    elif m == c00:
+        r = math.sqrt(1.0 + 2 * c00 - tr)
+        q = ((c21 - c12) / (2 * r), 0.5 * r, (c01 + c10) / (2 * r), (c02 + c20) / (2 * r))
+    elif m == c11:
+        r = math.sqrt(1.0 + 2 * c11 - tr)
+        q = ((c02 - c20) / (2 * r), (c01 + c10) / (2 * r), 0.5 * r, (c12 + c21) / (2 * r))
+    else:
+        r = math.sqrt(1.0 + 2 * c22 - tr)
+        q = ((c10 - c01) / (2 * r), (c02 + c20) / (2 * r), (c12 + c21) / (2 * r), 0.5 * r)
+    return q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
+
+
+def mat9(C: np.ndarray) -> Mat9:
+    """A (3, 3) array as a row-major :data:`Mat9`."""
+    return tuple(np.asarray(C, dtype=float).ravel().tolist())  # type: ignore[return-value]
+
+
+# --- numpy API -----------------------------------------------------------------------
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -20,17 +96,9 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 
 def rotation_matrix_from_rotvec(rv: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula: the rotation matrix ``exp([rv x])``."""
-    angle2 = float(rv @ rv)
-    K = skew(rv)
-    if angle2 < _SMALL_ANGLE**2:
-        return np.eye(3) + K + 0.5 * K @ K
-    angle = np.sqrt(angle2)
-    return (
-        np.eye(3)
-        + (np.sin(angle) / angle) * K
-        + ((1.0 - np.cos(angle)) / angle2) * K @ K
-    )
+    """Rodrigues' formula: the rotation matrix ``exp([rv x])`` (:func:`exp_skew_f`)."""
+    x, y, z = np.asarray(rv, dtype=float).tolist()
+    return np.array(exp_skew_f(x, y, z)).reshape(3, 3)
 
 
 def rotvec_from_rotation_matrix(C: np.ndarray) -> np.ndarray:
@@ -91,35 +159,9 @@ def rotation_matrix_from_quat(q: np.ndarray) -> np.ndarray:
 
 
 def quat_from_rotation_matrix(C: np.ndarray) -> np.ndarray:
-    """``q_a_b`` (scalar first, w >= 0) from ``C_a_b``; Shepperd's stable branch choice."""
-    tr = C[0, 0] + C[1, 1] + C[2, 2]
-    candidates = np.array([tr, C[0, 0], C[1, 1], C[2, 2]])
-    i = int(np.argmax(candidates))
-    if i == 0:
-        r = np.sqrt(1.0 + tr)
-        q = np.array(
-            [0.5 * r, (C[2, 1] - C[1, 2]) / (2 * r), (C[0, 2] - C[2, 0]) / (2 * r),
-             (C[1, 0] - C[0, 1]) / (2 * r)]
-        )
-    elif i == 1:
-        r = np.sqrt(1.0 + 2 * C[0, 0] - tr)
-        q = np.array(
-            [(C[2, 1] - C[1, 2]) / (2 * r), 0.5 * r, (C[0, 1] + C[1, 0]) / (2 * r),
-             (C[0, 2] + C[2, 0]) / (2 * r)]
-        )
-    elif i == 2:
-        r = np.sqrt(1.0 + 2 * C[1, 1] - tr)
-        q = np.array(
-            [(C[0, 2] - C[2, 0]) / (2 * r), (C[0, 1] + C[1, 0]) / (2 * r), 0.5 * r,
-             (C[1, 2] + C[2, 1]) / (2 * r)]
-        )
-    else:
-        r = np.sqrt(1.0 + 2 * C[2, 2] - tr)
-        q = np.array(
-            [(C[1, 0] - C[0, 1]) / (2 * r), (C[0, 2] + C[2, 0]) / (2 * r),
-             (C[1, 2] + C[2, 1]) / (2 * r), 0.5 * r]
-        )
-    return q if q[0] >= 0.0 else -q
+    """``q_a_b`` (scalar first, w >= 0) from ``C_a_b``; Shepperd's stable branch choice
+    (:func:`quat_from_matrix_f`)."""
+    return np.array(quat_from_matrix_f(mat9(C)))
 
 
 def rot_x(a: float) -> np.ndarray:

@@ -34,25 +34,14 @@ dominate); the public functions take and return numpy arrays.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from align import earth
-from compiled import jit
+from align.earth import gravity_f, omega_in_f, radii_f
 from align.messages import ImuSample
-
-_A = earth.A
-_E2 = earth.E2
-_F = earth.F
-_OMEGA_IE = earth.OMEGA_IE
-_G_EQ = earth.G_EQUATOR
-_K_SOM = earth._K_SOMIGLIANA
-_M_GRAV = earth._M
-_SMALL2 = 1e-16  # rad^2: below, the 2nd-order series of exp is exact to double precision
-
-Mat9 = tuple[float, float, float, float, float, float, float, float, float]
+from align.rotations import Mat9, exp_skew_f, mat9, mul_f
+from compiled import jit
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,38 +64,7 @@ class NavState:
 
 
 # ---------------------------------------------------------------------------------
-# float kernels (no numpy in the per-sample path; compiled by numba, see align._kernels)
-
-
-@jit
-def _exp_skew(x: float, y: float, z: float) -> Mat9:
-    """Row-major ``exp([r x])`` of the rotation vector r = (x, y, z) (Rodrigues)."""
-    a2 = x * x + y * y + z * z
-    if a2 < _SMALL2:
-        s, c = 1.0, 0.5
-    else:
-        a = math.sqrt(a2)
-        s = math.sin(a) / a
-        sh = math.sin(0.5 * a)
-        c = 2.0 * sh * sh / a2  # (1 - cos a) / a^2 without cancellation
-    # I + s K + c K^2, K^2 = r r^T - a2 I
-    return (
-        1.0 + c * (x * x - a2), c * x * y - s * z, c * x * z + s * y,
-        c * x * y + s * z, 1.0 + c * (y * y - a2), c * y * z - s * x,
-        c * x * z - s * y, c * y * z + s * x, 1.0 + c * (z * z - a2),
-    )
-
-
-@jit
-def _mul(p: Mat9, q: Mat9) -> Mat9:
-    """Row-major 3x3 product p @ q."""
-    p0, p1, p2, p3, p4, p5, p6, p7, p8 = p
-    q0, q1, q2, q3, q4, q5, q6, q7, q8 = q
-    return (
-        p0 * q0 + p1 * q3 + p2 * q6, p0 * q1 + p1 * q4 + p2 * q7, p0 * q2 + p1 * q5 + p2 * q8,
-        p3 * q0 + p4 * q3 + p5 * q6, p3 * q1 + p4 * q4 + p5 * q7, p3 * q2 + p4 * q5 + p5 * q8,
-        p6 * q0 + p7 * q3 + p8 * q6, p6 * q1 + p7 * q4 + p8 * q7, p6 * q2 + p7 * q5 + p8 * q8,
-    )
+# float kernels (no numpy in the per-sample path; compiled by numba, see :mod:`compiled`)
 
 
 @jit
@@ -119,37 +77,7 @@ def _attitude_f(
     rx = ax + k * (py * az - pz * ay)
     ry = ay + k * (pz * ax - px * az)
     rz = az + k * (px * ay - py * ax)
-    return _mul(_exp_skew(-zx, -zy, -zz), _mul(C, _exp_skew(rx, ry, rz)))
-
-
-@jit
-def _omega_in(
-    lat: float, h: float, ve: float, vn: float
-) -> tuple[float, float, float, float, float, float, float, float]:
-    """Earth rate and transport rate in ENU at (lat, h, v), plus the radii and cos(lat).
-
-    Returns ``(wie_n, wie_u, wen_e, wen_n, wen_u, R_M + h, R_N + h, cos(lat))``;
-    ``wie_e`` is zero.
-    """
-    s = math.sin(lat)
-    c = math.cos(lat)
-    w2 = 1.0 - _E2 * s * s
-    rn = _A / math.sqrt(w2)
-    rmh = rn * (1.0 - _E2) / w2 + h
-    rnh = rn + h
-    return (
-        _OMEGA_IE * c, _OMEGA_IE * s,
-        -vn / rmh, ve / rnh, ve * s / (c * rnh),
-        rmh, rnh, c,
-    )
-
-
-@jit
-def _gravity_f(lat: float, h: float) -> float:
-    """:func:`align.earth.gravity` in plain floats."""
-    s2 = math.sin(lat) ** 2
-    g0 = _G_EQ * (1.0 + _K_SOM * s2) / math.sqrt(1.0 - _E2 * s2)
-    return g0 * (1.0 - 2.0 / _A * (1.0 + _F + _M_GRAV - 2.0 * _F * s2) * h + 3.0 * h * h / (_A * _A))
+    return mul_f(exp_skew_f(-zx, -zy, -zz), mul_f(C, exp_skew_f(rx, ry, rz)))
 
 
 @jit
@@ -174,19 +102,17 @@ def _sins_f(
     fu = c6 * bx + c7 * by + c8 * bz
 
     # mid-interval position from the start velocity (its error is O(accel dt^2), ~1e-5 m)
-    s0 = math.sin(lat)
-    w2 = 1.0 - _E2 * s0 * s0
-    rn0 = _A / math.sqrt(w2)
+    rm0, _ = radii_f(lat)
     hd = 0.5 * dt
-    lat_m = lat + hd * vn / (rn0 * (1.0 - _E2) / w2 + h)
+    lat_m = lat + hd * vn / (rm0 + h)
     h_m = h + hd * vu
-    g = _gravity_f(lat_m, h_m)
+    g = gravity_f(lat_m, h_m)
     # mid-interval velocity predicted from this increment; Coriolis and the n-frame
     # rotation change it by ~omega v dt, far below what it feeds (transport rate)
     ve_m = ve + 0.5 * fe
     vn_m = vn + 0.5 * fn
     vu_m = vu + 0.5 * (fu - g * dt)
-    wie_n, wie_u, wen_e, wen_n, wen_u, rmh, rnh, cl = _omega_in(lat_m, h_m, ve_m, vn_m)
+    wie_n, wie_u, wen_e, wen_n, wen_u, rmh, rnh, cl = omega_in_f(lat_m, h_m, ve_m, vn_m)
 
     # omega_in_n dt; half of it rotates the projected increment to mid-interval
     zx = wen_e * dt
@@ -230,7 +156,7 @@ def _reorthonormalize(C: Mat9) -> Mat9:
     s01 = c0 * c3 + c1 * c4 + c2 * c5
     s02 = c0 * c6 + c1 * c7 + c2 * c8
     s12 = c3 * c6 + c4 * c7 + c5 * c8
-    return _mul(
+    return mul_f(
         (1.5 - 0.5 * s00, -0.5 * s01, -0.5 * s02,
          -0.5 * s01, 1.5 - 0.5 * s11, -0.5 * s12,
          -0.5 * s02, -0.5 * s12, 1.5 - 0.5 * s22),
@@ -276,7 +202,7 @@ def _sins_correct(
 ) -> None:
     """:meth:`Strapdown.correct` on the state array ``s`` (layout ``_S_*``)."""
     C = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8])
-    C1 = _mul(_exp_skew(px, py, pz), C)
+    C1 = mul_f(exp_skew_f(px, py, pz), C)
     for i in range(9):
         s[i] = C1[i]
     s[9] -= dve
@@ -285,10 +211,6 @@ def _sins_correct(
     s[12] -= dlat
     s[13] -= dlon
     s[14] -= dh
-
-
-def _mat9(C: np.ndarray) -> Mat9:
-    return tuple(C.ravel().tolist())  # type: ignore[return-value]
 
 
 def _vec3(v: np.ndarray) -> tuple[float, float, float]:
@@ -321,7 +243,7 @@ def attitude_update(
     ax, ay, az = _vec3(dtheta_b)
     px, py, pz = _vec3(dtheta_prev_b)
     wx, wy, wz = _vec3(omega_in_n)
-    C1 = _attitude_f(_mat9(C_b_n), ax, ay, az, px, py, pz, wx * dt, wy * dt, wz * dt)
+    C1 = _attitude_f(mat9(C_b_n), ax, ay, az, px, py, pz, wx * dt, wy * dt, wz * dt)
     return np.array(C1).reshape(3, 3)
 
 
@@ -340,7 +262,7 @@ def sins_update(
     Returns the state at ``t + dt``. See the module docstring for the algorithm.
     """
     C1, ve, vn, vu, lat, lon, h = _sins_f(
-        _mat9(state.C_b_n), *_vec3(state.v_n), state.lat, state.lon, state.h,
+        mat9(state.C_b_n), *_vec3(state.v_n), state.lat, state.lon, state.h,
         _vec3(dtheta_b), _vec3(dv_b), _vec3(dtheta_prev_b), _vec3(dv_prev_b), dt,
     )
     return NavState(

@@ -122,3 +122,69 @@ def test_geodetic_and_transport_rates_against_finite_differences(lat_deg: float)
     w_fd = np.array([W[2, 1], W[0, 2], W[1, 0]])
     # 1e-12 rad/s: 1e-6 of a typical transport rate (3e-6 rad/s)
     np.testing.assert_allclose(earth.omega_en_n(lat, h, v_n), w_fd, atol=1e-12)
+
+
+# --- the scalar kernels (one implementation) against numpy references -----------------
+
+KERNEL_LATS = np.radians([-89.0, -45.0, -12.3, 0.0, 7.5, 45.0, 60.0, 88.9])
+
+
+def _radii_reference(lat: float) -> tuple[float, float]:
+    w = np.sqrt(1.0 - earth.E2 * np.sin(lat) ** 2)
+    return earth.A * (1.0 - earth.E2) / w**3, earth.A / w
+
+
+@pytest.mark.parametrize("lat", KERNEL_LATS)
+def test_radii_kernel_against_numpy_reference(lat: float) -> None:
+    R_M, R_N = earth.radii_f(lat)
+    ref_M, ref_N = _radii_reference(lat)
+    assert R_M == pytest.approx(ref_M, rel=1e-15) and R_N == pytest.approx(ref_N, rel=1e-15)
+    assert earth.radii(lat) == (R_M, R_N)  # the numpy API is the kernel
+    # slopes: central differences of the reference radii
+    d = 1e-6
+    (mp, np_), (mm, nm) = _radii_reference(lat + d), _radii_reference(lat - d)
+    dM, dN = earth.radius_slopes_f(lat)
+    assert dM == pytest.approx((mp - mm) / (2 * d), rel=1e-6, abs=1e-4)
+    assert dN == pytest.approx((np_ - nm) / (2 * d), rel=1e-6, abs=1e-4)
+
+
+@pytest.mark.parametrize("lat", KERNEL_LATS)
+def test_gravity_kernel_against_numpy_reference(lat: float) -> None:
+    for h in (-400.0, 0.0, 1234.5, 9000.0):
+        s2 = np.sin(lat) ** 2
+        g0 = earth.G_EQUATOR * (1.0 + earth._K_SOMIGLIANA * s2) / np.sqrt(1.0 - earth.E2 * s2)
+        ref = g0 * (1.0 - 2.0 / earth.A * (1.0 + earth.F + earth._M - 2.0 * earth.F * s2) * h
+                    + 3.0 * h**2 / earth.A**2)
+        assert earth.gravity_f(lat, h) == pytest.approx(ref, rel=1e-15)
+        assert earth.gravity(lat, h) == earth.gravity_f(lat, h)
+
+
+@pytest.mark.parametrize("lat", KERNEL_LATS)
+def test_omega_in_kernel_against_numpy_reference(lat: float) -> None:
+    h, v_n = 321.0, np.array([21.0, -13.0, 0.7])
+    wie_n, wie_u, wen_e, wen_n, wen_u, rmh, rnh, c = earth.omega_in_f(lat, h, v_n[0], v_n[1])
+    R_M, R_N = _radii_reference(lat)
+    w_ie = earth.OMEGA_IE * np.array([0.0, np.cos(lat), np.sin(lat)])
+    w_en = np.array([-v_n[1] / (R_M + h), v_n[0] / (R_N + h), v_n[0] * np.tan(lat) / (R_N + h)])
+    np.testing.assert_allclose([0.0, wie_n, wie_u], w_ie, rtol=1e-15, atol=1e-22)
+    np.testing.assert_allclose([wen_e, wen_n, wen_u], w_en, rtol=1e-13, atol=1e-22)
+    assert rmh == pytest.approx(R_M + h, rel=1e-15) and rnh == pytest.approx(R_N + h, rel=1e-15)
+    assert c == pytest.approx(np.cos(lat), rel=1e-15)
+    np.testing.assert_array_equal(earth.omega_ie_n(lat), [0.0, wie_n, wie_u])
+    np.testing.assert_array_equal(earth.omega_en_n(lat, h, v_n), [wen_e, wen_n, wen_u])
+
+
+def test_earth_kernels_compiled_equal_interpreted() -> None:
+    """Compiled (numba) and interpreted (ALIGN_NUMBA=0) kernels: the same formula."""
+    import compiled
+
+    if not compiled.ENABLED:
+        pytest.skip("numba switched off: only the interpreted kernels exist")
+    for lat in KERNEL_LATS:
+        assert earth.radii_f(lat) == pytest.approx(earth.radii_f.py_func(lat), rel=1e-15)
+        assert earth.radius_slopes_f(lat) == pytest.approx(
+            earth.radius_slopes_f.py_func(lat), rel=1e-14, abs=1e-9)
+        assert earth.gravity_f(lat, 55.0) == pytest.approx(
+            earth.gravity_f.py_func(lat, 55.0), rel=1e-15)
+        np.testing.assert_allclose(earth.omega_in_f(lat, 10.0, 3.0, -4.0),
+                                   earth.omega_in_f.py_func(lat, 10.0, 3.0, -4.0), rtol=1e-15)

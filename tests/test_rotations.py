@@ -116,3 +116,68 @@ def test_misalignment_convention() -> None:
     C_tilt = perturbed_attitude(level, np.array([1e-3, 0.0, 0.0]))
     up_b = level.T @ np.array([0.0, 0.0, 1.0])
     np.testing.assert_allclose(C_tilt @ up_b, [0.0, 1e-3, 1.0], atol=1e-6)
+
+
+# --- the scalar kernels (one implementation) against numpy references -----------------
+
+
+def _rodrigues_reference(rv: np.ndarray) -> np.ndarray:
+    a = np.linalg.norm(rv)
+    K = R.skew(rv)
+    if a < 1e-8:
+        return np.eye(3) + K + 0.5 * K @ K
+    return np.eye(3) + np.sin(a) / a * K + (1.0 - np.cos(a)) / a**2 * K @ K
+
+
+def _rotvecs() -> list[np.ndarray]:
+    rng = np.random.default_rng(7)
+    out = [np.zeros(3), np.array([1e-12, -2e-12, 3e-12]), np.array([0.0, 0.0, np.pi]),
+           np.array([np.pi - 1e-9, 0.0, 0.0])]
+    out += [rng.normal(size=3) * s for s in (1e-9, 1e-4, 0.1, 1.0, 2.5) for _ in range(20)]
+    return out
+
+
+def test_exp_skew_kernel_against_numpy_reference() -> None:
+    for rv in _rotvecs():
+        E = np.array(R.exp_skew_f(*rv)).reshape(3, 3)
+        np.testing.assert_allclose(E, _rodrigues_reference(rv), rtol=0, atol=4e-15)
+        np.testing.assert_array_equal(R.rotation_matrix_from_rotvec(rv), E)
+
+
+def test_mul_kernel_against_numpy_reference() -> None:
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        A, B = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+        np.testing.assert_allclose(np.array(R.mul_f(R.mat9(A), R.mat9(B))).reshape(3, 3),
+                                   A @ B, rtol=0, atol=1e-14)
+
+
+def test_quat_from_matrix_kernel_against_numpy_reference() -> None:
+    """Every Shepperd branch (trace and each diagonal largest) and the w >= 0 sign."""
+    rvs = _rotvecs() + [np.array([3.0, 0.1, 0.0]), np.array([0.1, 3.0, 0.0]),
+                        np.array([0.0, 0.1, 3.0]), np.array([-3.1, 0.0, 0.05])]
+    for rv in rvs:
+        C = _rodrigues_reference(rv)
+        q = np.array(R.quat_from_matrix_f(R.mat9(C)))
+        assert q[0] >= 0.0
+        np.testing.assert_allclose(R.rotation_matrix_from_quat(q), C, atol=4e-15)
+        q_ref = R.quat_from_rotvec(rv)
+        q_ref = q_ref if q_ref[0] >= 0 else -q_ref
+        if q_ref[0] > 1e-6:  # at w = 0, q and -q are both right
+            np.testing.assert_allclose(q, q_ref, atol=4e-15)
+        np.testing.assert_array_equal(R.quat_from_rotation_matrix(C), q)
+
+
+def test_rotation_kernels_compiled_equal_interpreted() -> None:
+    import compiled
+
+    if not compiled.ENABLED:
+        pytest.skip("numba switched off: only the interpreted kernels exist")
+    for rv in _rotvecs():
+        x, y, z = rv.tolist()
+        np.testing.assert_allclose(R.exp_skew_f(x, y, z), R.exp_skew_f.py_func(x, y, z),
+                                   rtol=0, atol=1e-15)
+        C = R.mat9(_rodrigues_reference(rv))
+        np.testing.assert_allclose(R.quat_from_matrix_f(C), R.quat_from_matrix_f.py_func(C),
+                                   rtol=0, atol=1e-15)
+        np.testing.assert_allclose(R.mul_f(C, C), R.mul_f.py_func(C, C), rtol=0, atol=1e-15)

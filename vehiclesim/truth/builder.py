@@ -45,29 +45,19 @@ from pathlib import Path
 
 import numpy as np
 
-from align import earth
+from align.earth import radii_f
 from align.logs import CsvStreamWriter, LogFormatError, read_csv
-from align.rotations import rotation_matrix_from_rotvec
+from align.rotations import mat9, quat_from_matrix_f, rotation_matrix_from_rotvec
 from vehiclesim.scenario import Scenario
 from vehiclesim.truth.types import WHEEL_NAMES, ChassisState, WheelState
 
 ARCMIN = math.pi / (180.0 * 60.0)
 SIDE_SLIP_MIN_SPEED = 0.1  # m/s: below, the velocity direction is noise
 
-_A = earth.A
-_E2 = earth.E2
-
 
 def C_b_m_from_installation(installation_arcmin: tuple[float, float, float]) -> np.ndarray:
     """``C_b_m`` (3, 3) from the installation angles of b against m (arcmin, x y z)."""
     return rotation_matrix_from_rotvec(np.asarray(installation_arcmin, dtype=float) * ARCMIN)
-
-
-def _radii_f(lat: float) -> tuple[float, float]:
-    s = math.sin(lat)
-    w2 = 1.0 - _E2 * s * s
-    rn = _A / math.sqrt(w2)
-    return rn * (1.0 - _E2) / w2, rn
 
 
 def geodetic_step(
@@ -80,7 +70,7 @@ def geodetic_step(
     vn = 0.5 * (v0[1] + v1[1])
     vu = 0.5 * (v0[2] + v1[2])
     h_mid = h + 0.5 * dt * vu
-    rm, rn = _radii_f(lat)
+    rm, rn = radii_f(lat)
     return (
         lat + dt * vn / (rm + h_mid),
         lon + dt * ve / ((rn + h_mid) * math.cos(lat)),
@@ -92,7 +82,7 @@ def offset_geodetic(
     lat: float, lon: float, h: float, d_n: tuple[float, float, float]
 ) -> tuple[float, float, float]:
     """Geodetic position of a point offset by the small ENU vector d_n (m) from (lat, lon, h)."""
-    rm, rn = _radii_f(lat)
+    rm, rn = radii_f(lat)
     return (
         lat + d_n[1] / (rm + h),
         lon + d_n[0] / ((rn + h) * math.cos(lat)),
@@ -109,33 +99,6 @@ def side_slip_deg(v_n: tuple[float, float, float], C_m_n: list[list[float]]) -> 
     course = math.atan2(-ve, vn)  # counter-clockwise from north, like yaw
     yaw = math.atan2(-C_m_n[0][1], C_m_n[1][1])
     return (math.degrees(course - yaw) + 180.0) % 360.0 - 180.0
-
-
-def quat_from_C_f(C: list[list[float]]) -> tuple[float, float, float, float]:
-    """Scalar-first unit quaternion (w >= 0) of a rotation matrix given as nested lists
-    (Shepperd's branch choice, as :func:`align.rotations.quat_from_rotation_matrix`)."""
-    c00, c01, c02 = C[0]
-    c10, c11, c12 = C[1]
-    c20, c21, c22 = C[2]
-    tr = c00 + c11 + c22
-    m = max(tr, c00, c11, c22)
-    if m == tr:
-        r = math.sqrt(1.0 + tr)
-        s = 0.5 / r
-        q = (0.5 * r, (c21 - c12) * s, (c02 - c20) * s, (c10 - c01) * s)
-    elif m == c00:
-        r = math.sqrt(1.0 + 2.0 * c00 - tr)
-        s = 0.5 / r
-        q = ((c21 - c12) * s, 0.5 * r, (c01 + c10) * s, (c02 + c20) * s)
-    elif m == c11:
-        r = math.sqrt(1.0 + 2.0 * c11 - tr)
-        s = 0.5 / r
-        q = ((c02 - c20) * s, (c01 + c10) * s, 0.5 * r, (c12 + c21) * s)
-    else:
-        r = math.sqrt(1.0 + 2.0 * c22 - tr)
-        s = 0.5 / r
-        q = ((c10 - c01) * s, (c02 + c20) * s, (c12 + c21) * s, 0.5 * r)
-    return q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
 
 
 @dataclass(slots=True)
@@ -253,12 +216,12 @@ def truth_row_values(row: TruthRow) -> list[float]:
     vi = row.imu_v_n.tolist()
     return [
         row.t, row.lat, row.lon, row.h, v[0], v[1], v[2],
-        *quat_from_C_f(row.C_m_n.tolist()), *row.omega_wm_m.tolist(),
+        *quat_from_matrix_f(mat9(row.C_m_n)), *row.omega_wm_m.tolist(),
         *w.omega.tolist(), *w.load.tolist(), *w.in_contact.astype(float).tolist(),
         *w.slip_ratio.tolist(), *w.slip_angle.tolist(), *w.steer.tolist(),
         row.side_slip_deg, float(row.airborne),
         row.imu_lat, row.imu_lon, row.imu_h, vi[0], vi[1], vi[2],
-        *quat_from_C_f(row.C_b_n.tolist()),
+        *quat_from_matrix_f(mat9(row.C_b_n)),
     ]
 
 
@@ -340,7 +303,7 @@ def sensor_log_truth_values(row: TruthRow) -> list[float]:
     v = row.imu_v_n.tolist()
     return [
         row.t, row.imu_lat, row.imu_lon, row.imu_h, v[0], v[1], v[2],
-        *quat_from_C_f(row.C_b_n.tolist()), row.side_slip_deg, float(row.airborne),
+        *quat_from_matrix_f(mat9(row.C_b_n)), row.side_slip_deg, float(row.airborne),
         *row.wheels.slip_ratio.tolist(),
     ]
 
