@@ -213,15 +213,32 @@ class NormalStream:
         return np.array([self.next() for _ in range(n)]).reshape(n, self._width)
 
 
+def _measured(M: list[list[float]], b: list[float], sigma: float, x0: float, x1: float,
+              x2: float, n0: float, n1: float, n2: float, dt: float) -> Vec3:
+    """The error model of one triad over an interval dt (s): scale factor and
+    misalignment M (3x3), bias b (per s), white noise sigma times the standard normals
+    n applied to the true increment x."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = M
+    return (
+        m00 * x0 + m01 * x1 + m02 * x2 + b[0] * dt + sigma * n0,
+        m10 * x0 + m11 * x1 + m12 * x2 + b[1] * dt + sigma * n1,
+        m20 * x0 + m21 * x1 + m22 * x2 + b[2] * dt + sigma * n2,
+    )
+
+
 def apply_imu_errors(
     dtheta: np.ndarray, dv: np.ndarray, dt: float, errors: ImuErrors, normals: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Batch form of the error model: rows of true increments (k, 3) over intervals dt
-    (s), standard normals (k, 6) -> measured increments. Same maths as :class:`VirtualImu`."""
+    (s), standard normals (k, 6) -> measured increments (the function
+    :class:`VirtualImu` applies per sample, row by row)."""
     sq = math.sqrt(dt)
-    g = dtheta @ errors.gyro_matrix.T + errors.gyro_bias_b * dt
-    a = dv @ errors.accel_matrix.T + errors.accel_bias_b * dt
-    return g + errors.gyro_arw * sq * normals[:, :3], a + errors.accel_vrw * sq * normals[:, 3:]
+    Mg, Ma = errors.gyro_matrix.tolist(), errors.accel_matrix.tolist()
+    bg, ba = errors.gyro_bias_b.tolist(), errors.accel_bias_b.tolist()
+    sg, sa = errors.gyro_arw * sq, errors.accel_vrw * sq
+    g = [_measured(Mg, bg, sg, *x, *n[:3], dt) for x, n in zip(dtheta.tolist(), normals.tolist())]
+    a = [_measured(Ma, ba, sa, *x, *n[3:], dt) for x, n in zip(dv.tolist(), normals.tolist())]
+    return np.array(g).reshape(-1, 3), np.array(a).reshape(-1, 3)
 
 
 class VirtualImu:
@@ -293,19 +310,6 @@ class VirtualImu:
         n = self._noise.next()
         sq = math.sqrt(dt)
         e = self.errors
-        sg, sa = e.gyro_arw * sq, e.accel_vrw * sq
-        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = self._Mg
-        bg = self._bg
-        dtheta = (
-            m00 * g0 + m01 * g1 + m02 * g2 + bg[0] * dt + sg * n[0],
-            m10 * g0 + m11 * g1 + m12 * g2 + bg[1] * dt + sg * n[1],
-            m20 * g0 + m21 * g1 + m22 * g2 + bg[2] * dt + sg * n[2],
-        )
-        (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = self._Ma
-        ba = self._ba
-        dv = (
-            m00 * a0 + m01 * a1 + m02 * a2 + ba[0] * dt + sa * n[3],
-            m10 * a0 + m11 * a1 + m12 * a2 + ba[1] * dt + sa * n[4],
-            m20 * a0 + m21 * a1 + m22 * a2 + ba[2] * dt + sa * n[5],
-        )
+        dtheta = _measured(self._Mg, self._bg, e.gyro_arw * sq, g0, g1, g2, n[0], n[1], n[2], dt)
+        dv = _measured(self._Ma, self._ba, e.accel_vrw * sq, a0, a1, a2, n[3], n[4], n[5], dt)
         return ImuSample(row.t, np.array(dtheta), np.array(dv))
