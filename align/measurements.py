@@ -118,9 +118,10 @@ def nhc_velocity(
 
 
 # --- row fillers (compiled with the filter) and builders --------------------------------
-# The fillers write z and H into the caller's arrays (the aligner's compiled update uses
-# preallocated ones) and return False, writing nothing, for non-finite inputs; the
-# builders wrap them into a Measurement.
+# The fillers write z and H into the caller's arrays and return False, writing nothing,
+# for non-finite inputs; the models below take their H rows from them. The stand-alone
+# builders wrap them into a Measurement from plain arrays (scripts/covariance_limit.py
+# uses them on a truth trajectory, where there is no linearisation point).
 
 
 @jit
