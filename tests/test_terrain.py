@@ -58,6 +58,7 @@ def test_hinted_and_global_queries_agree():
     np.testing.assert_allclose(ter.height(xy, s + 0.3), ter.height(xy), atol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("hinted", [False, True])
 def test_ray_cast_hits_the_surface(hinted):
     ter = _terrain(**FULL)
@@ -132,7 +133,7 @@ def test_compiled_kernels_equal_their_python_source():
     """numba's compiled route projection and road ray cast and the same functions run as
     Python agree (ALIGN_NUMBA=0 runs the Python)."""
     from vehiclesim.physics.route import route_project_many
-    from vehiclesim.physics.terrain import RAY_SIZE, ray_cast_road
+    from vehiclesim.physics.terrain import RAY_DTYPE, ray_cast_road
 
     t = _terrain(**{k: v for k, v in FULL.items() if k != "hills_amplitude_m"})
     route = t.route
@@ -152,13 +153,15 @@ def test_compiled_kernels_equal_their_python_source():
     o = np.column_stack((xy, t.height(xy) + 0.6))
     d = np.tile([0.0, 0.0, -1.0], (64, 1)) + rng.normal(0, 0.05, (64, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    ra, rb = np.empty((64, RAY_SIZE)), np.empty((64, RAY_SIZE))
+    ra, rb = np.empty(64, RAY_DTYPE), np.empty(64, RAY_DTYPE)
     args = (o, d, 0.66, np.ascontiguousarray(s), route.table, route.spacing_m,
-            route.length_m, t.kernel_table, 2)
+            route.length_m, *t.kernel_tables, 2)
     assert ray_cast_road(*args, ra)
     assert getattr(ray_cast_road, "py_func", ray_cast_road)(*args, rb)
-    np.testing.assert_allclose(ra, rb, rtol=0, atol=1e-9)  # m, unit normals, mu, s
+    np.testing.assert_allclose(ra.view(np.float64), rb.view(np.float64), rtol=0,
+                               atol=1e-9)  # m, unit normals, mu, s
     # And the kernel's hits lie on the numpy surface model.
-    hit = ra[:, 0] != 0.0
+    hit = ra["hit"] != 0.0
     assert hit.all()
-    np.testing.assert_allclose(ra[:, 4], t.height(ra[:, 2:4]), atol=RAY_TOL_M)
+    np.testing.assert_allclose(ra["point"][:, 2], t.height(ra["point"][:, :2]),
+                               atol=RAY_TOL_M)

@@ -306,6 +306,7 @@ def test_full_throttle_on_ice_spins_the_driven_wheels():
     assert np.all(ws.omega[2:] <= P.omega_max)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("grade", [0.1, -0.1])
 def test_standstill_on_10_percent_slope_with_brakes(grade):
     rig = Rig(slope=math.atan(grade))
@@ -321,6 +322,7 @@ def test_standstill_on_10_percent_slope_with_brakes(grade):
     assert rig.v_m[1] * np.sign(grade) < -0.3
 
 
+@pytest.mark.slow
 def test_start_from_rest_to_40mps_is_smooth():
     rig = Rig()
     sr, speed = [], []
@@ -337,6 +339,7 @@ def test_start_from_rest_to_40mps_is_smooth():
     assert np.max(np.abs(np.diff(sr[round(0.5 / DT):]))) < 0.005
 
 
+@pytest.mark.slow
 def test_stop_from_speed_and_stand():
     rig = Rig(v0=10.0)
     run(rig, Commands(brake=0.4), 4.0)
@@ -345,6 +348,7 @@ def test_stop_from_speed_and_stand():
     assert np.linalg.norm(rig.p - p0) < 1e-3 and np.linalg.norm(rig.v) < 1e-4
 
 
+@pytest.mark.slow
 def test_cornering_has_side_slip_and_slides_at_the_limit():
     rig = Rig(v0=15.0)
     steer = math.radians(3.0)
@@ -379,7 +383,7 @@ def test_cornering_has_side_slip_and_slides_at_the_limit():
 def test_compiled_wheel_step_equals_its_python_source():
     """numba's compiled wheel_step and the same function run as Python agree (the escape
     hatch ALIGN_NUMBA=0 runs the Python), on random contacts, slips and commands."""
-    from vehiclesim.physics.vehicle import W_SIZE, wheel_step
+    from vehiclesim.physics.vehicle import WHEEL_OUT_DTYPE, wheel_step
 
     py = getattr(wheel_step, "py_func", wheel_step)
     rng = np.random.default_rng(11)
@@ -393,9 +397,10 @@ def test_compiled_wheel_step_equals_its_python_source():
                 rng.normal(0, 50, 4), rng.normal(0, 0.1, 4), rng.normal(0, 0.1, 4),
                 float(rng.random()), float(rng.random() * (rng.random() < 0.3)),
                 float(rng.normal(0, 0.2)), DT, True, *rng.normal(0, 0.5, 3).tolist())
-        a, b = np.empty(W_SIZE), np.empty(W_SIZE)
-        wheel_step(*args, a)
-        py(*args, b)
+        a, b = np.empty((), WHEEL_OUT_DTYPE), np.empty((), WHEEL_OUT_DTYPE)
+        wheel_step(*args, a[()])
+        py(*args, b[()])
         # The same operations in the same order; libm and numba may round differently
         # in the last bit (transcendentals), amplified by at most the slip stiffness.
-        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(a.reshape(1).view(np.float64), b.reshape(1).view(np.float64),
+                                   rtol=1e-12, atol=1e-9)

@@ -24,24 +24,10 @@ from compiled import jit
 from vehiclesim.physics.driver import Driver
 from vehiclesim.physics.route import RoutePath
 from vehiclesim.scenario import Scenario
-from vehiclesim.physics.terrain import (
-    RAY_DIST,
-    RAY_HIT,
-    RAY_MU,
-    RAY_NORMAL,
-    RAY_POINT,
-    RAY_S,
-    RAY_SIZE,
-    Terrain,
-    ray_cast_road,
-    ray_outputs,
-)
+from vehiclesim.physics.terrain import RAY_DTYPE, Terrain, ray_cast_road, ray_outputs
 from vehiclesim.truth.types import ChassisState, WheelState
 from vehiclesim.physics.vehicle import (
-    _P_AIR_DENSITY,
-    _P_DRAG_AREA,
-    W_FORCE,
-    W_SIZE,
+    WHEEL_OUT_DTYPE,
     Commands,
     Contact,
     VehicleParams,
@@ -66,17 +52,22 @@ def component_rngs(seed: int) -> dict[str, np.random.Generator]:
     return {name: np.random.default_rng(ss) for name, ss in zip(SEED_COMPONENTS, children)}
 
 
-# Layout of the chassis buffer filled by chassis_from_com (ChassisState views into it).
-S_P, S_V, S_C, S_OMEGA_M, S_COM, S_V_COM, S_OMEGA_W, S_SIZE = 0, 3, 6, 15, 18, 21, 24, 27
-# Layout of the per-step output of wheels_step.
-O_WHEEL = 0  # (W_SIZE,) vehiclesim.physics.vehicle.wheel_step output
-O_RAY = O_WHEEL + W_SIZE  # (4, RAY_SIZE) vehiclesim.physics.terrain.ray_cast_road output
-O_HP = O_RAY + 4 * RAY_SIZE  # (4, 3) hardpoints, w
-O_V_HP = O_HP + 12  # (4, 3) hardpoint velocities, w
-O_APPLY = O_V_HP + 12  # (5, 6) forces (N) and their points (m), w: the four wheels at
-# their contacts, then drag + extra force at the CoM
-O_WRENCH = O_APPLY + 30  # (6,) their sum: force (N) and torque about the CoM (N m), w
-O_SIZE = O_WRENCH + 6
+_F8 = np.float64
+# The chassis record filled by chassis_from_com (ChassisState views into it): the m
+# origin's p_w, v_w, C_m_w, omega_wm_m, then PyBullet's CoM position, velocity, omega_w.
+CHASSIS_DTYPE = np.dtype([
+    ("p_w", _F8, 3), ("v_w", _F8, 3), ("C_m_w", _F8, (3, 3)), ("omega_wm_m", _F8, 3),
+    ("com_w", _F8, 3), ("v_com_w", _F8, 3), ("omega_w", _F8, 3)])
+# The per-step output record of wheels_step (with the RAY_DTYPE rows of the four rays).
+STEP_DTYPE = np.dtype([
+    ("wheel", WHEEL_OUT_DTYPE),  # vehiclesim.physics.vehicle.wheel_step output
+    ("hp", _F8, (4, 3)),  # hardpoints, w
+    ("v_hp", _F8, (4, 3)),  # hardpoint velocities, w
+    # forces (N) and their points (m), w: the four wheels at their contacts, then
+    # drag + extra force at the CoM
+    ("apply", _F8, (5, 6)),
+    ("wrench", _F8, 6),  # their sum: force (N) and torque about the CoM (N m), w
+])
 
 
 @jit
@@ -103,11 +94,12 @@ def wrench_about_com(apply, com_w, out):  # type: ignore[no-untyped-def]
 @jit
 def chassis_from_com(pos, q, v, w, com_m, out):  # type: ignore[no-untyped-def]
     """PyBullet's CoM state -> the m origin's (the maths of
-    :func:`vehiclesim.physics.world.m_origin_from_com`), into ``out`` (S_SIZE,).
+    :func:`vehiclesim.physics.world.m_origin_from_com`), into ``out``.
 
     pos (3,) CoM position m, q (4,) quaternion xyzw (scalar last), v (3,) CoM velocity
-    m/s, w (3,) omega_w rad/s (all w); com_m (3,) the CoM in m. ``out`` gets p_w, v_w,
-    C_m_w (row-major), omega_wm_m, then the CoM position, velocity and omega_w."""
+    m/s, w (3,) omega_w rad/s (all w); com_m (3,) the CoM in m. ``out`` (0-d
+    CHASSIS_DTYPE) gets p_w, v_w, C_m_w, omega_wm_m, then the CoM position, velocity and
+    omega_w."""
     x, y, z, s = q[0], q[1], q[2], q[3]
     c00, c01, c02 = 1 - 2 * (y * y + z * z), 2 * (x * y - s * z), 2 * (x * z + s * y)
     c10, c11, c12 = 2 * (x * y + s * z), 1 - 2 * (x * x + z * z), 2 * (y * z - s * x)
@@ -117,36 +109,40 @@ def chassis_from_com(pos, q, v, w, com_m, out):  # type: ignore[no-untyped-def]
     r1 = c10 * cx + c11 * cy + c12 * cz
     r2 = c20 * cx + c21 * cy + c22 * cz
     w0, w1, w2 = w[0], w[1], w[2]
-    out[S_P], out[S_P + 1], out[S_P + 2] = pos[0] - r0, pos[1] - r1, pos[2] - r2
-    out[S_V] = v[0] - (w1 * r2 - w2 * r1)
-    out[S_V + 1] = v[1] - (w2 * r0 - w0 * r2)
-    out[S_V + 2] = v[2] - (w0 * r1 - w1 * r0)
-    out[S_C], out[S_C + 1], out[S_C + 2] = c00, c01, c02
-    out[S_C + 3], out[S_C + 4], out[S_C + 5] = c10, c11, c12
-    out[S_C + 6], out[S_C + 7], out[S_C + 8] = c20, c21, c22
-    out[S_OMEGA_M] = c00 * w0 + c10 * w1 + c20 * w2
-    out[S_OMEGA_M + 1] = c01 * w0 + c11 * w1 + c21 * w2
-    out[S_OMEGA_M + 2] = c02 * w0 + c12 * w1 + c22 * w2
+    o = out[()]
+    p_w, v_w, C, om = o["p_w"], o["v_w"], o["C_m_w"], o["omega_wm_m"]
+    p_w[0], p_w[1], p_w[2] = pos[0] - r0, pos[1] - r1, pos[2] - r2
+    v_w[0] = v[0] - (w1 * r2 - w2 * r1)
+    v_w[1] = v[1] - (w2 * r0 - w0 * r2)
+    v_w[2] = v[2] - (w0 * r1 - w1 * r0)
+    C[0, 0], C[0, 1], C[0, 2] = c00, c01, c02
+    C[1, 0], C[1, 1], C[1, 2] = c10, c11, c12
+    C[2, 0], C[2, 1], C[2, 2] = c20, c21, c22
+    om[0] = c00 * w0 + c10 * w1 + c20 * w2
+    om[1] = c01 * w0 + c11 * w1 + c21 * w2
+    om[2] = c02 * w0 + c12 * w1 + c22 * w2
+    com, v_com, omega_w = o["com_w"], o["v_com_w"], o["omega_w"]
     for i in range(3):
-        out[S_COM + i] = pos[i]
-        out[S_V_COM + i] = v[i]
-        out[S_OMEGA_W + i] = w[i]
+        com[i] = pos[i]
+        v_com[i] = v[i]
+        omega_w[i] = w[i]
 
 
 @jit
 def hardpoints_w(chassis, hp_m, p_hp_w, v_hp_w):  # type: ignore[no-untyped-def]
     """Hardpoint positions p_hp_w (4, 3) m and velocities v_hp_w (4, 3) m/s, w, of the
-    chassis-fixed points hp_m (4, 3) (m frame), from a chassis buffer (S_SIZE,)."""
-    px, py, pz = chassis[S_P], chassis[S_P + 1], chassis[S_P + 2]
-    qx, qy, qz = chassis[S_COM], chassis[S_COM + 1], chassis[S_COM + 2]
-    vx, vy, vz = chassis[S_V_COM], chassis[S_V_COM + 1], chassis[S_V_COM + 2]
-    w0, w1, w2 = chassis[S_OMEGA_W], chassis[S_OMEGA_W + 1], chassis[S_OMEGA_W + 2]
-    c = chassis[S_C:S_C + 9]
+    chassis-fixed points hp_m (4, 3) (m frame), from a chassis record (CHASSIS_DTYPE)."""
+    p, q, v, w = chassis["p_w"], chassis["com_w"], chassis["v_com_w"], chassis["omega_w"]
+    px, py, pz = p[0], p[1], p[2]
+    qx, qy, qz = q[0], q[1], q[2]
+    vx, vy, vz = v[0], v[1], v[2]
+    w0, w1, w2 = w[0], w[1], w[2]
+    c = chassis["C_m_w"]
     for i in range(4):
         hx, hy, hz = hp_m[i, 0], hp_m[i, 1], hp_m[i, 2]
-        x = px + c[0] * hx + c[1] * hy + c[2] * hz
-        y = py + c[3] * hx + c[4] * hy + c[5] * hz
-        z = pz + c[6] * hx + c[7] * hy + c[8] * hz
+        x = px + c[0, 0] * hx + c[0, 1] * hy + c[0, 2] * hz
+        y = py + c[1, 0] * hx + c[1, 1] * hy + c[1, 2] * hz
+        z = pz + c[2, 0] * hx + c[2, 1] * hy + c[2, 2] * hz
         p_hp_w[i, 0], p_hp_w[i, 1], p_hp_w[i, 2] = x, y, z
         rx, ry, rz = x - qx, y - qy, z - qz  # CoM -> hardpoint
         v_hp_w[i, 0] = vx + w1 * rz - w2 * ry
@@ -155,52 +151,60 @@ def hardpoints_w(chassis, hp_m, p_hp_w, v_hp_w):  # type: ignore[no-untyped-def]
 
 
 @jit
-def wheels_step(chassis, hp_m, route_rows, h, L, terrain_tab, n_steps, ray_len, s_hint,
-                wheel_tab, car_tab, omega, kappa, tan_alpha, throttle, brake, steer, dt,
-                extra_force_w, out):  # type: ignore[no-untyped-def]
+def wheels_step(chassis, hp_m, route_rows, h, L, road, grades, bumps, waves,  # type: ignore[no-untyped-def]
+                patches, n_steps, ray_len, s_hint, wheel_tab, car_tab, omega, kappa,
+                tan_alpha, throttle, brake, steer, dt, extra_force_w, ray, out):
     """Everything of one physics step between reading the chassis and applying forces.
 
-    chassis (S_SIZE,) the chassis buffer; hp_m (4, 3) hardpoints in m; route_rows, h, L
-    the route table; terrain_tab, n_steps the terrain kernel table and Newton steps;
-    ray_len m the suspension ray; s_hint (4,) the rays' route distances last step;
-    wheel_tab, car_tab the vehicle tables; omega, kappa, tan_alpha (4,) wheel states;
-    throttle, brake, steer the commands; dt s; extra_force_w (3,) N at the CoM (gust).
-    Fills ``out`` (O_SIZE,) (layout: the O_* offsets). Returns False, with only the
-    hardpoints filled, when a ray needs the general ray cast (``Terrain.ray_cast``).
+    chassis (0-d CHASSIS_DTYPE) the chassis record; hp_m (4, 3) hardpoints in m;
+    route_rows, h, L the route table; road ... patches, n_steps the terrain kernel
+    tables and Newton steps; ray_len m the suspension ray; s_hint (4,) the rays' route
+    distances last step; wheel_tab, car_tab the vehicle tables; omega, kappa, tan_alpha
+    (4,) wheel states; throttle, brake, steer the commands; dt s; extra_force_w (3,) N at
+    the CoM (gust). Fills ``ray`` (4,) RAY_DTYPE and ``out`` (0-d STEP_DTYPE). Returns
+    False, with only the hardpoints filled, when a ray needs the general ray cast
+    (``Terrain.ray_cast``).
     """
-    p_hp = out[O_HP:O_HP + 12].reshape((4, 3))
-    v_hp = out[O_V_HP:O_V_HP + 12].reshape((4, 3))
-    hardpoints_w(chassis, hp_m, p_hp, v_hp)
+    ch = chassis[()]
+    o = out[()]
+    p_hp = o["hp"]
+    v_hp = o["v_hp"]
+    hardpoints_w(ch, hp_m, p_hp, v_hp)
+    C = ch["C_m_w"]
     down = np.empty((4, 3))  # rays along -z_m
     for i in range(4):
-        down[i, 0] = -chassis[S_C + 2]
-        down[i, 1] = -chassis[S_C + 5]
-        down[i, 2] = -chassis[S_C + 8]
-    ray = out[O_RAY:O_RAY + 4 * RAY_SIZE].reshape((4, RAY_SIZE))
-    if not ray_cast_road(p_hp, down, ray_len, s_hint, route_rows, h, L, terrain_tab,
-                         n_steps, ray):
+        down[i, 0] = -C[0, 2]
+        down[i, 1] = -C[1, 2]
+        down[i, 2] = -C[2, 2]
+    if not ray_cast_road(p_hp, down, ray_len, s_hint, route_rows, h, L, road, grades, bumps,
+                         waves, patches, n_steps, ray):
         return False
-    hit = ray[:, RAY_HIT] != 0.0
-    dist = np.ascontiguousarray(ray[:, RAY_DIST])
-    normal_w = np.ascontiguousarray(ray[:, RAY_NORMAL:RAY_NORMAL + 3])
-    mu = np.ascontiguousarray(ray[:, RAY_MU])
-    C_m_w = np.ascontiguousarray(chassis[S_C:S_C + 9]).reshape((3, 3))
+    hit = ray["hit"] != 0.0
+    dist = np.ascontiguousarray(ray["dist"])
+    normal_w = np.ascontiguousarray(ray["normal"])
+    mu = np.ascontiguousarray(ray["mu"])
+    C_m_w = np.ascontiguousarray(C)
+    om = ch["omega_w"]
+    wheel = o["wheel"]
     wheel_step(wheel_tab, car_tab, C_m_w, v_hp, hit, dist, normal_w, mu, omega, kappa,
-               tan_alpha, throttle, brake, steer, dt, True, chassis[S_OMEGA_W],
-               chassis[S_OMEGA_W + 1], chassis[S_OMEGA_W + 2], out[O_WHEEL:O_WHEEL + W_SIZE])
-    apply = out[O_APPLY:O_APPLY + 30].reshape((5, 6))
+               tan_alpha, throttle, brake, steer, dt, True, om[0], om[1], om[2], wheel)
+    apply = o["apply"]
+    force = wheel["force"]
     for i in range(4):
+        point = ray[i]["point"]
         for j in range(3):
-            apply[i, j] = out[O_WHEEL + W_FORCE + 3 * i + j]
-            apply[i, 3 + j] = ray[i, RAY_POINT + j]
-    fx, fy, fz = drag_force_w(car_tab[_P_AIR_DENSITY], car_tab[_P_DRAG_AREA],
-                              chassis[S_V_COM], chassis[S_V_COM + 1], chassis[S_V_COM + 2])
+            apply[i, j] = force[i, j]
+            apply[i, 3 + j] = point[j]
+    car = car_tab[()]
+    v_com, com = ch["v_com_w"], ch["com_w"]
+    fx, fy, fz = drag_force_w(car["air_density"], car["drag_area"], v_com[0], v_com[1],
+                              v_com[2])
     apply[4, 0] = fx + extra_force_w[0]
     apply[4, 1] = fy + extra_force_w[1]
     apply[4, 2] = fz + extra_force_w[2]
     for j in range(3):
-        apply[4, 3 + j] = chassis[S_COM + j]
-    wrench_about_com(apply, chassis[S_COM:S_COM + 3], out[O_WRENCH:O_WRENCH + 6])
+        apply[4, 3 + j] = com[j]
+    wrench_about_com(apply, com, o["wrench"])
     return True
 
 
@@ -254,16 +258,16 @@ class PhysicsSim:
         (:func:`chassis_from_com`); the buffer also keeps the CoM values for the next
         step's hardpoint velocities. The state's arrays are views of a fresh buffer."""
         pos, q, v, w = self.world.read_com()
-        buf = np.empty(S_SIZE)
+        buf = np.empty((), CHASSIS_DTYPE)
         chassis_from_com(pos, q, v, w, self._com_m, buf)
         self._chassis = buf
         self._com_w = pos
         return ChassisState(
             t=self.t,
-            p_w=buf[S_P:S_P + 3],
-            v_w=buf[S_V:S_V + 3],
-            C_m_w=buf[S_C:S_C + 9].reshape(3, 3),
-            omega_wm_m=buf[S_OMEGA_M:S_OMEGA_M + 3],
+            p_w=buf["p_w"],
+            v_w=buf["v_w"],
+            C_m_w=buf["C_m_w"],
+            omega_wm_m=buf["omega_wm_m"],
             wheels=self.wheel_state,
         )
 
@@ -300,23 +304,23 @@ class PhysicsSim:
         p, wd = self.params, self.wheels
         route, terrain = self.route, self.terrain
         extra = self._no_force if extra_force_w is None else extra_force_w
-        out = np.empty(O_SIZE)
+        out = np.empty((), STEP_DTYPE)
+        ray = np.empty(4, RAY_DTYPE)
         if wheels_step(self._chassis, self._hp_m, route.table, route.spacing_m,
-                       route.length_m, terrain.kernel_table, terrain.fast_ray_newton_steps,
+                       route.length_m, *terrain.kernel_tables, terrain.fast_ray_newton_steps,
                        self._ray_len, self._s_hint, p.wheel_table, p.car_table, wd.omega,
                        wd.kappa, wd.tan_alpha, float(cmd.throttle), float(cmd.brake),
-                       float(cmd.steer), self.dt, extra, out):
-            ray = out[O_RAY:O_RAY + 4 * RAY_SIZE].reshape(4, RAY_SIZE)
-            self._s_hint = ray[:, RAY_S].copy()  # contiguous: one compiled signature
+                       float(cmd.steer), self.dt, extra, ray, out):
+            self._s_hint = ray["s"].copy()  # contiguous: one compiled signature
             self._last_contact = ray  # a Contact only when asked for (last_contact)
-            _, self.wheels, self.wheel_state = wheel_outputs(out[O_WHEEL:O_WHEEL + W_SIZE])
+            _, self.wheels, self.wheel_state = wheel_outputs(out["wheel"])
         else:
             self._advance_general(cmd, extra, out)
         self.last_cmd = cmd
         self._out = out
         t1 = clock() if timed else 0.0
         world = self.world
-        world.apply_wrench(out[O_WRENCH:O_WRENCH + 6], self._com_w)
+        world.apply_wrench(out["wrench"], self._com_w)
         world.step(self.state.p_w[:2])
         self.t += self.dt
         t2 = clock() if timed else 0.0
@@ -333,9 +337,9 @@ class PhysicsSim:
                          out: np.ndarray) -> None:
         """The wheels of a step whose rays left the compiled fast path: the general
         ``Terrain.ray_cast`` and :func:`wheel_forces` (``out`` holds the hardpoints);
-        fills the O_APPLY and O_WRENCH blocks of ``out``."""
-        p_hp = out[O_HP:O_HP + 12].reshape(4, 3)
-        v_hp = out[O_V_HP:O_V_HP + 12].reshape(4, 3)
+        fills ``apply`` and ``wrench`` of ``out``."""
+        p_hp = out["hp"]
+        v_hp = out["v_hp"]
         C = self.state.C_m_w
         down = np.tile(-C[:, 2], (4, 1))  # rays along -z_m
         hit, dist, point, normal, mu = self.terrain.ray_cast(
@@ -343,21 +347,22 @@ class PhysicsSim:
         self._s_hint = self.terrain.last_ray_s
         contact = Contact(hit=hit, distance=dist, point_w=point, normal_w=normal, mu=mu)
         self._last_contact = contact
-        omega_w = self._chassis[S_OMEGA_W:S_OMEGA_W + 3]
+        ch = self._chassis
+        omega_w = ch["omega_w"]
         force_w, self.wheels, self.wheel_state = wheel_forces(
             self.params, C, v_hp, contact, self.wheels, cmd, self.dt, omega_w)
-        f_body = resistance_force_w(self.params, self._chassis[S_V_COM:S_V_COM + 3])
-        apply = out[O_APPLY:O_APPLY + 30].reshape(5, 6)
+        f_body = resistance_force_w(self.params, ch["v_com_w"])
+        apply = out["apply"]
         apply[:4, :3], apply[:4, 3:] = force_w, point
         apply[4, :3] = f_body + extra_force_w
-        apply[4, 3:] = self._chassis[S_COM:S_COM + 3]
-        wrench_about_com(apply, self._chassis[S_COM:S_COM + 3], out[O_WRENCH:O_WRENCH + 6])
+        apply[4, 3:] = ch["com_w"]
+        wrench_about_com(apply, ch["com_w"], out["wrench"])
 
     @property
     def last_wrench_w(self) -> np.ndarray:
         """(6,) the force (N) and torque about the CoM (N m), w, applied in the last step
         (wheels, drag and extra force together)."""
-        return self._out[O_WRENCH:O_WRENCH + 6].copy()
+        return self._out["wrench"].copy()
 
     @property
     def last_contact(self) -> Contact | None:

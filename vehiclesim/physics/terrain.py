@@ -52,32 +52,17 @@ N_HILL_WAVES = 6
 _NEAR_ROUTE_M = 15.0  # m: points closer than this get the exact (Newton) projection
 
 # -- compiled scalar kernels of the per-step ray cast -----------------------------------
-# One float64 table holds the road model for the kernels (see Terrain.kernel_table):
-# a header of _T_HEADER numbers, then the rows of the grade profile (bp, G, g, slope:
+# The road model for the kernels (Terrain.kernel_tables): a record of the scalars
+# (ROAD_DTYPE) and four float64 tables of rows: the grade profile (bp, G, g, slope:
 # piecewise-quadratic G(s) on sorted breakpoints), the bumps sorted by start (start,
 # s_m, height_m, length_m), the roughness waves (kx, ky, phase, A, -A kx, -A ky, -A kx^2,
 # -A kx ky, -A ky^2) and the friction patches (s_start, s_end, lat_min, lat_max, mu).
-_T_HEADER = 8  # n_grade, n_bump, n_wave, n_patch, bump_max_len, cross, has_hills, mu
-_T_GRADE, _T_BUMP, _T_WAVE, _T_PATCH = 4, 4, 9, 5  # columns
-# Columns of the (k, RAY_SIZE) output of ray_cast_road: hit (1.0 / 0.0), distance along
-# the ray, point_w (3), normal_w (3), mu, the ray origin's route distance (next hint).
-RAY_HIT, RAY_DIST, RAY_POINT, RAY_NORMAL, RAY_MU, RAY_S, RAY_SIZE = 0, 1, 2, 5, 8, 9, 10
-
-
-@jit
-def _unpack_table(tab):  # type: ignore[no-untyped-def]
-    """Views of the kernel table: (grades, bumps, waves, patches, bump_max_len, cross,
-    has_hills, mu)."""
-    ng, nb, nw, npa = int(tab[0]), int(tab[1]), int(tab[2]), int(tab[3])
-    i = _T_HEADER
-    grades = tab[i:i + ng * _T_GRADE].reshape((ng, _T_GRADE))
-    i += ng * _T_GRADE
-    bumps = tab[i:i + nb * _T_BUMP].reshape((nb, _T_BUMP))
-    i += nb * _T_BUMP
-    waves = tab[i:i + nw * _T_WAVE].reshape((nw, _T_WAVE))
-    i += nw * _T_WAVE
-    patches = tab[i:i + npa * _T_PATCH].reshape((npa, _T_PATCH))
-    return grades, bumps, waves, patches, tab[4], tab[5], tab[6] != 0.0, tab[7]
+ROAD_DTYPE = np.dtype([("bump_max_len", np.float64), ("cross", np.float64),
+                       ("has_hills", np.bool_), ("mu", np.float64)])
+# One row of the output of ray_cast_road: hit (1.0 / 0.0), distance along the ray,
+# point_w, normal_w, mu, the ray origin's route distance (next hint).
+RAY_DTYPE = np.dtype([("hit", np.float64), ("dist", np.float64), ("point", np.float64, 3),
+                      ("normal", np.float64, 3), ("mu", np.float64), ("s", np.float64)])
 
 
 @jit
@@ -178,15 +163,16 @@ def _waves_at(waves, x, y):  # type: ignore[no-untyped-def]
 
 
 @jit
-def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, tab, n_steps,
-                  out):  # type: ignore[no-untyped-def]
+def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, road, grades, bumps,  # type: ignore[no-untyped-def]
+                  waves, patches, n_steps, out):
     """Per-step ray cast of :meth:`Terrain.ray_cast` for k rays near the road, with hints.
 
     o, d (k, 3) ray origins (m) and unit directions, w; max_length m; s_hint (k,) route
     distances near the rays; route_rows, h, L the route table (:func:`route_frame`);
-    tab the terrain kernel table; n_steps Newton steps. Fills ``out`` (k, RAY_SIZE) with
-    hit, distance (max_length where no hit), point_w (3), normal_w (3), mu and the origin's
-    route distance (the next hint; layout: the RAY_* columns). Returns False (``out``
+    road (0-d ROAD_DTYPE), grades, bumps, waves, patches the terrain kernel tables;
+    n_steps Newton steps. Fills ``out`` (k,) RAY_DTYPE with hit, distance (max_length
+    where no hit), point_w, normal_w, mu and the origin's route distance (the next
+    hint). Returns False (``out``
     incomplete) when a ray needs the general path: a hint that does not converge, or
     hills near the ray.
 
@@ -195,7 +181,9 @@ def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, tab, n_steps,
     within d_xy x (roughness height), millimetres, of it, so the quadratic model is
     exact to ~1e-9 m. Newton starts at that roughness-free hit, so two steps suffice.
     """
-    grades, bumps, waves, patches, bump_max_len, cross, has_hills, mu0 = _unpack_table(tab)
+    rd = road[()]
+    bump_max_len, cross, has_hills, mu0 = rd["bump_max_len"], rd["cross"], rd["has_hills"], \
+        rd["mu"]
     k = o.shape[0]
     frames = np.empty((k, 5))  # s0, l0, tx, ty, kappa of each ray origin
     for j in range(k):
@@ -237,24 +225,21 @@ def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, tab, n_steps,
             dist -= f / (min(-0.001, df))
         ok = 0.0 <= dist <= max_length
         nn = 1.0 / math.sqrt(gx * gx + gy * gy + 1.0)
-        out[j, RAY_HIT] = 1.0 if ok else 0.0
-        out[j, RAY_DIST] = dist if ok else max_length
-        out[j, RAY_POINT] = x + dist * dx
-        out[j, RAY_POINT + 1] = y + dist * dy
-        out[j, RAY_POINT + 2] = zo + dist * dz
-        out[j, RAY_NORMAL] = -gx * nn
-        out[j, RAY_NORMAL + 1] = -gy * nn
-        out[j, RAY_NORMAL + 2] = nn
-        out[j, RAY_MU] = road_friction(patches, mu0, s, lat)
-        out[j, RAY_S] = s0
+        r = out[j]
+        r["hit"] = 1.0 if ok else 0.0
+        r["dist"] = dist if ok else max_length
+        p, n = r["point"], r["normal"]
+        p[0], p[1], p[2] = x + dist * dx, y + dist * dy, zo + dist * dz
+        n[0], n[1], n[2] = -gx * nn, -gy * nn, nn
+        r["mu"] = road_friction(patches, mu0, s, lat)
+        r["s"] = s0
     return True
 
 
 def ray_outputs(out: np.ndarray) -> tuple[np.ndarray, ...]:
     """``(hit, distance, point_w, normal_w, mu)`` (views, hit a new bool array) of a
-    :func:`ray_cast_road` output (k, RAY_SIZE)."""
-    return (out[:, RAY_HIT] != 0.0, out[:, RAY_DIST], out[:, RAY_POINT:RAY_POINT + 3],
-            out[:, RAY_NORMAL:RAY_NORMAL + 3], out[:, RAY_MU])
+    :func:`ray_cast_road` output (k,) RAY_DTYPE."""
+    return out["hit"] != 0.0, out["dist"], out["point"], out["normal"], out["mu"]
 
 
 SURFACE_RGBA = {
@@ -360,11 +345,11 @@ class Terrain:
         self.ray_newton_steps = 3  # the normal is taken at the second estimate
         self.fast_ray_newton_steps = 2  # from the roughness-free hit (see _ray_cast_fast)
         self.ray_fallbacks = 0  # hinted ray casts that needed the general (numpy) path
-        self.kernel_table = self._kernel_table()
+        self.kernel_tables = self._kernel_tables()
 
-    def _kernel_table(self) -> np.ndarray:
-        """The road model as one float64 array for the compiled kernels (layout: see
-        ``_unpack_table``)."""
+    def _kernel_tables(self) -> tuple[np.ndarray, ...]:
+        """The road model for the compiled kernels: (road record (0-d ROAD_DTYPE),
+        grades, bumps, waves, patches), the arguments of :func:`ray_cast_road`."""
         cfg = self.cfg
         if self._g_val.size:
             # Grade profile as a piecewise-quadratic G(s) on sorted breakpoints, so the
@@ -378,7 +363,7 @@ class Terrain:
             slope = np.append(np.diff(g) / np.diff(bp), 0.0)
             grades = np.column_stack((bp, (Ra - Rb) @ self._g_val, g, slope))
         else:
-            grades = np.zeros((0, _T_GRADE))
+            grades = np.zeros((0, 4))
         start = self._b_s - 0.5 * self._b_L
         order = np.argsort(start)
         bumps = np.column_stack((start, self._b_s, self._b_h, self._b_L))[order]
@@ -388,14 +373,16 @@ class Terrain:
             waves = np.column_stack((kx, ky, ph, A, -A * kx, -A * ky, -A * kx**2,
                                      -A * kx * ky, -A * ky**2))
         else:
-            waves = np.zeros((0, _T_WAVE))
+            waves = np.zeros((0, 9))
         patches = np.array([(p.s_start_m, p.s_end_m, p.lateral_min_m, p.lateral_max_m, p.mu)
-                            for p in cfg.patches], dtype=float).reshape(-1, _T_PATCH)
-        header = (len(grades), len(bumps), len(waves), len(patches),
-                  float(self._b_L.max()) if self._b_L.size else 0.0, self._cross,
-                  1.0 if self._has_hills else 0.0, cfg.mu)
-        return np.concatenate((np.array(header, dtype=float), grades.ravel(), bumps.ravel(),
-                               waves.ravel(), patches.ravel()))
+                            for p in cfg.patches], dtype=float).reshape(-1, 5)
+        road = np.array((float(self._b_L.max()) if self._b_L.size else 0.0, self._cross,
+                         self._has_hills, cfg.mu), dtype=ROAD_DTYPE)
+        tables = (road, *(np.ascontiguousarray(t, dtype=float)
+                          for t in (grades, bumps, waves, patches)))
+        for t in tables:
+            t.flags.writeable = False
+        return tables
 
     @classmethod
     def from_scenario(
@@ -555,12 +542,12 @@ class Terrain:
         """Per-step path of :meth:`ray_cast` (rays near the road, with hints): the
         compiled :func:`ray_cast_road`. None when a ray needs the general path."""
         route = self.route
-        out = np.empty((len(o), RAY_SIZE))
+        out = np.empty(len(o), RAY_DTYPE)
         if not ray_cast_road(o, d, max_length, s_hint, route.table, route.spacing_m,
-                             route.length_m, self.kernel_table, self.fast_ray_newton_steps,
-                             out):
+                             route.length_m, *self.kernel_tables,
+                             self.fast_ray_newton_steps, out):
             return None
-        self.last_ray_s = out[:, RAY_S].copy()
+        self.last_ray_s = out["s"].copy()
         return ray_outputs(out)
 
     def ray_cast(

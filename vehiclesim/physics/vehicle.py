@@ -113,6 +113,29 @@ __all__ = [
 
 G0 = 9.80665  # m/s^2, only for the static load split of the spring free lengths
 
+_F8 = np.float64
+# The compiled step's view of VehicleParams (structured records, read by field name).
+# Per wheel: suspension, brake, and the tyre numbers of _tyre (magic formula: nominal
+# load, load sensitivities, slip stiffness, cornering stiffness scale and saturation
+# load, shapes C and curvatures E, and tan(pi / 2C) of both directions).
+TYRE_DTYPE = np.dtype([(n, _F8) for n in (
+    "fz0", "pdx", "pdy", "pkx", "ky1", "ky2", "cx", "cy", "ex", "ey", "tx", "ty")])
+WHEEL_DTYPE = np.dtype([("spring", _F8), ("damper", _F8), ("free_length", _F8),
+                        ("brake_torque", _F8), ("tyre", TYRE_DTYPE)])
+# The car's scalars (the names of VehicleParams where they are its fields).
+CAR_DTYPE = np.dtype([(n, _F8) for n in (
+    "wheel_radius", "wheel_inertia", "sigma_x", "sigma_y", "v_low", "v_clip", "v_eps",
+    "low_speed_damping", "f_rr_r", "len_max", "len_bump", "anti_roll_front",
+    "anti_roll_rear", "bump_stop_rate", "bump_stop_progression", "max_steer", "wheelbase",
+    "half_track_front", "max_drive_torque", "max_power", "omega_max", "air_density",
+    "drag_area")])
+# What wheel_step returns: one value per wheel, the forces (4 x 3) and in_contact
+# (1.0 / 0.0).
+WHEEL_OUT_DTYPE = np.dtype([
+    ("omega", _F8, 4), ("load", _F8, 4), ("slip_ratio", _F8, 4), ("slip_angle", _F8, 4),
+    ("kappa", _F8, 4), ("tan_alpha", _F8, 4), ("steer", _F8, 4), ("force", _F8, (4, 3)),
+    ("in_contact", _F8, 4)])
+
 
 @dataclass(frozen=True)
 class VehicleParams:
@@ -176,8 +199,7 @@ class VehicleParams:
     v_eps: float = 0.5  # m/s, floor of |v_x| in the diagnostic slip ratio and angle
     # Derived (filled in __post_init__).
     _d: tuple = field(init=False, repr=False, compare=False)
-    # (4, 16) per wheel: spring, damper, free length, brake torque, then the 12 tyre
-    # numbers of _tyre; (23,) car_table: the scalars named by the _P_* indices.
+    # (4,) WHEEL_DTYPE per wheel; car_table: a 0-d CAR_DTYPE record.
     wheel_table: np.ndarray = field(init=False, repr=False, compare=False)
     car_table: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -208,9 +230,9 @@ class VehicleParams:
             ),
         )
         object.__setattr__(self, "_d", d)
-        # The same numbers as float64 tables for the compiled step (wheel_step).
-        wheel_tab = np.array([(springs[i], dampers[i], free[i], brakes[i], *d[6][i])
-                              for i in range(4)])
+        # The same numbers as records for the compiled step (wheel_step).
+        wheel_tab = np.array([(springs[i], dampers[i], free[i], brakes[i], d[6][i])
+                              for i in range(4)], dtype=WHEEL_DTYPE)
         car_tab = np.array((
             self.wheel_radius, self.wheel_inertia, self.sigma_x, self.sigma_y, self.v_low,
             self.v_clip, self.v_eps, self.low_speed_damping,
@@ -218,7 +240,7 @@ class VehicleParams:
             self.anti_roll_rear, self.bump_stop_rate, self.bump_stop_progression,
             self.max_steer, self.wheelbase, self.track_front / 2.0, self.max_drive_torque,
             self.max_power, self.omega_max, self.air_density, self.drag_area,
-        ))
+        ), dtype=CAR_DTYPE)
         wheel_tab.flags.writeable = False
         car_tab.flags.writeable = False
         object.__setattr__(self, "wheel_table", wheel_tab)
@@ -379,10 +401,11 @@ def _tyre(k, fz, mu, kappa, ta):  # type: ignore[no-untyped-def]
     """Combined-slip magic formula (see the module docstring) for load ``fz`` > 0 N.
 
     Returns (F_x forward, F_y left, dF_x/dkappa clipped >= 0, D_x, D_y, kappa_pk,
-    alpha_pk). ``k`` (12,) is ``VehicleParams.wheel_table[wheel, 4:]`` (the numbers of
-    ``VehicleParams._d[6][wheel]``). One function for speed: it runs four times per step."""
-    fz0, pdx, pdy, pkx, ky1, ky2 = k[0], k[1], k[2], k[3], k[4], k[5]
-    cx, cy, ex, ey, tx, ty = k[6], k[7], k[8], k[9], k[10], k[11]
+    alpha_pk). ``k`` is ``VehicleParams.wheel_table[wheel]["tyre"]`` (TYRE_DTYPE: the
+    numbers of ``VehicleParams._d[6][wheel]``). One function for speed: it runs four
+    times per step."""
+    fz0, pdx, pdy, pkx, ky1, ky2 = k["fz0"], k["pdx"], k["pdy"], k["pkx"], k["ky1"], k["ky2"]
+    cx, cy, ex, ey, tx, ty = k["cx"], k["cy"], k["ex"], k["ey"], k["tx"], k["ty"]
     mu = mu if mu > 1e-3 else 1e-3  # noqa: FURB136
     dfz = (fz - fz0) / fz0
     dx = mu * fz * (1.0 + pdx * dfz)
@@ -427,7 +450,7 @@ def tyre_forces(params: VehicleParams, fz: float, mu: float, kappa: float,
     WHEEL_NAMES: the rear tyres are stiffer in cornering, see ``rear_cornering_factor``)."""
     if fz <= 0.0:
         return 0.0, 0.0
-    out = _tyre(params.wheel_table[wheel, 4:], fz, mu, kappa, tan_alpha)
+    out = _tyre(params.wheel_table[wheel]["tyre"], fz, mu, kappa, tan_alpha)
     return out[0], out[1]
 
 
@@ -447,46 +470,35 @@ def _friction_step(denom, p_mom, t_fric_dt):  # type: ignore[no-untyped-def]
     return 0.0
 
 
-# Indices of VehicleParams.car_table (the scalars of the compiled step).
-(_P_R, _P_INERTIA, _P_SIG_X, _P_SIG_Y, _P_V_LOW, _P_V_CLIP, _P_V_EPS, _P_C_LOW, _P_F_RR_R,
- _P_LEN_MAX, _P_LEN_BUMP, _P_ARB_F, _P_ARB_R, _P_BS_RATE, _P_BS_PROG, _P_MAX_STEER,
- _P_WHEELBASE, _P_HALF_TRACK_F, _P_MAX_TORQUE, _P_MAX_POWER, _P_OMEGA_MAX, _P_AIR_DENSITY,
- _P_DRAG_AREA) = range(23)
-
-# Layout of the (44,) output of wheel_step: blocks of 4 (one value per wheel), then the
-# forces (4 x 3), then in_contact (1.0 / 0.0).
-W_OMEGA, W_LOAD, W_SLIP_RATIO, W_SLIP_ANGLE, W_KAPPA, W_TAN_ALPHA, W_STEER = (
-    0, 4, 8, 12, 16, 20, 24)
-W_FORCE, W_IN_CONTACT, W_SIZE = 28, 40, 44
-
-
 @jit
 def wheel_step(wheel_tab, car_tab, C_m_w, v_hp_w, hit, dist, normal_w, mu, omega, kappa,
                tan_alpha, throttle, brake, steer, dt, use_rate, wx, wy, wz,
-               out):  # type: ignore[no-untyped-def]
+               o):  # type: ignore[no-untyped-def]
     """The compiled body of :func:`wheel_forces` (same arguments as arrays and floats).
 
-    wheel_tab (4, 16), car_tab (23,): ``VehicleParams.wheel_table``, ``.car_table``;
+    wheel_tab (4,) WHEEL_DTYPE, car_tab 0-d CAR_DTYPE: ``VehicleParams.wheel_table``,
+    ``.car_table``;
     C_m_w (3, 3); v_hp_w (4, 3) m/s; hit (4,) bool, dist (4,) m, normal_w (4, 3), mu (4,)
     the contacts; omega, kappa, tan_alpha (4,) the wheel states at the start of the step;
     throttle, brake, steer the commands; dt s; use_rate with (wx, wy, wz) rad/s the
-    chassis rate in w. Fills ``out`` (W_SIZE,) (layout: the W_* offsets).
+    chassis rate in w. Fills the WHEEL_OUT_DTYPE record ``o`` (``out[()]`` of a 0-d
+    array).
     """
-    r = car_tab[_P_R]
-    inertia = car_tab[_P_INERTIA]
-    sig_x, sig_y = car_tab[_P_SIG_X], car_tab[_P_SIG_Y]
-    v_low, v_clip, v_eps = car_tab[_P_V_LOW], car_tab[_P_V_CLIP], car_tab[_P_V_EPS]
-    c_low0 = car_tab[_P_C_LOW]
-    f_rr_r = car_tab[_P_F_RR_R]
-    len_max, len_bump = car_tab[_P_LEN_MAX], car_tab[_P_LEN_BUMP]
+    car = car_tab[()]
+    r = car["wheel_radius"]
+    inertia = car["wheel_inertia"]
+    sig_x, sig_y = car["sigma_x"], car["sigma_y"]
+    v_low, v_clip, v_eps = car["v_low"], car["v_clip"], car["v_eps"]
+    c_low0 = car["low_speed_damping"]
+    f_rr_r = car["f_rr_r"]
+    len_max, len_bump = car["len_max"], car["len_bump"]
     x0, y0, z0 = C_m_w[0, 0], C_m_w[0, 1], C_m_w[0, 2]
     x1, y1, z1 = C_m_w[1, 0], C_m_w[1, 1], C_m_w[1, 2]
     x2, y2, z2 = C_m_w[2, 0], C_m_w[2, 1], C_m_w[2, 2]
 
-    dl, dr = _ackermann(car_tab[_P_MAX_STEER], car_tab[_P_WHEELBASE],
-                        car_tab[_P_HALF_TRACK_F], steer)
-    t_drive = _drive_torque(car_tab[_P_MAX_TORQUE], car_tab[_P_MAX_POWER],
-                            car_tab[_P_OMEGA_MAX], throttle, 0.5 * (omega[2] + omega[3]))
+    dl, dr = _ackermann(car["max_steer"], car["wheelbase"], car["half_track_front"], steer)
+    t_drive = _drive_torque(car["max_drive_torque"], car["max_power"], car["omega_max"],
+                            throttle, 0.5 * (omega[2] + omega[3]))
     brake = 0.0 if brake < 0.0 else (1.0 if brake > 1.0 else brake)  # noqa: FURB136
 
     # Spring lengths first: the anti-roll bars couple left and right.
@@ -498,17 +510,23 @@ def wheel_step(wheel_tab, car_tab, C_m_w, v_hp_w, hit, dist, normal_w, mu, omega
             if li <= len_max:
                 length[i] = li
                 touch[i] = True
-    arb_f = car_tab[_P_ARB_F] * (length[1] - length[0])  # = k (x_l - x_r)
-    arb_r = car_tab[_P_ARB_R] * (length[3] - length[2])
+    arb_f = car["anti_roll_front"] * (length[1] - length[0])  # = k (x_l - x_r)
+    arb_r = car["anti_roll_rear"] * (length[3] - length[2])
 
-    out[:] = 0.0
-    out[W_STEER], out[W_STEER + 1] = dl, dr
+    o_omega, o_load, o_sr, o_sa = o["omega"], o["load"], o["slip_ratio"], o["slip_angle"]
+    o_kappa, o_ta, o_steer = o["kappa"], o["tan_alpha"], o["steer"]
+    o_force, o_contact = o["force"], o["in_contact"]
+    for i in range(4):
+        o_omega[i] = o_load[i] = o_sr[i] = o_sa[i] = o_kappa[i] = o_ta[i] = 0.0
+        o_steer[i] = o_contact[i] = o_force[i, 0] = o_force[i, 1] = o_force[i, 2] = 0.0
+    o_steer[0], o_steer[1] = dl, dr
     for i in range(4):
         front = i < 2
         sd = math.sin(dl if i == 0 else dr) if front else 0.0
         cd = math.cos(dl if i == 0 else dr) if front else 1.0
         t_d = 0.0 if front else t_drive
-        t_b = brake * wheel_tab[i, 3]
+        wt = wheel_tab[i]
+        t_b = brake * wt["brake_torque"]
         arb = (arb_f if i == 0 else -arb_f) if front else (arb_r if i == 2 else -arb_r)
         fz = 0.0
         n0 = n1 = n2 = v0 = v1 = v2 = 0.0
@@ -519,16 +537,16 @@ def wheel_step(wheel_tab, car_tab, C_m_w, v_hp_w, hit, dist, normal_w, mu, omega
             v0, v1, v2 = v_hp_w[i, 0], v_hp_w[i, 1], v_hp_w[i, 2]
             rate = -(v0 * n0 + v1 * n1 + v2 * n2) / zn
             li = length[i]
-            fs = wheel_tab[i, 0] * (wheel_tab[i, 2] - li) + wheel_tab[i, 1] * rate + arb
+            fs = wt["spring"] * (wt["free_length"] - li) + wt["damper"] * rate + arb
             if li < len_bump:
                 db = len_bump - li
-                q = db / car_tab[_P_BS_PROG]
-                fs += car_tab[_P_BS_RATE] * db * (1.0 + q * q)
+                q = db / car["bump_stop_progression"]
+                fs += car["bump_stop_rate"] * db * (1.0 + q * q)
             if fs > 0.0:
                 fz = fs / zn
         if fz <= 0.0:
             # Out of contact (or unloaded): the wheel spins under its torques only.
-            out[W_OMEGA + i] = _friction_step(inertia, inertia * omega[i] + dt * t_d, dt * t_b)
+            o_omega[i] = _friction_step(inertia, inertia * omega[i] + dt * t_d, dt * t_b)
             continue
 
         # Tyre axes: heading after steer projected onto the contact plane; left = n x f.
@@ -561,7 +579,7 @@ def wheel_step(wheel_tab, car_tab, C_m_w, v_hp_w, hit, dist, normal_w, mu, omega
         # I (omega_n - omega_o) = dt (T_d - r F) - friction, with F linearised about
         # kappa_o: F = F0 + K (kappa_n - kappa_o) + c_low (r omega_n - vx).
         ko = kappa[i]
-        fx_o, fy, kx, dx, dy, kpk, apk = _tyre(wheel_tab[i, 4:], fz, mu[i], ko, ta)
+        fx_o, fy, kx, dx, dy, kpk, apk = _tyre(wt["tyre"], fz, mu[i], ko, ta)
         lim = (vl if vl > 0.0 else -vl) / vc
         lim = lim if lim > apk else apk  # noqa: FURB136
         if ta > lim or ta < -lim:
@@ -607,34 +625,33 @@ def wheel_step(wheel_tab, car_tab, C_m_w, v_hp_w, hit, dist, normal_w, mu, omega
             if ka > lim or ka < -lim:
                 ka = lim if ka > 0.0 else -lim
 
-        j = W_FORCE + 3 * i
-        out[j] = fz * n0 + fx * f0 + fy * l0
-        out[j + 1] = fz * n1 + fx * f1 + fy * l1
-        out[j + 2] = fz * n2 + fx * f2 + fy * l2
+        o_force[i, 0] = fz * n0 + fx * f0 + fy * l0
+        o_force[i, 1] = fz * n1 + fx * f1 + fy * l1
+        o_force[i, 2] = fz * n2 + fx * f2 + fy * l2
         vden = avx if avx > v_eps else v_eps  # noqa: FURB136
-        out[W_OMEGA + i] = w
-        out[W_LOAD + i] = fz
-        out[W_SLIP_RATIO + i] = (w * r - vx) / vden
-        out[W_SLIP_ANGLE + i] = math.atan2(vl, vden)
-        out[W_KAPPA + i] = ka
-        out[W_TAN_ALPHA + i] = ta
-        out[W_IN_CONTACT + i] = 1.0
+        o_omega[i] = w
+        o_load[i] = fz
+        o_sr[i] = (w * r - vx) / vden
+        o_sa[i] = math.atan2(vl, vden)
+        o_kappa[i] = ka
+        o_ta[i] = ta
+        o_contact[i] = 1.0
 
 
 def wheel_outputs(out: np.ndarray) -> tuple[np.ndarray, WheelDynamics, WheelState]:
     """``(force_w (4, 3), WheelDynamics, WheelState)`` as views of a :func:`wheel_step`
-    output (W_SIZE,)."""
-    om = out[W_OMEGA:W_OMEGA + 4]
+    output (0-d WHEEL_OUT_DTYPE)."""
+    om = out["omega"]
     state = WheelState(
         omega=om,
-        load=out[W_LOAD:W_LOAD + 4],
-        in_contact=out[W_IN_CONTACT:W_IN_CONTACT + 4].astype(np.bool_),  # 1.0 / 0.0
-        slip_ratio=out[W_SLIP_RATIO:W_SLIP_RATIO + 4],
-        slip_angle=out[W_SLIP_ANGLE:W_SLIP_ANGLE + 4],
-        steer=out[W_STEER:W_STEER + 4],
+        load=out["load"],
+        in_contact=out["in_contact"] != 0.0,  # 1.0 / 0.0
+        slip_ratio=out["slip_ratio"],
+        slip_angle=out["slip_angle"],
+        steer=out["steer"],
     )
-    dyn = WheelDynamics(om, out[W_KAPPA:W_KAPPA + 4], out[W_TAN_ALPHA:W_TAN_ALPHA + 4])
-    return out[W_FORCE:W_FORCE + 12].reshape(4, 3), dyn, state
+    dyn = WheelDynamics(om, out["kappa"], out["tan_alpha"])
+    return out["force"], dyn, state
 
 
 def _f64(a: np.ndarray) -> np.ndarray:
@@ -668,10 +685,10 @@ def wheel_forces(
     use_rate = omega_w is not None
     wx, wy, wz = (float(omega_w[0]), float(omega_w[1]), float(omega_w[2])) if use_rate \
         else (0.0, 0.0, 0.0)
-    out = np.empty(W_SIZE)
+    out = np.empty((), WHEEL_OUT_DTYPE)
     wheel_step(params.wheel_table, params.car_table, _f64(C_m_w), _f64(v_hardpoint_w),
                np.ascontiguousarray(contact.hit, dtype=np.bool_), _f64(contact.distance),
                _f64(contact.normal_w), _f64(contact.mu), _f64(wheels.omega),
                _f64(wheels.kappa), _f64(wheels.tan_alpha), float(cmd.throttle),
-               float(cmd.brake), float(cmd.steer), float(dt), use_rate, wx, wy, wz, out)
+               float(cmd.brake), float(cmd.steer), float(dt), use_rate, wx, wy, wz, out[()])
     return wheel_outputs(out)
