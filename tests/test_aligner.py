@@ -93,6 +93,7 @@ def converged():
     return _run(150.0, AlignerConfig())
 
 
+@pytest.mark.slow
 def test_noise_free_run_converges(converged) -> None:
     al, phi = converged
     est = al.estimate()
@@ -151,6 +152,7 @@ def test_gating_counts_an_nhc_outlier() -> None:
     assert al.rejections[-1][1] == "nhc" and al.rejections[-1][2] > 100.0
 
 
+@pytest.mark.slow
 def test_compiled_filter_matches_numpy_reference(monkeypatch) -> None:
     """The numba kernels (structured predict, O(n^2 m) Joseph) against the numpy
     reference path (em.discretize, Phi P Phi^T, kalman.correct), same input stream with

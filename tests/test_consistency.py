@@ -32,6 +32,7 @@ def drive_rows():
     return sc, rows
 
 
+@pytest.mark.slow
 def test_sins_and_dr_reproduce_a_pybullet_drive(drive_rows) -> None:
     sc, rows = drive_rows
     r = navigation_consistency(sc, rows)
@@ -44,6 +45,7 @@ def test_sins_and_dr_reproduce_a_pybullet_drive(drive_rows) -> None:
     assert r.dr_position_m_per_km < 5.0
 
 
+@pytest.mark.slow
 def test_dr_position_sees_a_wrong_installation(drive_rows) -> None:
     # the same drive dead-reckoned with the yaw installation angle 20' off must drift
     # sideways by about 20' per unit distance (5.8 m/km), far above the baseline

@@ -70,6 +70,7 @@ def horizontal_error_m(lat: float, lon: float, p: np.ndarray) -> np.ndarray:
     return np.array([(lon - p[1]) * (R_N + p[2]) * np.cos(p[0]), (lat - p[0]) * (R_M + p[2])])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("r", [0.0, 0.1])
 def test_dr_reproduces_analytic_straight_and_turn(r: float) -> None:
     alpha = np.radians(np.array([3.0, 10.0, 5.0]) / 60.0)
@@ -86,6 +87,7 @@ def test_dr_reproduces_analytic_straight_and_turn(r: float) -> None:
     assert np.linalg.norm(err) < 0.01 * ARCSEC
 
 
+@pytest.mark.slow
 def test_dr_installation_matrix_matters() -> None:
     # with C_m_b = I while the IMU is yawed by alpha_z against the vehicle, the DR drives
     # off sideways by alpha_z x distance (to the left of the track for alpha_z > 0)

@@ -146,18 +146,21 @@ def long_run():
     return _imu_and_truth(ft.sinusoidal(), 600.0, physics_hz=200, imu_hz=100)
 
 
+@pytest.mark.slow
 def test_project_sins_reproduces_600s_sinusoidal_turning_truth(long_run):
     samples, truth = long_run
     assert len(samples) == 60000
     _check(_run_project_sins(samples, truth), "align.strapdown, 600 s")
 
 
+@pytest.mark.slow
 def test_independent_ecef_mechanization_agrees(long_run):
     """First 100 s of the long run (numpy per sample is slow; 200 s measured by hand)."""
     samples, truth = long_run
     _check(_run_ecef_mechanization(samples[:10000], truth, every=500), "ECEF, 100 s")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "name,motion",
     [

@@ -149,6 +149,7 @@ _WRITER = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_killed_run_leaves_a_readable_recording(tmp_path: Path) -> None:
     path = tmp_path / "killed.rrd"
     proc = subprocess.Popen(

@@ -100,6 +100,7 @@ def test_make_report_writes_readable_pngs(tmp_path: Path) -> None:
         assert img[..., :3].std() > 0.05  # not a blank canvas
 
 
+@pytest.mark.slow
 def test_make_report_without_truth_still_plots_sigma(tmp_path: Path) -> None:
     rng = np.random.default_rng(3)
     run = write_synthetic_run(tmp_path / "log", rng, nhc=True, n=50, truth=False)

@@ -153,6 +153,7 @@ def _static_scenario(duration_s: float = 14.0, coarse_s: float = 6.0):
     return parse_scenario(data)
 
 
+@pytest.mark.slow
 def test_static_coarse_alignment_then_fine_alignment(tmp_path: Path) -> None:
     sc = _static_scenario()
     motion = ft.VehicleMotion(forward=ft.Profile(c1=1.0))

@@ -166,6 +166,7 @@ def _allan(rate: np.ndarray, m: int) -> float:
     return float(np.sqrt(0.5 * np.mean(np.diff(means) ** 2)))
 
 
+@pytest.mark.slow
 def test_arw_and_vrw_from_allan_deviation_of_a_static_hour():
     sc = _scenario()
     cfg = sc.sensors.imu
@@ -208,6 +209,7 @@ def _static_row(t: float) -> TruthRow:
                     s.v_w, s.C_m_w, s.wheels, 0.0, False)
 
 
+@pytest.mark.slow
 def test_radar_scale_factor_is_gauss_markov_with_its_correlation_time():
     """AR(1) fit of dK sampled every 10 s over 3e5 s (1000 correlation times): the
     estimate's relative std is sqrt(2 tau / T) = 4.5 %; brief: within 20 % of 300 s."""
@@ -223,6 +225,7 @@ def test_radar_scale_factor_is_gauss_markov_with_its_correlation_time():
     assert np.std(dK) == pytest.approx(1e-3, rel=0.10)
 
 
+@pytest.mark.slow
 def test_odometer_scale_factor_and_radar_noise_as_configured():
     sc = _scenario(radar={"scale_factor_sigma": 0.0, "noise_mps": 0.1},
                    odometer={"scale_factor_sigma": 0.01, "noise_mps": 0.0})

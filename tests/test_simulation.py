@@ -126,6 +126,7 @@ def test_state_is_the_m_origin_and_consistent_with_its_own_motion():
     sim.close()
 
 
+@pytest.mark.slow
 def test_compiled_step_matches_the_numpy_path():
     """The per-step kernel (hinted ray casts, wheel model, drag, one wrench) against the
     numpy composition of the same models: the general ray cast without hints (numpy

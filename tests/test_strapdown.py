@@ -26,6 +26,7 @@ def run_constant(state: NavState, w_b: np.ndarray, f_b: np.ndarray, dt: float, n
     return nav.state
 
 
+@pytest.mark.slow
 def test_stationary_one_hour() -> None:
     lat, lon, h = np.radians(52.3), np.radians(4.9), 35.0
     C = R.C_b_n_from_euler(0.02, -0.01, 2.0)

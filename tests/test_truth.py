@@ -30,6 +30,7 @@ def _rows(motion, duration_s, sc=None, log=None):
     return [tb.step(s) for s in motion.states(duration_s, 400)]
 
 
+@pytest.mark.slow
 def test_geodetic_integration_matches_an_ode_solver():
     """North-east climb at 20 m/s for 60 s against solve_ivp on the curvilinear equations."""
     motion = ft.VehicleMotion(yaw=ft.Profile(-0.7), pitch=ft.Profile(0.05),
