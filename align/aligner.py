@@ -18,22 +18,15 @@ from typing import Literal
 
 import numpy as np
 
-from align import _kernels
 from align import error_model as em
+from align import kalman
 from align import measurements as ms
-from align.dead_reckoning import (
-    DeadReckoning,
-    DRState,
-    _dr_correct,
-    _dr_step,
-    _imu_velocity_m_f,
-)
+from align.dead_reckoning import DRState
 from align.earth import radii
 from align.kalman import chi2_quantile, correct
 from align.messages import BaroSample, ImuSample, SpeedSample
-from align.rotations import exp_skew_f
-from align.strapdown import NavState, Strapdown, _sins_correct, _sins_step
-from compiled import jit
+from align.navigator import Navigator
+from align.strapdown import NavState
 
 DEG = math.pi / 180.0
 ARCMIN = DEG / 60.0
@@ -42,99 +35,6 @@ G0 = 9.80665
 
 def _vec(x: tuple[float, float, float]) -> np.ndarray:
     return np.array(x, dtype=float)
-
-
-# --- compiled steps (numba when align._kernels.ENABLED; plain Python otherwise) --------
-# They work on the navigators' state arrays (layouts in align.strapdown and
-# align.dead_reckoning) and on the aligner's own arrays:
-# acc: T, sum dtheta_b (3), sum dv_b (3) of the compensated increments since the last
-# filter step; est: the feedback so far, eps_hat (3), nabla_hat (3), alpha_hat (3), dK_hat.
-_E_EPS, _E_NABLA, _E_ALPHA, _E_DK = 0, 3, 6, 9
-_E_SIZE = 10
-
-
-@jit
-def _imu_step(
-    s: np.ndarray, d: np.ndarray, p: np.ndarray, acc: np.ndarray, est: np.ndarray,
-    ax: float, ay: float, az: float, ux: float, uy: float, uz: float, dt: float,
-    speed: float,
-) -> None:
-    """One IMU interval: compensate the increments, run SINS and DR, accumulate.
-
-    ``speed``: the raw aiding speed at the sensor point (0 before the first one), m/s;
-    the DR uses it divided by ``1 + dK_hat``.
-    """
-    ax -= est[0] * dt
-    ay -= est[1] * dt
-    az -= est[2] * dt
-    ux -= est[3] * dt
-    uy -= est[4] * dt
-    uz -= est[5] * dt
-    _sins_step(s, ax, ay, az, ux, uy, uz, dt)
-    _dr_step(d, p, ax, ay, az, speed / (1.0 + est[_E_DK]), dt)
-    acc[0] += dt
-    acc[1] += ax
-    acc[2] += ay
-    acc[3] += az
-    acc[4] += ux
-    acc[5] += uy
-    acc[6] += uz
-
-
-@jit
-def _linearize(
-    F: np.ndarray, G: np.ndarray, s: np.ndarray, d: np.ndarray, acc: np.ndarray,
-    est: np.ndarray, speed: float, r_s: np.ndarray, r_i: np.ndarray, tau_dk: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
-    """F and G at the current estimates and the interval means; see Aligner._predict.
-
-    Returns ``(C_b_m, C_m_b, v_imu_m, lever_alpha, omega_nb_b, speed_compensated, f_n)``,
-    the linearisation the measurement rows use.
-    """
-    T = acc[0]
-    C = s[0:9].reshape((3, 3))
-    v = s[9:12]
-    lat, h = s[12], s[14]
-    f_n = em._mv(C, acc[4:7] / T)
-    w_ie, w_en, _, _, _ = em._rate_partials(lat, h, v)
-    omega_nb_b = acc[1:4] / T - em._mv(C.T, w_ie + w_en)
-    C_b_m = np.array(exp_skew_f(est[6], est[7], est[8])).reshape((3, 3))
-    C_m_b = np.ascontiguousarray(C_b_m.T)
-    omega_m = em._mv(C_b_m, omega_nb_b)
-    spd = speed / (1.0 + est[_E_DK])
-    v_imu_m = np.array(_imu_velocity_m_f(
-        spd, (omega_m[0], omega_m[1], omega_m[2]), (r_s[0], r_s[1], r_s[2]),
-        (r_i[0], r_i[1], r_i[2])))
-    C_D = d[0:9].reshape((3, 3))
-    v_dr_n = em._mv(C_D, em._mv(C_m_b, v_imu_m))
-    lever = em._lever_arm_alpha_partial(omega_m, r_s, r_i)
-    em.fill_F(F, C, v, lat, h, f_n, C_D, d[9], d[11], v_dr_n, v_imu_m, spd, C_m_b,
-              tau_dk, lever)
-    em.fill_G(G, C, C_D, d[9], d[11], C_m_b)
-    return C_b_m, C_m_b, v_imu_m, lever, omega_nb_b, spd, f_n
-
-
-@jit
-def _feedback(
-    x: np.ndarray, s: np.ndarray, d: np.ndarray, p: np.ndarray, est: np.ndarray
-) -> None:
-    """Closed loop: apply every estimate, then reset x to zero.
-
-    SINS attitude, velocity, position; DR attitude, position; gyro and accelerometer
-    compensation; installation (the DR's C_m_b follows) and scale factor.
-    """
-    _sins_correct(s, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
-    _dr_correct(d, x[15], x[16], x[17], x[18], x[19], x[20])
-    for i in range(6):  # eps 9:12, nabla 12:15
-        est[_E_EPS + i] += x[9 + i]
-    for i in range(3):
-        est[_E_ALPHA + i] += x[21 + i]
-    est[_E_DK] += x[em.I_DK]
-    C_b_m = exp_skew_f(est[6], est[7], est[8])
-    for i in range(3):  # the DR's parameter array starts with C_m_b = C_b_m^T
-        for j in range(3):
-            p[3 * i + j] = C_b_m[3 * j + i]
-    x[:] = 0.0
 
 
 @dataclass(frozen=True)
@@ -240,15 +140,11 @@ class Aligner:
 
     def __init__(self, config: AlignerConfig, initial_nav: NavState) -> None:
         self.cfg = config
-        self._sins = Strapdown(initial_nav)
         self._r_i = _vec(config.r_imu_m)
         self._r_s = _vec(config.r_sensor_m)
-        self._est = np.zeros(_E_SIZE)  # feedback so far, layout _E_*
-        self._dr = DeadReckoning(
-            DRState(initial_nav.t, np.array(initial_nav.C_b_n, dtype=float),
-                    initial_nav.lat, initial_nav.lon, initial_nav.h),
-            np.eye(3), self._r_s, self._r_i,
-        )
+        self._navigator = Navigator(initial_nav, self._r_s, self._r_i)
+        # read-only views for the measurement models (the navigator advances them)
+        self._sins, self._dr = self._navigator.sins, self._navigator.dr
         self.x = np.zeros(em.N_STATES)
         self.P = initial_covariance(config, initial_nav.lat, initial_nav.h)
         self._noise = em.NoiseModel(
@@ -256,7 +152,6 @@ class Aligner:
             config.scale_factor_tau, config.speed_noise / math.sqrt(config.speed_rate_hz),
         )
         self._q = np.diag(em.Q_matrix(self._noise)).copy()  # Q is diagonal
-        self._acc = np.zeros(7)  # T, sum dtheta_b (3), sum dv_b (3), compensated
         self._t_imu = float(initial_nav.t)
         self._imu_dt: float | None = None
         self._t_update = float(initial_nav.t)
@@ -340,11 +235,8 @@ class Aligner:
         # the latest body rate, for lever arms at the update instant (the interval mean
         # lags body bounce at 1-2 Hz by half an update interval: ~0.02 m/s at 1.35 m)
         self._rate_b = (ax / dt, ay / dt, az / dt)
-        sins, dr = self._sins, self._dr
-        _imu_step(sins._s, dr._d, dr._p, self._acc, self._est, ax, ay, az, ux, uy, uz, dt,
-                  0.0 if self._speed is None else self._speed)
-        sins.advanced_to(s.t)
-        dr.advanced_to(s.t)
+        self._navigator.step(s.t, ax, ay, az, ux, uy, uz,
+                             0.0 if self._speed is None else self._speed)
         self._t_imu = float(s.t)
         if s.t - self._t_update >= 1.0 / self.cfg.update_rate_hz - 1e-9:
             self._filter_step(s.t)
@@ -358,27 +250,18 @@ class Aligner:
     def _predict(self, t: float) -> None:
         """Time update over the accumulated interval; linearisation kept for _update."""
         cfg = self.cfg
-        acc = self._acc
-        T = float(acc[0])
+        nav = self._navigator
+        T = nav.interval
         speed = 0.0 if self._speed is None else self._speed
-        self._lin = _linearize(self._F, self._G, self._sins._s, self._dr._d, acc,
-                               self._est, speed, self._r_s, self._r_i,
-                               cfg.scale_factor_tau)
-        if _kernels.ENABLED:
-            GQGt = self._GQGt
-            _kernels.noise_covariance(self._G, self._q, GQGt)
-            _kernels.predict_covariance(self.P, self._F, GQGt, T, self._work)
-        else:
-            GQGt = self._G @ np.diag(self._q) @ self._G.T
-            Phi, Qd = em.discretize(self._F, GQGt, T)
-            self.P = Phi @ self.P @ Phi.T + Qd
+        self._lin = nav.linearize(self._F, self._G, speed, cfg.scale_factor_tau)
+        self.P = kalman.covariance_predict(self.P, self._F, self._G, self._q, T,
+                                           self._work, self._GQGt)
         if cfg.installation_random_walk > 0.0:
             q = cfg.installation_random_walk**2 * T
             for i in range(em.ALPHA.start, em.ALPHA.stop):
                 self.P[i, i] += q
         # the scale factor's Markov mean decays over the interval
-        self._est[_E_DK] *= math.exp(-T / cfg.scale_factor_tau)
-        acc[:] = 0.0
+        nav.end_interval(math.exp(-T / cfg.scale_factor_tau))
         self._t_update = t
 
     def _measurements(self, t: float) -> list[ms.Measurement | None]:
@@ -392,7 +275,7 @@ class Aligner:
         nav = self._sins.state
         point = ms.linearization_point(
             t, nav.C_b_n, nav.v_n, nav.lat, nav.h, self._dr.state.C_b_n, C_b_m, C_m_b,
-            speed, f_n, np.array(self._rate_b) - self._est[_E_EPS:_E_NABLA], self._r_s,
+            speed, f_n, np.array(self._rate_b) - self._navigator.compensation.eps, self._r_s,
             self._r_i, speed_valid=self._speed is not None, baro_height=baro_height)
         return [model.measure(point) for model in self._models]
 
@@ -406,8 +289,8 @@ class Aligner:
             if not self.cfg.estimate_alpha_y:
                 m.H[:, em.ALPHA.start + 1] = 0.0
             gate = self._gates.get(m.z.size)
-            if _kernels.ENABLED:
-                nis, status = _kernels.joseph_correct(
+            if kalman.COMPILED:
+                nis, status = kalman.joseph_correct(
                     x, P, m.z, m.H, m.R, -1.0 if gate is None else gate, self._work)
                 accepted = status == 0
             else:
@@ -431,9 +314,7 @@ class Aligner:
         self._feedback(x)
 
     def _feedback(self, x: np.ndarray) -> None:
-        _feedback(x, self._sins._s, self._dr._d, self._dr._p, self._est)
-        self._sins.advanced_to(self._t_imu)  # corrected in place: drop the caches
-        self._dr.advanced_to(self._t_imu)
+        self._navigator.correct(x)
         self.x = x  # zeroed in place
 
     # --- output -----------------------------------------------------------------------
@@ -441,25 +322,30 @@ class Aligner:
     @property
     def nav(self) -> NavState:
         """The corrected SINS state."""
-        return self._sins.state
+        return self._navigator.nav
 
     @property
     def dr(self) -> DRState:
-        return self._dr.state
+        return self._navigator.dr_state
+
+    @property
+    def navigator(self) -> Navigator:
+        """The SINS + DR pair the filter corrects (read-only use)."""
+        return self._navigator
 
     def estimate(self) -> AlignerEstimate:
         sig = np.sqrt(np.maximum(np.diag(self.P), 0.0))
-        est = self._est
+        est = self._navigator.compensation
         return AlignerEstimate(
             t=self._t_imu,
             phi_sigma=sig[em.PHI].copy(),
-            alpha=est[_E_ALPHA:_E_DK].copy(),
+            alpha=est.alpha,
             alpha_sigma=sig[em.ALPHA].copy(),
-            dK=float(est[_E_DK]),
+            dK=est.dK,
             dK_sigma=float(sig[em.I_DK]),
-            eps=est[_E_EPS:_E_NABLA].copy(),
+            eps=est.eps,
             eps_sigma=sig[em.EPS].copy(),
-            nabla=est[_E_NABLA:_E_ALPHA].copy(),
+            nabla=est.nabla,
             nabla_sigma=sig[em.NABLA].copy(),
             rejected=dict(self.rejected),
             nis={k: (self._nis_sum[k] / self._nis_n[k] if self._nis_n[k] else float("nan"))

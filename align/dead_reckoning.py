@@ -14,7 +14,7 @@ Error-state sign convention (same as :mod:`align.strapdown`): computed minus tru
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -28,11 +28,13 @@ from align.strapdown import (
     _vec3,
     attitude_update,
 )
-from compiled import jit
+from compiled import jit, new_record
 
 __all__ = [
     "DRState",
     "DeadReckoning",
+    "DrParams",
+    "DrRecord",
     "attitude_update",
     "dr_update",
     "imu_velocity_m_from_speed",
@@ -153,26 +155,48 @@ def dr_update(
     return DRState(state.t + dt, np.array(C1).reshape(3, 3), lat, lon, h)
 
 
-# layout of the DeadReckoning state array: attitude row-major, position, the velocity at
-# the last sample, the previous gyro increment, "has a velocity" flag, the step counter
-_D_C, _D_LAT, _D_LON, _D_H, _D_V, _D_A, _D_HAS_V, _D_N = 0, 9, 10, 11, 12, 15, 18, 19
-_D_SIZE = 20
-# and of its parameter array: C_m_b row-major, radar and IMU lever arms
-_P_CMB, _P_RS, _P_RI = 0, 9, 12
-_P_SIZE = 15
+@dataclass(frozen=True)
+class DrRecord:
+    """Fields of the DeadReckoning state record (float64; :func:`compiled.record_dtype`):
+    attitude ``C`` = C_b_n row-major, position, the velocity ``v`` at the last sample,
+    the previous gyro increment, the "has a velocity" flag and the step counter ``n``."""
+
+    C: np.ndarray = field(metadata={"shape": (9,)})
+    lat: float
+    lon: float
+    h: float
+    v: np.ndarray = field(metadata={"shape": (3,)})
+    dtheta_prev: np.ndarray = field(metadata={"shape": (3,)})
+    has_v: float
+    n: float
+
+
+@dataclass(frozen=True)
+class DrParams:
+    """Fields of the DeadReckoning parameter record: the installation ``C_m_b``
+    (row-major) and the radar and IMU lever arms, m."""
+
+    C_m_b: np.ndarray = field(metadata={"shape": (9,)})
+    r_sensor: np.ndarray = field(metadata={"shape": (3,)})
+    r_imu: np.ndarray = field(metadata={"shape": (3,)})
 
 
 @jit
 def _dr_step(
-    d: np.ndarray, p: np.ndarray, ax: float, ay: float, az: float, speed: float, dt: float
+    state: np.ndarray, params: np.ndarray, ax: float, ay: float, az: float, speed: float,
+    dt: float,
 ) -> None:
-    """One DR interval in place on the state array ``d`` with parameters ``p``."""
-    px, py, pz = d[15], d[16], d[17]
-    has_v = d[18] != 0.0
-    ve0, vn0, vu0 = (d[12], d[13], d[14]) if has_v else (0.0, 0.0, 0.0)
-    lat, lon, h = d[9], d[10], d[11]
+    """One DR interval in place on the one-element :class:`DrRecord` array ``state``
+    with the :class:`DrParams` record ``params``."""
+    d = state[0]
+    p = params[0]
+    a, v, c = d.dtheta_prev, d.v, d.C
+    px, py, pz = a[0], a[1], a[2]
+    has_v = d.has_v != 0.0
+    ve0, vn0, vu0 = (v[0], v[1], v[2]) if has_v else (0.0, 0.0, 0.0)
+    lat, lon, h = d.lat, d.lon, d.h
     wx, wy, wz = _omega_in_mid(lat, h, ve0, vn0, vu0, dt)
-    C0 = (d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8])
+    C0 = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8])
     C1 = _attitude_f(C0, ax, ay, az, px, py, pz, wx * dt, wy * dt, wz * dt)
 
     # rate of b against n over the interval, then in m (C_b_m = C_m_b^T)
@@ -181,11 +205,13 @@ def _dr_step(
     ox = ax * inv - (c0 * wx + c3 * wy + c6 * wz)
     oy = ay * inv - (c1 * wx + c4 * wy + c7 * wz)
     oz = az * inv - (c2 * wx + c5 * wy + c8 * wz)
-    m0, m1, m2, m3, m4, m5, m6, m7, m8 = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]
+    m = p.C_m_b
+    m0, m1, m2, m3, m4, m5, m6, m7, m8 = m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]
     w_m = (m0 * ox + m3 * oy + m6 * oz, m1 * ox + m4 * oy + m7 * oz,
            m2 * ox + m5 * oy + m8 * oz)
-    vmx, vmy, vmz = _imu_velocity_m_f(speed, w_m, (p[9], p[10], p[11]),
-                                      (p[12], p[13], p[14]))
+    rs, ri = p.r_sensor, p.r_imu
+    vmx, vmy, vmz = _imu_velocity_m_f(speed, w_m, (rs[0], rs[1], rs[2]),
+                                      (ri[0], ri[1], ri[2]))
     vbx = m0 * vmx + m1 * vmy + m2 * vmz
     vby = m3 * vmx + m4 * vmy + m5 * vmz
     vbz = m6 * vmx + m7 * vmy + m8 * vmz
@@ -195,38 +221,41 @@ def _dr_step(
     v1u = c6 * vbx + c7 * vby + c8 * vbz
     if not has_v:
         ve0, vn0, vu0 = v1e, v1n, v1u
-    d[9], d[10], d[11] = _position_f(
+    d.lat, d.lon, d.h = _position_f(
         lat, lon, h, 0.5 * (ve0 + v1e), 0.5 * (vn0 + v1n), 0.5 * (vu0 + v1u), dt
     )
-    n = d[19] + 1.0
+    n = d.n + 1.0
     if n % _REORTHO_EVERY == 0.0:
         C1 = _reorthonormalize(C1)
     for i in range(9):
-        d[i] = C1[i]
-    d[12], d[13], d[14] = v1e, v1n, v1u
-    d[15], d[16], d[17] = ax, ay, az
-    d[18] = 1.0
-    d[19] = n
+        c[i] = C1[i]
+    v[0], v[1], v[2] = v1e, v1n, v1u
+    a[0], a[1], a[2] = ax, ay, az
+    d.has_v = 1.0
+    d.n = n
 
 
 @jit
 def _dr_correct(
-    d: np.ndarray, px: float, py: float, pz: float, dlat: float, dlon: float, dh: float
+    state: np.ndarray, px: float, py: float, pz: float, dlat: float, dlon: float,
+    dh: float,
 ) -> None:
-    """:meth:`DeadReckoning.correct` on the state array ``d`` (layout ``_D_*``)."""
+    """:meth:`DeadReckoning.correct` on the one-element :class:`DrRecord` array."""
+    d = state[0]
+    c, v = d.C, d.v
     R = exp_skew_f(px, py, pz)
-    C1 = mul_f(R, (d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[8]))
+    C1 = mul_f(R, (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]))
     for i in range(9):
-        d[i] = C1[i]
+        c[i] = C1[i]
     # the stored end velocity feeds the next trapezoid: rotate it consistently
     # (it is zero, and stays zero, before the first sample)
-    ve, vn, vu = d[12], d[13], d[14]
-    d[12] = R[0] * ve + R[1] * vn + R[2] * vu
-    d[13] = R[3] * ve + R[4] * vn + R[5] * vu
-    d[14] = R[6] * ve + R[7] * vn + R[8] * vu
-    d[9] -= dlat
-    d[10] -= dlon
-    d[11] -= dh
+    ve, vn, vu = v[0], v[1], v[2]
+    v[0] = R[0] * ve + R[1] * vn + R[2] * vu
+    v[1] = R[3] * ve + R[4] * vn + R[5] * vu
+    v[2] = R[6] * ve + R[7] * vn + R[8] * vu
+    d.lat -= dlat
+    d.lon -= dlon
+    d.h -= dh
 
 
 class DeadReckoning:
@@ -238,10 +267,11 @@ class DeadReckoning:
 
     The speed is taken as valid at the end of each IMU interval; the first interval
     integrates with the velocity at its end (no earlier velocity exists). The state is
-    held in one float array that the compiled kernel updates in place.
+    held in one :class:`DrRecord` (and the parameters in a :class:`DrParams` record)
+    that the compiled kernel updates in place.
     """
 
-    __slots__ = ("_cache", "_d", "_p", "_t")
+    __slots__ = ("_cache", "_par", "_rec", "_t")
 
     def __init__(
         self,
@@ -250,33 +280,43 @@ class DeadReckoning:
         r_sensor_m: np.ndarray | None = None,
         r_imu_m: np.ndarray | None = None,
     ) -> None:
-        self._d = np.zeros(_D_SIZE)
-        self._p = np.zeros(_P_SIZE)
+        self._rec = new_record(DrRecord)
+        self._par = new_record(DrParams)
         self._set(state)
         self.set_installation(np.eye(3) if C_m_b is None else C_m_b)
         if r_sensor_m is not None:
-            self._p[_P_RS:_P_RI] = _vec3(np.asarray(r_sensor_m))
+            self._par[0].r_sensor[:] = _vec3(np.asarray(r_sensor_m))
         if r_imu_m is not None:
-            self._p[_P_RI:_P_SIZE] = _vec3(np.asarray(r_imu_m))
+            self._par[0].r_imu[:] = _vec3(np.asarray(r_imu_m))
 
     def _set(self, state: DRState) -> None:
-        d = self._d
+        d = self._rec[0]
         self._t = float(state.t)
-        d[_D_C:_D_LAT] = np.asarray(state.C_b_n, dtype=float).ravel()
-        d[_D_LAT], d[_D_LON], d[_D_H] = float(state.lat), float(state.lon), float(state.h)
+        d.C[:] = np.asarray(state.C_b_n, dtype=float).ravel()
+        d.lat, d.lon, d.h = float(state.lat), float(state.lon), float(state.h)
         self._cache: DRState | None = state
 
     def set_installation(self, C_m_b: np.ndarray) -> None:
         """Use a new installation estimate ``C_m_b`` (3, 3) from the next sample on."""
-        self._p[_P_CMB:_P_RS] = np.asarray(C_m_b, dtype=float).ravel()
+        self._par[0].C_m_b[:] = np.asarray(C_m_b, dtype=float).ravel()
+
+    @property
+    def record(self) -> np.ndarray:
+        """The one-element :class:`DrRecord` array the compiled kernels advance in place
+        (a fused kernel that does so must call :meth:`advanced_to`)."""
+        return self._rec
+
+    @property
+    def params(self) -> np.ndarray:
+        """The one-element :class:`DrParams` array (installation, lever arms)."""
+        return self._par
 
     @property
     def state(self) -> DRState:
         if self._cache is None:
-            d = self._d
+            d = self._rec[0]
             self._cache = DRState(
-                self._t, d[_D_C:_D_LAT].reshape(3, 3).copy(), float(d[_D_LAT]),
-                float(d[_D_LON]), float(d[_D_H]),
+                self._t, d.C.reshape(3, 3).copy(), float(d.lat), float(d.lon), float(d.h),
             )
         return self._cache
 
@@ -288,18 +328,18 @@ class DeadReckoning:
     def v_n(self) -> np.ndarray:
         """(3,) m/s, ENU: the DR velocity of the IMU point at the last sample (zeros
         before the first)."""
-        return self._d[_D_V:_D_A].copy()
+        return self._rec[0].v.copy()
 
     def propagate(self, t: float, dtheta_b: np.ndarray, speed: float) -> None:
         """Process the gyro increment over (self.t, t] with the radar speed at t."""
         ax, ay, az = _vec3(dtheta_b)
-        _dr_step(self._d, self._p, ax, ay, az, float(speed), t - self._t)
+        _dr_step(self._rec, self._par, ax, ay, az, float(speed), t - self._t)
         self._t = t
         self._cache = None
 
     def advanced_to(self, t: float) -> None:
-        """The state array was advanced in place to ``t`` by a fused kernel (the
-        aligner's per-sample step): take the time, drop the cached state."""
+        """The record was advanced in place to ``t`` by a fused kernel (the
+        navigator's per-sample step): take the time, drop the cached state."""
         self._t = t
         self._cache = None
 
@@ -315,5 +355,5 @@ class DeadReckoning:
                 ``C_b_n <- exp([phi_D x]) C_b_n``
         dlat, dlon : rad; dh : m; ``lat <- lat - dlat`` etc.
         """
-        _dr_correct(self._d, *_vec3(phi_D), float(dlat), float(dlon), float(dh))
+        _dr_correct(self._rec, *_vec3(phi_D), float(dlat), float(dlon), float(dh))
         self._cache = None

@@ -34,14 +34,14 @@ dominate); the public functions take and return numpy arrays.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from align.earth import gravity_f, omega_in_f, radii_f
 from align.messages import ImuSample
 from align.rotations import Mat9, exp_skew_f, mat9, mul_f
-from compiled import jit
+from compiled import jit, new_record
 
 
 @dataclass(frozen=True, slots=True)
@@ -166,51 +166,64 @@ def _reorthonormalize(C: Mat9) -> Mat9:
 
 _REORTHO_EVERY = 256  # steps
 
-# layout of the Strapdown state array (float64): attitude row-major, velocity ENU,
-# position, the previous increments (two-sample corrections), the step counter
-_S_C, _S_V, _S_LAT, _S_LON, _S_H, _S_A, _S_U, _S_N = 0, 9, 12, 13, 14, 15, 18, 21
-_S_SIZE = 22
+@dataclass(frozen=True)
+class SinsRecord:
+    """Fields of the Strapdown state record (float64; :func:`compiled.record_dtype`):
+    attitude ``C`` = C_b_n row-major, velocity ``v`` ENU, position, the previous
+    increments (two-sample corrections) and the step counter ``n``."""
+
+    C: np.ndarray = field(metadata={"shape": (9,)})
+    v: np.ndarray = field(metadata={"shape": (3,)})
+    lat: float
+    lon: float
+    h: float
+    dtheta_prev: np.ndarray = field(metadata={"shape": (3,)})
+    dv_prev: np.ndarray = field(metadata={"shape": (3,)})
+    n: float
 
 
 @jit
 def _sins_step(
-    s: np.ndarray, ax: float, ay: float, az: float, ux: float, uy: float, uz: float,
+    state: np.ndarray, ax: float, ay: float, az: float, ux: float, uy: float, uz: float,
     dt: float,
 ) -> None:
-    """:func:`_sins_f` in place on the state array ``s`` (layout ``_S_*``)."""
-    C = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8])
+    """:func:`_sins_f` in place on the one-element :class:`SinsRecord` array ``state``."""
+    s = state[0]
+    c, v, a, u = s.C, s.v, s.dtheta_prev, s.dv_prev
     C1, ve, vn, vu, lat, lon, h = _sins_f(
-        C, s[9], s[10], s[11], s[12], s[13], s[14], (ax, ay, az), (ux, uy, uz),
-        (s[15], s[16], s[17]), (s[18], s[19], s[20]), dt,
+        (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]), v[0], v[1], v[2],
+        s.lat, s.lon, s.h, (ax, ay, az), (ux, uy, uz), (a[0], a[1], a[2]),
+        (u[0], u[1], u[2]), dt,
     )
-    n = s[21] + 1.0
+    n = s.n + 1.0
     if n % _REORTHO_EVERY == 0.0:
         C1 = _reorthonormalize(C1)
     for i in range(9):
-        s[i] = C1[i]
-    s[9], s[10], s[11] = ve, vn, vu
-    s[12], s[13], s[14] = lat, lon, h
-    s[15], s[16], s[17] = ax, ay, az
-    s[18], s[19], s[20] = ux, uy, uz
-    s[21] = n
+        c[i] = C1[i]
+    v[0], v[1], v[2] = ve, vn, vu
+    s.lat, s.lon, s.h = lat, lon, h
+    a[0], a[1], a[2] = ax, ay, az
+    u[0], u[1], u[2] = ux, uy, uz
+    s.n = n
 
 
 @jit
 def _sins_correct(
-    s: np.ndarray, px: float, py: float, pz: float, dve: float, dvn: float, dvu: float,
-    dlat: float, dlon: float, dh: float,
+    state: np.ndarray, px: float, py: float, pz: float, dve: float, dvn: float,
+    dvu: float, dlat: float, dlon: float, dh: float,
 ) -> None:
-    """:meth:`Strapdown.correct` on the state array ``s`` (layout ``_S_*``)."""
-    C = (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8])
-    C1 = mul_f(exp_skew_f(px, py, pz), C)
+    """:meth:`Strapdown.correct` on the one-element :class:`SinsRecord` array ``state``."""
+    s = state[0]
+    c, v = s.C, s.v
+    C1 = mul_f(exp_skew_f(px, py, pz), (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]))
     for i in range(9):
-        s[i] = C1[i]
-    s[9] -= dve
-    s[10] -= dvn
-    s[11] -= dvu
-    s[12] -= dlat
-    s[13] -= dlon
-    s[14] -= dh
+        c[i] = C1[i]
+    v[0] -= dve
+    v[1] -= dvn
+    v[2] -= dvu
+    s.lat -= dlat
+    s.lon -= dlon
+    s.h -= dh
 
 
 def _vec3(v: np.ndarray) -> tuple[float, float, float]:
@@ -274,7 +287,7 @@ class Strapdown:
     """Stateful SINS: feed :class:`~align.messages.ImuSample` one at a time.
 
     The interval of each sample is ``imu.t - t_previous``; the first sample's interval
-    starts at ``state.t``. The state is held in one float array (the compiled kernel
+    starts at ``state.t``. The state is held in one :class:`SinsRecord` (the compiled kernel
     works on it in place) and converted to a :class:`NavState` only when asked for.
 
     Error-state sign convention for :meth:`correct` (that of ``align/__init__``):
@@ -282,27 +295,33 @@ class Strapdown:
     ``dv_n = v_computed - v_true``, ``dlat = lat_computed - lat_true`` etc.
     """
 
-    __slots__ = ("_cache", "_s", "_t")
+    __slots__ = ("_cache", "_rec", "_t")
 
     def __init__(self, state: NavState) -> None:
-        self._s = np.zeros(_S_SIZE)
+        self._rec = new_record(SinsRecord)
         self._set(state)
 
     def _set(self, state: NavState) -> None:
-        s = self._s
+        s = self._rec[0]
         self._t = float(state.t)
-        s[_S_C:_S_V] = np.asarray(state.C_b_n, dtype=float).ravel()
-        s[_S_V:_S_LAT] = np.asarray(state.v_n, dtype=float)
-        s[_S_LAT], s[_S_LON], s[_S_H] = float(state.lat), float(state.lon), float(state.h)
+        s.C[:] = np.asarray(state.C_b_n, dtype=float).ravel()
+        s.v[:] = np.asarray(state.v_n, dtype=float)
+        s.lat, s.lon, s.h = float(state.lat), float(state.lon), float(state.h)
         self._cache: NavState | None = state
+
+    @property
+    def record(self) -> np.ndarray:
+        """The one-element :class:`SinsRecord` array the compiled kernels advance in
+        place (a fused kernel that does so must call :meth:`advanced_to`)."""
+        return self._rec
 
     @property
     def state(self) -> NavState:
         if self._cache is None:
-            s = self._s
+            s = self._rec[0]
             self._cache = NavState(
-                self._t, s[_S_C:_S_V].reshape(3, 3).copy(), s[_S_V:_S_LAT].copy(),
-                float(s[_S_LAT]), float(s[_S_LON]), float(s[_S_H]),
+                self._t, s.C.reshape(3, 3).copy(), s.v.copy(),
+                float(s.lat), float(s.lon), float(s.h),
             )
         return self._cache
 
@@ -319,13 +338,13 @@ class Strapdown:
         """Process the increments over (self.t, t] without building a NavState."""
         ax, ay, az = _vec3(dtheta_b)
         ux, uy, uz = _vec3(dv_b)
-        _sins_step(self._s, ax, ay, az, ux, uy, uz, t - self._t)
+        _sins_step(self._rec, ax, ay, az, ux, uy, uz, t - self._t)
         self._t = t
         self._cache = None
 
     def advanced_to(self, t: float) -> None:
-        """The state array was advanced in place to ``t`` by a fused kernel (the
-        aligner's per-sample step): take the time, drop the cached state."""
+        """The record was advanced in place to ``t`` by a fused kernel (the
+        navigator's per-sample step): take the time, drop the cached state."""
         self._t = t
         self._cache = None
 
@@ -344,6 +363,6 @@ class Strapdown:
         dv_n  : (3,) m/s, ENU; ``v_n <- v_n - dv_n``
         dlat, dlon : rad; dh : m; ``lat <- lat - dlat`` etc.
         """
-        _sins_correct(self._s, *_vec3(phi_n), *_vec3(dv_n), float(dlat), float(dlon),
+        _sins_correct(self._rec, *_vec3(phi_n), *_vec3(dv_n), float(dlat), float(dlon),
                       float(dh))
         self._cache = None

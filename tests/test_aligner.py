@@ -141,7 +141,7 @@ def test_gating_counts_an_nhc_outlier() -> None:
     al, _ = _run(3.0, AlignerConfig())
     nav = al.nav
     right_n = nav.C_b_n[:, 0]
-    al._sins.correct(np.zeros(3), -1.0 * right_n, 0.0, 0.0, 0.0)  # v <- v + 1 m/s right
+    al.navigator.sins.correct(np.zeros(3), -1.0 * right_n, 0.0, 0.0, 0.0)  # v <- v + 1 m/s right
     n_before = al.rejected["nhc"]
     for k in range(1, 11):
         t = nav.t + k / IMU_HZ
@@ -157,9 +157,9 @@ def test_compiled_filter_matches_numpy_reference(monkeypatch) -> None:
     """The numba kernels (structured predict, O(n^2 m) Joseph) against the numpy
     reference path (em.discretize, Phi P Phi^T, kalman.correct), same input stream with
     a speed spike and a turn: same estimates, sigmas, NIS and counts."""
-    from align import _kernels
+    from align import kalman
 
-    if not _kernels.ENABLED:
+    if not kalman.COMPILED:
         pytest.skip("numba switched off: only the reference path exists")
 
     def tamper(k, msgs):  # the same NHC outlier in both runs: gating must agree
@@ -170,7 +170,7 @@ def test_compiled_filter_matches_numpy_reference(monkeypatch) -> None:
 
     cfg = AlignerConfig(gate_probability=0.99)  # a tight gate rejects some samples
     fast, _ = _run(70.0, cfg, tamper)
-    monkeypatch.setattr(_kernels, "ENABLED", False)
+    monkeypatch.setattr(kalman, "COMPILED", False)
     ref, _ = _run(70.0, cfg, tamper)
     a, b = fast.estimate(), ref.estimate()
     # ~1e-16 per operation, a closed loop of 700 updates: 1e-9 relative is the contract
@@ -187,3 +187,55 @@ def test_compiled_filter_matches_numpy_reference(monkeypatch) -> None:
         # NIS is dimensionless, gates are ~7..20: 1e-6 absolute; relative would fail on a
         # noise-free measurement whose innovation is rounding noise (NIS ~1e-7)
         assert a.nis[k] == pytest.approx(b.nis[k], rel=1e-9, abs=1e-6), k
+
+
+def test_navigator_records_are_the_dataclass_fields() -> None:
+    """The kernels' records are built from the dataclasses: one named field each."""
+    from dataclasses import fields
+
+    from align.dead_reckoning import DrParams, DrRecord
+    from align.navigator import Compensation, Interval
+    from align.strapdown import SinsRecord
+    from compiled import record_dtype
+
+    for cls in (SinsRecord, DrRecord, DrParams, Compensation, Interval):
+        dt = record_dtype(cls)
+        assert dt.names == tuple(f.name for f in fields(cls))
+        assert all(dt[n].base == np.float64 for n in dt.names)
+    assert record_dtype(SinsRecord)["C"].shape == (9,)
+
+
+def test_navigator_step_is_sins_and_dr_on_compensated_increments() -> None:
+    """Navigator.step = Strapdown.propagate + DeadReckoning.propagate on the increments
+    minus the compensation; correct() feeds x back and zeroes it; snapshots are copies."""
+    from align.dead_reckoning import DeadReckoning, DRState
+    from align.navigator import Navigator
+    from align.strapdown import Strapdown
+
+    nav0 = NavState(0.0, rot_z(0.3), np.array([1.0, 2.0, 0.0]), LAT0, LON0, H0)
+    navigator = Navigator(nav0, R_SENSOR, R_IMU)
+    sins = Strapdown(nav0)
+    dr = DeadReckoning(DRState(0.0, nav0.C_b_n, LAT0, LON0, H0), np.eye(3), R_SENSOR, R_IMU)
+    rng = np.random.default_rng(3)
+    for k in range(1, 50):
+        t = 0.01 * k
+        a, u = rng.normal(scale=1e-4, size=3), np.array([0.0, 0.02, 9.8 * 0.01])
+        navigator.step(t, *a.tolist(), *u.tolist(), 5.0)
+        sins.propagate(t, a, u)
+        dr.propagate(t, a, 5.0)
+    assert navigator.interval == pytest.approx(0.49)
+    np.testing.assert_array_equal(navigator.nav.C_b_n, sins.state.C_b_n)
+    np.testing.assert_array_equal(navigator.nav.v_n, sins.state.v_n)
+    assert navigator.dr_state.lat == dr.state.lat and navigator.dr_state.h == dr.state.h
+    x = np.zeros(25)
+    x[9:12] = 1e-6  # gyro drift residual
+    x[24] = 1e-3
+    navigator.correct(x)
+    assert not x.any()
+    comp = navigator.compensation
+    np.testing.assert_array_equal(comp.eps, 1e-6)
+    assert comp.dK == 1e-3
+    comp.eps[:] = 0.0  # a snapshot: the navigator keeps its own
+    assert navigator.compensation.eps[0] == 1e-6
+    navigator.end_interval(0.5)
+    assert navigator.interval == 0.0 and navigator.compensation.dK == 5e-4

@@ -180,9 +180,9 @@ def test_discretize_matches_matrix_exponential() -> None:
 def test_compiled_F_and_G_match_the_interpreted_code() -> None:
     """fill_F / fill_G are one implementation: numba-compiled against the same source run
     by Python (the ALIGN_NUMBA=0 path), at the turning point with lever arm and alpha."""
-    from align import _kernels
+    import compiled
 
-    if not _kernels.ENABLED:
+    if not compiled.ENABLED:
         pytest.skip("numba switched off: only the interpreted code exists")
     nav, dr = _initial(OPERATING_POINTS["turning"])
     C_b_m = rotation_matrix_from_rotvec(ALPHA_TRUE)

@@ -80,11 +80,11 @@ def test_gating_rejects_10_sigma_outlier() -> None:
 
 
 def test_compiled_kernels_match_the_numpy_reference() -> None:
-    """align._kernels (numba loops) against discretize + Phi P Phi^T + Qd and correct."""
-    from align import _kernels
+    """The compiled backend (numba loops) against discretize + Phi P Phi^T + Qd and correct."""
+    from align import kalman
     from align.error_model import discretize
 
-    if not _kernels.ENABLED:
+    if not kalman.COMPILED:
         pytest.skip("numba switched off")
     rng = np.random.default_rng(7)
     n = 25
@@ -97,7 +97,7 @@ def test_compiled_kernels_match_the_numpy_reference() -> None:
     Phi, Qd = discretize(F, GQGt, 0.1)
     ref = Phi @ P @ Phi.T + Qd
     P1 = P.copy()
-    _kernels.predict_covariance(P1, F, GQGt, 0.1, work)
+    kalman.predict_covariance(P1, F, GQGt, 0.1, work)
     # only summation order differs: a few ulp of the largest element
     scale = np.max(np.abs(ref))
     np.testing.assert_allclose(P1, ref, rtol=0, atol=1e-14 * scale)
@@ -108,21 +108,58 @@ def test_compiled_kernels_match_the_numpy_reference() -> None:
         R = np.eye(m) * 0.3
         res = correct(x, P, z, H, R, gate=1e9)
         x1, P2 = x.copy(), P.copy()
-        nis, status = _kernels.joseph_correct(x1, P2, z, H, R, 1e9, work)
+        nis, status = kalman.joseph_correct(x1, P2, z, H, R, 1e9, work)
         assert status == 0
         assert nis == pytest.approx(res.nis, rel=1e-12)
         np.testing.assert_allclose(x1, res.x, rtol=0, atol=1e-12 * np.max(np.abs(res.x)))
         np.testing.assert_allclose(P2, res.P, rtol=0, atol=1e-12 * np.max(np.abs(res.P)))
         # a gate below the NIS rejects and leaves x, P untouched
         x2, P3 = x.copy(), P.copy()
-        assert _kernels.joseph_correct(x2, P3, z, H, R, 0.5 * res.nis, work)[1] == 1
+        assert kalman.joseph_correct(x2, P3, z, H, R, 0.5 * res.nis, work)[1] == 1
         assert np.array_equal(x2, x) and np.array_equal(P3, P)
     # G diag(q) G^T of the sparse-G kernel against numpy (sums of at most 8 products)
     q = rng.random(8)
     out = np.empty((n, n))
-    _kernels.noise_covariance(G, q, out)
+    kalman.noise_covariance(G, q, out)
     ref_q = G @ np.diag(q) @ G.T
     np.testing.assert_allclose(out, ref_q, rtol=0, atol=1e-14 * np.max(np.abs(ref_q)))
     # an indefinite innovation covariance is reported, not used
     bad = -np.eye(1) * 1e6
-    assert _kernels.joseph_correct(x.copy(), P.copy(), z[:1], H[:1], bad, -1.0, work)[1] == 2
+    assert kalman.joseph_correct(x.copy(), P.copy(), z[:1], H[:1], bad, -1.0, work)[1] == 2
+
+
+@pytest.mark.parametrize("backend", [True, False])
+def test_one_interface_both_backends(backend: bool, monkeypatch) -> None:
+    """covariance_predict / joseph_update pick the backend inside: the same results (to
+    summation order) whichever is selected, and the same status codes."""
+    from align import kalman
+    from align.error_model import discretize
+
+    if backend and not kalman.COMPILED:
+        pytest.skip("numba switched off")
+    monkeypatch.setattr(kalman, "COMPILED", backend)
+    rng = np.random.default_rng(11)
+    n = 25
+    A = rng.normal(size=(n, n))
+    P = A @ A.T + np.eye(n)
+    F = rng.normal(size=(n, n)) * (rng.random((n, n)) < 0.2) * 1e-2
+    G = rng.normal(size=(n, 8)) * (rng.random((n, 8)) < 0.3)
+    q = rng.random(8)
+    work, GQGt = np.zeros((4, n, n)), np.zeros((n, n))
+    Phi, Qd = discretize(F, G @ np.diag(q) @ G.T, 0.1)
+    ref = Phi @ P @ Phi.T + Qd
+    P1 = kalman.covariance_predict(P.copy(), F, G, q, 0.1, work, GQGt)
+    np.testing.assert_allclose(P1, ref, rtol=0, atol=1e-14 * np.max(np.abs(ref)))
+    x = rng.normal(size=n)
+    H = rng.normal(size=(2, n))
+    z = rng.normal(size=2)
+    R = np.eye(2) * 0.3
+    res = correct(x, P1, z, H, R, gate=1e9)
+    x2, P2, nis, status = kalman.joseph_update(x.copy(), P1.copy(), z, H, R, 1e9, work)
+    assert status == 0 and nis == pytest.approx(res.nis, rel=1e-12)
+    np.testing.assert_allclose(x2, res.x, rtol=0, atol=1e-12 * np.max(np.abs(res.x)))
+    np.testing.assert_allclose(P2, res.P, rtol=0, atol=1e-12 * np.max(np.abs(res.P)))
+    x3, P3, _, status = kalman.joseph_update(x.copy(), P1.copy(), z, H, R, 0.5 * res.nis, work)
+    assert status == 1 and np.array_equal(x3, x) and np.array_equal(P3, P1)
+    assert kalman.joseph_update(x.copy(), P1.copy(), z[:1], H[:1], -np.eye(1) * 1e6, None,
+                                work)[3] == 2
