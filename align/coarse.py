@@ -130,3 +130,44 @@ def static_coarse_accuracy(
     drift = (gyro_drift_sigma_deg_per_h + gyro_arw_deg_per_sqrt_h * 60.0
              / math.sqrt(duration_s)) * DEG / 3600.0
     return level, drift / (OMEGA_IE * math.cos(lat))
+
+
+REST_MAX_SPEED_MPS = 0.3  # 1 s mean speed reading above this: the car moves (radar noise
+# of 0.1 m/s at 50 Hz averages to 0.014 m/s over a second)
+REST_MAX_RATE = math.radians(0.5)  # rad/s, 1 s mean body rate: 100 times the Earth rate
+REST_MAX_FORCE_CHANGE = 0.2  # m/s^2 between 1 s means of the specific force: accelerating
+
+
+def motion_at_rest(samples: Sequence[ImuSample], speeds: Sequence[tuple[float, float]]) -> str | None:
+    """Why the period of ``samples`` (and speed readings ``(t, m/s)``) is not at rest, or
+    None. The static coarse alignment takes gravity and the Earth rate from the means; a
+    car that turns or accelerates meanwhile tilts and turns them, silently."""
+    if speeds:
+        ts, vs = np.array(speeds, dtype=float).T
+        for second in np.unique(np.floor(ts)):
+            v = float(np.mean(vs[np.floor(ts) == second]))
+            if abs(v) > REST_MAX_SPEED_MPS:
+                return (f"mean speed {v:.2f} m/s in the second from t = {second:.0f} s (at "
+                        f"rest: below {REST_MAX_SPEED_MPS} m/s)")
+    if len(samples) < 2:
+        return None
+    t = np.array([s.t for s in samples])
+    dtheta = np.array([s.dtheta_b for s in samples])
+    dv = np.array([s.dv_b for s in samples])
+    edges = np.arange(t[0], t[-1] + 1e-9, 1.0)
+    f_means = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = (t > lo) & (t <= hi)
+        if sel.sum() < 2:
+            continue
+        rate = np.linalg.norm(dtheta[sel].sum(axis=0)) / (hi - lo)
+        if rate > REST_MAX_RATE:
+            return (f"body rate {math.degrees(rate):.2f} deg/s around t = {hi:.1f} s (at rest: "
+                    f"below {math.degrees(REST_MAX_RATE):.1f} deg/s)")
+        f_means.append(dv[sel].sum(axis=0) / (hi - lo))
+    if len(f_means) >= 2:
+        change = float(np.max(np.linalg.norm(np.array(f_means) - f_means[0], axis=1)))
+        if change > REST_MAX_FORCE_CHANGE:
+            return (f"specific force changed by {change:.2f} m/s^2 (at rest: below "
+                    f"{REST_MAX_FORCE_CHANGE} m/s^2)")
+    return None

@@ -29,6 +29,7 @@ numpy only: ``align`` knows nothing of the simulator.
 from __future__ import annotations
 
 import json
+import math
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -46,11 +47,13 @@ FORMAT_VERSION = 1
 IMU_COLUMNS = ("t", "dtheta_x", "dtheta_y", "dtheta_z", "dv_x", "dv_y", "dv_z")
 SPEED_COLUMNS = ("t", "speed")
 BARO_COLUMNS = ("t", "height")
-TRUTH_COLUMNS = (
-    "t", "lat", "lon", "h", "v_e", "v_n", "v_u", "q_w", "q_x", "q_y", "q_z",
+TRUTH_REQUIRED = ("t", "lat", "lon", "h", "v_e", "v_n", "v_u", "q_w", "q_x", "q_y", "q_z")
+TRUTH_OPTIONAL = (
     "side_slip_deg", "airborne",
     "slip_ratio_fl", "slip_ratio_fr", "slip_ratio_rl", "slip_ratio_rr",
 )
+TRUTH_COLUMNS = TRUTH_REQUIRED + TRUTH_OPTIONAL
+"""``truth.csv``: a navigation log's columns, then the simulator's (NaN when absent)."""
 STREAMS = {
     "imu": IMU_COLUMNS,
     "radar": SPEED_COLUMNS,
@@ -275,7 +278,8 @@ class LogWriter:
     ) -> None:
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
-        (self.directory / "log.json").write_text(json.dumps(metadata, indent=2) + "\n")
+        (self.directory / "log.json").write_text(
+            json.dumps(metadata, indent=2, allow_nan=False) + "\n")
         self._w = {
             k: CsvStreamWriter(self.directory / f"{k}.csv", cols, flush_interval_s)
             for k, cols in STREAMS.items()
@@ -362,23 +366,29 @@ def _scan_for_error(path: Path, n_cols: int) -> None:
 
 
 def read_csv(
-    path: str | Path, columns: Sequence[str], issues: list[LogIssue] | None = None
+    path: str | Path,
+    columns: Sequence[str],
+    issues: list[LogIssue] | None = None,
+    optional: Sequence[str] = (),
 ) -> np.ndarray:
-    """Read a log CSV with the given header; returns a (rows, len(columns)) float array.
+    """Read a log CSV; returns a (rows, len(columns)) float array in the order of
+    ``columns``.
 
-    Raises :class:`LogFormatError` (file, line, column) for a wrong header or a field
-    that is not a number. An unterminated last line (a writer killed mid-row) is
-    dropped and reported in ``issues`` as "truncated".
+    The header must name every column of ``columns`` that is not in ``optional``; it may
+    order them freely and carry more (ignored). A missing optional column reads as NaN.
+    Raises :class:`LogFormatError` (file, line, column) for a missing column, a field that
+    is not a number, or a path that is not a readable text file. An unterminated last
+    line (a writer killed mid-row) is dropped and reported in ``issues`` as "truncated".
     """
     path = Path(path)
     columns = tuple(columns)
-    with open(path, encoding="ascii", errors="replace") as f:
-        header = f.readline()
-        text = f.read()
-    got = tuple(c.strip() for c in header.rstrip("\r\n").split(","))
-    if got != columns:
+    header, text = _read_text(path)
+    got = [c.strip() for c in header.rstrip("\r\n").split(",")]
+    missing = [c for c in columns if c not in got and c not in optional]
+    if missing:
         raise LogFormatError(
-            f"{path}: line 1: header {','.join(got)!r}, expected {','.join(columns)!r}"
+            f"{path}: line 1: header {','.join(got)!r} lacks column(s) {', '.join(missing)} "
+            f"(expected {','.join(columns)})"
         )
     if text and not text.endswith("\n"):
         # a writer killed mid-row leaves an unterminated last line: drop it
@@ -394,27 +404,54 @@ def read_csv(
     try:
         data = np.loadtxt(text.splitlines(), delimiter=",", dtype=float, ndmin=2)
     except ValueError:
-        _scan_for_error(path, len(columns))
+        _scan_for_error(path, len(got))
         raise  # unreachable: _scan_for_error always raises
-    if data.shape[1] != len(columns):
-        _scan_for_error(path, len(columns))
-    return data
+    if data.shape[1] != len(got):
+        _scan_for_error(path, len(got))
+    out = np.full((data.shape[0], len(columns)), np.nan)
+    for j, c in enumerate(columns):
+        if c in got:
+            out[:, j] = data[:, got.index(c)]
+    return out
+
+
+def _read_text(path: Path) -> tuple[str, str]:
+    """(header line, rest) of a text file, or a LogFormatError saying why not."""
+    if path.is_dir():
+        raise LogFormatError(f"{path}: a folder, expected a CSV file")
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise LogFormatError(f"{path}: cannot read it ({err.strerror})") from None
+    if b"\0" in raw[:4096]:
+        raise LogFormatError(f"{path}: binary data (NUL bytes), expected CSV text")
+    try:
+        content = raw.decode("ascii")
+    except UnicodeDecodeError as err:
+        line = raw[: err.start].count(b"\n") + 1
+        raise LogFormatError(f"{path}: line {line}: byte {err.start} is not ASCII text") from None
+    if not content.strip():
+        raise LogFormatError(f"{path}: empty file, expected a header line")
+    header, _, rest = content.partition("\n")
+    return header, rest
 
 
 def clean_series(
-    data: np.ndarray, file: str, rate_hz: float | None, issues: list[LogIssue]
+    data: np.ndarray, file: str, rate_hz: float | None, issues: list[LogIssue],
+    n_required: int | None = None,
 ) -> np.ndarray:
     """Drop NaN / non-finite rows and rows whose time does not increase; report gaps.
 
     ``data``: (rows, cols) with the time in column 0; ``rate_hz``: nominal rate, gaps are
     intervals longer than 1.5 nominal periods (or 1.5 median intervals when None).
-    Line numbers in the issues count the header as line 1.
+    Only the first ``n_required`` columns must be finite (all when None). Line numbers in
+    the issues count the header as line 1.
     """
     if data.shape[0] == 0:
         return data
-    finite = np.isfinite(data).all(axis=1)
+    finite = np.isfinite(data[:, :n_required]).all(axis=1)
     for i in np.flatnonzero(~finite)[:50]:
-        cols = [int(j) + 1 for j in np.flatnonzero(~np.isfinite(data[i]))]  # 1-based
+        cols = [int(j) + 1 for j in np.flatnonzero(~np.isfinite(data[i, :n_required]))]
         issues.append(LogIssue(file, int(i) + 2, "nan", f"non-finite value in column(s) {cols}"))
     n_bad = int((~finite).sum())
     if n_bad > 50:
@@ -458,31 +495,28 @@ def read_sensor_log(
 
     messages : all sensor messages merged in time order (at equal times IMU first, then
                radar, odometer, baro); ``SpeedSample.source`` says radar or odometer
-    metadata : the ``log.json`` dict plus ``metadata["issues"]``, a list of
-               :class:`LogIssue` (NaN rows, out-of-order or duplicate times, gaps,
-               missing files)
-    truth    : ``{column: ndarray}`` from ``truth.csv`` (cleaned the same way), or None
+    metadata : the ``log.json`` dict (checked by :func:`check_metadata`; without a
+               ``log.json``, defaults: rates from the time stamps, the origin from the
+               first truth row) plus ``metadata["issues"]``, a list of :class:`LogIssue`
+               (NaN rows, out-of-order or duplicate times, gaps, missing files)
+    truth    : ``{column: ndarray}`` from ``truth.csv`` (cleaned the same way; the
+               navigation columns are required, the slip columns optional), or None
 
-    Raises :class:`LogFormatError` if ``log.json`` or ``imu.csv`` is missing or a file
-    is malformed.
+    Raises :class:`LogFormatError`, naming the file and the line or field, if the folder
+    or ``imu.csv`` is missing, ``log.json`` is not valid or a file is malformed.
     """
     d = Path(directory)
-    meta_path = d / "log.json"
-    if not meta_path.exists():
-        raise LogFormatError(f"{meta_path}: missing (not a sensor log folder?)")
-    try:
-        meta: LogMetadata = json.loads(meta_path.read_text())
-    except json.JSONDecodeError as err:
-        raise LogFormatError(f"{meta_path}: line {err.lineno}, column {err.colno}: {err.msg}") from None
-    if meta.get("format") != FORMAT_NAME:
-        raise LogFormatError(f"{meta_path}: format {meta.get('format')!r}, expected {FORMAT_NAME!r}")
-    if int(meta.get("format_version", -1)) > FORMAT_VERSION:
-        raise LogFormatError(
-            f"{meta_path}: format_version {meta.get('format_version')} is newer than "
-            f"this reader ({FORMAT_VERSION})"
-        )
+    if not d.is_dir():
+        raise LogFormatError(f"{d}: not a folder (a sensor log is a folder of CSV files)")
     issues: list[LogIssue] = []
-    sensors = meta.get("sensors", {})
+    meta_path = d / "log.json"
+    if meta_path.exists():
+        meta = check_metadata(_load_json(meta_path), meta_path)
+    else:
+        issues.append(LogIssue("log.json", 0, "missing_file",
+                               "no metadata: rates from the time stamps, filter defaults"))
+        meta = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "sensors": {}}
+    sensors = meta["sensors"]
     arrays: dict[str, np.ndarray] = {}
     for kind, cols in STREAMS.items():
         path = d / f"{kind}.csv"
@@ -493,17 +527,40 @@ def read_sensor_log(
             continue
         rate = sensors.get(kind, {}).get("rate_hz")
         arrays[kind] = clean_series(read_csv(path, cols, issues), path.name, rate, issues)
+        if arrays[kind].shape[0] == 0:
+            issues.append(LogIssue(path.name, 0, "empty", "no usable rows"))
+    if arrays["imu"].shape[0] < 2:
+        raise LogFormatError(f"{d / 'imu.csv'}: {arrays['imu'].shape[0]} usable rows; a log "
+                             "needs IMU data")
+    for kind, a in arrays.items():
+        if kind in sensors or a.shape[0] < 2:
+            continue
+        sensors[kind] = {"rate_hz": float(1.0 / np.median(np.diff(a[:, 0])))}
+    messages = _merged_messages(arrays)
+    truth = None
+    tpath = d / "truth.csv"
+    if tpath.exists():
+        imu_rate = sensors.get("imu", {}).get("rate_hz")
+        t_arr = clean_series(read_csv(tpath, TRUTH_COLUMNS, issues, optional=TRUTH_OPTIONAL),
+                             tpath.name, imu_rate, issues, n_required=len(TRUTH_REQUIRED))
+        truth = {c: t_arr[:, j].copy() for j, c in enumerate(TRUTH_COLUMNS)}
+        if "origin" not in meta and t_arr.shape[0]:
+            lat, lon, h = (float(t_arr[0, j]) for j in (1, 2, 3))
+            meta["origin"] = {"lat_deg": math.degrees(lat), "lon_deg": math.degrees(lon),
+                              "h_m": h}
+    meta["issues"] = issues
+    return messages, meta, truth
 
-    # merge: sort by (t, kind order), stable
+
+def _merged_messages(arrays: dict[str, np.ndarray]) -> list[ImuSample | SpeedSample | BaroSample]:
+    """All streams' rows as messages, sorted by (t, stream order), stable."""
     ts, kinds, rows = [], [], []
     for kind, a in arrays.items():
         ts.append(a[:, 0])
         kinds.append(np.full(a.shape[0], _KIND_ORDER[kind]))
         rows.append(np.arange(a.shape[0]))
-    t_all = np.concatenate(ts) if ts else np.empty(0)
-    k_all = np.concatenate(kinds) if kinds else np.empty(0, int)
-    r_all = np.concatenate(rows) if rows else np.empty(0, int)
-    order = np.lexsort((k_all, t_all))
+    order = np.lexsort((np.concatenate(kinds), np.concatenate(ts)))
+    k_all, r_all = np.concatenate(kinds), np.concatenate(rows)
     names = {v: k for k, v in _KIND_ORDER.items()}
     lists = {k: a.tolist() for k, a in arrays.items()}
     imu_a = arrays["imu"]
@@ -518,15 +575,102 @@ def read_sensor_log(
             messages.append(BaroSample(row[0], row[1]))
         else:
             messages.append(SpeedSample(row[0], row[1], kind))
+    return messages
 
-    truth = None
-    tpath = d / "truth.csv"
-    if tpath.exists():
-        imu_rate = sensors.get("imu", {}).get("rate_hz")
-        t_arr = clean_series(read_csv(tpath, TRUTH_COLUMNS, issues), tpath.name, imu_rate, issues)
-        truth = {c: t_arr[:, j].copy() for j, c in enumerate(TRUTH_COLUMNS)}
-    meta["issues"] = issues
-    return messages, meta, truth
+
+def _load_json(path: Path) -> Any:
+    def no_constant(name: str) -> None:
+        raise LogFormatError(f"{path}: {name} is not a JSON number (write null, or a finite "
+                             "number)")
+
+    if path.is_dir():
+        raise LogFormatError(f"{path}: a folder, expected a JSON file")
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"), parse_constant=no_constant)
+    except UnicodeDecodeError as err:
+        raise LogFormatError(f"{path}: byte {err.start} is not UTF-8 text; expected JSON") from None
+    except json.JSONDecodeError as err:
+        raise LogFormatError(f"{path}: line {err.lineno}, column {err.colno}: {err.msg}") from None
+    except OSError as err:
+        raise LogFormatError(f"{path}: cannot read it ({err.strerror})") from None
+
+
+def _number(value: Any, where: str, lo: float = -math.inf, hi: float = math.inf,
+            lo_open: bool = False) -> float:
+    """``value`` as a float if it is a finite number in [lo, hi] ((lo, hi] if ``lo_open``)."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if ok and (value > lo or (value == lo and not lo_open)) and value <= hi:
+        return float(value)
+    limits = [f"{'>' if lo_open else '>='} {lo:g}"] if math.isfinite(lo) else []
+    limits += [f"<= {hi:g}"] if math.isfinite(hi) else []
+    allowed = " ".join(["a finite number", " and ".join(limits)]).strip()
+    raise LogFormatError(f"{where} = {value!r}: expected {allowed}")
+
+
+def _vector(value: Any, where: str, n: int) -> list[float]:
+    if not isinstance(value, list) or len(value) != n:
+        raise LogFormatError(f"{where} = {value!r}: expected a list of {n} finite numbers")
+    return [_number(v, f"{where}[{i}]") for i, v in enumerate(value)]
+
+
+def check_metadata(meta: Any, path: Path | str = "log.json") -> LogMetadata:
+    """``meta`` checked against the ``log.json`` schema (:class:`LogMetadata`): the format,
+    sensor rates (> 0 Hz) and lever arms (3 finite numbers, m), the origin (latitude within
+    +-89 deg), the initial navigation state (finite; a 3x3 attitude matrix) and the coarse
+    period (> 0 s); filter settings must be finite where they are numbers. Raises
+    :class:`LogFormatError` naming the field and what is allowed."""
+    if not isinstance(meta, dict):
+        raise LogFormatError(f"{path}: expected a JSON object, got {type(meta).__name__}")
+    if meta.get("format") != FORMAT_NAME:
+        raise LogFormatError(f"{path}: format {meta.get('format')!r}, expected {FORMAT_NAME!r}")
+    version = meta.get("format_version", -1)
+    if not isinstance(version, int) or version > FORMAT_VERSION:
+        raise LogFormatError(f"{path}: format_version {version!r}: this reader knows "
+                             f"versions up to {FORMAT_VERSION}")
+    sensors = meta.setdefault("sensors", {})
+    if not isinstance(sensors, dict):
+        raise LogFormatError(f"{path}: sensors = {sensors!r}: expected an object")
+    for name, info in sensors.items():
+        where = f"{path}: sensors.{name}"
+        if not isinstance(info, dict):
+            raise LogFormatError(f"{where} = {info!r}: expected an object")
+        if "rate_hz" in info:
+            _number(info["rate_hz"], f"{where}.rate_hz", 0.0, 1e5, lo_open=True)
+        if "lever_arm_m" in info:
+            _vector(info["lever_arm_m"], f"{where}.lever_arm_m", 3)
+    if "origin" in meta:
+        o = meta["origin"]
+        if not isinstance(o, dict):
+            raise LogFormatError(f"{path}: origin = {o!r}: expected an object")
+        _number(o.get("lat_deg"), f"{path}: origin.lat_deg", -89.0, 89.0)
+        _number(o.get("lon_deg"), f"{path}: origin.lon_deg", -180.0, 360.0)
+        _number(o.get("h_m"), f"{path}: origin.h_m", -1000.0, 20000.0)
+    if "initial_nav" in meta:
+        nav = meta["initial_nav"]
+        where = f"{path}: initial_nav"
+        if not isinstance(nav, dict):
+            raise LogFormatError(f"{where} = {nav!r}: expected an object")
+        for key in ("t", "lat", "lon", "h"):
+            _number(nav.get(key), f"{where}.{key}")
+        _vector(nav.get("v_n"), f"{where}.v_n", 3)
+        C = nav.get("C_b_n")
+        if not isinstance(C, list) or len(C) != 3:
+            raise LogFormatError(f"{where}.C_b_n = {C!r}: expected 3 rows of 3 numbers")
+        rows = [_vector(r, f"{where}.C_b_n[{i}]", 3) for i, r in enumerate(C)]
+        if not np.allclose(np.array(rows) @ np.array(rows).T, np.eye(3), atol=1e-6):
+            raise LogFormatError(f"{where}.C_b_n: not a rotation matrix (C C^T != I)")
+    if "coarse_s" in meta:
+        _number(meta["coarse_s"], f"{path}: coarse_s", 0.0, 3600.0, lo_open=True)
+    settings = meta.get("aligner_config", {})
+    if not isinstance(settings, dict):
+        raise LogFormatError(f"{path}: aligner_config = {settings!r}: expected an object")
+    for key, value in settings.items():
+        values = value if isinstance(value, list) else [value]
+        for v in values:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise LogFormatError(f"{path}: aligner_config.{key} = {v!r}: expected a "
+                                     "finite number")
+    return meta
 
 
 def nav_to_dict(nav: NavState) -> NavInfo:

@@ -2,14 +2,18 @@
 
 Heavy modules (the runner, PyBullet, rerun, matplotlib) are imported inside the
 subcommands, so ``vehiclesim list`` and ``--help`` answer at once.
-Exit status: 0 success, 1 a run failed, 2 bad arguments or a malformed scenario,
-130 interrupted (Ctrl-C; the recording written so far stays readable).
+Exit status: 0 success; 1 a run failed (no honest result: its summary says
+"status": "failed" and why); 2 bad input (arguments, a malformed scenario or sensor log, an
+output folder it must not write into), one line naming the file and field, no traceback;
+130 interrupted by Ctrl-C, 143 by SIGTERM (the recording written so far stays readable).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
+import signal
 import sys
 import textwrap
 import time
@@ -151,12 +155,30 @@ def format_results(summary: Mapping[str, Any]) -> str:
         ),
     ]
     rej = summary.get("rejected_updates") or {}
+    kinds = summary.get("sensor_fault_kinds") or {}
     tail = [
         "rejected updates: "
         + (", ".join(f"{k} {v}" for k, v in rej.items()) if rej else "none")
         + f"; sensor faults: {summary.get('sensor_faults', 0)}"
+        + (f" ({', '.join(f'{k} {v}' for k, v in sorted(kinds.items()))})" if kinds else "")
     ]
+    defects = log_defects(summary.get("log_issues") or [])
+    if defects:
+        tail.append("log defects survived: " + "; ".join(defects))
     return "\n".join(head + [""] + lines + [""] + tail)
+
+
+def log_defects(issues: Sequence[str]) -> list[str]:
+    """``file:line: kind: detail`` issue lines counted by file and kind, e.g.
+    ``imu.csv: nan 3, gap 1``."""
+    counts: dict[str, dict[str, int]] = {}
+    for issue in issues:
+        where, _, rest = issue.partition(": ")
+        kind = rest.partition(":")[0]
+        per_file = counts.setdefault(where.split(":")[0], {})
+        per_file[kind] = per_file.get(kind, 0) + 1
+    return [f"{f}: " + ", ".join(f"{k} {n}" for k, n in kinds.items())
+            for f, kinds in counts.items()]
 
 
 # --- argument parsing ---------------------------------------------------------------
@@ -375,6 +397,22 @@ def cmd_report(args: argparse.Namespace) -> int:
 COMMANDS = {"run": cmd_run, "align": cmd_align, "list": cmd_list, "report": cmd_report}
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C: the sinks close, the recording stays readable."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated
+
+
+def _bad_input_errors() -> tuple[type[Exception], ...]:
+    from align.logs import LogFormatError
+    from vehiclesim.output.folder import OutputFolderError
+    from vehiclesim.pipeline.session import CoarseAlignmentError
+
+    return (ScenarioError, UsageError, LogFormatError, OutputFolderError, CoarseAlignmentError)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -382,17 +420,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # argparse: --help (0) or a usage error (2, message printed)
         return int(exc.code or 0)
     t0 = time.monotonic()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        return _run_command(args, t0)
+    except BrokenPipeError:
+        # the reader (head, less) went away: end quietly, as Unix tools do
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run_command(args: argparse.Namespace, t0: float) -> int:
+    from vehiclesim.pipeline.run import RunFailed
+
     try:
         return COMMANDS[args.command](args)
-    except (ScenarioError, UsageError) as err:
+    except _bad_input_errors() as err:
         print(f"vehiclesim {args.command}: error: {err}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(
-            f"\nvehiclesim {args.command}: interrupted after {time.monotonic() - t0:.1f} s",
-            file=sys.stderr,
-        )
-        return 130
+    except RunFailed as err:
+        print(f"vehiclesim {args.command}: the run failed: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt as err:
+        how = "terminated" if isinstance(err, Terminated) else "interrupted"
+        print(f"\nvehiclesim {args.command}: {how} after {time.monotonic() - t0:.1f} s",
+              file=sys.stderr)
+        return 143 if isinstance(err, Terminated) else 130
 
 
 if __name__ == "__main__":

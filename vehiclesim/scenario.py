@@ -28,7 +28,9 @@ class ScenarioError(ValueError):
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # allow_inf_nan=False: a NaN or inf anywhere (TOML has both) is an error naming the
+    # field, also where the field has no range of its own
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Origin(_Model):
@@ -283,8 +285,15 @@ def resolve_scenario_path(name_or_path: str | Path) -> Path:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a scenario by name (``assets/scenarios/NAME.toml``) or path."""
     path = resolve_scenario_path(name_or_path)
+    if path.is_dir():
+        raise ScenarioError(f"invalid scenario {path}: a folder, expected a .toml file")
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as err:
+        raise ScenarioError(f"invalid scenario {path}: not a text file (byte {err.start} is "
+                            "not UTF-8); expected TOML") from None
+    except OSError as err:
+        raise ScenarioError(f"invalid scenario {path}: cannot read it ({err.strerror})") from None
     except tomllib.TOMLDecodeError as err:
         raise ScenarioError(f"invalid scenario {path}: not valid TOML: {err}") from None
     return parse_scenario(data, str(path))

@@ -125,7 +125,9 @@ class SummarySink:
             gyro_drift_radps=(est.eps, est.eps_sigma, None if tv is None else tv.eps),
             accel_bias_mps2=(est.nabla, est.nabla_sigma, None if tv is None else tv.nabla),
             error_history=history,
-            extra={"sensor_fault_kinds": dict(result.faults), **self._extra},
+            extra={"status": "failed" if result.failures else "ok",
+                   "failures": list(result.failures),
+                   "sensor_fault_kinds": dict(result.faults), **self._extra},
         )
         write_json_atomic(self.path, self.summary)
 

@@ -67,6 +67,8 @@ class RunSummary(TypedDict, total=False):
     misalignment_steady_state_std_arcmin: Axes
     steady_state_window_s: float
     misalignment_within_3sigma_fraction: Axes
+    status: str  # "ok", or "failed" with the reasons in failures
+    failures: list[str]
     ideal_sensors: bool
     source: str
     log_issues: list[str]

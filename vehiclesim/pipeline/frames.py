@@ -82,13 +82,15 @@ class Estimate:
 @dataclass(frozen=True, slots=True)
 class RunResult:
     """How a run ended: the final filter state, the last scored error and truth of the
-    scale factor, the faults the filter counted, and the simulated end time."""
+    scale factor, the faults the filter counted, the simulated end time, and what makes
+    the result unusable (``failures``: empty for an honest result)."""
 
     t_end: float
     final: AlignerEstimate
     error: np.ndarray | None
     dk_true: float | None
     faults: dict[str, int]
+    failures: tuple[str, ...] = ()
 
 
 class Sink(Protocol):

@@ -22,10 +22,18 @@ import numpy as np
 
 from align.aligner import AlignerConfig
 from align.coarse import given_coarse_alignment
-from align.logs import LogMetadata, make_metadata, nav_from_dict, nav_to_dict, read_sensor_log
-from align.messages import ImuSample
+from align.logs import (
+    LogFormatError,
+    LogMetadata,
+    make_metadata,
+    nav_from_dict,
+    nav_to_dict,
+    read_sensor_log,
+)
+from align.messages import SpeedSample
 from align.strapdown import NavState
 from align.units import DEG
+from vehiclesim.output.folder import prepare_run_folder
 from vehiclesim.output.sinks import (
     AlignmentTableSink,
     ProgressFn,
@@ -51,6 +59,16 @@ from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.suite import SensorSuite
 from vehiclesim.truth.builder import TruthLog
 from vehiclesim.truth.types import ChassisState
+
+
+class RunFailed(RuntimeError):
+    """A run that ended without an honest result; ``summary.json`` says ``"status":
+    "failed"`` and lists the failures, which this message repeats."""
+
+
+def _raise_if_failed(result: RunResult) -> None:
+    if result.failures:
+        raise RunFailed("; ".join(result.failures))
 
 
 def drive(frames: Iterable[Frame], start: Start, config: AlignerConfig, imu_rate_hz: float,
@@ -145,8 +163,7 @@ def run_scenario(
     replayed through fresh sensors (this seed) and the aligner without PyBullet.
     """
     seed = scenario.seed if seed is None else int(seed)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_run_folder(out_dir, () if truth_replay is None else (truth_replay,))
     ss_physics, ss_sensors, ss_align = np.random.SeedSequence(seed).spawn(3)
     o = scenario.origin
     origin = (math.radians(o.lat_deg), math.radians(o.lon_deg), o.h_m)
@@ -176,11 +193,13 @@ def run_scenario(
             sinks.append(ProgressSink(progress, scenario.duration_s))
         sinks.append(summary)  # last: summary.json is written after every other file
         frames = sensed_frames(itertools.chain([first], steps), suite, origin)
-        drive(frames, start, config, scenario.sensors.imu.rate_hz, sinks, scenario.duration_s)
+        result = drive(frames, start, config, scenario.sensors.imu.rate_hz, sinks,
+                       scenario.duration_s)
     finally:
         source.close()
     if truth_log is not None:
         np.savez_compressed(out / "truth_physics.npz", **truth_log.as_dict())
+    _raise_if_failed(result)
     assert summary.summary is not None
     return summary.summary
 
@@ -213,18 +232,18 @@ def align_log(
     scores the result; without it the errors are null.
     """
     messages, meta, truth = read_sensor_log(logdir)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     config = config_from_log(meta, overrides or {})
-    if not any(isinstance(m, ImuSample) for m in messages):
-        raise ValueError(f"{logdir}: no IMU samples")
+    if not any(isinstance(m, SpeedSample) and m.source == config.aiding for m in messages):
+        raise RunFailed(f"{logdir}: no {config.aiding} speed samples ({config.aiding}.csv "
+                        "missing or empty): the aiding stream never arrived")
+    out = prepare_run_folder(out_dir, (logdir,))
     origin_d = meta.get("origin") or {}
     if "initial_nav" in meta:
         nav0 = nav_from_dict(meta["initial_nav"])
         start: Start = KnownStart(nav0)
         origin = (nav0.lat, nav0.lon, nav0.h)
     elif not origin_d:
-        raise ValueError(f"{logdir}/log.json: needs 'initial_nav' or 'origin' (lat_deg, "
+        raise LogFormatError(f"{logdir}/log.json: needs 'initial_nav' or 'origin' (lat_deg, "
                          "lon_deg, h_m) to start the navigation")
     else:
         start = StaticStart(float(meta.get("coarse_s", 30.0)), math.radians(origin_d["lat_deg"]),
@@ -234,7 +253,7 @@ def align_log(
                   float(origin_d["h_m"]))
     issues = [str(x) for x in meta.get("issues", [])]
     name = str(meta.get("scenario", "log"))
-    imu_rate = float(meta["sensors"]["imu"]["rate_hz"])
+    imu_rate = float(meta["sensors"]["imu"]["rate_hz"])  # from the time stamps if not given
     summary = SummarySink(out, name, meta.get("seed"), config, None,
                           {"source": f"log {Path(logdir)}", "log_issues": issues[:100]})
     sinks: list[Sink] = [AlignmentTableSink(out, None)]
@@ -246,21 +265,24 @@ def align_log(
     if progress is not None:
         sinks.append(ProgressSink(progress, messages[-1].t if messages else 0.0))
     sinks.append(summary)
-    drive(log_frames(messages, truth, origin), start, config, imu_rate, sinks)
+    _raise_if_failed(drive(log_frames(messages, truth, origin), start, config, imu_rate, sinks))
     assert summary.summary is not None
     return summary.summary
 
 
 def config_from_log(meta: LogMetadata, overrides: dict[str, object]) -> AlignerConfig:
     """The filter model of a log: its ``aligner_config``, the lever arms of ``log.json``
-    for what it lacks, then the command line's ``overrides`` (``alignment.<field>``)."""
-    names = {f for f in AlignerConfig.__dataclass_fields__}
+    for what it lacks, then the command line's ``overrides`` (``alignment.<field>``).
+    Raises :class:`~align.logs.LogFormatError` naming a setting of the wrong kind."""
+    defaults = AlignerConfig()
+    names = set(AlignerConfig.__dataclass_fields__)
     given = {k: (tuple(v) if isinstance(v, list) else v)
              for k, v in (meta.get("aligner_config") or {}).items() if k in names}
     sensors = meta.get("sensors", {})
-    given.setdefault("r_imu_m", tuple(sensors.get("imu", {}).get("lever_arm_m", (0, 0, 0))))
-    given.setdefault("r_sensor_m",
-                     tuple(sensors.get("radar", {}).get("lever_arm_m", (0, 0, 0))))
+    if "lever_arm_m" in sensors.get("imu", {}):
+        given.setdefault("r_imu_m", tuple(sensors["imu"]["lever_arm_m"]))
+    if "lever_arm_m" in sensors.get("radar", {}):
+        given.setdefault("r_sensor_m", tuple(sensors["radar"]["lever_arm_m"]))
     for key, value in overrides.items():
         field = key.removeprefix("alignment.")
         if field not in names:
@@ -268,4 +290,35 @@ def config_from_log(meta: LogMetadata, overrides: dict[str, object]) -> AlignerC
         given[field] = value
     if overrides.get("alignment.aiding") == "odometer":
         given["r_sensor_m"] = (0.0, 0.0, 0.0)  # the odometer measures at the rear axle
+    for key, value in given.items():
+        _check_setting(key, value, getattr(defaults, key))
     return AlignerConfig(**given)
+
+
+def _check_setting(key: str, value: object, default: object) -> None:
+    """A log's filter setting must have the kind of its default: a bool, one of the aiding
+    names, a finite non-negative number, or a tuple of as many finite numbers."""
+    where = f"log.json: aligner_config.{key} = {value!r}"
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise LogFormatError(f"{where}: expected true or false")
+    elif isinstance(default, str):
+        if value not in ("radar", "odometer"):
+            raise LogFormatError(f"{where}: expected \"radar\" or \"odometer\"")
+    elif isinstance(default, tuple):
+        if not (isinstance(value, tuple) and len(value) == len(default)
+                and all(_finite(v) for v in value)):
+            raise LogFormatError(f"{where}: expected {len(default)} finite numbers")
+    elif key in _POSITIVE_SETTINGS:
+        if not (_finite(value) and float(value) > 0.0):  # type: ignore[arg-type]
+            raise LogFormatError(f"{where}: expected a finite number > 0")
+    elif not (_finite(value) and float(value) >= 0.0):  # type: ignore[arg-type]
+        raise LogFormatError(f"{where}: expected a finite number >= 0")
+
+
+_POSITIVE_SETTINGS = {"update_rate_hz", "speed_rate_hz", "scale_factor_tau", "speed_noise",
+                      "baro_noise", "max_speed", "max_speed_step", "gate_probability"}
+
+
+def _finite(v: object) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)

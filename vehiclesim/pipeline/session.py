@@ -10,12 +10,13 @@ an IMU step at the filter's output rate, scores it against the frame's truth.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from align.aligner import Aligner, AlignerConfig
-from align.coarse import static_coarse_alignment
+from align.aligner import Aligner, AlignerConfig, AlignerEstimate
+from align.coarse import motion_at_rest, static_coarse_alignment
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.rotations import rotvec_from_rotation_matrix
 from align.strapdown import NavState
@@ -38,21 +39,37 @@ class KnownStart:
         return self.nav, False
 
 
+class CoarseAlignmentError(ValueError):
+    """The data cannot give a coarse alignment (the car moved during the static period)."""
+
+
 @dataclass
 class StaticStart:
     """Static coarse alignment over ``duration_s`` of IMU samples at rest, at the given
-    position (rad, rad, m); the frame that completes the period is consumed by it."""
+    position (rad, rad, m); the frame that completes the period is consumed by it. Raises
+    :class:`CoarseAlignmentError` if the data show the car moving meanwhile."""
 
     duration_s: float
     lat: float
     lon: float
     h: float
     samples: list[ImuSample] = field(default_factory=list)
+    speeds: list[tuple[float, float]] = field(default_factory=list)
 
     def offer(self, frame: Frame) -> tuple[NavState | None, bool]:
-        self.samples.extend(m for m in frame.messages if isinstance(m, ImuSample))
+        for m in frame.messages:
+            if isinstance(m, ImuSample):
+                self.samples.append(m)
+            elif isinstance(m, SpeedSample) and math.isfinite(m.speed):
+                self.speeds.append((m.t, m.speed))
         if frame.t < self.duration_s - 1e-9:
             return None, True
+        problem = motion_at_rest(self.samples, self.speeds)
+        if problem is not None:
+            raise CoarseAlignmentError(
+                f"static coarse alignment over the first {self.duration_s:g} s needs the car "
+                f"at rest, but the data show it moving: {problem}. Give the initial "
+                "navigation state (log.json initial_nav) or a coarse period at standstill")
         return static_coarse_alignment(self.samples, self.lat, self.lon, self.h), True
 
 
@@ -67,6 +84,7 @@ class AlignmentSession:
         self.config = config
         self.imu_per_output = max(1, round(imu_rate_hz / config.update_rate_hz))
         self.n_imu = 0
+        self.n_aiding = 0  # speed samples of the configured aiding sensor passed on
         self._n_events = 0
         self._n_rejections = 0
         self._error: np.ndarray | None = None
@@ -85,6 +103,7 @@ class AlignmentSession:
             elif isinstance(msg, SpeedSample):
                 if msg.source == self.config.aiding:
                     a.on_speed(msg)
+                    self.n_aiding += 1
             elif isinstance(msg, BaroSample):
                 a.on_baro(msg)
         if not imu_step or self.n_imu % self.imu_per_output:
@@ -109,6 +128,16 @@ class AlignmentSession:
 
     def result(self, t_end: float) -> RunResult:
         """The run's end at ``t_end`` (s): final estimate, the last scored error and
-        scale-factor truth, the faults counted."""
-        return RunResult(t_end, self.aligner.estimate(), self._error, self._dk_true,
-                         dict(self.aligner.faults))
+        scale-factor truth, the faults counted, and the failures that make it unusable."""
+        final = self.aligner.estimate()
+        return RunResult(t_end, final, self._error, self._dk_true, dict(self.aligner.faults),
+                         self._failures(final))
+
+    def _failures(self, final: AlignerEstimate) -> tuple[str, ...]:
+        out = []
+        if not (np.isfinite(self.aligner.nav.C_b_n).all() and np.isfinite(final.phi_sigma).all()):
+            out.append("the navigation solution is not finite at the end")
+        if self.config.aiding and self.n_aiding == 0:
+            out.append(f"no {self.config.aiding} speed sample reached the filter: the aiding "
+                       "stream never arrived")
+        return tuple(out)
