@@ -462,6 +462,8 @@ class Terrain:
         self, xy: np.ndarray, s: np.ndarray, lat: np.ndarray, t: np.ndarray, kap: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """Height (k,) and gradient dz/dxy (k, 2) given the route coordinates."""
+        # numpy, not the scalar kernels: it also has the hills, and serves the large grids
+        # (ground tiles, meshes) and the general ray cast; the kernels are the per-step path.
         dz_ds = np.zeros_like(s)
         z = np.zeros_like(s)
         if self._g_val.size:
@@ -520,6 +522,8 @@ class Terrain:
         return normal_from_gradient(self.gradient(xy, s_hint))
 
     def _friction_sl(self, s: np.ndarray, lat: np.ndarray) -> np.ndarray:
+        # road_friction over arrays would round the patch blend differently: kept in numpy
+        # with _surface (the general path) so the grids stay bit for bit what they were.
         mu = np.full_like(s, self.cfg.mu)
         for p in self.cfg.patches:
             w = smooth_box(s, p.s_start_m, p.s_end_m, PATCH_RAMP_M) * smooth_box(
