@@ -45,7 +45,13 @@ from vehiclesim.output.summary import RunSummary
 from vehiclesim.output.table import TrueSensorValues
 from vehiclesim.pipeline.filter_config import aligner_config
 from vehiclesim.pipeline.frames import Frame, RunResult, Sink
-from vehiclesim.pipeline.session import AlignmentSession, KnownStart, Start, StaticStart
+from vehiclesim.pipeline.session import (
+    AlignmentSession,
+    CoarseAlignmentError,
+    KnownStart,
+    Start,
+    StaticStart,
+)
 from vehiclesim.pipeline.sources import (
     ChassisSource,
     PhysicsSource,
@@ -96,7 +102,11 @@ def drive(frames: Iterable[Frame], start: Start, config: AlignerConfig, imu_rate
             if t >= end_s - 1e-9:
                 break
         if session is None:
-            raise RuntimeError("the source produced no frame to start the alignment from")
+            raise CoarseAlignmentError(
+                f"the data end at t = {t:.2f} s, before the fine alignment could start"
+                + (f" (static coarse alignment over the first {start.duration_s:g} s; give "
+                   "the initial navigation state, log.json initial_nav, or a shorter coarse_s)"
+                   if isinstance(start, StaticStart) else ""))
         result = session.result(t)
     finally:
         for sink in sinks:
@@ -233,10 +243,10 @@ def align_log(
     """
     messages, meta, truth = read_sensor_log(logdir)
     config = config_from_log(meta, overrides or {})
+    out = prepare_run_folder(out_dir, (logdir,))  # a failed run leaves no older results
     if not any(isinstance(m, SpeedSample) and m.source == config.aiding for m in messages):
         raise RunFailed(f"{logdir}: no {config.aiding} speed samples ({config.aiding}.csv "
                         "missing or empty): the aiding stream never arrived")
-    out = prepare_run_folder(out_dir, (logdir,))
     origin_d = meta.get("origin") or {}
     if "initial_nav" in meta:
         nav0 = nav_from_dict(meta["initial_nav"])
