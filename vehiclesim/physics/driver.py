@@ -42,7 +42,7 @@ Compiled
     or plain Python with ``ALIGN_NUMBA=0``); :meth:`Driver.step` is one kernel call.
     The public functions below (``speed_control(..., gains)``, ``pulse_shape``, ...)
     call the same kernels. Gains and the driver's state are numpy structured records
-    whose dtypes are generated from the dataclasses (:func:`record_dtype`): a kernel
+    whose dtypes are generated from the dataclasses (``compiled.record_dtype``): a kernel
     reads ``g["kp"]`` (numba records, or numpy's when uncompiled); the profile, route
     curve and events are arrays (``SpeedProfile.array``, ``EventSchedule.tables``).
 """
@@ -51,11 +51,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from compiled import jit
+from compiled import jit, record_dtype
 from vehiclesim.physics.route import RoutePath, _yaw_kappa_exact, curvature_breakpoints, route_project
 from vehiclesim.scenario import DriverEvent, Route, Scenario, SpeedPoint
 from vehiclesim.truth.types import ChassisState
@@ -66,27 +66,21 @@ _TWO_PI = 2.0 * math.pi
 UNDERSTEER_DEFAULT_RAD_PER_MPS2 = 0.0021  # see gains_from_params
 
 
-def _frozen_array(obj: object, name: str, value: np.ndarray, dtype: object = float) -> None:
+def _frozen_array(obj: object, name: str, value: np.ndarray) -> None:
     """Set the derived kernel array of a frozen dataclass (read-only: it mirrors the
     fields it was built from)."""
-    value = np.ascontiguousarray(value, dtype=dtype)
+    value = np.ascontiguousarray(value, dtype=float)
     value.flags.writeable = False
     object.__setattr__(obj, name, value)
 
 
-def record_dtype(cls: type) -> np.dtype:
-    """Structured dtype with one float64 field per init field of the dataclass cls, in
-    field order: the kernels' view of its instances (``rec["kp"]``)."""
-    return np.dtype([(f.name, np.float64) for f in fields(cls) if f.init])
-
-
-def _frozen_record(obj: object) -> None:
-    """Set ``obj.record``: a read-only 1-element structured array of obj's init fields
-    (dtype :func:`record_dtype`); kernels take ``record[0]``."""
+def _record(obj: object) -> np.ndarray:
+    """A read-only 1-element structured array of the fields of the dataclass obj (dtype
+    ``compiled.record_dtype``); kernels take ``record[0]`` and read ``g["kp"]``."""
     dt = record_dtype(type(obj))
     rec = np.array([tuple(getattr(obj, n) for n in dt.names)], dtype=dt)
     rec.flags.writeable = False
-    object.__setattr__(obj, "record", rec)
+    return rec
 
 
 # -- speed profile ----------------------------------------------------------------------
@@ -244,10 +238,11 @@ class SpeedGains:
     tc_slip_start: float = 0.08
     tc_slip_band: float = 0.12
     hold_brake: float = 0.4  # pedal fraction held at standstill
-    record: np.ndarray = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self) -> None:
-        _frozen_record(self)
+    @property
+    def record(self) -> np.ndarray:
+        """The settings as a read-only 1-element structured array (a fresh copy)."""
+        return _record(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,10 +262,11 @@ class SteerGains:
     integ_max_offset_m: float = 0.25  # integrate only this close: no windup in transients
     preview_s: float = 0.15  # curvature feedforward taken this far ahead in time
     yaw_rate_damping_s: float = 0.0  # rad of steer per rad/s of yaw-rate error
-    record: np.ndarray = field(init=False, repr=False, compare=False)
 
-    def __post_init__(self) -> None:
-        _frozen_record(self)
+    @property
+    def record(self) -> np.ndarray:
+        """The settings as a read-only 1-element structured array (a fresh copy)."""
+        return _record(self)
 
 
 # -- pure control laws (kernels take the gains as their ``record[0]``) ------------------

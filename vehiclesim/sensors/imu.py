@@ -236,8 +236,11 @@ def apply_imu_errors(
     Mg, Ma = errors.gyro_matrix.tolist(), errors.accel_matrix.tolist()
     bg, ba = errors.gyro_bias_b.tolist(), errors.accel_bias_b.tolist()
     sg, sa = errors.gyro_arw * sq, errors.accel_vrw * sq
-    g = [_measured(Mg, bg, sg, *x, *n[:3], dt) for x, n in zip(dtheta.tolist(), normals.tolist())]
-    a = [_measured(Ma, ba, sa, *x, *n[3:], dt) for x, n in zip(dv.tolist(), normals.tolist())]
+    rows = zip(dtheta.tolist(), dv.tolist(), normals.tolist(), strict=True)
+    g, a = [], []
+    for x, y, n in rows:
+        g.append(_measured(Mg, bg, sg, *x, *n[:3], dt))
+        a.append(_measured(Ma, ba, sa, *y, *n[3:], dt))
     return np.array(g).reshape(-1, 3), np.array(a).reshape(-1, 3)
 
 
