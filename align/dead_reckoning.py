@@ -28,7 +28,7 @@ from align.strapdown import (
     _vec3,
     attitude_update,
 )
-from compiled import jit, new_record
+from compiled import fields, jit, new_record
 
 __all__ = [
     "DRState",
@@ -271,7 +271,7 @@ class DeadReckoning:
     that the compiled kernel updates in place.
     """
 
-    __slots__ = ("_cache", "_par", "_rec", "_t")
+    __slots__ = ("_cache", "_f", "_par", "_pf", "_rec", "_t")
 
     def __init__(
         self,
@@ -282,15 +282,16 @@ class DeadReckoning:
     ) -> None:
         self._rec = new_record(DrRecord)
         self._par = new_record(DrParams)
+        self._f, self._pf = fields(self._rec), fields(self._par)
         self._set(state)
         self.set_installation(np.eye(3) if C_m_b is None else C_m_b)
         if r_sensor_m is not None:
-            self._par[0].r_sensor[:] = _vec3(np.asarray(r_sensor_m))
+            self._pf.r_sensor[:] = _vec3(np.asarray(r_sensor_m))
         if r_imu_m is not None:
-            self._par[0].r_imu[:] = _vec3(np.asarray(r_imu_m))
+            self._pf.r_imu[:] = _vec3(np.asarray(r_imu_m))
 
     def _set(self, state: DRState) -> None:
-        d = self._rec[0]
+        d = self._f
         self._t = float(state.t)
         d.C[:] = np.asarray(state.C_b_n, dtype=float).ravel()
         d.lat, d.lon, d.h = float(state.lat), float(state.lon), float(state.h)
@@ -298,7 +299,7 @@ class DeadReckoning:
 
     def set_installation(self, C_m_b: np.ndarray) -> None:
         """Use a new installation estimate ``C_m_b`` (3, 3) from the next sample on."""
-        self._par[0].C_m_b[:] = np.asarray(C_m_b, dtype=float).ravel()
+        self._pf.C_m_b[:] = np.asarray(C_m_b, dtype=float).ravel()
 
     @property
     def record(self) -> np.ndarray:
@@ -314,7 +315,7 @@ class DeadReckoning:
     @property
     def state(self) -> DRState:
         if self._cache is None:
-            d = self._rec[0]
+            d = self._f
             self._cache = DRState(
                 self._t, d.C.reshape(3, 3).copy(), float(d.lat), float(d.lon), float(d.h),
             )
@@ -328,7 +329,7 @@ class DeadReckoning:
     def v_n(self) -> np.ndarray:
         """(3,) m/s, ENU: the DR velocity of the IMU point at the last sample (zeros
         before the first)."""
-        return self._rec[0].v.copy()
+        return self._f.v.copy()
 
     def propagate(self, t: float, dtheta_b: np.ndarray, speed: float) -> None:
         """Process the gyro increment over (self.t, t] with the radar speed at t."""

@@ -178,7 +178,7 @@ def noise_covariance(G, q, out):  # type: ignore[no-untyped-def]
 
 
 @jit
-def joseph_correct(x, P, z, H, R, gate, work):  # type: ignore[no-untyped-def]
+def joseph_correct(x, P, z, H, R, gate, work):  # type: ignore[no-untyped-def]  # noqa: C901
     """Gated Joseph-form update of x (n,), P (n, n) in place; see :func:`correct`.
 
     z (m,), H (m, n), R (m, m), gate: NIS threshold (< 0: no gate); work (2, n, n)

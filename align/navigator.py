@@ -22,7 +22,7 @@ from align import error_model as em
 from align.dead_reckoning import DeadReckoning, DRState, _dr_correct, _dr_step, _imu_velocity_m_f
 from align.rotations import exp_skew_f
 from align.strapdown import NavState, Strapdown, _sins_correct, _sins_step
-from compiled import jit, new_record
+from compiled import fields, jit, new_record
 
 
 @dataclass(frozen=True)
@@ -159,7 +159,7 @@ class Navigator:
     r_sensor_m, r_imu_m : (3,) m, radar and IMU lever arms from the rear-axle centre, m
     """
 
-    __slots__ = ("_acc", "_comp", "_dr", "_r_i", "_r_s", "_sins", "_t")
+    __slots__ = ("_acc", "_acc_f", "_comp", "_comp_f", "_dr", "_r_i", "_r_s", "_sins", "_t")
 
     def __init__(
         self, initial_nav: NavState, r_sensor_m: np.ndarray, r_imu_m: np.ndarray
@@ -174,6 +174,7 @@ class Navigator:
         )
         self._comp = new_record(Compensation)
         self._acc = new_record(Interval)
+        self._comp_f, self._acc_f = fields(self._comp), fields(self._acc)
         self._t = float(initial_nav.t)
 
     # --- per sample ---------------------------------------------------------------------
@@ -196,7 +197,7 @@ class Navigator:
     @property
     def interval(self) -> float:
         """Length of the interval accumulated since :meth:`end_interval`, s."""
-        return float(self._acc[0].duration)
+        return float(self._acc_f.duration)
 
     def linearize(
         self, F: np.ndarray, G: np.ndarray, speed: float, tau_dk: float
@@ -214,10 +215,10 @@ class Navigator:
     def end_interval(self, dK_decay: float = 1.0) -> None:
         """Start a new accumulation interval; the scale-factor estimate is multiplied by
         ``dK_decay`` (its Markov mean decays over the interval)."""
-        self._comp[0].dK *= dK_decay
-        self._acc[0].duration = 0.0
-        self._acc[0].dtheta[:] = 0.0
-        self._acc[0].dv[:] = 0.0
+        self._comp_f.dK *= dK_decay
+        self._acc_f.duration = 0.0
+        self._acc_f.dtheta[:] = 0.0
+        self._acc_f.dv[:] = 0.0
 
     def correct(self, x: np.ndarray) -> None:
         """Closed-loop feedback of the 25-state error estimate x (layout
@@ -255,5 +256,5 @@ class Navigator:
     @property
     def compensation(self) -> Compensation:
         """A copy of the compensation applied so far."""
-        c = self._comp[0]
+        c = self._comp_f
         return Compensation(c.eps.copy(), c.nabla.copy(), c.alpha.copy(), float(c.dK))

@@ -41,7 +41,7 @@ import numpy as np
 from align.earth import gravity_f, omega_in_f, radii_f
 from align.messages import ImuSample
 from align.rotations import Mat9, exp_skew_f, mat9, mul_f
-from compiled import jit, new_record
+from compiled import fields, jit, new_record
 
 
 @dataclass(frozen=True, slots=True)
@@ -295,14 +295,15 @@ class Strapdown:
     ``dv_n = v_computed - v_true``, ``dlat = lat_computed - lat_true`` etc.
     """
 
-    __slots__ = ("_cache", "_rec", "_t")
+    __slots__ = ("_cache", "_f", "_rec", "_t")
 
     def __init__(self, state: NavState) -> None:
         self._rec = new_record(SinsRecord)
+        self._f = fields(self._rec)
         self._set(state)
 
     def _set(self, state: NavState) -> None:
-        s = self._rec[0]
+        s = self._f
         self._t = float(state.t)
         s.C[:] = np.asarray(state.C_b_n, dtype=float).ravel()
         s.v[:] = np.asarray(state.v_n, dtype=float)
@@ -318,7 +319,7 @@ class Strapdown:
     @property
     def state(self) -> NavState:
         if self._cache is None:
-            s = self._rec[0]
+            s = self._f
             self._cache = NavState(
                 self._t, s.C.reshape(3, 3).copy(), s.v.copy(),
                 float(s.lat), float(s.lon), float(s.h),

@@ -32,7 +32,7 @@ try:
 except ImportError:  # pragma: no cover - numba is a dependency; this is the escape hatch
     numba = None
 
-__all__ = ["ENABLED", "jit", "new_record", "record_dtype"]
+__all__ = ["ENABLED", "fields", "jit", "new_record", "record_dtype"]
 
 ENABLED: bool = numba is not None and os.environ.get("ALIGN_NUMBA", "1") != "0"
 """True when the kernels are compiled (numba importable and not switched off)."""
@@ -58,8 +58,47 @@ def record_dtype(cls: type) -> np.dtype:
                      for f in dataclasses.fields(cls)])
 
 
-def new_record(cls: type) -> Any:
-    """A zeroed one-element record array of :func:`record_dtype` (``np.recarray``: its
-    element has attribute access in Python as in numba). Kernels take the array and
-    work on ``arr[0]`` in place."""
-    return np.zeros(1, record_dtype(cls)).view(np.recarray)
+def new_record(cls: type) -> np.ndarray:
+    """A zeroed one-element record array of :func:`record_dtype`; kernels take the array
+    and work on ``arr[0]`` in place (``arr[0].lat``).
+
+    Compiled, it is a plain structured ndarray: numba types it on its fast path (an
+    ``np.recarray`` argument costs ~7 us per call in the dispatcher's typeof). Without
+    numba it is an ``np.recarray``, so that the same kernels, run by Python, have
+    attribute access on ``arr[0]`` too. Python code outside the kernels reads and writes
+    the fields through :func:`fields`.
+    """
+    arr = np.zeros(1, record_dtype(cls))
+    return arr if ENABLED else arr.view(np.recarray)
+
+
+def fields(arr: np.ndarray) -> Any:
+    """Attribute access to the fields of a one-element record array, for Python code
+    outside the kernels: ``f.lat`` is a float (assignable, written to ``arr``),
+    ``f.C`` a view of the nested array (``f.C[:] = ...`` writes to ``arr``).
+
+    (``np.record`` attribute access runs numpy's Python ``__getattribute__``, several us
+    per field; this goes straight to the structured array's field views.)
+    """
+    cls = _FIELDS_CLASSES.get(arr.dtype)
+    if cls is None:
+        cls = _FIELDS_CLASSES[arr.dtype] = _fields_class(arr.dtype)
+    return cls(np.asarray(arr).view(np.ndarray))
+
+
+_FIELDS_CLASSES: dict[np.dtype, type] = {}
+
+
+def _fields_class(dtype: np.dtype) -> type:
+    ns: dict[str, Any] = {"__slots__": ("_a",), "__init__": _fields_init}
+    for name in dtype.names or ():
+        if dtype[name].shape:
+            ns[name] = property(lambda self, n=name: self._a[n][0])
+        else:
+            ns[name] = property(lambda self, n=name: float(self._a[n][0]),
+                                lambda self, value, n=name: self._a[n].__setitem__(0, value))
+    return type("Fields", (), ns)
+
+
+def _fields_init(self: Any, arr: np.ndarray) -> None:
+    self._a = arr
