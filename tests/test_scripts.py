@@ -30,6 +30,7 @@ def _cases(tmp: str) -> dict[str, list[str]]:
         "check_scenarios.py": ["smoke", "--until", "3"],
         "covariance_limit.py": [],
         "describe_truth.py": [f"{tmp}/truth_physics.npz"],
+        "hour_drive.py": ["--duration", "15", "--out", f"{tmp}/hour"],
         "monte_carlo.py": ["smoke", "--duration", "3", "--seeds", "2", "--workers", "1",
                            "--root", f"{tmp}/mc"],
         "tyre_curves.py": [],

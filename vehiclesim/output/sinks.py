@@ -127,6 +127,9 @@ class SummarySink:
             error_history=history,
             extra={"status": "failed" if result.failures else "ok",
                    "failures": list(result.failures),
+                   "covariance_health": {
+                       "max_asymmetry": result.covariance_asymmetry,
+                       "min_correlation_eigenvalue": result.covariance_min_eigenvalue},
                    "sensor_fault_kinds": dict(result.faults), **self._extra},
         )
         write_json_atomic(self.path, self.summary)

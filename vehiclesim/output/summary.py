@@ -69,6 +69,7 @@ class RunSummary(TypedDict, total=False):
     misalignment_within_3sigma_fraction: Axes
     status: str  # "ok", or "failed" with the reasons in failures
     failures: list[str]
+    covariance_health: dict[str, float]  # max_asymmetry, min_correlation_eigenvalue
     ideal_sensors: bool
     source: str
     log_issues: list[str]

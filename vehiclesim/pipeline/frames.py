@@ -83,7 +83,8 @@ class Estimate:
 class RunResult:
     """How a run ended: the final filter state, the last scored error and truth of the
     scale factor, the faults the filter counted, the simulated end time, and what makes
-    the result unusable (``failures``: empty for an honest result)."""
+    the result unusable (``failures``: empty for an honest result), and the covariance's
+    health over the run (:func:`vehiclesim.pipeline.session.covariance_health`)."""
 
     t_end: float
     final: AlignerEstimate
@@ -91,6 +92,8 @@ class RunResult:
     dk_true: float | None
     faults: dict[str, int]
     failures: tuple[str, ...] = ()
+    covariance_asymmetry: float = 0.0  # largest over the run (correlation matrix)
+    covariance_min_eigenvalue: float = 1.0  # smallest over the run (correlation matrix)
 
 
 class Sink(Protocol):

@@ -23,9 +23,24 @@ from align.strapdown import NavState
 from vehiclesim.pipeline.frames import Estimate, Frame, FrameTruth, RunResult
 
 
+def covariance_health(P: np.ndarray) -> tuple[float, float]:
+    """(largest asymmetry, smallest eigenvalue) of the correlation matrix of ``P``: both
+    free of the states' units. A covariance that stays symmetric and positive
+    (semi-)definite keeps the first near 1e-16 and the second above about -1e-12; fully
+    correlated blocks (phi and phi_D at the start) put the second near zero, not below."""
+    d = np.sqrt(np.maximum(np.diag(P), 1e-300))
+    corr = P / np.outer(d, d)
+    asymmetry = float(np.max(np.abs(corr - corr.T)))
+    return asymmetry, float(np.linalg.eigvalsh(0.5 * (corr + corr.T))[0])
+
+
 def misalignment_rad(C_b_n_true: np.ndarray, C_b_n_est: np.ndarray) -> np.ndarray:
     """phi (3,) E, N, U of the estimate against the truth: ``C_est = (I - [phi x]) C_true``."""
     return rotvec_from_rotation_matrix(C_b_n_true @ C_b_n_est.T)
+
+
+COVARIANCE_EIGENVALUE_FLOOR = -1e-9  # correlation matrix: rounding of exactly correlated
+# blocks stays near -1e-15; a covariance that has lost definiteness goes far below
 
 
 class KnownStart:
@@ -89,6 +104,8 @@ class AlignmentSession:
         self._n_rejections = 0
         self._error: np.ndarray | None = None
         self._dk_true: float | None = None
+        self.max_asymmetry = 0.0  # over the run, of the correlation matrix (see
+        self.min_eigenvalue = np.inf  # covariance_health), checked at every estimate
 
     def step(self, frame: Frame) -> Estimate | None:
         """Feed the frame's messages; an :class:`Estimate` when an IMU step of this frame
@@ -112,6 +129,9 @@ class AlignmentSession:
 
     def _estimate(self, truth: FrameTruth | None) -> Estimate:
         a = self.aligner
+        asym, eig = covariance_health(a.P)
+        self.max_asymmetry = max(self.max_asymmetry, asym)
+        self.min_eigenvalue = min(self.min_eigenvalue, eig)
         error = None if truth is None else misalignment_rad(truth.C_b_n, a.nav.C_b_n)
         self._error, self._dk_true = error, None if truth is None else truth.dk_true
         nav, dr = a.nav, a.dr
@@ -131,12 +151,17 @@ class AlignmentSession:
         scale-factor truth, the faults counted, and the failures that make it unusable."""
         final = self.aligner.estimate()
         return RunResult(t_end, final, self._error, self._dk_true, dict(self.aligner.faults),
-                         self._failures(final))
+                         self._failures(final), self.max_asymmetry,
+                         float(self.min_eigenvalue) if np.isfinite(self.min_eigenvalue) else 1.0)
 
     def _failures(self, final: AlignerEstimate) -> tuple[str, ...]:
         out = []
         if not (np.isfinite(self.aligner.nav.C_b_n).all() and np.isfinite(final.phi_sigma).all()):
             out.append("the navigation solution is not finite at the end")
+        if self.min_eigenvalue < COVARIANCE_EIGENVALUE_FLOOR or self.max_asymmetry > 1e-6:
+            out.append(f"the covariance lost symmetry or definiteness (correlation matrix: "
+                       f"asymmetry {self.max_asymmetry:.1e}, smallest eigenvalue "
+                       f"{self.min_eigenvalue:.1e})")
         if self.config.aiding and self.n_aiding == 0:
             out.append(f"no {self.config.aiding} speed sample reached the filter: the aiding "
                        "stream never arrived")
