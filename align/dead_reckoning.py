@@ -28,7 +28,7 @@ from align.strapdown import (
     _vec3,
     attitude_update,
 )
-from compiled import fields, jit, new_record
+from compiled import fields, jit, new_record, record_view
 
 __all__ = [
     "DRState",
@@ -181,15 +181,19 @@ class DrParams:
     r_imu: np.ndarray = field(metadata={"shape": (3,)})
 
 
+_DR = record_view(DrRecord)
+_DR_PARAMS = record_view(DrParams)
+
+
 @jit
 def _dr_step(
     state: np.ndarray, params: np.ndarray, ax: float, ay: float, az: float, speed: float,
     dt: float,
 ) -> None:
-    """One DR interval in place on the one-element :class:`DrRecord` array ``state``
-    with the :class:`DrParams` record ``params``."""
-    d = state[0]
-    p = params[0]
+    """One DR interval in place on the :class:`DrRecord` storage ``state`` with the
+    :class:`DrParams` storage ``params``."""
+    d = state.view(_DR)[0]
+    p = params.view(_DR_PARAMS)[0]
     a, v, c = d.dtheta_prev, d.v, d.C
     px, py, pz = a[0], a[1], a[2]
     has_v = d.has_v != 0.0
@@ -240,8 +244,8 @@ def _dr_correct(
     state: np.ndarray, px: float, py: float, pz: float, dlat: float, dlon: float,
     dh: float,
 ) -> None:
-    """:meth:`DeadReckoning.correct` on the one-element :class:`DrRecord` array."""
-    d = state[0]
+    """:meth:`DeadReckoning.correct` on the :class:`DrRecord` storage ``state``."""
+    d = state.view(_DR)[0]
     c, v = d.C, d.v
     R = exp_skew_f(px, py, pz)
     C1 = mul_f(R, (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]))
@@ -282,7 +286,7 @@ class DeadReckoning:
     ) -> None:
         self._rec = new_record(DrRecord)
         self._par = new_record(DrParams)
-        self._f, self._pf = fields(self._rec), fields(self._par)
+        self._f, self._pf = fields(self._rec, DrRecord), fields(self._par, DrParams)
         self._set(state)
         self.set_installation(np.eye(3) if C_m_b is None else C_m_b)
         if r_sensor_m is not None:
@@ -303,13 +307,13 @@ class DeadReckoning:
 
     @property
     def record(self) -> np.ndarray:
-        """The one-element :class:`DrRecord` array the compiled kernels advance in place
+        """The :class:`DrRecord` storage (float64) the compiled kernels advance in place
         (a fused kernel that does so must call :meth:`advanced_to`)."""
         return self._rec
 
     @property
     def params(self) -> np.ndarray:
-        """The one-element :class:`DrParams` array (installation, lever arms)."""
+        """The :class:`DrParams` storage (installation, lever arms)."""
         return self._par
 
     @property

@@ -19,10 +19,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from align import error_model as em
-from align.dead_reckoning import DeadReckoning, DRState, _dr_correct, _dr_step, _imu_velocity_m_f
+from align.dead_reckoning import (
+    DeadReckoning,
+    DrParams,
+    DrRecord,
+    DRState,
+    _dr_correct,
+    _dr_step,
+    _imu_velocity_m_f,
+)
 from align.rotations import exp_skew_f
-from align.strapdown import NavState, Strapdown, _sins_correct, _sins_step
-from compiled import fields, jit, new_record
+from align.strapdown import NavState, SinsRecord, Strapdown, _sins_correct, _sins_step
+from compiled import fields, jit, new_record, record_view
 
 
 @dataclass(frozen=True)
@@ -54,6 +62,13 @@ class Interval:
     dv: np.ndarray = field(metadata={"shape": (3,)})
 
 
+_COMP = record_view(Compensation)
+_INTERVAL = record_view(Interval)
+_SINS = record_view(SinsRecord)
+_DR = record_view(DrRecord)
+_DR_PARAMS = record_view(DrParams)
+
+
 # --- compiled steps (numba when compiled.ENABLED; plain Python otherwise) -------------
 
 
@@ -68,8 +83,8 @@ def _navigator_step(
     ``speed``: the raw aiding speed at the sensor point (0 before the first one), m/s;
     the DR uses it divided by ``1 + dK``.
     """
-    c = comp[0]
-    a = acc[0]
+    c = comp.view(_COMP)[0]
+    a = acc.view(_INTERVAL)[0]
     eps, nabla = c.eps, c.nabla
     ax -= eps[0] * dt
     ay -= eps[1] * dt
@@ -98,7 +113,8 @@ def _linearize(
 
     Returns ``(C_b_m, C_m_b, v_imu_m, lever_alpha, omega_nb_b, speed_compensated, f_n)``.
     """
-    s, d, a, c = sins[0], dr[0], acc[0], comp[0]
+    s, d = sins.view(_SINS)[0], dr.view(_DR)[0]
+    a, c = acc.view(_INTERVAL)[0], comp.view(_COMP)[0]
     T = a.duration
     C = s.C.reshape((3, 3))
     v = s.v
@@ -135,7 +151,7 @@ def _feedback(
     """
     _sins_correct(sins, x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8])
     _dr_correct(dr, x[15], x[16], x[17], x[18], x[19], x[20])
-    c = comp[0]
+    c = comp.view(_COMP)[0]
     eps, nabla, alpha = c.eps, c.nabla, c.alpha
     for i in range(3):  # eps 9:12, nabla 12:15, alpha 21:24
         eps[i] += x[9 + i]
@@ -145,7 +161,7 @@ def _feedback(
         alpha[i] += x[21 + i]
     c.dK += x[em.I_DK]
     C_b_m = exp_skew_f(alpha[0], alpha[1], alpha[2])
-    m = dr_params[0].C_m_b
+    m = dr_params.view(_DR_PARAMS)[0].C_m_b
     for i in range(3):  # C_m_b = C_b_m^T
         for j in range(3):
             m[3 * i + j] = C_b_m[3 * j + i]
@@ -174,7 +190,7 @@ class Navigator:
         )
         self._comp = new_record(Compensation)
         self._acc = new_record(Interval)
-        self._comp_f, self._acc_f = fields(self._comp), fields(self._acc)
+        self._comp_f, self._acc_f = fields(self._comp, Compensation), fields(self._acc, Interval)
         self._t = float(initial_nav.t)
 
     # --- per sample ---------------------------------------------------------------------

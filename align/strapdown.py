@@ -41,7 +41,7 @@ import numpy as np
 from align.earth import gravity_f, omega_in_f, radii_f
 from align.messages import ImuSample
 from align.rotations import Mat9, exp_skew_f, mat9, mul_f
-from compiled import fields, jit, new_record
+from compiled import fields, jit, new_record, record_view
 
 
 @dataclass(frozen=True, slots=True)
@@ -182,13 +182,16 @@ class SinsRecord:
     n: float
 
 
+_SINS = record_view(SinsRecord)
+
+
 @jit
 def _sins_step(
     state: np.ndarray, ax: float, ay: float, az: float, ux: float, uy: float, uz: float,
     dt: float,
 ) -> None:
-    """:func:`_sins_f` in place on the one-element :class:`SinsRecord` array ``state``."""
-    s = state[0]
+    """:func:`_sins_f` in place on the :class:`SinsRecord` storage ``state``."""
+    s = state.view(_SINS)[0]
     c, v, a, u = s.C, s.v, s.dtheta_prev, s.dv_prev
     C1, ve, vn, vu, lat, lon, h = _sins_f(
         (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]), v[0], v[1], v[2],
@@ -212,8 +215,8 @@ def _sins_correct(
     state: np.ndarray, px: float, py: float, pz: float, dve: float, dvn: float,
     dvu: float, dlat: float, dlon: float, dh: float,
 ) -> None:
-    """:meth:`Strapdown.correct` on the one-element :class:`SinsRecord` array ``state``."""
-    s = state[0]
+    """:meth:`Strapdown.correct` on the :class:`SinsRecord` storage ``state``."""
+    s = state.view(_SINS)[0]
     c, v = s.C, s.v
     C1 = mul_f(exp_skew_f(px, py, pz), (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]))
     for i in range(9):
@@ -299,7 +302,7 @@ class Strapdown:
 
     def __init__(self, state: NavState) -> None:
         self._rec = new_record(SinsRecord)
-        self._f = fields(self._rec)
+        self._f = fields(self._rec, SinsRecord)
         self._set(state)
 
     def _set(self, state: NavState) -> None:
@@ -312,7 +315,7 @@ class Strapdown:
 
     @property
     def record(self) -> np.ndarray:
-        """The one-element :class:`SinsRecord` array the compiled kernels advance in
+        """The :class:`SinsRecord` storage (float64) the compiled kernels advance in
         place (a fused kernel that does so must call :meth:`advanced_to`)."""
         return self._rec
 

@@ -32,7 +32,7 @@ try:
 except ImportError:  # pragma: no cover - numba is a dependency; this is the escape hatch
     numba = None
 
-__all__ = ["ENABLED", "fields", "jit", "new_record", "record_dtype"]
+__all__ = ["ENABLED", "fields", "jit", "new_record", "record_dtype", "record_view"]
 
 ENABLED: bool = numba is not None and os.environ.get("ALIGN_NUMBA", "1") != "0"
 """True when the kernels are compiled (numba importable and not switched off)."""
@@ -58,32 +58,39 @@ def record_dtype(cls: type) -> np.dtype:
                      for f in dataclasses.fields(cls)])
 
 
-def new_record(cls: type) -> np.ndarray:
-    """A zeroed one-element record array of :func:`record_dtype`; kernels take the array
-    and work on ``arr[0]`` in place (``arr[0].lat``).
+def record_view(cls: type) -> np.dtype:
+    """:func:`record_dtype` as an ``np.record`` dtype: ``arr.view(record_view(cls))[0]``
+    of a float64 storage array (:func:`new_record`) is the record, with attribute
+    access (``rec.lat``, ``rec.C[i]``) in numba and in Python alike."""
+    return np.dtype((np.record, record_dtype(cls)))
 
-    Compiled, it is a plain structured ndarray: numba types it on its fast path (an
-    ``np.recarray`` argument costs ~7 us per call in the dispatcher's typeof). Without
-    numba it is an ``np.recarray``, so that the same kernels, run by Python, have
-    attribute access on ``arr[0]`` too. Python code outside the kernels reads and writes
+
+def new_record(cls: type) -> np.ndarray:
+    """Zeroed float64 storage for one record of :func:`record_dtype`.
+
+    Kernels take this plain float64 array and view it as the record inside,
+    ``s = state.view(_SINS)[0]`` with ``_SINS = record_view(cls)`` a module constant:
+    numba's dispatcher types a float64 array on its fast path, whereas a structured
+    array argument costs it ~2 us per call per argument (a fingerprint of the dtype),
+    more than the kernels themselves. Python code outside the kernels reads and writes
     the fields through :func:`fields`.
     """
-    arr = np.zeros(1, record_dtype(cls))
-    return arr if ENABLED else arr.view(np.recarray)
+    return np.zeros(record_dtype(cls).itemsize // 8)
 
 
-def fields(arr: np.ndarray) -> Any:
-    """Attribute access to the fields of a one-element record array, for Python code
-    outside the kernels: ``f.lat`` is a float (assignable, written to ``arr``),
-    ``f.C`` a view of the nested array (``f.C[:] = ...`` writes to ``arr``).
+def fields(arr: np.ndarray, cls: type) -> Any:
+    """Attribute access to the fields of a record's storage (:func:`new_record`), for
+    Python code outside the kernels: ``f.lat`` is a float (assignable, written to
+    ``arr``), ``f.C`` a view of the nested array (``f.C[:] = ...`` writes to ``arr``).
 
     (``np.record`` attribute access runs numpy's Python ``__getattribute__``, several us
     per field; this goes straight to the structured array's field views.)
     """
-    cls = _FIELDS_CLASSES.get(arr.dtype)
-    if cls is None:
-        cls = _FIELDS_CLASSES[arr.dtype] = _fields_class(arr.dtype)
-    return cls(np.asarray(arr).view(np.ndarray))
+    dtype = record_dtype(cls)
+    fields_cls = _FIELDS_CLASSES.get(dtype)
+    if fields_cls is None:
+        fields_cls = _FIELDS_CLASSES[dtype] = _fields_class(dtype)
+    return fields_cls(arr.view(dtype))
 
 
 _FIELDS_CLASSES: dict[np.dtype, type] = {}
