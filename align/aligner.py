@@ -23,6 +23,7 @@ from align import kalman
 from align import measurements as ms
 from align.dead_reckoning import DRState
 from align.earth import radii
+from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
 from align.kalman import chi2_quantile, correct
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.navigator import Navigator
@@ -169,6 +170,12 @@ class Aligner:
         self._nis_n: dict[str, int] = dict.fromkeys(self.rejected, 0)
         self.faults: dict[str, int] = {}
         self._gates = {m: chi2_quantile(config.gate_probability, m) for m in (1, 2, 3)}
+        # health (align.health): per measurement the latest test ratio NIS / gate, the
+        # updates it was computed for, and how many had it above 0.5 and above 1 (rejected)
+        self.test_ratio: dict[str, float] = dict.fromkeys(self.rejected, math.nan)
+        self.test_ratio_n: dict[str, int] = dict.fromkeys(self.rejected, 0)
+        self.test_ratio_over_half: dict[str, int] = dict.fromkeys(self.rejected, 0)
+        self.test_ratio_over_one: dict[str, int] = dict.fromkeys(self.rejected, 0)
         self._work = np.zeros((4, em.N_STATES, em.N_STATES))  # scratch of the kernels
         self._lin: tuple = ()  # linearisation of the last _predict, for _update
         self._models = ms.measurement_models(config)  # the enabled ones, in update order
@@ -307,6 +314,14 @@ class Aligner:
                 continue
             self._nis_sum[m.name] += nis
             self._nis_n[m.name] += 1
+            if gate is not None:
+                ratio = test_ratio(nis, gate)
+                self.test_ratio[m.name] = ratio
+                self.test_ratio_n[m.name] += 1
+                if ratio > RATIO_NORMAL:
+                    self.test_ratio_over_half[m.name] += 1
+                if ratio > RATIO_REJECT:
+                    self.test_ratio_over_one[m.name] += 1
             if not accepted:
                 self.rejected[m.name] += 1
                 self.rejections.append((float(t), m.name, nis))

@@ -126,6 +126,8 @@ def test_every_series_in_the_blueprint_is_styled() -> None:
         P.REJECTED,
         P.IMU_RATE,
         P.IMU_FORCE,
+        P.TEST_RATIO,
+        P.VIBRATION,
     )
     for entity in R.SERIES:
         assert entity.startswith(groups), entity

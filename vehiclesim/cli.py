@@ -112,8 +112,11 @@ def _fmt(x: Any, digits: int = 3) -> str:
     return str(x)
 
 
-def format_results(summary: Mapping[str, Any]) -> str:
-    """The final results table (plain text, aligned columns) from a summary dict."""
+def format_results(summary: Mapping[str, Any], misfit_warn_s: float = 5.0) -> str:
+    """The final results table (plain text, aligned columns) from a summary dict, then the
+    rejections and faults, and the filter's health: a warning per measurement whose test
+    ratio (NIS / gate) stayed above 1 for longer than ``misfit_warn_s`` seconds, otherwise
+    one line with the largest test ratios and the mean vibration metrics."""
     rows: list[tuple[str, str, str, str]] = [("quantity", "E / x", "N / y", "U / z")]
 
     def add(name: str, d: Mapping[str, Any] | None, keys: Sequence[str]) -> None:
@@ -165,6 +168,33 @@ def format_results(summary: Mapping[str, Any]) -> str:
     defects = log_defects(summary.get("log_issues") or [])
     if defects:
         tail.append("log defects survived: " + "; ".join(defects))
+    health = summary.get("health") or {}
+    ratios = health.get("test_ratio") or {}
+    labels = {"attitude": "attitude difference", "velocity": "velocity difference",
+              "nhc": "constraint", "baro": "baro"}
+    misfits = [
+        f"{labels.get(name, name)} test ratio above 1 for {r['longest_over_1_s']:.1f} s from "
+        f"t = {r['longest_over_1_from_s']:.1f} s: the model does not fit the data there"
+        for name, r in ratios.items()
+        if r.get("longest_over_1_s", 0.0) > misfit_warn_s
+        and r.get("longest_over_1_from_s") is not None
+    ]
+    if misfits:
+        tail += misfits
+    elif ratios:
+        vib = health.get("vibration") or {}
+
+        def mean(key: str, scale: float) -> str:
+            v = (vib.get(key) or {}).get("mean")
+            return "-" if v is None else f"{v * scale:.3g}"
+
+        tail.append(
+            "health: test ratio max "
+            + ", ".join(f"{labels.get(k, k)} {_fmt(r.get('max'), 2)}" for k, r in ratios.items())
+            + f" (none above 1 for over {misfit_warn_s:g} s); vibration mean: HF angle "
+            f"{mean('hf_delta_angle_rad', 1e6)} urad, HF velocity "
+            f"{mean('hf_delta_velocity_mps', 1e3)} mm/s, coning "
+            f"{mean('coning_rad2', 1e12)} urad^2")
     return "\n".join(head + [""] + lines + [""] + tail)
 
 

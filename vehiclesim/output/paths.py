@@ -49,6 +49,20 @@ REJECTED = "plots/rejected_updates"  # /total, count
 IMU_RATE = "plots/imu_rate"  # /<x|y|z>, deg/s: gyro increments / interval (IMU frame)
 IMU_FORCE = "plots/imu_specific_force"  # /<x|y|z>, m/s^2: accelerometer increments / interval
 
+# Health (align.health): innovation test ratios NIS / gate and IMU vibration metrics.
+TEST_RATIO = "plots/test_ratio"  # /<measurement> (-), /limit_normal 0.5, /limit_reject 1.0
+TEST_RATIO_MEASUREMENTS = ("attitude", "velocity", "nhc", "baro")
+TEST_RATIO_LIMITS = {"limit_normal": 0.5, "limit_reject": 1.0}
+VIBRATION = "plots/vibration"
+VIBRATION_CONING = "plots/vibration/coning"  # /metric, micro-rad^2 per IMU interval
+VIBRATION_HF_ANGLE = "plots/vibration/hf_delta_angle"  # /metric, micro-rad per IMU interval
+VIBRATION_HF_VELOCITY = "plots/vibration/hf_delta_velocity"  # /metric, mm/s per IMU interval
+
+
+def ratio_series(measurement: str) -> str:
+    """Entity of a measurement's test ratio (attitude, velocity, nhc, baro), NIS / gate."""
+    return f"{TEST_RATIO}/{measurement}"
+
 
 def estimate(group: str, axis: str | None = None) -> str:
     """Entity of an estimate in ``group`` (INSTALLATION, GYRO_DRIFT, ...), optional axis."""

@@ -54,11 +54,18 @@ from vehiclesim.output.paths import (
     SIDE_SLIP,
     SPEED,
     TERRAIN,
+    TEST_RATIO,
+    TEST_RATIO_LIMITS,
+    TEST_RATIO_MEASUREMENTS,
+    VIBRATION_CONING,
+    VIBRATION_HF_ANGLE,
+    VIBRATION_HF_VELOCITY,
     WHEEL_SLIP,
     WHEELS,
     WORLD,
     misalignment_bound,
     misalignment_error,
+    ratio_series,
 )
 from vehiclesim.output.paths import estimate as estimate_path
 from vehiclesim.output.paths import truth as truth_path
@@ -105,7 +112,22 @@ def _series_table() -> dict[str, tuple[str, tuple[int, int, int], float]]:
     for a in AXES_XYZ:
         s[f"{IMU_RATE}/{a}"] = (f"gyro {a} [deg/s]", _AXIS_RGB[a], 1.0)
         s[f"{IMU_FORCE}/{a}"] = (f"accelerometer {a} [m/s^2]", _AXIS_RGB[a], 1.0)
+    for name, rgb in zip(TEST_RATIO_MEASUREMENTS, _RATIO_RGB):
+        s[ratio_series(name)] = (f"{_RATIO_LABEL[name]} test ratio [-]", rgb, 1.5)
+    s[f"{TEST_RATIO}/limit_normal"] = ("0.5: normal below", _GREY, 1.0)
+    s[f"{TEST_RATIO}/limit_reject"] = ("1.0: rejected above", (40, 40, 40), 1.0)
+    s[f"{VIBRATION_CONING}/metric"] = ("coning |dtheta_prev x dtheta| [urad^2]",
+                                       (150, 60, 200), 1.5)
+    s[f"{VIBRATION_HF_ANGLE}/metric"] = ("HF delta angle |dtheta - dtheta_prev| [urad]",
+                                         (38, 110, 210), 1.5)
+    s[f"{VIBRATION_HF_VELOCITY}/metric"] = ("HF delta velocity |dv - dv_prev| [mm/s]",
+                                            (230, 120, 20), 1.5)
     return s
+
+
+_RATIO_RGB = ((150, 60, 200), (38, 110, 210), (220, 50, 47), (60, 160, 60))
+_RATIO_LABEL = {"attitude": "attitude difference", "velocity": "velocity difference",
+                "nhc": "constraint", "baro": "baro"}
 
 
 SERIES = _series_table()
@@ -159,10 +181,18 @@ def default_blueprint() -> rrb.Blueprint:
         ts(REJECTED, "Rejected updates"),
         name="Signals",
     )
+    health = rrb.Vertical(
+        ts(TEST_RATIO, "Test ratio NIS / gate (0.5 normal below, 1 rejected above)"),
+        ts(VIBRATION_CONING, "Coning vibration [urad^2 per IMU interval]"),
+        ts(VIBRATION_HF_ANGLE, "High-frequency delta angle [urad per IMU interval]"),
+        ts(VIBRATION_HF_VELOCITY, "High-frequency delta velocity [mm/s per IMU interval]"),
+        row_shares=[2, 1, 1, 1],
+        name="Health",
+    )
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(scene, rrb.TextLogView(origin=EVENTS, name="Events"), row_shares=[3, 1]),
-            rrb.Tabs(misalign, install, sensor_err, signals, active_tab=0),
+            rrb.Tabs(misalign, install, sensor_err, signals, health, active_tab=0),
             column_shares=[1, 1],
         ),
         collapse_panels=True,
@@ -456,6 +486,16 @@ def alignment_scalars(estimate: Any, true: Any) -> dict[str, float]:
     if dk_true is not None:
         out[truth_path(RADAR_SCALE)] = float(dk_true * 1e6)
     out[f"{REJECTED}/total"] = float(sum(est.rejected.values()))
+    health = getattr(estimate, "health", None)
+    if health is not None:
+        for name, r in health.test_ratio.items():
+            out[ratio_series(name)] = float(r)  # NaN (no update since the last): a gap
+        for key, value in TEST_RATIO_LIMITS.items():
+            out[f"{TEST_RATIO}/{key}"] = value
+        coning, hf_angle, hf_velocity = health.vibration
+        out[f"{VIBRATION_CONING}/metric"] = float(coning) * 1e12
+        out[f"{VIBRATION_HF_ANGLE}/metric"] = float(hf_angle) * 1e6
+        out[f"{VIBRATION_HF_VELOCITY}/metric"] = float(hf_velocity) * 1e3
     return out
 
 

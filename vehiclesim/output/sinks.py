@@ -13,17 +13,23 @@ from typing import Any
 import numpy as np
 
 from align.aligner import AlignerConfig
+from align.health import VIBRATION_TAU_S
 from align.logs import CsvStreamWriter, LogMetadata, LogWriter
 from align.messages import ImuSample
 from align.units import ARCMIN
-from vehiclesim.output.summary import RunSummary, build_summary, write_json_atomic
+from vehiclesim.output.summary import (
+    RunSummary,
+    build_summary,
+    health_summary,
+    write_json_atomic,
+)
 from vehiclesim.output.table import (
     ALIGNMENT_COLUMNS,
     FILE_NAME,
     TrueSensorValues,
     alignment_row,
 )
-from vehiclesim.pipeline.frames import Estimate, Frame, RunResult
+from vehiclesim.pipeline.frames import Estimate, Frame, Health, RunResult
 from vehiclesim.truth.builder import sensor_log_truth_values
 
 ProgressFn = Callable[[float, float, float, np.ndarray | None], None]
@@ -85,6 +91,10 @@ class SummarySink:
         self._err: list[np.ndarray] = []
         self._sigma: list[np.ndarray] = []
         self._wall0 = time.perf_counter()
+        self._health_t: list[float] = []  # health at every estimate that carries it
+        self._ratios: dict[str, list[float]] = {}
+        self._vibration: list[tuple[float, float, float]] = []
+        self._health: Health | None = None  # the latest
         self.summary: RunSummary | None = None
 
     def on_frame(self, frame: Frame) -> None:
@@ -95,6 +105,24 @@ class SummarySink:
             self._t.append(estimate.t)
             self._err.append(estimate.error)
             self._sigma.append(estimate.filter.phi_sigma)
+        h = estimate.health
+        if h is not None:
+            n = len(self._health_t)
+            self._health_t.append(estimate.t)
+            for name, r in h.test_ratio.items():
+                self._ratios.setdefault(name, [float("nan")] * n).append(r)
+            self._vibration.append(h.vibration)
+            self._health = h
+
+    def _health_section(self) -> dict[str, Any]:
+        h = self._health
+        if h is None:
+            return {}
+        n = len(self._health_t)
+        ratios = {k: np.array(v + [float("nan")] * (n - len(v))) for k, v in self._ratios.items()}
+        return {"health": health_summary(np.array(self._health_t), ratios, h.updates,
+                                         h.over_half, h.over_one, np.array(self._vibration),
+                                         VIBRATION_TAU_S)}
 
     def close(self, result: RunResult | None) -> None:
         if result is None:
@@ -130,7 +158,8 @@ class SummarySink:
                    "covariance_health": {
                        "max_asymmetry": result.covariance_asymmetry,
                        "min_correlation_eigenvalue": result.covariance_min_eigenvalue},
-                   "sensor_fault_kinds": dict(result.faults), **self._extra},
+                   "sensor_fault_kinds": dict(result.faults), **self._health_section(),
+                   **self._extra},
         )
         write_json_atomic(self.path, self.summary)
 

@@ -70,6 +70,7 @@ class RunSummary(TypedDict, total=False):
     status: str  # "ok", or "failed" with the reasons in failures
     failures: list[str]
     covariance_health: dict[str, float]  # max_asymmetry, min_correlation_eigenvalue
+    health: dict[str, Any]  # test ratios and vibration metrics, see health_summary
     ideal_sensors: bool
     source: str
     log_issues: list[str]
@@ -128,6 +129,70 @@ def within_bound_fraction(err: np.ndarray, sigma: np.ndarray, k: float = 3.0) ->
     n = ok.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(n > 0, inside.sum(axis=0) / np.maximum(n, 1), np.nan)
+
+
+def longest_stretch_over(t: np.ndarray, ratio: np.ndarray, limit: float = 1.0
+                         ) -> tuple[float, float | None]:
+    """(duration s, start time s) of the longest stretch with ``ratio`` above ``limit``;
+    (0.0, None) if it never was. A stretch runs from its first value above the limit to the
+    next value at or below it (non-finite values, instants without an update, neither
+    start nor end one), or to the last value if the run ends in it."""
+    best, best_t0 = 0.0, None
+    t0 = None
+    last = math.nan
+    for ti, r in zip(np.asarray(t, float).tolist(), np.asarray(ratio, float).tolist()):
+        if not math.isfinite(r):
+            continue
+        if r > limit:
+            if t0 is None:
+                t0 = ti
+            last = ti
+        elif t0 is not None:
+            if ti - t0 > best or best_t0 is None:
+                best, best_t0 = ti - t0, t0
+            t0 = None
+    if t0 is not None and (last - t0 > best or best_t0 is None):
+        best, best_t0 = last - t0, t0
+    return float(best), best_t0
+
+
+def health_summary(
+    t: np.ndarray,
+    ratios: Mapping[str, np.ndarray],
+    updates: Mapping[str, int],
+    over_half: Mapping[str, int],
+    over_one: Mapping[str, int],
+    vibration: np.ndarray,
+    vibration_tau_s: float,
+) -> dict[str, Any]:
+    """The ``health`` section: per measurement that had updates, its test ratio (NIS /
+    gate, :mod:`align.health`) max and mean over the estimates ``t`` (N,) s where it had
+    one (``ratios[name]`` (N,), NaN elsewhere), the fraction of all its updates above 0.5
+    and above 1, and the longest stretch above 1 (s, and when it began); the vibration
+    metrics (N, 3) mean and max, in the units of their keys."""
+    tr: dict[str, Any] = {}
+    for name, n in updates.items():
+        if n <= 0:
+            continue
+        r = np.asarray(ratios.get(name, ()), float)
+        r_ok = r[np.isfinite(r)]
+        longest, start = longest_stretch_over(t, r, 1.0) if r.size else (0.0, None)
+        tr[name] = {
+            "updates": int(n),
+            "max": float(r_ok.max()) if r_ok.size else None,
+            "mean": float(r_ok.mean()) if r_ok.size else None,
+            "over_0_5_fraction": over_half.get(name, 0) / n,
+            "over_1_fraction": over_one.get(name, 0) / n,
+            "longest_over_1_s": longest,
+            "longest_over_1_from_s": start,
+        }
+    vib: dict[str, Any] = {"time_constant_s": float(vibration_tau_s)}
+    v = np.asarray(vibration, float).reshape(-1, 3)
+    for j, key in enumerate(("coning_rad2", "hf_delta_angle_rad", "hf_delta_velocity_mps")):
+        col = v[np.isfinite(v[:, j]), j]
+        vib[key] = {"mean": float(col.mean()) if col.size else None,
+                    "max": float(col.max()) if col.size else None}
+    return {"test_ratio": tr, "vibration": vib}
 
 
 def build_summary(

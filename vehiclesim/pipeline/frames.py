@@ -55,6 +55,25 @@ class Frame:
 
 
 @dataclass(frozen=True, slots=True)
+class Health:
+    """The filter's health signals at an estimate (:mod:`align.health`).
+
+    test_ratio   : per measurement, NIS / gate of its update since the previous estimate
+                   (NaN when it had none): under 0.5 normal, over 1 rejected
+    updates, over_half, over_one : per measurement, updates so far with a test ratio, and
+                   how many had it above 0.5 and above 1
+    vibration    : (coning rad^2, hf_delta_angle rad, hf_delta_velocity m/s), the IMU
+                   vibration metrics (low-pass, :data:`align.health.VIBRATION_TAU_S`)
+    """
+
+    test_ratio: dict[str, float]
+    updates: dict[str, int]
+    over_half: dict[str, int]
+    over_one: dict[str, int]
+    vibration: tuple[float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
 class Estimate:
     """The filter after an IMU step at its output rate.
 
@@ -64,6 +83,7 @@ class Estimate:
     sins_llh, dr_llh : (lat rad, lon rad, h m) of the SINS and the DR
     truth    : the frame's truth (None without)
     events   : (t, text, level) raised by the filter since the previous estimate
+    health   : test ratios and vibration metrics (None from a source that has none)
     """
 
     filter: AlignerEstimate
@@ -73,6 +93,7 @@ class Estimate:
     dr_llh: tuple[float, float, float]
     truth: FrameTruth | None
     events: tuple[tuple[float, str, str], ...]
+    health: Health | None = None
 
     @property
     def t(self) -> float:

@@ -17,10 +17,11 @@ import numpy as np
 
 from align.aligner import Aligner, AlignerConfig, AlignerEstimate
 from align.coarse import motion_at_rest, static_coarse_alignment
+from align.health import VibrationMetrics
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.rotations import rotvec_from_rotation_matrix
 from align.strapdown import NavState
-from vehiclesim.pipeline.frames import Estimate, Frame, FrameTruth, RunResult
+from vehiclesim.pipeline.frames import Estimate, Frame, FrameTruth, Health, RunResult
 
 
 def covariance_health(P: np.ndarray) -> tuple[float, float]:
@@ -106,6 +107,8 @@ class AlignmentSession:
         self._dk_true: float | None = None
         self.max_asymmetry = 0.0  # over the run, of the correlation matrix (see
         self.min_eigenvalue = np.inf  # covariance_health), checked at every estimate
+        self.vibration = VibrationMetrics()  # fed with every IMU sample passed on
+        self._ratio_n = dict(self.aligner.test_ratio_n)  # updates at the previous estimate
 
     def step(self, frame: Frame) -> Estimate | None:
         """Feed the frame's messages; an :class:`Estimate` when an IMU step of this frame
@@ -115,6 +118,7 @@ class AlignmentSession:
         for msg in frame.messages:
             if isinstance(msg, ImuSample):
                 a.on_imu(msg)
+                self.vibration.update(msg.t, msg.dtheta_b, msg.dv_b)
                 self.n_imu += 1
                 imu_step = True
             elif isinstance(msg, SpeedSample):
@@ -136,7 +140,17 @@ class AlignmentSession:
         self._error, self._dk_true = error, None if truth is None else truth.dk_true
         nav, dr = a.nav, a.dr
         return Estimate(a.estimate(), error, a.P[:3, :3].copy(), (nav.lat, nav.lon, nav.h),
-                        (dr.lat, dr.lon, dr.h), truth, self._new_events())
+                        (dr.lat, dr.lon, dr.h), truth, self._new_events(), self._health())
+
+    def _health(self) -> Health:
+        """Test ratios of the updates since the previous estimate, counts, vibration."""
+        a = self.aligner
+        n = a.test_ratio_n
+        ratio = {k: (a.test_ratio[k] if n[k] != self._ratio_n.get(k, 0) else math.nan)
+                 for k in n}
+        self._ratio_n = dict(n)
+        return Health(ratio, dict(n), dict(a.test_ratio_over_half),
+                      dict(a.test_ratio_over_one), self.vibration.values())
 
     def _new_events(self) -> tuple[tuple[float, str, str], ...]:
         a = self.aligner
