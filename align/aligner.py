@@ -6,8 +6,14 @@ Feed sensor messages in time order (:meth:`Aligner.on_imu`, :meth:`on_speed`,
 back (SINS attitude, velocity, position; DR attitude, position; gyro and accelerometer
 compensation; installation angles and scale factor of the speed conversion) and resets
 those error states to zero. Faulty input (non-finite values, time stamps that do not
-advance, IMU gaps, speed spikes) is detected, counted, reported in :attr:`events` and
-skipped; it never raises.
+advance, IMU samples outside the sensor's range or at it, speed spikes) is detected,
+counted, reported in :attr:`events` and skipped. Lost input is propagated through with
+the covariance grown for what the missing data held: an IMU gap (or rejected samples) is
+bridged with the next sample's rates and the attitude, velocity and position covariance
+grown for the unknown motion over it (:meth:`Aligner._bridge_gap`); an aiding dropout
+holds the DR and skips the speed-based measurements until fresh speeds come. The one
+fault it raises on is an IMU gap longer than ``max_imu_gap_s``
+(:class:`ImuGapError`): no honest attitude survives it.
 """
 
 from __future__ import annotations
@@ -93,6 +99,32 @@ class AlignerConfig:
     aiding: Literal["radar", "odometer"] = "radar"
     max_speed_step: float = 3.0  # m/s between consecutive speed samples: above, a spike
     max_speed: float = 100.0  # m/s
+    # --- sensor faults -------------------------------------------------------------------
+    # The IMU's measuring range: a sample with an increment beyond range * dt on any axis
+    # is absurd, one at it (to 1 ppm) saturated; both are rejected ("imu_range") and
+    # bridged like a one-sample gap. 400 deg/s and 16 g: typical full-scale ranges of
+    # tactical FOG and automotive MEMS IMUs (gyros 300-500 deg/s, accelerometers 10-16 g).
+    gyro_range: float = 400.0 * DEG  # rad/s
+    accel_range: float = 16.0 * G0  # m/s^2
+    # IMU gaps. The missing interval's process noise comes with the interval; the motion
+    # the missing increments held is bridged with the next sample's rates, wrong by what
+    # the body's angular acceleration and jerk did over the gap (1 sigma, ordinary road
+    # driving): rotation 0.5 a T^2, velocity 0.5 j T^2 + g a T^3 / 6 (the tilt error's
+    # gravity). max_imu_gap_s: 1 s gives 0.1 rad (5.7 deg) of attitude sigma, about the
+    # coarse alignment's; at 2 s it would be 0.4 rad, outside the small-angle error model,
+    # so a longer gap stops the alignment (ImuGapError).
+    max_imu_gap_s: float = 1.0  # s
+    gap_angular_accel: float = 0.2  # rad/s^2
+    gap_jerk: float = 1.0  # m/s^3
+    # Aiding dropout: a speed older than this (at least 2.5 sample intervals) is stale: the
+    # DR is held (its position sigma grows by the distance the SINS moves) and the
+    # speed-based measurements wait for fresh data.
+    speed_timeout_s: float = 0.5  # s
+
+
+class ImuGapError(ValueError):
+    """An IMU gap longer than ``AlignerConfig.max_imu_gap_s``: the message names its time
+    and length."""
 
 
 @dataclass(frozen=True)
@@ -180,6 +212,11 @@ class Aligner:
         self._lin: tuple = ()  # linearisation of the last _predict, for _update
         self._models = ms.measurement_models(config)  # the enabled ones, in update order
         self._rate_b = (0.0, 0.0, 0.0)  # latest IMU body rate, rad/s
+        self._n_skipped = 0  # IMU samples rejected since the last one used
+        # a speed older than this is stale (at least 2.5 sample intervals)
+        self._speed_timeout = max(config.speed_timeout_s, 2.5 / config.speed_rate_hz)
+        self._speed_fresh = False  # a valid speed within the timeout, at the last IMU step
+        self._dropout = False  # the aiding speed went stale and has not come back
 
     # --- input ------------------------------------------------------------------------
 
@@ -196,8 +233,11 @@ class Aligner:
             self._fault(s.t, "speed_time", f"speed time stamp {s.t} not after "
                         f"{self._t_speed}: skipped")
             return
+        # the step test only against a fresh speed: after a dropout the car may have
+        # changed speed by any amount
         if abs(s.speed) > self.cfg.max_speed or (
-            self._speed is not None and abs(s.speed - self._speed) > self.cfg.max_speed_step
+            self._speed is not None and s.t - self._t_speed <= self._speed_timeout
+            and abs(s.speed - self._speed) > self.cfg.max_speed_step
         ):
             self._fault(s.t, "speed_spike", f"speed spike {s.speed:.2f} m/s: skipped")
             return
@@ -221,32 +261,98 @@ class Aligner:
         ux, uy, uz = np.asarray(s.dv_b, dtype=float).tolist()
         if not math.isfinite(s.t + ax + ay + az + ux + uy + uz):
             self._fault(s.t, "imu_nonfinite", "IMU sample not finite: skipped")
+            self._n_skipped += 1
             return
         dt = s.t - self._t_imu
         if dt <= 0.0:
             self._fault(s.t, "imu_time", f"IMU time stamp {s.t} not after {self._t_imu}: "
                         "skipped")
             return
+        cfg = self.cfg
+        # the increments cover one nominal interval; at (or beyond) the range: rejected
+        cover = dt if self._imu_dt is None else min(dt, self._imu_dt)
+        g_lim = cfg.gyro_range * cover * (1.0 - 1e-6)
+        a_lim = cfg.accel_range * cover * (1.0 - 1e-6)
+        if (max(abs(ax), abs(ay), abs(az)) >= g_lim
+                or max(abs(ux), abs(uy), abs(uz)) >= a_lim):
+            self._fault(s.t, "imu_range", "IMU sample outside or at the sensor's range "
+                        f"(gyro {cfg.gyro_range / DEG:g} deg/s, accelerometer "
+                        f"{cfg.accel_range / G0:g} g): skipped")
+            self._n_skipped += 1
+            return
         if self._imu_dt is None:
             self._imu_dt = dt
-        elif dt > 2.0 * self._imu_dt * 1.01:
-            # the increments cover one nominal interval: hold them over the gap
+        elif dt > 1.5 * self._imu_dt:
+            # the increments cover one nominal interval: hold them over the gap and grow
+            # the covariance for what the missing samples held
+            gap = dt - self._imu_dt
+            if gap > cfg.max_imu_gap_s:
+                raise ImuGapError(
+                    f"IMU gap of {gap:.3f} s from t = {self._t_imu:.3f} s to t = "
+                    f"{s.t:.3f} s: longer than max_imu_gap_s = {cfg.max_imu_gap_s:g} s, the "
+                    "attitude cannot be bridged (restart the alignment after the gap)")
             n_missing = round(dt / self._imu_dt) - 1
-            self._fault(s.t, "imu_gap", f"IMU gap of {dt:.4f} s ({n_missing} samples "
-                        "missing): bridged with the last rates")
+            if n_missing > self._n_skipped:
+                self._fault(s.t, "imu_gap", f"IMU gap of {dt:.4f} s ({n_missing} samples "
+                            "missing): bridged with the next rates, covariance grown")
+            else:
+                self.events.append((float(s.t), f"{n_missing} rejected IMU samples bridged "
+                                    "with the next rates, covariance grown"))
             k = dt / self._imu_dt
             ax, ay, az, ux, uy, uz = ax * k, ay * k, az * k, ux * k, uy * k, uz * k
+            self._bridge_gap(gap)
         else:
             # a slowly varying nominal interval (clock jitter) follows the data
             self._imu_dt += 0.01 * (dt - self._imu_dt)
+        self._n_skipped = 0
         # the latest body rate, for lever arms at the update instant (the interval mean
         # lags body bounce at 1-2 Hz by half an update interval: ~0.02 m/s at 1.35 m)
         self._rate_b = (ax / dt, ay / dt, az / dt)
-        self._navigator.step(s.t, ax, ay, az, ux, uy, uz,
-                             0.0 if self._speed is None else self._speed)
+        fresh = self._speed is not None and s.t - self._t_speed <= self._speed_timeout
+        if fresh != self._speed_fresh and self._speed is not None:
+            if not fresh:
+                self._fault(s.t, "speed_dropout", f"no aiding speed since t = "
+                            f"{self._t_speed:.2f} s: DR held, speed measurements skipped")
+                self._dropout = True
+            elif self._dropout:
+                self.events.append((float(s.t), "aiding speed back: DR and speed "
+                                    "measurements resumed"))
+                self._dropout = False
+        self._speed_fresh = fresh
+        # a stale speed is not integrated: the DR holds its position (speed 0)
+        self._navigator.step(s.t, ax, ay, az, ux, uy, uz, self._speed if fresh else 0.0)
         self._t_imu = float(s.t)
-        if s.t - self._t_update >= 1.0 / self.cfg.update_rate_hz - 1e-9:
+        if s.t - self._t_update >= 1.0 / cfg.update_rate_hz - 1e-9:
             self._filter_step(s.t)
+
+    def _bridge_gap(self, gap: float) -> None:
+        """Grow P for an IMU gap of ``gap`` s bridged with held rates: the unknown change
+        of the body rate (``gap_angular_accel``) and of the specific force (``gap_jerk``)
+        over it, as errors of the SINS and (same gyros, fully correlated) DR attitude, the
+        SINS velocity and position (velocity and position correlated, per axis)."""
+        cfg = self.cfg
+        a, j = cfg.gap_angular_accel, cfg.gap_jerk
+        s_phi = 0.5 * a * gap**2
+        s_v = 0.5 * j * gap**2 + G0 * a * gap**3 / 6.0
+        s_p = j * gap**3 / 6.0 + G0 * a * gap**4 / 24.0
+        nav = self._navigator.nav
+        R_M, R_N = radii(nav.lat)
+        # ENU velocity axis -> position state (lat, lon, h) and its metres per unit
+        to_pos = ((em.DPOS.start + 1, (R_N + nav.h) * math.cos(nav.lat)),
+                  (em.DPOS.start, R_M + nav.h), (em.DPOS.start + 2, 1.0))
+        P = self.P
+        for i in range(3):
+            p, d = em.PHI.start + i, em.PHI_D.start + i
+            P[p, p] += s_phi**2
+            P[d, d] += s_phi**2
+            P[p, d] += s_phi**2
+            P[d, p] += s_phi**2
+            v = em.DV.start + i
+            r, metres = to_pos[i]
+            P[v, v] += s_v**2
+            P[r, r] += (s_p / metres) ** 2
+            P[v, r] += s_v * s_p / metres
+            P[r, v] += s_v * s_p / metres
 
     # --- filter -----------------------------------------------------------------------
 
@@ -259,7 +365,8 @@ class Aligner:
         cfg = self.cfg
         nav = self._navigator
         T = nav.interval
-        speed = 0.0 if self._speed is None else self._speed
+        # the DR was held through a dropout: its error model with speed 0
+        speed = self._speed if self._speed_fresh else 0.0
         self._lin = nav.linearize(self._F, self._G, speed, cfg.scale_factor_tau)
         self.P = kalman.covariance_predict(self.P, self._F, self._G, self._q, T,
                                            self._work, self._GQGt)
@@ -267,9 +374,24 @@ class Aligner:
             q = cfg.installation_random_walk**2 * T
             for i in range(em.ALPHA.start, em.ALPHA.stop):
                 self.P[i, i] += q
+        if self._speed is not None and not self._speed_fresh:
+            self._hold_dr_covariance(T)
         # the scale factor's Markov mean decays over the interval
         nav.end_interval(math.exp(-T / cfg.scale_factor_tau))
         self._t_update = t
+
+    def _hold_dr_covariance(self, T: float) -> None:
+        """The held DR falls behind by the distance the vehicle covers (SINS velocity
+        over ``T`` s): its position sigma grows by it, per axis."""
+        nav = self._navigator.nav
+        R_M, R_N = radii(nav.lat)
+        vE, vN, vU = np.asarray(nav.v_n, dtype=float).tolist()
+        P = self.P
+        # lat, lon (rad), h (m) covered in T
+        for i, d in ((em.DPOS_D.start, abs(vN) * T / (R_M + nav.h)),
+                     (em.DPOS_D.start + 1, abs(vE) * T / ((R_N + nav.h) * math.cos(nav.lat))),
+                     (em.DPOS_D.start + 2, abs(vU) * T)):
+            P[i, i] = (math.sqrt(max(P[i, i], 0.0)) + d) ** 2
 
     def _measurements(self, t: float) -> list[ms.Measurement | None]:
         """Each enabled model at the point of this update (None: unavailable)."""
@@ -280,10 +402,15 @@ class Aligner:
             baro_height = self._baro.height
             self._baro = None
         nav = self._sins.state
+        if not self._speed_fresh:
+            # no (fresh) aiding speed: the constraint's noise model takes the SINS speed
+            # along the vehicle axis; the speed-based measurements are skipped
+            speed = float((C_b_m @ (nav.C_b_n.T @ nav.v_n))[1]) if self._speed is not None \
+                else 0.0
         point = ms.linearization_point(
             t, nav.C_b_n, nav.v_n, nav.lat, nav.h, self._dr.state.C_b_n, C_b_m, C_m_b,
             speed, f_n, np.array(self._rate_b) - self._navigator.compensation.eps, self._r_s,
-            self._r_i, speed_valid=self._speed is not None, baro_height=baro_height)
+            self._r_i, speed_valid=self._speed_fresh, baro_height=baro_height)
         return [model.measure(point) for model in self._models]
 
     def _update(self, t: float) -> None:

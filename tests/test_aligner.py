@@ -132,7 +132,11 @@ def test_faulty_input_is_reported_and_skipped() -> None:
     assert kinds.get("imu_gap") == 1
     assert kinds.get("imu_time") == 1
     assert kinds.get("speed_spike") == 1
-    assert len(al.events) == 4
+    assert "imu_range" not in kinds
+    # the four faults, and the sample after the NaN one bridged over it (its increment is
+    # not lost: the next sample's rates cover both intervals)
+    assert len(al.events) == 5
+    assert sum("rejected IMU samples bridged" in text for _, text in al.events) == 1
     assert np.all(np.isfinite(al.nav.C_b_n))
 
 

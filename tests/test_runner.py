@@ -214,10 +214,15 @@ def test_faulty_log_is_reported_and_survived(live_run: tuple[Path, dict], tmp_pa
         assert kind in kinds, kind
     assert s["sensor_fault_kinds"].get("speed_spike", 0) >= 1
     assert s["sensor_fault_kinds"].get("imu_gap", 0) >= 1
-    # the attitude still ends near the clean replay's (the gap is bridged, the rest dropped)
-    for axis in ("east", "north"):
-        assert abs(s["misalignment_error_arcmin"][axis]
-                   - summary["misalignment_error_arcmin"][axis]) < 1.0
+    # the gap is bridged with its covariance grown for the unknown motion over it (0.5 s:
+    # 86' of attitude sigma, then re-observed), the rest dropped: the attitude still ends
+    # inside 3 sigma, and no sigma claims more than the clean replay's (measured: E -1.2'
+    # against 3.0', N 0.2' against 1.8'; the clean run 1.0' and 1.5'). Before the gap
+    # grew the covariance this was "within 1' of the clean run" with an overconfident sigma.
+    for axis in ("east", "north", "up"):
+        err, sigma = s["misalignment_error_arcmin"][axis], s["misalignment_sigma_arcmin"][axis]
+        assert abs(err) < 3.0 * sigma, axis
+        assert sigma >= summary["misalignment_sigma_arcmin"][axis], axis
 
 
 def test_unobservable_installation_y_is_not_estimated(live_run: tuple[Path, dict]) -> None:
