@@ -112,7 +112,7 @@ def _series_table() -> dict[str, tuple[str, tuple[int, int, int], float]]:
     for a in AXES_XYZ:
         s[f"{IMU_RATE}/{a}"] = (f"gyro {a} [deg/s]", _AXIS_RGB[a], 1.0)
         s[f"{IMU_FORCE}/{a}"] = (f"accelerometer {a} [m/s^2]", _AXIS_RGB[a], 1.0)
-    for name, rgb in zip(TEST_RATIO_MEASUREMENTS, _RATIO_RGB):
+    for name, rgb in zip(TEST_RATIO_MEASUREMENTS, _RATIO_RGB, strict=True):
         s[ratio_series(name)] = (f"{_RATIO_LABEL[name]} test ratio [-]", rgb, 1.5)
     s[f"{TEST_RATIO}/limit_normal"] = ("0.5: normal below", _GREY, 1.0)
     s[f"{TEST_RATIO}/limit_reject"] = ("1.0: rejected above", (40, 40, 40), 1.0)

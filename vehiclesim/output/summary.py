@@ -140,7 +140,7 @@ def longest_stretch_over(t: np.ndarray, ratio: np.ndarray, limit: float = 1.0
     best, best_t0 = 0.0, None
     t0 = None
     last = math.nan
-    for ti, r in zip(np.asarray(t, float).tolist(), np.asarray(ratio, float).tolist()):
+    for ti, r in zip(np.asarray(t, float).tolist(), np.asarray(ratio, float).tolist(), strict=True):
         if not math.isfinite(r):
             continue
         if r > limit:
