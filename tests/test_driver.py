@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-import align._kernels as kernels
+import compiled as kernels
 import vehiclesim.physics.driver as driver_mod
 from vehiclesim.physics.driver import (
     Driver,
@@ -332,8 +332,8 @@ def test_events_apply_in_their_windows_only() -> None:
 
 
 def test_from_scenario_holds_the_brake_while_settling_and_returns_commands() -> None:
-    from vehiclesim.scenario import load_scenario
     from vehiclesim.physics.vehicle import Commands, VehicleParams
+    from vehiclesim.scenario import load_scenario
 
     sc = load_scenario("smoke")
     route = RoutePath.from_scenario(sc.route, sc.origin.heading_deg)
@@ -354,8 +354,8 @@ def test_from_scenario_holds_the_brake_while_settling_and_returns_commands() -> 
 def test_smoke_scenario_on_pybullet_follows_profile_and_route() -> None:
     """16 s of the smoke scenario on the real PyBullet car (acceleration to 10 m/s, then
     a 3 % grade): the same requirements as on the kinematic model."""
-    from vehiclesim.scenario import load_scenario
     from vehiclesim.physics.simulation import PhysicsSim
+    from vehiclesim.scenario import load_scenario
 
     sc = load_scenario("smoke")
     sim = PhysicsSim(sc)
@@ -500,8 +500,8 @@ def test_compiled_driver_matches_its_python_source_on_pybullet(
         monkeypatch: pytest.MonkeyPatch) -> None:
     """26 s of the smoke scenario with every event kind on the real car: the compiled
     and the interpreted driver command the same and leave the car in the same state."""
-    from vehiclesim.scenario import load_scenario
     from vehiclesim.physics.simulation import PhysicsSim
+    from vehiclesim.scenario import load_scenario
 
     doc = load_scenario("smoke").model_dump()
     doc["events"] = [

@@ -340,9 +340,9 @@ def test_nhc_needs_the_lever_arm_and_builders_reject_nonfinite() -> None:
 
 def test_compiled_rows_match_the_interpreted_code() -> None:
     """fill_velocity / fill_nhc compiled against the same source run by Python."""
-    from align import _kernels
+    import compiled
 
-    if not _kernels.ENABLED:
+    if not compiled.ENABLED:
         pytest.skip("numba switched off: only the interpreted code exists")
     p = _point(POINTS["climbing"], _dx(np.random.default_rng(3)))
     for fill, args, m in (

@@ -38,7 +38,7 @@ Events (``scenario.events``)
     :meth:`Driver.chassis_force_w`.
 
 Compiled
-    The per-step maths are float kernels compiled by :func:`align._kernels.jit` (numba,
+    The per-step maths are float kernels compiled by :func:`compiled.jit` (numba,
     or plain Python with ``ALIGN_NUMBA=0``); :meth:`Driver.step` is one kernel call.
     The public functions below (``speed_control(..., gains)``, ``pulse_shape``, ...)
     call the same kernels. Gains and the driver's state are numpy structured records
@@ -55,13 +55,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from align.units import G0
 from compiled import jit, record_dtype
-from vehiclesim.physics.route import RoutePath, _yaw_kappa_exact, curvature_breakpoints, route_project
+from vehiclesim.physics.route import (
+    RoutePath,
+    _yaw_kappa_exact,
+    curvature_breakpoints,
+    route_project,
+)
+from vehiclesim.physics.vehicle import Commands, VehicleParams
 from vehiclesim.scenario import DriverEvent, Route, Scenario, SpeedPoint
 from vehiclesim.truth.types import ChassisState
-from vehiclesim.physics.vehicle import Commands, VehicleParams
 
-G = 9.80665  # m/s^2, only for the resistance feedforward
 _TWO_PI = 2.0 * math.pi
 UNDERSTEER_DEFAULT_RAD_PER_MPS2 = 0.0021  # see gains_from_params
 
@@ -631,7 +636,7 @@ def gains_from_params(params: VehicleParams) -> tuple[SpeedGains, SteerGains]:
         power_per_mass_w_kg=params.max_power / m,
         decel_full_brake_mps2=2.0 * (params.brake_torque_front + params.brake_torque_rear)
         / (r * m),
-        rolling_mps2=params.rolling_resistance * G,
+        rolling_mps2=params.rolling_resistance * G0,
         aero_per_m=0.5 * params.air_density * params.drag_area / m,
     )
     steer = SteerGains(

@@ -30,7 +30,7 @@ _NEWTON_STEPS = 3  # refinements on the analytic curve after the polyline search
 _MAX_NEWTON = 8  # scalar path: iterations from the hint before falling back to a search
 
 
-# -- compiled scalar kernels (align._kernels.jit: numba, or plain Python without it) -----
+# -- compiled scalar kernels (compiled.jit: numba, or plain Python without it) -----
 # The route table ``rows`` (n + 1, 7) holds per sample: s, x, y, tx, ty, yaw, kappa; ``h``
 # is the sample spacing (m) and ``L`` the route length (m).
 

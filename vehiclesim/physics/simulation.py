@@ -23,9 +23,7 @@ import numpy as np
 from compiled import jit
 from vehiclesim.physics.driver import Driver
 from vehiclesim.physics.route import RoutePath
-from vehiclesim.scenario import Scenario
 from vehiclesim.physics.terrain import RAY_DTYPE, Terrain, ray_cast_road, ray_outputs
-from vehiclesim.truth.types import ChassisState, WheelState
 from vehiclesim.physics.vehicle import (
     WHEEL_OUT_DTYPE,
     Commands,
@@ -40,6 +38,8 @@ from vehiclesim.physics.vehicle import (
     wheel_step,
 )
 from vehiclesim.physics.world import C_from_quat_xyzw, World
+from vehiclesim.scenario import Scenario
+from vehiclesim.truth.types import ChassisState, WheelState
 
 # Order of the child seeds of the master SeedSequence: append, never reorder.
 SEED_COMPONENTS = ("terrain", "spare")

@@ -91,6 +91,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from align.units import G0
 from compiled import jit
 from vehiclesim.truth.types import WHEEL_NAMES, WheelState
 
@@ -111,7 +112,6 @@ __all__ = [
     "wheel_forces",
 ]
 
-G0 = 9.80665  # m/s^2, only for the static load split of the spring free lengths
 
 _F8 = np.float64
 # The compiled step's view of VehicleParams (structured records, read by field name).

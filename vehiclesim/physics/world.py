@@ -32,10 +32,10 @@ import numpy as np
 import pybullet as pb
 
 from align.earth import gravity
-from vehiclesim.scenario import Scenario
 from vehiclesim.physics.terrain import Terrain
-from vehiclesim.truth.types import WHEEL_NAMES, ChassisState, WheelState
 from vehiclesim.physics.vehicle import VehicleParams, static_ride_height
+from vehiclesim.scenario import Scenario
+from vehiclesim.truth.types import WHEEL_NAMES, ChassisState, WheelState
 
 CAR_URDF = Path(__file__).resolve().parents[2] / "assets" / "car.urdf"
 TILE_SIZE_M = 160.0  # m, side of the streamed ground tile (81^2 samples, ~13 MB)

@@ -37,12 +37,9 @@ import numpy as np
 from align.earth import gravity_f as _gravity_f
 from align.earth import omega_in_f as _omega_in
 from align.messages import ImuSample
+from align.units import DEG, G0
 from vehiclesim.scenario import Imu as ImuConfig
 from vehiclesim.truth.builder import TruthRow
-
-G0 = 9.80665  # m/s^2, the "g" of sensor specifications
-DEG = math.pi / 180.0
-
 
 Vec3 = tuple[float, float, float]
 

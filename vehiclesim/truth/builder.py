@@ -48,10 +48,10 @@ import numpy as np
 from align.earth import radii_f
 from align.logs import CsvStreamWriter, LogFormatError, read_csv
 from align.rotations import mat9, quat_from_matrix_f, rotation_matrix_from_rotvec
+from align.units import ARCMIN
 from vehiclesim.scenario import Scenario
 from vehiclesim.truth.types import WHEEL_NAMES, ChassisState, WheelState
 
-ARCMIN = math.pi / (180.0 * 60.0)
 SIDE_SLIP_MIN_SPEED = 0.1  # m/s: below, the velocity direction is noise
 
 
