@@ -30,7 +30,7 @@ from align import measurements as ms
 from align.dead_reckoning import DRState
 from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
-from align.kalman import chi2_quantile, correct
+from align.kalman import chi2_quantile
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.navigator import Navigator
 from align.strapdown import NavState
@@ -423,18 +423,8 @@ class Aligner:
             if not self.cfg.estimate_alpha_y:
                 m.H[:, em.ALPHA.start + 1] = 0.0
             gate = self._gates.get(m.z.size)
-            if kalman.COMPILED:
-                nis, status = kalman.joseph_correct(
-                    x, P, m.z, m.H, m.R, -1.0 if gate is None else gate, self._work)
-                accepted = status == 0
-            else:
-                try:
-                    res = correct(x, P, m.z, m.H, m.R, gate=gate)
-                except np.linalg.LinAlgError:
-                    status = 2
-                else:
-                    status, nis, accepted = 0, res.nis, res.accepted
-                    x, P = res.x, res.P
+            x, P, nis, status = kalman.joseph_update(x, P, m.z, m.H, m.R, gate, self._work)
+            accepted = status == 0
             if status == 2:
                 self._fault(t, "numerical", f"{m.name}: innovation covariance not PD: "
                             "skipped")
