@@ -90,8 +90,9 @@ UNITS_AND_FRAMES = {
     "centre); lever arms are m-frame offsets from the rear axle centre, m",
 }
 
-# Order of streams at equal time stamps: the IMU first, so the navigator has
-# propagated to t before an aiding measurement at t is used.
+# Order of the streams at equal time stamps in the merged list (a stable, documented
+# order; the run pipeline hands the messages of one instant to the filter as one instant,
+# aiding before the IMU step that triggers the update: vehiclesim.pipeline.sources)
 _KIND_ORDER = {"imu": 0, "radar": 1, "odometer": 2, "baro": 3}
 
 

@@ -1,8 +1,10 @@
 """The same scenario and seed give the same summary as the code that stored them.
 
-``tests/data/golden_summaries.json`` was written by ``scripts/golden_summaries.py`` before
-the run pipeline was redesigned; a refactor must reproduce every number in it to 1e-9
-relative. The absolute floor, 1e-9 in the key's own unit (arcmin, ppm, deg/h, micro-g),
+``tests/data/golden_summaries.json`` is written by ``scripts/golden_summaries.py``; a
+refactor must reproduce every number in it to 1e-9 relative. It is rewritten only by a
+commit that changes behaviour on purpose and says so (the first version, stored before
+the run pipeline was redesigned, held through that redesign; the second comes with the
+messages of one instant handled as one instant). The absolute floor, 1e-9 in the key's own unit (arcmin, ppm, deg/h, micro-g),
 is far below any quantity the summary reports and only covers values that are zero to
 rounding (an unobserved state's estimate).
 """

@@ -115,12 +115,19 @@ def _built(builder: TruthBuilder, state: ChassisState) -> TruthStep:
     return TruthStep(builder.step(state), state.p_w, state.C_m_w)
 
 
+def one_instant(messages: Iterable[Message]) -> list[Message]:
+    """The messages of one instant in the order the filter must see them: aiding and
+    barometer first, the IMU last, so the update the IMU step triggers at t uses the
+    speed measured at t (not the one before), whatever order the sources delivered."""
+    return sorted(messages, key=lambda m: isinstance(m, ImuSample))
+
+
 def sensed_frames(steps: Iterable[TruthStep], suite: SensorSuite, origin: Origin) -> Iterator[Frame]:
     """Each truth step through the virtual sensors: the messages of that instant and the
     truth that scores them (the radar's scale factor as drawn for this step)."""
     for step in steps:
         row = step.row
-        messages = suite.step(None, row)
+        messages = one_instant(suite.step(None, row))
         truth = FrameTruth(row.C_b_n, local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin),
                            suite.true_errors.radar.dK, row, step.car_w, step.C_m_w)
         yield Frame(row.t, messages, truth)
@@ -137,7 +144,7 @@ def log_frames(messages: list[Message], truth: dict[str, np.ndarray] | None,
         j = i + 1
         while j < len(messages) and messages[j].t == t:
             j += 1
-        group = messages[i:j]
+        group = one_instant(messages[i:j])
         has_imu = any(isinstance(m, ImuSample) for m in group)
         yield Frame(t, group, lookup(t) if has_imu else None)
         i = j
