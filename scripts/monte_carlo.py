@@ -27,6 +27,9 @@ def main() -> None:
     p.add_argument("--root", type=Path, default=Path("out/mc"))
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--duration", type=float, default=None, help="shorten every scenario (s)")
+    p.add_argument("--shared-drive", action="store_true",
+                   help="every trial replays the scenario's one drive (sensor noise only); "
+                        "default: each seed drives its own car")
     args = p.parse_args()
     names = []
     for name in args.scenarios:
@@ -35,7 +38,8 @@ def main() -> None:
             sc = with_overrides(sc, duration_s=args.duration)
         names.append(sc.name)
         t0 = time.perf_counter()
-        run_campaign(sc, range(args.seeds), args.root, args.variants, args.workers)
+        run_campaign(sc, range(args.seeds), args.root, args.variants, args.workers,
+                     shared_drive=args.shared_drive)
         print(f"{sc.name}: {args.seeds} seeds x {len(args.variants)} variants in "
               f"{time.perf_counter() - t0:.0f} s", flush=True)
     stats = summarize(args.root, names, args.variants)

@@ -1,13 +1,14 @@
-"""Monte Carlo campaigns: many seeds of sensor noise over one physical drive.
+"""Monte Carlo campaigns: many seeds, each a physically different drive.
 
-A campaign drives a scenario once in PyBullet (its own ``scenario.seed`` fixes the
-terrain and hence the drive) and saves the physics-rate truth; every trial then replays
-that truth through freshly drawn sensors (trial seed = its index) and the aligner. So
-the spread over trials is the spread of the alignment over sensor errors, on a drive
-that really happened. Trials run in local worker processes (``workers``); each is a
-pure function of (scenario, variant, seed).
+Each trial seed drives the scenario in PyBullet (the seed draws the terrain roughness
+and the scenario's random disturbances) and saves the physics-rate truth; every variant
+then replays that seed's truth through the sensors drawn from the same seed and the
+aligner. ``shared_drive`` keeps the older study: one drive (the scenario's own seed),
+only the sensor errors vary. Drives and trials run in local worker processes
+(``workers``); each is a pure function of (scenario, variant, seed).
 
-Outputs under ``root``: ``<scenario>/physics/`` (the live run that produced the truth),
+Outputs under ``root``: ``<scenario>/drives/seed_NNN/`` (or ``<scenario>/physics/``
+for the shared drive: the live runs that produced the truth),
 ``<scenario>/<variant>/seed_NNN/`` (one replay each: ``alignment.csv``,
 ``summary.json``), and :func:`campaign_statistics` turns them into numbers.
 """
@@ -38,19 +39,26 @@ VARIANTS: dict[str, dict[str, object]] = {
 """Named alignment settings a campaign can compare (overrides of the scenario)."""
 
 
-def physics_truth(scenario: Scenario, root: Path) -> Path:
-    """Drive the scenario once (live, with its own seed) unless already done; returns the
+def physics_truth(scenario: Scenario, root: Path, seed: int | None = None) -> Path:
+    """Drive the scenario once in PyBullet (``seed``: this drive's seed; None: the
+    scenario's own, the one shared drive) unless already done; returns the
     ``truth_physics.npz`` path. The scenario's JSON is kept beside it, so a changed
     scenario is driven again."""
-    out = root / scenario.name / "physics"
+    out = root / scenario.name / ("physics" if seed is None else f"drives/seed_{seed:03d}")
     npz = out / "truth_physics.npz"
     fingerprint = scenario.model_dump_json()
     stamp = out / "scenario.json"
     if npz.exists() and stamp.exists() and stamp.read_text() == fingerprint:
         return npz
-    run_scenario(scenario, seed=scenario.seed, out_dir=out, record=False)
+    run_scenario(scenario, seed=scenario.seed if seed is None else seed, out_dir=out,
+                 record=False)
     stamp.write_text(fingerprint)
     return npz
+
+
+def _drive(args: tuple[str, str, int | None]) -> str:
+    scenario_json, root, seed = args
+    return str(physics_truth(parse_scenario(json.loads(scenario_json)), Path(root), seed))
 
 
 def _trial(args: tuple[str, dict[str, object], int, str, str]) -> str:
@@ -68,24 +76,39 @@ def run_campaign(
     root: str | Path,
     variants: Sequence[str] = ("full",),
     workers: int = 2,
+    shared_drive: bool = False,
 ) -> dict[str, list[Path]]:
-    """Run every (variant, seed) replay; returns the trial folders by variant."""
+    """Run every (variant, seed) trial; returns the trial folders by variant.
+
+    By default each seed drives its own car (terrain roughness and the scenario's random
+    disturbances drawn from the seed) and draws its own sensor errors, so the spread over
+    trials covers physically different drives; the variants of one seed replay that
+    seed's drive. ``shared_drive``: every trial replays the scenario's one drive (its own
+    seed), for sensor-only studies.
+    """
     root = Path(root)
-    truth = physics_truth(scenario, root)
+    sc_json = scenario.model_dump_json()
+    drive_seeds: list[int | None] = [None] if shared_drive else [int(s) for s in seeds]
+    truths = dict(zip(drive_seeds, _map(_drive, [(sc_json, str(root), s) for s in drive_seeds],
+                                        workers), strict=True))
     jobs = []
     for v in variants:
         for seed in seeds:
             out = root / scenario.name / v / f"seed_{seed:03d}"
-            jobs.append((scenario.model_dump_json(), VARIANTS[v], int(seed), str(truth), str(out)))
-    if workers <= 1:
-        done = [_trial(j) for j in jobs]
-    else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            done = list(pool.map(_trial, jobs))
+            truth = truths[None if shared_drive else int(seed)]
+            jobs.append((sc_json, VARIANTS[v], int(seed), truth, str(out)))
+    done = _map(_trial, jobs, workers)
     by_variant: dict[str, list[Path]] = {v: [] for v in variants}
     for j, out in zip(jobs, done, strict=True):
         by_variant[next(v for v in variants if VARIANTS[v] == j[1])].append(Path(out))
     return by_variant
+
+
+def _map(fn: Any, jobs: list[Any], workers: int) -> list[Any]:
+    if workers <= 1 or len(jobs) <= 1:
+        return [fn(j) for j in jobs]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(fn, jobs))
 
 
 # --- statistics ---------------------------------------------------------------------------
