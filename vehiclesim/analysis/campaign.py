@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from align.kalman import chi2_quantile
 from vehiclesim.output.table import FILE_NAME as TABLE_FILE
 from vehiclesim.output.table import read_alignment_table
 from vehiclesim.pipeline import run_scenario
@@ -145,7 +146,6 @@ def read_trial(folder: Path) -> TrialSeries:
 
 def chi2_band(dof: int, n: int, p: float = 0.95) -> tuple[float, float]:
     """Two-sided band of the average of n chi-square(dof) draws (Wilson-Hilferty)."""
-    from align.kalman import chi2_quantile
 
     k = dof * n
     lo = chi2_quantile((1 - p) / 2, k) / n

@@ -32,6 +32,7 @@ import numpy as np
 import pybullet as pb
 
 from align.earth import gravity
+from align.rotations import quat_from_rotation_matrix
 from vehiclesim.physics.terrain import Terrain
 from vehiclesim.physics.vehicle import VehicleParams, static_ride_height
 from vehiclesim.scenario import Scenario
@@ -96,7 +97,6 @@ def C_m_w_on_surface(yaw: float, normal_w: np.ndarray) -> np.ndarray:
 
 def quat_xyzw_from_C(C: np.ndarray) -> tuple[float, float, float, float]:
     """PyBullet quaternion of a rotation matrix (body to world)."""
-    from align.rotations import quat_from_rotation_matrix
 
     return quat_xyzw_from_wxyz(quat_from_rotation_matrix(C))
 

@@ -34,6 +34,7 @@ from align.messages import SpeedSample
 from align.strapdown import NavState
 from align.units import DEG
 from vehiclesim.output.folder import prepare_run_folder
+from vehiclesim.output.recording import RecordingSink
 from vehiclesim.output.sinks import (
     AlignmentTableSink,
     ProgressFn,
@@ -216,8 +217,6 @@ def run_scenario(
 
 def _recording_sink(out: Path, scenario: Scenario, origin: Any, true_values: TrueSensorValues,
                     source: TruthSource) -> Sink:
-    from vehiclesim.output.recording import RecordingSink  # rerun: only when recording
-
     return RecordingSink(out / "recording.rrd", scenario.name, origin,
                          scenario.sensors.imu.rate_hz, scenario.physics.rate_hz, true_values,
                          source.scenery, scenario.route_length_m)
@@ -268,8 +267,6 @@ def align_log(
                           {"source": f"log {Path(logdir)}", "log_issues": issues[:100]})
     sinks: list[Sink] = [AlignmentTableSink(out, None)]
     if record:
-        from vehiclesim.output.recording import RecordingSink  # rerun: only when recording
-
         sinks.append(RecordingSink(out / "recording.rrd", f"{name} (replay)", origin, imu_rate,
                                    None, None, notes=tuple(f"log: {i}" for i in issues)))
     if progress is not None:

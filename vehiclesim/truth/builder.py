@@ -47,7 +47,12 @@ import numpy as np
 
 from align.earth import radii_f
 from align.logs import CsvStreamWriter, LogFormatError, read_csv
-from align.rotations import mat9, quat_from_matrix_f, rotation_matrix_from_rotvec
+from align.rotations import (
+    mat9,
+    quat_from_matrix_f,
+    rotation_matrix_from_quat,
+    rotation_matrix_from_rotvec,
+)
 from align.units import ARCMIN
 from vehiclesim.scenario import Scenario
 from vehiclesim.truth.types import WHEEL_NAMES, ChassisState, WheelState
@@ -312,7 +317,6 @@ def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
     """The rows of a saved truth log as :class:`TruthRow` again (the inverse of
     :func:`truth_row_values`), so a saved physics run can be replayed through the
     sensors and the aligner without PyBullet."""
-    from align.rotations import rotation_matrix_from_quat
 
     cols = log.columns
 
