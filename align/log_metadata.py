@@ -142,50 +142,58 @@ def check_metadata(meta: Any, path: Path | str = "log.json") -> LogMetadata:
     if not isinstance(version, int) or version > FORMAT_VERSION:
         raise LogFormatError(f"{path}: format_version {version!r}: this reader knows "
                              f"versions up to {FORMAT_VERSION}")
-    sensors = meta.setdefault("sensors", {})
-    if not isinstance(sensors, dict):
-        raise LogFormatError(f"{path}: sensors = {sensors!r}: expected an object")
-    for name, info in sensors.items():
-        where = f"{path}: sensors.{name}"
-        if not isinstance(info, dict):
-            raise LogFormatError(f"{where} = {info!r}: expected an object")
-        if "rate_hz" in info:
-            _number(info["rate_hz"], f"{where}.rate_hz", 0.0, 1e5, lo_open=True)
-        if "lever_arm_m" in info:
-            _vector(info["lever_arm_m"], f"{where}.lever_arm_m", 3)
+    _check_sensors(meta.setdefault("sensors", {}), f"{path}: sensors")
     if "origin" in meta:
-        o = meta["origin"]
-        if not isinstance(o, dict):
-            raise LogFormatError(f"{path}: origin = {o!r}: expected an object")
-        _number(o.get("lat_deg"), f"{path}: origin.lat_deg", -89.0, 89.0)
-        _number(o.get("lon_deg"), f"{path}: origin.lon_deg", -180.0, 360.0)
-        _number(o.get("h_m"), f"{path}: origin.h_m", -1000.0, 20000.0)
+        _check_origin(meta["origin"], f"{path}: origin")
     if "initial_nav" in meta:
-        nav = meta["initial_nav"]
-        where = f"{path}: initial_nav"
-        if not isinstance(nav, dict):
-            raise LogFormatError(f"{where} = {nav!r}: expected an object")
-        for key in ("t", "lat", "lon", "h"):
-            _number(nav.get(key), f"{where}.{key}")
-        _vector(nav.get("v_n"), f"{where}.v_n", 3)
-        C = nav.get("C_b_n")
-        if not isinstance(C, list) or len(C) != 3:
-            raise LogFormatError(f"{where}.C_b_n = {C!r}: expected 3 rows of 3 numbers")
-        rows = [_vector(r, f"{where}.C_b_n[{i}]", 3) for i, r in enumerate(C)]
-        if not np.allclose(np.array(rows) @ np.array(rows).T, np.eye(3), atol=1e-6):
-            raise LogFormatError(f"{where}.C_b_n: not a rotation matrix (C C^T != I)")
+        _check_nav(meta["initial_nav"], f"{path}: initial_nav")
     if "coarse_s" in meta:
         _number(meta["coarse_s"], f"{path}: coarse_s", 0.0, 3600.0, lo_open=True)
-    settings = meta.get("aligner_config", {})
-    if not isinstance(settings, dict):
-        raise LogFormatError(f"{path}: aligner_config = {settings!r}: expected an object")
-    for key, value in settings.items():
-        values = value if isinstance(value, list) else [value]
-        for v in values:
-            if isinstance(v, float) and not math.isfinite(v):
-                raise LogFormatError(f"{path}: aligner_config.{key} = {v!r}: expected a "
-                                     "finite number")
+    _check_settings(meta.get("aligner_config", {}), f"{path}: aligner_config")
     return meta
+
+
+def _object(value: Any, where: str) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise LogFormatError(f"{where} = {value!r}: expected an object")
+    return value
+
+
+def _check_sensors(sensors: Any, where: str) -> None:
+    for name, info in _object(sensors, where).items():
+        info = _object(info, f"{where}.{name}")
+        if "rate_hz" in info:
+            _number(info["rate_hz"], f"{where}.{name}.rate_hz", 0.0, 1e5, lo_open=True)
+        if "lever_arm_m" in info:
+            _vector(info["lever_arm_m"], f"{where}.{name}.lever_arm_m", 3)
+
+
+def _check_origin(origin: Any, where: str) -> None:
+    o = _object(origin, where)
+    _number(o.get("lat_deg"), f"{where}.lat_deg", -89.0, 89.0)
+    _number(o.get("lon_deg"), f"{where}.lon_deg", -180.0, 360.0)
+    _number(o.get("h_m"), f"{where}.h_m", -1000.0, 20000.0)
+
+
+def _check_nav(nav: Any, where: str) -> None:
+    nav = _object(nav, where)
+    for key in ("t", "lat", "lon", "h"):
+        _number(nav.get(key), f"{where}.{key}")
+    _vector(nav.get("v_n"), f"{where}.v_n", 3)
+    C = nav.get("C_b_n")
+    if not isinstance(C, list) or len(C) != 3:
+        raise LogFormatError(f"{where}.C_b_n = {C!r}: expected 3 rows of 3 numbers")
+    rows = np.array([_vector(r, f"{where}.C_b_n[{i}]", 3) for i, r in enumerate(C)])
+    if not np.allclose(rows @ rows.T, np.eye(3), atol=1e-6):
+        raise LogFormatError(f"{where}.C_b_n: not a rotation matrix (C C^T != I)")
+
+
+def _check_settings(settings: Any, where: str) -> None:
+    """Filter settings: numbers must be finite (their ranges are the filter's to check)."""
+    for key, value in _object(settings, where).items():
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, float) and not math.isfinite(v):
+                raise LogFormatError(f"{where}.{key} = {v!r}: expected a finite number")
 
 
 def nav_to_dict(nav: NavState) -> NavInfo:
