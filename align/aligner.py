@@ -10,8 +10,9 @@ advance, IMU samples outside the sensor's range or at it, speed spikes) is detec
 counted, reported in :attr:`events` and skipped. Lost input is propagated through with
 the covariance grown for what the missing data held: an IMU gap (or rejected samples) is
 bridged with the next sample's rates and the attitude, velocity and position covariance
-grown for the unknown motion over it (:meth:`Aligner._bridge_gap`); an aiding dropout
-holds the DR and skips the speed-based measurements until fresh speeds come. The one
+grown for the unknown motion over it (:meth:`Aligner._bridge_gap`); through an aiding
+dropout the DR coasts on the SINS speed (never on the stale one) and the speed-based
+measurements wait for fresh speeds. The one
 fault it raises on is an IMU gap longer than ``max_imu_gap_s``
 (:class:`ImuGapError`): no honest attitude survives it.
 """
@@ -33,6 +34,7 @@ from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
 from align.kalman import chi2_quantile
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.navigator import Navigator
+from align.rotations import rotation_matrix_from_rotvec
 from align.strapdown import NavState
 
 DEG = math.pi / 180.0
@@ -117,8 +119,8 @@ class AlignerConfig:
     gap_angular_accel: float = 0.2  # rad/s^2
     gap_jerk: float = 1.0  # m/s^3
     # Aiding dropout: a speed older than this (at least 2.5 sample intervals) is stale: the
-    # DR is held (its position sigma grows by the distance the SINS moves) and the
-    # speed-based measurements wait for fresh data.
+    # DR coasts on the SINS speed along the vehicle axis (its position sigma grows by the
+    # SINS velocity sigma) and the speed-based measurements wait for fresh data.
     speed_timeout_s: float = 0.5  # s
 
 
@@ -217,6 +219,7 @@ class Aligner:
         self._speed_timeout = max(config.speed_timeout_s, 2.5 / config.speed_rate_hz)
         self._speed_fresh = False  # a valid speed within the timeout, at the last IMU step
         self._dropout = False  # the aiding speed went stale and has not come back
+        self._coast = 0.0  # raw speed the DR coasts on in a dropout: the SINS's, m/s
 
     # --- input ------------------------------------------------------------------------
 
@@ -312,15 +315,20 @@ class Aligner:
         if fresh != self._speed_fresh and self._speed is not None:
             if not fresh:
                 self._fault(s.t, "speed_dropout", f"no aiding speed since t = "
-                            f"{self._t_speed:.2f} s: DR held, speed measurements skipped")
+                            f"{self._t_speed:.2f} s: DR coasts on the SINS speed, speed "
+                            "measurements skipped")
                 self._dropout = True
+                self._coast = self._sins_speed_raw()
             elif self._dropout:
                 self.events.append((float(s.t), "aiding speed back: DR and speed "
                                     "measurements resumed"))
                 self._dropout = False
         self._speed_fresh = fresh
-        # a stale speed is not integrated: the DR holds its position (speed 0)
-        self._navigator.step(s.t, ax, ay, az, ux, uy, uz, self._speed if fresh else 0.0)
+        # a stale speed is not integrated: the DR coasts on the SINS's speed along the
+        # vehicle axis (held still, its navigation frame would turn against the SINS's
+        # and break the 2" attitude difference within a minute)
+        self._navigator.step(s.t, ax, ay, az, ux, uy, uz,
+                             self._speed if fresh else self._coast)
         self._t_imu = float(s.t)
         if s.t - self._t_update >= 1.0 / cfg.update_rate_hz - 1e-9:
             self._filter_step(s.t)
@@ -365,8 +373,10 @@ class Aligner:
         cfg = self.cfg
         nav = self._navigator
         T = nav.interval
-        # the DR was held through a dropout: its error model with speed 0
-        speed = self._speed if self._speed_fresh else 0.0
+        # through a dropout the DR coasts on the SINS speed: its error model with it
+        if self._speed is not None and not self._speed_fresh:
+            self._coast = self._sins_speed_raw()
+        speed = self._speed if self._speed_fresh else self._coast
         self._lin = nav.linearize(self._F, self._G, speed, cfg.scale_factor_tau)
         self.P = kalman.covariance_predict(self.P, self._F, self._G, self._q, T,
                                            self._work, self._GQGt)
@@ -381,17 +391,23 @@ class Aligner:
         self._t_update = t
 
     def _hold_dr_covariance(self, T: float) -> None:
-        """The held DR falls behind by the distance the vehicle covers (SINS velocity
-        over ``T`` s): its position sigma grows by it, per axis."""
+        """The coasting DR carries the SINS's velocity error over ``T`` s (not in its error
+        model): its position sigma grows by the SINS velocity sigma times T, per axis."""
         nav = self._navigator.nav
         R_M, R_N = radii(nav.lat)
-        vE, vN, vU = np.asarray(nav.v_n, dtype=float).tolist()
         P = self.P
-        # lat, lon (rad), h (m) covered in T
-        for i, d in ((em.DPOS_D.start, abs(vN) * T / (R_M + nav.h)),
-                     (em.DPOS_D.start + 1, abs(vE) * T / ((R_N + nav.h) * math.cos(nav.lat))),
-                     (em.DPOS_D.start + 2, abs(vU) * T)):
+        sE, sN, sU = (math.sqrt(max(P[i, i], 0.0)) * T for i in range(em.DV.start, em.DV.stop))
+        for i, d in ((em.DPOS_D.start, sN / (R_M + nav.h)),
+                     (em.DPOS_D.start + 1, sE / ((R_N + nav.h) * math.cos(nav.lat))),
+                     (em.DPOS_D.start + 2, sU)):
             P[i, i] = (math.sqrt(max(P[i, i], 0.0)) + d) ** 2
+
+    def _sins_speed_raw(self) -> float:
+        """The SINS velocity along the vehicle axis y_m, as the aiding sensor would read it
+        (times ``1 + dK``; the lever arm's omega x r left out), m/s."""
+        nav, c = self._navigator.nav, self._navigator.compensation
+        v_m = rotation_matrix_from_rotvec(c.alpha) @ (nav.C_b_n.T @ nav.v_n)
+        return float(v_m[1]) * (1.0 + c.dK)
 
     def _measurements(self, t: float) -> list[ms.Measurement | None]:
         """Each enabled model at the point of this update (None: unavailable)."""

@@ -154,6 +154,10 @@ class Imu(_Model):
     gyro_scale_factor_sigma_ppm: NonNegative = 0.0
     accel_scale_factor_sigma_ppm: NonNegative = 0.0
     axis_misalignment_sigma_arcsec: NonNegative = 0.0
+    # Full-scale range (the filter rejects samples at or beyond it; the saturation fault
+    # reads it): typical of tactical FOG and automotive MEMS units
+    gyro_range_deg_per_s: Annotated[float, Field(ge=50, le=5000)] = 400.0
+    accel_range_g: Annotated[float, Field(ge=2, le=100)] = 16.0
 
 
 class Radar(_Model):
@@ -183,6 +187,58 @@ class Sensors(_Model):
     radar: Radar = Radar()
     odometer: Odometer = Odometer()
     baro: Baro = Baro()
+
+
+class FaultInterval(_Model):
+    """A stretch of time, s from the start of the run."""
+
+    t_s: NonNegative
+    duration_s: Annotated[float, Field(gt=0, le=3600)]
+
+
+class RadarOutliers(_Model):
+    """Radar samples replaced by the true reading plus or minus ``magnitude_mps`` (random
+    sign): at the given ``times_s`` (the first sample at or after each) and at random with
+    ``rate_per_s`` (Poisson, per second, seeded from the run)."""
+
+    times_s: list[NonNegative] = []
+    rate_per_s: Annotated[float, Field(ge=0, le=50)] = 0.0
+    magnitude_mps: Annotated[float, Field(gt=0, le=1000)] = 2.0
+
+
+class ImuSpikes(_Model):
+    """One IMU sample (the first at or after each time) with ``gyro_rad`` added to every
+    angle increment and ``accel_mps`` to every velocity increment."""
+
+    times_s: list[NonNegative] = []
+    gyro_rad: Annotated[float, Field(ge=0, le=1e300)] = 0.1
+    accel_mps: Annotated[float, Field(ge=0, le=1e300)] = 0.0
+
+
+class ImuSaturation(FaultInterval):
+    """The gyros and/or accelerometers read their range limit (sign of the true reading,
+    every axis) over the interval."""
+
+    sensor: Literal["gyro", "accel", "both"] = "gyro"
+
+
+class Faults(_Model):
+    """Sensor faults injected into the messages (vehiclesim.sensors.faults); none by
+    default."""
+
+    radar_dropouts: list[FaultInterval] = []  # no radar samples
+    radar_outliers: RadarOutliers = RadarOutliers()
+    imu_spikes: ImuSpikes = ImuSpikes()
+    imu_saturation: list[ImuSaturation] = []
+    imu_gaps: list[FaultInterval] = []  # no IMU samples
+    baro_gaps: list[FaultInterval] = []  # no barometer samples
+
+    @property
+    def any(self) -> bool:
+        r = self.radar_outliers
+        return bool(self.radar_dropouts or r.times_s or r.rate_per_s > 0.0
+                    or self.imu_spikes.times_s or self.imu_saturation or self.imu_gaps
+                    or self.baro_gaps)
 
 
 class Alignment(_Model):
@@ -217,6 +273,7 @@ class Scenario(_Model):
     events: list[DriverEvent] = []
     sensors: Sensors = Sensors()
     alignment: Alignment = Alignment()
+    faults: Faults = Faults()
 
     @model_validator(mode="after")
     def _consistent(self) -> Scenario:

@@ -66,6 +66,8 @@ def aligner_config(scenario: Scenario) -> AlignerConfig:
         gate_probability=a.gate_probability,
         update_rate_hz=a.update_rate_hz,
         aiding=a.aiding,
+        gyro_range=s.imu.gyro_range_deg_per_s * DEG,
+        accel_range=s.imu.accel_range_g * G0,
     )
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from align.messages import BaroSample, ImuSample, SpeedSample
 from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.baro import VirtualBaro
+from vehiclesim.sensors.faults import FaultInjector, injector_for
 from vehiclesim.sensors.imu import ImuErrors, VirtualImu
 from vehiclesim.sensors.odometer import DEFAULT_WHEEL_RADIUS_M, VirtualOdometer
 from vehiclesim.sensors.radar import VirtualRadar
@@ -87,6 +88,11 @@ class SensorSuite:
         self.radar = VirtualRadar(s.radar, rate, gens["radar"], ideal)
         self.odometer = VirtualOdometer(s.odometer, rate, gens["odometer"], ideal, wheel_radius_m)
         self.baro = VirtualBaro(s.baro, rate, gens["baro"], ideal)
+        # the scenario's [faults] (None without any); its Generator is spawned from the
+        # radar's, which spawning leaves unchanged
+        self.faults: FaultInjector | None = injector_for(
+            scenario.faults, s.imu.rate_hz, s.radar.rate_hz, s.imu.gyro_range_deg_per_s,
+            s.imu.accel_range_g, gens["radar"].spawn(1)[0]) if scenario.faults.any else None
         alpha = np.asarray(s.imu.installation_arcmin, dtype=float) * ARCMIN
         self.true_errors = TrueSensorErrors(
             self.imu.errors, alpha, C_b_m_from_installation(s.imu.installation_arcmin),
@@ -103,4 +109,4 @@ class SensorSuite:
             m = sensor.step(truth_row)
             if m is not None:
                 out.append(m)
-        return out
+        return out if self.faults is None else self.faults.apply(out)
