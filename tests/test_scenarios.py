@@ -206,3 +206,24 @@ def test_wheel_slip_pedal_events_fire_on_low_friction() -> None:
             p.mu <= 0.3 and p.s_start_m + 10.0 <= s0 and s1 <= p.s_end_m
             for p in sc.terrain.patches
         ), f"{e.kind} event at {e.t_s} s is not on a low-friction patch"
+
+
+def test_faults_section_and_imu_ranges() -> None:
+    from vehiclesim.pipeline.filter_config import aligner_config
+
+    base = load_scenario("smoke")
+    assert not base.faults.any  # none by default
+    data = base.model_dump()
+    data["sensors"]["imu"]["gyro_range_deg_per_s"] = 300.0
+    data["faults"] = {"radar_dropouts": [{"t_s": 1.0, "duration_s": 10.0}],
+                      "imu_saturation": [{"t_s": 2.0, "duration_s": 0.1, "sensor": "accel"}]}
+    sc = parse_scenario(data)
+    assert sc.faults.any
+    assert aligner_config(sc).gyro_range == pytest.approx(math.radians(300.0))
+    for bad in ({"radar_dropouts": [{"t_s": 1.0, "duration_s": 0.0}]},
+                {"radar_outliers": {"rate_per_s": -1.0}},
+                {"imu_saturation": [{"t_s": 1.0, "duration_s": 1.0, "sensor": "mag"}]},
+                {"imu_gap": []}):
+        data["faults"] = bad
+        with pytest.raises(ScenarioError, match="faults"):
+            parse_scenario(data)
