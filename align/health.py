@@ -82,8 +82,11 @@ class VibrationMetrics:
         px, py, pz = a_prev
         cx, cy, cz = py * az - pz * ay, pz * ax - px * az, px * ay - py * ax
         coning = math.sqrt(cx * cx + cy * cy + cz * cz)
-        hf_a = math.sqrt((ax - px) ** 2 + (ay - py) ** 2 + (az - pz) ** 2)
-        hf_v = math.sqrt((ux - v_prev[0]) ** 2 + (uy - v_prev[1]) ** 2 + (uz - v_prev[2]) ** 2)
+        hf_a = math.hypot(ax - px, ay - py, az - pz)
+        hf_v = math.hypot(ux - v_prev[0], uy - v_prev[1], uz - v_prev[2])
+        if not math.isfinite(coning + hf_a + hf_v):  # an absurd sample (the aligner rejects
+            self._a = None  # it by the sensor's range) breaks the pair, never the metrics
+            return
         if self.n == 0:
             self.coning, self.hf_delta_angle, self.hf_delta_velocity = coning, hf_a, hf_v
         else:

@@ -226,3 +226,23 @@ def test_output_piped_into_head_ends_quietly(tmp_path: Path) -> None:
                           check=False)
     assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
     assert proc.stdout.count("\n") == 1
+
+
+def test_absurd_imu_value_and_too_long_gap_in_a_log(good_log: Path, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "absurd"
+    shutil.copytree(good_log, log)
+    (log / "imu.csv").write_text(_cell(300, "1e300")((log / "imu.csv").read_text()))
+    assert cli.main(["align", str(log), "--out", str(tmp_path / "o1"), "--no-progress",
+                     "--no-report", "--no-record"]) == 0
+    summary = json.loads((tmp_path / "o1" / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["sensor_fault_kinds"]["imu_range"] == 1
+    capsys.readouterr()
+    gap = tmp_path / "gap"
+    shutil.copytree(good_log, gap)
+    rows = (gap / "imu.csv").read_text().splitlines(keepends=True)
+    (gap / "imu.csv").write_text("".join(rows[:400] + rows[800:]))  # a 2 s gap
+    code = cli.main(["align", str(gap), "--out", str(tmp_path / "o2"), "--no-progress",
+                     "--no-report", "--no-record"])
+    err = capsys.readouterr().err
+    assert code == 2 and "IMU gap of" in err and "Traceback" not in err, err

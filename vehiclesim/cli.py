@@ -436,11 +436,13 @@ def _on_sigterm(signum: int, frame: object) -> None:
 
 
 def _bad_input_errors() -> tuple[type[Exception], ...]:
+    from align.aligner import ImuGapError
     from align.logs import LogFormatError
     from vehiclesim.output.folder import OutputFolderError
     from vehiclesim.pipeline.session import CoarseAlignmentError
 
-    return (ScenarioError, UsageError, LogFormatError, OutputFolderError, CoarseAlignmentError)
+    return (ScenarioError, UsageError, LogFormatError, OutputFolderError, CoarseAlignmentError,
+            ImuGapError)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
