@@ -183,8 +183,11 @@ class Aligner:
         self.x = np.zeros(em.N_STATES)
         self.P = initial_covariance(config, initial_nav.lat, initial_nav.h)
         self._noise = em.NoiseModel(
-            config.gyro_arw, config.accel_vrw, config.scale_factor_sigma,
-            config.scale_factor_tau, config.speed_noise / math.sqrt(config.speed_rate_hz),
+            config.gyro_arw,
+            config.accel_vrw,
+            config.scale_factor_sigma,
+            config.scale_factor_tau,
+            config.speed_noise / math.sqrt(config.speed_rate_hz),
         )
         self._q = np.diag(em.Q_matrix(self._noise)).copy()  # Q is diagonal
         self._t_imu = float(initial_nav.t)
@@ -233,13 +236,15 @@ class Aligner:
             self._fault(s.t, "speed_nonfinite", "speed sample not finite: skipped")
             return
         if s.t <= self._t_speed:
-            self._fault(s.t, "speed_time", f"speed time stamp {s.t} not after "
-                        f"{self._t_speed}: skipped")
+            self._fault(
+                s.t, "speed_time", f"speed time stamp {s.t} not after {self._t_speed}: skipped"
+            )
             return
         # the step test only against a fresh speed: after a dropout the car may have
         # changed speed by any amount
         if abs(s.speed) > self.cfg.max_speed or (
-            self._speed is not None and s.t - self._t_speed <= self._speed_timeout
+            self._speed is not None
+            and s.t - self._t_speed <= self._speed_timeout
             and abs(s.speed - self._speed) > self.cfg.max_speed_step
         ):
             self._fault(s.t, "speed_spike", f"speed spike {s.speed:.2f} m/s: skipped")
@@ -268,19 +273,21 @@ class Aligner:
             return
         dt = s.t - self._t_imu
         if dt <= 0.0:
-            self._fault(s.t, "imu_time", f"IMU time stamp {s.t} not after {self._t_imu}: "
-                        "skipped")
+            self._fault(s.t, "imu_time", f"IMU time stamp {s.t} not after {self._t_imu}: skipped")
             return
         cfg = self.cfg
         # the increments cover one nominal interval; at (or beyond) the range: rejected
         cover = dt if self._imu_dt is None else min(dt, self._imu_dt)
         g_lim = cfg.gyro_range * cover * (1.0 - 1e-6)
         a_lim = cfg.accel_range * cover * (1.0 - 1e-6)
-        if (max(abs(ax), abs(ay), abs(az)) >= g_lim
-                or max(abs(ux), abs(uy), abs(uz)) >= a_lim):
-            self._fault(s.t, "imu_range", "IMU sample outside or at the sensor's range "
-                        f"(gyro {cfg.gyro_range / DEG:g} deg/s, accelerometer "
-                        f"{cfg.accel_range / G0:g} g): skipped")
+        if max(abs(ax), abs(ay), abs(az)) >= g_lim or max(abs(ux), abs(uy), abs(uz)) >= a_lim:
+            self._fault(
+                s.t,
+                "imu_range",
+                "IMU sample outside or at the sensor's range "
+                f"(gyro {cfg.gyro_range / DEG:g} deg/s, accelerometer "
+                f"{cfg.accel_range / G0:g} g): skipped",
+            )
             self._n_skipped += 1
             return
         if self._imu_dt is None:
@@ -293,14 +300,24 @@ class Aligner:
                 raise ImuGapError(
                     f"IMU gap of {gap:.3f} s from t = {self._t_imu:.3f} s to t = "
                     f"{s.t:.3f} s: longer than max_imu_gap_s = {cfg.max_imu_gap_s:g} s, the "
-                    "attitude cannot be bridged (restart the alignment after the gap)")
+                    "attitude cannot be bridged (restart the alignment after the gap)"
+                )
             n_missing = round(dt / self._imu_dt) - 1
             if n_missing > self._n_skipped:
-                self._fault(s.t, "imu_gap", f"IMU gap of {dt:.4f} s ({n_missing} samples "
-                            "missing): bridged with the next rates, covariance grown")
+                self._fault(
+                    s.t,
+                    "imu_gap",
+                    f"IMU gap of {dt:.4f} s ({n_missing} samples "
+                    "missing): bridged with the next rates, covariance grown",
+                )
             else:
-                self.events.append((float(s.t), f"{n_missing} rejected IMU samples bridged "
-                                    "with the next rates, covariance grown"))
+                self.events.append(
+                    (
+                        float(s.t),
+                        f"{n_missing} rejected IMU samples bridged "
+                        "with the next rates, covariance grown",
+                    )
+                )
             k = dt / self._imu_dt
             ax, ay, az, ux, uy, uz = ax * k, ay * k, az * k, ux * k, uy * k, uz * k
             self._bridge_gap(gap)
@@ -314,21 +331,25 @@ class Aligner:
         fresh = self._speed is not None and s.t - self._t_speed <= self._speed_timeout
         if fresh != self._speed_fresh and self._speed is not None:
             if not fresh:
-                self._fault(s.t, "speed_dropout", f"no aiding speed since t = "
-                            f"{self._t_speed:.2f} s: DR coasts on the SINS speed, speed "
-                            "measurements skipped")
+                self._fault(
+                    s.t,
+                    "speed_dropout",
+                    f"no aiding speed since t = "
+                    f"{self._t_speed:.2f} s: DR coasts on the SINS speed, speed "
+                    "measurements skipped",
+                )
                 self._dropout = True
                 self._coast = self._sins_speed_raw()
             elif self._dropout:
-                self.events.append((float(s.t), "aiding speed back: DR and speed "
-                                    "measurements resumed"))
+                self.events.append(
+                    (float(s.t), "aiding speed back: DR and speed measurements resumed")
+                )
                 self._dropout = False
         self._speed_fresh = fresh
         # a stale speed is not integrated: the DR coasts on the SINS's speed along the
         # vehicle axis (held still, its navigation frame would turn against the SINS's
         # and break the 2" attitude difference within a minute)
-        self._navigator.step(s.t, ax, ay, az, ux, uy, uz,
-                             self._speed if fresh else self._coast)
+        self._navigator.step(s.t, ax, ay, az, ux, uy, uz, self._speed if fresh else self._coast)
         self._t_imu = float(s.t)
         if s.t - self._t_update >= 1.0 / cfg.update_rate_hz - 1e-9:
             self._filter_step(s.t)
@@ -346,8 +367,11 @@ class Aligner:
         nav = self._navigator.nav
         R_M, R_N = radii(nav.lat)
         # ENU velocity axis -> position state (lat, lon, h) and its metres per unit
-        to_pos = ((em.DPOS.start + 1, (R_N + nav.h) * math.cos(nav.lat)),
-                  (em.DPOS.start, R_M + nav.h), (em.DPOS.start + 2, 1.0))
+        to_pos = (
+            (em.DPOS.start + 1, (R_N + nav.h) * math.cos(nav.lat)),
+            (em.DPOS.start, R_M + nav.h),
+            (em.DPOS.start + 2, 1.0),
+        )
         P = self.P
         for i in range(3):
             p, d = em.PHI.start + i, em.PHI_D.start + i
@@ -378,8 +402,9 @@ class Aligner:
             self._coast = self._sins_speed_raw()
         speed = self._speed if self._speed_fresh else self._coast
         self._lin = nav.linearize(self._F, self._G, speed, cfg.scale_factor_tau)
-        self.P = kalman.covariance_predict(self.P, self._F, self._G, self._q, T,
-                                           self._work, self._GQGt)
+        self.P = kalman.covariance_predict(
+            self.P, self._F, self._G, self._q, T, self._work, self._GQGt
+        )
         if cfg.installation_random_walk > 0.0:
             q = cfg.installation_random_walk**2 * T
             for i in range(em.ALPHA.start, em.ALPHA.stop):
@@ -397,9 +422,11 @@ class Aligner:
         R_M, R_N = radii(nav.lat)
         P = self.P
         sE, sN, sU = (math.sqrt(max(P[i, i], 0.0)) * T for i in range(em.DV.start, em.DV.stop))
-        for i, d in ((em.DPOS_D.start, sN / (R_M + nav.h)),
-                     (em.DPOS_D.start + 1, sE / ((R_N + nav.h) * math.cos(nav.lat))),
-                     (em.DPOS_D.start + 2, sU)):
+        for i, d in (
+            (em.DPOS_D.start, sN / (R_M + nav.h)),
+            (em.DPOS_D.start + 1, sE / ((R_N + nav.h) * math.cos(nav.lat))),
+            (em.DPOS_D.start + 2, sU),
+        ):
             P[i, i] = (math.sqrt(max(P[i, i], 0.0)) + d) ** 2
 
     def _sins_speed_raw(self) -> float:
@@ -421,12 +448,24 @@ class Aligner:
         if not self._speed_fresh:
             # no (fresh) aiding speed: the constraint's noise model takes the SINS speed
             # along the vehicle axis; the speed-based measurements are skipped
-            speed = float((C_b_m @ (nav.C_b_n.T @ nav.v_n))[1]) if self._speed is not None \
-                else 0.0
+            speed = float((C_b_m @ (nav.C_b_n.T @ nav.v_n))[1]) if self._speed is not None else 0.0
         point = ms.linearization_point(
-            t, nav.C_b_n, nav.v_n, nav.lat, nav.h, self._dr.state.C_b_n, C_b_m, C_m_b,
-            speed, f_n, np.array(self._rate_b) - self._navigator.compensation.eps, self._r_s,
-            self._r_i, speed_valid=self._speed_fresh, baro_height=baro_height)
+            t,
+            nav.C_b_n,
+            nav.v_n,
+            nav.lat,
+            nav.h,
+            self._dr.state.C_b_n,
+            C_b_m,
+            C_m_b,
+            speed,
+            f_n,
+            np.array(self._rate_b) - self._navigator.compensation.eps,
+            self._r_s,
+            self._r_i,
+            speed_valid=self._speed_fresh,
+            baro_height=baro_height,
+        )
         return [model.measure(point) for model in self._models]
 
     def _update(self, t: float) -> None:
@@ -442,8 +481,7 @@ class Aligner:
             x, P, nis, status = kalman.joseph_update(x, P, m.z, m.H, m.R, gate, self._work)
             accepted = status == 0
             if status == 2:
-                self._fault(t, "numerical", f"{m.name}: innovation covariance not PD: "
-                            "skipped")
+                self._fault(t, "numerical", f"{m.name}: innovation covariance not PD: skipped")
                 continue
             self._nis_sum[m.name] += nis
             self._nis_n[m.name] += 1
@@ -496,6 +534,8 @@ class Aligner:
             nabla=est.nabla,
             nabla_sigma=sig[em.NABLA].copy(),
             rejected=dict(self.rejected),
-            nis={k: (self._nis_sum[k] / self._nis_n[k] if self._nis_n[k] else float("nan"))
-                 for k in self._nis_sum},
+            nis={
+                k: (self._nis_sum[k] / self._nis_n[k] if self._nis_n[k] else float("nan"))
+                for k in self._nis_sum
+            },
         )

@@ -33,9 +33,7 @@ def _triad(u1: np.ndarray, u2: np.ndarray) -> np.ndarray:
     return np.column_stack((t1, t2, np.cross(t1, t2)))
 
 
-def coarse_align_from_means(
-    f_b: np.ndarray, omega_ib_b: np.ndarray, lat: float
-) -> np.ndarray:
+def coarse_align_from_means(f_b: np.ndarray, omega_ib_b: np.ndarray, lat: float) -> np.ndarray:
     """``C_b_n`` (3, 3) from the mean specific force and angular rate at rest.
 
     f_b        : (3,) m/s^2, mean specific force in b (+g along up at rest)
@@ -127,8 +125,11 @@ def static_coarse_accuracy(
     module docstring.
     """
     level = accel_bias_sigma_g + accel_vrw_g_per_sqrt_hz / math.sqrt(duration_s)
-    drift = (gyro_drift_sigma_deg_per_h + gyro_arw_deg_per_sqrt_h * 60.0
-             / math.sqrt(duration_s)) * DEG / 3600.0
+    drift = (
+        (gyro_drift_sigma_deg_per_h + gyro_arw_deg_per_sqrt_h * 60.0 / math.sqrt(duration_s))
+        * DEG
+        / 3600.0
+    )
     return level, drift / (OMEGA_IE * math.cos(lat))
 
 
@@ -138,7 +139,9 @@ REST_MAX_RATE = math.radians(0.5)  # rad/s, 1 s mean body rate: 100 times the Ea
 REST_MAX_FORCE_CHANGE = 0.2  # m/s^2 between 1 s means of the specific force: accelerating
 
 
-def motion_at_rest(samples: Sequence[ImuSample], speeds: Sequence[tuple[float, float]]) -> str | None:
+def motion_at_rest(
+    samples: Sequence[ImuSample], speeds: Sequence[tuple[float, float]]
+) -> str | None:
     """Why the period of ``samples`` (and speed readings ``(t, m/s)``) is not at rest, or
     None. The static coarse alignment takes gravity and the Earth rate from the means; a
     car that turns or accelerates meanwhile tilts and turns them, silently."""
@@ -147,8 +150,10 @@ def motion_at_rest(samples: Sequence[ImuSample], speeds: Sequence[tuple[float, f
         for second in np.unique(np.floor(ts)):
             v = float(np.mean(vs[np.floor(ts) == second]))
             if abs(v) > REST_MAX_SPEED_MPS:
-                return (f"mean speed {v:.2f} m/s in the second from t = {second:.0f} s (at "
-                        f"rest: below {REST_MAX_SPEED_MPS} m/s)")
+                return (
+                    f"mean speed {v:.2f} m/s in the second from t = {second:.0f} s (at "
+                    f"rest: below {REST_MAX_SPEED_MPS} m/s)"
+                )
     if len(samples) < 2:
         return None
     t = np.array([s.t for s in samples])
@@ -162,12 +167,16 @@ def motion_at_rest(samples: Sequence[ImuSample], speeds: Sequence[tuple[float, f
             continue
         rate = np.linalg.norm(dtheta[sel].sum(axis=0)) / (hi - lo)
         if rate > REST_MAX_RATE:
-            return (f"body rate {math.degrees(rate):.2f} deg/s around t = {hi:.1f} s (at rest: "
-                    f"below {math.degrees(REST_MAX_RATE):.1f} deg/s)")
+            return (
+                f"body rate {math.degrees(rate):.2f} deg/s around t = {hi:.1f} s (at rest: "
+                f"below {math.degrees(REST_MAX_RATE):.1f} deg/s)"
+            )
         f_means.append(dv[sel].sum(axis=0) / (hi - lo))
     if len(f_means) >= 2:
         change = float(np.max(np.linalg.norm(np.array(f_means) - f_means[0], axis=1)))
         if change > REST_MAX_FORCE_CHANGE:
-            return (f"specific force changed by {change:.2f} m/s^2 (at rest: below "
-                    f"{REST_MAX_FORCE_CHANGE} m/s^2)")
+            return (
+                f"specific force changed by {change:.2f} m/s^2 (at rest: below "
+                f"{REST_MAX_FORCE_CHANGE} m/s^2)"
+            )
     return None

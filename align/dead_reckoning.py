@@ -40,6 +40,7 @@ __all__ = [
     "imu_velocity_m_from_speed",
 ]
 
+
 @dataclass(frozen=True, slots=True)
 class DRState:
     """DR state at time ``t`` (s): attitude ``C_b_n`` (3, 3) b to ENU; geodetic ``lat``,
@@ -148,9 +149,7 @@ def dr_update(
     ax, ay, az = _vec3(dtheta_b)
     px, py, pz = _vec3(dtheta_prev_b)
     wx, wy, wz = _omega_in_mid(state.lat, state.h, ve, vn, vu, dt)
-    C1 = _attitude_f(
-        mat9(state.C_b_n), ax, ay, az, px, py, pz, wx * dt, wy * dt, wz * dt
-    )
+    C1 = _attitude_f(mat9(state.C_b_n), ax, ay, az, px, py, pz, wx * dt, wy * dt, wz * dt)
     lat, lon, h = _position_f(state.lat, state.lon, state.h, ve, vn, vu, dt)
     return DRState(state.t + dt, np.array(C1).reshape(3, 3), lat, lon, h)
 
@@ -187,7 +186,12 @@ _DR_PARAMS = record_view(DrParams)
 
 @jit
 def _dr_step(
-    state: np.ndarray, params: np.ndarray, ax: float, ay: float, az: float, speed: float,
+    state: np.ndarray,
+    params: np.ndarray,
+    ax: float,
+    ay: float,
+    az: float,
+    speed: float,
     dt: float,
 ) -> None:
     """One DR interval in place on the :class:`DrRecord` storage ``state`` with the
@@ -211,11 +215,9 @@ def _dr_step(
     oz = az * inv - (c2 * wx + c5 * wy + c8 * wz)
     m = p.C_m_b
     m0, m1, m2, m3, m4, m5, m6, m7, m8 = m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]
-    w_m = (m0 * ox + m3 * oy + m6 * oz, m1 * ox + m4 * oy + m7 * oz,
-           m2 * ox + m5 * oy + m8 * oz)
+    w_m = (m0 * ox + m3 * oy + m6 * oz, m1 * ox + m4 * oy + m7 * oz, m2 * ox + m5 * oy + m8 * oz)
     rs, ri = p.r_sensor, p.r_imu
-    vmx, vmy, vmz = _imu_velocity_m_f(speed, w_m, (rs[0], rs[1], rs[2]),
-                                      (ri[0], ri[1], ri[2]))
+    vmx, vmy, vmz = _imu_velocity_m_f(speed, w_m, (rs[0], rs[1], rs[2]), (ri[0], ri[1], ri[2]))
     vbx = m0 * vmx + m1 * vmy + m2 * vmz
     vby = m3 * vmx + m4 * vmy + m5 * vmz
     vbz = m6 * vmx + m7 * vmy + m8 * vmz
@@ -241,7 +243,12 @@ def _dr_step(
 
 @jit
 def _dr_correct(
-    state: np.ndarray, px: float, py: float, pz: float, dlat: float, dlon: float,
+    state: np.ndarray,
+    px: float,
+    py: float,
+    pz: float,
+    dlat: float,
+    dlon: float,
     dh: float,
 ) -> None:
     """:meth:`DeadReckoning.correct` on the :class:`DrRecord` storage ``state``."""
@@ -321,7 +328,11 @@ class DeadReckoning:
         if self._cache is None:
             d = self._f
             self._cache = DRState(
-                self._t, d.C.reshape(3, 3).copy(), float(d.lat), float(d.lon), float(d.h),
+                self._t,
+                d.C.reshape(3, 3).copy(),
+                float(d.lat),
+                float(d.lon),
+                float(d.h),
             )
         return self._cache
 

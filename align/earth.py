@@ -79,9 +79,14 @@ def omega_in_f(
     rmh = rm + h
     rnh = rn + h
     return (
-        OMEGA_IE * c, OMEGA_IE * s,
-        -vn / rmh, ve / rnh, ve * s / (c * rnh),
-        rmh, rnh, c,
+        OMEGA_IE * c,
+        OMEGA_IE * s,
+        -vn / rmh,
+        ve / rnh,
+        ve * s / (c * rnh),
+        rmh,
+        rnh,
+        c,
     )
 
 
@@ -112,16 +117,15 @@ def omega_ie_n(lat: float) -> np.ndarray:
 def omega_en_n(lat: float, h: float, v_n: np.ndarray) -> np.ndarray:
     """Transport rate of ENU over the ellipsoid, shape (3,), rad/s (:func:`omega_in_f`)."""
     _, _, wen_e, wen_n, wen_u, _, _, _ = omega_in_f(
-        float(lat), float(h), float(v_n[0]), float(v_n[1]))
+        float(lat), float(h), float(v_n[0]), float(v_n[1])
+    )
     return np.array([wen_e, wen_n, wen_u])
 
 
 def geodetic_rates(lat: float, h: float, v_n: np.ndarray) -> np.ndarray:
     """``[dlat/dt, dlon/dt, dh/dt]`` from the ENU velocity (curvilinear equations)."""
     R_M, R_N = radii(lat)
-    return np.array(
-        [v_n[1] / (R_M + h), v_n[0] / ((R_N + h) * np.cos(lat)), v_n[2]]
-    )
+    return np.array([v_n[1] / (R_M + h), v_n[0] / ((R_N + h) * np.cos(lat)), v_n[2]])
 
 
 def ecef_from_geodetic(lat: float, lon: float, h: float) -> np.ndarray:

@@ -54,10 +54,31 @@ DK = slice(24, 25)
 I_DK = 24
 
 STATE_NAMES: tuple[str, ...] = (
-    "phi_E", "phi_N", "phi_U", "dv_E", "dv_N", "dv_U", "dlat", "dlon", "dh",
-    "eps_x", "eps_y", "eps_z", "nabla_x", "nabla_y", "nabla_z",
-    "phiD_E", "phiD_N", "phiD_U", "dlatD", "dlonD", "dhD",
-    "alpha_x", "alpha_y", "alpha_z", "dK",
+    "phi_E",
+    "phi_N",
+    "phi_U",
+    "dv_E",
+    "dv_N",
+    "dv_U",
+    "dlat",
+    "dlon",
+    "dh",
+    "eps_x",
+    "eps_y",
+    "eps_z",
+    "nabla_x",
+    "nabla_y",
+    "nabla_z",
+    "phiD_E",
+    "phiD_N",
+    "phiD_U",
+    "dlatD",
+    "dlonD",
+    "dhD",
+    "alpha_x",
+    "alpha_y",
+    "alpha_z",
+    "dK",
 )
 
 N_NOISE = 8
@@ -263,28 +284,28 @@ def fill_F(
     w_in = w_ie + w_en
 
     # attitude: dphi/dt = phi x w_in + d(w_in) - C eps
-    F[_PHI:_PHI + 3, _PHI:_PHI + 3] = -_skew(w_in)
-    F[_PHI:_PHI + 3, _DV:_DV + 3] = M_v
-    F[_PHI:_PHI + 3, 6] = d_lat_ie + d_lat_en
-    F[_PHI:_PHI + 3, 8] = d_h_en
-    F[_PHI:_PHI + 3, _EPS:_EPS + 3] = -C
+    F[_PHI : _PHI + 3, _PHI : _PHI + 3] = -_skew(w_in)
+    F[_PHI : _PHI + 3, _DV : _DV + 3] = M_v
+    F[_PHI : _PHI + 3, 6] = d_lat_ie + d_lat_en
+    F[_PHI : _PHI + 3, 8] = d_h_en
+    F[_PHI : _PHI + 3, _EPS : _EPS + 3] = -C
 
     # velocity: f x phi + v x (2 dw_ie + dw_en) - (2 w_ie + w_en) x dv + C nabla + dg
     Sv = _skew(v)
-    F[_DV:_DV + 3, _PHI:_PHI + 3] = _skew(f_n)
-    F[_DV:_DV + 3, _DV:_DV + 3] = _mm(Sv, M_v) - _skew(2.0 * w_ie + w_en)
-    F[_DV:_DV + 3, 6] = _mv(Sv, 2.0 * d_lat_ie + d_lat_en)
-    F[_DV:_DV + 3, 8] = _mv(Sv, d_h_en)
+    F[_DV : _DV + 3, _PHI : _PHI + 3] = _skew(f_n)
+    F[_DV : _DV + 3, _DV : _DV + 3] = _mm(Sv, M_v) - _skew(2.0 * w_ie + w_en)
+    F[_DV : _DV + 3, 6] = _mv(Sv, 2.0 * d_lat_ie + d_lat_en)
+    F[_DV : _DV + 3, 8] = _mv(Sv, d_h_en)
     # normal gravity g_n = [0, 0, -g(lat, h)]: central differences of the Earth model
     dg_dlat = (gravity_f(lat + 1e-5, h) - gravity_f(lat - 1e-5, h)) / 2e-5
     dg_dh = (gravity_f(lat, h + 1.0) - gravity_f(lat, h - 1.0)) / 2.0
     F[5, 6] -= dg_dlat
     F[5, 8] -= dg_dh
-    F[_DV:_DV + 3, _NABLA:_NABLA + 3] = C
+    F[_DV : _DV + 3, _NABLA : _NABLA + 3] = C
 
     A_v, A_p = _position_rows(lat, h, v)
-    F[_DPOS:_DPOS + 3, _DV:_DV + 3] = A_v
-    F[_DPOS:_DPOS + 3, _DPOS:_DPOS + 3] = A_p
+    F[_DPOS : _DPOS + 3, _DV : _DV + 3] = A_v
+    F[_DPOS : _DPOS + 3, _DPOS : _DPOS + 3] = A_p
 
     # DR: same gyros; its velocity error is algebraic in phi_D, alpha, dK
     w_ie_D, w_en_D, M_vD, d_lat_enD, d_h_enD = _rate_partials(latD, hD, v_dr_n)
@@ -294,18 +315,18 @@ def fill_F(
         C_D, v_dr_n, v_imu_m, speed, C_m_b, lever_alpha
     )
 
-    F[_PHI_D:_PHI_D + 3, _PHI_D:_PHI_D + 3] = -_skew(w_ie_D + w_en_D) + _mm(M_vD, J_phi)
-    F[_PHI_D:_PHI_D + 3, _ALPHA:_ALPHA + 3] = _mm(M_vD, J_alpha)
-    F[_PHI_D:_PHI_D + 3, I_DK] = _mv(M_vD, J_dk)
-    F[_PHI_D:_PHI_D + 3, 18] = d_lat_ieD + d_lat_enD
-    F[_PHI_D:_PHI_D + 3, 20] = d_h_enD
-    F[_PHI_D:_PHI_D + 3, _EPS:_EPS + 3] = -C_D
+    F[_PHI_D : _PHI_D + 3, _PHI_D : _PHI_D + 3] = -_skew(w_ie_D + w_en_D) + _mm(M_vD, J_phi)
+    F[_PHI_D : _PHI_D + 3, _ALPHA : _ALPHA + 3] = _mm(M_vD, J_alpha)
+    F[_PHI_D : _PHI_D + 3, I_DK] = _mv(M_vD, J_dk)
+    F[_PHI_D : _PHI_D + 3, 18] = d_lat_ieD + d_lat_enD
+    F[_PHI_D : _PHI_D + 3, 20] = d_h_enD
+    F[_PHI_D : _PHI_D + 3, _EPS : _EPS + 3] = -C_D
 
     A_vD, A_pD = _position_rows(latD, hD, v_dr_n)
-    F[_DPOS_D:_DPOS_D + 3, _PHI_D:_PHI_D + 3] = _mm(A_vD, J_phi)
-    F[_DPOS_D:_DPOS_D + 3, _ALPHA:_ALPHA + 3] = _mm(A_vD, J_alpha)
-    F[_DPOS_D:_DPOS_D + 3, I_DK] = _mv(A_vD, J_dk)
-    F[_DPOS_D:_DPOS_D + 3, _DPOS_D:_DPOS_D + 3] = A_pD
+    F[_DPOS_D : _DPOS_D + 3, _PHI_D : _PHI_D + 3] = _mm(A_vD, J_phi)
+    F[_DPOS_D : _DPOS_D + 3, _ALPHA : _ALPHA + 3] = _mm(A_vD, J_alpha)
+    F[_DPOS_D : _DPOS_D + 3, I_DK] = _mv(A_vD, J_dk)
+    F[_DPOS_D : _DPOS_D + 3, _DPOS_D : _DPOS_D + 3] = A_pD
 
     F[I_DK, I_DK] = -1.0 / tau_dk
 
@@ -334,24 +355,37 @@ def F_matrix(
     F = np.empty((N_STATES, N_STATES))
     lever = np.zeros((3, 3)) if lever_alpha is None else _f3(lever_alpha)
     fill_F(
-        F, _f3(nav.C_b_n), _f3(nav.v_n), float(nav.lat), float(nav.h), _f3(f_n),
-        _f3(dr.C_b_n), float(dr.lat), float(dr.h), _f3(v_dr_n), _f3(v_imu_m),
-        float(speed), _f3(C_m_b), float(tau_dk), lever,
+        F,
+        _f3(nav.C_b_n),
+        _f3(nav.v_n),
+        float(nav.lat),
+        float(nav.h),
+        _f3(f_n),
+        _f3(dr.C_b_n),
+        float(dr.lat),
+        float(dr.h),
+        _f3(v_dr_n),
+        _f3(v_imu_m),
+        float(speed),
+        _f3(C_m_b),
+        float(tau_dk),
+        lever,
     )
     return F
 
 
 @jit
-def fill_G(G: np.ndarray, C: np.ndarray, C_D: np.ndarray, latD: float, hD: float,
-           C_m_b: np.ndarray) -> None:
+def fill_G(
+    G: np.ndarray, C: np.ndarray, C_D: np.ndarray, latD: float, hD: float, C_m_b: np.ndarray
+) -> None:
     """Write G (25, 8) in place; see :func:`G_matrix` (C: SINS, C_D: DR attitude)."""
     G[:, :] = 0.0
-    G[_PHI:_PHI + 3, 0:3] = -C  # W_GYRO
-    G[_PHI_D:_PHI_D + 3, 0:3] = -C_D
-    G[_DV:_DV + 3, 3:6] = C  # W_ACCEL
+    G[_PHI : _PHI + 3, 0:3] = -C  # W_GYRO
+    G[_PHI_D : _PHI_D + 3, 0:3] = -C_D
+    G[_DV : _DV + 3, 3:6] = C  # W_ACCEL
     G[I_DK, W_DK] = 1.0
     A_vD, _ = _position_rows(latD, hD, np.zeros(3))
-    G[_DPOS_D:_DPOS_D + 3, W_SPEED] = _mv(A_vD, _mv(C_D, C_m_b[:, 1]))
+    G[_DPOS_D : _DPOS_D + 3, W_SPEED] = _mv(A_vD, _mv(C_D, C_m_b[:, 1]))
 
 
 def G_matrix(nav: _Nav, dr: _Dr, dr_C_m_b: np.ndarray) -> np.ndarray:

@@ -41,8 +41,17 @@ class VibrationMetrics:
     the previous interval by more than half (a gap, a repeated time stamp) restarts the
     pair without updating the metrics; the first pair initialises the low-pass."""
 
-    __slots__ = ("_a", "_dt", "_t", "_v", "coning", "hf_delta_angle", "hf_delta_velocity",
-                 "n", "tau_s")
+    __slots__ = (
+        "_a",
+        "_dt",
+        "_t",
+        "_v",
+        "coning",
+        "hf_delta_angle",
+        "hf_delta_velocity",
+        "n",
+        "tau_s",
+    )
 
     def __init__(self, tau_s: float = VIBRATION_TAU_S) -> None:
         if not tau_s > 0.0:

@@ -297,8 +297,13 @@ def joseph_correct(x, P, z, H, R, gate, work):  # type: ignore[no-untyped-def]  
 
 
 def covariance_predict(
-    P: np.ndarray, F: np.ndarray, G: np.ndarray, q: np.ndarray, dt: float,
-    work: np.ndarray, GQGt: np.ndarray,
+    P: np.ndarray,
+    F: np.ndarray,
+    G: np.ndarray,
+    q: np.ndarray,
+    dt: float,
+    work: np.ndarray,
+    GQGt: np.ndarray,
 ) -> np.ndarray:
     """Time update of the covariance, ``P <- Phi P Phi^T + Qd``; returns the new P.
 
@@ -318,8 +323,13 @@ def covariance_predict(
 
 
 def joseph_update(
-    x: np.ndarray, P: np.ndarray, z: np.ndarray, H: np.ndarray, R: np.ndarray,
-    gate: float | None, work: np.ndarray,
+    x: np.ndarray,
+    P: np.ndarray,
+    z: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    gate: float | None,
+    work: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, float, int]:
     """Gated Joseph-form measurement update (see :func:`correct`).
 

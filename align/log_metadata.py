@@ -91,12 +91,13 @@ class LogMetadata(TypedDict, total=False):
     issues: list[LogIssue]
 
 
-
 def load_json(path: Path) -> Any:
     """A JSON file, refusing NaN and Infinity; LogFormatError naming line and column."""
+
     def no_constant(name: str) -> None:
-        raise LogFormatError(f"{path}: {name} is not a JSON number (write null, or a finite "
-                             "number)")
+        raise LogFormatError(
+            f"{path}: {name} is not a JSON number (write null, or a finite number)"
+        )
 
     if path.is_dir():
         raise LogFormatError(f"{path}: a folder, expected a JSON file")
@@ -110,8 +111,9 @@ def load_json(path: Path) -> Any:
         raise LogFormatError(f"{path}: cannot read it ({err.strerror})") from None
 
 
-def _number(value: Any, where: str, lo: float = -math.inf, hi: float = math.inf,
-            lo_open: bool = False) -> float:
+def _number(
+    value: Any, where: str, lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False
+) -> float:
     """``value`` as a float if it is a finite number in [lo, hi] ((lo, hi] if ``lo_open``)."""
     ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
     if ok and (value > lo or (value == lo and not lo_open)) and value <= hi:
@@ -140,8 +142,9 @@ def check_metadata(meta: Any, path: Path | str = "log.json") -> LogMetadata:
         raise LogFormatError(f"{path}: format {meta.get('format')!r}, expected {FORMAT_NAME!r}")
     version = meta.get("format_version", -1)
     if not isinstance(version, int) or version > FORMAT_VERSION:
-        raise LogFormatError(f"{path}: format_version {version!r}: this reader knows "
-                             f"versions up to {FORMAT_VERSION}")
+        raise LogFormatError(
+            f"{path}: format_version {version!r}: this reader knows versions up to {FORMAT_VERSION}"
+        )
     _check_sensors(meta.setdefault("sensors", {}), f"{path}: sensors")
     if "origin" in meta:
         _check_origin(meta["origin"], f"{path}: origin")
@@ -198,12 +201,23 @@ def _check_settings(settings: Any, where: str) -> None:
 
 def nav_to_dict(nav: NavState) -> NavInfo:
     """A navigation state as ``log.json``'s ``initial_nav`` (SI, radians)."""
-    return {"t": nav.t, "C_b_n": np.asarray(nav.C_b_n).tolist(), "v_n": list(map(float, nav.v_n)),
-            "lat": nav.lat, "lon": nav.lon, "h": nav.h}
+    return {
+        "t": nav.t,
+        "C_b_n": np.asarray(nav.C_b_n).tolist(),
+        "v_n": list(map(float, nav.v_n)),
+        "lat": nav.lat,
+        "lon": nav.lon,
+        "h": nav.h,
+    }
 
 
 def nav_from_dict(d: NavInfo) -> NavState:
     """The inverse of :func:`nav_to_dict`."""
-    return NavState(float(d["t"]), np.array(d["C_b_n"], dtype=float),
-                    np.array(d["v_n"], dtype=float), float(d["lat"]), float(d["lon"]),
-                    float(d["h"]))
+    return NavState(
+        float(d["t"]),
+        np.array(d["C_b_n"], dtype=float),
+        np.array(d["v_n"], dtype=float),
+        float(d["lat"]),
+        float(d["lon"]),
+        float(d["h"]),
+    )

@@ -54,8 +54,17 @@ from align.log_metadata import (
 from align.messages import BaroSample, ImuSample, SpeedSample
 
 __all__ = [  # the metadata's names, re-exported: a log reader's user needs them here
-    "FORMAT_NAME", "FORMAT_VERSION", "LogFormatError", "LogIssue", "LogMetadata", "NavInfo",
-    "OriginInfo", "SensorInfo", "check_metadata", "nav_from_dict", "nav_to_dict",
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "LogFormatError",
+    "LogIssue",
+    "LogMetadata",
+    "NavInfo",
+    "OriginInfo",
+    "SensorInfo",
+    "check_metadata",
+    "nav_from_dict",
+    "nav_to_dict",
 ]
 
 IMU_COLUMNS = ("t", "dtheta_x", "dtheta_y", "dtheta_z", "dv_x", "dv_y", "dv_z")
@@ -63,8 +72,12 @@ SPEED_COLUMNS = ("t", "speed")
 BARO_COLUMNS = ("t", "height")
 TRUTH_REQUIRED = ("t", "lat", "lon", "h", "v_e", "v_n", "v_u", "q_w", "q_x", "q_y", "q_z")
 TRUTH_OPTIONAL = (
-    "side_slip_deg", "airborne",
-    "slip_ratio_fl", "slip_ratio_fr", "slip_ratio_rl", "slip_ratio_rr",
+    "side_slip_deg",
+    "airborne",
+    "slip_ratio_fl",
+    "slip_ratio_fr",
+    "slip_ratio_rl",
+    "slip_ratio_rr",
 )
 TRUTH_COLUMNS = TRUTH_REQUIRED + TRUTH_OPTIONAL
 """``truth.csv``: a navigation log's columns, then the simulator's (NaN when absent)."""
@@ -98,6 +111,7 @@ _KIND_ORDER = {"imu": 0, "radar": 1, "odometer": 2, "baro": 3}
 
 # ---------------------------------------------------------------------------------
 # writing
+
 
 def format_row(values: Iterable[float]) -> str:
     """One CSV line (no newline) with shortest round-trip float formatting."""
@@ -192,9 +206,7 @@ def make_metadata(
         | {"truth.csv": list(TRUTH_COLUMNS)},
         "sensors": {
             "imu": {"rate_hz": imu_rate_hz, "lever_arm_m": list(map(float, imu_lever_arm_m))},
-            "radar": {
-                "rate_hz": radar_rate_hz, "lever_arm_m": list(map(float, radar_lever_arm_m))
-            },
+            "radar": {"rate_hz": radar_rate_hz, "lever_arm_m": list(map(float, radar_lever_arm_m))},
             "odometer": {"rate_hz": odometer_rate_hz},
             "baro": {"rate_hz": baro_rate_hz},
         },
@@ -223,7 +235,8 @@ class LogWriter:
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         (self.directory / "log.json").write_text(
-            json.dumps(metadata, indent=2, allow_nan=False) + "\n")
+            json.dumps(metadata, indent=2, allow_nan=False) + "\n"
+        )
         self._w = {
             k: CsvStreamWriter(self.directory / f"{k}.csv", cols, flush_interval_s)
             for k, cols in STREAMS.items()
@@ -303,8 +316,7 @@ def _scan_for_error(path: Path, n_cols: int) -> None:
                     float(field)
                 except ValueError:
                     raise LogFormatError(
-                        f"{path}: line {lineno}, column {col}: cannot read {field!r} as a "
-                        "number"
+                        f"{path}: line {lineno}, column {col}: cannot read {field!r} as a number"
                     ) from None
     raise LogFormatError(f"{path}: cannot parse (no single bad field found)")
 
@@ -339,8 +351,12 @@ def read_csv(
         cut = text.rfind("\n") + 1
         if issues is not None:
             issues.append(
-                LogIssue(path.name, text.count("\n") + 2, "truncated",
-                         f"unterminated last line {text[cut:][:40]!r} dropped")
+                LogIssue(
+                    path.name,
+                    text.count("\n") + 2,
+                    "truncated",
+                    f"unterminated last line {text[cut:][:40]!r} dropped",
+                )
             )
         text = text[:cut]
     if not text.strip():
@@ -381,7 +397,10 @@ def _read_text(path: Path) -> tuple[str, str]:
 
 
 def clean_series(
-    data: np.ndarray, file: str, rate_hz: float | None, issues: list[LogIssue],
+    data: np.ndarray,
+    file: str,
+    rate_hz: float | None,
+    issues: list[LogIssue],
     n_required: int | None = None,
 ) -> np.ndarray:
     """Drop NaN / non-finite rows and rows whose time does not increase; report gaps.
@@ -410,7 +429,12 @@ def clean_series(
         prev = running[j - 1]
         kind = "duplicate" if t[j] == prev else "out_of_order"
         issues.append(
-            LogIssue(file, int(idx[j]) + 2, kind, f"t = {float(t[j])!r} after t = {float(prev)!r}; dropped")
+            LogIssue(
+                file,
+                int(idx[j]) + 2,
+                kind,
+                f"t = {float(t[j])!r} after t = {float(prev)!r}; dropped",
+            )
         )
     if (~keep).sum() > 50:
         issues.append(LogIssue(file, 0, "out_of_order", f"{int((~keep).sum())} rows dropped"))
@@ -422,8 +446,11 @@ def clean_series(
         for j in np.flatnonzero(dts > 1.5 * nominal)[:50]:
             issues.append(
                 LogIssue(
-                    file, int(idx[j + 1]) + 2, "gap",
-                    f"{dts[j]:.6g} s between t = {float(out[j, 0])!r} and t = {float(out[j + 1, 0])!r} "
+                    file,
+                    int(idx[j + 1]) + 2,
+                    "gap",
+                    f"{dts[j]:.6g} s between t = {float(out[j, 0])!r} and t = "
+                    f"{float(out[j + 1, 0])!r} "
                     f"(nominal {nominal:.6g} s)",
                 )
             )
@@ -457,8 +484,14 @@ def read_sensor_log(
     if meta_path.exists():
         meta = check_metadata(load_json(meta_path), meta_path)
     else:
-        issues.append(LogIssue("log.json", 0, "missing_file",
-                               "no metadata: rates from the time stamps, filter defaults"))
+        issues.append(
+            LogIssue(
+                "log.json",
+                0,
+                "missing_file",
+                "no metadata: rates from the time stamps, filter defaults",
+            )
+        )
         meta = {"format": FORMAT_NAME, "format_version": FORMAT_VERSION, "sensors": {}}
     sensors = meta["sensors"]
     arrays: dict[str, np.ndarray] = {}
@@ -474,8 +507,9 @@ def read_sensor_log(
         if arrays[kind].shape[0] == 0:
             issues.append(LogIssue(path.name, 0, "empty", "no usable rows"))
     if arrays["imu"].shape[0] < 2:
-        raise LogFormatError(f"{d / 'imu.csv'}: {arrays['imu'].shape[0]} usable rows; a log "
-                             "needs IMU data")
+        raise LogFormatError(
+            f"{d / 'imu.csv'}: {arrays['imu'].shape[0]} usable rows; a log needs IMU data"
+        )
     for kind, a in arrays.items():
         if kind in sensors or a.shape[0] < 2:
             continue
@@ -485,13 +519,17 @@ def read_sensor_log(
     tpath = d / "truth.csv"
     if tpath.exists():
         imu_rate = sensors.get("imu", {}).get("rate_hz")
-        t_arr = clean_series(read_csv(tpath, TRUTH_COLUMNS, issues, optional=TRUTH_OPTIONAL),
-                             tpath.name, imu_rate, issues, n_required=len(TRUTH_REQUIRED))
+        t_arr = clean_series(
+            read_csv(tpath, TRUTH_COLUMNS, issues, optional=TRUTH_OPTIONAL),
+            tpath.name,
+            imu_rate,
+            issues,
+            n_required=len(TRUTH_REQUIRED),
+        )
         truth = {c: t_arr[:, j].copy() for j, c in enumerate(TRUTH_COLUMNS)}
         if "origin" not in meta and t_arr.shape[0]:
             lat, lon, h = (float(t_arr[0, j]) for j in (1, 2, 3))
-            meta["origin"] = {"lat_deg": math.degrees(lat), "lon_deg": math.degrees(lon),
-                              "h_m": h}
+            meta["origin"] = {"lat_deg": math.degrees(lat), "lon_deg": math.degrees(lon), "h_m": h}
     meta["issues"] = issues
     return messages, meta, truth
 
@@ -520,5 +558,3 @@ def _merged_messages(arrays: dict[str, np.ndarray]) -> list[ImuSample | SpeedSam
         else:
             messages.append(SpeedSample(row[0], row[1], kind))
     return messages
-
-

@@ -90,7 +90,10 @@ def velocity_difference(v_sins_n: np.ndarray, v_dr_n: np.ndarray) -> np.ndarray:
 
 @jit
 def _nhc_velocity(
-    C_b_n: np.ndarray, v_n: np.ndarray, C_b_m: np.ndarray, omega_nb_b: np.ndarray,
+    C_b_n: np.ndarray,
+    v_n: np.ndarray,
+    C_b_m: np.ndarray,
+    omega_nb_b: np.ndarray,
     r_imu_m: np.ndarray,
 ) -> np.ndarray:
     v_imu_m = _mv(C_b_m, _mv(C_b_n.T, v_n))
@@ -126,12 +129,22 @@ def nhc_velocity(
 
 @jit
 def fill_velocity(
-    z: np.ndarray, H: np.ndarray, v_sins_n: np.ndarray, C_b_n_dr: np.ndarray,
-    v_imu_m: np.ndarray, speed: float, C_m_b: np.ndarray, lever_alpha: np.ndarray,
+    z: np.ndarray,
+    H: np.ndarray,
+    v_sins_n: np.ndarray,
+    C_b_n_dr: np.ndarray,
+    v_imu_m: np.ndarray,
+    speed: float,
+    C_m_b: np.ndarray,
+    lever_alpha: np.ndarray,
 ) -> bool:
     """z (3,), H (3, 25) of :func:`velocity_measurement`."""
-    if not (np.isfinite(v_sins_n).all() and np.isfinite(C_b_n_dr).all()
-            and np.isfinite(v_imu_m).all() and np.isfinite(speed)):
+    if not (
+        np.isfinite(v_sins_n).all()
+        and np.isfinite(C_b_n_dr).all()
+        and np.isfinite(v_imu_m).all()
+        and np.isfinite(speed)
+    ):
         return False
     v_dr = _dr_velocity_n(C_b_n_dr, C_m_b, v_imu_m)
     z[:] = v_sins_n - v_dr
@@ -141,20 +154,29 @@ def fill_velocity(
     H[:, :] = 0.0
     for i in range(3):
         H[i, _DV + i] = 1.0
-    H[:, _PHI_D:_PHI_D + 3] = -J_phi
-    H[:, _ALPHA:_ALPHA + 3] = -J_alpha
+    H[:, _PHI_D : _PHI_D + 3] = -J_phi
+    H[:, _ALPHA : _ALPHA + 3] = -J_alpha
     H[:, I_DK] = -J_dk
     return True
 
 
 @jit
 def fill_nhc(
-    z: np.ndarray, H: np.ndarray, C_b_n: np.ndarray, v_n: np.ndarray, C_b_m: np.ndarray,
-    omega_nb_b: np.ndarray, r_imu_m: np.ndarray,
+    z: np.ndarray,
+    H: np.ndarray,
+    C_b_n: np.ndarray,
+    v_n: np.ndarray,
+    C_b_m: np.ndarray,
+    omega_nb_b: np.ndarray,
+    r_imu_m: np.ndarray,
 ) -> bool:
     """z (2,), H (2, 25) of :func:`nhc_measurement`."""
-    if not (np.isfinite(C_b_n).all() and np.isfinite(v_n).all()
-            and np.isfinite(C_b_m).all() and np.isfinite(omega_nb_b).all()):
+    if not (
+        np.isfinite(C_b_n).all()
+        and np.isfinite(v_n).all()
+        and np.isfinite(C_b_m).all()
+        and np.isfinite(omega_nb_b).all()
+    ):
         return False
     z[:] = _nhc_velocity(C_b_n, v_n, C_b_m, omega_nb_b, r_imu_m)
     C_n_m = _mm(C_b_m, C_b_n.T)
@@ -165,9 +187,9 @@ def fill_nhc(
     H[:, :] = 0.0
     for k in range(2):  # rows x and z of the m-frame velocity error
         row = 2 * k
-        H[k, _DV:_DV + 3] = C_n_m[row]
-        H[k, _PHI:_PHI + 3] = H_phi[row]
-        H[k, _ALPHA:_ALPHA + 3] = H_alpha[row]
+        H[k, _DV : _DV + 3] = C_n_m[row]
+        H[k, _PHI : _PHI + 3] = H_phi[row]
+        H[k, _ALPHA : _ALPHA + 3] = H_alpha[row]
     return True
 
 
@@ -207,8 +229,9 @@ def velocity_measurement(
     """
     z, H = np.empty(3), np.empty((3, N_STATES))
     lever = np.zeros((3, 3)) if lever_alpha is None else _f3(lever_alpha)
-    if not fill_velocity(z, H, _f3(v_sins_n), _f3(C_b_n_dr), _f3(v_imu_m), float(speed),
-                         _f3(C_m_b), lever):
+    if not fill_velocity(
+        z, H, _f3(v_sins_n), _f3(C_b_n_dr), _f3(v_imu_m), float(speed), _f3(C_m_b), lever
+    ):
         return None
     return Measurement("velocity", z, H, np.eye(3) * sigma_mps**2)
 
@@ -256,8 +279,7 @@ def velocity_noise_along_track(
     the same information twice (and make the filter overconfident): ``along_track_only``
     keeps the one along-track row.
     """
-    R = _velocity_covariance(C_m_n, sigma_speed, sigma_lateral, sigma_vertical,
-                             along_track_only)
+    R = _velocity_covariance(C_m_n, sigma_speed, sigma_lateral, sigma_vertical, along_track_only)
     if along_track_only:
         u = C_m_n[:, 1]
         return Measurement(m.name, np.array([u @ m.z]), (u @ m.H)[None, :], R)
@@ -275,8 +297,11 @@ def _velocity_covariance(
     if along_track_only:
         return np.array([[sigma_speed**2]])
     r, u, w = C_m_n[:, 0], C_m_n[:, 1], C_m_n[:, 2]
-    return (sigma_speed**2 * np.outer(u, u) + sigma_lateral**2 * np.outer(r, r)
-            + sigma_vertical**2 * np.outer(w, w))
+    return (
+        sigma_speed**2 * np.outer(u, u)
+        + sigma_lateral**2 * np.outer(r, r)
+        + sigma_vertical**2 * np.outer(w, w)
+    )
 
 
 def nhc_measurement(
@@ -383,8 +408,16 @@ def linearization_point(
     omega_nb_b = omega_ib_b - C_b_n.T @ omega_in_n
     omega_nb_m = C_b_m @ omega_nb_b
     return LinearizationPoint(
-        t=float(t), C_b_n=C_b_n, v_n=v_n, h=h, C_b_n_dr=C_b_n_dr, C_b_m=C_b_m,
-        C_m_b=C_m_b, speed=speed, speed_valid=speed_valid, omega_nb_b=omega_nb_b,
+        t=float(t),
+        C_b_n=C_b_n,
+        v_n=v_n,
+        h=h,
+        C_b_n_dr=C_b_n_dr,
+        C_b_m=C_b_m,
+        C_m_b=C_m_b,
+        speed=speed,
+        speed_valid=speed_valid,
+        omega_nb_b=omega_nb_b,
         omega_nb_m=omega_nb_m,
         v_imu_m=imu_velocity_m_from_speed(speed, omega_nb_m, r_sensor_m, r_imu_m),
         lever_alpha=lever_arm_alpha_partial(omega_nb_m, r_sensor_m, r_imu_m),
@@ -422,9 +455,15 @@ class ConstraintDeviation:
 
     def sigmas(self, p: LinearizationPoint) -> tuple[float, float]:
         """(lateral, vertical) sigma of the constraint now, m/s."""
-        return constraint_sigmas(float(p.omega_nb_m[2]), p.a_forward, p.speed,
-                                 self.sigma_lateral, self.sigma_vertical, self.slip_gain,
-                                 self.pitch_gain)
+        return constraint_sigmas(
+            float(p.omega_nb_m[2]),
+            p.a_forward,
+            p.speed,
+            self.sigma_lateral,
+            self.sigma_vertical,
+            self.slip_gain,
+            self.pitch_gain,
+        )
 
 
 class MeasurementModel(ABC):
@@ -494,9 +533,13 @@ class VelocityDifference(MeasurementModel):
     name: ClassVar[str] = "velocity"
 
     def available(self, p: LinearizationPoint) -> bool:
-        return bool(p.speed_valid and np.isfinite(p.v_n).all()
-                    and np.isfinite(p.C_b_n_dr).all() and np.isfinite(p.v_imu_m).all()
-                    and math.isfinite(p.speed))
+        return bool(
+            p.speed_valid
+            and np.isfinite(p.v_n).all()
+            and np.isfinite(p.C_b_n_dr).all()
+            and np.isfinite(p.v_imu_m).all()
+            and math.isfinite(p.speed)
+        )
 
     def evaluate(self, p: LinearizationPoint) -> np.ndarray:
         C_m_n = p.C_b_n_dr @ p.C_m_b
@@ -508,8 +551,16 @@ class VelocityDifference(MeasurementModel):
 
     def jacobian(self, p: LinearizationPoint) -> np.ndarray:
         z, H = np.empty(3), np.empty((3, N_STATES))
-        if not fill_velocity(z, H, _f3(p.v_n), _f3(p.C_b_n_dr), _f3(p.v_imu_m),
-                             float(p.speed), _f3(p.C_m_b), _f3(p.lever_alpha)):
+        if not fill_velocity(
+            z,
+            H,
+            _f3(p.v_n),
+            _f3(p.C_b_n_dr),
+            _f3(p.v_imu_m),
+            float(p.speed),
+            _f3(p.C_m_b),
+            _f3(p.lever_alpha),
+        ):
             raise ValueError("velocity difference: inputs not finite")
         if self.along_track_only:
             return ((p.C_b_n_dr @ p.C_m_b)[:, 1] @ H)[None, :]
@@ -537,8 +588,12 @@ class NonHolonomic(MeasurementModel):
     name: ClassVar[str] = "nhc"
 
     def available(self, p: LinearizationPoint) -> bool:
-        return bool(np.isfinite(p.C_b_n).all() and np.isfinite(p.v_n).all()
-                    and np.isfinite(p.C_b_m).all() and np.isfinite(p.omega_nb_b).all())
+        return bool(
+            np.isfinite(p.C_b_n).all()
+            and np.isfinite(p.v_n).all()
+            and np.isfinite(p.C_b_m).all()
+            and np.isfinite(p.omega_nb_b).all()
+        )
 
     def evaluate(self, p: LinearizationPoint) -> np.ndarray:
         z = nhc_velocity(p.C_b_n, p.v_n, p.C_b_m, p.omega_nb_b, np.array(self.r_imu_m))
@@ -546,8 +601,9 @@ class NonHolonomic(MeasurementModel):
 
     def jacobian(self, p: LinearizationPoint) -> np.ndarray:
         z, H = np.empty(2), np.empty((2, N_STATES))
-        if not fill_nhc(z, H, _f3(p.C_b_n), _f3(p.v_n), _f3(p.C_b_m), _f3(p.omega_nb_b),
-                        _f3(self.r_imu_m)):
+        if not fill_nhc(
+            z, H, _f3(p.C_b_n), _f3(p.v_n), _f3(p.C_b_m), _f3(p.omega_nb_b), _f3(self.r_imu_m)
+        ):
             raise ValueError("non-holonomic constraint: inputs not finite")
         return H
 
@@ -564,8 +620,7 @@ class BaroHeight(MeasurementModel):
     name: ClassVar[str] = "baro"
 
     def available(self, p: LinearizationPoint) -> bool:
-        return (p.baro_height is not None and math.isfinite(p.h)
-                and math.isfinite(p.baro_height))
+        return p.baro_height is not None and math.isfinite(p.h) and math.isfinite(p.baro_height)
 
     def evaluate(self, p: LinearizationPoint) -> np.ndarray:
         assert p.baro_height is not None
@@ -583,15 +638,18 @@ class BaroHeight(MeasurementModel):
 def measurement_models(cfg: AlignerConfig) -> tuple[MeasurementModel, ...]:
     """The enabled models of ``cfg``, in the order the filter applies them (attitude,
     velocity, constraint, barometer); the two constraint users share one deviation."""
-    constraint = ConstraintDeviation(cfg.nhc_lateral_sigma, cfg.nhc_vertical_sigma,
-                                     cfg.nhc_slip_gain, cfg.nhc_pitch_gain,
-                                     cfg.nhc_squat_gain)
+    constraint = ConstraintDeviation(
+        cfg.nhc_lateral_sigma,
+        cfg.nhc_vertical_sigma,
+        cfg.nhc_slip_gain,
+        cfg.nhc_pitch_gain,
+        cfg.nhc_squat_gain,
+    )
     models: list[MeasurementModel] = []
     if cfg.use_attitude_difference:
         models.append(AttitudeDifference(cfg.attitude_difference_sigma))
     if cfg.use_velocity_difference:
-        models.append(VelocityDifference(cfg.speed_noise, constraint,
-                                         along_track_only=cfg.use_nhc))
+        models.append(VelocityDifference(cfg.speed_noise, constraint, along_track_only=cfg.use_nhc))
     if cfg.use_nhc:
         r = tuple(float(c) for c in cfg.r_imu_m)
         models.append(NonHolonomic((r[0], r[1], r[2]), constraint))

@@ -74,9 +74,19 @@ _DR_PARAMS = record_view(DrParams)
 
 @jit
 def _navigator_step(
-    sins: np.ndarray, dr: np.ndarray, dr_params: np.ndarray, acc: np.ndarray,
-    comp: np.ndarray, ax: float, ay: float, az: float, ux: float, uy: float, uz: float,
-    dt: float, speed: float,
+    sins: np.ndarray,
+    dr: np.ndarray,
+    dr_params: np.ndarray,
+    acc: np.ndarray,
+    comp: np.ndarray,
+    ax: float,
+    ay: float,
+    az: float,
+    ux: float,
+    uy: float,
+    uz: float,
+    dt: float,
+    speed: float,
 ) -> None:
     """One IMU interval: compensate the increments, run SINS and DR, accumulate.
 
@@ -106,8 +116,16 @@ def _navigator_step(
 
 @jit
 def _linearize(
-    F: np.ndarray, G: np.ndarray, sins: np.ndarray, dr: np.ndarray, acc: np.ndarray,
-    comp: np.ndarray, speed: float, r_s: np.ndarray, r_i: np.ndarray, tau_dk: float,
+    F: np.ndarray,
+    G: np.ndarray,
+    sins: np.ndarray,
+    dr: np.ndarray,
+    acc: np.ndarray,
+    comp: np.ndarray,
+    speed: float,
+    r_s: np.ndarray,
+    r_i: np.ndarray,
+    tau_dk: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """F and G at the current estimates and the interval means; see Navigator.linearize.
 
@@ -127,21 +145,28 @@ def _linearize(
     C_m_b = np.ascontiguousarray(C_b_m.T)
     omega_m = em._mv(C_b_m, omega_nb_b)
     spd = speed / (1.0 + c.dK)
-    v_imu_m = np.array(_imu_velocity_m_f(
-        spd, (omega_m[0], omega_m[1], omega_m[2]), (r_s[0], r_s[1], r_s[2]),
-        (r_i[0], r_i[1], r_i[2])))
+    v_imu_m = np.array(
+        _imu_velocity_m_f(
+            spd,
+            (omega_m[0], omega_m[1], omega_m[2]),
+            (r_s[0], r_s[1], r_s[2]),
+            (r_i[0], r_i[1], r_i[2]),
+        )
+    )
     C_D = d.C.reshape((3, 3))
     v_dr_n = em._mv(C_D, em._mv(C_m_b, v_imu_m))
     lever = em._lever_arm_alpha_partial(omega_m, r_s, r_i)
-    em.fill_F(F, C, v, lat, h, f_n, C_D, d.lat, d.h, v_dr_n, v_imu_m, spd, C_m_b,
-              tau_dk, lever)
+    em.fill_F(F, C, v, lat, h, f_n, C_D, d.lat, d.h, v_dr_n, v_imu_m, spd, C_m_b, tau_dk, lever)
     em.fill_G(G, C, C_D, d.lat, d.h, C_m_b)
     return C_b_m, C_m_b, v_imu_m, lever, omega_nb_b, spd, f_n
 
 
 @jit
 def _feedback(
-    x: np.ndarray, sins: np.ndarray, dr: np.ndarray, dr_params: np.ndarray,
+    x: np.ndarray,
+    sins: np.ndarray,
+    dr: np.ndarray,
+    dr_params: np.ndarray,
     comp: np.ndarray,
 ) -> None:
     """Closed loop: apply every estimate of the error state x (25,), then reset x.
@@ -177,16 +202,21 @@ class Navigator:
 
     __slots__ = ("_acc", "_acc_f", "_comp", "_comp_f", "_dr", "_r_i", "_r_s", "_sins", "_t")
 
-    def __init__(
-        self, initial_nav: NavState, r_sensor_m: np.ndarray, r_imu_m: np.ndarray
-    ) -> None:
+    def __init__(self, initial_nav: NavState, r_sensor_m: np.ndarray, r_imu_m: np.ndarray) -> None:
         self._sins = Strapdown(initial_nav)
         self._r_s = np.array(r_sensor_m, dtype=float)
         self._r_i = np.array(r_imu_m, dtype=float)
         self._dr = DeadReckoning(
-            DRState(initial_nav.t, np.array(initial_nav.C_b_n, dtype=float),
-                    initial_nav.lat, initial_nav.lon, initial_nav.h),
-            np.eye(3), self._r_s, self._r_i,
+            DRState(
+                initial_nav.t,
+                np.array(initial_nav.C_b_n, dtype=float),
+                initial_nav.lat,
+                initial_nav.lon,
+                initial_nav.h,
+            ),
+            np.eye(3),
+            self._r_s,
+            self._r_i,
         )
         self._comp = new_record(Compensation)
         self._acc = new_record(Interval)
@@ -196,14 +226,34 @@ class Navigator:
     # --- per sample ---------------------------------------------------------------------
 
     def step(
-        self, t: float, ax: float, ay: float, az: float, ux: float, uy: float, uz: float,
+        self,
+        t: float,
+        ax: float,
+        ay: float,
+        az: float,
+        ux: float,
+        uy: float,
+        uz: float,
         speed: float,
     ) -> None:
         """The raw increments over (self.t, t] (gyro ax..az rad, accelerometer ux..uz m/s,
         b) with the raw aiding speed at t (m/s, 0 before the first): compensate, advance
         SINS and DR, accumulate."""
-        _navigator_step(self._sins.record, self._dr.record, self._dr.params, self._acc,
-                        self._comp, ax, ay, az, ux, uy, uz, t - self._t, speed)
+        _navigator_step(
+            self._sins.record,
+            self._dr.record,
+            self._dr.params,
+            self._acc,
+            self._comp,
+            ax,
+            ay,
+            az,
+            ux,
+            uy,
+            uz,
+            t - self._t,
+            speed,
+        )
         self._t = t
         self._sins.advanced_to(t)
         self._dr.advanced_to(t)
@@ -217,16 +267,25 @@ class Navigator:
 
     def linearize(
         self, F: np.ndarray, G: np.ndarray, speed: float, tau_dk: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float,
-               np.ndarray]:
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
         """Fill the error model's F (25, 25) and G (25, 8) at the current states and the
         interval means (raw aiding ``speed``, scale-factor time constant ``tau_dk`` s).
 
         Returns ``(C_b_m, C_m_b, v_imu_m, lever_alpha, omega_nb_b, speed_compensated,
         f_n)``, the linearisation the measurement models use.
         """
-        return _linearize(F, G, self._sins.record, self._dr.record, self._acc, self._comp,
-                          speed, self._r_s, self._r_i, tau_dk)
+        return _linearize(
+            F,
+            G,
+            self._sins.record,
+            self._dr.record,
+            self._acc,
+            self._comp,
+            speed,
+            self._r_s,
+            self._r_i,
+            tau_dk,
+        )
 
     def end_interval(self, dK_decay: float = 1.0) -> None:
         """Start a new accumulation interval; the scale-factor estimate is multiplied by

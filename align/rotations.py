@@ -40,9 +40,15 @@ def exp_skew_f(x: float, y: float, z: float) -> Mat9:
         c = 2.0 * sh * sh / a2  # (1 - cos a) / a^2 without cancellation
     # I + s K + c K^2, K^2 = r r^T - a2 I
     return (
-        1.0 + c * (x * x - a2), c * x * y - s * z, c * x * z + s * y,
-        c * x * y + s * z, 1.0 + c * (y * y - a2), c * y * z - s * x,
-        c * x * z - s * y, c * y * z + s * x, 1.0 + c * (z * z - a2),
+        1.0 + c * (x * x - a2),
+        c * x * y - s * z,
+        c * x * z + s * y,
+        c * x * y + s * z,
+        1.0 + c * (y * y - a2),
+        c * y * z - s * x,
+        c * x * z - s * y,
+        c * y * z + s * x,
+        1.0 + c * (z * z - a2),
     )
 
 
@@ -52,9 +58,15 @@ def mul_f(p: Mat9, q: Mat9) -> Mat9:
     p0, p1, p2, p3, p4, p5, p6, p7, p8 = p
     q0, q1, q2, q3, q4, q5, q6, q7, q8 = q
     return (
-        p0 * q0 + p1 * q3 + p2 * q6, p0 * q1 + p1 * q4 + p2 * q7, p0 * q2 + p1 * q5 + p2 * q8,
-        p3 * q0 + p4 * q3 + p5 * q6, p3 * q1 + p4 * q4 + p5 * q7, p3 * q2 + p4 * q5 + p5 * q8,
-        p6 * q0 + p7 * q3 + p8 * q6, p6 * q1 + p7 * q4 + p8 * q7, p6 * q2 + p7 * q5 + p8 * q8,
+        p0 * q0 + p1 * q3 + p2 * q6,
+        p0 * q1 + p1 * q4 + p2 * q7,
+        p0 * q2 + p1 * q5 + p2 * q8,
+        p3 * q0 + p4 * q3 + p5 * q6,
+        p3 * q1 + p4 * q4 + p5 * q7,
+        p3 * q2 + p4 * q5 + p5 * q8,
+        p6 * q0 + p7 * q3 + p8 * q6,
+        p6 * q1 + p7 * q4 + p8 * q7,
+        p6 * q2 + p7 * q5 + p8 * q8,
     )
 
 
@@ -90,9 +102,7 @@ def mat9(C: np.ndarray) -> Mat9:
 
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrix: ``skew(a) @ b == cross(a, b)``."""
-    return np.array(
-        [[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]]
-    )
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def rotation_matrix_from_rotvec(rv: np.ndarray) -> np.ndarray:

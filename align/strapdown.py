@@ -69,8 +69,16 @@ class NavState:
 
 @jit
 def _attitude_f(
-    C: Mat9, ax: float, ay: float, az: float, px: float, py: float, pz: float,
-    zx: float, zy: float, zz: float,
+    C: Mat9,
+    ax: float,
+    ay: float,
+    az: float,
+    px: float,
+    py: float,
+    pz: float,
+    zx: float,
+    zy: float,
+    zz: float,
 ) -> Mat9:
     """``exp(-[zeta x]) C exp([phi x])``, phi = dtheta + 1/12 dtheta_prev x dtheta."""
     k = 1.0 / 12.0
@@ -82,9 +90,18 @@ def _attitude_f(
 
 @jit
 def _sins_f(
-    C: Mat9, ve: float, vn: float, vu: float, lat: float, lon: float, h: float,
-    a: tuple[float, float, float], u: tuple[float, float, float],
-    ap: tuple[float, float, float], up: tuple[float, float, float], dt: float,
+    C: Mat9,
+    ve: float,
+    vn: float,
+    vu: float,
+    lat: float,
+    lon: float,
+    h: float,
+    a: tuple[float, float, float],
+    u: tuple[float, float, float],
+    ap: tuple[float, float, float],
+    up: tuple[float, float, float],
+    dt: float,
 ) -> tuple[Mat9, float, float, float, float, float, float]:
     """One mechanization interval on floats; see the module docstring."""
     ax, ay, az = a
@@ -157,14 +174,23 @@ def _reorthonormalize(C: Mat9) -> Mat9:
     s02 = c0 * c6 + c1 * c7 + c2 * c8
     s12 = c3 * c6 + c4 * c7 + c5 * c8
     return mul_f(
-        (1.5 - 0.5 * s00, -0.5 * s01, -0.5 * s02,
-         -0.5 * s01, 1.5 - 0.5 * s11, -0.5 * s12,
-         -0.5 * s02, -0.5 * s12, 1.5 - 0.5 * s22),
+        (
+            1.5 - 0.5 * s00,
+            -0.5 * s01,
+            -0.5 * s02,
+            -0.5 * s01,
+            1.5 - 0.5 * s11,
+            -0.5 * s12,
+            -0.5 * s02,
+            -0.5 * s12,
+            1.5 - 0.5 * s22,
+        ),
         C,
     )
 
 
 _REORTHO_EVERY = 256  # steps
+
 
 @dataclass(frozen=True)
 class SinsRecord:
@@ -187,16 +213,31 @@ _SINS = record_view(SinsRecord)
 
 @jit
 def _sins_step(
-    state: np.ndarray, ax: float, ay: float, az: float, ux: float, uy: float, uz: float,
+    state: np.ndarray,
+    ax: float,
+    ay: float,
+    az: float,
+    ux: float,
+    uy: float,
+    uz: float,
     dt: float,
 ) -> None:
     """:func:`_sins_f` in place on the :class:`SinsRecord` storage ``state``."""
     s = state.view(_SINS)[0]
     c, v, a, u = s.C, s.v, s.dtheta_prev, s.dv_prev
     C1, ve, vn, vu, lat, lon, h = _sins_f(
-        (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]), v[0], v[1], v[2],
-        s.lat, s.lon, s.h, (ax, ay, az), (ux, uy, uz), (a[0], a[1], a[2]),
-        (u[0], u[1], u[2]), dt,
+        (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]),
+        v[0],
+        v[1],
+        v[2],
+        s.lat,
+        s.lon,
+        s.h,
+        (ax, ay, az),
+        (ux, uy, uz),
+        (a[0], a[1], a[2]),
+        (u[0], u[1], u[2]),
+        dt,
     )
     n = s.n + 1.0
     if n % _REORTHO_EVERY == 0.0:
@@ -212,8 +253,16 @@ def _sins_step(
 
 @jit
 def _sins_correct(
-    state: np.ndarray, px: float, py: float, pz: float, dve: float, dvn: float,
-    dvu: float, dlat: float, dlon: float, dh: float,
+    state: np.ndarray,
+    px: float,
+    py: float,
+    pz: float,
+    dve: float,
+    dvn: float,
+    dvu: float,
+    dlat: float,
+    dlon: float,
+    dh: float,
 ) -> None:
     """:meth:`Strapdown.correct` on the :class:`SinsRecord` storage ``state``."""
     s = state.view(_SINS)[0]
@@ -278,12 +327,18 @@ def sins_update(
     Returns the state at ``t + dt``. See the module docstring for the algorithm.
     """
     C1, ve, vn, vu, lat, lon, h = _sins_f(
-        mat9(state.C_b_n), *_vec3(state.v_n), state.lat, state.lon, state.h,
-        _vec3(dtheta_b), _vec3(dv_b), _vec3(dtheta_prev_b), _vec3(dv_prev_b), dt,
+        mat9(state.C_b_n),
+        *_vec3(state.v_n),
+        state.lat,
+        state.lon,
+        state.h,
+        _vec3(dtheta_b),
+        _vec3(dv_b),
+        _vec3(dtheta_prev_b),
+        _vec3(dv_prev_b),
+        dt,
     )
-    return NavState(
-        state.t + dt, np.array(C1).reshape(3, 3), np.array((ve, vn, vu)), lat, lon, h
-    )
+    return NavState(state.t + dt, np.array(C1).reshape(3, 3), np.array((ve, vn, vu)), lat, lon, h)
 
 
 class Strapdown:
@@ -324,8 +379,12 @@ class Strapdown:
         if self._cache is None:
             s = self._f
             self._cache = NavState(
-                self._t, s.C.reshape(3, 3).copy(), s.v.copy(),
-                float(s.lat), float(s.lon), float(s.h),
+                self._t,
+                s.C.reshape(3, 3).copy(),
+                s.v.copy(),
+                float(s.lat),
+                float(s.lon),
+                float(s.h),
             )
         return self._cache
 
@@ -367,6 +426,5 @@ class Strapdown:
         dv_n  : (3,) m/s, ENU; ``v_n <- v_n - dv_n``
         dlat, dlon : rad; dh : m; ``lat <- lat - dlat`` etc.
         """
-        _sins_correct(self._rec, *_vec3(phi_n), *_vec3(dv_n), float(dlat), float(dlon),
-                      float(dh))
+        _sins_correct(self._rec, *_vec3(phi_n), *_vec3(dv_n), float(dlat), float(dlon), float(dh))
         self._cache = None

@@ -54,8 +54,9 @@ def record_dtype(cls: type) -> np.dtype:
     the field is a scalar. Kernels read and write the fields by name (``rec.lat``,
     ``rec.C[i]``), numba compiles them as record accesses (no index families).
     """
-    return np.dtype([(f.name, np.float64, f.metadata.get("shape", ()))
-                     for f in dataclasses.fields(cls)])
+    return np.dtype(
+        [(f.name, np.float64, f.metadata.get("shape", ())) for f in dataclasses.fields(cls)]
+    )
 
 
 def record_view(cls: type) -> np.dtype:
@@ -102,8 +103,10 @@ def _fields_class(dtype: np.dtype) -> type:
         if dtype[name].shape:
             ns[name] = property(lambda self, n=name: self._a[n][0])
         else:
-            ns[name] = property(lambda self, n=name: float(self._a[n][0]),
-                                lambda self, value, n=name: self._a[n].__setitem__(0, value))
+            ns[name] = property(
+                lambda self, n=name: float(self._a[n][0]),
+                lambda self, value, n=name: self._a[n].__setitem__(0, value),
+            )
     return type("Fields", (), ns)
 
 

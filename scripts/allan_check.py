@@ -14,11 +14,11 @@ import time
 import numpy as np
 
 from align.messages import ImuSample
-from vehiclesim.truth import analytic as ft
 from vehiclesim.scenario import Radar as RadarConfig
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite, VirtualRadar
 from vehiclesim.sensors.imu import G0
+from vehiclesim.truth import analytic as ft
 from vehiclesim.truth.builder import TruthBuilder, TruthRow
 
 
@@ -26,7 +26,7 @@ def overlapping_adev(rate: np.ndarray, dt: float, m: int) -> float:
     """Overlapping Allan deviation of a rate series sampled every dt at tau = m dt."""
     c = np.concatenate(([0.0], np.cumsum(rate) * dt))
     tau = m * dt
-    d = c[2 * m:] - 2 * c[m:-m] + c[: -2 * m]
+    d = c[2 * m :] - 2 * c[m:-m] + c[: -2 * m]
     return float(np.sqrt(np.mean(d**2) / (2 * tau**2)))
 
 
@@ -35,10 +35,14 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=3600.0)
     ap.add_argument("--seed", type=int, default=1)
     a = ap.parse_args()
-    sc = parse_scenario({
-        "name": "allan", "duration_s": 7200, "route": {"segments": [{"length_m": 100}]},
-        "speed_profile": [{"t_s": 0, "speed_mps": 0}],
-    })
+    sc = parse_scenario(
+        {
+            "name": "allan",
+            "duration_s": 7200,
+            "route": {"segments": [{"length_m": 100}]},
+            "speed_profile": [{"t_s": 0, "speed_mps": 0}],
+        }
+    )
     tb = TruthBuilder(sc)
     suite = SensorSuite(sc, a.seed, ideal=False)
     g, f = [], []
@@ -60,8 +64,12 @@ def main() -> None:
         m = round(tau / dt)
         rg = [overlapping_adev(g[:, i], dt, m) * math.sqrt(tau) / arw for i in range(3)]
         ra = [overlapping_adev(f[:, i], dt, m) * math.sqrt(tau) / vrw for i in range(3)]
-        print(f"{tau:6.1f} " + " ".join(f"{x:.3f}" for x in rg) + "    "
-              + " ".join(f"{x:.3f}" for x in ra))
+        print(
+            f"{tau:6.1f} "
+            + " ".join(f"{x:.3f}" for x in rg)
+            + "    "
+            + " ".join(f"{x:.3f}" for x in ra)
+        )
     e = suite.true_errors.imu
     print("gyro bias drawn deg/h:", np.round(np.degrees(e.gyro_bias_b) * 3600, 5))
 
@@ -69,12 +77,31 @@ def main() -> None:
     radar = VirtualRadar(cfg_r, 1, np.random.default_rng(a.seed))
     s = ft.straight(10.0).state(0.0)
     for k in range(100000):
-        radar.step(TruthRow(10.0 * k, 0.6, 1.9, 0.0, s.v_w, s.C_m_w, s.omega_wm_m, 0.6, 1.9,
-                            0.0, s.v_w, s.C_m_w, s.wheels, 0.0, False))
+        radar.step(
+            TruthRow(
+                10.0 * k,
+                0.6,
+                1.9,
+                0.0,
+                s.v_w,
+                s.C_m_w,
+                s.omega_wm_m,
+                0.6,
+                1.9,
+                0.0,
+                s.v_w,
+                s.C_m_w,
+                s.wheels,
+                0.0,
+                False,
+            )
+        )
     _, dK = radar.dK_series()
     rho = np.sum(dK[1:] * dK[:-1]) / np.sum(dK[:-1] ** 2)
-    print(f"radar dK: tau {-10.0 / math.log(rho):.1f} s (set {cfg_r.scale_factor_correlation_s}),"
-          f" sigma {np.std(dK):.3g} (set {cfg_r.scale_factor_sigma})")
+    print(
+        f"radar dK: tau {-10.0 / math.log(rho):.1f} s (set {cfg_r.scale_factor_correlation_s}),"
+        f" sigma {np.std(dK):.3g} (set {cfg_r.scale_factor_sigma})"
+    )
 
 
 if __name__ == "__main__":

@@ -29,14 +29,15 @@ from align.strapdown import NavState
 
 def make_log(directory: Path, duration_s: float) -> None:
     """A live run of the sinusoidal analytic drive, sensor log only (no recording)."""
-    from vehiclesim.truth.analytic import sinusoidal
     from vehiclesim.pipeline import run_scenario
     from vehiclesim.scenario import load_scenario, with_overrides
+    from vehiclesim.truth.analytic import sinusoidal
 
     sc = with_overrides(load_scenario("smoke"), duration_s=duration_s)
     source = sinusoidal().states(duration_s, sc.physics.rate_hz)
-    run_scenario(sc, out_dir=directory, record=False, chassis_source=source,
-                 save_physics_truth=False)
+    run_scenario(
+        sc, out_dir=directory, record=False, chassis_source=source, save_physics_truth=False
+    )
 
 
 def load_stream(directory: Path) -> tuple[list, AlignerConfig, NavState]:
@@ -45,8 +46,7 @@ def load_stream(directory: Path) -> tuple[list, AlignerConfig, NavState]:
 
     messages, meta, _ = read_sensor_log(directory)
     config = config_from_log(meta, {})
-    msgs = [m for m in messages
-            if not isinstance(m, SpeedSample) or m.source == config.aiding]
+    msgs = [m for m in messages if not isinstance(m, SpeedSample) or m.source == config.aiding]
     return msgs, config, nav_from_dict(meta["initial_nav"])
 
 
@@ -93,9 +93,11 @@ def main() -> None:
         make_log(log, args.duration)
     msgs, config, nav0 = load_stream(log)
     n_imu = sum(type(m) is ImuSample for m in msgs)
-    print(f"stream: {n_imu} IMU samples, {len(msgs)} messages, update_rate_hz = "
-          f"{config.update_rate_hz}; load average {os.getloadavg()[0]:.2f} on "
-          f"{os.cpu_count()} cores")
+    print(
+        f"stream: {n_imu} IMU samples, {len(msgs)} messages, update_rate_hz = "
+        f"{config.update_rate_hz}; load average {os.getloadavg()[0]:.2f} on "
+        f"{os.cpu_count()} cores"
+    )
 
     feed(Aligner(config, nav0), msgs[: min(len(msgs), 4000)])  # warm-up (JIT, caches)
     best = min(feed(Aligner(config, nav0), msgs) for _ in range(max(1, args.repeat)))
@@ -105,14 +107,20 @@ def main() -> None:
     al = Aligner(config, nav0)
     filt = {name: _timed_method(al, name) for name in ("_predict", "_update")}
     total = feed(al, msgs)
-    print(f"instrumented   {n_imu / total:10.0f} IMU samples/s  "
-          f"{total / n_imu * 1e6:7.2f} us/sample; per IMU sample:")
+    print(
+        f"instrumented   {n_imu / total:10.0f} IMU samples/s  "
+        f"{total / n_imu * 1e6:7.2f} us/sample; per IMU sample:"
+    )
     for name, acc in filt.items():
-        print(f"  {name.strip('_'):12s} {acc[0] / n_imu * 1e6:7.2f} us  ({acc[1]} calls, "
-              f"{acc[0] / max(acc[1], 1) * 1e6:.0f} us per call)")
+        print(
+            f"  {name.strip('_'):12s} {acc[0] / n_imu * 1e6:7.2f} us  ({acc[1]} calls, "
+            f"{acc[0] / max(acc[1], 1) * 1e6:.0f} us per call)"
+        )
     rest = total - sum(acc[0] for acc in filt.values())
-    print(f"  {'per sample':12s} {rest / n_imu * 1e6:7.2f} us (checks, fused SINS + DR + "
-          "accumulation kernel, speed/baro messages, timers)")
+    print(
+        f"  {'per sample':12s} {rest / n_imu * 1e6:7.2f} us (checks, fused SINS + DR + "
+        "accumulation kernel, speed/baro messages, timers)"
+    )
     est = al.estimate()
     print(f"final: rejected {est.rejected}, dK {est.dK:.3e}, alpha {est.alpha}")
     print(f"load average at the end {os.getloadavg()[0]:.2f}")

@@ -56,8 +56,12 @@ def main(n: int = 50_000) -> None:
             pa, pu = x.dtheta_b, x.dv_b
 
     def dr_step() -> None:
-        dr = DeadReckoning(DRState(0.0, C, lat, lon, h), np.eye(3),
-                           np.array([0.0, 2.0, -0.3]), np.array([0.1, 1.35, 0.5]))
+        dr = DeadReckoning(
+            DRState(0.0, C, lat, lon, h),
+            np.eye(3),
+            np.array([0.0, 2.0, -0.3]),
+            np.array([0.1, 1.35, 0.5]),
+        )
         for x in samples:
             dr.propagate(x.t, x.dtheta_b, 11.0)
 

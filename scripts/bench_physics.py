@@ -13,8 +13,8 @@ from __future__ import annotations
 import sys
 import time
 
-from vehiclesim.scenario import load_scenario
 from vehiclesim.physics.simulation import PhysicsSim
+from vehiclesim.scenario import load_scenario
 
 
 def main() -> None:
@@ -38,17 +38,21 @@ def main() -> None:
     us = {k: v / n * 1e6 for k, v in sim.timing.items()}
     total = wall / n * 1e6
     print(f"scenario {name}: {seconds:.0f} s of physics at {1 / sim.dt:.0f} Hz = {n} steps")
-    print(f"init {t_init:.2f} s, settle {t_settle:.2f} s, run {wall:.2f} s wall, "
-          f"{cpu:.2f} s CPU (real-time factor {seconds / wall:.1f}x wall, "
-          f"{seconds / cpu:.1f}x CPU; CPU < wall means other processes shared the cores)")
+    print(
+        f"init {t_init:.2f} s, settle {t_settle:.2f} s, run {wall:.2f} s wall, "
+        f"{cpu:.2f} s CPU (real-time factor {seconds / wall:.1f}x wall, "
+        f"{seconds / cpu:.1f}x CPU; CPU < wall means other processes shared the cores)"
+    )
     for k in ("wheels", "step", "state", "driver"):
         print(f"  {k:8s} {us[k]:7.1f} us/step")
     rest = total - sum(us.values())
     print(f"  {'other':8s} {rest:7.1f} us/step   (total {total:.1f} us/step)")
-    print(f"final t = {st.t:.1f} s, position {st.p_w.round(1)}, tiles built "
-          f"{sim.world.tiles_built}, slow-path ray casts {sim.terrain.ray_fallbacks}, "
-          f"route s = {sim.driver.last.s_m:.0f} m, "
-          f"lateral {sim.driver.last.lateral_m:+.3f} m")
+    print(
+        f"final t = {st.t:.1f} s, position {st.p_w.round(1)}, tiles built "
+        f"{sim.world.tiles_built}, slow-path ray casts {sim.terrain.ray_fallbacks}, "
+        f"route s = {sim.driver.last.s_m:.0f} m, "
+        f"lateral {sim.driver.last.lateral_m:+.3f} m"
+    )
     sim.close()
 
 

@@ -18,6 +18,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout
 from vehiclesim.output import paths as P
 from vehiclesim.output import recording as R
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--duration", type=float, default=600.0, help="simulated s")
@@ -38,7 +40,7 @@ def main() -> None:
             for k in range(n):
                 t = k * dt
                 a = time.perf_counter()
-                rec.log_scalars(t, dict(zip(entities, values[k])))
+                rec.log_scalars(t, dict(zip(entities, values[k], strict=False)))
                 b = time.perf_counter()
                 p = np.array([0.0, 15.0 * t, 0.0])
                 rec.log_pose(t, p, q)

@@ -39,17 +39,27 @@ def main() -> None:
         sc = with_overrides(sc, duration_s=args.duration)
     d = sc.duration_s
     print(f"{sc.name}, {d:.0f} s simulated, load average {os.getloadavg()[0]:.2f}")
-    on = _timed("live, recording on", d,
-                lambda: run_scenario(sc, out_dir=args.out / "on", record=True))
-    off = _timed("live, recording off", d,
-                 lambda: run_scenario(sc, out_dir=args.out / "off", record=False))
+    on = _timed(
+        "live, recording on", d, lambda: run_scenario(sc, out_dir=args.out / "on", record=True)
+    )
+    off = _timed(
+        "live, recording off", d, lambda: run_scenario(sc, out_dir=args.out / "off", record=False)
+    )
     print(f"recording overhead: on/off wall-time ratio {on / off:.3f}")
     for f in sorted((args.out / "on").iterdir()):
         if f.is_file():
             print(f"  {f.name:22s} {f.stat().st_size / 1e6:9.2f} MB")
-    _timed("replay of the saved truth", d,
-           lambda: run_scenario(sc, seed=sc.seed + 1, out_dir=args.out / "replay", record=False,
-                                truth_replay=args.out / "off" / "truth_physics.npz"))
+    _timed(
+        "replay of the saved truth",
+        d,
+        lambda: run_scenario(
+            sc,
+            seed=sc.seed + 1,
+            out_dir=args.out / "replay",
+            record=False,
+            truth_replay=args.out / "off" / "truth_physics.npz",
+        ),
+    )
 
 
 if __name__ == "__main__":

@@ -46,8 +46,12 @@ def main() -> None:
         rows = drive()
     result = navigation_consistency(sc, rows)
     print(f"{sc.name}: {result}  [{time.perf_counter() - t0:.0f} s wall]")
-    ok = (result.sins_attitude_arcsec < 10 and result.sins_velocity_mps < 0.02
-          and result.sins_position_m < 1 and result.dr_attitude_arcsec < 10)
+    ok = (
+        result.sins_attitude_arcsec < 10
+        and result.sins_velocity_mps < 0.02
+        and result.sins_position_m < 1
+        and result.dr_attitude_arcsec < 10
+    )
     print("within targets" if ok else "OUTSIDE targets")
 
 

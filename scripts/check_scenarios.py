@@ -26,8 +26,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from vehiclesim.physics.driver import SpeedProfile, speed_target
 from vehiclesim.physics.route import RoutePath
-from vehiclesim.scenario import Scenario, load_scenario, with_overrides
 from vehiclesim.physics.simulation import PhysicsSim
+from vehiclesim.scenario import Scenario, load_scenario, with_overrides
 
 SLIP_DEG = 2.0  # side-slip threshold, deg
 SLIP_VLAT = 0.5  # lateral-velocity threshold, m/s
@@ -98,17 +98,23 @@ def report(scenario: Scenario, d: dict[str, np.ndarray], wheel_radius: float) ->
     t_from = min(60.0, profile.t_s[min(1, len(profile.t_s) - 1)] + 3.0)
     late = (t > t_from) & quiet
     if late.any():
-        print(f"  speed error after {t_from:g} s (away from events): rms "
-              f"{np.sqrt(np.mean(err[late]**2)):.3f} m/s, max |err| "
-              f"{np.max(np.abs(err[late])):.3f} m/s")
+        print(
+            f"  speed error after {t_from:g} s (away from events): rms "
+            f"{np.sqrt(np.mean(err[late] ** 2)):.3f} m/s, max |err| "
+            f"{np.max(np.abs(err[late])):.3f} m/s"
+        )
     moving = (v_fwd > 1.0) & quiet
-    print(f"  lateral deviation from route (away from events): rms "
-          f"{np.sqrt(np.mean(lat[moving]**2)):.3f} m, max {np.max(np.abs(lat[moving])):.3f} m;"
-          f" whole run max {np.max(np.abs(lat)):.2f} m")
+    print(
+        f"  lateral deviation from route (away from events): rms "
+        f"{np.sqrt(np.mean(lat[moving] ** 2)):.3f} m, max {np.max(np.abs(lat[moving])):.3f} m;"
+        f" whole run max {np.max(np.abs(lat)):.2f} m"
+    )
     quiet_moving = moving & (v_fwd > 5.0)
     if quiet_moving.any():
-        print(f"  ordinary driving: |side-slip| max {np.max(np.abs(beta[quiet_moving])):.2f} deg,"
-              f" |v_lat| max {np.max(np.abs(v_lat[quiet_moving])):.3f} m/s")
+        print(
+            f"  ordinary driving: |side-slip| max {np.max(np.abs(beta[quiet_moving])):.2f} deg,"
+            f" |v_lat| max {np.max(np.abs(v_lat[quiet_moving])):.3f} m/s"
+        )
 
     # Slips: events grouped by start time (a steer pulse and a gust together are one slip).
     slip_times = sorted({e.t_s for e in events if e.kind in ("steer", "gust")})
@@ -122,12 +128,15 @@ def report(scenario: Scenario, d: dict[str, np.ndarray], wheel_radius: float) ->
         dur_v = longest_run(np.abs(v_lat[w]) > SLIP_VLAT, dt)
         dur = longest_run(over[w], dt)
         ok = "OK " if dur >= SLIP_MIN_S else "LOW"
-        print(f"  [{ok}] slip at {ts:.0f} s ({', '.join(kinds)}): s = {s[k0]:.0f} m "
-              f"{'on ' + on_patch[0].surface + f' mu {on_patch[0].mu:g}' if on_patch else 'OFF patch'};"
-              f" max |beta| {np.max(np.abs(beta[w])):.1f} deg, max |v_lat| "
-              f"{np.max(np.abs(v_lat[w])):.2f} m/s; > {SLIP_DEG:g} deg for {dur_b:.2f} s, "
-              f"> {SLIP_VLAT:g} m/s for {dur_v:.2f} s, either for {dur:.2f} s; "
-              f"max |lateral| {np.max(np.abs(lat[w])):.2f} m, min speed {np.min(v_fwd[w]):.1f} m/s")
+        where = f"on {on_patch[0].surface} mu {on_patch[0].mu:g}" if on_patch else "OFF patch"
+        print(
+            f"  [{ok}] slip at {ts:.0f} s ({', '.join(kinds)}): s = {s[k0]:.0f} m "
+            f"{where};"
+            f" max |beta| {np.max(np.abs(beta[w])):.1f} deg, max |v_lat| "
+            f"{np.max(np.abs(v_lat[w])):.2f} m/s; > {SLIP_DEG:g} deg for {dur_b:.2f} s, "
+            f"> {SLIP_VLAT:g} m/s for {dur_v:.2f} s, either for {dur:.2f} s; "
+            f"max |lateral| {np.max(np.abs(lat[w])):.2f} m, min speed {np.min(v_fwd[w]):.1f} m/s"
+        )
 
     airborne = ~np.any(d["contact"], axis=1)
     for b in scenario.terrain.bumps:
@@ -136,10 +145,12 @@ def report(scenario: Scenario, d: dict[str, np.ndarray], wheel_radius: float) ->
         air = longest_run(airborne[w], dt)
         some = longest_run(~np.all(d["contact"][w], axis=1), dt)
         ok = "OK " if air >= AIR_MIN_S else "LOW"
-        print(f"  [{ok}] bump at s = {b.s_m:.0f} m (h {b.height_m:g} m, l {b.length_m:g} m) "
-              f"reached at t = {t[k0]:.1f} s, {v_fwd[k0]:.1f} m/s: all wheels airborne "
-              f"{air:.2f} s (total {np.sum(airborne[w]) * dt:.2f} s), some wheel off "
-              f"{some:.2f} s; max |beta| {np.max(np.abs(beta[w])):.1f} deg")
+        print(
+            f"  [{ok}] bump at s = {b.s_m:.0f} m (h {b.height_m:g} m, l {b.length_m:g} m) "
+            f"reached at t = {t[k0]:.1f} s, {v_fwd[k0]:.1f} m/s: all wheels airborne "
+            f"{air:.2f} s (total {np.sum(airborne[w]) * dt:.2f} s), some wheel off "
+            f"{some:.2f} s; max |beta| {np.max(np.abs(beta[w])):.1f} deg"
+        )
 
     omega = d["omega"]
     for e in events:
@@ -156,12 +167,14 @@ def report(scenario: Scenario, d: dict[str, np.ndarray], wheel_radius: float) ->
         worst = np.maximum(np.abs(e_rear), np.abs(e_front))
         bad = longest_run(worst > ODO_BAD, dt)
         ok = "OK " if bad >= 0.5 else "LOW"
-        print(f"  [{ok}] {e.kind} {e.magnitude:g} at {e.t_s:.0f} s for {e.duration_s:g} s: "
-              f"s = {s[k0]:.0f} m {'on ' + on_patch[0].surface if on_patch else 'OFF patch'};"
-              f" odometer error rear {np.min(e_rear) * 100:+.0f}..{np.max(e_rear) * 100:+.0f} %,"
-              f" front {np.min(e_front) * 100:+.0f}..{np.max(e_front) * 100:+.0f} %; "
-              f"> {ODO_BAD * 100:.0f} % for {bad:.1f} s; speed {v_fwd[k0]:.1f} -> "
-              f"{v_fwd[w][-1]:.1f} m/s, max |beta| {np.max(np.abs(beta[w])):.1f} deg")
+        print(
+            f"  [{ok}] {e.kind} {e.magnitude:g} at {e.t_s:.0f} s for {e.duration_s:g} s: "
+            f"s = {s[k0]:.0f} m {'on ' + on_patch[0].surface if on_patch else 'OFF patch'};"
+            f" odometer error rear {np.min(e_rear) * 100:+.0f}..{np.max(e_rear) * 100:+.0f} %,"
+            f" front {np.min(e_front) * 100:+.0f}..{np.max(e_front) * 100:+.0f} %; "
+            f"> {ODO_BAD * 100:.0f} % for {bad:.1f} s; speed {v_fwd[k0]:.1f} -> "
+            f"{v_fwd[w][-1]:.1f} m/s, max |beta| {np.max(np.abs(beta[w])):.1f} deg"
+        )
 
 
 def main() -> None:

@@ -48,8 +48,13 @@ def motion(t: float, turn: bool) -> tuple[float, float, float, float]:
 def run(turn: bool, cfg: AlignerConfig) -> dict[str, float]:
     r_i, r_s = np.array(cfg.r_imu_m), np.array(cfg.r_sensor_m)
     P = initial_covariance(cfg, LAT0, H0)
-    noise = em.NoiseModel(cfg.gyro_arw, cfg.accel_vrw, cfg.scale_factor_sigma,
-                          cfg.scale_factor_tau, cfg.speed_noise / math.sqrt(cfg.speed_rate_hz))
+    noise = em.NoiseModel(
+        cfg.gyro_arw,
+        cfg.accel_vrw,
+        cfg.scale_factor_sigma,
+        cfg.scale_factor_tau,
+        cfg.speed_noise / math.sqrt(cfg.speed_rate_hz),
+    )
     Qc = em.Q_matrix(noise)
     dt = 1.0 / RATE
     lat, h = LAT0, H0
@@ -62,8 +67,11 @@ def run(turn: bool, cfg: AlignerConfig) -> dict[str, float]:
         v_m = np.array([0.0, speed, 0.0]) + np.cross(w_m, r_i)
         v_n = C @ v_m
         # specific force of the IMU point (lever-arm centripetal term included)
-        a_n = C @ (np.array([0.0, acc, 0.0]) + np.cross(w_m, np.cross(w_m, r_i))
-                   + np.cross(w_m, np.array([0.0, speed, 0.0])))
+        a_n = C @ (
+            np.array([0.0, acc, 0.0])
+            + np.cross(w_m, np.cross(w_m, r_i))
+            + np.cross(w_m, np.array([0.0, speed, 0.0]))
+        )
         w_ie, w_en = omega_ie_n(lat), omega_en_n(lat, h, v_n)
         f_n = a_n + np.cross(2 * w_ie + w_en, v_n) - gravity_n(lat, h)
         nav = NavState(t, C, v_n, lat, 0.0, h)
@@ -71,21 +79,27 @@ def run(turn: bool, cfg: AlignerConfig) -> dict[str, float]:
         radar = speed + np.cross(w_m, r_s)[1]
         v_imu_m = imu_velocity_m_from_speed(radar, w_m, r_s, r_i)
         lever = em.lever_arm_alpha_partial(w_m, r_s, r_i)
-        F = em.F_matrix(nav, dr, f_n, v_n, v_imu_m, radar, C_b_m.T, cfg.scale_factor_tau,
-                        lever)
+        F = em.F_matrix(nav, dr, f_n, v_n, v_imu_m, radar, C_b_m.T, cfg.scale_factor_tau, lever)
         G = em.G_matrix(nav, dr, C_b_m.T)
         Phi, Qd = em.discretize(F, G @ Qc @ G.T, dt)
         P = Phi @ P @ Phi.T + Qd
         # the aligner's measurement model: velocity along track, constraint across it
-        sig_lat, sig_vert = ms.constraint_sigmas(yaw_rate, acc, speed, cfg.nhc_lateral_sigma,
-                                                 cfg.nhc_vertical_sigma, cfg.nhc_slip_gain,
-                                                 cfg.nhc_pitch_gain)
+        sig_lat, sig_vert = ms.constraint_sigmas(
+            yaw_rate,
+            acc,
+            speed,
+            cfg.nhc_lateral_sigma,
+            cfg.nhc_vertical_sigma,
+            cfg.nhc_slip_gain,
+            cfg.nhc_pitch_gain,
+        )
         vel = ms.velocity_measurement(v_n, C, v_imu_m, radar, C_b_m.T, cfg.speed_noise, lever)
         nhc = ms.nhc_measurement(C, v_n, C_b_m, w_m, r_i, 1.0)
         meas = [
             ms.attitude_measurement(C, C, cfg.attitude_difference_sigma),
-            ms.velocity_noise_along_track(vel, C @ C_b_m.T, cfg.speed_noise, sig_lat, sig_vert,
-                                          along_track_only=True),
+            ms.velocity_noise_along_track(
+                vel, C @ C_b_m.T, cfg.speed_noise, sig_lat, sig_vert, along_track_only=True
+            ),
             ms.Measurement(nhc.name, nhc.z, nhc.H, np.diag([sig_lat**2, sig_vert**2])),
             ms.baro_measurement(h, h, cfg.baro_noise),
         ]
@@ -100,14 +114,19 @@ def run(turn: bool, cfg: AlignerConfig) -> dict[str, float]:
 
 def main() -> None:
     cfg = AlignerConfig()
-    print("1-sigma at 600 s, arcmin (34 deg N, paper sensor grades, constraint sigma "
-          f"{cfg.nhc_lateral_sigma}/{cfg.nhc_vertical_sigma} m/s lateral/vertical, attitude-difference sigma "
-          f"{cfg.attitude_difference_sigma / ARCMIN * 60:.1f} arcsec)")
+    print(
+        "1-sigma at 600 s, arcmin (34 deg N, paper sensor grades, constraint sigma "
+        f"{cfg.nhc_lateral_sigma}/{cfg.nhc_vertical_sigma} m/s lateral/vertical, "
+        "attitude-difference sigma "
+        f"{cfg.attitude_difference_sigma / ARCMIN * 60:.1f} arcsec)"
+    )
     print(f"{'trajectory':<22}{'phi_E':>8}{'phi_N':>8}{'phi_U':>8}{'alpha_x':>9}{'alpha_z':>9}")
     for name, turn in (("straight", False), ("90 deg turn at 350 s", True)):
         r = run(turn, cfg)
-        print(f"{name:<22}{r['phi_E']:8.3f}{r['phi_N']:8.3f}{r['phi_U']:8.2f}"
-              f"{r['alpha_x']:9.2f}{r['alpha_z']:9.2f}")
+        print(
+            f"{name:<22}{r['phi_E']:8.3f}{r['phi_N']:8.3f}{r['phi_U']:8.2f}"
+            f"{r['alpha_x']:9.2f}{r['alpha_z']:9.2f}"
+        )
 
 
 if __name__ == "__main__":

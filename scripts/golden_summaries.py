@@ -16,9 +16,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from vehiclesim.truth import analytic as ft
 from vehiclesim.pipeline import align_log, run_scenario
 from vehiclesim.scenario import load_scenario, parse_scenario, with_overrides
+from vehiclesim.truth import analytic as ft
 
 VOLATILE = ("created_utc", "wall_time_s", "real_time_factor", "source")
 
@@ -38,13 +38,19 @@ def _analytic_live(root: Path) -> dict[str, Any]:
 
 
 def _log_replay(root: Path) -> dict[str, Any]:
-    return align_log(root / "live", root / "replay", overrides={"alignment.use_nhc": False},
-                     record=False)
+    return align_log(
+        root / "live", root / "replay", overrides={"alignment.use_nhc": False}, record=False
+    )
 
 
 def _truth_replay(root: Path) -> dict[str, Any]:
-    return run_scenario(_smoke(12.0), seed=6, out_dir=root / "truth-replay", record=False,
-                        truth_replay=root / "live" / "truth_physics.npz")
+    return run_scenario(
+        _smoke(12.0),
+        seed=6,
+        out_dir=root / "truth-replay",
+        record=False,
+        truth_replay=root / "live" / "truth_physics.npz",
+    )
 
 
 def _pybullet(root: Path) -> dict[str, Any]:
@@ -53,8 +59,11 @@ def _pybullet(root: Path) -> dict[str, Any]:
 
 def _static_coarse(root: Path) -> dict[str, Any]:
     data = _smoke(14.0).model_dump()
-    data["speed_profile"] = [{"t_s": 0.0, "speed_mps": 0.0}, {"t_s": 6.0, "speed_mps": 0.0},
-                             {"t_s": 14.0, "speed_mps": 8.0}]
+    data["speed_profile"] = [
+        {"t_s": 0.0, "speed_mps": 0.0},
+        {"t_s": 6.0, "speed_mps": 0.0},
+        {"t_s": 14.0, "speed_mps": 8.0},
+    ]
     data["alignment"]["coarse"] = "static"
     data["alignment"]["coarse_duration_s"] = 6.0
     sc = parse_scenario(data)
@@ -65,8 +74,9 @@ def _static_coarse(root: Path) -> dict[str, Any]:
             moved = motion.state(max(0.0, s.t - 6.0))
             yield type(s)(s.t, s.p_w, moved.v_w, moved.C_m_w, moved.omega_wm_m, moved.wheels)
 
-    summary = run_scenario(sc, seed=3, out_dir=root / "static", chassis_source=states(),
-                           record=False)
+    summary = run_scenario(
+        sc, seed=3, out_dir=root / "static", chassis_source=states(), record=False
+    )
     return summary
 
 

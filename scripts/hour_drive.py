@@ -56,25 +56,36 @@ def main() -> None:
             marks["early"] = rss_mb()
 
     t0 = time.perf_counter()
-    summary = run_scenario(sc, seed=1, out_dir=args.out, record=args.record, progress=progress,
-                           save_physics_truth=False,
-                           chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz))
+    summary = run_scenario(
+        sc,
+        seed=1,
+        out_dir=args.out,
+        record=args.record,
+        progress=progress,
+        save_physics_truth=False,
+        chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz),
+    )
     wall = time.perf_counter() - t0
     end = rss_mb()
     health = summary["covariance_health"]
-    print(json.dumps({
-        "duration_s": args.duration,
-        "wall_s": round(wall, 1),
-        "real_time_factor": round(args.duration / wall, 1),
-        "rss_mb_at_10_percent": round(marks.get("early", float("nan")), 1),
-        "rss_mb_at_end": round(end, 1),
-        "rss_growth_mb": round(end - marks.get("early", float("nan")), 1),
-        "covariance_max_asymmetry": health["max_asymmetry"],
-        "covariance_min_correlation_eigenvalue": health["min_correlation_eigenvalue"],
-        "status": summary["status"],
-        "misalignment_error_arcmin": summary["misalignment_error_arcmin"],
-        "misalignment_sigma_arcmin": summary["misalignment_sigma_arcmin"],
-    }, indent=1))
+    print(
+        json.dumps(
+            {
+                "duration_s": args.duration,
+                "wall_s": round(wall, 1),
+                "real_time_factor": round(args.duration / wall, 1),
+                "rss_mb_at_10_percent": round(marks.get("early", float("nan")), 1),
+                "rss_mb_at_end": round(end, 1),
+                "rss_growth_mb": round(end - marks.get("early", float("nan")), 1),
+                "covariance_max_asymmetry": health["max_asymmetry"],
+                "covariance_min_correlation_eigenvalue": health["min_correlation_eigenvalue"],
+                "status": summary["status"],
+                "misalignment_error_arcmin": summary["misalignment_error_arcmin"],
+                "misalignment_sigma_arcmin": summary["misalignment_sigma_arcmin"],
+            },
+            indent=1,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -43,8 +43,9 @@ def main() -> None:
     summary = json.loads((run / "summary.json").read_text())
     sig = summary["misalignment_sigma_arcmin"]
     inst = summary["installation_angle_arcmin"]["sigma"]
-    rows = [("phi " + a, end["phi"][i] / ARCMIN, sig[a]) for i, a in
-            enumerate(("east", "north", "up"))]
+    rows = [
+        ("phi " + a, end["phi"][i] / ARCMIN, sig[a]) for i, a in enumerate(("east", "north", "up"))
+    ]
     rows += [("alpha " + a, end["alpha"][i] / ARCMIN, inst[a]) for i, a in ((0, "x"), (2, "z"))]
     print(f"{sc.name}: at t = {limit.t[-1]:.1f} s, 1 sigma [arcmin]")
     print(f"{'state':10s} {'limit':>9s} {'filter':>9s} {'ratio':>7s}")

@@ -27,9 +27,12 @@ def main() -> None:
     p.add_argument("--root", type=Path, default=Path("out/mc"))
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--duration", type=float, default=None, help="shorten every scenario (s)")
-    p.add_argument("--shared-drive", action="store_true",
-                   help="every trial replays the scenario's one drive (sensor noise only); "
-                        "default: each seed drives its own car")
+    p.add_argument(
+        "--shared-drive",
+        action="store_true",
+        help="every trial replays the scenario's one drive (sensor noise only); "
+        "default: each seed drives its own car",
+    )
     args = p.parse_args()
     names = []
     for name in args.scenarios:
@@ -38,27 +41,46 @@ def main() -> None:
             sc = with_overrides(sc, duration_s=args.duration)
         names.append(sc.name)
         t0 = time.perf_counter()
-        run_campaign(sc, range(args.seeds), args.root, args.variants, args.workers,
-                     shared_drive=args.shared_drive)
-        print(f"{sc.name}: {args.seeds} seeds x {len(args.variants)} variants in "
-              f"{time.perf_counter() - t0:.0f} s", flush=True)
+        run_campaign(
+            sc,
+            range(args.seeds),
+            args.root,
+            args.variants,
+            args.workers,
+            shared_drive=args.shared_drive,
+        )
+        print(
+            f"{sc.name}: {args.seeds} seeds x {len(args.variants)} variants in "
+            f"{time.perf_counter() - t0:.0f} s",
+            flush=True,
+        )
     stats = summarize(args.root, names, args.variants)
     (args.root / "statistics.json").write_text(json.dumps(stats, indent=2) + "\n")
     for name, by_v in stats.items():
         for v, s in by_v.items():
             print(f"\n== {name} / {v}: {s['seeds']} seeds at {s['t_end_s']:.0f} s")
-            for key in ("error_rms_arcmin", "error_max_arcmin", "sigma_mean_arcmin",
-                        "rms_over_sigma", "steady_state_std_arcmin",
-                        "installation_error_rms_arcmin", "installation_sigma_mean_arcmin",
-                        "installation_within_3sigma_fraction",
-                        "time_to_1arcmin_EN_5arcmin_U_s_median"):
+            for key in (
+                "error_rms_arcmin",
+                "error_max_arcmin",
+                "sigma_mean_arcmin",
+                "rms_over_sigma",
+                "steady_state_std_arcmin",
+                "installation_error_rms_arcmin",
+                "installation_sigma_mean_arcmin",
+                "installation_within_3sigma_fraction",
+                "time_to_1arcmin_EN_5arcmin_U_s_median",
+            ):
                 vals = "  ".join(f"{k} {x:8.3f}" for k, x in s[key].items())
                 print(f"  {key:40s} {vals}")
-            print(f"  NEES at end (mean over seeds) {s['nees_end_mean']:.2f}, 95% band "
-                  f"[{s['nees_band_95'][0]:.2f}, {s['nees_band_95'][1]:.2f}]; time inside band "
-                  f"{s['nees_time_inside_band_fraction']:.2f}")
-            print(f"  fraction |up| within 3.2/3.4/3.5': {s['fraction_up_within']}; rejected "
-                  f"updates (mean) {s['rejected_updates_mean']:.1f}")
+            print(
+                f"  NEES at end (mean over seeds) {s['nees_end_mean']:.2f}, 95% band "
+                f"[{s['nees_band_95'][0]:.2f}, {s['nees_band_95'][1]:.2f}]; time inside band "
+                f"{s['nees_time_inside_band_fraction']:.2f}"
+            )
+            print(
+                f"  fraction |up| within 3.2/3.4/3.5': {s['fraction_up_within']}; rejected "
+                f"updates (mean) {s['rejected_updates_mean']:.1f}"
+            )
 
 
 if __name__ == "__main__":

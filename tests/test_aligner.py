@@ -67,8 +67,9 @@ def _run(duration: float, cfg: AlignerConfig, tamper=None):
     al = Aligner(cfg, nav0)
     for k in range(1, len(truth)):
         a, b = truth[k - 1], truth[k]
-        dth, dv = inverse_strapdown_step(a[1], b[1], a[2], b[2], a[3], b[3], a[5], b[5],
-                                         b[0] - a[0])
+        dth, dv = inverse_strapdown_step(
+            a[1], b[1], a[2], b[2], a[3], b[3], a[5], b[5], b[0] - a[0]
+        )
         msgs = [ImuSample(b[0], dth, dv)]
         if k % SPEED_EVERY == 0:
             msgs.insert(0, SpeedSample(b[0], b[6]))
@@ -115,15 +116,18 @@ def test_noise_free_run_converges(converged) -> None:
 def test_faulty_input_is_reported_and_skipped() -> None:
     def tamper(k, msgs):
         if k == 500:  # NaN IMU sample
-            return [ImuSample(m.t, m.dtheta_b * np.nan, m.dv_b) if isinstance(m, ImuSample)
-                    else m for m in msgs]
+            return [
+                ImuSample(m.t, m.dtheta_b * np.nan, m.dv_b) if isinstance(m, ImuSample) else m
+                for m in msgs
+            ]
         if k in (800, 801, 802):  # an IMU gap of 3 samples
             return [m for m in msgs if not isinstance(m, ImuSample)]
         if k == 1000:  # a duplicate IMU time stamp
             return msgs + [m for m in msgs if isinstance(m, ImuSample)]
         if k == 1500:  # speed spike
-            return [SpeedSample(m.t, m.speed + 30.0) if isinstance(m, SpeedSample) else m
-                    for m in msgs]
+            return [
+                SpeedSample(m.t, m.speed + 30.0) if isinstance(m, SpeedSample) else m for m in msgs
+            ]
         return msgs
 
     al, _ = _run(25.0, AlignerConfig(), tamper)
@@ -149,9 +153,16 @@ def test_gating_counts_an_nhc_outlier() -> None:
     n_before = al.rejected["nhc"]
     for k in range(1, 11):
         t = nav.t + k / IMU_HZ
-        al.on_imu(ImuSample(t, np.zeros(3) + nav.C_b_n.T @ np.array(
-            [0.0, 7.292115e-5 * math.cos(LAT0), 7.292115e-5 * math.sin(LAT0)]) / IMU_HZ,
-            nav.C_b_n.T @ np.array([0.0, 0.0, 9.7966]) / IMU_HZ))
+        al.on_imu(
+            ImuSample(
+                t,
+                np.zeros(3)
+                + nav.C_b_n.T
+                @ np.array([0.0, 7.292115e-5 * math.cos(LAT0), 7.292115e-5 * math.sin(LAT0)])
+                / IMU_HZ,
+                nav.C_b_n.T @ np.array([0.0, 0.0, 9.7966]) / IMU_HZ,
+            )
+        )
     assert al.rejected["nhc"] == n_before + 1
     assert al.rejections[-1][1] == "nhc" and al.rejections[-1][2] > 100.0
 
@@ -168,8 +179,9 @@ def test_compiled_filter_matches_numpy_reference(monkeypatch) -> None:
 
     def tamper(k, msgs):  # the same NHC outlier in both runs: gating must agree
         if k == 1200:
-            return [SpeedSample(m.t, m.speed + 2.5) if isinstance(m, SpeedSample) else m
-                    for m in msgs]
+            return [
+                SpeedSample(m.t, m.speed + 2.5) if isinstance(m, SpeedSample) else m for m in msgs
+            ]
         return msgs
 
     cfg = AlignerConfig(gate_probability=0.99)  # a tight gate rejects some samples
@@ -179,8 +191,7 @@ def test_compiled_filter_matches_numpy_reference(monkeypatch) -> None:
     a, b = fast.estimate(), ref.estimate()
     # ~1e-16 per operation, a closed loop of 700 updates: 1e-9 relative is the contract
     rel = 1e-9
-    for name in ("phi_sigma", "alpha", "alpha_sigma", "eps", "eps_sigma", "nabla",
-                 "nabla_sigma"):
+    for name in ("phi_sigma", "alpha", "alpha_sigma", "eps", "eps_sigma", "nabla", "nabla_sigma"):
         x, y = getattr(a, name), getattr(b, name)
         np.testing.assert_allclose(x, y, rtol=rel, atol=rel * np.max(np.abs(y)), err_msg=name)
     assert a.dK == pytest.approx(b.dK, rel=rel)

@@ -23,8 +23,7 @@ def test_two_seeds_drive_two_different_cars_and_a_shared_drive_one(tmp_path: Pat
     # the seed draws the road roughness: the body's bounce and pitch rate differ
     assert np.max(np.abs(a["v_u"] - b["v_u"])) > 1e-3
     assert np.max(np.abs(a["omega_x"] - b["omega_x"])) > 1e-3
-    shared = run_campaign(sc, seeds=[0, 1], root=tmp_path / "shared", workers=1,
-                          shared_drive=True)
+    shared = run_campaign(sc, seeds=[0, 1], root=tmp_path / "shared", workers=1, shared_drive=True)
     assert not (tmp_path / "shared" / "smoke" / "drives").exists()
     assert (tmp_path / "shared" / "smoke" / "physics" / "truth_physics.npz").exists()
     assert [p.name for p in shared["full"]] == ["seed_000", "seed_001"]

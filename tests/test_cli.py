@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from vehiclesim import cli
-from vehiclesim.scenario import scenario_names
 from vehiclesim.output.summary import (
     RAD_TO_ARCMIN,
     build_summary,
@@ -24,6 +23,7 @@ from vehiclesim.output.summary import (
     within_bound_fraction,
     write_json_atomic,
 )
+from vehiclesim.scenario import scenario_names
 
 ROOT = Path(__file__).resolve().parent.parent
 ARCMIN = math.radians(1.0 / 60.0)

@@ -15,16 +15,24 @@ G0 = 9.80665
 DEG_H = np.radians(1.0) / 3600.0  # rad/s
 
 
-def static_samples(C_b_n: np.ndarray, lat: float, T: float, dt: float,
-                   eps_b: np.ndarray | None = None, nabla_b: np.ndarray | None = None,
-                   arw: float = 0.0, vrw: float = 0.0,
-                   rng: np.random.Generator | None = None) -> list[ImuSample]:
+def static_samples(
+    C_b_n: np.ndarray,
+    lat: float,
+    T: float,
+    dt: float,
+    eps_b: np.ndarray | None = None,
+    nabla_b: np.ndarray | None = None,
+    arw: float = 0.0,
+    vrw: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> list[ImuSample]:
     """Increments at rest; drift eps_b (rad/s), bias nabla_b (m/s^2), ARW (rad/sqrt(s)),
     VRW (m/s/sqrt(s)) as root PSDs."""
     n = round(T / dt)
     w_b = C_b_n.T @ earth.omega_ie_n(lat) + (0.0 if eps_b is None else eps_b)
     f_b = C_b_n.T @ np.array([0.0, 0.0, earth.gravity(lat, 0.0)]) + (
-        0.0 if nabla_b is None else nabla_b)
+        0.0 if nabla_b is None else nabla_b
+    )
     dth = np.tile(w_b * dt, (n, 1))
     dv = np.tile(f_b * dt, (n, 1))
     if rng is not None:
@@ -60,15 +68,19 @@ def test_paper_sensor_biases_give_the_classic_accuracy() -> None:
     nabla_b = np.array([1.0, 1.0, -1.0]) * 1e-4 * G0
     C_hat = coarse_align_from_means(
         C.T @ np.array([0.0, 0.0, earth.gravity(lat, 0.0)]) + nabla_b,
-        C.T @ earth.omega_ie_n(lat) + eps_b, lat)
+        C.T @ earth.omega_ie_n(lat) + eps_b,
+        lat,
+    )
     phi = phi_of(C_hat, C)
     nab_n, eps_n = C @ nabla_b, C @ eps_b
     g = earth.gravity(lat, 0.0)
-    expected = np.array([
-        -nab_n[1] / g,
-        nab_n[0] / g,
-        nab_n[0] * np.tan(lat) / g - eps_n[0] / (earth.OMEGA_IE * np.cos(lat)),
-    ])
+    expected = np.array(
+        [
+            -nab_n[1] / g,
+            nab_n[0] / g,
+            nab_n[0] * np.tan(lat) / g - eps_n[0] / (earth.OMEGA_IE * np.cos(lat)),
+        ]
+    )
     # sizes: level ~ bias/g = 1e-4 rad (0.34'), heading ~ drift/(W cos L) ~ 3e-3 rad (10')
     assert np.all(np.abs(expected[:2]) < 1.5e-4) and 1e-3 < abs(expected[2]) < 5e-3
     # first order: the neglected terms are products, phi_level phi_U ~ 5e-7 rad on the

@@ -9,8 +9,8 @@ from __future__ import annotations
 import pytest
 
 from vehiclesim.analysis.consistency import navigation_consistency
-from vehiclesim.scenario import load_scenario, with_overrides
 from vehiclesim.physics.simulation import PhysicsSim
+from vehiclesim.scenario import load_scenario, with_overrides
 from vehiclesim.truth.builder import TruthBuilder
 
 # the thresholds over 600 s; a shorter drive must meet them with margin

@@ -19,8 +19,16 @@ ARCSEC = np.radians(1.0 / 3600.0)
 LAT0, LON0, H0 = np.radians(47.0), np.radians(8.0), 400.0
 
 
-def simulate(V: float, r: float, alpha: np.ndarray, r_s: np.ndarray, r_i: np.ndarray,
-             C_m_b_dr: np.ndarray, T: float = 30.0, dt: float = 0.01):
+def simulate(
+    V: float,
+    r: float,
+    alpha: np.ndarray,
+    r_s: np.ndarray,
+    r_i: np.ndarray,
+    C_m_b_dr: np.ndarray,
+    T: float = 30.0,
+    dt: float = 0.01,
+):
     """Level drive at speed V (rear axle) and yaw rate r; returns (DR, truth at T).
 
     Truth: yaw(t) = yaw0 + r t exactly; the IMU point integrated on the ellipsoid with
@@ -58,8 +66,15 @@ def simulate(V: float, r: float, alpha: np.ndarray, r_s: np.ndarray, r_i: np.nda
         k4 = rates(t1, p + dt * k3)
         p_new = p + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         pm = 0.5 * (p + p_new)
-        dtheta = dt / 6.0 * (omega_ib_b(t0, p[0], p[2]) + 4 * omega_ib_b(tm, pm[0], pm[2])
-                             + omega_ib_b(t1, p_new[0], p_new[2]))
+        dtheta = (
+            dt
+            / 6.0
+            * (
+                omega_ib_b(t0, p[0], p[2])
+                + 4 * omega_ib_b(tm, pm[0], pm[2])
+                + omega_ib_b(t1, p_new[0], p_new[2])
+            )
+        )
         dr.step(ImuSample(t1, dtheta, np.zeros(3)), speed)
         p = p_new
     return dr, p, C_m_n(n * dt) @ C_b_m
@@ -106,13 +121,15 @@ def test_lever_arm_in_a_turn() -> None:
     v = imu_velocity_m_from_speed(10.0, w, np.zeros(3), np.array([0.0, 1.35, 0.0]))
     np.testing.assert_allclose(v, [-0.135, 10.0, 0.0], atol=1e-15)
     # radar 0.8 m right of the axle centre reads V + r x 0.8 (outer side of a left turn)
-    v2 = imu_velocity_m_from_speed(10.0 + 0.08, w, np.array([0.8, 2.0, 0.0]),
-                                   np.array([0.0, 1.35, 0.0]))
+    v2 = imu_velocity_m_from_speed(
+        10.0 + 0.08, w, np.array([0.8, 2.0, 0.0]), np.array([0.0, 1.35, 0.0])
+    )
     np.testing.assert_allclose(v2, v, atol=1e-14)
     # the constraint holds at the axle: the axle point has no lateral/vertical velocity
     np.testing.assert_allclose(
         imu_velocity_m_from_speed(10.0, np.array([0.02, -0.01, 0.1]), np.zeros(3), np.zeros(3)),
-        [0.0, 10.0, 0.0], atol=1e-15,
+        [0.0, 10.0, 0.0],
+        atol=1e-15,
     )
 
 
@@ -130,8 +147,7 @@ def test_pure_update_and_feedback_convention() -> None:
     phi = np.array([1e-3, -2e-3, 2e-2])
     dr.correct(phi, 1e-6, 2e-6, 1.5)
     s = dr.state
-    np.testing.assert_allclose(s.C_b_n, R.rotation_matrix_from_rotvec(phi) @ s0.C_b_n,
-                               atol=1e-15)
+    np.testing.assert_allclose(s.C_b_n, R.rotation_matrix_from_rotvec(phi) @ s0.C_b_n, atol=1e-15)
     assert s.lat == pytest.approx(LAT0 - 1e-6, abs=1e-15)
     assert s.lon == pytest.approx(LON0 - 2e-6, abs=1e-15)
     assert s.h == pytest.approx(H0 - 1.5, abs=1e-12)

@@ -79,8 +79,13 @@ def test_profile_distance_is_the_integral_of_the_profile() -> None:
 
 def test_path_curve_matches_the_route_path() -> None:
     sc = _scenario(
-        [{"length_m": 50.0}, {"length_m": 80.0, "turn_deg": 120.0}, {"length_m": 30.0},
-         {"length_m": 60.0, "turn_deg": -200.0}, {"length_m": 40.0}],
+        [
+            {"length_m": 50.0},
+            {"length_m": 80.0, "turn_deg": 120.0},
+            {"length_m": 30.0},
+            {"length_m": 60.0, "turn_deg": -200.0},
+            {"length_m": 40.0},
+        ],
         [(0.0, 1.0), (1.0, 1.0)],
         origin={"heading_deg": 300.0},
     )
@@ -105,7 +110,9 @@ def test_pedals_are_exclusive_continuous_and_bounded() -> None:
     assert np.all(pedals[:, 0] * pedals[:, 1] == 0.0)
     # Continuity: a 5 mm/s^2 step in demand moves a pedal by at most step / authority.
     max_jump = np.max(np.abs(np.diff(pedals, axis=0)))
-    assert max_jump <= (a[1] - a[0]) / min(g.accel_full_throttle_mps2, g.decel_full_brake_mps2) + 1e-12
+    assert (
+        max_jump <= (a[1] - a[0]) / min(g.accel_full_throttle_mps2, g.decel_full_brake_mps2) + 1e-12
+    )
     # The coast band: small negative demands use neither pedal.
     assert pedals_from_accel(-0.5 * g.coast_band_mps2, g) == (0.0, 0.0)
 
@@ -212,8 +219,20 @@ def _simulate(
     for k in range(n + 1):
         t = k * dt
         out = driver.step(t, x, y, yaw, v, v * math.tan(delta) / L_WB)
-        rows.append((t, v, out.v_target, out.lateral_m, out.throttle, out.brake, out.steer_rad,
-                     out.s_m, out.steer_pulse_rad, out.heading_err_rad))
+        rows.append(
+            (
+                t,
+                v,
+                out.v_target,
+                out.lateral_m,
+                out.throttle,
+                out.brake,
+                out.steer_rad,
+                out.s_m,
+                out.steer_pulse_rad,
+                out.heading_err_rad,
+            )
+        )
         # Plant.
         delta += (out.steer_rad - delta) * dt / 0.05
         a_pedal = out.throttle * sg.accel_full_throttle_mps2 - (
@@ -234,8 +253,15 @@ def _simulate(
 
 
 TURN = [{"length_m": 80.0}, {"length_m": 120.0, "turn_deg": 90.0}, {"length_m": 600.0}]
-PROFILE_POINTS = [(0.0, 0.0), (10.0, 10.0), (35.0, 10.0), (45.0, 5.0), (55.0, 5.0),
-                  (60.0, 0.0), (70.0, 0.0)]
+PROFILE_POINTS = [
+    (0.0, 0.0),
+    (10.0, 10.0),
+    (35.0, 10.0),
+    (45.0, 5.0),
+    (55.0, 5.0),
+    (60.0, 0.0),
+    (70.0, 0.0),
+]
 
 
 @pytest.fixture(scope="module")
@@ -381,8 +407,13 @@ def test_traction_control_fades_the_throttle_with_drive_slip() -> None:
     route = RoutePath.from_scenario(sc.route, 0.0)
     g = SpeedGains()
     throttles = []
-    for slip in (0.0, g.tc_slip_start, g.tc_slip_start + 0.5 * g.tc_slip_band,
-                 g.tc_slip_start + g.tc_slip_band, 1.0):
+    for slip in (
+        0.0,
+        g.tc_slip_start,
+        g.tc_slip_start + 0.5 * g.tc_slip_band,
+        g.tc_slip_start + g.tc_slip_band,
+        1.0,
+    ):
         d = Driver.from_scenario(sc, route, speed_gains=g, steer_gains=SteerGains())
         throttles.append(d.step(5.0, 0.0, 12.5, 0.0, 5.0, 0.0, slip).throttle)
     full = throttles[0]
@@ -390,11 +421,11 @@ def test_traction_control_fades_the_throttle_with_drive_slip() -> None:
     np.testing.assert_allclose(throttles, [full, full, 0.5 * full, 0.0, 0.0], atol=1e-12)
 
 
-
 # -- the compiled kernels -------------------------------------------------------------
 
-needs_numba = pytest.mark.skipif(not kernels.ENABLED,
-                                 reason="kernels not compiled (ALIGN_NUMBA=0 or no numba)")
+needs_numba = pytest.mark.skipif(
+    not kernels.ENABLED, reason="kernels not compiled (ALIGN_NUMBA=0 or no numba)"
+)
 
 
 def _python_path(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -411,22 +442,33 @@ def test_compiled_control_laws_match_their_python_source() -> None:
     rng = np.random.default_rng(7)
     sg = SpeedGains().record[0]
     tg = SteerGains(understeer_rad_per_mps2=0.002).record[0]
-    events = EventSchedule(throttle=((1.0, 2.0, 0.7),), brake=((2.5, 1.0, 0.4),),
-                           steer=((1.5, 1.0, 0.05), (2.0, 0.8, -0.02)),
-                           gust=((0.5, 3.0, 900.0),)).tables
+    events = EventSchedule(
+        throttle=((1.0, 2.0, 0.7),),
+        brake=((2.5, 1.0, 0.4),),
+        steer=((1.5, 1.0, 0.05), (2.0, 0.8, -0.02)),
+        gust=((0.5, 3.0, 900.0),),
+    ).tables
     cases = [
-        (driver_mod._speed_control, lambda: (rng.uniform(-1, 20), rng.uniform(-2, 2),
-                                             rng.uniform(-1, 20), rng.uniform(-5, 5),
-                                             rng.uniform(0, 0.01), sg)),
+        (
+            driver_mod._speed_control,
+            lambda: (
+                rng.uniform(-1, 20),
+                rng.uniform(-2, 2),
+                rng.uniform(-1, 20),
+                rng.uniform(-5, 5),
+                rng.uniform(0, 0.01),
+                sg,
+            ),
+        ),
         (driver_mod._pedals_from_accel, lambda: (rng.uniform(-12, 8), sg, rng.uniform(-5, 40))),
-        (driver_mod._steer_feedforward, lambda: (rng.uniform(-0.05, 0.05), rng.uniform(0, 30),
-                                                 tg)),
-        (driver_mod._steer_feedback, lambda: (rng.uniform(-3, 3), rng.uniform(-0.5, 0.5),
-                                              rng.uniform(-2, 30), tg)),
+        (driver_mod._steer_feedforward, lambda: (rng.uniform(-0.05, 0.05), rng.uniform(0, 30), tg)),
+        (
+            driver_mod._steer_feedback,
+            lambda: (rng.uniform(-3, 3), rng.uniform(-0.5, 0.5), rng.uniform(-2, 30), tg),
+        ),
         (driver_mod._profile_at, lambda: (PROFILE.array, rng.uniform(-5, 45))),
         (driver_mod._pedal_override, lambda: (events[0], events[1], rng.uniform(0, 4))),
-        (driver_mod._pulse_sum, lambda: (events[int(rng.integers(0, 4))], rng.uniform(0, 4),
-                                         0.3)),
+        (driver_mod._pulse_sum, lambda: (events[int(rng.integers(0, 4))], rng.uniform(0, 4), 0.3)),
         (pulse_shape, lambda: (rng.uniform(-1, 3), 0.0, 2.0, rng.uniform(0, 1.5))),
         (driver_mod.wrap_angle, lambda: (rng.uniform(-20, 20),)),
         (rate_limit, lambda: (rng.uniform(-1, 1), rng.uniform(-1, 1), 0.5, rng.uniform(0, 0.1))),
@@ -437,20 +479,26 @@ def test_compiled_control_laws_match_their_python_source() -> None:
             compiled = np.atleast_1d(np.asarray(kernel(*args), dtype=float))
             python = np.atleast_1d(np.asarray(kernel.py_func(*args), dtype=float))
             # 1e-12: the same source, compiled without fast-math; only libm may differ.
-            np.testing.assert_allclose(compiled, python, rtol=1e-12, atol=1e-12,
-                                       err_msg=kernel.__name__)
+            np.testing.assert_allclose(
+                compiled, python, rtol=1e-12, atol=1e-12, err_msg=kernel.__name__
+            )
 
 
 @needs_numba
 def test_compiled_driver_matches_its_python_source_on_the_kinematic_car(
-        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     events = [
         {"t_s": 12.0, "duration_s": 1.0, "kind": "throttle", "magnitude": 0.6},
         {"t_s": 15.0, "duration_s": 1.0, "kind": "brake", "magnitude": 0.5},
         {"t_s": 17.0, "duration_s": 1.5, "kind": "steer", "magnitude": -2.0},
     ]
-    sc = _scenario(TURN, [(0.0, 0.0), (8.0, 10.0), (25.0, 10.0), (30.0, 0.0), (32.0, 0.0)],
-                   events, origin={"heading_deg": 45.0})
+    sc = _scenario(
+        TURN,
+        [(0.0, 0.0), (8.0, 10.0), (25.0, 10.0), (30.0, 0.0), (32.0, 0.0)],
+        events,
+        origin={"heading_deg": 45.0},
+    )
     compiled, _ = _simulate(sc, start_offset_m=0.3)
     _python_path(monkeypatch)
     python, _ = _simulate(sc, start_offset_m=0.3)
@@ -467,8 +515,9 @@ def test_projection_fallback_when_newton_from_the_previous_s_fails() -> None:
     driver = Driver.from_scenario(sc, route, speed_gains=SpeedGains(), steer_gains=SteerGains())
     s_mid = 80.0 + 60.0
     radius = 120.0 / (math.pi / 2)
-    x, y = route.point(s_mid) + radius * np.array((-math.cos(route.yaw(s_mid)),
-                                                    -math.sin(route.yaw(s_mid))))
+    x, y = route.point(s_mid) + radius * np.array(
+        (-math.cos(route.yaw(s_mid)), -math.sin(route.yaw(s_mid)))
+    )
     assert route.project_xy(float(x), float(y), 0.0) is None
     out = driver.step(1.0, float(x), float(y), 0.0, 5.0)
     s, lat = route.project(np.array((x, y)))
@@ -480,8 +529,11 @@ def test_projection_fallback_when_newton_from_the_previous_s_fails() -> None:
 
 
 def test_gust_force_of_the_stepped_time_equals_the_fresh_one() -> None:
-    sc = _scenario([{"length_m": 400.0}], [(0.0, 10.0), (10.0, 10.0)],
-                   [{"t_s": 2.0, "duration_s": 1.0, "kind": "gust", "magnitude": -1200.0}])
+    sc = _scenario(
+        [{"length_m": 400.0}],
+        [(0.0, 10.0), (10.0, 10.0)],
+        [{"t_s": 2.0, "duration_s": 1.0, "kind": "gust", "magnitude": -1200.0}],
+    )
     route = RoutePath.from_scenario(sc.route, 0.0)
     driver = Driver.from_scenario(sc, route)
     chassis = _chassis(0.0, 10.0)
@@ -497,7 +549,8 @@ def test_gust_force_of_the_stepped_time_equals_the_fresh_one() -> None:
 @pytest.mark.slow
 @needs_numba
 def test_compiled_driver_matches_its_python_source_on_pybullet(
-        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     """26 s of the smoke scenario with every event kind on the real car: the compiled
     and the interpreted driver command the same and leave the car in the same state."""
     from vehiclesim.physics.simulation import PhysicsSim
@@ -525,8 +578,7 @@ def test_compiled_driver_matches_its_python_source_on_pybullet(
             c = sim.last_cmd
             rows.append((t, c.throttle, c.brake, c.steer, gust, *sim.last_wrench_w))
         sim.close()
-        return np.array(rows), np.concatenate((st.p_w, st.v_w, st.C_m_w.ravel(),
-                                               st.omega_wm_m))
+        return np.array(rows), np.concatenate((st.p_w, st.v_w, st.C_m_w.ravel(), st.omega_wm_m))
 
     rows_c, final_c = run()
     _python_path(monkeypatch)

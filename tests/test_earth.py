@@ -19,8 +19,8 @@ def test_normal_gravity_published_values() -> None:
     assert earth.gravity(-np.pi / 2, 0.0) == pytest.approx(9.8321849378, abs=G_TOL)
     # TR8350.2 table 3-4: Somigliana's constant k and m = w^2 a^2 b / GM; k is derived
     # from g_e, g_p printed to 10 digits, so it only agrees to ~1e-11 (3e-11 m/s^2 in g)
-    assert earth._K_SOMIGLIANA == pytest.approx(0.00193185265241, abs=1e-11)
-    assert earth._M == pytest.approx(0.00344978650684, abs=1e-14)
+    assert pytest.approx(0.00193185265241, abs=1e-11) == earth._K_SOMIGLIANA
+    assert pytest.approx(0.00344978650684, abs=1e-14) == earth._M
 
 
 def test_normal_gravity_45_deg() -> None:
@@ -52,12 +52,12 @@ def test_gravity_height_term() -> None:
 
 def test_radii_closed_form() -> None:
     R_M, R_N = earth.radii(0.0)
-    assert R_N == pytest.approx(earth.A, rel=1e-15)
-    assert R_M == pytest.approx(earth.A * (1.0 - earth.E2), rel=1e-15)
+    assert pytest.approx(earth.A, rel=1e-15) == R_N
+    assert pytest.approx(earth.A * (1.0 - earth.E2), rel=1e-15) == R_M
     R_M, R_N = earth.radii(np.pi / 2)
     polar = earth.A**2 / earth.B
-    assert R_N == pytest.approx(polar, rel=1e-14)
-    assert R_M == pytest.approx(polar, rel=1e-14)
+    assert pytest.approx(polar, rel=1e-14) == R_N
+    assert pytest.approx(polar, rel=1e-14) == R_M
 
 
 @pytest.mark.parametrize("lat_deg", LATS_DEG)
@@ -138,7 +138,7 @@ def _radii_reference(lat: float) -> tuple[float, float]:
 def test_radii_kernel_against_numpy_reference(lat: float) -> None:
     R_M, R_N = earth.radii_f(lat)
     ref_M, ref_N = _radii_reference(lat)
-    assert R_M == pytest.approx(ref_M, rel=1e-15) and R_N == pytest.approx(ref_N, rel=1e-15)
+    assert pytest.approx(ref_M, rel=1e-15) == R_M and pytest.approx(ref_N, rel=1e-15) == R_N
     assert earth.radii(lat) == (R_M, R_N)  # the numpy API is the kernel
     # slopes: central differences of the reference radii
     d = 1e-6
@@ -153,8 +153,11 @@ def test_gravity_kernel_against_numpy_reference(lat: float) -> None:
     for h in (-400.0, 0.0, 1234.5, 9000.0):
         s2 = np.sin(lat) ** 2
         g0 = earth.G_EQUATOR * (1.0 + earth._K_SOMIGLIANA * s2) / np.sqrt(1.0 - earth.E2 * s2)
-        ref = g0 * (1.0 - 2.0 / earth.A * (1.0 + earth.F + earth._M - 2.0 * earth.F * s2) * h
-                    + 3.0 * h**2 / earth.A**2)
+        ref = g0 * (
+            1.0
+            - 2.0 / earth.A * (1.0 + earth.F + earth._M - 2.0 * earth.F * s2) * h
+            + 3.0 * h**2 / earth.A**2
+        )
         assert earth.gravity_f(lat, h) == pytest.approx(ref, rel=1e-15)
         assert earth.gravity(lat, h) == earth.gravity_f(lat, h)
 
@@ -183,8 +186,13 @@ def test_earth_kernels_compiled_equal_interpreted() -> None:
     for lat in KERNEL_LATS:
         assert earth.radii_f(lat) == pytest.approx(earth.radii_f.py_func(lat), rel=1e-15)
         assert earth.radius_slopes_f(lat) == pytest.approx(
-            earth.radius_slopes_f.py_func(lat), rel=1e-14, abs=1e-9)
+            earth.radius_slopes_f.py_func(lat), rel=1e-14, abs=1e-9
+        )
         assert earth.gravity_f(lat, 55.0) == pytest.approx(
-            earth.gravity_f.py_func(lat, 55.0), rel=1e-15)
-        np.testing.assert_allclose(earth.omega_in_f(lat, 10.0, 3.0, -4.0),
-                                   earth.omega_in_f.py_func(lat, 10.0, 3.0, -4.0), rtol=1e-15)
+            earth.gravity_f.py_func(lat, 55.0), rel=1e-15
+        )
+        np.testing.assert_allclose(
+            earth.omega_in_f(lat, 10.0, 3.0, -4.0),
+            earth.omega_in_f.py_func(lat, 10.0, 3.0, -4.0),
+            rtol=1e-15,
+        )

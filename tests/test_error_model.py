@@ -3,7 +3,8 @@
 A nominal and a perturbed pair (SINS, DR) are propagated with the same IMU increments by
 :func:`sins_update` and :func:`dr_update`; the difference of the two, expressed in the
 error convention of :mod:`align.error_model`, must match ``Phi dx`` with Phi the product
-of the discretized ``Phi(F, dt)`` along the nominal trajectory. One column block is perturbed at a time, so
+of the discretized ``Phi(F, dt)`` along the nominal trajectory. One column block is perturbed at a
+time, so
 each (row block, column block) of F is checked on its own.
 """
 
@@ -166,13 +167,23 @@ def test_discretize_matches_matrix_exponential() -> None:
     from scipy.linalg import expm
 
     nav, dr = _initial(OPERATING_POINTS["turning"])
-    F = em.F_matrix(nav, dr, np.array([0.3, -1.0, 9.8]), nav.v_n, np.array([0, 12.0, 0]),
-                    12.0, np.eye(3), 300.0)
+    F = em.F_matrix(
+        nav, dr, np.array([0.3, -1.0, 9.8]), nav.v_n, np.array([0, 12.0, 0]), 12.0, np.eye(3), 300.0
+    )
     Phi, _ = em.discretize(F, np.zeros_like(F), 0.1)
     # compare in units of typical error sizes (rad, m/s, rad, m, rad/s, m/s^2, ..., -),
     # where the third-order remainder |F dt|^3 / 6 of the series is < 1e-6
-    D = np.array([1e-3] * 3 + [0.1] * 3 + [1e-6, 1e-6, 10.0] + [1e-7] * 3 + [1e-3] * 3
-                 + [1e-3] * 3 + [1e-6, 1e-6, 10.0] + [1e-3] * 3 + [1e-3])
+    D = np.array(
+        [1e-3] * 3
+        + [0.1] * 3
+        + [1e-6, 1e-6, 10.0]
+        + [1e-7] * 3
+        + [1e-3] * 3
+        + [1e-3] * 3
+        + [1e-6, 1e-6, 10.0]
+        + [1e-3] * 3
+        + [1e-3]
+    )
     scaled = (Phi - expm(F * 0.1)) * D[None, :] / D[:, None]
     np.testing.assert_allclose(scaled, 0.0, atol=1e-6)
 
@@ -189,9 +200,22 @@ def test_compiled_F_and_G_match_the_interpreted_code() -> None:
     omega_m = C_b_m @ np.array([0.01, -0.02, 0.1])
     v_m = imu_velocity_m_from_speed(12.0, omega_m, R_SENSOR, R_IMU)
     lever = em.lever_arm_alpha_partial(omega_m, R_SENSOR, R_IMU)
-    args = (np.ascontiguousarray(nav.C_b_n), nav.v_n, nav.lat, nav.h, np.array([0.3, -1.0, 9.8]),
-            np.ascontiguousarray(dr.C_b_n), dr.lat + 1e-6, dr.h + 2.0, nav.v_n + 0.01, v_m,
-            12.0, np.ascontiguousarray(C_b_m.T), 300.0, lever)
+    args = (
+        np.ascontiguousarray(nav.C_b_n),
+        nav.v_n,
+        nav.lat,
+        nav.h,
+        np.array([0.3, -1.0, 9.8]),
+        np.ascontiguousarray(dr.C_b_n),
+        dr.lat + 1e-6,
+        dr.h + 2.0,
+        nav.v_n + 0.01,
+        v_m,
+        12.0,
+        np.ascontiguousarray(C_b_m.T),
+        300.0,
+        lever,
+    )
     F_c, F_p = np.zeros((25, 25)), np.zeros((25, 25))
     em.fill_F(F_c, *args)
     em.fill_F.py_func(F_p, *args)

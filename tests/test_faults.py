@@ -10,10 +10,9 @@ on the estimated trajectory, where H is evaluated, which a fault moves.
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
-
-import sys
 
 import numpy as np
 import pytest
@@ -30,8 +29,11 @@ AXES = ("east", "north", "up")
 
 
 def _scenario(duration_s: float, faults: dict[str, Any] | None = None):  # type: ignore[no-untyped-def]
-    sc = with_overrides(load_scenario("smoke"), duration_s=duration_s,
-                        **{"physics.rate_hz": 200, "sensors.imu.rate_hz": 100})
+    sc = with_overrides(
+        load_scenario("smoke"),
+        duration_s=duration_s,
+        **{"physics.rate_hz": 200, "sensors.imu.rate_hz": 100},
+    )
     if faults:
         data = sc.model_dump()
         data["faults"] = faults
@@ -41,10 +43,17 @@ def _scenario(duration_s: float, faults: dict[str, Any] | None = None):  # type:
 
 def _run(tmp: Path, duration_s: float, faults: dict[str, Any] | None = None) -> dict:
     sc = _scenario(duration_s, faults)
-    motion = ft.VehicleMotion(forward=ft.Profile(c0=10.0, amp=2.0, freq_hz=0.05),
-                              yaw=ft.Profile(amp=0.2, freq_hz=0.05))
-    return run_scenario(sc, seed=5, out_dir=tmp, record=False, save_physics_truth=False,
-                        chassis_source=motion.states(duration_s, sc.physics.rate_hz))
+    motion = ft.VehicleMotion(
+        forward=ft.Profile(c0=10.0, amp=2.0, freq_hz=0.05), yaw=ft.Profile(amp=0.2, freq_hz=0.05)
+    )
+    return run_scenario(
+        sc,
+        seed=5,
+        out_dir=tmp,
+        record=False,
+        save_physics_truth=False,
+        chassis_source=motion.states(duration_s, sc.physics.rate_hz),
+    )
 
 
 _clean: dict[float, dict] = {}
@@ -64,8 +73,9 @@ def _assert_honest(s: dict, clean: dict) -> None:
 
 
 @pytest.mark.parametrize("duration_s", [10.0, 60.0])
-def test_radar_dropout(tmp_path: Path, tmp_path_factory: pytest.TempPathFactory,
-                       duration_s: float) -> None:
+def test_radar_dropout(
+    tmp_path: Path, tmp_path_factory: pytest.TempPathFactory, duration_s: float
+) -> None:
     # no radar from t = 5 s for 10 s (60 s): the DR is held, the velocity difference waits;
     # 10 s of fresh radar after it
     total = 5.0 + duration_s + 10.0
@@ -79,8 +89,9 @@ def test_radar_outliers(tmp_path: Path, tmp_path_factory: pytest.TempPathFactory
     # 2 m/s (20 sigma, under the 3 m/s spike test) at 1 per second and on three filter
     # update instants (an outlier reaches the filter only when it is the latest sample at
     # an update): the velocity difference's chi-square gate rejects them
-    faults = {"radar_outliers": {"rate_per_s": 1.0, "times_s": [8.0, 10.0, 12.0],
-                                 "magnitude_mps": 2.0}}
+    faults = {
+        "radar_outliers": {"rate_per_s": 1.0, "times_s": [8.0, 10.0, 12.0], "magnitude_mps": 2.0}
+    }
     s = _run(tmp_path, 20.0, faults)
     assert s["rejected_updates"]["velocity"] >= 3
     _assert_honest(s, _clean_run(tmp_path_factory, 20.0))
@@ -102,8 +113,10 @@ def test_absurd_imu_value_is_rejected() -> None:
 
     def tamper(k: int, msgs: list) -> list:
         if k == 500:
-            return [ImuSample(m.t, m.dtheta_b + 1e300, m.dv_b) if isinstance(m, ImuSample)
-                    else m for m in msgs]
+            return [
+                ImuSample(m.t, m.dtheta_b + 1e300, m.dv_b) if isinstance(m, ImuSample) else m
+                for m in msgs
+            ]
         return msgs
 
     al, _ = ta._run(10.0, ta.AlignerConfig(), tamper)
@@ -139,10 +152,16 @@ def test_baro_gap(tmp_path: Path, tmp_path_factory: pytest.TempPathFactory) -> N
 
 
 def test_injector_functions() -> None:
-    sc = _scenario(5.0, {"imu_gaps": [{"t_s": 1.0, "duration_s": 0.5}],
-                         "radar_dropouts": [{"t_s": 2.0, "duration_s": 1.0}]})
-    inj = FaultInjector(sc.faults, 100.0, 50.0, np.radians(400.0), 16 * 9.80665,
-                        np.random.default_rng(0))
+    sc = _scenario(
+        5.0,
+        {
+            "imu_gaps": [{"t_s": 1.0, "duration_s": 0.5}],
+            "radar_dropouts": [{"t_s": 2.0, "duration_s": 1.0}],
+        },
+    )
+    inj = FaultInjector(
+        sc.faults, 100.0, 50.0, np.radians(400.0), 16 * 9.80665, np.random.default_rng(0)
+    )
     imu = ImuSample(1.2, np.array([0.001, -0.002, 0.0]), np.array([0.0, 0.1, 0.098]))
     radar = SpeedSample(2.5, 10.0)
     assert inj.apply([imu, radar]) == []

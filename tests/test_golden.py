@@ -4,9 +4,9 @@
 refactor must reproduce every number in it to 1e-9 relative. It is rewritten only by a
 commit that changes behaviour on purpose and says so (the first version, stored before
 the run pipeline was redesigned, held through that redesign; the second comes with the
-messages of one instant handled as one instant). The absolute floor, 1e-9 in the key's own unit (arcmin, ppm, deg/h, micro-g),
-is far below any quantity the summary reports and only covers values that are zero to
-rounding (an unobserved state's estimate).
+messages of one instant handled as one instant). The absolute floor, 1e-9 in the key's
+own unit (arcmin, ppm, deg/h, micro-g), is far below any quantity the summary reports
+and only covers values that are zero to rounding (an unobserved state's estimate).
 """
 
 from __future__ import annotations
@@ -24,7 +24,9 @@ REL, ABS = 1e-9, 1e-9
 
 
 def _script() -> Any:
-    spec = importlib.util.spec_from_file_location("golden", ROOT / "scripts" / "golden_summaries.py")
+    spec = importlib.util.spec_from_file_location(
+        "golden", ROOT / "scripts" / "golden_summaries.py"
+    )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -43,8 +45,11 @@ def _differences(expected: Any, actual: Any, where: str) -> list[str]:
     if isinstance(expected, list):
         if not isinstance(actual, list) or len(actual) != len(expected):
             return [f"{where}: expected {expected!r}, got {actual!r}"]
-        return [d for i, (e, a) in enumerate(zip(expected, actual, strict=True))
-                for d in _differences(e, a, f"{where}[{i}]")]
+        return [
+            d
+            for i, (e, a) in enumerate(zip(expected, actual, strict=True))
+            for d in _differences(e, a, f"{where}[{i}]")
+        ]
     if isinstance(expected, float) and isinstance(actual, int | float):
         if abs(actual - expected) > REL * max(abs(expected), abs(actual)) + ABS:
             return [f"{where}: {actual!r} != stored {expected!r}"]

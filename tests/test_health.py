@@ -47,8 +47,9 @@ def test_pure_coning_gives_the_analytic_coning_metric() -> None:
     a, W = 0.01, 2 * math.pi * 5.0
     t = np.arange(0, 801) * DT
     c = -2 * W * math.sin(a / 2) ** 2 * DT
-    dtheta = np.c_[np.full(800, c), math.sin(a) * np.diff(np.cos(W * t)),
-                   math.sin(a) * np.diff(np.sin(W * t))]
+    dtheta = np.c_[
+        np.full(800, c), math.sin(a) * np.diff(np.cos(W * t)), math.sin(a) * np.diff(np.sin(W * t))
+    ]
     vib = health.VibrationMetrics()
     _feed(vib, dtheta, np.zeros((800, 3)))
     rho = 2 * math.sin(a) * math.sin(W * DT / 2)  # transverse increment length
@@ -86,9 +87,13 @@ def test_the_low_pass_is_ekf2s_recursion_at_its_time_constant() -> None:
     _feed(vib, dtheta, dv)
     m = None
     for k in range(1, 300):
-        x = np.array([np.linalg.norm(np.cross(dtheta[k - 1], dtheta[k])),
-                      np.linalg.norm(dtheta[k] - dtheta[k - 1]),
-                      np.linalg.norm(dv[k] - dv[k - 1])])
+        x = np.array(
+            [
+                np.linalg.norm(np.cross(dtheta[k - 1], dtheta[k])),
+                np.linalg.norm(dtheta[k] - dtheta[k - 1]),
+                np.linalg.norm(dv[k] - dv[k - 1]),
+            ]
+        )
         m = x if m is None else 0.99 * m + 0.01 * x
     np.testing.assert_allclose(vib.values(), m, rtol=1e-9)
 
@@ -137,8 +142,9 @@ def tight_run(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-unty
     """A short analytic drive with a deliberately tight gate (probability 0.6), so that
     some updates are rejected; the session, every ratio the aligner computed and the
     outputs."""
-    sc = with_overrides(load_scenario("smoke"), duration_s=DURATION_S,
-                        **{"alignment.gate_probability": 0.6})
+    sc = with_overrides(
+        load_scenario("smoke"), duration_s=DURATION_S, **{"alignment.gate_probability": 0.6}
+    )
     motion = ft.VehicleMotion(forward=ft.Profile(c1=1.0), yaw=ft.Profile(amp=0.2, freq_hz=0.05))
     sessions: list[AlignmentSession] = []
     calls: list[tuple[float, float, float]] = []
@@ -158,8 +164,13 @@ def tight_run(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-unty
     mp.setattr(aligner_module, "test_ratio", spy)
     out = tmp_path_factory.mktemp("health")
     try:
-        summary = run_scenario(sc, seed=5, out_dir=out, record=True,
-                               chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz))
+        summary = run_scenario(
+            sc,
+            seed=5,
+            out_dir=out,
+            record=True,
+            chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz),
+        )
     finally:
         mp.undo()
     return sessions[0], calls, out, summary
@@ -179,7 +190,8 @@ def test_the_filter_keeps_nis_over_gate_and_counts(tight_run) -> None:  # type: 
     # the ratios were computed from the NIS the filter reports (its mean per measurement)
     nis = a.estimate().nis
     assert sum(nis for nis, *_ in calls) == pytest.approx(
-        sum(nis[k] * n for k, n in a.test_ratio_n.items() if n), rel=1e-12)
+        sum(nis[k] * n for k, n in a.test_ratio_n.items() if n), rel=1e-12
+    )
 
 
 def test_the_summary_has_the_health_section(tight_run) -> None:  # type: ignore[no-untyped-def]
@@ -213,20 +225,33 @@ def test_the_recording_holds_the_health_entities(tight_run) -> None:  # type: ig
         values = np.array([v[0] for v in col.filter(pa.compute.is_valid(col)).to_pylist()])
         assert len(values) == session.aligner.test_ratio_n[name], name
         assert values.max() == pytest.approx(summary["health"]["test_ratio"][name]["max"])
-    for entity in (f"{P.TEST_RATIO}/limit_normal", f"{P.TEST_RATIO}/limit_reject",
-                   f"{P.VIBRATION_CONING}/metric", f"{P.VIBRATION_HF_ANGLE}/metric",
-                   f"{P.VIBRATION_HF_VELOCITY}/metric"):
+    for entity in (
+        f"{P.TEST_RATIO}/limit_normal",
+        f"{P.TEST_RATIO}/limit_reject",
+        f"{P.VIBRATION_CONING}/metric",
+        f"{P.VIBRATION_HF_ANGLE}/metric",
+        f"{P.VIBRATION_HF_VELOCITY}/metric",
+    ):
         table = store.reader(index="sim_time", contents=f"/{entity}").to_arrow_table()
         assert table.num_rows > 0, entity
 
 
 def test_a_long_misfit_is_told_to_the_user() -> None:
-    ratio = {"updates": 100, "max": 4.0, "mean": 1.0, "over_0_5_fraction": 0.4,
-             "over_1_fraction": 0.2, "longest_over_1_s": 7.2, "longest_over_1_from_s": 120.3}
+    ratio = {
+        "updates": 100,
+        "max": 4.0,
+        "mean": 1.0,
+        "over_0_5_fraction": 0.4,
+        "over_1_fraction": 0.2,
+        "longest_over_1_s": 7.2,
+        "longest_over_1_from_s": 120.3,
+    }
     summary = {"scenario": "x", "health": {"test_ratio": {"nhc": ratio}, "vibration": {}}}
     text = format_results(summary)
-    assert ("constraint test ratio above 1 for 7.2 s from t = 120.3 s: the model does not fit "
-            "the data there") in text
+    assert (
+        "constraint test ratio above 1 for 7.2 s from t = 120.3 s: the model does not fit "
+        "the data there"
+    ) in text
     assert "health: test ratio max" not in text
     ratio["longest_over_1_s"] = 2.0
     line = [ln for ln in format_results(summary).splitlines() if ln.startswith("health:")]

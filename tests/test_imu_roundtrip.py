@@ -17,9 +17,9 @@ import pytest
 from align import earth
 from align.rotations import rotation_matrix_from_rotvec, rotvec_from_rotation_matrix, skew
 from align.strapdown import NavState, Strapdown
-from vehiclesim.truth import analytic as ft
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite
+from vehiclesim.truth import analytic as ft
 from vehiclesim.truth.builder import TruthBuilder
 
 ATT_TOL_ARCSEC = 10.0  # brief: a few arcsec, far below the arcminute-level alignment errors
@@ -29,14 +29,21 @@ ARCSEC = math.pi / (180 * 3600)
 
 
 def _scenario(physics_hz: int = 400, imu_hz: int = 200):
-    return parse_scenario({
-        "name": "roundtrip", "duration_s": 600,
-        "route": {"segments": [{"length_m": 100}]},
-        "speed_profile": [{"t_s": 0, "speed_mps": 0}],
-        "physics": {"rate_hz": physics_hz},
-        "sensors": {"imu": {"rate_hz": imu_hz}, "radar": {"rate_hz": 50},
-                    "odometer": {"rate_hz": 50}, "baro": {"rate_hz": 10}},
-    })
+    return parse_scenario(
+        {
+            "name": "roundtrip",
+            "duration_s": 600,
+            "route": {"segments": [{"length_m": 100}]},
+            "speed_profile": [{"t_s": 0, "speed_mps": 0}],
+            "physics": {"rate_hz": physics_hz},
+            "sensors": {
+                "imu": {"rate_hz": imu_hz},
+                "radar": {"rate_hz": 50},
+                "odometer": {"rate_hz": 50},
+                "baro": {"rate_hz": 10},
+            },
+        }
+    )
 
 
 def _imu_and_truth(motion, duration_s, physics_hz=400, imu_hz=200):
@@ -58,8 +65,9 @@ def _imu_and_truth(motion, duration_s, physics_hz=400, imu_hz=200):
 def _errors(C_true, v_true, lat_t, lon_t, h_t, C, v, lat, lon, h):
     att = np.abs(rotvec_from_rotation_matrix(C_true @ C.T)).max() / ARCSEC
     RM, RN = earth.radii(lat_t)
-    dpos = np.array([(lon - lon_t) * (RN + h_t) * math.cos(lat_t), (lat - lat_t) * (RM + h_t),
-                     h - h_t])
+    dpos = np.array(
+        [(lon - lon_t) * (RN + h_t) * math.cos(lat_t), (lat - lat_t) * (RM + h_t), h - h_t]
+    )
     return att, float(np.abs(v - v_true).max()), float(np.abs(dpos).max())
 
 
@@ -71,8 +79,9 @@ def _run_project_sins(samples, truth, every=50):
         sd.step(m)
         if j % every == 0 or j == len(samples):
             s, r = sd.state, truth[j]
-            e = _errors(r.C_b_n, r.imu_v_n, r.imu_lat, r.imu_lon, r.imu_h,
-                        s.C_b_n, s.v_n, s.lat, s.lon, s.h)
+            e = _errors(
+                r.C_b_n, r.imu_v_n, r.imu_lat, r.imu_lon, r.imu_h, s.C_b_n, s.v_n, s.lat, s.lon, s.h
+            )
             worst = np.maximum(worst, e)
     return worst
 
@@ -127,8 +136,18 @@ def _run_ecef_mechanization(samples, truth, every=50):
             tr = truth[j]
             lat, lon, h = _geodetic_from_ecef(r)
             Cen = earth.C_n_e(lat, lon).T
-            e = _errors(tr.C_b_n, tr.imu_v_n, tr.imu_lat, tr.imu_lon, tr.imu_h,
-                        Cen @ C, Cen @ v, lat, lon, h)
+            e = _errors(
+                tr.C_b_n,
+                tr.imu_v_n,
+                tr.imu_lat,
+                tr.imu_lon,
+                tr.imu_h,
+                Cen @ C,
+                Cen @ v,
+                lat,
+                lon,
+                h,
+            )
             worst = np.maximum(worst, e)
     return worst
 

@@ -19,8 +19,13 @@ DURATION_S = 40.0
 def _drive(tmp: Path, name: str, motion: ft.VehicleMotion) -> tuple[Path, dict]:
     sc = with_overrides(load_scenario("smoke"), duration_s=DURATION_S)
     out = tmp / name
-    summary = run_scenario(sc, seed=4, out_dir=out, record=False,
-                           chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz))
+    summary = run_scenario(
+        sc,
+        seed=4,
+        out_dir=out,
+        record=False,
+        chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz),
+    )
     return out, summary
 
 
@@ -29,8 +34,11 @@ def drives(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, di
     tmp = tmp_path_factory.mktemp("limit")
     return {
         "straight": _drive(tmp, "straight", ft.VehicleMotion(forward=ft.Profile(c0=10.0))),
-        "weaving": _drive(tmp, "weaving", ft.VehicleMotion(
-            forward=ft.Profile(c0=10.0), yaw=ft.Profile(amp=0.5, freq_hz=0.05))),
+        "weaving": _drive(
+            tmp,
+            "weaving",
+            ft.VehicleMotion(forward=ft.Profile(c0=10.0), yaw=ft.Profile(amp=0.5, freq_hz=0.05)),
+        ),
     }
 
 

@@ -161,5 +161,7 @@ def test_one_interface_both_backends(backend: bool, monkeypatch) -> None:
     np.testing.assert_allclose(P2, res.P, rtol=0, atol=1e-12 * np.max(np.abs(res.P)))
     x3, P3, _, status = kalman.joseph_update(x.copy(), P1.copy(), z, H, R, 0.5 * res.nis, work)
     assert status == 1 and np.array_equal(x3, x) and np.array_equal(P3, P1)
-    assert kalman.joseph_update(x.copy(), P1.copy(), z[:1], H[:1], -np.eye(1) * 1e6, None,
-                                work)[3] == 2
+    assert (
+        kalman.joseph_update(x.copy(), P1.copy(), z[:1], H[:1], -np.eye(1) * 1e6, None, work)[3]
+        == 2
+    )

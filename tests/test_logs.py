@@ -16,21 +16,34 @@ from align.logs import (
     read_sensor_log,
 )
 from align.messages import BaroSample, ImuSample, SpeedSample
-from vehiclesim.truth import analytic as ft
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite
+from vehiclesim.truth import analytic as ft
 from vehiclesim.truth.builder import TruthBuilder, sensor_log_truth_values
 
 
 def _write_log(directory, duration_s=1.0):
-    sc = parse_scenario({
-        "name": "logs", "duration_s": 60, "route": {"segments": [{"length_m": 100}]},
-        "speed_profile": [{"t_s": 0, "speed_mps": 0}],
-    })
+    sc = parse_scenario(
+        {
+            "name": "logs",
+            "duration_s": 60,
+            "route": {"segments": [{"length_m": 100}]},
+            "speed_profile": [{"t_s": 0, "speed_mps": 0}],
+        }
+    )
     s = sc.sensors
-    meta = make_metadata(sc.name, s.imu.rate_hz, s.imu.lever_arm_m, s.radar.rate_hz,
-                         s.radar.lever_arm_m, s.odometer.rate_hz, s.baro.rate_hz,
-                         sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.h_m)
+    meta = make_metadata(
+        sc.name,
+        s.imu.rate_hz,
+        s.imu.lever_arm_m,
+        s.radar.rate_hz,
+        s.radar.lever_arm_m,
+        s.odometer.rate_hz,
+        s.baro.rate_hz,
+        sc.origin.lat_deg,
+        sc.origin.lon_deg,
+        sc.origin.h_m,
+    )
     tb = TruthBuilder(sc)
     suite = SensorSuite(sc, 3, ideal=False)
     msgs, truth = [], []

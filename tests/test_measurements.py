@@ -65,9 +65,19 @@ def _point(op: Operating, dx: np.ndarray) -> ms.LinearizationPoint:
     C_d = rotation_matrix_from_rotvec(-dx[em.PHI_D]) @ C
     C_b_m_hat = rotation_matrix_from_rotvec(-dx[em.ALPHA]) @ C_b_m
     return ms.linearization_point(
-        0.0, C_s, v_n + dx[em.DV], LAT + dx[em.DPOS][0], H0 + dx[em.DPOS][2], C_d,
-        C_b_m_hat, np.ascontiguousarray(C_b_m_hat.T), (1.0 + dx[em.I_DK]) * op.speed,
-        C_s @ (f_b + dx[em.NABLA]), omega_ib_b + dx[em.EPS], R_SENSOR, R_IMU,
+        0.0,
+        C_s,
+        v_n + dx[em.DV],
+        LAT + dx[em.DPOS][0],
+        H0 + dx[em.DPOS][2],
+        C_d,
+        C_b_m_hat,
+        np.ascontiguousarray(C_b_m_hat.T),
+        (1.0 + dx[em.I_DK]) * op.speed,
+        C_s @ (f_b + dx[em.NABLA]),
+        omega_ib_b + dx[em.EPS],
+        R_SENSOR,
+        R_IMU,
         baro_height=H0,
     )
 
@@ -129,10 +139,12 @@ CASES = {
     "attitude": Case(_models()["attitude"]),
     "baro": Case(_models()["baro"]),
     "velocity_along_track": Case(_models()["velocity"], _ARM_DR, installation=True),
-    "velocity": Case(_models(use_nhc=False, nhc_squat_gain=0.0)["velocity"], _ARM_DR,
-                     installation=True),
-    "velocity_squat": Case(_models(use_nhc=False)["velocity"], _ARM_DR, installation=True,
-                           squat_direction_turns=True),
+    "velocity": Case(
+        _models(use_nhc=False, nhc_squat_gain=0.0)["velocity"], _ARM_DR, installation=True
+    ),
+    "velocity_squat": Case(
+        _models(use_nhc=False)["velocity"], _ARM_DR, installation=True, squat_direction_turns=True
+    ),
     "nhc": Case(_models(nhc_squat_gain=0.0)["nhc"], _ARM_NHC),
     "nhc_squat": Case(_models()["nhc"], _ARM_NHC),
 }
@@ -148,8 +160,10 @@ def _squat_gain(model: ms.MeasurementModel) -> float:
 def _tolerance(case: Case, op: Operating, dx: np.ndarray, lin: np.ndarray) -> float:
     p0, pp, pm = _point(op, np.zeros(em.N_STATES)), _point(op, dx), _point(op, -dx)
     tol = RTOL * float(np.max(np.abs(lin))) + ABS_FLOOR
-    d_omega = 0.5 * (np.linalg.norm(pp.omega_nb_b - p0.omega_nb_b)
-                     + np.linalg.norm(pm.omega_nb_b - p0.omega_nb_b))
+    d_omega = 0.5 * (
+        np.linalg.norm(pp.omega_nb_b - p0.omega_nb_b)
+        + np.linalg.norm(pm.omega_nb_b - p0.omega_nb_b)
+    )
     tol += case.rate_arm * d_omega
     d_alpha = float(np.linalg.norm(dx[em.ALPHA]))
     if case.installation:  # the omitted C_m_b of the alpha columns, for this dx
@@ -161,8 +175,9 @@ def _tolerance(case: Case, op: Operating, dx: np.ndarray, lin: np.ndarray) -> fl
     if gain:
         dK = abs(dx[em.I_DK])
         f = float(np.linalg.norm(p0.f_n))
-        d_aV = op.speed * ((f * d_alpha + np.linalg.norm(dx[em.NABLA])) * (1.0 + dK)
-                           + abs(p0.a_forward) * dK)
+        d_aV = op.speed * (
+            (f * d_alpha + np.linalg.norm(dx[em.NABLA])) * (1.0 + dK) + abs(p0.a_forward) * dK
+        )
         tol += gain * d_aV
         if case.squat_direction_turns:
             v_squat = abs(case.model.constraint.squat_velocity(p0))  # type: ignore[attr-defined]
@@ -170,9 +185,18 @@ def _tolerance(case: Case, op: Operating, dx: np.ndarray, lin: np.ndarray) -> fl
     return tol
 
 
-BLOCKS = {"all": slice(0, em.N_STATES), "phi": em.PHI, "dv": em.DV, "dpos": em.DPOS,
-          "eps": em.EPS, "nabla": em.NABLA, "phi_D": em.PHI_D, "dpos_D": em.DPOS_D,
-          "alpha": em.ALPHA, "dK": em.DK}
+BLOCKS = {
+    "all": slice(0, em.N_STATES),
+    "phi": em.PHI,
+    "dv": em.DV,
+    "dpos": em.DPOS,
+    "eps": em.EPS,
+    "nabla": em.NABLA,
+    "phi_D": em.PHI_D,
+    "dpos_D": em.DPOS_D,
+    "alpha": em.ALPHA,
+    "dK": em.DK,
+}
 
 
 def _block_of(j: int) -> str:
@@ -201,8 +225,9 @@ def _check(case_name: str, point_name: str, H: np.ndarray | None = None) -> None
             dx = np.zeros(em.N_STATES)
             dx[sl] = full[sl]
             err, tol = _residual(case, op, H, dx)
-            assert err <= tol, (f"{case_name} at {point_name}, {block}: "
-                                f"|dz - H dx| = {err:.3g} > {tol:.3g}")
+            assert err <= tol, (
+                f"{case_name} at {point_name}, {block}: |dz - H dx| = {err:.3g} > {tol:.3g}"
+            )
 
 
 @pytest.mark.parametrize("point_name", list(POINTS))
@@ -225,8 +250,9 @@ def test_negative_control_one_flipped_sign_fails(case_name: str, point_name: str
 
 
 @pytest.mark.parametrize("point_name", list(POINTS))
-@pytest.mark.parametrize("case_name", ["attitude", "baro", "velocity_along_track", "velocity",
-                                       "nhc"])
+@pytest.mark.parametrize(
+    "case_name", ["attitude", "baro", "velocity_along_track", "velocity", "nhc"]
+)
 def test_negative_control_every_entry_that_matters(case_name: str, point_name: str) -> None:
     """Without the squat (whose neglected state dependence, ~1e-5 m/s, is the loosest
     tolerance; H is the same with it), every H entry that moves z by more than 1e-6 (m/s
@@ -276,19 +302,20 @@ def test_squat_is_the_constraint_deviation() -> None:
     dz = CASES["nhc_squat"].model.evaluate(p) - CASES["nhc"].model.evaluate(p)
     np.testing.assert_allclose(dz, [0.0, -expected], rtol=1e-12, atol=1e-15)
     dz = CASES["velocity_squat"].model.evaluate(p) - CASES["velocity"].model.evaluate(p)
-    np.testing.assert_allclose(dz, -expected * (p.C_b_n_dr @ p.C_m_b)[:, 2], rtol=1e-12,
-                               atol=1e-15)
+    np.testing.assert_allclose(dz, -expected * (p.C_b_n_dr @ p.C_m_b)[:, 2], rtol=1e-12, atol=1e-15)
     for a, b in (("nhc", "nhc_squat"), ("velocity", "velocity_squat")):
         np.testing.assert_array_equal(CASES[a].model.jacobian(p), CASES[b].model.jacobian(p))
-        np.testing.assert_array_equal(CASES[a].model.covariance(p),
-                                      CASES[b].model.covariance(p))
+        np.testing.assert_array_equal(CASES[a].model.covariance(p), CASES[b].model.covariance(p))
 
 
 def test_measurement_models_follow_the_configuration() -> None:
-    assert [m.name for m in ms.measurement_models(_CFG)] == ["attitude", "velocity", "nhc",
-                                                              "baro"]
-    assert [m.name for m in ms.measurement_models(dataclasses.replace(
-        _CFG, use_attitude_difference=False, use_baro=False))] == ["velocity", "nhc"]
+    assert [m.name for m in ms.measurement_models(_CFG)] == ["attitude", "velocity", "nhc", "baro"]
+    assert [
+        m.name
+        for m in ms.measurement_models(
+            dataclasses.replace(_CFG, use_attitude_difference=False, use_baro=False)
+        )
+    ] == ["velocity", "nhc"]
     vel = _models(use_nhc=False)["velocity"]
     assert isinstance(vel, ms.VelocityDifference) and not vel.along_track_only
     assert isinstance(_models()["velocity"], ms.VelocityDifference)
@@ -331,8 +358,7 @@ def test_nhc_needs_the_lever_arm_and_builders_reject_nonfinite() -> None:
     # 0.135 m/s lateral
     assert abs(ms.nhc_velocity(p.C_b_n, p.v_n, p.C_b_m, p.omega_nb_b, np.zeros(3))[0]) > 0.1
     # the stand-alone builders (used by scripts/covariance_limit.py)
-    assert ms.nhc_measurement(p.C_b_n, p.v_n * np.nan, p.C_b_m, p.omega_nb_b, R_IMU,
-                              0.1) is None
+    assert ms.nhc_measurement(p.C_b_n, p.v_n * np.nan, p.C_b_m, p.omega_nb_b, R_IMU, 0.1) is None
     assert ms.baro_measurement(400.0, float("inf"), 1.0) is None
     b = ms.baro_measurement(401.0, 400.0, 1.0)
     assert b is not None and b.z[0] == pytest.approx(1.0) and b.H[0, 8] == 1.0
@@ -382,13 +408,15 @@ def test_constraint_sigma_grows_with_lateral_acceleration() -> None:
     # a 0.3 g turn at 12.1 m/s (omega 0.243 rad/s): rear slip ~0.6 deg -> ~0.14 m/s sideways
     lat, _ = ms.constraint_sigmas(0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)
     assert 0.12 < lat < 0.16
-    assert ms.constraint_sigmas(-0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)[0] == \
-        pytest.approx(lat)
+    assert ms.constraint_sigmas(-0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)[0] == pytest.approx(
+        lat
+    )
 
 
 def test_constraint_sigma_vertical_grows_with_longitudinal_acceleration() -> None:
     # braking at 0.5 g from 20 m/s: the body dives ~0.7 deg -> ~0.25 m/s out of plane
     _, vert = ms.constraint_sigmas(0.0, -4.9, 20.0, 0.02, 0.05, 0.0025, 0.0025)
     assert 0.2 < vert < 0.3
-    assert ms.constraint_sigmas(0.0, 4.9, 20.0, 0.02, 0.05, 0.0025, 0.0025)[1] == \
-        pytest.approx(vert)
+    assert ms.constraint_sigmas(0.0, 4.9, 20.0, 0.02, 0.05, 0.0025, 0.0025)[1] == pytest.approx(
+        vert
+    )

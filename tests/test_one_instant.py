@@ -22,16 +22,23 @@ from vehiclesim.truth import analytic as ft
 @pytest.fixture(scope="module")
 def error_free_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
     sc = with_overrides(load_scenario("smoke"), duration_s=60.0, **{"sensors.ideal": True})
-    motion = ft.VehicleMotion(forward=ft.Profile(c0=10.0, amp=2.0, freq_hz=0.02),
-                              yaw=ft.Profile(amp=0.4, freq_hz=0.03))
+    motion = ft.VehicleMotion(
+        forward=ft.Profile(c0=10.0, amp=2.0, freq_hz=0.02), yaw=ft.Profile(amp=0.4, freq_hz=0.03)
+    )
     out = tmp_path_factory.mktemp("instant") / "live"
-    summary = run_scenario(sc, seed=1, out_dir=out, record=False,
-                           chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz))
+    summary = run_scenario(
+        sc,
+        seed=1,
+        out_dir=out,
+        record=False,
+        chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz),
+    )
     return out, summary
 
 
 def test_speed_stamped_slightly_earlier_gives_the_same_result(
-        error_free_log: tuple[Path, dict], tmp_path: Path) -> None:
+    error_free_log: tuple[Path, dict], tmp_path: Path
+) -> None:
     log, _ = error_free_log
     early = tmp_path / "early"
     shutil.copytree(log, early)
@@ -43,11 +50,13 @@ def test_speed_stamped_slightly_earlier_gives_the_same_result(
     for axis in ("east", "north", "up"):
         # 0.1 ms of 10 m/s is 1 mm of DR travel: far below an arcsecond
         assert shifted["misalignment_error_arcmin"][axis] == pytest.approx(
-            same["misalignment_error_arcmin"][axis], abs=1e-4)
+            same["misalignment_error_arcmin"][axis], abs=1e-4
+        )
 
 
 def test_an_error_free_log_aligns_to_arcseconds_in_level(
-        error_free_log: tuple[Path, dict], tmp_path: Path) -> None:
+    error_free_log: tuple[Path, dict], tmp_path: Path
+) -> None:
     _, live = error_free_log
     replay = align_log(error_free_log[0], tmp_path / "replay", record=False)
     for s in (live, replay):

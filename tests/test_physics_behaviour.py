@@ -15,11 +15,11 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from vehiclesim.scenario import Scenario, parse_scenario
 from vehiclesim.physics.simulation import PhysicsSim
+from vehiclesim.physics.vehicle import Commands, VehicleParams
+from vehiclesim.scenario import Scenario, parse_scenario
 from vehiclesim.truth.builder import TruthBuilder
 from vehiclesim.truth.types import ChassisState
-from vehiclesim.physics.vehicle import Commands, VehicleParams
 
 G = 9.80665
 PARAMS = VehicleParams()
@@ -50,16 +50,20 @@ class PedalOverride:
         return self.inner.chassis_force_w(t, chassis)
 
 
-def _scenario(duration_s: float, segments: list[dict], speed: list[tuple[float, float]],
-              terrain: dict) -> Scenario:
-    return parse_scenario({
-        "name": "physics-behaviour", "duration_s": duration_s,
-        "origin": {"heading_deg": 90.0},
-        "route": {"segments": segments, "transition_m": 10.0},
-        "speed_profile": [{"t_s": t, "speed_mps": v} for t, v in speed],
-        "terrain": {"roughness_rms_m": 0.0, **terrain},
-        "sensors": {"ideal": True},
-    })
+def _scenario(
+    duration_s: float, segments: list[dict], speed: list[tuple[float, float]], terrain: dict
+) -> Scenario:
+    return parse_scenario(
+        {
+            "name": "physics-behaviour",
+            "duration_s": duration_s,
+            "origin": {"heading_deg": 90.0},
+            "route": {"segments": segments, "transition_m": 10.0},
+            "speed_profile": [{"t_s": t, "speed_mps": v} for t, v in speed],
+            "terrain": {"roughness_rms_m": 0.0, **terrain},
+            "sensors": {"ideal": True},
+        }
+    )
 
 
 def _drive(sc: Scenario, pedals: Pedals | None = None) -> dict[str, np.ndarray]:
@@ -99,8 +103,12 @@ def _win(r: dict[str, np.ndarray], t0: float, t1: float) -> np.ndarray:
 
 def _ice_run(pedals: Pedals) -> dict[str, np.ndarray]:
     # 0 -> 8 m/s in 4 s on a dry road (16 m), ice from s = 20 m (reached at ~4.5 s).
-    sc = _scenario(7.0, [{"length_m": 400.0}], [(0.0, 0.0), (4.0, 8.0), (7.0, 8.0)],
-                   {"patches": [{"s_start_m": 20.0, "s_end_m": 400.0, "mu": MU_ICE}]})
+    sc = _scenario(
+        7.0,
+        [{"length_m": 400.0}],
+        [(0.0, 0.0), (4.0, 8.0), (7.0, 8.0)],
+        {"patches": [{"s_start_m": 20.0, "s_end_m": 400.0, "mu": MU_ICE}]},
+    )
     return _drive(sc, pedals)
 
 
@@ -132,9 +140,16 @@ def turn_run() -> dict[str, np.ndarray]:
     v = math.sqrt(0.3 * G * R)  # 12.13 m/s: 0.3 g
     # 0 -> v in 6 s (36 m), left turn R 50 m from s = 50 m (full curvature ~55-124 m,
     # reached at ~7.5 s and left at ~13 s).
-    sc = _scenario(12.5, [{"length_m": 50.0}, {"length_m": 0.5 * math.pi * R, "turn_deg": 90.0},
-                          {"length_m": 100.0}],
-                   [(0.0, 0.0), (6.0, v), (12.5, v)], {})
+    sc = _scenario(
+        12.5,
+        [
+            {"length_m": 50.0},
+            {"length_m": 0.5 * math.pi * R, "turn_deg": 90.0},
+            {"length_m": 100.0},
+        ],
+        [(0.0, 0.0), (6.0, v), (12.5, v)],
+        {},
+    )
     return _drive(sc)
 
 

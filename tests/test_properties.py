@@ -25,10 +25,11 @@ finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 angle = st.floats(-math.pi, math.pi, allow_nan=False)
 vec3 = st.tuples(finite, finite, finite).map(np.array)
 # rotation vectors up to just below pi: the log map is unique there
-rotvec = st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1),
-                   st.floats(0.0, math.pi - 1e-6)).filter(
-    lambda v: math.hypot(v[0], v[1], v[2]) > 1e-3).map(
-    lambda v: np.array(v[:3]) / math.hypot(v[0], v[1], v[2]) * v[3])
+rotvec = (
+    st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(0.0, math.pi - 1e-6))
+    .filter(lambda v: math.hypot(v[0], v[1], v[2]) > 1e-3)
+    .map(lambda v: np.array(v[:3]) / math.hypot(v[0], v[1], v[2]) * v[3])
+)
 
 
 # first calls compile numba kernels: no per-example deadline
@@ -53,7 +54,9 @@ def test_quaternion_product_is_the_matrix_product(a: np.ndarray, b: np.ndarray) 
     qa, qb = R.quat_from_rotvec(a), R.quat_from_rotvec(b)
     np.testing.assert_allclose(
         R.rotation_matrix_from_quat(R.quat_multiply(qa, qb)),
-        R.rotation_matrix_from_quat(qa) @ R.rotation_matrix_from_quat(qb), atol=1e-12)
+        R.rotation_matrix_from_quat(qa) @ R.rotation_matrix_from_quat(qb),
+        atol=1e-12,
+    )
 
 
 @DEADLINE
@@ -75,8 +78,10 @@ def test_geodetic_ecef_inverts(lat: float, lon: float, h: float) -> None:
 
 
 @DEADLINE
-@given(st.floats(-1.3, 1.3), st.tuples(st.floats(-5e3, 5e3), st.floats(-5e3, 5e3),
-                                         st.floats(-100, 100)))
+@given(
+    st.floats(-1.3, 1.3),
+    st.tuples(st.floats(-5e3, 5e3), st.floats(-5e3, 5e3), st.floats(-100, 100)),
+)
 def test_local_xy_inverts_a_small_offset(lat0: float, d: tuple[float, float, float]) -> None:
     origin = (lat0, 0.3, 200.0)
     R_M, R_N = radii(lat0)
@@ -101,11 +106,11 @@ def kalman_problem(draw: st.DrawFn) -> tuple[np.ndarray, ...]:
 @settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(kalman_problem())
 def test_covariance_update_stays_symmetric_and_positive_definite(
-        problem: tuple[np.ndarray, ...]) -> None:
+    problem: tuple[np.ndarray, ...],
+) -> None:
     x, P, z, H, R_ = problem
     n = P.shape[0]
-    x1, P1, nis, status = joseph_update(x.copy(), P.copy(), z, H, R_, None,
-                                        np.zeros((4, n, n)))
+    x1, P1, nis, status = joseph_update(x.copy(), P.copy(), z, H, R_, None, np.zeros((4, n, n)))
     assert status == 0 and nis >= 0.0
     np.testing.assert_allclose(P1, P1.T, atol=1e-12 * np.abs(P).max())
     eig = np.linalg.eigvalsh(0.5 * (P1 + P1.T))
@@ -114,16 +119,22 @@ def test_covariance_update_stays_symmetric_and_positive_definite(
     assert np.all(np.diag(P1) <= np.diag(P) * (1 + 1e-9) + 1e-15)
 
 
-@settings(max_examples=150, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.sampled_from(["imu.csv", "radar.csv", "log.json", "truth.csv", "baro.csv"]),
-       st.binary(max_size=400))
-def test_log_reader_never_crashes_on_arbitrary_bytes(tmp_path: Path, name: str,
-                                                     data: bytes) -> None:
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    st.sampled_from(["imu.csv", "radar.csv", "log.json", "truth.csv", "baro.csv"]),
+    st.binary(max_size=400),
+)
+def test_log_reader_never_crashes_on_arbitrary_bytes(
+    tmp_path: Path, name: str, data: bytes
+) -> None:
     log = tmp_path / "log"
     log.mkdir(exist_ok=True)
-    (log / "imu.csv").write_text("t,dtheta_x,dtheta_y,dtheta_z,dv_x,dv_y,dv_z\n"
-                                 "0.005,0,0,0,0,0,0.049\n0.010,0,0,0,0,0,0.049\n")
+    (log / "imu.csv").write_text(
+        "t,dtheta_x,dtheta_y,dtheta_z,dv_x,dv_y,dv_z\n"
+        "0.005,0,0,0,0,0,0.049\n0.010,0,0,0,0,0,0.049\n"
+    )
     for other in ("radar.csv", "log.json", "truth.csv", "baro.csv"):
         (log / other).unlink(missing_ok=True)
     (log / name).write_bytes(data)

@@ -16,6 +16,7 @@ import rerun.chunk as rrc
 
 from vehiclesim.output import paths as P
 from vehiclesim.output import recording as R
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

@@ -131,8 +131,12 @@ def _rodrigues_reference(rv: np.ndarray) -> np.ndarray:
 
 def _rotvecs() -> list[np.ndarray]:
     rng = np.random.default_rng(7)
-    out = [np.zeros(3), np.array([1e-12, -2e-12, 3e-12]), np.array([0.0, 0.0, np.pi]),
-           np.array([np.pi - 1e-9, 0.0, 0.0])]
+    out = [
+        np.zeros(3),
+        np.array([1e-12, -2e-12, 3e-12]),
+        np.array([0.0, 0.0, np.pi]),
+        np.array([np.pi - 1e-9, 0.0, 0.0]),
+    ]
     out += [rng.normal(size=3) * s for s in (1e-9, 1e-4, 0.1, 1.0, 2.5) for _ in range(20)]
     return out
 
@@ -148,14 +152,19 @@ def test_mul_kernel_against_numpy_reference() -> None:
     rng = np.random.default_rng(8)
     for _ in range(50):
         A, B = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
-        np.testing.assert_allclose(np.array(R.mul_f(R.mat9(A), R.mat9(B))).reshape(3, 3),
-                                   A @ B, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(
+            np.array(R.mul_f(R.mat9(A), R.mat9(B))).reshape(3, 3), A @ B, rtol=0, atol=1e-14
+        )
 
 
 def test_quat_from_matrix_kernel_against_numpy_reference() -> None:
     """Every Shepperd branch (trace and each diagonal largest) and the w >= 0 sign."""
-    rvs = _rotvecs() + [np.array([3.0, 0.1, 0.0]), np.array([0.1, 3.0, 0.0]),
-                        np.array([0.0, 0.1, 3.0]), np.array([-3.1, 0.0, 0.05])]
+    rvs = _rotvecs() + [
+        np.array([3.0, 0.1, 0.0]),
+        np.array([0.1, 3.0, 0.0]),
+        np.array([0.0, 0.1, 3.0]),
+        np.array([-3.1, 0.0, 0.05]),
+    ]
     for rv in rvs:
         C = _rodrigues_reference(rv)
         q = np.array(R.quat_from_matrix_f(R.mat9(C)))
@@ -175,9 +184,11 @@ def test_rotation_kernels_compiled_equal_interpreted() -> None:
         pytest.skip("numba switched off: only the interpreted kernels exist")
     for rv in _rotvecs():
         x, y, z = rv.tolist()
-        np.testing.assert_allclose(R.exp_skew_f(x, y, z), R.exp_skew_f.py_func(x, y, z),
-                                   rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            R.exp_skew_f(x, y, z), R.exp_skew_f.py_func(x, y, z), rtol=0, atol=1e-15
+        )
         C = R.mat9(_rodrigues_reference(rv))
-        np.testing.assert_allclose(R.quat_from_matrix_f(C), R.quat_from_matrix_f.py_func(C),
-                                   rtol=0, atol=1e-15)
+        np.testing.assert_allclose(
+            R.quat_from_matrix_f(C), R.quat_from_matrix_f.py_func(C), rtol=0, atol=1e-15
+        )
         np.testing.assert_allclose(R.mul_f(C, C), R.mul_f.py_func(C, C), rtol=0, atol=1e-15)

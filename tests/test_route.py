@@ -15,8 +15,11 @@ PROJ_TOL_M = 1e-6  # m: Newton stops at 1e-6 m steps
 
 def _route(transition_m: float, turn_deg: float = 90.0, arc_m: float = 100.0) -> Route:
     return Route(
-        segments=[RouteSegment(length_m=50.0), RouteSegment(length_m=arc_m, turn_deg=turn_deg),
-                  RouteSegment(length_m=50.0)],
+        segments=[
+            RouteSegment(length_m=50.0),
+            RouteSegment(length_m=arc_m, turn_deg=turn_deg),
+            RouteSegment(length_m=50.0),
+        ],
         transition_m=transition_m,
     )
 

@@ -15,7 +15,6 @@ import rerun.chunk as rrc
 
 from align.logs import read_csv
 from align.rotations import rotation_matrix_from_rotvec
-from vehiclesim.truth import analytic as ft
 from align.units import ARCMIN
 from vehiclesim.analysis.campaign import campaign_statistics, load_variant, run_campaign
 from vehiclesim.output import paths as R
@@ -24,6 +23,7 @@ from vehiclesim.pipeline import align_log, run_scenario
 from vehiclesim.pipeline.filter_config import initial_attitude_sigma
 from vehiclesim.pipeline.session import misalignment_rad
 from vehiclesim.scenario import load_scenario, with_overrides
+from vehiclesim.truth import analytic as ft
 
 DURATION_S = 12.0
 
@@ -50,15 +50,26 @@ def test_misalignment_convention() -> None:
     # C_est = (I - [phi x]) C_true for a small phi about each axis
     C_true = rotation_matrix_from_rotvec(np.array([0.1, -0.2, 0.3]))
     phi = np.array([2e-4, -1e-4, 3e-4])
-    C_est = (np.eye(3) - np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]],
-                                   [-phi[1], phi[0], 0]])) @ C_true
+    C_est = (
+        np.eye(3) - np.array([[0, -phi[2], phi[1]], [phi[2], 0, -phi[0]], [-phi[1], phi[0], 0]])
+    ) @ C_true
     np.testing.assert_allclose(misalignment_rad(C_true, C_est), phi, atol=1e-7)  # 2nd order
 
 
 def test_live_run_writes_every_output(live_run: tuple[Path, dict]) -> None:
     out, _summary = live_run
-    for name in ("recording.rrd", "summary.json", "alignment.csv", "imu.csv", "radar.csv",
-                 "odometer.csv", "baro.csv", "truth.csv", "log.json", "truth_physics.npz"):
+    for name in (
+        "recording.rrd",
+        "summary.json",
+        "alignment.csv",
+        "imu.csv",
+        "radar.csv",
+        "odometer.csv",
+        "baro.csv",
+        "truth.csv",
+        "log.json",
+        "truth_physics.npz",
+    ):
         assert (out / name).stat().st_size > 0, name
     on_disk = json.loads((out / "summary.json").read_text())
     assert on_disk["scenario"] == "smoke" and on_disk["seed"] == 5
@@ -85,8 +96,9 @@ def test_recording_of_a_live_run_reads_back(live_run: tuple[Path, dict]) -> None
     assert imu.num_rows == pytest.approx(25 * DURATION_S, abs=2)
 
 
-def test_log_replay_reproduces_the_live_alignment(live_run: tuple[Path, dict],
-                                                  tmp_path: Path) -> None:
+def test_log_replay_reproduces_the_live_alignment(
+    live_run: tuple[Path, dict], tmp_path: Path
+) -> None:
     out, summary = live_run
     replay = align_log(out, tmp_path / "replay", record=False)
     live, again = _alignment(out), _alignment(tmp_path / "replay")
@@ -97,7 +109,8 @@ def test_log_replay_reproduces_the_live_alignment(live_run: tuple[Path, dict],
     # CSV round trip of the increments is exact (repr); only summation order may differ
     np.testing.assert_allclose(again, live, rtol=1e-9, atol=1e-9)
     assert replay["misalignment_error_arcmin"] == pytest.approx(
-        summary["misalignment_error_arcmin"], abs=1e-9)
+        summary["misalignment_error_arcmin"], abs=1e-9
+    )
 
 
 def test_log_replay_switches_measurements(live_run: tuple[Path, dict], tmp_path: Path) -> None:
@@ -107,31 +120,32 @@ def test_log_replay_switches_measurements(live_run: tuple[Path, dict], tmp_path:
     assert not np.allclose(_alignment(tmp_path / "nonhc"), _alignment(out))
 
 
-def test_truth_replay_reproduces_the_live_run(live_run: tuple[Path, dict],
-                                              tmp_path: Path) -> None:
+def test_truth_replay_reproduces_the_live_run(live_run: tuple[Path, dict], tmp_path: Path) -> None:
     out, summary = live_run
     sc = with_overrides(load_scenario("smoke"), duration_s=DURATION_S)
-    again = run_scenario(sc, seed=5, out_dir=tmp_path / "r", record=False,
-                         truth_replay=out / "truth_physics.npz")
+    again = run_scenario(
+        sc, seed=5, out_dir=tmp_path / "r", record=False, truth_replay=out / "truth_physics.npz"
+    )
     # the saved quaternions round-trip to ~1e-16: the errors agree far below an arcsecond
     for axis in ("east", "north", "up"):
         assert again["misalignment_error_arcmin"][axis] == pytest.approx(
-            summary["misalignment_error_arcmin"][axis], abs=1e-6)
+            summary["misalignment_error_arcmin"][axis], abs=1e-6
+        )
 
 
 def test_other_seed_other_noise(live_run: tuple[Path, dict], tmp_path: Path) -> None:
     out, summary = live_run
     sc = with_overrides(load_scenario("smoke"), duration_s=DURATION_S)
-    other = run_scenario(sc, seed=6, out_dir=tmp_path / "r", record=False,
-                         truth_replay=out / "truth_physics.npz")
+    other = run_scenario(
+        sc, seed=6, out_dir=tmp_path / "r", record=False, truth_replay=out / "truth_physics.npz"
+    )
     assert other["misalignment_error_arcmin"] != summary["misalignment_error_arcmin"]
 
 
 @pytest.mark.slow
 def test_campaign_on_a_short_pybullet_drive(tmp_path: Path) -> None:
     sc = with_overrides(load_scenario("smoke"), duration_s=6.0)
-    folders = run_campaign(sc, seeds=[0, 1], root=tmp_path, variants=["full", "no-nhc"],
-                           workers=1)
+    folders = run_campaign(sc, seeds=[0, 1], root=tmp_path, variants=["full", "no-nhc"], workers=1)
     assert [len(v) for v in folders.values()] == [2, 2]
     stats = campaign_statistics(load_variant(tmp_path, "smoke", "full"))
     assert stats["seeds"] == 2
@@ -146,8 +160,11 @@ def test_campaign_on_a_short_pybullet_drive(tmp_path: Path) -> None:
 def _static_scenario(duration_s: float = 14.0, coarse_s: float = 6.0):
     sc = with_overrides(load_scenario("smoke"), duration_s=duration_s)
     data = sc.model_dump()
-    data["speed_profile"] = [{"t_s": 0.0, "speed_mps": 0.0}, {"t_s": coarse_s, "speed_mps": 0.0},
-                             {"t_s": duration_s, "speed_mps": 8.0}]
+    data["speed_profile"] = [
+        {"t_s": 0.0, "speed_mps": 0.0},
+        {"t_s": coarse_s, "speed_mps": 0.0},
+        {"t_s": duration_s, "speed_mps": 8.0},
+    ]
     data["alignment"]["coarse"] = "static"
     data["alignment"]["coarse_duration_s"] = coarse_s
     from vehiclesim.scenario import parse_scenario
@@ -166,8 +183,9 @@ def test_static_coarse_alignment_then_fine_alignment(tmp_path: Path) -> None:
             moved = motion.state(t)
             yield type(s)(s.t, s.p_w, moved.v_w, moved.C_m_w, moved.omega_wm_m, moved.wheels)
 
-    live = run_scenario(sc, seed=2, out_dir=tmp_path / "live", chassis_source=states(),
-                        record=False)
+    live = run_scenario(
+        sc, seed=2, out_dir=tmp_path / "live", chassis_source=states(), record=False
+    )
     a = _alignment(tmp_path / "live")
     assert a[0, 0] > 6.0  # the fine alignment starts after the coarse period
     # the coarse accuracy the filter is started with (level ~ accel bias / g, heading ~
@@ -177,7 +195,8 @@ def test_static_coarse_alignment_then_fine_alignment(tmp_path: Path) -> None:
     assert sigma[2] < 60.0  # and that is far better than the 1 deg of the given protocol
     replay = align_log(tmp_path / "live", tmp_path / "replay", record=False)
     assert replay["misalignment_error_arcmin"] == pytest.approx(
-        live["misalignment_error_arcmin"], abs=1e-9)
+        live["misalignment_error_arcmin"], abs=1e-9
+    )
 
 
 def test_static_coarse_needs_the_car_at_rest() -> None:

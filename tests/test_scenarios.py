@@ -32,7 +32,7 @@ def _minimal() -> dict:
 
 
 def test_required_scenarios_are_shipped() -> None:
-    assert REQUIRED <= set(SHIPPED)
+    assert set(SHIPPED) >= REQUIRED
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -45,7 +45,7 @@ def test_shipped_scenario_loads_and_validates(name: str) -> None:
     speeds = [p.speed_mps for p in sc.speed_profile]
     distance = sum(
         0.5 * (v0 + v1) * (t1 - t0)
-        for t0, t1, v0, v1 in zip(times, times[1:], speeds, speeds[1:])
+        for t0, t1, v0, v1 in zip(times, times[1:], speeds, speeds[1:], strict=False)
     )
     distance += speeds[-1] * max(0.0, sc.duration_s - times[-1])
     assert sc.route_length_m > distance
@@ -98,10 +98,25 @@ def _set(data: dict, dotted: str, value: object) -> dict:
         ("duration_s", -1.0, "duration_s", "greater than 0"),
         ("origin", {"lat_deg": 95.0}, "origin.lat_deg", "less than or equal to 80"),
         ("physics", {"rate_hz": 50}, "physics.rate_hz", "greater than or equal to 100"),
-        ("terrain", {"roughness_rms_m": 0.5}, "terrain.roughness_rms_m", "less than or equal to 0.1"),
+        (
+            "terrain",
+            {"roughness_rms_m": 0.5},
+            "terrain.roughness_rms_m",
+            "less than or equal to 0.1",
+        ),
         ("terrain", {"mu": 0.0}, "terrain.mu", "greater than 0"),
-        ("route.segments.0.turn_deg", 400.0, "route.segments.0.turn_deg", "less than or equal to 360"),
-        ("speed_profile.1.speed_mps", 60.0, "speed_profile.1.speed_mps", "less than or equal to 40"),
+        (
+            "route.segments.0.turn_deg",
+            400.0,
+            "route.segments.0.turn_deg",
+            "less than or equal to 360",
+        ),
+        (
+            "speed_profile.1.speed_mps",
+            60.0,
+            "speed_profile.1.speed_mps",
+            "less than or equal to 40",
+        ),
     ],
 )
 def test_out_of_range_or_wrong_type_names_field_and_range(
@@ -183,13 +198,15 @@ def test_trajectory3_disturbances_sit_where_the_car_is_at_their_times() -> None:
     prof = SpeedProfile.from_points(sc.speed_profile)
     slip_times = sorted({e.t_s for e in sc.events if e.kind in ("steer", "gust")})
     assert slip_times == [120.0, 270.0, 450.0]
-    for t, patch in zip(slip_times, sorted(sc.terrain.patches, key=lambda p: p.s_start_m)):
+    for t, patch in zip(
+        slip_times, sorted(sc.terrain.patches, key=lambda p: p.s_start_m), strict=False
+    ):
         assert 0.1 <= patch.mu <= 0.15
         # The whole event (1.5 s) on ice, with 10 m to spare before it for a lagging car.
         assert patch.s_start_m + 10.0 <= profile_distance(prof, t)
         assert profile_distance(prof, t + 1.5) <= patch.s_end_m
     jump_times = (190.0, 380.0, 540.0)
-    for t, bump in zip(jump_times, sorted(sc.terrain.bumps, key=lambda b: b.s_m)):
+    for t, bump in zip(jump_times, sorted(sc.terrain.bumps, key=lambda b: b.s_m), strict=False):
         assert bump.s_m == pytest.approx(profile_distance(prof, t))
 
 
@@ -203,8 +220,7 @@ def test_wheel_slip_pedal_events_fire_on_low_friction() -> None:
     for e in pedal:
         s0, s1 = profile_distance(prof, e.t_s), profile_distance(prof, e.t_s + e.duration_s)
         assert any(
-            p.mu <= 0.3 and p.s_start_m + 10.0 <= s0 and s1 <= p.s_end_m
-            for p in sc.terrain.patches
+            p.mu <= 0.3 and p.s_start_m + 10.0 <= s0 and s1 <= p.s_end_m for p in sc.terrain.patches
         ), f"{e.kind} event at {e.t_s} s is not on a low-friction patch"
 
 
@@ -215,15 +231,19 @@ def test_faults_section_and_imu_ranges() -> None:
     assert not base.faults.any  # none by default
     data = base.model_dump()
     data["sensors"]["imu"]["gyro_range_deg_per_s"] = 300.0
-    data["faults"] = {"radar_dropouts": [{"t_s": 1.0, "duration_s": 10.0}],
-                      "imu_saturation": [{"t_s": 2.0, "duration_s": 0.1, "sensor": "accel"}]}
+    data["faults"] = {
+        "radar_dropouts": [{"t_s": 1.0, "duration_s": 10.0}],
+        "imu_saturation": [{"t_s": 2.0, "duration_s": 0.1, "sensor": "accel"}],
+    }
     sc = parse_scenario(data)
     assert sc.faults.any
     assert aligner_config(sc).gyro_range == pytest.approx(math.radians(300.0))
-    for bad in ({"radar_dropouts": [{"t_s": 1.0, "duration_s": 0.0}]},
-                {"radar_outliers": {"rate_per_s": -1.0}},
-                {"imu_saturation": [{"t_s": 1.0, "duration_s": 1.0, "sensor": "mag"}]},
-                {"imu_gap": []}):
+    for bad in (
+        {"radar_dropouts": [{"t_s": 1.0, "duration_s": 0.0}]},
+        {"radar_outliers": {"rate_per_s": -1.0}},
+        {"imu_saturation": [{"t_s": 1.0, "duration_s": 1.0, "sensor": "mag"}]},
+        {"imu_gap": []},
+    ):
         data["faults"] = bad
         with pytest.raises(ScenarioError, match="faults"):
             parse_scenario(data)

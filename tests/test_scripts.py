@@ -32,8 +32,17 @@ def _cases(tmp: str) -> dict[str, list[str]]:
         "describe_truth.py": [f"{tmp}/truth_physics.npz"],
         "hour_drive.py": ["--duration", "15", "--out", f"{tmp}/hour"],
         "information_limit.py": ["smoke", "--duration", "4", "--out", f"{tmp}/limit"],
-        "monte_carlo.py": ["smoke", "--duration", "3", "--seeds", "2", "--workers", "1",
-                           "--root", f"{tmp}/mc"],
+        "monte_carlo.py": [
+            "smoke",
+            "--duration",
+            "3",
+            "--seeds",
+            "2",
+            "--workers",
+            "1",
+            "--root",
+            f"{tmp}/mc",
+        ],
         "tyre_curves.py": [],
     }
 
@@ -46,14 +55,18 @@ def test_every_script_has_a_case() -> None:
 
 def _saved_truth(folder: Path) -> None:
     """A short analytic drive's truth_physics.npz, for the scripts that read one."""
-    from vehiclesim.truth import analytic as ft
     from vehiclesim.pipeline import run_scenario
     from vehiclesim.scenario import load_scenario, with_overrides
+    from vehiclesim.truth import analytic as ft
 
     sc = with_overrides(load_scenario("smoke"), duration_s=8.0)
     motion = ft.VehicleMotion(forward=ft.Profile(c1=1.0), yaw=ft.Profile(amp=0.3, freq_hz=0.1))
-    run_scenario(sc, out_dir=folder, record=False,
-                 chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz))
+    run_scenario(
+        sc,
+        out_dir=folder,
+        record=False,
+        chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz),
+    )
 
 
 @pytest.mark.slow
@@ -62,8 +75,14 @@ def test_script_runs(script: str, tmp_path: Path) -> None:
     args = _cases(str(tmp_path))[script]
     if script == "describe_truth.py":
         _saved_truth(tmp_path)
-    proc = subprocess.run([sys.executable, str(SCRIPTS / script), *args], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300, check=False)
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / script), *args],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip(), "a script must print what it measured"
 

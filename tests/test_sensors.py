@@ -10,11 +10,11 @@ import pytest
 
 from align import earth
 from align.messages import BaroSample, ImuSample, SpeedSample
-from vehiclesim.truth import analytic as ft
 from vehiclesim.scenario import Radar as RadarConfig
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite, VirtualRadar
 from vehiclesim.sensors.imu import G0, ImuErrors, NormalStream, apply_imu_errors
+from vehiclesim.truth import analytic as ft
 from vehiclesim.truth.builder import TruthBuilder, TruthRow
 
 
@@ -22,12 +22,15 @@ def _scenario(**sensors):
     base = {"imu": {"installation_arcmin": [0.0, 0.0, 0.0]}}
     for k, v in sensors.items():
         base.setdefault(k, {}).update(v)
-    return parse_scenario({
-        "name": "sensors", "duration_s": 60,
-        "route": {"segments": [{"length_m": 100}]},
-        "speed_profile": [{"t_s": 0, "speed_mps": 0}],
-        "sensors": base,
-    })
+    return parse_scenario(
+        {
+            "name": "sensors",
+            "duration_s": 60,
+            "route": {"segments": [{"length_m": 100}]},
+            "speed_profile": [{"t_s": 0, "speed_mps": 0}],
+            "sensors": base,
+        }
+    )
 
 
 def _run(motion, duration_s, sc=None, seed=0, ideal=True):
@@ -60,8 +63,9 @@ def test_imu_at_rest_reads_gravity_up_and_earth_rate():
         # 1e-12 relative: only rounding separates the two computations
         np.testing.assert_allclose(m.dv_b / dt, [0, 0, g], atol=1e-12 * g)
         w = earth.OMEGA_IE
-        np.testing.assert_allclose(m.dtheta_b / dt, [0, w * math.cos(L), w * math.sin(L)],
-                                   atol=1e-12 * w)
+        np.testing.assert_allclose(
+            m.dtheta_b / dt, [0, w * math.cos(L), w * math.sin(L)], atol=1e-12 * w
+        )
 
 
 def test_purely_lateral_velocity_gives_zero_radar_speed():
@@ -85,13 +89,18 @@ def test_radar_speed_at_its_mounting_point_in_a_turn():
     sc = _scenario(radar={"lever_arm_m": r_radar})
     motion = ft.sinusoidal()
     msgs, rows, _ = _run(motion, 2.0, sc)
-    radar = [(m, r) for m, r in zip(msgs, rows, strict=True)
-             if isinstance(m, SpeedSample) and m.source == "radar"]
+    radar = [
+        (m, r)
+        for m, r in zip(msgs, rows, strict=True)
+        if isinstance(m, SpeedSample) and m.source == "radar"
+    ]
     h = 1e-4
     for m, r in radar[::10]:
+
         def p_radar(t):
             # lever-arm part of the radar point's position; the origin moves with v_w
             return motion.state(t).C_m_w @ np.array(r_radar)
+
         v_o = motion.state(m.t).v_w
         v_p = v_o + (p_radar(m.t + h) - p_radar(m.t - h)) / (2 * h)
         expected = r.C_m_n[:, 1] @ v_p
@@ -118,10 +127,15 @@ def test_ideal_switches_every_error_off():
 def test_same_seed_same_bits_other_seed_differs():
     def flat(seed):
         msgs, _, _ = _run(ft.sinusoidal(), 1.0, seed=seed, ideal=False)
-        return np.concatenate([
-            np.concatenate([m.dtheta_b, m.dv_b]) if isinstance(m, ImuSample)
-            else [m.speed if isinstance(m, SpeedSample) else m.height] for m in msgs
-        ])
+        return np.concatenate(
+            [
+                np.concatenate([m.dtheta_b, m.dv_b])
+                if isinstance(m, ImuSample)
+                else [m.speed if isinstance(m, SpeedSample) else m.height]
+                for m in msgs
+            ]
+        )
+
     a, b, c = flat(7), flat(7), flat(8)
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
@@ -130,9 +144,14 @@ def test_same_seed_same_bits_other_seed_differs():
 def test_imu_biases_as_drawn():
     """Without noise, measured minus true increments over a static run are exactly the
     drawn bias times dt (scale factors and misalignment applied to the true part)."""
-    sc = _scenario(imu={"gyro_arw_deg_per_sqrt_h": 0.0, "accel_vrw_g_per_sqrt_hz": 0.0,
-                        "gyro_scale_factor_sigma_ppm": 100.0,
-                        "axis_misalignment_sigma_arcsec": 20.0})
+    sc = _scenario(
+        imu={
+            "gyro_arw_deg_per_sqrt_h": 0.0,
+            "accel_vrw_g_per_sqrt_hz": 0.0,
+            "gyro_scale_factor_sigma_ppm": 100.0,
+            "axis_misalignment_sigma_arcsec": 20.0,
+        }
+    )
     tb = TruthBuilder(sc)
     suite = SensorSuite(sc, 11, ideal=False)
     e = suite.true_errors.imu
@@ -142,10 +161,12 @@ def test_imu_biases_as_drawn():
             if isinstance(m, ImuSample):
                 g_true, a_true = suite.imu.last_true
                 dt = 1.0 / 200
-                np.testing.assert_allclose(m.dtheta_b - e.gyro_matrix @ g_true,
-                                           e.gyro_bias_b * dt, rtol=1e-9, atol=1e-18)
-                np.testing.assert_allclose(m.dv_b - e.accel_matrix @ a_true,
-                                           e.accel_bias_b * dt, rtol=1e-9, atol=1e-16)
+                np.testing.assert_allclose(
+                    m.dtheta_b - e.gyro_matrix @ g_true, e.gyro_bias_b * dt, rtol=1e-9, atol=1e-18
+                )
+                np.testing.assert_allclose(
+                    m.dv_b - e.accel_matrix @ a_true, e.accel_bias_b * dt, rtol=1e-9, atol=1e-16
+                )
 
 
 def test_drawn_constants_follow_their_sigmas():
@@ -182,12 +203,24 @@ def test_arw_and_vrw_from_allan_deviation_of_a_static_hour():
 
 
 def test_per_sample_error_path_matches_batch_model():
-    sc = _scenario(imu={"gyro_scale_factor_sigma_ppm": 50.0, "accel_scale_factor_sigma_ppm": 80.0,
-                        "axis_misalignment_sigma_arcsec": 10.0})
+    sc = _scenario(
+        imu={
+            "gyro_scale_factor_sigma_ppm": 50.0,
+            "accel_scale_factor_sigma_ppm": 80.0,
+            "axis_misalignment_sigma_arcsec": 10.0,
+        }
+    )
     tb = TruthBuilder(sc)
-    suite = SensorSuite(sc, {"imu": np.random.default_rng(1), "radar": np.random.default_rng(2),
-                             "odometer": np.random.default_rng(3),
-                             "baro": np.random.default_rng(4)}, ideal=False)
+    suite = SensorSuite(
+        sc,
+        {
+            "imu": np.random.default_rng(1),
+            "radar": np.random.default_rng(2),
+            "odometer": np.random.default_rng(3),
+            "baro": np.random.default_rng(4),
+        },
+        ideal=False,
+    )
     meas, true = [], []
     for s in ft.sinusoidal().states(0.5, 400):
         for m in suite.step(s, tb.step(s)):
@@ -205,8 +238,23 @@ def test_per_sample_error_path_matches_batch_model():
 
 def _static_row(t: float) -> TruthRow:
     s = ft.straight(speed_mps=10.0).state(0.0)
-    return TruthRow(t, 0.6, 1.9, 100.0, s.v_w, s.C_m_w, s.omega_wm_m, 0.6, 1.9, 100.0,
-                    s.v_w, s.C_m_w, s.wheels, 0.0, False)
+    return TruthRow(
+        t,
+        0.6,
+        1.9,
+        100.0,
+        s.v_w,
+        s.C_m_w,
+        s.omega_wm_m,
+        0.6,
+        1.9,
+        100.0,
+        s.v_w,
+        s.C_m_w,
+        s.wheels,
+        0.0,
+        False,
+    )
 
 
 @pytest.mark.slow
@@ -227,12 +275,15 @@ def test_radar_scale_factor_is_gauss_markov_with_its_correlation_time():
 
 @pytest.mark.slow
 def test_odometer_scale_factor_and_radar_noise_as_configured():
-    sc = _scenario(radar={"scale_factor_sigma": 0.0, "noise_mps": 0.1},
-                   odometer={"scale_factor_sigma": 0.01, "noise_mps": 0.0})
+    sc = _scenario(
+        radar={"scale_factor_sigma": 0.0, "noise_mps": 0.1},
+        odometer={"scale_factor_sigma": 0.01, "noise_mps": 0.0},
+    )
     msgs, _, suite = _run(ft.straight(speed_mps=10.0), 20.0, sc, seed=4, ideal=False)
     odo = _speeds(msgs, "odometer")
-    np.testing.assert_allclose(odo, 10.0 * (1 + suite.true_errors.odometer_scale_factor),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        odo, 10.0 * (1 + suite.true_errors.odometer_scale_factor), rtol=1e-12
+    )
     radar = _speeds(msgs, "radar")
     # 1001 samples: std of the std estimate ~2.2 %; 10 % margin
     assert np.std(radar - 10.0) == pytest.approx(0.1, rel=0.10)

@@ -5,18 +5,21 @@ import math
 import numpy as np
 import pytest
 
-from vehiclesim.scenario import parse_scenario
 from vehiclesim.physics.simulation import PhysicsSim, component_rngs
 from vehiclesim.physics.vehicle import Commands, VehicleParams, static_ride_height
+from vehiclesim.scenario import parse_scenario
 
 
 def _scenario(**terrain) -> object:
-    return parse_scenario({
-        "name": "test", "duration_s": 20.0,
-        "route": {"segments": [{"length_m": 2000.0}]},
-        "speed_profile": [{"t_s": 0.0, "speed_mps": 0.0}],
-        "terrain": {"roughness_rms_m": 0.0, **terrain},
-    })
+    return parse_scenario(
+        {
+            "name": "test",
+            "duration_s": 20.0,
+            "route": {"segments": [{"length_m": 2000.0}]},
+            "speed_profile": [{"t_s": 0.0, "speed_mps": 0.0}],
+            "terrain": {"roughness_rms_m": 0.0, **terrain},
+        }
+    )
 
 
 class ConstantDriver:
@@ -57,9 +60,11 @@ def test_settles_at_the_static_ride_height_on_flat_ground():
 
 
 def test_holds_on_a_five_percent_slope_with_brakes():
-    sim = PhysicsSim(_scenario(grades=[{"s_start_m": 0.0, "s_end_m": 500.0,
-                                        "grade_percent": 10.0}]),
-                     seed=1, driver=ConstantDriver(Commands(brake=1.0)))
+    sim = PhysicsSim(
+        _scenario(grades=[{"s_start_m": 0.0, "s_end_m": 500.0, "grade_percent": 10.0}]),
+        seed=1,
+        driver=ConstantDriver(Commands(brake=1.0)),
+    )
     st = sim.settle()
     hp = st.p_w[:2] + st.C_m_w[:2, 1] * 1.35
     slope = float(np.linalg.norm(sim.terrain.gradient(hp[None])[0]))
@@ -101,8 +106,9 @@ def test_state_is_the_m_origin_and_consistent_with_its_own_motion():
     over one step reproduce them (PyBullet's semi-implicit Euler: x_k+1 = x_k + v_k+1 dt)."""
     from align.rotations import rotvec_from_rotation_matrix
 
-    sim = PhysicsSim(_scenario(roughness_rms_m=0.01), seed=2,
-                     driver=ConstantDriver(Commands(brake=1.0)))
+    sim = PhysicsSim(
+        _scenario(roughness_rms_m=0.01), seed=2, driver=ConstantDriver(Commands(brake=1.0))
+    )
     sim.settle()
     sim.driver.cmd = Commands(throttle=0.4, steer=0.08)
     for _ in range(int(3.0 / sim.dt)):
@@ -131,13 +137,19 @@ def test_compiled_step_matches_the_numpy_path():
     """The per-step kernel (hinted ray casts, wheel model, drag, one wrench) against the
     numpy composition of the same models: the general ray cast without hints (numpy
     surface, bulk projection), wheel_forces, resistance_force_w, per-force torques."""
-    from vehiclesim.scenario import Bump, FrictionPatch
     from vehiclesim.physics.vehicle import Contact, ray_length, resistance_force_w, wheel_forces
+    from vehiclesim.scenario import Bump, FrictionPatch
 
-    sc = _scenario(roughness_rms_m=0.01, cross_slope_percent=2.0,
-                   bumps=[Bump(s_m=12.0, height_m=0.05, length_m=3.0)],
-                   patches=[FrictionPatch(s_start_m=5.0, s_end_m=30.0, mu=0.3,
-                                          lateral_min_m=-0.5, lateral_max_m=3.0)])
+    sc = _scenario(
+        roughness_rms_m=0.01,
+        cross_slope_percent=2.0,
+        bumps=[Bump(s_m=12.0, height_m=0.05, length_m=3.0)],
+        patches=[
+            FrictionPatch(
+                s_start_m=5.0, s_end_m=30.0, mu=0.3, lateral_min_m=-0.5, lateral_max_m=3.0
+            )
+        ],
+    )
     sim = PhysicsSim(sc, seed=3, driver=ConstantDriver(Commands(brake=1.0)))
     sim.settle()
     sim.driver.cmd = cmd = Commands(throttle=0.5, steer=0.05)
@@ -156,7 +168,8 @@ def test_compiled_step_matches_the_numpy_path():
             force_w, dyn, _ = wheel_forces(p, C, v_hp, contact, wheels, cmd, sim.dt, omega_w)
             com_w = st.p_w + C @ com_m
             f_ref = force_w.sum(axis=0) + resistance_force_w(
-                p, st.v_w + np.cross(omega_w, com_w - st.p_w))
+                p, st.v_w + np.cross(omega_w, com_w - st.p_w)
+            )
             t_ref = np.cross(contact.point_w - com_w, force_w).sum(axis=0)
         sim.step()
         if k % 40 == 0:

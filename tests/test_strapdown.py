@@ -54,9 +54,9 @@ def test_constant_velocity_east_along_a_parallel() -> None:
     C = R.C_b_n_from_euler(0.0, 0.0, -np.pi / 2)  # nose east
     w_in = earth.omega_ie_n(lat) + earth.omega_en_n(lat, h, v_n)
     w_b = C.T @ w_in
-    f_n = np.cross(2 * earth.omega_ie_n(lat) + earth.omega_en_n(lat, h, v_n), v_n) - earth.gravity_n(
-        lat, h
-    )
+    f_n = np.cross(
+        2 * earth.omega_ie_n(lat) + earth.omega_en_n(lat, h, v_n), v_n
+    ) - earth.gravity_n(lat, h)
     f_b = C.T @ f_n
     dt, T = 0.005, 600.0
     s = run_constant(NavState(0.0, C, v_n, lat, lon, h), w_b, f_b, dt, int(T / dt))
@@ -134,8 +134,9 @@ def test_two_sample_coning_correction_order() -> None:
 
 def test_shell_matches_pure_function_and_feedback_convention() -> None:
     rng = np.random.default_rng(7)
-    s0 = NavState(0.0, R.C_b_n_from_euler(0.1, -0.05, 1.0), np.array([3.0, -4.0, 0.2]),
-                  0.7, -1.2, 55.0)
+    s0 = NavState(
+        0.0, R.C_b_n_from_euler(0.1, -0.05, 1.0), np.array([3.0, -4.0, 0.2]), 0.7, -1.2, 55.0
+    )
     nav = Strapdown(s0)
     s = s0
     prev_a, prev_u = np.zeros(3), np.zeros(3)
@@ -156,8 +157,9 @@ def test_shell_matches_pure_function_and_feedback_convention() -> None:
     before = nav.state
     nav.correct(phi, dv, 1e-6, -2e-6, 3.0)
     after = nav.state
-    np.testing.assert_allclose(after.C_b_n, R.rotation_matrix_from_rotvec(phi) @ before.C_b_n,
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        after.C_b_n, R.rotation_matrix_from_rotvec(phi) @ before.C_b_n, atol=1e-15
+    )
     np.testing.assert_allclose(after.v_n, before.v_n - dv, atol=1e-15)
     assert after.lat == pytest.approx(before.lat - 1e-6, abs=1e-15)
     assert after.lon == pytest.approx(before.lon + 2e-6, abs=1e-15)

@@ -6,12 +6,18 @@ import numpy as np
 import pytest
 
 from vehiclesim.physics.route import RoutePath
+from vehiclesim.physics.terrain import Terrain
 from vehiclesim.scenario import Bump, FrictionPatch, Grade, Route, RouteSegment
 from vehiclesim.scenario import Terrain as TerrainConfig
-from vehiclesim.physics.terrain import Terrain
 
-ROUTE = Route(segments=[RouteSegment(length_m=80.0), RouteSegment(length_m=120.0, turn_deg=60.0),
-                        RouteSegment(length_m=300.0)], transition_m=20.0)
+ROUTE = Route(
+    segments=[
+        RouteSegment(length_m=80.0),
+        RouteSegment(length_m=120.0, turn_deg=60.0),
+        RouteSegment(length_m=300.0),
+    ],
+    transition_m=20.0,
+)
 FD_STEP_M = 1e-5
 GRAD_TOL = 1e-6  # central differences of a smooth surface at 1e-5 m: ~1e-8, plus rounding
 RAY_TOL_M = 1e-5  # m: the ray-cast hit lies on height() to this (Newton, 2 steps)
@@ -22,13 +28,20 @@ def _terrain(**cfg) -> Terrain:
     return Terrain.from_scenario(TerrainConfig(**cfg), path, np.random.default_rng(7))
 
 
-FULL = {"roughness_rms_m": 0.02, "roughness_min_wavelength_m": 3.0, "hills_amplitude_m": 3.0,
-            "cross_slope_percent": 3.0,
-            "grades": [Grade(s_start_m=40, s_end_m=120, grade_percent=6.0),
-                    Grade(s_start_m=120, s_end_m=200, grade_percent=-4.0)],
-            "bumps": [Bump(s_m=150, height_m=0.15, length_m=4.0)],
-            "patches": [FrictionPatch(s_start_m=60, s_end_m=90, mu=0.1, lateral_min_m=-2.0,
-                                   lateral_max_m=1.0)]}
+FULL = {
+    "roughness_rms_m": 0.02,
+    "roughness_min_wavelength_m": 3.0,
+    "hills_amplitude_m": 3.0,
+    "cross_slope_percent": 3.0,
+    "grades": [
+        Grade(s_start_m=40, s_end_m=120, grade_percent=6.0),
+        Grade(s_start_m=120, s_end_m=200, grade_percent=-4.0),
+    ],
+    "bumps": [Bump(s_m=150, height_m=0.15, length_m=4.0)],
+    "patches": [
+        FrictionPatch(s_start_m=60, s_end_m=90, mu=0.1, lateral_min_m=-2.0, lateral_max_m=1.0)
+    ],
+}
 
 
 def _road_points(ter: Terrain, n: int, lat_max: float, seed: int = 0):
@@ -81,9 +94,11 @@ def test_ray_cast_hits_the_surface(hinted):
 
 
 def test_grade_climbs_by_grade_times_length_and_bump_has_its_height():
-    ter = _terrain(roughness_rms_m=0.0, grades=[Grade(s_start_m=100, s_end_m=300,
-                                                      grade_percent=5.0)],
-                   bumps=[Bump(s_m=400, height_m=0.2, length_m=5.0)])
+    ter = _terrain(
+        roughness_rms_m=0.0,
+        grades=[Grade(s_start_m=100, s_end_m=300, grade_percent=5.0)],
+        bumps=[Bump(s_m=400, height_m=0.2, length_m=5.0)],
+    )
     path = ter.route
     z = ter.height(path.point(np.array([50.0, 200.0, 350.0, 400.0, 402.5, 420.0])))
     assert z[0] == pytest.approx(0.0, abs=1e-12)
@@ -144,24 +159,48 @@ def test_compiled_kernels_equal_their_python_source():
     hint = np.ascontiguousarray(s + rng.normal(0, 1.0, 64))
     a, b = np.empty((64, 2)), np.empty((64, 2))
     for window in (0, 12):
-        route_project_many(route.table, route._knots, route.spacing_m, route.length_m,
-                           np.ascontiguousarray(xy), hint, window, a)
+        route_project_many(
+            route.table,
+            route._knots,
+            route.spacing_m,
+            route.length_m,
+            np.ascontiguousarray(xy),
+            hint,
+            window,
+            a,
+        )
         getattr(route_project_many, "py_func", route_project_many)(
-            route.table, route._knots, route.spacing_m, route.length_m,
-            np.ascontiguousarray(xy), hint, window, b)
+            route.table,
+            route._knots,
+            route.spacing_m,
+            route.length_m,
+            np.ascontiguousarray(xy),
+            hint,
+            window,
+            b,
+        )
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)  # m; last-bit rounding only
     o = np.column_stack((xy, t.height(xy) + 0.6))
     d = np.tile([0.0, 0.0, -1.0], (64, 1)) + rng.normal(0, 0.05, (64, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     ra, rb = np.empty(64, RAY_DTYPE), np.empty(64, RAY_DTYPE)
-    args = (o, d, 0.66, np.ascontiguousarray(s), route.table, route.spacing_m,
-            route.length_m, *t.kernel_tables, 2)
+    args = (
+        o,
+        d,
+        0.66,
+        np.ascontiguousarray(s),
+        route.table,
+        route.spacing_m,
+        route.length_m,
+        *t.kernel_tables,
+        2,
+    )
     assert ray_cast_road(*args, ra)
     assert getattr(ray_cast_road, "py_func", ray_cast_road)(*args, rb)
-    np.testing.assert_allclose(ra.view(np.float64), rb.view(np.float64), rtol=0,
-                               atol=1e-9)  # m, unit normals, mu, s
+    np.testing.assert_allclose(
+        ra.view(np.float64), rb.view(np.float64), rtol=0, atol=1e-9
+    )  # m, unit normals, mu, s
     # And the kernel's hits lie on the numpy surface model.
     hit = ra["hit"] != 0.0
     assert hit.all()
-    np.testing.assert_allclose(ra["point"][:, 2], t.height(ra["point"][:, :2]),
-                               atol=RAY_TOL_M)
+    np.testing.assert_allclose(ra["point"][:, 2], t.height(ra["point"][:, :2]), atol=RAY_TOL_M)

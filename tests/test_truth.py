@@ -11,18 +11,21 @@ from scipy.integrate import solve_ivp
 
 from align import earth
 from align.rotations import rotation_matrix_from_quat
-from vehiclesim.truth import analytic as ft
 from vehiclesim.scenario import parse_scenario
+from vehiclesim.truth import analytic as ft
 from vehiclesim.truth.builder import ARCMIN, TruthBuilder, TruthLog
 
 
 def _scenario(**imu):
-    return parse_scenario({
-        "name": "truth", "duration_s": 60,
-        "route": {"segments": [{"length_m": 100}]},
-        "speed_profile": [{"t_s": 0, "speed_mps": 0}],
-        "sensors": {"imu": imu},
-    })
+    return parse_scenario(
+        {
+            "name": "truth",
+            "duration_s": 60,
+            "route": {"segments": [{"length_m": 100}]},
+            "speed_profile": [{"t_s": 0, "speed_mps": 0}],
+            "sensors": {"imu": imu},
+        }
+    )
 
 
 def _rows(motion, duration_s, sc=None, log=None):
@@ -33,8 +36,9 @@ def _rows(motion, duration_s, sc=None, log=None):
 @pytest.mark.slow
 def test_geodetic_integration_matches_an_ode_solver():
     """North-east climb at 20 m/s for 60 s against solve_ivp on the curvilinear equations."""
-    motion = ft.VehicleMotion(yaw=ft.Profile(-0.7), pitch=ft.Profile(0.05),
-                              forward=ft.Profile(20.0, 0.1))
+    motion = ft.VehicleMotion(
+        yaw=ft.Profile(-0.7), pitch=ft.Profile(0.05), forward=ft.Profile(20.0, 0.1)
+    )
     rows = _rows(motion, 60.0)
     sc = _scenario()
     o = sc.origin
@@ -42,8 +46,13 @@ def test_geodetic_integration_matches_an_ode_solver():
     def rhs(t, y):
         return earth.geodetic_rates(y[0], y[2], motion.state(t).v_w)
 
-    sol = solve_ivp(rhs, (0, 60), [math.radians(o.lat_deg), math.radians(o.lon_deg), o.h_m],
-                    rtol=1e-12, atol=1e-14)
+    sol = solve_ivp(
+        rhs,
+        (0, 60),
+        [math.radians(o.lat_deg), math.radians(o.lon_deg), o.h_m],
+        rtol=1e-12,
+        atol=1e-14,
+    )
     lat, lon, h = sol.y[:, -1]
     r = rows[-1]
     RM, RN = earth.radii(lat)
@@ -60,13 +69,19 @@ def test_imu_point_is_offset_by_the_lever_arm_and_moves_with_omega_cross_r():
     for r in (rows[0], rows[-1]):
         d_n = r.C_m_n @ r_m
         RM, RN = earth.radii(r.lat)
-        got = np.array([(r.imu_lon - r.lon) * (RN + r.h) * math.cos(r.lat),
-                        (r.imu_lat - r.lat) * (RM + r.h), r.imu_h - r.h])
+        got = np.array(
+            [
+                (r.imu_lon - r.lon) * (RN + r.h) * math.cos(r.lat),
+                (r.imu_lat - r.lat) * (RM + r.h),
+                r.imu_h - r.h,
+            ]
+        )
         # each point is integrated on its own (velocity linear between steps), so the
         # rigid offset holds to the trapezoid's O(dt^2 |a|) ~ 1e-6 m; 0.1 mm is ample
         np.testing.assert_allclose(got, d_n, atol=1e-4)
-        np.testing.assert_allclose(r.imu_v_n, r.v_n + r.C_m_n @ np.cross(r.omega_wm_m, r_m),
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            r.imu_v_n, r.v_n + r.C_m_n @ np.cross(r.omega_wm_m, r_m), atol=1e-12
+        )
 
 
 def test_installation_convention_nhc_components_in_b():
@@ -88,8 +103,12 @@ def test_installation_convention_nhc_components_in_b():
     [
         (ft.circle(speed_mps=10.0, yaw_rate_deg_s=10.0), 0.0),  # rolling: no side slip
         (ft.lateral_drift(speed_mps=2.0, yaw_deg=50.0), -90.0),  # sliding to the right
-        (ft.VehicleMotion(yaw=ft.Profile(1.0), forward=ft.Profile(10.0),
-                          lateral=ft.Profile(-1.0)), math.degrees(math.atan(0.1))),  # left
+        (
+            ft.VehicleMotion(
+                yaw=ft.Profile(1.0), forward=ft.Profile(10.0), lateral=ft.Profile(-1.0)
+            ),
+            math.degrees(math.atan(0.1)),
+        ),  # left
         (ft.VehicleMotion(forward=ft.Profile(-5.0)), -180.0),  # reversing
     ],
 )

@@ -36,8 +36,9 @@ class Rig:
     ground truth of forces is the sum of wheel_forces plus gravity (semi-implicit Euler,
     the same order of operations as the physics engine)."""
 
-    def __init__(self, slope: float = 0.0, mu: float = 0.9, v0: float = 0.0,
-                 params: VehicleParams = P) -> None:
+    def __init__(
+        self, slope: float = 0.0, mu: float = 0.9, v0: float = 0.0, params: VehicleParams = P
+    ) -> None:
         c, s = math.cos(slope), math.sin(slope)
         self.R_slope = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
         self.n = self.R_slope[:, 2].copy()
@@ -67,13 +68,17 @@ class Rig:
         hp_w = self.p + p.hardpoints_m @ C.T
         dist = (hp_w @ self.n) / (self.n @ z)
         point = hp_w - dist[:, None] * z
-        contact = Contact(hit=np.ones(4, bool), distance=dist, point_w=point,
-                          normal_w=np.tile(self.n, (4, 1)), mu=self.mu)
+        contact = Contact(
+            hit=np.ones(4, bool),
+            distance=dist,
+            point_w=point,
+            normal_w=np.tile(self.n, (4, 1)),
+            mu=self.mu,
+        )
         com = self.p + C @ p.com_m
         omega_w = self.r * self.n
         v_hp = self.v + np.cross(omega_w, hp_w - com)
-        force, self.wheels, ws = wheel_forces(p, C, v_hp, contact, self.wheels, cmd, dt,
-                                              omega_w)
+        force, self.wheels, ws = wheel_forces(p, C, v_hp, contact, self.wheels, cmd, dt, omega_w)
         f = force.sum(axis=0) + np.array([0.0, 0.0, -G * p.mass])
         moment = float(np.cross(point - com, force).sum(axis=0) @ self.n)
         self.accel = f / p.mass
@@ -100,8 +105,9 @@ def test_tyre_zero_slip_gives_zero_force():
     assert fx == 0.0 and fy == 0.0
 
 
-@pytest.mark.parametrize("kappa,ta", [(0.03, 0.0), (0.3, 0.0), (0.0, 0.05), (0.0, 0.4),
-                                      (0.05, 0.07)])
+@pytest.mark.parametrize(
+    "kappa,ta", [(0.03, 0.0), (0.3, 0.0), (0.0, 0.05), (0.0, 0.4), (0.05, 0.07)]
+)
 def test_tyre_odd_symmetry(kappa, ta):
     fx, fy = tyre_forces(P, 4000.0, 0.9, kappa, ta)
     gx, gy = tyre_forces(P, 4000.0, 0.9, -kappa, -ta)
@@ -142,8 +148,10 @@ def test_tyre_load_sensitivity_and_cornering_stiffness():
     c_big = -tyre_forces(P, 8000.0, 0.9, 0.0, d)[1] / d
     assert c_small < c_alpha < c_big < c_small * 4.0  # grows with load, less than linearly
     # Load sensitivity: the friction coefficient falls with load.
-    peak = [max(tyre_forces(P, fz, 0.9, k, 0.0)[0] for k in np.linspace(0, 0.4, 801)) / fz
-            for fz in (2000.0, 4000.0, 8000.0)]
+    peak = [
+        max(tyre_forces(P, fz, 0.9, k, 0.0)[0] for k in np.linspace(0, 0.4, 801)) / fz
+        for fz in (2000.0, 4000.0, 8000.0)
+    ]
     assert peak[0] > peak[1] > peak[2]
     # Stiffness does not depend on mu (B = C_slip / (C D)).
     c_ice = -tyre_forces(P, fz_front, 0.1, 0.0, d)[1] / d
@@ -208,20 +216,23 @@ def test_static_equilibrium_at_ride_height():
 
 
 def test_airborne_wheel_spins_freely_and_brake_locks_it():
-    contact = Contact(hit=np.zeros(4, bool), distance=np.full(4, np.inf),
-                      point_w=np.zeros((4, 3)), normal_w=np.tile([0.0, 0.0, 1.0], (4, 1)),
-                      mu=np.full(4, 0.9))
+    contact = Contact(
+        hit=np.zeros(4, bool),
+        distance=np.full(4, np.inf),
+        point_w=np.zeros((4, 3)),
+        normal_w=np.tile([0.0, 0.0, 1.0], (4, 1)),
+        mu=np.full(4, 0.9),
+    )
     wd = WheelDynamics(np.array([10.0, 10.0, 0.0, 0.0]), np.zeros(4), np.zeros(4))
-    force, wd2, ws = wheel_forces(P, np.eye(3), np.zeros((4, 3)), contact, wd,
-                                  Commands(throttle=1.0), DT)
+    force, wd2, ws = wheel_forces(
+        P, np.eye(3), np.zeros((4, 3)), contact, wd, Commands(throttle=1.0), DT
+    )
     assert not force.any() and not ws.in_contact.any()
     expected = P.max_drive_torque * DT / P.wheel_inertia  # from rest: torque limit
     np.testing.assert_allclose(wd2.omega, [10.0, 10.0, expected, expected], rtol=1e-12)
-    _, wd3, _ = wheel_forces(P, np.eye(3), np.zeros((4, 3)), contact, wd,
-                             Commands(brake=1.0), DT)
+    _, wd3, _ = wheel_forces(P, np.eye(3), np.zeros((4, 3)), contact, wd, Commands(brake=1.0), DT)
     # 2000 N m on 1 kg m^2 stops 10 rad/s in 5 ms: two steps; never reverses.
-    _, wd4, _ = wheel_forces(P, np.eye(3), np.zeros((4, 3)), contact, wd3,
-                             Commands(brake=1.0), DT)
+    _, wd4, _ = wheel_forces(P, np.eye(3), np.zeros((4, 3)), contact, wd3, Commands(brake=1.0), DT)
     assert 0.0 < wd3.omega[0] < 10.0
     assert wd4.omega[0] == 0.0 and wd4.omega[2] == 0.0
 
@@ -233,9 +244,13 @@ def test_wheel_spin_is_stable_and_settles_on_the_tyre_curve(speed):
     state that the static tyre curve predicts."""
     p = P
     h = p.hardpoint_height + p.wheel_radius
-    contact = Contact(hit=np.ones(4, bool), distance=np.full(4, h),
-                      point_w=np.zeros((4, 3)), normal_w=np.tile([0.0, 0.0, 1.0], (4, 1)),
-                      mu=np.full(4, 0.9))
+    contact = Contact(
+        hit=np.ones(4, bool),
+        distance=np.full(4, h),
+        point_w=np.zeros((4, 3)),
+        normal_w=np.tile([0.0, 0.0, 1.0], (4, 1)),
+        mu=np.full(4, 0.9),
+    )
     v_hp = np.tile([0.0, speed, 0.0], (4, 1))
     wd = initial_wheel_dynamics(p, speed)
     cmd = Commands(throttle=0.25)  # 300 N m per rear wheel at low speed: about 0.12 g
@@ -253,8 +268,8 @@ def test_wheel_spin_is_stable_and_settles_on_the_tyre_curve(speed):
     assert not np.any(flips[:-1] & flips[1:])
     dev = np.abs(om - om[-1])
     n = round(0.25 / DT)
-    assert dev[n:2 * n].max() < 0.2 * dev[:n].max() + 1e-9
-    assert dev[4 * n:].max() < 1e-6 * om[-1]
+    assert dev[n : 2 * n].max() < 0.2 * dev[:n].max() + 1e-9
+    assert dev[4 * n :].max() < 1e-6 * om[-1]
     kappa = (om[-1] * p.wheel_radius - speed) / speed
     assert 0.002 < kappa < 0.05
     if speed >= p.v_low:  # below, the low-speed damper carries part of the force
@@ -336,7 +351,7 @@ def test_start_from_rest_to_40mps_is_smooth():
     assert np.all(np.diff(speed) > 0.0)
     # No step-to-step ringing of the stiff wheel: after the launch the slip changes by
     # less than 0.5 % per step (it varies only with speed and power).
-    assert np.max(np.abs(np.diff(sr[round(0.5 / DT):]))) < 0.005
+    assert np.max(np.abs(np.diff(sr[round(0.5 / DT) :]))) < 0.005
 
 
 @pytest.mark.slow
@@ -392,15 +407,30 @@ def test_compiled_wheel_step_equals_its_python_source():
         C = C * np.sign(np.linalg.det(C))
         normal = np.tile([0.0, 0.0, 1.0], (4, 1)) + rng.normal(0, 0.05, (4, 3))
         normal /= np.linalg.norm(normal, axis=1, keepdims=True)
-        args = (P.wheel_table, P.car_table, C, rng.normal(0, 10, (4, 3)),
-                rng.random(4) < 0.8, rng.uniform(0.4, 0.7, 4), normal, rng.uniform(0.1, 1, 4),
-                rng.normal(0, 50, 4), rng.normal(0, 0.1, 4), rng.normal(0, 0.1, 4),
-                float(rng.random()), float(rng.random() * (rng.random() < 0.3)),
-                float(rng.normal(0, 0.2)), DT, True, *rng.normal(0, 0.5, 3).tolist())
+        args = (
+            P.wheel_table,
+            P.car_table,
+            C,
+            rng.normal(0, 10, (4, 3)),
+            rng.random(4) < 0.8,
+            rng.uniform(0.4, 0.7, 4),
+            normal,
+            rng.uniform(0.1, 1, 4),
+            rng.normal(0, 50, 4),
+            rng.normal(0, 0.1, 4),
+            rng.normal(0, 0.1, 4),
+            float(rng.random()),
+            float(rng.random() * (rng.random() < 0.3)),
+            float(rng.normal(0, 0.2)),
+            DT,
+            True,
+            *rng.normal(0, 0.5, 3).tolist(),
+        )
         a, b = np.empty((), WHEEL_OUT_DTYPE), np.empty((), WHEEL_OUT_DTYPE)
         wheel_step(*args, a[()])
         py(*args, b[()])
         # The same operations in the same order; libm and numba may round differently
         # in the last bit (transcendentals), amplified by at most the slip stiffness.
-        np.testing.assert_allclose(a.reshape(1).view(np.float64), b.reshape(1).view(np.float64),
-                                   rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(
+            a.reshape(1).view(np.float64), b.reshape(1).view(np.float64), rtol=1e-12, atol=1e-9
+        )

@@ -8,9 +8,7 @@ import pytest
 
 from align.rotations import C_b_n_from_euler, quat_from_rotation_matrix
 from vehiclesim.physics.route import RoutePath
-from vehiclesim.scenario import load_scenario, with_overrides
 from vehiclesim.physics.terrain import Terrain
-from vehiclesim.truth.types import WHEEL_NAMES
 from vehiclesim.physics.vehicle import VehicleParams
 from vehiclesim.physics.world import (
     CAR_URDF,
@@ -20,14 +18,17 @@ from vehiclesim.physics.world import (
     quat_wxyz_from_xyzw,
     quat_xyzw_from_wxyz,
 )
+from vehiclesim.scenario import load_scenario, with_overrides
+from vehiclesim.truth.types import WHEEL_NAMES
 
 
 @pytest.fixture(scope="module")
 def world():
     sc = with_overrides(load_scenario("smoke"), **{"terrain.hills_amplitude_m": 2.0})
     path = RoutePath.from_scenario(sc.route, sc.origin.heading_deg)
-    w = World(sc, Terrain.from_scenario(sc.terrain, path, np.random.default_rng(0)),
-              VehicleParams())
+    w = World(
+        sc, Terrain.from_scenario(sc.terrain, path, np.random.default_rng(0)), VehicleParams()
+    )
     yield w
     w.close()
 
@@ -35,8 +36,7 @@ def world():
 def test_urdf_named_links_masses_and_inertia(world):
     c = pb.connect(pb.DIRECT)
     try:
-        car = pb.loadURDF(str(CAR_URDF), flags=pb.URDF_USE_INERTIA_FROM_FILE,
-                          physicsClientId=c)
+        car = pb.loadURDF(str(CAR_URDF), flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
         joints = {}
         for j in range(pb.getNumJoints(car, physicsClientId=c)):
             ji = pb.getJointInfo(car, j, physicsClientId=c)
@@ -63,8 +63,7 @@ def test_urdf_named_links_masses_and_inertia(world):
     finally:
         pb.disconnect(c)
     # The simulated chassis: one rigid body with the URDF's mass and inertia, no damping.
-    mass, friction, inertia, com = pb.getDynamicsInfo(world.car, -1,
-                                                      physicsClientId=world.cid)[:4]
+    mass, friction, inertia, com = pb.getDynamicsInfo(world.car, -1, physicsClientId=world.cid)[:4]
     assert mass == pytest.approx(p.mass)
     np.testing.assert_allclose(inertia, p.inertia_m)
     np.testing.assert_allclose(com, p.com_m, atol=1e-9)
@@ -94,11 +93,11 @@ def test_quaternion_and_com_conversions():
     np.testing.assert_allclose(quat_wxyz_from_xyzw(q_xyzw), q_wxyz)
     np.testing.assert_allclose(C_from_quat_xyzw(q_xyzw), C, atol=1e-12)
     np.testing.assert_allclose(
-        np.array(pb.getMatrixFromQuaternion(q_xyzw)).reshape(3, 3), C, atol=1e-7)
+        np.array(pb.getMatrixFromQuaternion(q_xyzw)).reshape(3, 3), C, atol=1e-7
+    )
     com_m = np.array([0.0, 1.2, 0.24])
     omega = np.array([0.1, -0.3, 0.5])
-    p, v = m_origin_from_com(np.array([1.0, 2.0, 3.0]), np.array([4.0, 0.0, 0.0]), omega, C,
-                             com_m)
+    p, v = m_origin_from_com(np.array([1.0, 2.0, 3.0]), np.array([4.0, 0.0, 0.0]), omega, C, com_m)
     np.testing.assert_allclose(p + C @ com_m, [1.0, 2.0, 3.0])
     np.testing.assert_allclose(v, [4.0, 0.0, 0.0] + np.cross(omega, p - [1.0, 2.0, 3.0]))
 

@@ -170,8 +170,12 @@ def format_results(summary: Mapping[str, Any], misfit_warn_s: float = 5.0) -> st
         tail.append("log defects survived: " + "; ".join(defects))
     health = summary.get("health") or {}
     ratios = health.get("test_ratio") or {}
-    labels = {"attitude": "attitude difference", "velocity": "velocity difference",
-              "nhc": "constraint", "baro": "baro"}
+    labels = {
+        "attitude": "attitude difference",
+        "velocity": "velocity difference",
+        "nhc": "constraint",
+        "baro": "baro",
+    }
     misfits = [
         f"{labels.get(name, name)} test ratio above 1 for {r['longest_over_1_s']:.1f} s from "
         f"t = {r['longest_over_1_from_s']:.1f} s: the model does not fit the data there"
@@ -194,7 +198,8 @@ def format_results(summary: Mapping[str, Any], misfit_warn_s: float = 5.0) -> st
             + f" (none above 1 for over {misfit_warn_s:g} s); vibration mean: HF angle "
             f"{mean('hf_delta_angle_rad', 1e6)} urad, HF velocity "
             f"{mean('hf_delta_velocity_mps', 1e3)} mm/s, coning "
-            f"{mean('coning_rad2', 1e12)} urad^2")
+            f"{mean('coning_rad2', 1e12)} urad^2"
+        )
     return "\n".join(head + [""] + lines + [""] + tail)
 
 
@@ -207,8 +212,9 @@ def log_defects(issues: Sequence[str]) -> list[str]:
         kind = rest.partition(":")[0]
         per_file = counts.setdefault(where.split(":")[0], {})
         per_file[kind] = per_file.get(kind, 0) + 1
-    return [f"{f}: " + ", ".join(f"{k} {n}" for k, n in kinds.items())
-            for f, kinds in counts.items()]
+    return [
+        f"{f}: " + ", ".join(f"{k} {n}" for k, n in kinds.items()) for f, kinds in counts.items()
+    ]
 
 
 # --- argument parsing ---------------------------------------------------------------
@@ -441,8 +447,14 @@ def _bad_input_errors() -> tuple[type[Exception], ...]:
     from vehiclesim.output.folder import OutputFolderError
     from vehiclesim.pipeline.session import CoarseAlignmentError
 
-    return (ScenarioError, UsageError, LogFormatError, OutputFolderError, CoarseAlignmentError,
-            ImuGapError)
+    return (
+        ScenarioError,
+        UsageError,
+        LogFormatError,
+        OutputFolderError,
+        CoarseAlignmentError,
+        ImuGapError,
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -477,8 +489,10 @@ def _run_command(args: argparse.Namespace, t0: float) -> int:
         return 1
     except KeyboardInterrupt as err:
         how = "terminated" if isinstance(err, Terminated) else "interrupted"
-        print(f"\nvehiclesim {args.command}: {how} after {time.monotonic() - t0:.1f} s",
-              file=sys.stderr)
+        print(
+            f"\nvehiclesim {args.command}: {how} after {time.monotonic() - t0:.1f} s",
+            file=sys.stderr,
+        )
         return 143 if isinstance(err, Terminated) else 130
 
 

@@ -236,9 +236,15 @@ class Faults(_Model):
     @property
     def any(self) -> bool:
         r = self.radar_outliers
-        return bool(self.radar_dropouts or r.times_s or r.rate_per_s > 0.0
-                    or self.imu_spikes.times_s or self.imu_saturation or self.imu_gaps
-                    or self.baro_gaps)
+        return bool(
+            self.radar_dropouts
+            or r.times_s
+            or r.rate_per_s > 0.0
+            or self.imu_spikes.times_s
+            or self.imu_saturation
+            or self.imu_gaps
+            or self.baro_gaps
+        )
 
 
 class Alignment(_Model):
@@ -284,13 +290,15 @@ class Scenario(_Model):
         if a.coarse == "static":
             if a.coarse_duration_s >= self.duration_s:
                 raise ValueError("alignment.coarse_duration_s must be shorter than duration_s")
-            moving = [p for p in self.speed_profile if p.t_s <= a.coarse_duration_s
-                      and p.speed_mps > 0.0]
+            moving = [
+                p for p in self.speed_profile if p.t_s <= a.coarse_duration_s and p.speed_mps > 0.0
+            ]
             nxt = [p for p in self.speed_profile if p.t_s > a.coarse_duration_s]
             if moving or not nxt or (self.speed_profile[0].t_s > 0.0):
                 raise ValueError(
                     "alignment.coarse = 'static' needs the car at rest: speed_profile must "
-                    f"be 0 m/s from t = 0 to coarse_duration_s = {a.coarse_duration_s} s")
+                    f"be 0 m/s from t = 0 to coarse_duration_s = {a.coarse_duration_s} s"
+                )
         rate = self.physics.rate_hz
         for name in ("imu", "radar", "odometer", "baro"):
             r = getattr(self.sensors, name).rate_hz
@@ -347,8 +355,10 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError as err:
-        raise ScenarioError(f"invalid scenario {path}: not a text file (byte {err.start} is "
-                            "not UTF-8); expected TOML") from None
+        raise ScenarioError(
+            f"invalid scenario {path}: not a text file (byte {err.start} is "
+            "not UTF-8); expected TOML"
+        ) from None
     except OSError as err:
         raise ScenarioError(f"invalid scenario {path}: cannot read it ({err.strerror})") from None
     except tomllib.TOMLDecodeError as err:

@@ -51,8 +51,7 @@ def physics_truth(scenario: Scenario, root: Path, seed: int | None = None) -> Pa
     stamp = out / "scenario.json"
     if npz.exists() and stamp.exists() and stamp.read_text() == fingerprint:
         return npz
-    run_scenario(scenario, seed=scenario.seed if seed is None else seed, out_dir=out,
-                 record=False)
+    run_scenario(scenario, seed=scenario.seed if seed is None else seed, out_dir=out, record=False)
     stamp.write_text(fingerprint)
     return npz
 
@@ -90,8 +89,13 @@ def run_campaign(
     root = Path(root)
     sc_json = scenario.model_dump_json()
     drive_seeds: list[int | None] = [None] if shared_drive else [int(s) for s in seeds]
-    truths = dict(zip(drive_seeds, _map(_drive, [(sc_json, str(root), s) for s in drive_seeds],
-                                        workers), strict=True))
+    truths = dict(
+        zip(
+            drive_seeds,
+            _map(_drive, [(sc_json, str(root), s) for s in drive_seeds], workers),
+            strict=True,
+        )
+    )
     jobs = []
     for v in variants:
         for seed in seeds:
@@ -134,13 +138,18 @@ def read_trial(folder: Path) -> TrialSeries:
         return np.stack([col[n] for n in names], axis=1)
 
     pe, pn, pu, pen, peu, pnu = (col[c] for c in ("p_ee", "p_nn", "p_uu", "p_en", "p_eu", "p_nu"))
-    P = np.stack([np.stack([pe, pen, peu], 1), np.stack([pen, pn, pnu], 1),
-                  np.stack([peu, pnu, pu], 1)], 1)
+    P = np.stack(
+        [np.stack([pe, pen, peu], 1), np.stack([pen, pn, pnu], 1), np.stack([peu, pnu, pu], 1)], 1
+    )
     return TrialSeries(
-        col["t"], stack("err_e", "err_n", "err_u"), stack("sigma_e", "sigma_n", "sigma_u"), P,
+        col["t"],
+        stack("err_e", "err_n", "err_u"),
+        stack("sigma_e", "sigma_n", "sigma_u"),
+        P,
         stack("alpha_x", "alpha_y", "alpha_z"),
         stack("alpha_sigma_x", "alpha_sigma_y", "alpha_sigma_z"),
-        stack("alpha_true_x", "alpha_true_y", "alpha_true_z"), col["rejected_total"],
+        stack("alpha_true_x", "alpha_true_y", "alpha_true_z"),
+        col["rejected_total"],
     )
 
 
@@ -162,8 +171,9 @@ def time_within(t: np.ndarray, err: np.ndarray, limit: float) -> float:
     return float(t[i]) if i < len(t) else math.nan
 
 
-def campaign_statistics(trials: Sequence[TrialSeries], steady_window_s: float = 100.0
-                        ) -> dict[str, Any]:
+def campaign_statistics(
+    trials: Sequence[TrialSeries], steady_window_s: float = 100.0
+) -> dict[str, Any]:
     """Numbers over seeds at the end of the run (arcmin): RMS and max of the error, mean
     filter sigma, steady-state std (over the last ``steady_window_s``, averaged over
     seeds), installation angles, attitude NEES against its chi-square band, time to come
@@ -181,12 +191,15 @@ def campaign_statistics(trials: Sequence[TrialSeries], steady_window_s: float = 
     al_err = np.array([tr.alpha[-1] - tr.alpha_true[-1] for tr in trials])
     al_sig = np.array([tr.alpha_sigma[-1] for tr in trials])
     limits = (1.0, 1.0, 5.0)
-    t_conv = np.array([[time_within(tr.t, tr.err[:, i], limits[i]) for i in range(3)]
-                       for tr in trials])
+    t_conv = np.array(
+        [[time_within(tr.t, tr.err[:, i], limits[i]) for i in range(3)] for tr in trials]
+    )
     # NEES over time, averaged over seeds, on a common time grid (rows align by index)
     m = min(len(tr.t) for tr in trials)
-    nees_t = np.mean([[tr.err[k] @ np.linalg.solve(tr.P[k], tr.err[k]) for k in range(m)]
-                      for tr in trials], axis=0)
+    nees_t = np.mean(
+        [[tr.err[k] @ np.linalg.solve(tr.P[k], tr.err[k]) for k in range(m)] for tr in trials],
+        axis=0,
+    )
     inside = float(np.mean((nees_t >= band[0]) & (nees_t <= band[1])))
     enu = ("east", "north", "up")
     xyz = ("x", "y", "z")
@@ -205,8 +218,9 @@ def campaign_statistics(trials: Sequence[TrialSeries], steady_window_s: float = 
         "steady_state_std_arcmin": d(np.mean(steady, axis=0)),
         "installation_error_rms_arcmin": d(np.sqrt(np.mean(al_err**2, axis=0)), xyz),
         "installation_sigma_mean_arcmin": d(np.mean(al_sig, axis=0), xyz),
-        "installation_within_3sigma_fraction": d(np.mean(np.abs(al_err) <= 3 * al_sig, axis=0),
-                                                 xyz),
+        "installation_within_3sigma_fraction": d(
+            np.mean(np.abs(al_err) <= 3 * al_sig, axis=0), xyz
+        ),
         "nees_end_mean": float(np.mean(nees)),
         "nees_band_95": list(band),
         "nees_time_inside_band_fraction": inside,
@@ -223,8 +237,9 @@ def load_variant(root: Path, scenario_name: str, variant: str) -> list[TrialSeri
     return [read_trial(f) for f in folders if (f / "summary.json").exists()]
 
 
-def summarize(root: str | Path, scenario_names: Sequence[str], variants: Sequence[str]
-              ) -> dict[str, Mapping[str, Any]]:
+def summarize(
+    root: str | Path, scenario_names: Sequence[str], variants: Sequence[str]
+) -> dict[str, Mapping[str, Any]]:
     root = Path(root)
     out: dict[str, dict[str, Any]] = {}
     for name in scenario_names:

@@ -42,9 +42,9 @@ class ConsistencyResult:
     def __str__(self) -> str:
         return (
             f"{self.duration_s:.0f} s, {self.distance_km:.2f} km: SINS max attitude "
-            f"{self.sins_attitude_arcsec:.3f}\", velocity {self.sins_velocity_mps:.4f} m/s, "
+            f'{self.sins_attitude_arcsec:.3f}", velocity {self.sins_velocity_mps:.4f} m/s, '
             f"position {self.sins_position_m:.3f} m; DR max attitude "
-            f"{self.dr_attitude_arcsec:.3f}\", end position {self.dr_position_m:.2f} m "
+            f'{self.dr_attitude_arcsec:.3f}", end position {self.dr_position_m:.2f} m '
             f"({self.dr_position_m_per_km:.3f} m/km)"
         )
 
@@ -74,11 +74,15 @@ def navigation_consistency(scenario: Scenario, rows: Iterable[TruthRow]) -> Cons
     dr_pos = 0.0
     for row in rows:
         if sins is None:
-            sins = Strapdown(NavState(row.t, row.C_b_n.copy(), row.imu_v_n.copy(),
-                                      row.imu_lat, row.imu_lon, row.imu_h))
+            sins = Strapdown(
+                NavState(
+                    row.t, row.C_b_n.copy(), row.imu_v_n.copy(), row.imu_lat, row.imu_lon, row.imu_h
+                )
+            )
             dr = DeadReckoning(
                 DRState(row.t, row.C_b_n.copy(), row.imu_lat, row.imu_lon, row.imu_h),
-                suite.true_errors.C_b_m.T, np.array(radar_cfg.lever_arm_m),
+                suite.true_errors.C_b_m.T,
+                np.array(radar_cfg.lever_arm_m),
                 np.array(imu_cfg.lever_arm_m),
             )
         if prev is not None:
@@ -92,8 +96,10 @@ def navigation_consistency(scenario: Scenario, rows: Iterable[TruthRow]) -> Cons
                 d = dr.step(msg, speed)
                 worst["sa"] = max(worst["sa"], _angle(row.C_b_n, nav.C_b_n))
                 worst["sv"] = max(worst["sv"], float(np.linalg.norm(nav.v_n - row.imu_v_n)))
-                pos = math.hypot(_horizontal_m(nav.lat, nav.lon, row.imu_lat, row.imu_lon,
-                                               row.imu_h), nav.h - row.imu_h)
+                pos = math.hypot(
+                    _horizontal_m(nav.lat, nav.lon, row.imu_lat, row.imu_lon, row.imu_h),
+                    nav.h - row.imu_h,
+                )
                 worst["sp"] = max(worst["sp"], pos)
                 worst["da"] = max(worst["da"], _angle(row.C_b_n, d.C_b_n))
                 dr_pos = _horizontal_m(d.lat, d.lon, row.imu_lat, row.imu_lon, row.imu_h)

@@ -50,9 +50,13 @@ class InformationLimit:
     def at(self, t: float) -> dict[str, np.ndarray]:
         """The sigmas at the last update at or before ``t`` (s)."""
         i = max(0, int(np.searchsorted(self.t, t + 1e-9)) - 1)
-        return {"phi": self.phi_sigma[i], "alpha": self.alpha_sigma[i],
-                "eps": self.eps_sigma[i], "nabla": self.nabla_sigma[i],
-                "dk": np.array([self.dk_sigma[i]])}
+        return {
+            "phi": self.phi_sigma[i],
+            "alpha": self.alpha_sigma[i],
+            "eps": self.eps_sigma[i],
+            "nabla": self.nabla_sigma[i],
+            "dk": np.array([self.dk_sigma[i]]),
+        }
 
 
 class _SigmaCollector:
@@ -64,8 +68,7 @@ class _SigmaCollector:
 
     def on_estimate(self, estimate: Estimate) -> None:
         f = estimate.filter
-        self.rows.append((f.t, f.phi_sigma, f.alpha_sigma, f.eps_sigma, f.nabla_sigma,
-                          f.dK_sigma))
+        self.rows.append((f.t, f.phi_sigma, f.alpha_sigma, f.eps_sigma, f.nabla_sigma, f.dK_sigma))
 
     def close(self, result: RunResult | None) -> None:
         pass
@@ -73,20 +76,27 @@ class _SigmaCollector:
 
 def information_limit(scenario: Scenario, truth_npz: str | Path) -> InformationLimit:
     """The limit on the drive saved in ``truth_npz`` (a run's ``truth_physics.npz``)."""
-    ideal = with_overrides(scenario, **{"sensors.ideal": True,
-                                        "sensors.imu.installation_arcmin": [0.0, 0.0, 0.0]})
+    ideal = with_overrides(
+        scenario, **{"sensors.ideal": True, "sensors.imu.installation_arcmin": [0.0, 0.0, 0.0]}
+    )
     o = ideal.origin
     origin = (math.radians(o.lat_deg), math.radians(o.lon_deg), o.h_m)
     steps = SavedTruthSource(truth_npz, origin).steps()
     first = next(steps)
     row = first.row
-    start = KnownStart(NavState(row.t, row.C_b_n, row.imu_v_n, row.imu_lat, row.imu_lon,
-                                row.imu_h))
+    start = KnownStart(NavState(row.t, row.C_b_n, row.imu_v_n, row.imu_lat, row.imu_lon, row.imu_h))
     suite = SensorSuite(ideal, np.random.SeedSequence(0))
     frames = sensed_frames(itertools.chain([first], steps), suite, origin)
     collector = _SigmaCollector()
-    drive(frames, start, aligner_config(scenario), ideal.sensors.imu.rate_hz, [collector],
-          ideal.duration_s)
+    drive(
+        frames,
+        start,
+        aligner_config(scenario),
+        ideal.sensors.imu.rate_hz,
+        [collector],
+        ideal.duration_s,
+    )
     t, phi, alpha, eps, nabla, dk = zip(*collector.rows, strict=True)
-    return InformationLimit(np.array(t), np.array(phi), np.array(alpha), np.array(eps),
-                            np.array(nabla), np.array(dk))
+    return InformationLimit(
+        np.array(t), np.array(phi), np.array(alpha), np.array(eps), np.array(nabla), np.array(dk)
+    )

@@ -35,7 +35,8 @@ def prepare_run_folder(out: str | Path, inputs: Sequence[str | Path] = ()) -> Pa
         if not _holds_a_run(out):
             raise OutputFolderError(
                 f"{out}: not empty and not a previous run of this tool (no {MARKER}); "
-                "give a new or empty folder")
+                "give a new or empty folder"
+            )
         shutil.rmtree(out)
     try:
         out.mkdir(parents=True, exist_ok=True)

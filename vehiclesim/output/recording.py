@@ -105,7 +105,9 @@ def _series_table() -> dict[str, tuple[str, tuple[int, int, int], float]]:
     s[f"{SPEED}/odometer"] = ("odometer [m/s]", (230, 120, 20), 1.0)
     s[f"{HEIGHT}/truth"] = ("true height [m]", (40, 40, 40), 1.5)
     s[f"{HEIGHT}/baro"] = ("baro [m]", (150, 60, 200), 1.0)
-    for w, rgb in zip(WHEELS, ((220, 50, 47), (230, 150, 20), (38, 110, 210), (60, 160, 60))):
+    for w, rgb in zip(
+        WHEELS, ((220, 50, 47), (230, 150, 20), (38, 110, 210), (60, 160, 60)), strict=False
+    ):
         s[f"{WHEEL_SLIP}/{w}"] = (f"{w} slip ratio [-]", rgb, 1.0)
     s[f"{SIDE_SLIP}/angle"] = ("side-slip angle [deg]", (150, 60, 200), 1.5)
     s[f"{REJECTED}/total"] = ("rejected updates (total)", (220, 50, 47), 1.5)
@@ -116,18 +118,31 @@ def _series_table() -> dict[str, tuple[str, tuple[int, int, int], float]]:
         s[ratio_series(name)] = (f"{_RATIO_LABEL[name]} test ratio [-]", rgb, 1.5)
     s[f"{TEST_RATIO}/limit_normal"] = ("0.5: normal below", _GREY, 1.0)
     s[f"{TEST_RATIO}/limit_reject"] = ("1.0: rejected above", (40, 40, 40), 1.0)
-    s[f"{VIBRATION_CONING}/metric"] = ("coning |dtheta_prev x dtheta| [urad^2]",
-                                       (150, 60, 200), 1.5)
-    s[f"{VIBRATION_HF_ANGLE}/metric"] = ("HF delta angle |dtheta - dtheta_prev| [urad]",
-                                         (38, 110, 210), 1.5)
-    s[f"{VIBRATION_HF_VELOCITY}/metric"] = ("HF delta velocity |dv - dv_prev| [mm/s]",
-                                            (230, 120, 20), 1.5)
+    s[f"{VIBRATION_CONING}/metric"] = (
+        "coning |dtheta_prev x dtheta| [urad^2]",
+        (150, 60, 200),
+        1.5,
+    )
+    s[f"{VIBRATION_HF_ANGLE}/metric"] = (
+        "HF delta angle |dtheta - dtheta_prev| [urad]",
+        (38, 110, 210),
+        1.5,
+    )
+    s[f"{VIBRATION_HF_VELOCITY}/metric"] = (
+        "HF delta velocity |dv - dv_prev| [mm/s]",
+        (230, 120, 20),
+        1.5,
+    )
     return s
 
 
 _RATIO_RGB = ((150, 60, 200), (38, 110, 210), (220, 50, 47), (60, 160, 60))
-_RATIO_LABEL = {"attitude": "attitude difference", "velocity": "velocity difference",
-                "nhc": "constraint", "baro": "baro"}
+_RATIO_LABEL = {
+    "attitude": "attitude difference",
+    "velocity": "velocity difference",
+    "nhc": "constraint",
+    "baro": "baro",
+}
 
 
 SERIES = _series_table()
@@ -446,16 +461,24 @@ class _TerrainTiles:
     """Terrain mesh tiles along the route, logged (static) as the car approaches them, so
     a short run of a long route draws only what it reaches and the cost is spread."""
 
-    def __init__(self, scenery: Any, length_m: float, tile_m: float = 160.0,
-                 resolution_m: float = 4.0, ahead_m: float = 300.0) -> None:
+    def __init__(
+        self,
+        scenery: Any,
+        length_m: float,
+        tile_m: float = 160.0,
+        resolution_m: float = 4.0,
+        ahead_m: float = 300.0,
+    ) -> None:
         self.scenery, self.tile_m, self.resolution_m = scenery, tile_m, resolution_m
         self.ahead_m = ahead_m
         self.s_centres = np.arange(0.0, length_m + tile_m, 0.8 * tile_m)
         self.next = 0
 
     def update(self, rec: Recorder, s_travelled: float) -> None:
-        while self.next < len(self.s_centres) and \
-                self.s_centres[self.next] - 0.5 * self.tile_m < s_travelled + self.ahead_m:
+        while (
+            self.next < len(self.s_centres)
+            and self.s_centres[self.next] - 0.5 * self.tile_m < s_travelled + self.ahead_m
+        ):
             c = np.asarray(self.scenery.route.point(float(self.s_centres[self.next])))
             vertices, faces, colors = self.scenery.terrain.mesh(c, self.tile_m, self.resolution_m)
             rec.log_static_terrain(vertices, faces, colors, tile=self.next)
@@ -504,10 +527,18 @@ class RecordingSink:
     estimates against truth and their 3-sigma bounds, events (see
     :class:`vehiclesim.pipeline.frames.Sink`)."""
 
-    def __init__(self, path: Path, name: str, origin: tuple[float, float, float],
-                 imu_rate_hz: float, physics_rate_hz: float | None, true_values: Any,
-                 scenery: Any = None, route_length_m: float = 0.0,
-                 notes: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self,
+        path: Path,
+        name: str,
+        origin: tuple[float, float, float],
+        imu_rate_hz: float,
+        physics_rate_hz: float | None,
+        true_values: Any,
+        scenery: Any = None,
+        route_length_m: float = 0.0,
+        notes: tuple[str, ...] = (),
+    ) -> None:
         self.rec = Recorder(path, "vehiclesim", recording_name=name)
         # a full-size car body over the m origin (rear axle centre), RFU
         self.rec.log_car_box(np.array([0.9, 2.25, 0.55]), np.array([0.0, 1.35, 0.45]))
@@ -544,8 +575,9 @@ class RecordingSink:
                 rate = np.degrees(np.asarray(msg.dtheta_b)) / self._imu_dt
                 force = np.asarray(msg.dv_b) / self._imu_dt
                 values = {f"{IMU_RATE}/{ax}": float(rate[i]) for i, ax in enumerate(AXES_XYZ)}
-                values.update({f"{IMU_FORCE}/{ax}": float(force[i])
-                               for i, ax in enumerate(AXES_XYZ)})
+                values.update(
+                    {f"{IMU_FORCE}/{ax}": float(force[i]) for i, ax in enumerate(AXES_XYZ)}
+                )
                 self.rec.log_scalars(msg.t, values)
         elif hasattr(msg, "speed"):
             self.rec.log_scalars(msg.t, {f"{SPEED}/{msg.source}": msg.speed})
@@ -558,8 +590,9 @@ class RecordingSink:
         if self._tiles is not None:
             self._tiles.update(self.rec, self._s_travelled)
         self.rec.log_pose(row.t, truth.car_w, quat_from_rotation_matrix(truth.C_m_w))
-        values = {f"{WHEEL_SLIP}/{w}": float(row.wheels.slip_ratio[i])
-                  for i, w in enumerate(WHEELS)}
+        values = {
+            f"{WHEEL_SLIP}/{w}": float(row.wheels.slip_ratio[i]) for i, w in enumerate(WHEELS)
+        }
         values[f"{SIDE_SLIP}/angle"] = row.side_slip_deg
         values[f"{SPEED}/truth"] = float(row.C_m_n[:, 1] @ row.v_n)
         self.rec.log_scalars(row.t, values)
@@ -567,14 +600,22 @@ class RecordingSink:
     def _log_physics_events(self, t: float, row: Any) -> None:
         """Take-off and landing; a slide's start and end."""
         if row.airborne != self._airborne:
-            self.rec.log_event(t, "jump: all wheels off the ground" if row.airborne
-                               else "landing", "WARN" if row.airborne else "INFO")
+            self.rec.log_event(
+                t,
+                "jump: all wheels off the ground" if row.airborne else "landing",
+                "WARN" if row.airborne else "INFO",
+            )
             self._airborne = row.airborne
-        slide = (abs(row.side_slip_deg) > SLIDE_SIDE_SLIP_DEG
-                 and float(np.hypot(*row.v_n[:2])) > SLIDE_MIN_SPEED_MPS)
+        slide = (
+            abs(row.side_slip_deg) > SLIDE_SIDE_SLIP_DEG
+            and float(np.hypot(*row.v_n[:2])) > SLIDE_MIN_SPEED_MPS
+        )
         if slide != self._sliding:
-            self.rec.log_event(t, f"side slip {row.side_slip_deg:+.1f} deg" if slide
-                               else "side slip over", "WARN" if slide else "INFO")
+            self.rec.log_event(
+                t,
+                f"side slip {row.side_slip_deg:+.1f} deg" if slide else "side slip over",
+                "WARN" if slide else "INFO",
+            )
             self._sliding = slide
 
     def on_estimate(self, estimate: Any) -> None:

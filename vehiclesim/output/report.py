@@ -112,7 +112,8 @@ def run_labels(runs: list[Run]) -> list[str]:
     labels = [", ".join(_describe(k, d.get(k)) for k in differing) for d in keyed]
     if not all(labels) or len(set(labels)) < len(labels):
         labels = [
-            f"{lab} ({r.folder.name})" if lab else r.folder.name for lab, r in zip(labels, runs)
+            f"{lab} ({r.folder.name})" if lab else r.folder.name
+            for lab, r in zip(labels, runs, strict=False)
         ]
     return labels
 
@@ -140,8 +141,8 @@ def _steady_limits(runs: list[Run], key: str) -> tuple[float, float] | None:
 
 def _misalignment_figure(runs: list[Run], path: Path, zoom: bool) -> Path:
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True, constrained_layout=True)
-    for ax, (key, name) in zip(axes, _ENU):
-        for r, color in zip(runs, _RUN_COLORS * 10):
+    for ax, (key, name) in zip(axes, _ENU, strict=False):
+        for r, color in zip(runs, _RUN_COLORS * 10, strict=False):
             t = r.col("t")
             s3 = 3.0 * r.col(f"sigma_{key}")
             if r.has(f"sigma_{key}"):
@@ -183,7 +184,7 @@ def _estimate_figure(
         len(rows), 1, figsize=(9, 2.6 * len(rows) + 1), sharex=True, constrained_layout=True
     )
     axes = np.atleast_1d(axes)
-    for ax, (col, ylabel) in zip(axes, rows):
+    for ax, (col, ylabel) in zip(axes, rows, strict=False):
         sig_col, true_col = _sigma_truth_names(col)
         truths = [r.col(true_col) for r in runs if r.has(true_col)]
         # One black truth line when all runs share it (the usual case: same scenario).
@@ -192,7 +193,7 @@ def _estimate_figure(
             for x in truths
         )
         late: list[np.ndarray] = []
-        for r, color in zip(runs, _RUN_COLORS * 10):
+        for r, color in zip(runs, _RUN_COLORS * 10, strict=False):
             t = r.col("t")
             half = t >= t[0] + 0.5 * (t[-1] - t[0])
             est = r.col(col)
@@ -238,7 +239,7 @@ def _rejected_figure(runs: list[Run], path: Path) -> Path | None:
     if not any(r.has("rejected_total") for r in runs):
         return None
     fig, ax = plt.subplots(figsize=(9, 3), constrained_layout=True)
-    for r, color in zip(runs, _RUN_COLORS * 10):
+    for r, color in zip(runs, _RUN_COLORS * 10, strict=False):
         ax.step(r.col("t"), r.col("rejected_total"), where="post", color=color, label=r.label)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("rejected updates (cumulative)")
@@ -263,7 +264,7 @@ def make_report(run_dirs: list[Path], out_dir: Path) -> list[Path]:
     if not run_dirs:
         raise ValueError("make_report needs at least one run folder")
     runs = [load_run(Path(d)) for d in run_dirs]
-    for r, lab in zip(runs, run_labels(runs)):
+    for r, lab in zip(runs, run_labels(runs), strict=False):
         r.label = lab
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -70,8 +70,9 @@ class AlignmentTableSink:
 
     def on_estimate(self, estimate: Estimate) -> None:
         dk_true = None if estimate.truth is None else estimate.truth.dk_true
-        self._table.write_row(alignment_row(estimate.filter, estimate.error, self._true,
-                                            dk_true, estimate.P_phi))
+        self._table.write_row(
+            alignment_row(estimate.filter, estimate.error, self._true, dk_true, estimate.P_phi)
+        )
 
     def close(self, result: RunResult | None) -> None:
         self._table.close()
@@ -81,8 +82,15 @@ class SummarySink:
     """``summary.json``, written atomically when the run ends well (never for a failed
     run). Keeps the error history for the steady-state and 3-sigma statistics."""
 
-    def __init__(self, out: Path, scenario: str, seed: int | None, config: AlignerConfig,
-                 true_values: TrueSensorValues | None, extra: Mapping[str, Any]) -> None:
+    def __init__(
+        self,
+        out: Path,
+        scenario: str,
+        seed: int | None,
+        config: AlignerConfig,
+        true_values: TrueSensorValues | None,
+        extra: Mapping[str, Any],
+    ) -> None:
         self.path = out / "summary.json"
         self._scenario, self._seed, self._config = scenario, seed, config
         self._true = true_values
@@ -120,16 +128,25 @@ class SummarySink:
             return {}
         n = len(self._health_t)
         ratios = {k: np.array(v + [float("nan")] * (n - len(v))) for k, v in self._ratios.items()}
-        return {"health": health_summary(np.array(self._health_t), ratios, h.updates,
-                                         h.over_half, h.over_one, np.array(self._vibration),
-                                         VIBRATION_TAU_S)}
+        return {
+            "health": health_summary(
+                np.array(self._health_t),
+                ratios,
+                h.updates,
+                h.over_half,
+                h.over_one,
+                np.array(self._vibration),
+                VIBRATION_TAU_S,
+            )
+        }
 
     def close(self, result: RunResult | None) -> None:
         if result is None:
             return
         est, c, tv = result.final, self._config, self._true
-        history = ((np.array(self._t), np.array(self._err), np.array(self._sigma))
-                   if self._t else None)
+        history = (
+            (np.array(self._t), np.array(self._err), np.array(self._sigma)) if self._t else None
+        )
         self.summary = build_summary(
             scenario=self._scenario,
             seed=self._seed,
@@ -153,13 +170,17 @@ class SummarySink:
             gyro_drift_radps=(est.eps, est.eps_sigma, None if tv is None else tv.eps),
             accel_bias_mps2=(est.nabla, est.nabla_sigma, None if tv is None else tv.nabla),
             error_history=history,
-            extra={"status": "failed" if result.failures else "ok",
-                   "failures": list(result.failures),
-                   "covariance_health": {
-                       "max_asymmetry": result.covariance_asymmetry,
-                       "min_correlation_eigenvalue": result.covariance_min_eigenvalue},
-                   "sensor_fault_kinds": dict(result.faults), **self._health_section(),
-                   **self._extra},
+            extra={
+                "status": "failed" if result.failures else "ok",
+                "failures": list(result.failures),
+                "covariance_health": {
+                    "max_asymmetry": result.covariance_asymmetry,
+                    "min_correlation_eigenvalue": result.covariance_min_eigenvalue,
+                },
+                "sensor_fault_kinds": dict(result.faults),
+                **self._health_section(),
+                **self._extra,
+            },
         )
         write_json_atomic(self.path, self.summary)
 

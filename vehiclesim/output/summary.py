@@ -8,6 +8,7 @@ truth when aligning a recorded log) is ``null``. Every number is checked to be f
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -76,14 +77,15 @@ class RunSummary(TypedDict, total=False):
     log_issues: list[str]
 
 
-
 def _vec(x: np.ndarray | None, keys: tuple[str, ...], scale: float) -> dict[str, float | None]:
     if x is None:
         return dict.fromkeys(keys)
     a = np.asarray(x, dtype=np.float64).reshape(-1)
     if a.size != len(keys):
         raise ValueError(f"expected {len(keys)} values for {keys}, got shape {np.shape(x)}")
-    return {k: (float(v * scale) if math.isfinite(v) else None) for k, v in zip(keys, a)}
+    return {
+        k: (float(v * scale) if math.isfinite(v) else None) for k, v in zip(keys, a, strict=False)
+    }
 
 
 _ENU = ("east", "north", "up")
@@ -131,8 +133,9 @@ def within_bound_fraction(err: np.ndarray, sigma: np.ndarray, k: float = 3.0) ->
         return np.where(n > 0, inside.sum(axis=0) / np.maximum(n, 1), np.nan)
 
 
-def longest_stretch_over(t: np.ndarray, ratio: np.ndarray, limit: float = 1.0
-                         ) -> tuple[float, float | None]:
+def longest_stretch_over(
+    t: np.ndarray, ratio: np.ndarray, limit: float = 1.0
+) -> tuple[float, float | None]:
     """(duration s, start time s) of the longest stretch with ``ratio`` above ``limit``;
     (0.0, None) if it never was. A stretch runs from its first value above the limit to the
     next value at or below it (non-finite values, instants without an update, neither
@@ -190,8 +193,10 @@ def health_summary(
     v = np.asarray(vibration, float).reshape(-1, 3)
     for j, key in enumerate(("coning_rad2", "hf_delta_angle_rad", "hf_delta_velocity_mps")):
         col = v[np.isfinite(v[:, j]), j]
-        vib[key] = {"mean": float(col.mean()) if col.size else None,
-                    "max": float(col.max()) if col.size else None}
+        vib[key] = {
+            "mean": float(col.mean()) if col.size else None,
+            "max": float(col.max()) if col.size else None,
+        }
     return {"test_ratio": tr, "vibration": vib}
 
 
@@ -315,10 +320,8 @@ def write_json_atomic(path: str | Path, data: Mapping[str, Any]) -> Path:
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        try:
+        with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
-        except FileNotFoundError:
-            pass
         raise
     return path
 

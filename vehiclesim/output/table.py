@@ -65,7 +65,9 @@ def alignment_row(
         *(est.alpha * am).tolist(),
         *(est.alpha_sigma * am).tolist(),
         *((true.alpha * am).tolist() if true is not None else nan3),
-        est.dK, est.dK_sigma, math.nan if dk_true is None else dk_true,
+        est.dK,
+        est.dK_sigma,
+        math.nan if dk_true is None else dk_true,
         *(est.eps * RADPS_TO_DEGPH).tolist(),
         *(est.eps_sigma * RADPS_TO_DEGPH).tolist(),
         *((true.eps * RADPS_TO_DEGPH).tolist() if true is not None else nan3),
@@ -73,8 +75,10 @@ def alignment_row(
         *(est.nabla_sigma * MPS2_TO_UG).tolist(),
         *((true.nabla * MPS2_TO_UG).tolist() if true is not None else nan3),
         float(sum(est.rejected.values())),
-        *(np.array([P_phi[0, 0], P_phi[1, 1], P_phi[2, 2], P_phi[0, 1], P_phi[0, 2], P_phi[1, 2]])
-          * am**2).tolist(),
+        *(
+            np.array([P_phi[0, 0], P_phi[1, 1], P_phi[2, 2], P_phi[0, 1], P_phi[0, 2], P_phi[1, 2]])
+            * am**2
+        ).tolist(),
     ]
 
 
@@ -99,6 +103,7 @@ def read_alignment_table(path: str | Path) -> dict[str, np.ndarray]:
                 try:
                     data[i, j] = float(cell)
                 except ValueError:
-                    raise ValueError(f"{path}, line {i + 2}, column {header[j]!r}: "
-                                     f"{cell!r} is not a number") from None
+                    raise ValueError(
+                        f"{path}, line {i + 2}, column {header[j]!r}: {cell!r} is not a number"
+                    ) from None
     return {h: data[:, j] for j, h in enumerate(header)}

@@ -357,8 +357,9 @@ def speed_control(
     [-max_decel, max_accel]. Anti-windup: the integral is clamped and frozen while the
     demand or the pedal it would push further is saturated.
     """
-    return _speed_control(float(v_target), float(a_target), float(v), float(integ),
-                          float(dt), gains.record[0])
+    return _speed_control(
+        float(v_target), float(a_target), float(v), float(integ), float(dt), gains.record[0]
+    )
 
 
 @jit
@@ -428,8 +429,9 @@ def pulse_shape(t, t0, duration, edge_s):  # type: ignore[no-untyped-def]
 
 # -- events -----------------------------------------------------------------------------
 
-EVENT_DTYPE = np.dtype([("t0", np.float64), ("duration", np.float64),
-                        ("magnitude", np.float64)])  # a row of EventSchedule.tables
+EVENT_DTYPE = np.dtype(
+    [("t0", np.float64), ("duration", np.float64), ("magnitude", np.float64)]
+)  # a row of EventSchedule.tables
 
 
 @dataclass(frozen=True, slots=True)
@@ -460,8 +462,9 @@ class EventSchedule:
             rows = [(e.t_s, e.duration_s, e.magnitude * scale) for e in events if e.kind == kind]
             return tuple(sorted(rows))
 
-        return cls(pick("throttle"), pick("brake"), pick("steer", math.pi / 180.0), pick("gust"),
-                   edge_s)
+        return cls(
+            pick("throttle"), pick("brake"), pick("steer", math.pi / 180.0), pick("gust"), edge_s
+        )
 
 
 @jit
@@ -513,32 +516,63 @@ def gust_force(schedule: EventSchedule, t: float) -> float:
 
 # The driver's constants (one record): the gains and the scalars the step needs. The
 # profile knots, the route curve knots and the event tables are passed as arrays.
-PARAMS_DTYPE = np.dtype([
-    ("speed", record_dtype(SpeedGains)),
-    ("steer", record_dtype(SteerGains)),
-    ("default_dt", np.float64),  # s: the step used when there is no previous one
-    ("edge_s", np.float64),  # EventSchedule.edge_s
-    ("route_h", np.float64),  # RoutePath.spacing_m
-    ("route_l", np.float64),  # RoutePath.length_m
-    ("curve_l", np.float64),  # PathCurve.length_m
-])
+PARAMS_DTYPE = np.dtype(
+    [
+        ("speed", record_dtype(SpeedGains)),
+        ("steer", record_dtype(SteerGains)),
+        ("default_dt", np.float64),  # s: the step used when there is no previous one
+        ("edge_s", np.float64),  # EventSchedule.edge_s
+        ("route_h", np.float64),  # RoutePath.spacing_m
+        ("route_l", np.float64),  # RoutePath.length_m
+        ("curve_l", np.float64),  # PathCurve.length_m
+    ]
+)
 
 # The driver's working record (io): state kept between steps, a projection supplied by
 # the caller, and what the last step decided.
-IO_DTYPE = np.dtype([
-    ("s", np.float64), ("speed_integ", np.float64), ("lat_integ", np.float64),
-    ("steer_ctrl", np.float64), ("t_prev", np.float64),  # state; t_prev NaN: none
-    ("given", np.bool_), ("given_s", np.float64), ("given_lat", np.float64),  # use once
-    ("throttle", np.float64), ("brake", np.float64), ("steer", np.float64),
-    ("pulse", np.float64), ("v_target", np.float64), ("v_forward", np.float64),
-    ("lateral", np.float64), ("head_err", np.float64), ("overridden", np.bool_),
-    ("gust", np.float64),  # the gust force (N) at t_prev, for chassis_force_w at the same t
-])
+IO_DTYPE = np.dtype(
+    [
+        ("s", np.float64),
+        ("speed_integ", np.float64),
+        ("lat_integ", np.float64),
+        ("steer_ctrl", np.float64),
+        ("t_prev", np.float64),  # state; t_prev NaN: none
+        ("given", np.bool_),
+        ("given_s", np.float64),
+        ("given_lat", np.float64),  # use once
+        ("throttle", np.float64),
+        ("brake", np.float64),
+        ("steer", np.float64),
+        ("pulse", np.float64),
+        ("v_target", np.float64),
+        ("v_forward", np.float64),
+        ("lateral", np.float64),
+        ("head_err", np.float64),
+        ("overridden", np.bool_),
+        ("gust", np.float64),  # the gust force (N) at t_prev, for chassis_force_w at the same t
+    ]
+)
 
 
 @jit
-def driver_step(params, profile, knots, throttles, brakes, steers, gusts,  # type: ignore[no-untyped-def]
-                rows, io, t, x, y, yaw, v_forward, yaw_rate, drive_slip):
+def driver_step(
+    params,
+    profile,
+    knots,
+    throttles,
+    brakes,
+    steers,
+    gusts,  # type: ignore[no-untyped-def]
+    rows,
+    io,
+    t,
+    x,
+    y,
+    yaw,
+    v_forward,
+    yaw_rate,
+    drive_slip,
+):
     """One control step (the maths of :meth:`Driver.step`), in place on ``io``.
 
     params (1,) PARAMS_DTYPE the constants; profile (2, n) the speed profile knots
@@ -571,8 +605,9 @@ def driver_step(params, profile, knots, throttles, brakes, steers, gusts,  # typ
     v_t, a_t = _profile_at(profile, t)
     forced, throttle, brake = _pedal_override(throttles, brakes, t)
     if not forced:  # else the integrator stays frozen
-        throttle, brake, w["speed_integ"] = _speed_control(v_t, a_t, v_forward,
-                                                           w["speed_integ"], dt, sg)
+        throttle, brake, w["speed_integ"] = _speed_control(
+            v_t, a_t, v_forward, w["speed_integ"], dt, sg
+        )
         tc0 = sg["tc_slip_start"]
         if drive_slip > tc0 and throttle > 0.0:
             throttle *= max(0.0, 1.0 - (drive_slip - tc0) / sg["tc_slip_band"])
@@ -607,17 +642,47 @@ def driver_step(params, profile, knots, throttles, brakes, steers, gusts,  # typ
 
 
 @jit
-def driver_commands(params, profile, knots, throttles, brakes, steers,  # type: ignore[no-untyped-def]
-                    gusts, rows, io, t, C_m_w, v_w, omega_wm_m, p_w, slip_ratio):
+def driver_commands(
+    params,
+    profile,
+    knots,
+    throttles,
+    brakes,
+    steers,  # type: ignore[no-untyped-def]
+    gusts,
+    rows,
+    io,
+    t,
+    C_m_w,
+    v_w,
+    omega_wm_m,
+    p_w,
+    slip_ratio,
+):
     """:func:`driver_step` from the chassis truth (the arrays of a ChassisState):
     forward speed along y_m, yaw rate about the world vertical, heading from C_m_w, the
     rear (driven) wheels' slip. Returns (ok, throttle, brake, steer, gust)."""
     c01, c11, c21 = C_m_w[0, 1], C_m_w[1, 1], C_m_w[2, 1]
     v_forward = v_w[0] * c01 + v_w[1] * c11 + v_w[2] * c21
     yaw_rate = C_m_w[2, 0] * omega_wm_m[0] + c21 * omega_wm_m[1] + C_m_w[2, 2] * omega_wm_m[2]
-    ok = driver_step(params, profile, knots, throttles, brakes, steers, gusts, rows, io, t,
-                     p_w[0], p_w[1], math.atan2(-c01, c11), v_forward, yaw_rate,
-                     max(slip_ratio[3], slip_ratio[2]))
+    ok = driver_step(
+        params,
+        profile,
+        knots,
+        throttles,
+        brakes,
+        steers,
+        gusts,
+        rows,
+        io,
+        t,
+        p_w[0],
+        p_w[1],
+        math.atan2(-c01, c11),
+        v_forward,
+        yaw_rate,
+        max(slip_ratio[3], slip_ratio[2]),
+    )
     w = io[0]
     return ok, w["throttle"], w["brake"], w["steer"], w["gust"]
 
@@ -634,7 +699,8 @@ def gains_from_params(params: VehicleParams) -> tuple[SpeedGains, SteerGains]:
         # Rear-wheel drive: two driven wheels; four brakes.
         accel_full_throttle_mps2=2.0 * params.max_drive_torque / (r * m),
         power_per_mass_w_kg=params.max_power / m,
-        decel_full_brake_mps2=2.0 * (params.brake_torque_front + params.brake_torque_rear)
+        decel_full_brake_mps2=2.0
+        * (params.brake_torque_front + params.brake_torque_rear)
         / (r * m),
         rolling_mps2=params.rolling_resistance * G0,
         aero_per_m=0.5 * params.air_density * params.drag_area / m,
@@ -677,9 +743,14 @@ class DriverOutput:
     overridden: bool = False
 
 
-def _driver_params(route: RoutePath, curve: PathCurve, schedule: EventSchedule,
-                   speed_gains: SpeedGains, steer_gains: SteerGains,
-                   default_dt: float) -> np.ndarray:
+def _driver_params(
+    route: RoutePath,
+    curve: PathCurve,
+    schedule: EventSchedule,
+    speed_gains: SpeedGains,
+    steer_gains: SteerGains,
+    default_dt: float,
+) -> np.ndarray:
     """The constants record of :func:`driver_step` (PARAMS_DTYPE), read-only."""
     params = np.zeros(1, PARAMS_DTYPE)
     p = params[0]
@@ -714,11 +785,19 @@ class Driver:
     _gust: list = field(init=False, repr=False, compare=False)  # [t, N] of the last step
 
     def __post_init__(self) -> None:
-        params = _driver_params(self.route, self.curve, self.schedule, self.speed_gains,
-                                self.steer_gains, self.default_dt)
-        object.__setattr__(self, "_tables", (
-            params, self.profile.array, self.curve.knots, *self.schedule.tables,
-            self.route.table))
+        params = _driver_params(
+            self.route,
+            self.curve,
+            self.schedule,
+            self.speed_gains,
+            self.steer_gains,
+            self.default_dt,
+        )
+        object.__setattr__(
+            self,
+            "_tables",
+            (params, self.profile.array, self.curve.knots, *self.schedule.tables, self.route.table),
+        )
         object.__setattr__(self, "_io", np.zeros(1, IO_DTYPE))
         object.__setattr__(self, "_gust", [math.nan, 0.0])
         self.reset()
@@ -754,17 +833,30 @@ class Driver:
         """A copy of what the driver remembers between steps."""
         w = self._io[0]
         t_prev = float(w["t_prev"])
-        return DriverState(float(w["s"]), float(w["speed_integ"]), float(w["lat_integ"]),
-                           float(w["steer_ctrl"]), None if math.isnan(t_prev) else t_prev)
+        return DriverState(
+            float(w["s"]),
+            float(w["speed_integ"]),
+            float(w["lat_integ"]),
+            float(w["steer_ctrl"]),
+            None if math.isnan(t_prev) else t_prev,
+        )
 
     @property
     def last(self) -> DriverOutput:
         """What the last step decided (a copy)."""
         w = self._io[0]
-        return DriverOutput(float(w["throttle"]), float(w["brake"]), float(w["steer"]),
-                            float(w["pulse"]), float(w["v_target"]), float(w["v_forward"]),
-                            float(w["s"]), float(w["lateral"]), float(w["head_err"]),
-                            bool(w["overridden"]))
+        return DriverOutput(
+            float(w["throttle"]),
+            float(w["brake"]),
+            float(w["steer"]),
+            float(w["pulse"]),
+            float(w["v_target"]),
+            float(w["v_forward"]),
+            float(w["s"]),
+            float(w["lateral"]),
+            float(w["head_err"]),
+            bool(w["overridden"]),
+        )
 
     def _give_projection(self, x: float, y: float) -> None:
         """The general route projection for the next step, when Newton from the
@@ -786,8 +878,17 @@ class Driver:
         """One control step from a planar state: rear-axle position x, y (m, w), yaw
         (rad, CCW from north), forward speed (m/s), yaw rate (rad/s, + left), and the
         largest slip ratio of the driven wheels (for the traction control)."""
-        args = (*self._tables, self._io, float(t), float(x), float(y), float(yaw),
-                float(v_forward), float(yaw_rate), float(drive_slip))
+        args = (
+            *self._tables,
+            self._io,
+            float(t),
+            float(x),
+            float(y),
+            float(yaw),
+            float(v_forward),
+            float(yaw_rate),
+            float(drive_slip),
+        )
         if not driver_step(*args):
             self._give_projection(x, y)
             driver_step(*args)
@@ -796,8 +897,16 @@ class Driver:
 
     def commands(self, t: float, chassis: ChassisState) -> Commands:
         """Pedals and steering for this physics step from the chassis truth."""
-        args = (*self._tables, self._io, t, chassis.C_m_w, chassis.v_w, chassis.omega_wm_m,
-                chassis.p_w, chassis.wheels.slip_ratio)
+        args = (
+            *self._tables,
+            self._io,
+            t,
+            chassis.C_m_w,
+            chassis.v_w,
+            chassis.omega_wm_m,
+            chassis.p_w,
+            chassis.wheels.slip_ratio,
+        )
         ok, throttle, brake, steer, gust = driver_commands(*args)
         if not ok:
             p = chassis.p_w

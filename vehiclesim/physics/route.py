@@ -48,10 +48,22 @@ def route_frame(rows, h, L, s):  # type: ignore[no-untyped-def]
     i = int(sc / h)
     if i >= n_seg:
         i = n_seg - 1
-    s0, x0, y0, tx0, ty0, yaw0, k0 = rows[i, 0], rows[i, 1], rows[i, 2], rows[i, 3], \
-        rows[i, 4], rows[i, 5], rows[i, 6]
-    x1, y1, tx1, ty1, k1 = rows[i + 1, 1], rows[i + 1, 2], rows[i + 1, 3], rows[i + 1, 4], \
-        rows[i + 1, 6]
+    s0, x0, y0, tx0, ty0, yaw0, k0 = (
+        rows[i, 0],
+        rows[i, 1],
+        rows[i, 2],
+        rows[i, 3],
+        rows[i, 4],
+        rows[i, 5],
+        rows[i, 6],
+    )
+    x1, y1, tx1, ty1, k1 = (
+        rows[i + 1, 1],
+        rows[i + 1, 2],
+        rows[i + 1, 3],
+        rows[i + 1, 4],
+        rows[i + 1, 6],
+    )
     v = sc - s0
     u = v / h
     dk = (k1 - k0) * u
@@ -143,10 +155,18 @@ def _point_exact(rows, h, L, s):  # type: ignore[no-untyped-def]
     h10 = u3 - 2 * u2 + u
     h01 = -2 * u3 + 3 * u2
     h11 = u3 - u2
-    x = h00 * rows[i, 1] + (h * h10) * rows[i, 3] + h01 * rows[i + 1, 1] \
+    x = (
+        h00 * rows[i, 1]
+        + (h * h10) * rows[i, 3]
+        + h01 * rows[i + 1, 1]
         + (h * h11) * rows[i + 1, 3]
-    y = h00 * rows[i, 2] + (h * h10) * rows[i, 4] + h01 * rows[i + 1, 2] \
+    )
+    y = (
+        h00 * rows[i, 2]
+        + (h * h10) * rows[i, 4]
+        + h01 * rows[i + 1, 2]
         + (h * h11) * rows[i + 1, 4]
+    )
     before = min(s, 0.0)
     after = max(s - L, 0.0)
     x = x + before * rows[0, 3] + after * rows[n - 1, 3]
@@ -247,8 +267,9 @@ class RoutePath:
             dkds = np.where(ds > 0, dk / np.where(ds > 0, ds, 1.0), 0.0)
         yaw_k = yaw0 + np.concatenate(([0.0], np.cumsum(0.5 * (kappa_k[:-1] + kappa_k[1:]) * ds)))
         # The curvature breakpoints (s_k, kappa_k, dkappa/ds, yaw_k) for the exact heading.
-        self._knots = np.ascontiguousarray(np.column_stack(
-            (s_k, kappa_k, np.append(dkds, 0.0), yaw_k)))
+        self._knots = np.ascontiguousarray(
+            np.column_stack((s_k, kappa_k, np.append(dkds, 0.0), yaw_k))
+        )
         self.length_m = float(s_k[-1])
         n = max(math.ceil(self.length_m / spacing_m), 1)
         self.spacing_m = self.length_m / n
@@ -260,7 +281,8 @@ class RoutePath:
         self._xy_end = self._xy[-1].copy()
         # The table of the compiled scalar kernels (route_frame, route_project).
         self.table = np.ascontiguousarray(
-            np.column_stack((self._s, self._xy, self._tan, self._yaw, self._kappa)))
+            np.column_stack((self._s, self._xy, self._tan, self._yaw, self._kappa))
+        )
 
     @classmethod
     def from_scenario(cls, route: Route, heading_deg: float, spacing_m: float = 0.5) -> RoutePath:
@@ -351,8 +373,9 @@ class RoutePath:
         """Like :meth:`project_xy` and also the route's unit tangent and curvature there:
         ``(s, lateral, tx, ty, kappa)``; None when Newton from the hint fails
         (:func:`route_project`)."""
-        ok, s, lat, tx, ty, kappa = route_project(self.table, self.spacing_m, self.length_m,
-                                                  x, y, s_hint)
+        ok, s, lat, tx, ty, kappa = route_project(
+            self.table, self.spacing_m, self.length_m, x, y, s_hint
+        )
         return (s, lat, tx, ty, kappa) if ok else None
 
     def project_many(
@@ -370,8 +393,9 @@ class RoutePath:
             s0 = np.ascontiguousarray(s_hint, dtype=float)
             window = math.ceil(_LOCAL_WINDOW_M / self.spacing_m)
         out = np.empty((k, 2))
-        route_project_many(self.table, self._knots, self.spacing_m, self.length_m, xy, s0,
-                           window, out)
+        route_project_many(
+            self.table, self._knots, self.spacing_m, self.length_m, xy, s0, window, out
+        )
         return out[:, 0], out[:, 1]
 
     def _global_nearest(self, p: np.ndarray) -> float:

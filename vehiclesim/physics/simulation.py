@@ -9,7 +9,8 @@ Per step, everything between two PyBullet calls is one compiled kernel,
 :func:`wheels_step` (hardpoint kinematics, the four terrain ray casts, the wheel model,
 drag): numpy and Python floats cost microseconds per operation on 3-vectors, and the
 physics must run 30x real time. The kernel reuses the module kernels
-(:func:`vehiclesim.physics.terrain.ray_cast_road`, :func:`vehiclesim.physics.vehicle.wheel_step`), so
+(:func:`vehiclesim.physics.terrain.ray_cast_road`, :func:`vehiclesim.physics.vehicle.wheel_step`),
+so
 the maths exists once; when a ray leaves the fast path the step falls back to
 ``Terrain.ray_cast`` and ``wheel_forces`` (the same maths, numpy around it).
 """
@@ -49,25 +50,37 @@ _BRAKES_ON = Commands(throttle=0.0, brake=1.0, steer=0.0)
 def component_rngs(seed: int) -> dict[str, np.random.Generator]:
     """Independent generators per component from one master seed."""
     children = np.random.SeedSequence(seed).spawn(len(SEED_COMPONENTS))
-    return {name: np.random.default_rng(ss) for name, ss in zip(SEED_COMPONENTS, children)}
+    return {
+        name: np.random.default_rng(ss) for name, ss in zip(SEED_COMPONENTS, children, strict=False)
+    }
 
 
 _F8 = np.float64
 # The chassis record filled by chassis_from_com (ChassisState views into it): the m
 # origin's p_w, v_w, C_m_w, omega_wm_m, then PyBullet's CoM position, velocity, omega_w.
-CHASSIS_DTYPE = np.dtype([
-    ("p_w", _F8, 3), ("v_w", _F8, 3), ("C_m_w", _F8, (3, 3)), ("omega_wm_m", _F8, 3),
-    ("com_w", _F8, 3), ("v_com_w", _F8, 3), ("omega_w", _F8, 3)])
+CHASSIS_DTYPE = np.dtype(
+    [
+        ("p_w", _F8, 3),
+        ("v_w", _F8, 3),
+        ("C_m_w", _F8, (3, 3)),
+        ("omega_wm_m", _F8, 3),
+        ("com_w", _F8, 3),
+        ("v_com_w", _F8, 3),
+        ("omega_w", _F8, 3),
+    ]
+)
 # The per-step output record of wheels_step (with the RAY_DTYPE rows of the four rays).
-STEP_DTYPE = np.dtype([
-    ("wheel", WHEEL_OUT_DTYPE),  # vehiclesim.physics.vehicle.wheel_step output
-    ("hp", _F8, (4, 3)),  # hardpoints, w
-    ("v_hp", _F8, (4, 3)),  # hardpoint velocities, w
-    # forces (N) and their points (m), w: the four wheels at their contacts, then
-    # drag + extra force at the CoM
-    ("apply", _F8, (5, 6)),
-    ("wrench", _F8, 6),  # their sum: force (N) and torque about the CoM (N m), w
-])
+STEP_DTYPE = np.dtype(
+    [
+        ("wheel", WHEEL_OUT_DTYPE),  # vehiclesim.physics.vehicle.wheel_step output
+        ("hp", _F8, (4, 3)),  # hardpoints, w
+        ("v_hp", _F8, (4, 3)),  # hardpoint velocities, w
+        # forces (N) and their points (m), w: the four wheels at their contacts, then
+        # drag + extra force at the CoM
+        ("apply", _F8, (5, 6)),
+        ("wrench", _F8, 6),  # their sum: force (N) and torque about the CoM (N m), w
+    ]
+)
 
 
 @jit
@@ -151,9 +164,33 @@ def hardpoints_w(chassis, hp_m, p_hp_w, v_hp_w):  # type: ignore[no-untyped-def]
 
 
 @jit
-def wheels_step(chassis, hp_m, route_rows, h, L, road, grades, bumps, waves,  # type: ignore[no-untyped-def]
-                patches, n_steps, ray_len, s_hint, wheel_tab, car_tab, omega, kappa,
-                tan_alpha, throttle, brake, steer, dt, extra_force_w, ray, out):
+def wheels_step(
+    chassis,
+    hp_m,
+    route_rows,
+    h,
+    L,
+    road,
+    grades,
+    bumps,
+    waves,  # type: ignore[no-untyped-def]
+    patches,
+    n_steps,
+    ray_len,
+    s_hint,
+    wheel_tab,
+    car_tab,
+    omega,
+    kappa,
+    tan_alpha,
+    throttle,
+    brake,
+    steer,
+    dt,
+    extra_force_w,
+    ray,
+    out,
+):
     """Everything of one physics step between reading the chassis and applying forces.
 
     chassis (0-d CHASSIS_DTYPE) the chassis record; hp_m (4, 3) hardpoints in m;
@@ -176,8 +213,22 @@ def wheels_step(chassis, hp_m, route_rows, h, L, road, grades, bumps, waves,  # 
         down[i, 0] = -C[0, 2]
         down[i, 1] = -C[1, 2]
         down[i, 2] = -C[2, 2]
-    if not ray_cast_road(p_hp, down, ray_len, s_hint, route_rows, h, L, road, grades, bumps,
-                         waves, patches, n_steps, ray):
+    if not ray_cast_road(
+        p_hp,
+        down,
+        ray_len,
+        s_hint,
+        route_rows,
+        h,
+        L,
+        road,
+        grades,
+        bumps,
+        waves,
+        patches,
+        n_steps,
+        ray,
+    ):
         return False
     hit = ray["hit"] != 0.0
     dist = np.ascontiguousarray(ray["dist"])
@@ -186,8 +237,28 @@ def wheels_step(chassis, hp_m, route_rows, h, L, road, grades, bumps, waves,  # 
     C_m_w = np.ascontiguousarray(C)
     om = ch["omega_w"]
     wheel = o["wheel"]
-    wheel_step(wheel_tab, car_tab, C_m_w, v_hp, hit, dist, normal_w, mu, omega, kappa,
-               tan_alpha, throttle, brake, steer, dt, True, om[0], om[1], om[2], wheel)
+    wheel_step(
+        wheel_tab,
+        car_tab,
+        C_m_w,
+        v_hp,
+        hit,
+        dist,
+        normal_w,
+        mu,
+        omega,
+        kappa,
+        tan_alpha,
+        throttle,
+        brake,
+        steer,
+        dt,
+        True,
+        om[0],
+        om[1],
+        om[2],
+        wheel,
+    )
     apply = o["apply"]
     force = wheel["force"]
     for i in range(4):
@@ -197,8 +268,7 @@ def wheels_step(chassis, hp_m, route_rows, h, L, road, grades, bumps, waves,  # 
             apply[i, 3 + j] = point[j]
     car = car_tab[()]
     v_com, com = ch["v_com_w"], ch["com_w"]
-    fx, fy, fz = drag_force_w(car["air_density"], car["drag_area"], v_com[0], v_com[1],
-                              v_com[2])
+    fx, fy, fz = drag_force_w(car["air_density"], car["drag_area"], v_com[0], v_com[1], v_com[2])
     apply[4, 0] = fx + extra_force_w[0]
     apply[4, 1] = fy + extra_force_w[1]
     apply[4, 2] = fz + extra_force_w[2]
@@ -210,8 +280,9 @@ def wheels_step(chassis, hp_m, route_rows, h, L, road, grades, bumps, waves,  # 
 
 def _no_contact_wheels() -> WheelState:
     z = np.zeros(4)
-    return WheelState(omega=z, load=z, in_contact=np.zeros(4, bool), slip_ratio=z,
-                      slip_angle=z, steer=z)
+    return WheelState(
+        omega=z, load=z, in_contact=np.zeros(4, bool), slip_ratio=z, slip_angle=z, steer=z
+    )
 
 
 class PhysicsSim:
@@ -222,8 +293,13 @@ class PhysicsSim:
     stepSimulation, ground tiles), for scripts/bench_physics.py.
     """
 
-    def __init__(self, scenario: Scenario, seed: int | None = None,
-                 params: VehicleParams | None = None, driver: Driver | None = None):
+    def __init__(
+        self,
+        scenario: Scenario,
+        seed: int | None = None,
+        params: VehicleParams | None = None,
+        driver: Driver | None = None,
+    ):
         self.scenario = scenario
         self.seed = scenario.seed if seed is None else seed
         rngs = component_rngs(self.seed)
@@ -231,8 +307,11 @@ class PhysicsSim:
         self.route = RoutePath.from_scenario(scenario.route, scenario.origin.heading_deg)
         self.terrain = Terrain.from_scenario(scenario.terrain, self.route, rngs["terrain"])
         self.world = World(scenario, self.terrain, self.params)
-        self.driver = driver if driver is not None else Driver.from_scenario(
-            scenario, self.route, self.params)
+        self.driver = (
+            driver
+            if driver is not None
+            else Driver.from_scenario(scenario, self.route, self.params)
+        )
         self.dt = self.world.dt
         self.t = 0.0
         self.wheels = initial_wheel_dynamics(self.params)
@@ -306,11 +385,29 @@ class PhysicsSim:
         extra = self._no_force if extra_force_w is None else extra_force_w
         out = np.empty((), STEP_DTYPE)
         ray = np.empty(4, RAY_DTYPE)
-        if wheels_step(self._chassis, self._hp_m, route.table, route.spacing_m,
-                       route.length_m, *terrain.kernel_tables, terrain.fast_ray_newton_steps,
-                       self._ray_len, self._s_hint, p.wheel_table, p.car_table, wd.omega,
-                       wd.kappa, wd.tan_alpha, float(cmd.throttle), float(cmd.brake),
-                       float(cmd.steer), self.dt, extra, ray, out):
+        if wheels_step(
+            self._chassis,
+            self._hp_m,
+            route.table,
+            route.spacing_m,
+            route.length_m,
+            *terrain.kernel_tables,
+            terrain.fast_ray_newton_steps,
+            self._ray_len,
+            self._s_hint,
+            p.wheel_table,
+            p.car_table,
+            wd.omega,
+            wd.kappa,
+            wd.tan_alpha,
+            float(cmd.throttle),
+            float(cmd.brake),
+            float(cmd.steer),
+            self.dt,
+            extra,
+            ray,
+            out,
+        ):
             self._s_hint = ray["s"].copy()  # contiguous: one compiled signature
             self._last_contact = ray  # a Contact only when asked for (last_contact)
             _, self.wheels, self.wheel_state = wheel_outputs(out["wheel"])
@@ -333,8 +430,7 @@ class PhysicsSim:
             tm["state"] += t3 - t2
         return self.state
 
-    def _advance_general(self, cmd: Commands, extra_force_w: np.ndarray,
-                         out: np.ndarray) -> None:
+    def _advance_general(self, cmd: Commands, extra_force_w: np.ndarray, out: np.ndarray) -> None:
         """The wheels of a step whose rays left the compiled fast path: the general
         ``Terrain.ray_cast`` and :func:`wheel_forces` (``out`` holds the hardpoints);
         fills ``apply`` and ``wrench`` of ``out``."""
@@ -343,14 +439,16 @@ class PhysicsSim:
         C = self.state.C_m_w
         down = np.tile(-C[:, 2], (4, 1))  # rays along -z_m
         hit, dist, point, normal, mu = self.terrain.ray_cast(
-            p_hp, down, self._ray_len, self._s_hint)
+            p_hp, down, self._ray_len, self._s_hint
+        )
         self._s_hint = self.terrain.last_ray_s
         contact = Contact(hit=hit, distance=dist, point_w=point, normal_w=normal, mu=mu)
         self._last_contact = contact
         ch = self._chassis
         omega_w = ch["omega_w"]
         force_w, self.wheels, self.wheel_state = wheel_forces(
-            self.params, C, v_hp, contact, self.wheels, cmd, self.dt, omega_w)
+            self.params, C, v_hp, contact, self.wheels, cmd, self.dt, omega_w
+        )
         f_body = resistance_force_w(self.params, ch["v_com_w"])
         apply = out["apply"]
         apply[:4, :3], apply[:4, 3:] = force_w, point

@@ -57,12 +57,26 @@ _NEAR_ROUTE_M = 15.0  # m: points closer than this get the exact (Newton) projec
 # piecewise-quadratic G(s) on sorted breakpoints), the bumps sorted by start (start,
 # s_m, height_m, length_m), the roughness waves (kx, ky, phase, A, -A kx, -A ky, -A kx^2,
 # -A kx ky, -A ky^2) and the friction patches (s_start, s_end, lat_min, lat_max, mu).
-ROAD_DTYPE = np.dtype([("bump_max_len", np.float64), ("cross", np.float64),
-                       ("has_hills", np.bool_), ("mu", np.float64)])
+ROAD_DTYPE = np.dtype(
+    [
+        ("bump_max_len", np.float64),
+        ("cross", np.float64),
+        ("has_hills", np.bool_),
+        ("mu", np.float64),
+    ]
+)
 # One row of the output of ray_cast_road: hit (1.0 / 0.0), distance along the ray,
 # point_w, normal_w, mu, the ray origin's route distance (next hint).
-RAY_DTYPE = np.dtype([("hit", np.float64), ("dist", np.float64), ("point", np.float64, 3),
-                      ("normal", np.float64, 3), ("mu", np.float64), ("s", np.float64)])
+RAY_DTYPE = np.dtype(
+    [
+        ("hit", np.float64),
+        ("dist", np.float64),
+        ("point", np.float64, 3),
+        ("normal", np.float64, 3),
+        ("mu", np.float64),
+        ("s", np.float64),
+    ]
+)
 
 
 @jit
@@ -119,11 +133,19 @@ def road_friction(patches, mu, s, lat):  # type: ignore[no-untyped-def]
     PATCH_RAMP_M (the model of :meth:`Terrain._friction_sl`)."""
     r = PATCH_RAMP_M
     for j in range(patches.shape[0]):
-        a, b, lo, hi, mu_p = (patches[j, 0], patches[j, 1], patches[j, 2], patches[j, 3],
-                              patches[j, 4])
-        w = (min(max((s - a) / r + 0.5, 0.0), 1.0) * min(max((b - s) / r + 0.5, 0.0), 1.0)
-             * min(max((lat - lo) / r + 0.5, 0.0), 1.0)
-             * min(max((hi - lat) / r + 0.5, 0.0), 1.0))
+        a, b, lo, hi, mu_p = (
+            patches[j, 0],
+            patches[j, 1],
+            patches[j, 2],
+            patches[j, 3],
+            patches[j, 4],
+        )
+        w = (
+            min(max((s - a) / r + 0.5, 0.0), 1.0)
+            * min(max((b - s) / r + 0.5, 0.0), 1.0)
+            * min(max((lat - lo) / r + 0.5, 0.0), 1.0)
+            * min(max((hi - lat) / r + 0.5, 0.0), 1.0)
+        )
         mu += w * (mu_p - mu)
     return mu
 
@@ -163,8 +185,22 @@ def _waves_at(waves, x, y):  # type: ignore[no-untyped-def]
 
 
 @jit
-def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, road, grades, bumps,  # type: ignore[no-untyped-def]
-                  waves, patches, n_steps, out):
+def ray_cast_road(
+    o,
+    d,
+    max_length,
+    s_hint,
+    route_rows,
+    h,
+    L,
+    road,
+    grades,
+    bumps,  # type: ignore[no-untyped-def]
+    waves,
+    patches,
+    n_steps,
+    out,
+):
     """Per-step ray cast of :meth:`Terrain.ray_cast` for k rays near the road, with hints.
 
     o, d (k, 3) ray origins (m) and unit directions, w; max_length m; s_hint (k,) route
@@ -182,8 +218,7 @@ def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, road, grades, bump
     exact to ~1e-9 m. Newton starts at that roughness-free hit, so two steps suffice.
     """
     rd = road[()]
-    bump_max_len, cross, has_hills, mu0 = rd["bump_max_len"], rd["cross"], rd["has_hills"], \
-        rd["mu"]
+    bump_max_len, cross, has_hills, mu0 = rd["bump_max_len"], rd["cross"], rd["has_hills"], rd["mu"]
     k = o.shape[0]
     frames = np.empty((k, 5))  # s0, l0, tx, ty, kappa of each ray origin
     for j in range(k):
@@ -192,17 +227,16 @@ def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, road, grades, bump
             return False
         if has_hills and abs(l0) > ROAD_HALF_WIDTH_M - 0.5:
             return False
-        frames[j, 0], frames[j, 1], frames[j, 2], frames[j, 3], frames[j, 4] = \
-            s0, l0, tx, ty, kap
+        frames[j, 0], frames[j, 1], frames[j, 2], frames[j, 3], frames[j, 4] = s0, l0, tx, ty, kap
     for j in range(k):
         x, y, zo = o[j, 0], o[j, 1], o[j, 2]
         dx, dy, dz = d[j, 0], d[j, 1], d[j, 2]
-        s0, l0, tx, ty, kap = frames[j, 0], frames[j, 1], frames[j, 2], frames[j, 3], \
-            frames[j, 4]
+        s0, l0, tx, ty, kap = frames[j, 0], frames[j, 1], frames[j, 2], frames[j, 3], frames[j, 4]
         # Anchor of the wave model: where the ray meets the road surface without the
         # roughness (within d_xy x the roughness height of the true hit).
         drop = (zo - road_height(grades, bumps, bump_max_len, cross, s0, l0)[0]) / (
-            -dz if dz < -1e-3 else 1e-3)
+            -dz if dz < -1e-3 else 1e-3
+        )
         ax, ay = x + drop * dx, y + drop * dy
         z0, gx0, gy0, hxx, hxy, hyy = _waves_at(waves, ax, ay)
         inv = 1.0 / max(1.0 - kap * l0, 0.1)
@@ -215,8 +249,12 @@ def ray_cast_road(o, d, max_length, s_hint, route_rows, h, L, road, grades, bump
             lat = l0 - ex * ty + ey * tx
             zr, zs, zl = road_height(grades, bumps, bump_max_len, cross, s, lat)
             ux, uy = x + ex - ax, y + ey - ay
-            zw = z0 + gx0 * ux + gy0 * uy + 0.5 * (hxx * ux * ux + 2.0 * hxy * ux * uy
-                                                   + hyy * uy * uy)
+            zw = (
+                z0
+                + gx0 * ux
+                + gy0 * uy
+                + 0.5 * (hxx * ux * ux + 2.0 * hxy * ux * uy + hyy * uy * uy)
+            )
             gs = zs * inv
             gx = gx0 + hxx * ux + hxy * uy + gs * tx - zl * ty
             gy = gy0 + hxy * ux + hyy * uy + gs * ty + zl * tx
@@ -266,7 +304,11 @@ class Waves:
 
     @staticmethod
     def random(
-        rng: np.random.Generator, n: int, lambda_min: float, lambda_max: float, rms: float,
+        rng: np.random.Generator,
+        n: int,
+        lambda_min: float,
+        lambda_max: float,
+        rms: float,
         amp_exponent: float,
     ) -> Waves:
         """Seeded waves with wavelengths log-spaced (jittered) in [lambda_min, lambda_max],
@@ -355,8 +397,9 @@ class Terrain:
             # Grade profile as a piecewise-quadratic G(s) on sorted breakpoints, so the
             # scalar path costs one bisection whatever the number of grades.
             h = 0.5 * self._g_w
-            bp = np.unique(np.concatenate((self._g_a - h, self._g_a + h, self._g_b - h,
-                                           self._g_b + h)))
+            bp = np.unique(
+                np.concatenate((self._g_a - h, self._g_a + h, self._g_b - h, self._g_b + h))
+            )
             Ra, ra = ramp_integral(bp[:, None] - self._g_a, self._g_w)
             Rb, rb = ramp_integral(bp[:, None] - self._g_b, self._g_w)
             g = (ra - rb) @ self._g_val
@@ -370,16 +413,28 @@ class Terrain:
         if self._has_rough:
             k, A, ph = self.rough.k_xy, self.rough.amp, self.rough.phase
             kx, ky = k[:, 0], k[:, 1]
-            waves = np.column_stack((kx, ky, ph, A, -A * kx, -A * ky, -A * kx**2,
-                                     -A * kx * ky, -A * ky**2))
+            waves = np.column_stack(
+                (kx, ky, ph, A, -A * kx, -A * ky, -A * kx**2, -A * kx * ky, -A * ky**2)
+            )
         else:
             waves = np.zeros((0, 9))
-        patches = np.array([(p.s_start_m, p.s_end_m, p.lateral_min_m, p.lateral_max_m, p.mu)
-                            for p in cfg.patches], dtype=float).reshape(-1, 5)
-        road = np.array((float(self._b_L.max()) if self._b_L.size else 0.0, self._cross,
-                         self._has_hills, cfg.mu), dtype=ROAD_DTYPE)
-        tables = (road, *(np.ascontiguousarray(t, dtype=float)
-                          for t in (grades, bumps, waves, patches)))
+        patches = np.array(
+            [(p.s_start_m, p.s_end_m, p.lateral_min_m, p.lateral_max_m, p.mu) for p in cfg.patches],
+            dtype=float,
+        ).reshape(-1, 5)
+        road = np.array(
+            (
+                float(self._b_L.max()) if self._b_L.size else 0.0,
+                self._cross,
+                self._has_hills,
+                cfg.mu,
+            ),
+            dtype=ROAD_DTYPE,
+        )
+        tables = (
+            road,
+            *(np.ascontiguousarray(t, dtype=float) for t in (grades, bumps, waves, patches)),
+        )
         for t in tables:
             t.flags.writeable = False
         return tables
@@ -444,7 +499,8 @@ class Terrain:
         # Any point's nearest sample lies within d(centre) + 2 radius of the centre.
         cand = np.flatnonzero(d_c <= d_c.min() + 2.0 * radius + 2.0 * stride * route.spacing_m)
         s = cand[nearest_point(np.ascontiguousarray(xy), np.ascontiguousarray(pts[cand]))] * (
-            stride * route.spacing_m)
+            stride * route.spacing_m
+        )
         s_out, lat = route.project_many(xy, s)
         # Far from the route Newton with curvature is not needed (nor always unique): one
         # straight-line step from the nearest sample keeps s continuous there.
@@ -485,7 +541,11 @@ class Terrain:
         if self._cross:
             a = np.abs(lat)
             e = np.clip(a - CROSS_LINEAR_M, 0.0, CROSS_EASE_M)
-            z += self._cross * np.sign(lat) * (np.minimum(a, CROSS_LINEAR_M) + e - e * e / (2 * CROSS_EASE_M))
+            z += (
+                self._cross
+                * np.sign(lat)
+                * (np.minimum(a, CROSS_LINEAR_M) + e - e * e / (2 * CROSS_EASE_M))
+            )
             dz_dl += self._cross * (1.0 - e / CROSS_EASE_M)
         grad = np.zeros((len(s), 2))
         if self._has_hills and np.max(np.abs(lat)) > ROAD_HALF_WIDTH_M:
@@ -547,9 +607,18 @@ class Terrain:
         compiled :func:`ray_cast_road`. None when a ray needs the general path."""
         route = self.route
         out = np.empty(len(o), RAY_DTYPE)
-        if not ray_cast_road(o, d, max_length, s_hint, route.table, route.spacing_m,
-                             route.length_m, *self.kernel_tables,
-                             self.fast_ray_newton_steps, out):
+        if not ray_cast_road(
+            o,
+            d,
+            max_length,
+            s_hint,
+            route.table,
+            route.spacing_m,
+            route.length_m,
+            *self.kernel_tables,
+            self.fast_ray_newton_steps,
+            out,
+        ):
             return None
         self.last_ray_s = out["s"].copy()
         return ray_outputs(out)
@@ -580,8 +649,12 @@ class Terrain:
         o = np.asarray(origins_w, dtype=float)
         d = np.asarray(directions_w, dtype=float)
         if s_hint is not None and np.ndim(max_length) == 0:
-            fast = self._ray_cast_fast(np.ascontiguousarray(o), np.ascontiguousarray(d),
-                                       float(max_length), np.asarray(s_hint, dtype=float))
+            fast = self._ray_cast_fast(
+                np.ascontiguousarray(o),
+                np.ascontiguousarray(d),
+                float(max_length),
+                np.asarray(s_hint, dtype=float),
+            )
             if fast is not None:
                 return fast
             self.ray_fallbacks += 1  # off the road with hills, or a hint far off
@@ -611,9 +684,9 @@ class Terrain:
 
     # -- drawing ---------------------------------------------------------------------
 
-    def _sample_grid(self, center_xy: np.ndarray, size_m: float, resolution_m: float) -> tuple[
-        int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
-    ]:
+    def _sample_grid(
+        self, center_xy: np.ndarray, size_m: float, resolution_m: float
+    ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(n, xs, ys, xy (n*n, 2), s, lateral, z)`` on a square grid of n samples a side."""
         center_xy = np.asarray(center_xy, dtype=float)
         n = round(size_m / resolution_m) + 1
@@ -626,9 +699,9 @@ class Terrain:
         z, _ = self._surface(xy, s, lat, t, kap)
         return n, xs, ys, xy, s, lat, z
 
-    def grid_heights(self, center_xy: np.ndarray, size_m: float, resolution_m: float) -> tuple[
-        np.ndarray, np.ndarray, np.ndarray
-    ]:
+    def grid_heights(
+        self, center_xy: np.ndarray, size_m: float, resolution_m: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Heights on a square grid: ``(xs (n,), ys (n,), z (n, n))`` with z[i, j] at
         (xs[j], ys[i]); n = round(size / resolution) + 1 samples per side."""
         n, xs, ys, _, _, _, z = self._sample_grid(center_xy, size_m, resolution_m)

@@ -118,23 +118,67 @@ _F8 = np.float64
 # Per wheel: suspension, brake, and the tyre numbers of _tyre (magic formula: nominal
 # load, load sensitivities, slip stiffness, cornering stiffness scale and saturation
 # load, shapes C and curvatures E, and tan(pi / 2C) of both directions).
-TYRE_DTYPE = np.dtype([(n, _F8) for n in (
-    "fz0", "pdx", "pdy", "pkx", "ky1", "ky2", "cx", "cy", "ex", "ey", "tx", "ty")])
-WHEEL_DTYPE = np.dtype([("spring", _F8), ("damper", _F8), ("free_length", _F8),
-                        ("brake_torque", _F8), ("tyre", TYRE_DTYPE)])
+TYRE_DTYPE = np.dtype(
+    [
+        (n, _F8)
+        for n in ("fz0", "pdx", "pdy", "pkx", "ky1", "ky2", "cx", "cy", "ex", "ey", "tx", "ty")
+    ]
+)
+WHEEL_DTYPE = np.dtype(
+    [
+        ("spring", _F8),
+        ("damper", _F8),
+        ("free_length", _F8),
+        ("brake_torque", _F8),
+        ("tyre", TYRE_DTYPE),
+    ]
+)
 # The car's scalars (the names of VehicleParams where they are its fields).
-CAR_DTYPE = np.dtype([(n, _F8) for n in (
-    "wheel_radius", "wheel_inertia", "sigma_x", "sigma_y", "v_low", "v_clip", "v_eps",
-    "low_speed_damping", "f_rr_r", "len_max", "len_bump", "anti_roll_front",
-    "anti_roll_rear", "bump_stop_rate", "bump_stop_progression", "max_steer", "wheelbase",
-    "half_track_front", "max_drive_torque", "max_power", "omega_max", "air_density",
-    "drag_area")])
+CAR_DTYPE = np.dtype(
+    [
+        (n, _F8)
+        for n in (
+            "wheel_radius",
+            "wheel_inertia",
+            "sigma_x",
+            "sigma_y",
+            "v_low",
+            "v_clip",
+            "v_eps",
+            "low_speed_damping",
+            "f_rr_r",
+            "len_max",
+            "len_bump",
+            "anti_roll_front",
+            "anti_roll_rear",
+            "bump_stop_rate",
+            "bump_stop_progression",
+            "max_steer",
+            "wheelbase",
+            "half_track_front",
+            "max_drive_torque",
+            "max_power",
+            "omega_max",
+            "air_density",
+            "drag_area",
+        )
+    ]
+)
 # What wheel_step returns: one value per wheel, the forces (4 x 3) and in_contact
 # (1.0 / 0.0).
-WHEEL_OUT_DTYPE = np.dtype([
-    ("omega", _F8, 4), ("load", _F8, 4), ("slip_ratio", _F8, 4), ("slip_angle", _F8, 4),
-    ("kappa", _F8, 4), ("tan_alpha", _F8, 4), ("steer", _F8, 4), ("force", _F8, (4, 3)),
-    ("in_contact", _F8, 4)])
+WHEEL_OUT_DTYPE = np.dtype(
+    [
+        ("omega", _F8, 4),
+        ("load", _F8, 4),
+        ("slip_ratio", _F8, 4),
+        ("slip_angle", _F8, 4),
+        ("kappa", _F8, 4),
+        ("tan_alpha", _F8, 4),
+        ("steer", _F8, 4),
+        ("force", _F8, (4, 3)),
+        ("in_contact", _F8, 4),
+    ]
+)
 
 
 @dataclass(frozen=True)
@@ -221,26 +265,56 @@ class VehicleParams:
             self.hardpoint_height - self.bump_travel,  # spring length at the bump stop
             tuple(
                 (
-                    self.fz_nominal, self.p_dx, self.p_dy, self.p_kx,
-                    self.p_ky1 * self.fz_nominal * scale, self.p_ky2 * self.fz_nominal,
-                    self.c_x, self.c_y, self.e_x, self.e_y,
-                    math.tan(0.5 * math.pi / self.c_x), math.tan(0.5 * math.pi / self.c_y),
+                    self.fz_nominal,
+                    self.p_dx,
+                    self.p_dy,
+                    self.p_kx,
+                    self.p_ky1 * self.fz_nominal * scale,
+                    self.p_ky2 * self.fz_nominal,
+                    self.c_x,
+                    self.c_y,
+                    self.e_x,
+                    self.e_y,
+                    math.tan(0.5 * math.pi / self.c_x),
+                    math.tan(0.5 * math.pi / self.c_y),
                 )
                 for scale in (1.0, 1.0, self.rear_cornering_factor, self.rear_cornering_factor)
             ),
         )
         object.__setattr__(self, "_d", d)
         # The same numbers as records for the compiled step (wheel_step).
-        wheel_tab = np.array([(springs[i], dampers[i], free[i], brakes[i], d[6][i])
-                              for i in range(4)], dtype=WHEEL_DTYPE)
-        car_tab = np.array((
-            self.wheel_radius, self.wheel_inertia, self.sigma_x, self.sigma_y, self.v_low,
-            self.v_clip, self.v_eps, self.low_speed_damping,
-            self.rolling_resistance * self.wheel_radius, d[4], d[5], self.anti_roll_front,
-            self.anti_roll_rear, self.bump_stop_rate, self.bump_stop_progression,
-            self.max_steer, self.wheelbase, self.track_front / 2.0, self.max_drive_torque,
-            self.max_power, self.omega_max, self.air_density, self.drag_area,
-        ), dtype=CAR_DTYPE)
+        wheel_tab = np.array(
+            [(springs[i], dampers[i], free[i], brakes[i], d[6][i]) for i in range(4)],
+            dtype=WHEEL_DTYPE,
+        )
+        car_tab = np.array(
+            (
+                self.wheel_radius,
+                self.wheel_inertia,
+                self.sigma_x,
+                self.sigma_y,
+                self.v_low,
+                self.v_clip,
+                self.v_eps,
+                self.low_speed_damping,
+                self.rolling_resistance * self.wheel_radius,
+                d[4],
+                d[5],
+                self.anti_roll_front,
+                self.anti_roll_rear,
+                self.bump_stop_rate,
+                self.bump_stop_progression,
+                self.max_steer,
+                self.wheelbase,
+                self.track_front / 2.0,
+                self.max_drive_torque,
+                self.max_power,
+                self.omega_max,
+                self.air_density,
+                self.drag_area,
+            ),
+            dtype=CAR_DTYPE,
+        )
         wheel_tab.flags.writeable = False
         car_tab.flags.writeable = False
         object.__setattr__(self, "wheel_table", wheel_tab)
@@ -359,8 +433,13 @@ def _ackermann(max_steer, L, half, steer):  # type: ignore[no-untyped-def]
 def drive_torques(params: VehicleParams, throttle: float, omega: np.ndarray) -> float:
     """Drive torque (N m) on each rear wheel: open differential, torque and power limits
     and a rev limiter on the mean driven wheel speed (``omega`` (4,) rad/s)."""
-    return _drive_torque(params.max_drive_torque, params.max_power, params.omega_max,
-                         throttle, 0.5 * (float(omega[2]) + float(omega[3])))
+    return _drive_torque(
+        params.max_drive_torque,
+        params.max_power,
+        params.omega_max,
+        throttle,
+        0.5 * (float(omega[2]) + float(omega[3])),
+    )
 
 
 @jit
@@ -377,13 +456,15 @@ def _drive_torque(max_torque, max_power, omega_max, throttle, w_mean):  # type: 
     return throttle * t
 
 
-def resistance_force_w(params: VehicleParams, v_w: np.ndarray,
-                       wind_w: np.ndarray | None = None) -> np.ndarray:
+def resistance_force_w(
+    params: VehicleParams, v_w: np.ndarray, wind_w: np.ndarray | None = None
+) -> np.ndarray:
     """Aerodynamic drag (3,) N on the chassis, to apply at the CoM (``v_w`` (3,) m/s of the
     CoM, ``wind_w`` (3,) m/s air velocity). Rolling resistance is in the wheels."""
     va = v_w if wind_w is None else v_w - wind_w
-    return np.array(drag_force_w(params.air_density, params.drag_area, float(va[0]),
-                                 float(va[1]), float(va[2])))
+    return np.array(
+        drag_force_w(params.air_density, params.drag_area, float(va[0]), float(va[1]), float(va[2]))
+    )
 
 
 @jit
@@ -442,8 +523,9 @@ def _tyre(k, fz, mu, kappa, ta):  # type: ignore[no-untyped-def]
     return (x / rho * fx0, -y / rho * fy0, kk, dx, dy, kpk, apk)
 
 
-def tyre_forces(params: VehicleParams, fz: float, mu: float, kappa: float,
-                tan_alpha: float, wheel: int = 0) -> tuple[float, float]:
+def tyre_forces(
+    params: VehicleParams, fz: float, mu: float, kappa: float, tan_alpha: float, wheel: int = 0
+) -> tuple[float, float]:
     """Steady-state tyre forces (N): (F_x along the wheel heading, F_y to the left) for
     load ``fz`` (N), road friction ``mu``, slip ratio ``kappa`` and ``tan(alpha)`` (alpha
     + when the contact patch slides to the left, so F_y < 0 then) on ``wheel`` (index in
@@ -471,9 +553,29 @@ def _friction_step(denom, p_mom, t_fric_dt):  # type: ignore[no-untyped-def]
 
 
 @jit
-def wheel_step(wheel_tab, car_tab, C_m_w, v_hp_w, hit, dist, normal_w, mu, omega, kappa,
-               tan_alpha, throttle, brake, steer, dt, use_rate, wx, wy, wz,
-               o):  # type: ignore[no-untyped-def]
+def wheel_step(  # noqa: C901 (one compiled pass over the four wheels: contact, suspension,
+    # spin and tyre per wheel in sequence; split, each piece would re-read the same records)
+    wheel_tab,
+    car_tab,
+    C_m_w,
+    v_hp_w,
+    hit,
+    dist,
+    normal_w,
+    mu,
+    omega,
+    kappa,
+    tan_alpha,
+    throttle,
+    brake,
+    steer,
+    dt,
+    use_rate,
+    wx,
+    wy,
+    wz,
+    o,
+):  # type: ignore[no-untyped-def]
     """The compiled body of :func:`wheel_forces` (same arguments as arrays and floats).
 
     wheel_tab (4,) WHEEL_DTYPE, car_tab 0-d CAR_DTYPE: ``VehicleParams.wheel_table``,
@@ -497,8 +599,13 @@ def wheel_step(wheel_tab, car_tab, C_m_w, v_hp_w, hit, dist, normal_w, mu, omega
     x2, y2, z2 = C_m_w[2, 0], C_m_w[2, 1], C_m_w[2, 2]
 
     dl, dr = _ackermann(car["max_steer"], car["wheelbase"], car["half_track_front"], steer)
-    t_drive = _drive_torque(car["max_drive_torque"], car["max_power"], car["omega_max"],
-                            throttle, 0.5 * (omega[2] + omega[3]))
+    t_drive = _drive_torque(
+        car["max_drive_torque"],
+        car["max_power"],
+        car["omega_max"],
+        throttle,
+        0.5 * (omega[2] + omega[3]),
+    )
     brake = 0.0 if brake < 0.0 else (1.0 if brake > 1.0 else brake)  # noqa: FURB136
 
     # Spring lengths first: the anti-roll bars couple left and right.
@@ -601,8 +708,9 @@ def wheel_step(wheel_tab, car_tab, C_m_w, v_hp_w, hit, dist, normal_w, mu, omega
         g = fx_o + kx * (a - ko) - c_low * vx
         hh = kx * b + c_low * r
         t_fric_dt = dt * (t_b + f_rr_r * fz)
-        w = _friction_step(inertia + dt * r * hh, inertia * omega[i] + dt * (t_d - r * g),
-                           t_fric_dt)
+        w = _friction_step(
+            inertia + dt * r * hh, inertia * omega[i] + dt * (t_d - r * g), t_fric_dt
+        )
         ka = a + b * w
         fx = g + hh * w  # the force the wheel saw: F0 + K (kappa_n - kappa_o) + damper
         lim = abs(w * r - vx) / vc
@@ -683,12 +791,30 @@ def wheel_forces(
     step and the diagnostics. The maths is :func:`wheel_step` (compiled).
     """
     use_rate = omega_w is not None
-    wx, wy, wz = (float(omega_w[0]), float(omega_w[1]), float(omega_w[2])) if use_rate \
-        else (0.0, 0.0, 0.0)
+    wx, wy, wz = (
+        (float(omega_w[0]), float(omega_w[1]), float(omega_w[2])) if use_rate else (0.0, 0.0, 0.0)
+    )
     out = np.empty((), WHEEL_OUT_DTYPE)
-    wheel_step(params.wheel_table, params.car_table, _f64(C_m_w), _f64(v_hardpoint_w),
-               np.ascontiguousarray(contact.hit, dtype=np.bool_), _f64(contact.distance),
-               _f64(contact.normal_w), _f64(contact.mu), _f64(wheels.omega),
-               _f64(wheels.kappa), _f64(wheels.tan_alpha), float(cmd.throttle),
-               float(cmd.brake), float(cmd.steer), float(dt), use_rate, wx, wy, wz, out[()])
+    wheel_step(
+        params.wheel_table,
+        params.car_table,
+        _f64(C_m_w),
+        _f64(v_hardpoint_w),
+        np.ascontiguousarray(contact.hit, dtype=np.bool_),
+        _f64(contact.distance),
+        _f64(contact.normal_w),
+        _f64(contact.mu),
+        _f64(wheels.omega),
+        _f64(wheels.kappa),
+        _f64(wheels.tan_alpha),
+        float(cmd.throttle),
+        float(cmd.brake),
+        float(cmd.steer),
+        float(dt),
+        use_rate,
+        wx,
+        wy,
+        wz,
+        out[()],
+    )
     return wheel_outputs(out)

@@ -4,7 +4,8 @@ DIRECT mode only. The car is ``assets/car.urdf`` (link frame = the m frame, see
 :mod:`vehiclesim`). Its geometry is read back by link and joint NAME (hardpoints from
 the ``suspension_*`` joint origins, wheel centres from ``steer_*``, the radius from the
 ``wheel_*`` cylinders, mass, CoM and inertia from the chassis link) and checked against
-:class:`vehiclesim.physics.vehicle.VehicleParams`. The wheels are virtual (``vehiclesim.physics.vehicle``
+:class:`vehiclesim.physics.vehicle.VehicleParams`. The wheels are virtual
+(``vehiclesim.physics.vehicle``
 computes their forces from analytic ray casts against :class:`vehiclesim.physics.terrain.Terrain`),
 so PyBullet simulates the chassis as ONE rigid body with the URDF's mass, inertia and
 collision box (the 12 wheel joints as a multibody cost 30-60 us per step for nothing),
@@ -69,14 +70,18 @@ def C_from_quat_xyzw(q: tuple[float, ...]) -> np.ndarray:
 
 
 def m_origin_from_com(
-    p_com_w: np.ndarray, v_com_w: np.ndarray, omega_w: np.ndarray, C_m_w: np.ndarray,
+    p_com_w: np.ndarray,
+    v_com_w: np.ndarray,
+    omega_w: np.ndarray,
+    C_m_w: np.ndarray,
     com_m: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Position and velocity (3,) of the m origin from the CoM's (rigid body)."""
     r = C_m_w @ com_m  # m origin -> CoM
     w = omega_w
-    w_x_r = np.array((w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2],
-                      w[0] * r[1] - w[1] * r[0]))  # np.cross is slow on (3,) arrays
+    w_x_r = np.array(
+        (w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0])
+    )  # np.cross is slow on (3,) arrays
     return p_com_w - r, v_com_w - w_x_r
 
 
@@ -111,7 +116,10 @@ class World:
     """
 
     def __init__(
-        self, scenario: Scenario, terrain: Terrain, params: VehicleParams,
+        self,
+        scenario: Scenario,
+        terrain: Terrain,
+        params: VehicleParams,
         urdf_path: Path = CAR_URDF,
     ):
         self.scenario = scenario
@@ -129,15 +137,21 @@ class World:
         yaw0 = float(terrain.route.yaw(0.0))
         xy0 = np.zeros((1, 2))
         C0 = C_m_w_on_surface(yaw0, terrain.normal(xy0)[0])
-        p0 = np.array((0.0, 0.0, float(terrain.height(xy0)[0]))) + C0[:, 2] * static_ride_height(params)
+        p0 = np.array((0.0, 0.0, float(terrain.height(xy0)[0]))) + C0[:, 2] * static_ride_height(
+            params
+        )
         # The URDF is the single source of the car's geometry: load it, check it against
         # VehicleParams by link/joint name, then simulate its chassis as ONE rigid body
         # with the URDF's mass, inertia and collision box. The wheel links and their 12
         # joints are drawing only, and as a multibody they cost ~30-60 us per
         # stepSimulation against ~2 us for the single body (measured here).
-        urdf_car = pb.loadURDF(str(urdf_path), basePosition=p0.tolist(),
-                               baseOrientation=quat_xyzw_from_C(C0),
-                               flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=c)
+        urdf_car = pb.loadURDF(
+            str(urdf_path),
+            basePosition=p0.tolist(),
+            baseOrientation=quat_xyzw_from_C(C0),
+            flags=pb.URDF_USE_INERTIA_FROM_FILE,
+            physicsClientId=c,
+        )
         try:
             self._check_and_read_geometry(urdf_car)
         except ValueError:
@@ -150,15 +164,26 @@ class World:
         # Reported relative to the CoM frame; createMultiBody wants the link frame.
         frame_m = (np.asarray(box[0][5]) + self.com_m).tolist()
         pb.removeBody(urdf_car, physicsClientId=c)
-        shape = pb.createCollisionShape(pb.GEOM_BOX, halfExtents=half,
-                                        collisionFramePosition=frame_m, physicsClientId=c)
+        shape = pb.createCollisionShape(
+            pb.GEOM_BOX, halfExtents=half, collisionFramePosition=frame_m, physicsClientId=c
+        )
         self.car = pb.createMultiBody(
-            baseMass=self.urdf_mass, baseCollisionShapeIndex=shape,
-            basePosition=p0.tolist(), baseOrientation=quat_xyzw_from_C(C0),
-            baseInertialFramePosition=self._com_list, physicsClientId=c)
-        pb.changeDynamics(self.car, -1, localInertiaDiagonal=self.inertia_diag.tolist(),
-                          linearDamping=0.0, angularDamping=0.0,
-                          lateralFriction=CHASSIS_FRICTION, physicsClientId=c)
+            baseMass=self.urdf_mass,
+            baseCollisionShapeIndex=shape,
+            basePosition=p0.tolist(),
+            baseOrientation=quat_xyzw_from_C(C0),
+            baseInertialFramePosition=self._com_list,
+            physicsClientId=c,
+        )
+        pb.changeDynamics(
+            self.car,
+            -1,
+            localInertiaDiagonal=self.inertia_diag.tolist(),
+            linearDamping=0.0,
+            angularDamping=0.0,
+            lateralFriction=CHASSIS_FRICTION,
+            physicsClientId=c,
+        )
         self.collision_box_m = (frame_m, half)
         self._tile_body: int | None = None
         self._tile_shape: int | None = None
@@ -168,7 +193,7 @@ class World:
 
     # -- geometry from the URDF ----------------------------------------------------------
 
-    def _check_and_read_geometry(self, car: int) -> None:
+    def _check_and_read_geometry(self, car: int) -> None:  # noqa: C901 (one check per part)
         """Read hardpoints, wheel radius, mass and inertia from the URDF by name and
         check them against VehicleParams (ValueError when they disagree)."""
         c = self.cid
@@ -198,8 +223,10 @@ class World:
         mass = dyn[0]
         if np.max(np.abs(np.asarray(dyn[3]) - self.com_m)) > _GEOMETRY_TOL_M:
             raise ValueError(f"car URDF CoM {dyn[3]} differs from VehicleParams.com_m")
-        link_mass = sum(pb.getDynamicsInfo(car, j, physicsClientId=c)[0]
-                        for j in range(pb.getNumJoints(car, physicsClientId=c)))
+        link_mass = sum(
+            pb.getDynamicsInfo(car, j, physicsClientId=c)[0]
+            for j in range(pb.getNumJoints(car, physicsClientId=c))
+        )
         if link_mass > 1e-3 * mass:
             raise ValueError("car URDF: wheel links must have negligible mass")
         p = self.params
@@ -239,21 +266,33 @@ class World:
         data = (z - z_mid).ravel().tolist()  # row-major: x (columns) varies fastest
         if self._tile_body is None:
             self._tile_shape = pb.createCollisionShape(
-                pb.GEOM_HEIGHTFIELD, meshScale=[TILE_RESOLUTION_M, TILE_RESOLUTION_M, 1.0],
-                heightfieldData=data, numHeightfieldRows=n, numHeightfieldColumns=n,
-                physicsClientId=c)
+                pb.GEOM_HEIGHTFIELD,
+                meshScale=[TILE_RESOLUTION_M, TILE_RESOLUTION_M, 1.0],
+                heightfieldData=data,
+                numHeightfieldRows=n,
+                numHeightfieldColumns=n,
+                physicsClientId=c,
+            )
             self._tile_body = pb.createMultiBody(0, self._tile_shape, physicsClientId=c)
             pb.changeDynamics(self._tile_body, -1, lateralFriction=1.0, physicsClientId=c)
         else:
             # removeBody fails for heightfields in pybullet 3.2.7; replacing the data in
             # place keeps one shape (bounded memory) and costs well under a millisecond.
             pb.createCollisionShape(
-                pb.GEOM_HEIGHTFIELD, meshScale=[TILE_RESOLUTION_M, TILE_RESOLUTION_M, 1.0],
-                heightfieldData=data, numHeightfieldRows=n, numHeightfieldColumns=n,
-                replaceHeightfieldIndex=self._tile_shape, physicsClientId=c)
+                pb.GEOM_HEIGHTFIELD,
+                meshScale=[TILE_RESOLUTION_M, TILE_RESOLUTION_M, 1.0],
+                heightfieldData=data,
+                numHeightfieldRows=n,
+                numHeightfieldColumns=n,
+                replaceHeightfieldIndex=self._tile_shape,
+                physicsClientId=c,
+            )
         pb.resetBasePositionAndOrientation(
-            self._tile_body, [float(xy[0]), float(xy[1]), z_mid], [0.0, 0.0, 0.0, 1.0],
-            physicsClientId=c)
+            self._tile_body,
+            [float(xy[0]), float(xy[1]), z_mid],
+            [0.0, 0.0, 0.0, 1.0],
+            physicsClientId=c,
+        )
         self.tile_center = np.array(xy, dtype=float)
         self._tile_x, self._tile_y = x, y
         self.tiles_built += 1
@@ -273,8 +312,14 @@ class World:
         C_m_w = C_from_quat_xyzw(q)
         omega_w = np.array(w)
         p_w, v_w = m_origin_from_com(np.array(pos), np.array(v), omega_w, C_m_w, self.com_m)
-        return ChassisState(t=self.t, p_w=p_w, v_w=v_w, C_m_w=C_m_w,
-                            omega_wm_m=C_m_w.T @ omega_w, wheels=wheels_diag)
+        return ChassisState(
+            t=self.t,
+            p_w=p_w,
+            v_w=v_w,
+            C_m_w=C_m_w,
+            omega_wm_m=C_m_w.T @ omega_w,
+            wheels=wheels_diag,
+        )
 
     def apply_forces(self, force_w: np.ndarray, points_w: np.ndarray) -> None:
         """Apply the four wheel forces (4, 3) N at world points (4, 3) m for this step."""
@@ -297,8 +342,9 @@ class World:
         CoM position if the caller has it (saves a state read)."""
         if com_w is None:
             com_w, _ = pb.getBasePositionAndOrientation(self.car, physicsClientId=self.cid)
-        pb.applyExternalForce(self.car, -1, force_w.tolist(), com_w, pb.WORLD_FRAME,
-                              physicsClientId=self.cid)
+        pb.applyExternalForce(
+            self.car, -1, force_w.tolist(), com_w, pb.WORLD_FRAME, physicsClientId=self.cid
+        )
 
     def step(self, xy_hint: np.ndarray | None = None) -> None:
         """Advance one physics step; ``xy_hint`` (2,) the car's position for the tile."""
@@ -310,8 +356,11 @@ class World:
     def reset_pose(self, p_m_w: np.ndarray, C_m_w: np.ndarray) -> None:
         """Put the car at rest with its m origin at p_m_w (3,) and attitude C_m_w."""
         pb.resetBasePositionAndOrientation(
-            self.car, com_from_m_origin(p_m_w, C_m_w, self.com_m).tolist(),
-            quat_xyzw_from_C(C_m_w), physicsClientId=self.cid)
+            self.car,
+            com_from_m_origin(p_m_w, C_m_w, self.com_m).tolist(),
+            quat_xyzw_from_C(C_m_w),
+            physicsClientId=self.cid,
+        )
         pb.resetBaseVelocity(self.car, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
 
     def ground_ray_height(self, xy: np.ndarray) -> float:

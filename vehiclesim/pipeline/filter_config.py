@@ -43,15 +43,17 @@ def aligner_config(scenario: Scenario) -> AlignerConfig:
     speed = s.odometer if odometer else s.radar
     return AlignerConfig(
         gyro_drift_sigma=max(s.imu.gyro_bias_sigma_deg_per_h, GYRO_DRIFT_FLOOR_DEG_PER_H)
-        * DEG / 3600.0,
+        * DEG
+        / 3600.0,
         gyro_arw=max(s.imu.gyro_arw_deg_per_sqrt_h, GYRO_ARW_FLOOR_DEG_PER_SQRT_H) * DEG / 60.0,
         accel_bias_sigma=max(s.imu.accel_bias_sigma_g, ACCEL_BIAS_FLOOR_G) * G0,
         accel_vrw=max(s.imu.accel_vrw_g_per_sqrt_hz, ACCEL_VRW_FLOOR_G_PER_SQRT_HZ) * G0,
         speed_noise=max(speed.noise_mps, SPEED_NOISE_FLOOR_MPS),
         speed_rate_hz=float(speed.rate_hz),
         scale_factor_sigma=max(speed.scale_factor_sigma, SCALE_FACTOR_FLOOR),
-        scale_factor_tau=(ODOMETER_SCALE_FACTOR_TAU_S if odometer
-                          else s.radar.scale_factor_correlation_s),
+        scale_factor_tau=(
+            ODOMETER_SCALE_FACTOR_TAU_S if odometer else s.radar.scale_factor_correlation_s
+        ),
         attitude_sigma=initial_attitude_sigma(scenario),
         position_sigma=max(a.initial_position_error_m, POSITION_PRIOR_FLOOR_M),
         baro_noise=max(s.baro.noise_m, BARO_NOISE_FLOOR_M),
@@ -77,11 +79,16 @@ def initial_attitude_sigma(scenario: Scenario) -> tuple[float, float, float]:
     :data:`COARSE_PRIOR_MARGIN`, heading at most 90 deg)."""
     a, imu = scenario.alignment, scenario.sensors.imu
     if a.coarse == "given":
-        return tuple(max(abs(x), ATTITUDE_PRIOR_FLOOR_DEG) * DEG
-                     for x in a.initial_attitude_error_deg)
+        return tuple(
+            max(abs(x), ATTITUDE_PRIOR_FLOOR_DEG) * DEG for x in a.initial_attitude_error_deg
+        )
     level, heading = static_coarse_accuracy(
-        max(imu.accel_bias_sigma_g, COARSE_ACCEL_BIAS_FLOOR_G), imu.accel_vrw_g_per_sqrt_hz,
+        max(imu.accel_bias_sigma_g, COARSE_ACCEL_BIAS_FLOOR_G),
+        imu.accel_vrw_g_per_sqrt_hz,
         max(imu.gyro_bias_sigma_deg_per_h, COARSE_GYRO_DRIFT_FLOOR_DEG_PER_H),
-        imu.gyro_arw_deg_per_sqrt_h, a.coarse_duration_s, math.radians(scenario.origin.lat_deg))
+        imu.gyro_arw_deg_per_sqrt_h,
+        a.coarse_duration_s,
+        math.radians(scenario.origin.lat_deg),
+    )
     level *= COARSE_PRIOR_MARGIN
     return (level, level, min(COARSE_PRIOR_MARGIN * heading, math.pi / 2))

@@ -78,8 +78,14 @@ def _raise_if_failed(result: RunResult) -> None:
         raise RunFailed("; ".join(result.failures))
 
 
-def drive(frames: Iterable[Frame], start: Start, config: AlignerConfig, imu_rate_hz: float,
-          sinks: list[Sink], end_s: float = math.inf) -> RunResult:
+def drive(
+    frames: Iterable[Frame],
+    start: Start,
+    config: AlignerConfig,
+    imu_rate_hz: float,
+    sinks: list[Sink],
+    end_s: float = math.inf,
+) -> RunResult:
     """The loop: frames to the sinks, through the coarse alignment's hand-over to the
     session, its estimates to the sinks; ends after the frame at ``end_s`` (s)."""
     session: AlignmentSession | None = None
@@ -105,9 +111,13 @@ def drive(frames: Iterable[Frame], start: Start, config: AlignerConfig, imu_rate
         if session is None:
             raise CoarseAlignmentError(
                 f"the data end at t = {t:.2f} s, before the fine alignment could start"
-                + (f" (static coarse alignment over the first {start.duration_s:g} s; give "
-                   "the initial navigation state, log.json initial_nav, or a shorter coarse_s)"
-                   if isinstance(start, StaticStart) else ""))
+                + (
+                    f" (static coarse alignment over the first {start.duration_s:g} s; give "
+                    "the initial navigation state, log.json initial_nav, or a shorter coarse_s)"
+                    if isinstance(start, StaticStart)
+                    else ""
+                )
+            )
         result = session.result(t)
     finally:
         for sink in sinks:
@@ -117,25 +127,38 @@ def drive(frames: Iterable[Frame], start: Start, config: AlignerConfig, imu_rate
 
 def true_sensor_values(suite: SensorSuite) -> TrueSensorValues:
     e = suite.true_errors
-    return TrueSensorValues(np.asarray(e.installation_rad, dtype=float),
-                            np.asarray(e.imu.gyro_bias_b, dtype=float),
-                            np.asarray(e.imu.accel_bias_b, dtype=float))
+    return TrueSensorValues(
+        np.asarray(e.installation_rad, dtype=float),
+        np.asarray(e.imu.gyro_bias_b, dtype=float),
+        np.asarray(e.imu.accel_bias_b, dtype=float),
+    )
 
 
-def _given_start(scenario: Scenario, first: TruthStep, ss_align: np.random.SeedSequence) -> NavState:
+def _given_start(
+    scenario: Scenario, first: TruthStep, ss_align: np.random.SeedSequence
+) -> NavState:
     """The paper's protocol on the first truth row: the IMU truth rotated by the configured
     coarse error, the horizontal position off by the configured distance in a seeded
     random direction."""
     a, row = scenario.alignment, first.row
     truth = NavState(row.t, row.C_b_n, row.imu_v_n, row.imu_lat, row.imu_lon, row.imu_h)
     bearing = np.random.default_rng(ss_align).uniform(0.0, 2.0 * math.pi)
-    return given_coarse_alignment(truth, np.asarray(a.initial_attitude_error_deg, dtype=float)
-                                  * DEG, a.initial_position_error_m, bearing)
+    return given_coarse_alignment(
+        truth,
+        np.asarray(a.initial_attitude_error_deg, dtype=float) * DEG,
+        a.initial_position_error_m,
+        bearing,
+    )
 
 
-def _truth_source(scenario: Scenario, ss_physics: np.random.SeedSequence, origin: Any,
-                  chassis_source: Iterable[ChassisState] | None,
-                  truth_replay: str | Path | None, truth_log: TruthLog | None) -> TruthSource:
+def _truth_source(
+    scenario: Scenario,
+    ss_physics: np.random.SeedSequence,
+    origin: Any,
+    chassis_source: Iterable[ChassisState] | None,
+    truth_replay: str | Path | None,
+    truth_log: TruthLog | None,
+) -> TruthSource:
     if truth_replay is not None:
         return SavedTruthSource(truth_replay, origin)
     if chassis_source is not None:
@@ -143,14 +166,25 @@ def _truth_source(scenario: Scenario, ss_physics: np.random.SeedSequence, origin
     return PhysicsSource(scenario, int(ss_physics.generate_state(1)[0]), truth_log)
 
 
-def _log_metadata(scenario: Scenario, seed: int, suite: SensorSuite, config: AlignerConfig,
-                  nav0: NavState | None) -> LogMetadata:
+def _log_metadata(
+    scenario: Scenario, seed: int, suite: SensorSuite, config: AlignerConfig, nav0: NavState | None
+) -> LogMetadata:
     s, o = scenario.sensors, scenario.origin
     return make_metadata(
-        scenario.name, s.imu.rate_hz, s.imu.lever_arm_m, s.radar.rate_hz,
-        s.radar.lever_arm_m, s.odometer.rate_hz, s.baro.rate_hz,
-        o.lat_deg, o.lon_deg, o.h_m, seed=seed, ideal_sensors=suite.ideal,
-        aligner_config=asdict(config), coarse_s=scenario.alignment.coarse_duration_s,
+        scenario.name,
+        s.imu.rate_hz,
+        s.imu.lever_arm_m,
+        s.radar.rate_hz,
+        s.radar.lever_arm_m,
+        s.odometer.rate_hz,
+        s.baro.rate_hz,
+        o.lat_deg,
+        o.lon_deg,
+        o.h_m,
+        seed=seed,
+        ideal_sensors=suite.ideal,
+        aligner_config=asdict(config),
+        coarse_s=scenario.alignment.coarse_duration_s,
         **({} if nav0 is None else {"initial_nav": nav_to_dict(nav0)}),
     )
 
@@ -193,19 +227,24 @@ def run_scenario(
         else:
             nav0 = _given_start(scenario, first, ss_align)
             start = KnownStart(nav0)
-        extra = {"ideal_sensors": suite.ideal,
-                 "source": "live" if truth_replay is None else f"truth replay {truth_replay}"}
+        extra = {
+            "ideal_sensors": suite.ideal,
+            "source": "live" if truth_replay is None else f"truth replay {truth_replay}",
+        }
         summary = SummarySink(out, scenario.name, seed, config, true_values, extra)
-        sinks: list[Sink] = [SensorLogSink(out, _log_metadata(scenario, seed, suite, config, nav0)),
-                             AlignmentTableSink(out, true_values)]
+        sinks: list[Sink] = [
+            SensorLogSink(out, _log_metadata(scenario, seed, suite, config, nav0)),
+            AlignmentTableSink(out, true_values),
+        ]
         if record:
             sinks.append(_recording_sink(out, scenario, origin, true_values, source))
         if progress is not None:
             sinks.append(ProgressSink(progress, scenario.duration_s))
         sinks.append(summary)  # last: summary.json is written after every other file
         frames = sensed_frames(itertools.chain([first], steps), suite, origin)
-        result = drive(frames, start, config, scenario.sensors.imu.rate_hz, sinks,
-                       scenario.duration_s)
+        result = drive(
+            frames, start, config, scenario.sensors.imu.rate_hz, sinks, scenario.duration_s
+        )
     finally:
         source.close()
     if truth_log is not None:
@@ -215,11 +254,19 @@ def run_scenario(
     return summary.summary
 
 
-def _recording_sink(out: Path, scenario: Scenario, origin: Any, true_values: TrueSensorValues,
-                    source: TruthSource) -> Sink:
-    return RecordingSink(out / "recording.rrd", scenario.name, origin,
-                         scenario.sensors.imu.rate_hz, scenario.physics.rate_hz, true_values,
-                         source.scenery, scenario.route_length_m)
+def _recording_sink(
+    out: Path, scenario: Scenario, origin: Any, true_values: TrueSensorValues, source: TruthSource
+) -> Sink:
+    return RecordingSink(
+        out / "recording.rrd",
+        scenario.name,
+        origin,
+        scenario.sensors.imu.rate_hz,
+        scenario.physics.rate_hz,
+        true_values,
+        source.scenery,
+        scenario.route_length_m,
+    )
 
 
 def align_log(
@@ -244,31 +291,57 @@ def align_log(
     config = config_from_log(meta, overrides or {})
     out = prepare_run_folder(out_dir, (logdir,))  # a failed run leaves no older results
     if not any(isinstance(m, SpeedSample) and m.source == config.aiding for m in messages):
-        raise RunFailed(f"{logdir}: no {config.aiding} speed samples ({config.aiding}.csv "
-                        "missing or empty): the aiding stream never arrived")
+        raise RunFailed(
+            f"{logdir}: no {config.aiding} speed samples ({config.aiding}.csv "
+            "missing or empty): the aiding stream never arrived"
+        )
     origin_d = meta.get("origin") or {}
     if "initial_nav" in meta:
         nav0 = nav_from_dict(meta["initial_nav"])
         start: Start = KnownStart(nav0)
         origin = (nav0.lat, nav0.lon, nav0.h)
     elif not origin_d:
-        raise LogFormatError(f"{logdir}/log.json: needs 'initial_nav' or 'origin' (lat_deg, "
-                         "lon_deg, h_m) to start the navigation")
+        raise LogFormatError(
+            f"{logdir}/log.json: needs 'initial_nav' or 'origin' (lat_deg, "
+            "lon_deg, h_m) to start the navigation"
+        )
     else:
-        start = StaticStart(float(meta.get("coarse_s", 30.0)), math.radians(origin_d["lat_deg"]),
-                            math.radians(origin_d["lon_deg"]), float(origin_d["h_m"]))
+        start = StaticStart(
+            float(meta.get("coarse_s", 30.0)),
+            math.radians(origin_d["lat_deg"]),
+            math.radians(origin_d["lon_deg"]),
+            float(origin_d["h_m"]),
+        )
     if origin_d:
-        origin = (math.radians(origin_d["lat_deg"]), math.radians(origin_d["lon_deg"]),
-                  float(origin_d["h_m"]))
+        origin = (
+            math.radians(origin_d["lat_deg"]),
+            math.radians(origin_d["lon_deg"]),
+            float(origin_d["h_m"]),
+        )
     issues = [str(x) for x in meta.get("issues", [])]
     name = str(meta.get("scenario", "log"))
     imu_rate = float(meta["sensors"]["imu"]["rate_hz"])  # from the time stamps if not given
-    summary = SummarySink(out, name, meta.get("seed"), config, None,
-                          {"source": f"log {Path(logdir)}", "log_issues": issues[:100]})
+    summary = SummarySink(
+        out,
+        name,
+        meta.get("seed"),
+        config,
+        None,
+        {"source": f"log {Path(logdir)}", "log_issues": issues[:100]},
+    )
     sinks: list[Sink] = [AlignmentTableSink(out, None)]
     if record:
-        sinks.append(RecordingSink(out / "recording.rrd", f"{name} (replay)", origin, imu_rate,
-                                   None, None, notes=tuple(f"log: {i}" for i in issues)))
+        sinks.append(
+            RecordingSink(
+                out / "recording.rrd",
+                f"{name} (replay)",
+                origin,
+                imu_rate,
+                None,
+                None,
+                notes=tuple(f"log: {i}" for i in issues),
+            )
+        )
     if progress is not None:
         sinks.append(ProgressSink(progress, messages[-1].t if messages else 0.0))
     sinks.append(summary)
@@ -283,8 +356,11 @@ def config_from_log(meta: LogMetadata, overrides: dict[str, object]) -> AlignerC
     Raises :class:`~align.logs.LogFormatError` naming a setting of the wrong kind."""
     defaults = AlignerConfig()
     names = set(AlignerConfig.__dataclass_fields__)
-    given = {k: (tuple(v) if isinstance(v, list) else v)
-             for k, v in (meta.get("aligner_config") or {}).items() if k in names}
+    given = {
+        k: (tuple(v) if isinstance(v, list) else v)
+        for k, v in (meta.get("aligner_config") or {}).items()
+        if k in names
+    }
     sensors = meta.get("sensors", {})
     if "lever_arm_m" in sensors.get("imu", {}):
         given.setdefault("r_imu_m", tuple(sensors["imu"]["lever_arm_m"]))
@@ -311,10 +387,13 @@ def _check_setting(key: str, value: object, default: object) -> None:
             raise LogFormatError(f"{where}: expected true or false")
     elif isinstance(default, str):
         if value not in ("radar", "odometer"):
-            raise LogFormatError(f"{where}: expected \"radar\" or \"odometer\"")
+            raise LogFormatError(f'{where}: expected "radar" or "odometer"')
     elif isinstance(default, tuple):
-        if not (isinstance(value, tuple) and len(value) == len(default)
-                and all(_finite(v) for v in value)):
+        if not (
+            isinstance(value, tuple)
+            and len(value) == len(default)
+            and all(_finite(v) for v in value)
+        ):
             raise LogFormatError(f"{where}: expected {len(default)} finite numbers")
     elif key in _POSITIVE_SETTINGS:
         if not (_finite(value) and float(value) > 0.0):  # type: ignore[arg-type]
@@ -323,8 +402,16 @@ def _check_setting(key: str, value: object, default: object) -> None:
         raise LogFormatError(f"{where}: expected a finite number >= 0")
 
 
-_POSITIVE_SETTINGS = {"update_rate_hz", "speed_rate_hz", "scale_factor_tau", "speed_noise",
-                      "baro_noise", "max_speed", "max_speed_step", "gate_probability"}
+_POSITIVE_SETTINGS = {
+    "update_rate_hz",
+    "speed_rate_hz",
+    "scale_factor_tau",
+    "speed_noise",
+    "baro_noise",
+    "max_speed",
+    "max_speed_step",
+    "gate_probability",
+}
 
 
 def _finite(v: object) -> bool:

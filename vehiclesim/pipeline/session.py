@@ -85,7 +85,8 @@ class StaticStart:
             raise CoarseAlignmentError(
                 f"static coarse alignment over the first {self.duration_s:g} s needs the car "
                 f"at rest, but the data show it moving: {problem}. Give the initial "
-                "navigation state (log.json initial_nav) or a coarse period at standstill")
+                "navigation state (log.json initial_nav) or a coarse period at standstill"
+            )
         return static_coarse_alignment(self.samples, self.lat, self.lon, self.h), True
 
 
@@ -139,24 +140,38 @@ class AlignmentSession:
         error = None if truth is None else misalignment_rad(truth.C_b_n, a.nav.C_b_n)
         self._error, self._dk_true = error, None if truth is None else truth.dk_true
         nav, dr = a.nav, a.dr
-        return Estimate(a.estimate(), error, a.P[:3, :3].copy(), (nav.lat, nav.lon, nav.h),
-                        (dr.lat, dr.lon, dr.h), truth, self._new_events(), self._health())
+        return Estimate(
+            a.estimate(),
+            error,
+            a.P[:3, :3].copy(),
+            (nav.lat, nav.lon, nav.h),
+            (dr.lat, dr.lon, dr.h),
+            truth,
+            self._new_events(),
+            self._health(),
+        )
 
     def _health(self) -> Health:
         """Test ratios of the updates since the previous estimate, counts, vibration."""
         a = self.aligner
         n = a.test_ratio_n
-        ratio = {k: (a.test_ratio[k] if n[k] != self._ratio_n.get(k, 0) else math.nan)
-                 for k in n}
+        ratio = {k: (a.test_ratio[k] if n[k] != self._ratio_n.get(k, 0) else math.nan) for k in n}
         self._ratio_n = dict(n)
-        return Health(ratio, dict(n), dict(a.test_ratio_over_half),
-                      dict(a.test_ratio_over_one), self.vibration.values())
+        return Health(
+            ratio,
+            dict(n),
+            dict(a.test_ratio_over_half),
+            dict(a.test_ratio_over_one),
+            self.vibration.values(),
+        )
 
     def _new_events(self) -> tuple[tuple[float, str, str], ...]:
         a = self.aligner
-        out = [(te, f"sensor fault: {text}", "WARN") for te, text in a.events[self._n_events:]]
-        out += [(tr, f"rejected {name} update (NIS {nis:.1f})", "WARN")
-                for tr, name, nis in a.rejections[self._n_rejections:]]
+        out = [(te, f"sensor fault: {text}", "WARN") for te, text in a.events[self._n_events :]]
+        out += [
+            (tr, f"rejected {name} update (NIS {nis:.1f})", "WARN")
+            for tr, name, nis in a.rejections[self._n_rejections :]
+        ]
         self._n_events, self._n_rejections = len(a.events), len(a.rejections)
         return tuple(out)
 
@@ -164,19 +179,30 @@ class AlignmentSession:
         """The run's end at ``t_end`` (s): final estimate, the last scored error and
         scale-factor truth, the faults counted, and the failures that make it unusable."""
         final = self.aligner.estimate()
-        return RunResult(t_end, final, self._error, self._dk_true, dict(self.aligner.faults),
-                         self._failures(final), self.max_asymmetry,
-                         float(self.min_eigenvalue) if np.isfinite(self.min_eigenvalue) else 1.0)
+        return RunResult(
+            t_end,
+            final,
+            self._error,
+            self._dk_true,
+            dict(self.aligner.faults),
+            self._failures(final),
+            self.max_asymmetry,
+            float(self.min_eigenvalue) if np.isfinite(self.min_eigenvalue) else 1.0,
+        )
 
     def _failures(self, final: AlignerEstimate) -> tuple[str, ...]:
         out = []
         if not (np.isfinite(self.aligner.nav.C_b_n).all() and np.isfinite(final.phi_sigma).all()):
             out.append("the navigation solution is not finite at the end")
         if self.min_eigenvalue < COVARIANCE_EIGENVALUE_FLOOR or self.max_asymmetry > 1e-6:
-            out.append(f"the covariance lost symmetry or definiteness (correlation matrix: "
-                       f"asymmetry {self.max_asymmetry:.1e}, smallest eigenvalue "
-                       f"{self.min_eigenvalue:.1e})")
+            out.append(
+                f"the covariance lost symmetry or definiteness (correlation matrix: "
+                f"asymmetry {self.max_asymmetry:.1e}, smallest eigenvalue "
+                f"{self.min_eigenvalue:.1e})"
+            )
         if self.config.aiding and self.n_aiding == 0:
-            out.append(f"no {self.config.aiding} speed sample reached the filter: the aiding "
-                       "stream never arrived")
+            out.append(
+                f"no {self.config.aiding} speed sample reached the filter: the aiding "
+                "stream never arrived"
+            )
         return tuple(out)

@@ -78,8 +78,9 @@ class ChassisSource:
 
     scenery: Scenery | None = None
 
-    def __init__(self, scenario: Scenario, states: Iterable[ChassisState],
-                 truth_log: TruthLog | None) -> None:
+    def __init__(
+        self, scenario: Scenario, states: Iterable[ChassisState], truth_log: TruthLog | None
+    ) -> None:
         self._states = states
         self._builder = TruthBuilder(scenario, truth_log)
 
@@ -122,19 +123,28 @@ def one_instant(messages: Iterable[Message]) -> list[Message]:
     return sorted(messages, key=lambda m: isinstance(m, ImuSample))
 
 
-def sensed_frames(steps: Iterable[TruthStep], suite: SensorSuite, origin: Origin) -> Iterator[Frame]:
+def sensed_frames(
+    steps: Iterable[TruthStep], suite: SensorSuite, origin: Origin
+) -> Iterator[Frame]:
     """Each truth step through the virtual sensors: the messages of that instant and the
     truth that scores them (the radar's scale factor as drawn for this step)."""
     for step in steps:
         row = step.row
         messages = one_instant(suite.step(None, row))
-        truth = FrameTruth(row.C_b_n, local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin),
-                           suite.true_errors.radar.dK, row, step.car_w, step.C_m_w)
+        truth = FrameTruth(
+            row.C_b_n,
+            local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin),
+            suite.true_errors.radar.dK,
+            row,
+            step.car_w,
+            step.C_m_w,
+        )
         yield Frame(row.t, messages, truth)
 
 
-def log_frames(messages: list[Message], truth: dict[str, np.ndarray] | None,
-               origin: Origin) -> Iterator[Frame]:
+def log_frames(
+    messages: list[Message], truth: dict[str, np.ndarray] | None, origin: Origin
+) -> Iterator[Frame]:
     """A recorded log's messages (in time order) grouped by time stamp; the truth of an
     IMU instant comes from ``truth.csv`` where a row has that time (within 1 us)."""
     lookup = _TruthLookup(truth, origin)
@@ -167,6 +177,5 @@ class _TruthLookup:
         if i >= len(self._t) or abs(self._t[i] - t) > 1e-6:
             return None
         tr = self._truth
-        imu_w = local_xy(float(tr["lat"][i]), float(tr["lon"][i]), float(tr["h"][i]),
-                         self._origin)
+        imu_w = local_xy(float(tr["lat"][i]), float(tr["lon"][i]), float(tr["h"][i]), self._origin)
         return FrameTruth(rotation_matrix_from_quat(self._q[i]), imu_w)

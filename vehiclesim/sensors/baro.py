@@ -22,12 +22,16 @@ class VirtualBaro(DecimatingSensor[BaroSample]):
     name = "baro"
 
     def __init__(
-        self, cfg: BaroConfig, physics_rate_hz: int, rng: np.random.Generator,
+        self,
+        cfg: BaroConfig,
+        physics_rate_hz: int,
+        rng: np.random.Generator,
         ideal: bool = False,
     ) -> None:
         super().__init__(cfg.rate_hz, physics_rate_hz)
-        self.bias = GaussMarkovError(0.0 if ideal else float(cfg.bias_sigma_m),
-                                     float(cfg.bias_correlation_s))
+        self.bias = GaussMarkovError(
+            0.0 if ideal else float(cfg.bias_sigma_m), float(cfg.bias_correlation_s)
+        )
         self.noise_m = 0.0 if ideal else float(cfg.noise_m)
         self._rng = rng
 

@@ -25,8 +25,9 @@ def in_intervals(t: float, intervals: Sequence[FaultInterval]) -> bool:
     return any(iv.t_s <= t < iv.t_s + iv.duration_s for iv in intervals)
 
 
-def saturate(s: ImuSample, dt: float, gyro_range: float, accel_range: float,
-             sensor: str) -> ImuSample:
+def saturate(
+    s: ImuSample, dt: float, gyro_range: float, accel_range: float, sensor: str
+) -> ImuSample:
     """The sample as a saturated unit reads it over ``dt`` s: every axis of the ``sensor``
     ("gyro", "accel", "both") at its range (rad/s, m/s^2) times dt, sign of the truth."""
     dth, dv = s.dtheta_b, s.dv_b
@@ -53,8 +54,15 @@ class FaultInjector:
     probability per sample); gyro_range (rad/s), accel_range (m/s^2): the IMU's range.
     """
 
-    def __init__(self, faults: Faults, imu_rate_hz: float, radar_rate_hz: float,
-                 gyro_range: float, accel_range: float, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        faults: Faults,
+        imu_rate_hz: float,
+        radar_rate_hz: float,
+        gyro_range: float,
+        accel_range: float,
+        rng: np.random.Generator,
+    ) -> None:
         self.f = faults
         self._imu_dt = 1.0 / imu_rate_hz
         self._p_outlier = faults.radar_outliers.rate_per_s / radar_rate_hz
@@ -111,11 +119,22 @@ class FaultInjector:
         return m
 
 
-def injector_for(faults: Faults, imu_rate_hz: float, radar_rate_hz: float,
-                 gyro_range_deg_per_s: float, accel_range_g: float,
-                 rng: np.random.Generator) -> FaultInjector | None:
+def injector_for(
+    faults: Faults,
+    imu_rate_hz: float,
+    radar_rate_hz: float,
+    gyro_range_deg_per_s: float,
+    accel_range_g: float,
+    rng: np.random.Generator,
+) -> FaultInjector | None:
     """The injector, or None when no fault is configured (the messages pass untouched)."""
     if not faults.any:
         return None
-    return FaultInjector(faults, imu_rate_hz, radar_rate_hz,
-                         math.radians(gyro_range_deg_per_s), accel_range_g * 9.80665, rng)
+    return FaultInjector(
+        faults,
+        imu_rate_hz,
+        radar_rate_hz,
+        math.radians(gyro_range_deg_per_s),
+        accel_range_g * 9.80665,
+        rng,
+    )

@@ -45,8 +45,15 @@ Vec3 = tuple[float, float, float]
 
 
 def inverse_strapdown_step_f(
-    C0: list[list[float]], C1: list[list[float]], v0: Vec3, v1: Vec3,
-    lat0: float, lat1: float, h0: float, h1: float, dt: float,
+    C0: list[list[float]],
+    C1: list[list[float]],
+    v0: Vec3,
+    v1: Vec3,
+    lat0: float,
+    lat1: float,
+    h0: float,
+    h1: float,
+    dt: float,
 ) -> tuple[Vec3, Vec3]:
     """True gyro and accelerometer increments over one physics step (floats kernel).
 
@@ -64,9 +71,15 @@ def inverse_strapdown_step_f(
     r12 = a01 * b02 + a11 * b12 + a21 * b22
     r21 = a02 * b01 + a12 * b11 + a22 * b21
     tr = (
-        a00 * b00 + a10 * b10 + a20 * b20
-        + a01 * b01 + a11 * b11 + a21 * b21
-        + a02 * b02 + a12 * b12 + a22 * b22
+        a00 * b00
+        + a10 * b10
+        + a20 * b20
+        + a01 * b01
+        + a11 * b11
+        + a21 * b21
+        + a02 * b02
+        + a12 * b12
+        + a22 * b22
     )
     wx, wy, wz = 0.5 * (r21 - r12), 0.5 * (r02 - r20), 0.5 * (r10 - r01)
     s = math.sqrt(wx * wx + wy * wy + wz * wz)
@@ -108,13 +121,27 @@ def inverse_strapdown_step_f(
 
 
 def inverse_strapdown_step(
-    C_b_n0: np.ndarray, C_b_n1: np.ndarray, v0_n: np.ndarray, v1_n: np.ndarray,
-    lat0: float, lat1: float, h0: float, h1: float, dt: float,
+    C_b_n0: np.ndarray,
+    C_b_n1: np.ndarray,
+    v0_n: np.ndarray,
+    v1_n: np.ndarray,
+    lat0: float,
+    lat1: float,
+    h0: float,
+    h1: float,
+    dt: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """numpy wrapper of :func:`inverse_strapdown_step_f`: ``(dtheta_b (3,), dv_b (3,))``."""
     dth, dv = inverse_strapdown_step_f(
-        C_b_n0.tolist(), C_b_n1.tolist(), tuple(v0_n.tolist()), tuple(v1_n.tolist()),
-        lat0, lat1, h0, h1, dt,
+        C_b_n0.tolist(),
+        C_b_n1.tolist(),
+        tuple(v0_n.tolist()),
+        tuple(v1_n.tolist()),
+        lat0,
+        lat1,
+        h0,
+        h1,
+        dt,
     )
     return np.array(dth), np.array(dv)
 
@@ -153,9 +180,13 @@ class ImuErrors:
     @property
     def is_ideal(self) -> bool:
         return not (
-            self.gyro_arw or self.accel_vrw or np.any(self.gyro_bias_b)
-            or np.any(self.accel_bias_b) or np.any(self.gyro_scale_factor)
-            or np.any(self.accel_scale_factor) or np.any(self.gyro_misalignment)
+            self.gyro_arw
+            or self.accel_vrw
+            or np.any(self.gyro_bias_b)
+            or np.any(self.accel_bias_b)
+            or np.any(self.gyro_scale_factor)
+            or np.any(self.accel_scale_factor)
+            or np.any(self.gyro_misalignment)
             or np.any(self.accel_misalignment)
         )
 
@@ -179,10 +210,14 @@ class ImuErrors:
         am = np.zeros((3, 3))
         am[off] = rng.normal(0.0, sig_m, 6)
         return cls(
-            gb, ab,
+            gb,
+            ab,
             cfg.gyro_arw_deg_per_sqrt_h * DEG / 60.0,
             cfg.accel_vrw_g_per_sqrt_hz * G0,
-            gs, as_, gm, am,
+            gs,
+            as_,
+            gm,
+            am,
         )
 
 
@@ -210,8 +245,18 @@ class NormalStream:
         return np.array([self.next() for _ in range(n)]).reshape(n, self._width)
 
 
-def _measured(M: list[list[float]], b: list[float], sigma: float, x0: float, x1: float,
-              x2: float, n0: float, n1: float, n2: float, dt: float) -> Vec3:
+def _measured(
+    M: list[list[float]],
+    b: list[float],
+    sigma: float,
+    x0: float,
+    x1: float,
+    x2: float,
+    n0: float,
+    n1: float,
+    n2: float,
+    dt: float,
+) -> Vec3:
     """The error model of one triad over an interval dt (s): scale factor and
     misalignment M (3x3), bias b (per s), white noise sigma times the standard normals
     n applied to the true increment x."""

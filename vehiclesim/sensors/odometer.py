@@ -28,8 +28,12 @@ class VirtualOdometer(DecimatingSensor[SpeedSample]):
     name = "odometer"
 
     def __init__(
-        self, cfg: OdometerConfig, physics_rate_hz: int, rng: np.random.Generator,
-        ideal: bool = False, wheel_radius_m: float = DEFAULT_WHEEL_RADIUS_M,
+        self,
+        cfg: OdometerConfig,
+        physics_rate_hz: int,
+        rng: np.random.Generator,
+        ideal: bool = False,
+        wheel_radius_m: float = DEFAULT_WHEEL_RADIUS_M,
     ) -> None:
         super().__init__(cfg.rate_hz, physics_rate_hz)
         self.wheel_radius_m = float(wheel_radius_m)

@@ -39,13 +39,17 @@ class VirtualRadar(DecimatingSensor[SpeedSample]):
     name = "radar"
 
     def __init__(
-        self, cfg: RadarConfig, physics_rate_hz: int, rng: np.random.Generator,
+        self,
+        cfg: RadarConfig,
+        physics_rate_hz: int,
+        rng: np.random.Generator,
         ideal: bool = False,
     ) -> None:
         super().__init__(cfg.rate_hz, physics_rate_hz)
         self.r_m = tuple(float(x) for x in cfg.lever_arm_m)
-        self.scale_factor = GaussMarkovError(0.0 if ideal else float(cfg.scale_factor_sigma),
-                                             float(cfg.scale_factor_correlation_s))
+        self.scale_factor = GaussMarkovError(
+            0.0 if ideal else float(cfg.scale_factor_sigma), float(cfg.scale_factor_correlation_s)
+        )
         self.noise_mps = 0.0 if ideal else float(cfg.noise_mps)
         self._rng = rng
 

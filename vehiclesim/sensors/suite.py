@@ -32,8 +32,10 @@ def sensor_generators(rng: RngSpec, default_seed: int = 0) -> dict[str, np.rando
         return {n: rng[n] for n in SENSOR_NAMES}
     if isinstance(rng, np.random.Generator):
         return dict(zip(SENSOR_NAMES, rng.spawn(len(SENSOR_NAMES)), strict=True))
-    ss = rng if isinstance(rng, np.random.SeedSequence) else np.random.SeedSequence(
-        default_seed if rng is None else int(rng)
+    ss = (
+        rng
+        if isinstance(rng, np.random.SeedSequence)
+        else np.random.SeedSequence(default_seed if rng is None else int(rng))
     )
     return {n: np.random.default_rng(c) for n, c in zip(SENSOR_NAMES, ss.spawn(4), strict=True)}
 
@@ -90,13 +92,26 @@ class SensorSuite:
         self.baro = VirtualBaro(s.baro, rate, gens["baro"], ideal)
         # the scenario's [faults] (None without any); its Generator is spawned from the
         # radar's, which spawning leaves unchanged
-        self.faults: FaultInjector | None = injector_for(
-            scenario.faults, s.imu.rate_hz, s.radar.rate_hz, s.imu.gyro_range_deg_per_s,
-            s.imu.accel_range_g, gens["radar"].spawn(1)[0]) if scenario.faults.any else None
+        self.faults: FaultInjector | None = (
+            injector_for(
+                scenario.faults,
+                s.imu.rate_hz,
+                s.radar.rate_hz,
+                s.imu.gyro_range_deg_per_s,
+                s.imu.accel_range_g,
+                gens["radar"].spawn(1)[0],
+            )
+            if scenario.faults.any
+            else None
+        )
         alpha = np.asarray(s.imu.installation_arcmin, dtype=float) * ARCMIN
         self.true_errors = TrueSensorErrors(
-            self.imu.errors, alpha, C_b_m_from_installation(s.imu.installation_arcmin),
-            self.odometer.scale_factor, self.radar, self.baro,
+            self.imu.errors,
+            alpha,
+            C_b_m_from_installation(s.imu.installation_arcmin),
+            self.odometer.scale_factor,
+            self.radar,
+            self.baro,
         )
 
     def step(

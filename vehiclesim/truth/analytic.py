@@ -49,7 +49,9 @@ class Profile:
 
     def value(self, t: float) -> float:
         return (
-            self.c0 + self.c1 * t + 0.5 * self.c2 * t * t
+            self.c0
+            + self.c1 * t
+            + 0.5 * self.c2 * t * t
             + self.amp * math.sin(2.0 * math.pi * self.freq_hz * t + self.phase)
         )
 
@@ -87,11 +89,13 @@ class VehicleMotion:
         cp, sp = math.cos(p), math.sin(p)
         cr, sr = math.cos(r), math.sin(r)
         # Rz(y) Rx(p) Ry(r), expanded
-        return np.array([
-            [cy * cr - sy * sp * sr, -sy * cp, cy * sr + sy * sp * cr],
-            [sy * cr + cy * sp * sr, cy * cp, sy * sr - cy * sp * cr],
-            [-cp * sr, sp, cp * cr],
-        ])
+        return np.array(
+            [
+                [cy * cr - sy * sp * sr, -sy * cp, cy * sr + sy * sp * cr],
+                [sy * cr + cy * sp * sr, cy * cp, sy * sr - cy * sp * cr],
+                [-cp * sr, sp, cp * cr],
+            ]
+        )
 
     def omega_m(self, t: float) -> np.ndarray:
         """``omega_wm_m`` (3,) rad/s: exact body rate of :meth:`attitude`."""
@@ -105,11 +109,13 @@ class VehicleMotion:
         C = self.attitude(t)
         vx, vy, vz = self.lateral.value(t), self.forward.value(t), self.vertical.value(t)
         (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = C.tolist()
-        v_w = np.array((
-            c00 * vx + c01 * vy + c02 * vz,
-            c10 * vx + c11 * vy + c12 * vz,
-            c20 * vx + c21 * vy + c22 * vz,
-        ))
+        v_w = np.array(
+            (
+                c00 * vx + c01 * vy + c02 * vz,
+                c10 * vx + c11 * vy + c12 * vz,
+                c20 * vx + c21 * vy + c22 * vz,
+            )
+        )
         slip = self.rear_slip_ratio(t)
         w_roll = vy / self.wheel_radius_m
         w_rear = w_roll * (1.0 + slip)
@@ -147,32 +153,43 @@ class VehicleMotion:
             yield s
 
 
-def stationary(yaw_deg: float = 30.0, pitch_deg: float = 0.0, roll_deg: float = 0.0) -> VehicleMotion:
+def stationary(
+    yaw_deg: float = 30.0, pitch_deg: float = 0.0, roll_deg: float = 0.0
+) -> VehicleMotion:
     """At rest with a fixed attitude."""
-    return VehicleMotion(yaw=Profile(yaw_deg * DEG), pitch=Profile(pitch_deg * DEG),
-                         roll=Profile(roll_deg * DEG))
+    return VehicleMotion(
+        yaw=Profile(yaw_deg * DEG), pitch=Profile(pitch_deg * DEG), roll=Profile(roll_deg * DEG)
+    )
 
 
-def straight(speed_mps: float = 15.0, accel_mps2: float = 0.0, yaw_deg: float = 0.0,
-             **kw: object) -> VehicleMotion:
+def straight(
+    speed_mps: float = 15.0, accel_mps2: float = 0.0, yaw_deg: float = 0.0, **kw: object
+) -> VehicleMotion:
     """Straight and level, speed ``speed + accel t``."""
-    return VehicleMotion(yaw=Profile(yaw_deg * DEG),
-                         forward=Profile(speed_mps, accel_mps2), **kw)  # type: ignore[arg-type]
+    return VehicleMotion(yaw=Profile(yaw_deg * DEG), forward=Profile(speed_mps, accel_mps2), **kw)  # type: ignore[arg-type]
 
 
-def circle(speed_mps: float = 10.0, yaw_rate_deg_s: float = 6.0, yaw_deg: float = 0.0,
-           **kw: object) -> VehicleMotion:
+def circle(
+    speed_mps: float = 10.0, yaw_rate_deg_s: float = 6.0, yaw_deg: float = 0.0, **kw: object
+) -> VehicleMotion:
     """Level constant-rate turn (+ left) at constant speed."""
-    return VehicleMotion(yaw=Profile(yaw_deg * DEG, yaw_rate_deg_s * DEG),
-                         forward=Profile(speed_mps), **kw)  # type: ignore[arg-type]
+    return VehicleMotion(
+        yaw=Profile(yaw_deg * DEG, yaw_rate_deg_s * DEG), forward=Profile(speed_mps), **kw
+    )  # type: ignore[arg-type]
 
 
-def slope(grade_percent: float = 5.0, speed_mps: float = 10.0, accel_mps2: float = 0.0,
-          yaw_deg: float = 0.0) -> VehicleMotion:
+def slope(
+    grade_percent: float = 5.0,
+    speed_mps: float = 10.0,
+    accel_mps2: float = 0.0,
+    yaw_deg: float = 0.0,
+) -> VehicleMotion:
     """Straight up (grade > 0) or down a constant grade, nose pitched by the grade."""
-    return VehicleMotion(yaw=Profile(yaw_deg * DEG),
-                         pitch=Profile(math.atan(grade_percent / 100.0)),
-                         forward=Profile(speed_mps, accel_mps2))
+    return VehicleMotion(
+        yaw=Profile(yaw_deg * DEG),
+        pitch=Profile(math.atan(grade_percent / 100.0)),
+        forward=Profile(speed_mps, accel_mps2),
+    )
 
 
 def sinusoidal(

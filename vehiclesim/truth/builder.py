@@ -66,8 +66,12 @@ def C_b_m_from_installation(installation_arcmin: tuple[float, float, float]) -> 
 
 
 def geodetic_step(
-    lat: float, lon: float, h: float,
-    v0: tuple[float, float, float], v1: tuple[float, float, float], dt: float,
+    lat: float,
+    lon: float,
+    h: float,
+    v0: tuple[float, float, float],
+    v1: tuple[float, float, float],
+    dt: float,
 ) -> tuple[float, float, float]:
     """Advance ``(lat, lon, h)`` (rad, rad, m) over dt (s) with the ENU velocity going
     linearly from v0 to v1 (m/s): trapezoidal displacement, radii at the start latitude."""
@@ -185,9 +189,21 @@ class TruthBuilder:
             )
         wheels = state.wheels
         row = TruthRow(
-            state.t, lat, lon, h, state.v_w, C, state.omega_wm_m,
-            ilat, ilon, ih, np.array(vi), C @ self.C_b_m, wheels,
-            side_slip_deg(v, Cl), True not in wheels.in_contact.tolist(),
+            state.t,
+            lat,
+            lon,
+            h,
+            state.v_w,
+            C,
+            state.omega_wm_m,
+            ilat,
+            ilon,
+            ih,
+            np.array(vi),
+            C @ self.C_b_m,
+            wheels,
+            side_slip_deg(v, Cl),
+            True not in wheels.in_contact.tolist(),
         )
         self._prev = row
         self._v0 = v
@@ -202,13 +218,42 @@ def _wheel_cols(prefix: str) -> tuple[str, ...]:
 
 
 TRUTH_LOG_COLUMNS: tuple[str, ...] = (
-    ("t", "lat", "lon", "h", "v_e", "v_n", "v_u", "q_w", "q_x", "q_y", "q_z",
-     "omega_x", "omega_y", "omega_z")
-    + _wheel_cols("wheel_omega") + _wheel_cols("load") + _wheel_cols("contact")
-    + _wheel_cols("slip_ratio") + _wheel_cols("slip_angle") + _wheel_cols("steer")
-    + ("side_slip_deg", "airborne",
-       "imu_lat", "imu_lon", "imu_h", "imu_v_e", "imu_v_n", "imu_v_u",
-       "imu_q_w", "imu_q_x", "imu_q_y", "imu_q_z")
+    (
+        "t",
+        "lat",
+        "lon",
+        "h",
+        "v_e",
+        "v_n",
+        "v_u",
+        "q_w",
+        "q_x",
+        "q_y",
+        "q_z",
+        "omega_x",
+        "omega_y",
+        "omega_z",
+    )
+    + _wheel_cols("wheel_omega")
+    + _wheel_cols("load")
+    + _wheel_cols("contact")
+    + _wheel_cols("slip_ratio")
+    + _wheel_cols("slip_angle")
+    + _wheel_cols("steer")
+    + (
+        "side_slip_deg",
+        "airborne",
+        "imu_lat",
+        "imu_lon",
+        "imu_h",
+        "imu_v_e",
+        "imu_v_n",
+        "imu_v_u",
+        "imu_q_w",
+        "imu_q_x",
+        "imu_q_y",
+        "imu_q_z",
+    )
 )
 """Columns of :class:`TruthLog`: of the m origin (q = C_m^n, omega = omega_wm_m), per-wheel
 values (rad/s, N, 0/1, -, rad, rad), then the IMU point (q = C_b^n)."""
@@ -220,12 +265,29 @@ def truth_row_values(row: TruthRow) -> list[float]:
     v = row.v_n.tolist()
     vi = row.imu_v_n.tolist()
     return [
-        row.t, row.lat, row.lon, row.h, v[0], v[1], v[2],
-        *quat_from_matrix_f(mat9(row.C_m_n)), *row.omega_wm_m.tolist(),
-        *w.omega.tolist(), *w.load.tolist(), *w.in_contact.astype(float).tolist(),
-        *w.slip_ratio.tolist(), *w.slip_angle.tolist(), *w.steer.tolist(),
-        row.side_slip_deg, float(row.airborne),
-        row.imu_lat, row.imu_lon, row.imu_h, vi[0], vi[1], vi[2],
+        row.t,
+        row.lat,
+        row.lon,
+        row.h,
+        v[0],
+        v[1],
+        v[2],
+        *quat_from_matrix_f(mat9(row.C_m_n)),
+        *row.omega_wm_m.tolist(),
+        *w.omega.tolist(),
+        *w.load.tolist(),
+        *w.in_contact.astype(float).tolist(),
+        *w.slip_ratio.tolist(),
+        *w.slip_angle.tolist(),
+        *w.steer.tolist(),
+        row.side_slip_deg,
+        float(row.airborne),
+        row.imu_lat,
+        row.imu_lon,
+        row.imu_h,
+        vi[0],
+        vi[1],
+        vi[2],
         *quat_from_matrix_f(mat9(row.C_b_n)),
     ]
 
@@ -256,9 +318,7 @@ class TruthLog:
 
     def append_values(self, values: list[float]) -> None:
         if self._n == self._data.shape[0]:
-            self._data = np.concatenate(
-                (self._data, np.empty((self._chunk, len(self.columns))))
-            )
+            self._data = np.concatenate((self._data, np.empty((self._chunk, len(self.columns)))))
         self._data[self._n] = values
         self._n += 1
         if self._stream is not None:
@@ -307,8 +367,16 @@ def sensor_log_truth_values(row: TruthRow) -> list[float]:
     open sensor-log format)."""
     v = row.imu_v_n.tolist()
     return [
-        row.t, row.imu_lat, row.imu_lon, row.imu_h, v[0], v[1], v[2],
-        *quat_from_matrix_f(mat9(row.C_b_n)), row.side_slip_deg, float(row.airborne),
+        row.t,
+        row.imu_lat,
+        row.imu_lon,
+        row.imu_h,
+        v[0],
+        v[1],
+        v[2],
+        *quat_from_matrix_f(mat9(row.C_b_n)),
+        row.side_slip_deg,
+        float(row.airborne),
         *row.wheels.slip_ratio.tolist(),
     ]
 
@@ -328,22 +396,49 @@ def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
     v = block(("v_e", "v_n", "v_u"))
     vi = block(("imu_v_e", "imu_v_n", "imu_v_u"))
     w = block(("omega_x", "omega_y", "omega_z"))
-    wheel = {p: block(_wheel_cols(p)) for p in
-             ("wheel_omega", "load", "contact", "slip_ratio", "slip_angle", "steer")}
-    scalars = {c: log[c] for c in ("t", "lat", "lon", "h", "imu_lat", "imu_lon", "imu_h",
-                                    "side_slip_deg", "airborne") if c in cols}
+    wheel = {
+        p: block(_wheel_cols(p))
+        for p in ("wheel_omega", "load", "contact", "slip_ratio", "slip_angle", "steer")
+    }
+    scalars = {
+        c: log[c]
+        for c in (
+            "t",
+            "lat",
+            "lon",
+            "h",
+            "imu_lat",
+            "imu_lon",
+            "imu_h",
+            "side_slip_deg",
+            "airborne",
+        )
+        if c in cols
+    }
     for i in range(len(log)):
         yield TruthRow(
-            float(scalars["t"][i]), float(scalars["lat"][i]), float(scalars["lon"][i]),
-            float(scalars["h"][i]), v[i], rotation_matrix_from_quat(q_m[i]), w[i],
-            float(scalars["imu_lat"][i]), float(scalars["imu_lon"][i]),
-            float(scalars["imu_h"][i]), vi[i], rotation_matrix_from_quat(q_b[i]),
+            float(scalars["t"][i]),
+            float(scalars["lat"][i]),
+            float(scalars["lon"][i]),
+            float(scalars["h"][i]),
+            v[i],
+            rotation_matrix_from_quat(q_m[i]),
+            w[i],
+            float(scalars["imu_lat"][i]),
+            float(scalars["imu_lon"][i]),
+            float(scalars["imu_h"][i]),
+            vi[i],
+            rotation_matrix_from_quat(q_b[i]),
             WheelState(
-                omega=wheel["wheel_omega"][i], load=wheel["load"][i],
-                in_contact=wheel["contact"][i] > 0.5, slip_ratio=wheel["slip_ratio"][i],
-                slip_angle=wheel["slip_angle"][i], steer=wheel["steer"][i],
+                omega=wheel["wheel_omega"][i],
+                load=wheel["load"][i],
+                in_contact=wheel["contact"][i] > 0.5,
+                slip_ratio=wheel["slip_ratio"][i],
+                slip_angle=wheel["slip_angle"][i],
+                steer=wheel["steer"][i],
             ),
-            float(scalars["side_slip_deg"][i]), bool(scalars["airborne"][i] > 0.5),
+            float(scalars["side_slip_deg"][i]),
+            bool(scalars["airborne"][i] > 0.5),
         )
 
 

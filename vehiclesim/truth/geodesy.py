@@ -17,6 +17,4 @@ def local_xy(lat: float, lon: float, h: float, origin: Origin) -> np.ndarray:
     metre-level differences between navigators)."""
     lat0, lon0, h0 = origin
     R_M, R_N = radii(lat0)
-    return np.array(
-        [(lon - lon0) * (R_N + h0) * math.cos(lat0), (lat - lat0) * (R_M + h0), h - h0]
-    )
+    return np.array([(lon - lon0) * (R_N + h0) * math.cos(lat0), (lat - lat0) * (R_M + h0), h - h0])
