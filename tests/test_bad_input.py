@@ -43,7 +43,8 @@ def good_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _align(log: Path, out: Path) -> int:
     """``vehiclesim align LOG --out OUT`` as a user runs it, quietly; its exit status."""
-    return _align(log, out)
+    args = ["align", str(log), "--out", str(out), "--no-progress", "--no-report", "--no-record"]
+    return cli.main(args)
 
 
 def _rewrite(name: str, edit: Callable[[str], str]) -> Callable[[Path], None]:

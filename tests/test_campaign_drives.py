@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from vehiclesim.analysis.campaign import run_campaign
 from vehiclesim.scenario import load_scenario, with_overrides
@@ -15,6 +16,7 @@ def _truth(folder: Path) -> dict[str, np.ndarray]:
         return {k: z[k] for k in ("t", "v_u", "omega_x", "lat")}
 
 
+@pytest.mark.slow
 def test_two_seeds_drive_two_different_cars_and_a_shared_drive_one(tmp_path: Path) -> None:
     sc = with_overrides(load_scenario("smoke"), duration_s=4.0)
     run_campaign(sc, seeds=[0, 1], root=tmp_path / "own", workers=1)
