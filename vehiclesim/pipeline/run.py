@@ -96,17 +96,17 @@ def drive(
             t = frame.t
             for sink in sinks:
                 sink.on_frame(frame)
+            consumed = False
             if session is None:
                 nav0, consumed = start.offer(frame)
                 if nav0 is not None:
                     session = AlignmentSession(config, nav0, imu_rate_hz)
-                if session is None or consumed:
-                    continue
-            estimate = session.step(frame)
-            if estimate is not None:
-                for sink in sinks:
-                    sink.on_estimate(estimate)
-            if t >= end_s - 1e-9:
+            if session is not None and not consumed:
+                estimate = session.step(frame)
+                if estimate is not None:
+                    for sink in sinks:
+                        sink.on_estimate(estimate)
+            if t >= end_s - 1e-9:  # also before the hand-over: a source may never end
                 break
         if session is None:
             raise CoarseAlignmentError(
