@@ -168,6 +168,7 @@ def format_results(summary: Mapping[str, Any], misfit_warn_s: float = 5.0) -> st
     defects = log_defects(summary.get("log_issues") or [])
     if defects:
         tail.append("log defects survived: " + "; ".join(defects))
+    tail += state_lines(summary.get("states") or {})
     health = summary.get("health") or {}
     ratios = health.get("test_ratio") or {}
     labels = {
@@ -201,6 +202,23 @@ def format_results(summary: Mapping[str, Any], misfit_warn_s: float = 5.0) -> st
             f"{mean('coning_rad2', 1e12)} urad^2"
         )
     return "\n".join(head + [""] + lines + [""] + tail)
+
+
+def state_lines(states: Mapping[str, Any]) -> list[str]:
+    """Which states the table's zeros do not estimate, and which left their 3 sigma."""
+    lines = []
+    for status in ("not estimated", "unobserved"):
+        names = [k for k, v in states.items() if v.get("status") == status]
+        if names:
+            lines.append(f"{status} (the estimate says nothing): {', '.join(names)}")
+    for k, v in states.items():
+        if v.get("warning"):
+            lines.append(
+                f"warning: {k} outside its 3 sigma for {v['longest_outside_3sigma_s']:.0f} s "
+                f"from t = {v['longest_outside_from_s']:.1f} s (error over sigma at the end "
+                f"{_fmt(v.get('error_over_sigma'), 2)})"
+            )
+    return lines
 
 
 def log_defects(issues: Sequence[str]) -> list[str]:

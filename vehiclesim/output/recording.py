@@ -538,12 +538,14 @@ class RecordingSink:
         scenery: Any = None,
         route_length_m: float = 0.0,
         notes: tuple[str, ...] = (),
+        states: Any = None,
     ) -> None:
         self.rec = Recorder(path, "vehiclesim", recording_name=name)
         # a full-size car body over the m origin (rear axle centre), RFU
         self.rec.log_car_box(np.array([0.9, 2.25, 0.55]), np.array([0.0, 1.35, 0.45]))
         self._origin = origin
         self._true = true_values
+        self._states = states  # a StateConsistency: an event when a state leaves 3 sigma
         self._imu_dt = 1.0 / imu_rate_hz
         self._imu_per_raw = max(1, round(imu_rate_hz / RAW_IMU_RATE_HZ))
         self._n_imu = 0
@@ -625,7 +627,10 @@ class RecordingSink:
             self.rec.log_path_point(t, "truth", estimate.truth.imu_w)
         self.rec.log_path_point(t, "sins", local_xy(*estimate.sins_llh, self._origin))
         self.rec.log_path_point(t, "dr", local_xy(*estimate.dr_llh, self._origin))
-        for te, text, level in estimate.events:
+        events = list(estimate.events)
+        if self._states is not None:
+            events += self._states.add(estimate)
+        for te, text, level in events:
             self.rec.log_event(te, text, level)
 
     def close(self, result: Any) -> None:

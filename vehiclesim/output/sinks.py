@@ -17,6 +17,7 @@ from align.health import VIBRATION_TAU_S
 from align.logs import CsvStreamWriter, LogMetadata, LogWriter
 from align.messages import ImuSample
 from align.units import ARCMIN
+from vehiclesim.output.consistency import StateConsistency
 from vehiclesim.output.summary import (
     RunSummary,
     build_summary,
@@ -103,12 +104,19 @@ class SummarySink:
         self._ratios: dict[str, list[float]] = {}
         self._vibration: list[tuple[float, float, float]] = []
         self._health: Health | None = None  # the latest
+        self._states = (
+            None
+            if true_values is None
+            else StateConsistency(true_values, config.aiding, config.estimate_alpha_y)
+        )
         self.summary: RunSummary | None = None
 
     def on_frame(self, frame: Frame) -> None:
         pass
 
     def on_estimate(self, estimate: Estimate) -> None:
+        if self._states is not None:
+            self._states.add(estimate)
         if estimate.error is not None:
             self._t.append(estimate.t)
             self._err.append(estimate.error)
@@ -179,10 +187,22 @@ class SummarySink:
                 },
                 "sensor_fault_kinds": dict(result.faults),
                 **self._health_section(),
+                **self._states_section(),
                 **self._extra,
             },
         )
+        if c.aiding != "radar":  # the scale-factor state is the aiding sensor's own
+            self.summary[f"{c.aiding}_scale_factor_ppm"] = self.summary.pop(  # type: ignore[literal-required]
+                "radar_scale_factor_ppm"
+            )
         write_json_atomic(self.path, self.summary)
+
+    def _states_section(self) -> dict[str, Any]:
+        if self._states is None:
+            return {}
+        states = self._states.report()
+        warnings = sorted(k for k, v in states.items() if v["warning"])
+        return {"states": states, "state_warnings": warnings}
 
 
 class ProgressSink:

@@ -33,6 +33,7 @@ from align.logs import (
 from align.messages import SpeedSample
 from align.strapdown import NavState
 from align.units import DEG
+from vehiclesim.output.consistency import StateConsistency
 from vehiclesim.output.folder import prepare_run_folder
 from vehiclesim.output.recording import RecordingSink
 from vehiclesim.output.sinks import (
@@ -241,7 +242,9 @@ def run_scenario(
         if progress is not None:
             sinks.append(ProgressSink(progress, scenario.duration_s))
         sinks.append(summary)  # last: summary.json is written after every other file
-        frames = sensed_frames(itertools.chain([first], steps), suite, origin)
+        frames = sensed_frames(
+            itertools.chain([first], steps), suite, origin, scenario.alignment.aiding
+        )
         result = drive(
             frames, start, config, scenario.sensors.imu.rate_hz, sinks, scenario.duration_s
         )
@@ -266,6 +269,7 @@ def _recording_sink(
         true_values,
         source.scenery,
         scenario.route_length_m,
+        states=StateConsistency(true_values, scenario.alignment.aiding),
     )
 
 

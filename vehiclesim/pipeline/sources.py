@@ -124,17 +124,18 @@ def one_instant(messages: Iterable[Message]) -> list[Message]:
 
 
 def sensed_frames(
-    steps: Iterable[TruthStep], suite: SensorSuite, origin: Origin
+    steps: Iterable[TruthStep], suite: SensorSuite, origin: Origin, aiding: str = "radar"
 ) -> Iterator[Frame]:
     """Each truth step through the virtual sensors: the messages of that instant and the
-    truth that scores them (the radar's scale factor as drawn for this step)."""
+    truth that scores them (the ``aiding`` sensor's scale factor as drawn for this step)."""
+    odometer = aiding == "odometer"
     for step in steps:
         row = step.row
         messages = one_instant(suite.step(None, row))
         truth = FrameTruth(
             row.C_b_n,
             local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin),
-            suite.true_errors.radar.dK,
+            suite.true_errors.odometer_scale_factor if odometer else suite.true_errors.radar.dK,
             row,
             step.car_w,
             step.C_m_w,

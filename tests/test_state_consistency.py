@@ -1,0 +1,67 @@
+"""Per-state honesty: each estimated state against its truth and its own sigma."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from vehiclesim.output.consistency import WARN_OUTSIDE_S, StateConsistency
+from vehiclesim.output.table import TrueSensorValues
+from vehiclesim.pipeline import run_scenario
+from vehiclesim.scenario import load_scenario, with_overrides
+from vehiclesim.truth import analytic as ft
+
+
+def _estimate(t: float, alpha_x: float, alpha_sigma_x: float, eps_sigma: float) -> object:
+    f = SimpleNamespace(
+        t=t,
+        alpha=np.array([alpha_x, 0.0, 0.0]),
+        alpha_sigma=np.array([alpha_sigma_x, 1e-3, 1e-3]),
+        eps=np.zeros(3),
+        eps_sigma=np.full(3, eps_sigma),
+        nabla=np.zeros(3),
+        nabla_sigma=np.full(3, 1e-3),
+        dK=0.0,
+        dK_sigma=1e-3,
+    )
+    return SimpleNamespace(filter=f, truth=SimpleNamespace(dk_true=0.0))
+
+
+def test_a_state_outside_3_sigma_too_long_warns_once_and_unobserved_states_are_marked() -> None:
+    true = TrueSensorValues(np.zeros(3), np.zeros(3), np.zeros(3))
+    sc = StateConsistency(true, "radar")
+    events = []
+    for k in range(600):  # 60 s at 10 Hz; alpha_x 4 sigma off from t = 10 s on
+        t = 0.1 * k
+        events += sc.add(_estimate(t, 4e-4 if t >= 10.0 else 0.0, 1e-4 * (1 - k / 1200), 1e-6))
+    report = sc.report()
+    x = report["installation_x"]
+    assert x["warning"] and x["longest_outside_from_s"] == pytest.approx(10.0)
+    assert x["longest_outside_3sigma_s"] > WARN_OUTSIDE_S
+    assert x["error_over_sigma"] == pytest.approx(4e-4 / (1e-4 * (1 - 599 / 1200)))
+    assert [e[0] for e in events] == [pytest.approx(10.0 + WARN_OUTSIDE_S + 0.1, abs=0.11)]
+    assert "installation x outside its 3 sigma" in events[0][1]
+    # installation y is never updated; the gyro drifts kept their prior sigma
+    assert report["installation_y"]["status"] == "not estimated"
+    assert report["gyro_drift_x"]["status"] == "unobserved"
+    assert x["status"] == "estimated"
+
+
+def test_odometer_runs_score_the_odometer_scale_factor(tmp_path: Path) -> None:
+    sc = with_overrides(load_scenario("smoke"), duration_s=6.0, **{"alignment.aiding": "odometer"})
+    motion = ft.VehicleMotion(forward=ft.Profile(c0=8.0))
+    s = run_scenario(
+        sc,
+        seed=2,
+        out_dir=tmp_path,
+        record=False,
+        chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz),
+    )
+    assert "radar_scale_factor_ppm" not in s and "radar_scale_factor" not in s["states"]
+    truth_ppm = s["odometer_scale_factor_ppm"]["truth"]
+    assert truth_ppm is not None and truth_ppm != 0.0
+    state = s["states"]["odometer_scale_factor"]
+    assert state["error"] == pytest.approx(s["odometer_scale_factor_ppm"]["estimate"] - truth_ppm)

@@ -1,0 +1,139 @@
+"""Per-state honesty: every estimated state against its truth and its own sigma.
+
+For the installation angles, gyro drift, accelerometer bias and the speed sensor's scale
+factor, :class:`StateConsistency` follows (estimate - truth) / sigma over the run and
+reports, per state: the final error, sigma and their ratio, the fraction of updates
+inside 3 sigma, the longest stretch outside it, and whether the run observed the state
+at all. A state is "not estimated" when the filter never updates it (installation y:
+rotation about the direction of motion) and "unobserved" when its sigma ended within
+:data:`UNOBSERVED_SIGMA_RATIO` of its prior (a straight drive does not separate some
+biases): a flat zero estimate then says nothing, and is marked as such. A state outside
+3 sigma for longer than :data:`WARN_OUTSIDE_S` is a warning.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from align.units import ARCMIN, MPS2_TO_UG, RADPS_TO_DEGPH
+from vehiclesim.output.table import TrueSensorValues
+
+UNOBSERVED_SIGMA_RATIO = 0.95  # sigma still above 95 % of its prior at the end
+WARN_OUTSIDE_S = 30.0  # s outside 3 sigma that make a warning
+
+# state name -> (unit, scale from SI to it)
+UNITS = {
+    "installation": ("arcmin", 1.0 / ARCMIN),
+    "gyro_drift": ("deg/h", RADPS_TO_DEGPH),
+    "accel_bias": ("ug", MPS2_TO_UG),
+    "scale_factor": ("ppm", 1e6),
+}
+
+
+@dataclass
+class _Track:
+    prior_sigma: float
+    estimated: bool = True
+    n: int = 0
+    n_inside: int = 0
+    outside_since: float | None = None
+    longest_outside_s: float = 0.0
+    longest_outside_from_s: float | None = None
+    last: tuple[float, float, float] = (np.nan, np.nan, np.nan)  # t, error, sigma
+    warned: bool = False
+
+    def add(self, t: float, error: float, sigma: float) -> str | None:
+        """One update; returns "outside" when the state just passed WARN_OUTSIDE_S out."""
+        self.last = (t, error, sigma)
+        if not (np.isfinite(error) and np.isfinite(sigma)):
+            return None
+        self.n += 1
+        if abs(error) <= 3.0 * sigma:
+            self.n_inside += 1
+            self.outside_since = None
+            return None
+        if self.outside_since is None:
+            self.outside_since = t
+        length = t - self.outside_since
+        if length > self.longest_outside_s:
+            self.longest_outside_s, self.longest_outside_from_s = length, self.outside_since
+        if length > WARN_OUTSIDE_S and not self.warned:
+            self.warned = True
+            return "outside"
+        return None
+
+
+@dataclass
+class StateConsistency:
+    """Feed :meth:`add` every estimate; :meth:`report` at the end (JSON-ready)."""
+
+    true: TrueSensorValues
+    scale_factor_name: str  # "radar" or "odometer": whose scale factor the state is
+    estimate_alpha_y: bool = False
+    tracks: dict[str, _Track] = field(default_factory=dict)
+
+    def add(self, estimate: object) -> list[tuple[float, str, str]]:
+        """Score one estimate; events (t, text, level) for states that just left 3 sigma
+        for longer than WARN_OUTSIDE_S."""
+        f = estimate.filter  # type: ignore[attr-defined]
+        truth = estimate.truth  # type: ignore[attr-defined]
+        dk_true = None if truth is None else truth.dk_true
+        rows = []
+        for i, ax in enumerate("xyz"):
+            rows.append((f"installation_{ax}", f.alpha[i] - self.true.alpha[i], f.alpha_sigma[i]))
+            rows.append((f"gyro_drift_{ax}", f.eps[i] - self.true.eps[i], f.eps_sigma[i]))
+            rows.append((f"accel_bias_{ax}", f.nabla[i] - self.true.nabla[i], f.nabla_sigma[i]))
+        rows.append(("scale_factor", np.nan if dk_true is None else f.dK - dk_true, f.dK_sigma))
+        events = []
+        for name, error, sigma in rows:
+            track = self.tracks.get(name)
+            if track is None:
+                track = self.tracks[name] = _Track(float(sigma))
+                track.estimated = name != "installation_y" or self.estimate_alpha_y
+            if track.add(f.t, float(error), float(sigma)) == "outside" and track.estimated:
+                label = self._label(name)
+                events.append(
+                    (
+                        f.t,
+                        f"{label} outside its 3 sigma for {WARN_OUTSIDE_S:g} s "
+                        f"(since t = {track.outside_since:.1f} s)",
+                        "WARN",
+                    )
+                )
+        return events
+
+    def _label(self, name: str) -> str:
+        if name == "scale_factor":
+            return f"{self.scale_factor_name} scale factor"
+        group, ax = name.rsplit("_", 1)
+        return f"{group.replace('_', ' ')} {ax}"
+
+    def report(self) -> dict[str, dict[str, object]]:
+        out: dict[str, dict[str, object]] = {}
+        for name, tr in self.tracks.items():
+            group = name if name == "scale_factor" else name.rsplit("_", 1)[0]
+            unit, scale = UNITS[group]
+            _, error, sigma = tr.last
+            if not tr.estimated:
+                status = "not estimated"
+            elif sigma >= UNOBSERVED_SIGMA_RATIO * tr.prior_sigma:
+                status = "unobserved"
+            else:
+                status = "estimated"
+            key = f"{self.scale_factor_name}_scale_factor" if name == "scale_factor" else name
+            out[key] = {
+                "status": status,
+                "unit": unit,
+                "error": None if not np.isfinite(error) else float(error * scale),
+                "sigma": None if not np.isfinite(sigma) else float(sigma * scale),
+                "error_over_sigma": (
+                    None if not (np.isfinite(error) and sigma > 0) else float(error / sigma)
+                ),
+                "inside_3sigma_fraction": None if tr.n == 0 else tr.n_inside / tr.n,
+                "longest_outside_3sigma_s": float(tr.longest_outside_s),
+                "longest_outside_from_s": tr.longest_outside_from_s,
+                "warning": bool(tr.estimated and tr.longest_outside_s > WARN_OUTSIDE_S),
+            }
+        return out
