@@ -180,8 +180,8 @@ class DrParams:
     r_imu: np.ndarray = field(metadata={"shape": (3,)})
 
 
-_DR = record_view(DrRecord)
-_DR_PARAMS = record_view(DrParams)
+DR_VIEW = record_view(DrRecord)
+DR_PARAMS_VIEW = record_view(DrParams)
 
 
 @jit
@@ -196,8 +196,8 @@ def _dr_step(
 ) -> None:
     """One DR interval in place on the :class:`DrRecord` storage ``state`` with the
     :class:`DrParams` storage ``params``."""
-    d = state.view(_DR)[0]
-    p = params.view(_DR_PARAMS)[0]
+    d = state.view(DR_VIEW)[0]
+    p = params.view(DR_PARAMS_VIEW)[0]
     a, v, c = d.dtheta_prev, d.v, d.C
     px, py, pz = a[0], a[1], a[2]
     has_v = d.has_v != 0.0
@@ -252,7 +252,7 @@ def _dr_correct(
     dh: float,
 ) -> None:
     """:meth:`DeadReckoning.correct` on the :class:`DrRecord` storage ``state``."""
-    d = state.view(_DR)[0]
+    d = state.view(DR_VIEW)[0]
     c, v = d.C, d.v
     R = exp_skew_f(px, py, pz)
     C1 = mul_f(R, (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]))

@@ -20,16 +20,16 @@ import numpy as np
 
 from align import error_model as em
 from align.dead_reckoning import (
+    DR_PARAMS_VIEW,
+    DR_VIEW,
     DeadReckoning,
-    DrParams,
-    DrRecord,
     DRState,
     _dr_correct,
     _dr_step,
     _imu_velocity_m_f,
 )
 from align.rotations import exp_skew_f
-from align.strapdown import NavState, SinsRecord, Strapdown, _sins_correct, _sins_step
+from align.strapdown import SINS_VIEW, NavState, Strapdown, _sins_correct, _sins_step
 from compiled import fields, jit, new_record, record_view
 
 
@@ -64,9 +64,6 @@ class Interval:
 
 _COMP = record_view(Compensation)
 _INTERVAL = record_view(Interval)
-_SINS = record_view(SinsRecord)
-_DR = record_view(DrRecord)
-_DR_PARAMS = record_view(DrParams)
 
 
 # --- compiled steps (numba when compiled.ENABLED; plain Python otherwise) -------------
@@ -131,7 +128,7 @@ def _linearize(
 
     Returns ``(C_b_m, C_m_b, v_imu_m, lever_alpha, omega_nb_b, speed_compensated, f_n)``.
     """
-    s, d = sins.view(_SINS)[0], dr.view(_DR)[0]
+    s, d = sins.view(SINS_VIEW)[0], dr.view(DR_VIEW)[0]
     a, c = acc.view(_INTERVAL)[0], comp.view(_COMP)[0]
     T = a.duration
     C = s.C.reshape((3, 3))
@@ -186,7 +183,7 @@ def _feedback(
         alpha[i] += x[21 + i]
     c.dK += x[em.I_DK]
     C_b_m = exp_skew_f(alpha[0], alpha[1], alpha[2])
-    m = dr_params.view(_DR_PARAMS)[0].C_m_b
+    m = dr_params.view(DR_PARAMS_VIEW)[0].C_m_b
     for i in range(3):  # C_m_b = C_b_m^T
         for j in range(3):
             m[3 * i + j] = C_b_m[3 * j + i]

@@ -208,7 +208,7 @@ class SinsRecord:
     n: float
 
 
-_SINS = record_view(SinsRecord)
+SINS_VIEW = record_view(SinsRecord)  # the storage as a record, inside kernels too
 
 
 @jit
@@ -223,7 +223,7 @@ def _sins_step(
     dt: float,
 ) -> None:
     """:func:`_sins_f` in place on the :class:`SinsRecord` storage ``state``."""
-    s = state.view(_SINS)[0]
+    s = state.view(SINS_VIEW)[0]
     c, v, a, u = s.C, s.v, s.dtheta_prev, s.dv_prev
     C1, ve, vn, vu, lat, lon, h = _sins_f(
         (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]),
@@ -265,7 +265,7 @@ def _sins_correct(
     dh: float,
 ) -> None:
     """:meth:`Strapdown.correct` on the :class:`SinsRecord` storage ``state``."""
-    s = state.view(_SINS)[0]
+    s = state.view(SINS_VIEW)[0]
     c, v = s.C, s.v
     C1 = mul_f(exp_skew_f(px, py, pz), (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8]))
     for i in range(9):
