@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from vehiclesim import cli
+from vehiclesim.output import console
 from vehiclesim.output.summary import (
     RAD_TO_ARCMIN,
     build_summary,
@@ -135,7 +136,7 @@ def test_run_passes_overrides_to_the_runner(
 # --- progress line and results table ---------------------------------------------
 def test_progress_throttles_and_formats() -> None:
     stream = io.StringIO()  # not a terminal: one line per log interval
-    p = cli.Progress(stream, log_interval_s=5.0)
+    p = console.Progress(stream, log_interval_s=5.0)
     for k in range(100):  # 10 s of wall time in 0.1 s steps
         p(t=k * 3.0, duration=600.0, wall_elapsed=k * 0.1, err_arcmin=[0.5, -0.4, 3.2])
     lines = stream.getvalue().splitlines()
@@ -147,7 +148,7 @@ def test_progress_throttles_and_formats() -> None:
 
 
 def test_results_table_is_aligned_and_shows_values() -> None:
-    text = cli.format_results(_summary())
+    text = console.format_results(_summary())
     lines = text.splitlines()
     table = [ln for ln in lines if "[arcmin]" in ln]
     assert any(ln.startswith("misalignment error [arcmin]") for ln in table)
