@@ -116,9 +116,46 @@ class Terrain(_Model):
     hills_amplitude_m: Annotated[float, Field(ge=0, le=50)] = 0.0
     hills_wavelength_m: Annotated[float, Field(ge=50, le=5000)] = 400.0
     cross_slope_percent: Annotated[float, Field(ge=-10, le=10)] = 0.0
+    # ISO 8608 road roughness class of the two wheel tracks (vehiclesim.physics.road_profile);
+    # "none": no profile (the seeded waves above are then the only roughness)
+    road_class: Literal["none", "A", "B", "C", "D"] = "none"
+    road_min_wavelength_m: Annotated[float, Field(ge=0.05, le=2)] = 0.1
+    road_max_wavelength_m: Annotated[float, Field(ge=5, le=100)] = 100.0
+    # tyre contact-patch length of the profile's enveloping filter, m (0: none)
+    contact_patch_m: Annotated[float, Field(ge=0, le=0.5)] = 0.18
     grades: list[Grade] = []
     bumps: list[Bump] = []
     patches: list[FrictionPatch] = []
+
+
+class Vehicle(_Model):
+    """The car's realism switches (vehiclesim.physics.unsprung). ``unsprung_mass_kg`` 0
+    keeps the massless raycast wheels; above 0 each wheel is a mass on its tyre spring
+    (a mid-size car: 35-45 kg a corner, tyre 200-300 kN/m)."""
+
+    unsprung_mass_kg: Annotated[float, Field(ge=0, le=120)] = 0.0  # per wheel
+    tyre_vertical_stiffness_n_per_m: Annotated[float, Field(ge=5e4, le=2e6)] = 2.5e5
+    tyre_vertical_damping_n_s_per_m: Annotated[float, Field(ge=0, le=5000)] = 150.0
+    # Pedal actuators: throttle (drive-by-wire) and brake pressure build-up and release,
+    # full range per second; 0: the pedals act at once (no limit)
+    throttle_rate_per_s: Annotated[float, Field(ge=0, le=1000)] = 0.0
+    brake_rate_per_s: Annotated[float, Field(ge=0, le=1000)] = 0.0
+
+
+class ChassisControl(_Model):
+    """Anti-lock brakes and traction control (vehiclesim.physics.brake_control).
+    ``traction_control``: "driver" the driver's throttle fade on the driven wheels' slip,
+    "system" a production traction control (engine torque cut and brake on a spinning
+    wheel, against the undriven wheels' speed), "off" none."""
+
+    abs: bool = False
+    traction_control: Literal["driver", "system", "off"] = "driver"
+    # ABS: wheel deceleration (m/s^2 at the rim) and slip that start a pressure release
+    abs_decel_threshold_mps2: Annotated[float, Field(ge=5, le=200)] = 30.0
+    abs_slip_threshold: Annotated[float, Field(ge=0.02, le=0.5)] = 0.15
+    # TC: target slip of the driven wheels and the speed margin added to it
+    tc_target_slip: Annotated[float, Field(ge=0.01, le=0.3)] = 0.03
+    tc_margin_mps: Annotated[float, Field(ge=0, le=3)] = 0.3
 
 
 DriverEventKind = Literal["throttle", "brake", "steer", "gust"]
@@ -276,6 +313,8 @@ class Scenario(_Model):
     route: Route
     speed_profile: Annotated[list[SpeedPoint], Field(min_length=1)]
     terrain: Terrain = Terrain()
+    vehicle: Vehicle = Vehicle()
+    chassis_control: ChassisControl = ChassisControl()
     events: list[DriverEvent] = []
     sensors: Sensors = Sensors()
     alignment: Alignment = Alignment()

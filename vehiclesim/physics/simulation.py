@@ -175,6 +175,8 @@ def wheels_step(
     bumps,
     waves,  # type: ignore[no-untyped-def]
     patches,
+    pmeta,
+    ptab,
     n_steps,
     ray_len,
     s_hint,
@@ -194,7 +196,7 @@ def wheels_step(
     """Everything of one physics step between reading the chassis and applying forces.
 
     chassis (0-d CHASSIS_DTYPE) the chassis record; hp_m (4, 3) hardpoints in m;
-    route_rows, h, L the route table; road ... patches, n_steps the terrain kernel
+    route_rows, h, L the route table; road ... ptab, n_steps the terrain kernel
     tables and Newton steps; ray_len m the suspension ray; s_hint (4,) the rays' route
     distances last step; wheel_tab, car_tab the vehicle tables; omega, kappa, tan_alpha
     (4,) wheel states; throttle, brake, steer the commands; dt s; extra_force_w (3,) N at
@@ -226,6 +228,8 @@ def wheels_step(
         bumps,
         waves,
         patches,
+        pmeta,
+        ptab,
         n_steps,
         ray,
     ):
@@ -305,7 +309,9 @@ class PhysicsSim:
         rngs = component_rngs(self.seed)
         self.params = params if params is not None else VehicleParams()
         self.route = RoutePath.from_scenario(scenario.route, scenario.origin.heading_deg)
-        self.terrain = Terrain.from_scenario(scenario.terrain, self.route, rngs["terrain"])
+        self.terrain = Terrain.from_scenario(
+            scenario.terrain, self.route, rngs["terrain"], self.params.track_front
+        )
         self.world = World(scenario, self.terrain, self.params)
         self.driver = (
             driver
@@ -323,9 +329,18 @@ class PhysicsSim:
         self._ray_len = ray_length(self.params)
         self._no_force = np.zeros(3)
         self._s_hint = np.array([self.route.project(hp[:2])[0] for hp in self._hp_w_now()])
+        self._profile = self.terrain.profile is not None
+        if self._profile:
+            self._cover_profile()
         self.timing = dict.fromkeys(("state", "wheels", "driver", "step"), 0.0)
         self.timing_enabled = False
         self.state = self._read_state()
+
+    def _cover_profile(self) -> None:
+        """Keep the road profile's kernel window over the rays (a few float compares a
+        step; a rebuild about every 100 m)."""
+        s = self._s_hint
+        self.terrain.cover_profile(float(s.min()), float(s.max()))
 
     def _hp_w_now(self) -> np.ndarray:
         pos, q, _, _ = self.world.read_com()
@@ -385,6 +400,8 @@ class PhysicsSim:
         extra = self._no_force if extra_force_w is None else extra_force_w
         out = np.empty((), STEP_DTYPE)
         ray = np.empty(4, RAY_DTYPE)
+        if self._profile:
+            self._cover_profile()
         if wheels_step(
             self._chassis,
             self._hp_m,

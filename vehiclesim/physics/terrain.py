@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from compiled import jit
+from vehiclesim.physics.road_profile import META_N, RoadProfile, profile_height
 from vehiclesim.physics.route import RoutePath, _count_le, route_project
 from vehiclesim.scenario import Terrain as TerrainConfig
 
@@ -198,6 +199,8 @@ def ray_cast_road(
     bumps,  # type: ignore[no-untyped-def]
     waves,
     patches,
+    pmeta,
+    ptab,
     n_steps,
     out,
 ):
@@ -205,12 +208,12 @@ def ray_cast_road(
 
     o, d (k, 3) ray origins (m) and unit directions, w; max_length m; s_hint (k,) route
     distances near the rays; route_rows, h, L the route table (:func:`route_frame`);
-    road (0-d ROAD_DTYPE), grades, bumps, waves, patches the terrain kernel tables;
-    n_steps Newton steps. Fills ``out`` (k,) RAY_DTYPE with hit, distance (max_length
-    where no hit), point_w, normal_w, mu and the origin's route distance (the next
-    hint). Returns False (``out``
-    incomplete) when a ray needs the general path: a hint that does not converge, or
-    hills near the ray.
+    road (0-d ROAD_DTYPE), grades, bumps, waves, patches, pmeta, ptab the terrain kernel
+    tables (ptab with no rows: no ISO road profile); n_steps Newton steps. Fills ``out``
+    (k,) RAY_DTYPE with hit, distance (max_length where no hit), point_w, normal_w, mu
+    and the origin's route distance (the next hint). Returns False (``out`` incomplete)
+    when a ray needs the general path: a hint that does not converge, hills near the
+    ray, or a road profile window that does not cover it.
 
     The roughness waves are evaluated once per ray, with value, gradient and Hessian,
     at the point where the ray meets the surface without roughness; the true hit is
@@ -219,6 +222,7 @@ def ray_cast_road(
     """
     rd = road[()]
     bump_max_len, cross, has_hills, mu0 = rd["bump_max_len"], rd["cross"], rd["has_hills"], rd["mu"]
+    has_profile = ptab.shape[0] > 0
     k = o.shape[0]
     frames = np.empty((k, 5))  # s0, l0, tx, ty, kappa of each ray origin
     for j in range(k):
@@ -234,9 +238,13 @@ def ray_cast_road(
         s0, l0, tx, ty, kap = frames[j, 0], frames[j, 1], frames[j, 2], frames[j, 3], frames[j, 4]
         # Anchor of the wave model: where the ray meets the road surface without the
         # roughness (within d_xy x the roughness height of the true hit).
-        drop = (zo - road_height(grades, bumps, bump_max_len, cross, s0, l0)[0]) / (
-            -dz if dz < -1e-3 else 1e-3
-        )
+        z_anchor = road_height(grades, bumps, bump_max_len, cross, s0, l0)[0]
+        if has_profile:
+            ok_p, zp, _, _ = _profile_on_road(pmeta, ptab, s0, l0)
+            if not ok_p:
+                return False
+            z_anchor += zp
+        drop = (zo - z_anchor) / (-dz if dz < -1e-3 else 1e-3)
         ax, ay = x + drop * dx, y + drop * dy
         z0, gx0, gy0, hxx, hxy, hyy = _waves_at(waves, ax, ay)
         inv = 1.0 / max(1.0 - kap * l0, 0.1)
@@ -248,6 +256,13 @@ def ray_cast_road(
             s = s0 + (ex * tx + ey * ty) * inv
             lat = l0 - ex * ty + ey * tx
             zr, zs, zl = road_height(grades, bumps, bump_max_len, cross, s, lat)
+            if has_profile:
+                ok_p, zp, zps, zpl = _profile_on_road(pmeta, ptab, s, lat)
+                if not ok_p:
+                    return False
+                zr += zp
+                zs += zps
+                zl += zpl
             ux, uy = x + ex - ax, y + ey - ay
             zw = (
                 z0
@@ -272,6 +287,22 @@ def ray_cast_road(
         r["mu"] = road_friction(patches, mu0, s, lat)
         r["s"] = s0
     return True
+
+
+@jit
+def _profile_on_road(pmeta, ptab, s, lat):  # type: ignore[no-untyped-def]
+    """The road profile weighted by rho (1 on the road, 0 beyond the shoulders):
+    ``(ok, z, dz/ds, dz/dl)``."""
+    al = -lat if lat < 0.0 else lat
+    if al >= ROAD_HALF_WIDTH_M + SHOULDER_M:
+        return True, 0.0, 0.0, 0.0
+    ok, z, zs, zl = profile_height(pmeta, ptab, s, lat)
+    if al <= ROAD_HALF_WIDTH_M:
+        return ok, z, zs, zl
+    tt = (al - ROAD_HALF_WIDTH_M) / SHOULDER_M
+    rho = 1.0 - tt * tt * (3.0 - 2.0 * tt)
+    drho = -6.0 * tt * (1.0 - tt) / SHOULDER_M * (-1.0 if lat < 0.0 else 1.0)
+    return ok, rho * z, rho * zs, rho * zl + drho * z
 
 
 def ray_outputs(out: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -363,11 +394,19 @@ class Terrain:
     All queries are vectorised over k points; positions are world xy (k, 2), m.
     """
 
-    def __init__(self, cfg: TerrainConfig, route: RoutePath, rough: Waves, hills: Waves):
+    def __init__(
+        self,
+        cfg: TerrainConfig,
+        route: RoutePath,
+        rough: Waves,
+        hills: Waves,
+        profile: RoadProfile | None = None,
+    ):
         self.cfg = cfg
         self.route = route
         self.rough = rough
         self.hills = hills
+        self.profile = profile
         g = cfg.grades
         self._g_a = np.array([x.s_start_m for x in g])
         self._g_b = np.array([x.s_end_m for x in g])
@@ -437,20 +476,51 @@ class Terrain:
         )
         for t in tables:
             t.flags.writeable = False
-        return tables
+        return (*tables, *self._profile_tables())
+
+    def _profile_tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """(pmeta, ptab) of the road profile's current window (no rows: no profile)."""
+        if self.profile is None:
+            return np.zeros(META_N), np.zeros((0, 2))
+        return self.profile.meta, self.profile.samples
+
+    def cover_profile(self, s_lo: float, s_hi: float) -> None:
+        """Make the road profile's kernel window cover route distances [s_lo, s_hi] m
+        (the rays of this step); cheap when it already does."""
+        p = self.profile
+        if p is not None and (s_lo < p.window_lo_m or s_hi > p.window_hi_m):
+            p.window(s_lo, s_hi)
+            self.kernel_tables = (*self.kernel_tables[:5], *self._profile_tables())
 
     @classmethod
     def from_scenario(
-        cls, cfg: TerrainConfig, route: RoutePath, rng: np.random.Generator
+        cls,
+        cfg: TerrainConfig,
+        route: RoutePath,
+        rng: np.random.Generator,
+        track_m: float = 1.55,
     ) -> Terrain:
-        """Terrain of a scenario's ``[terrain]`` section; ``rng`` draws the waves."""
+        """Terrain of a scenario's ``[terrain]`` section; ``rng`` draws the waves (and
+        the road profile's seed); ``track_m`` m, the wheel track the profile's two tracks
+        follow."""
         lam = cfg.roughness_min_wavelength_m
         rough = Waves.random(rng, N_ROUGH_WAVES, lam, 8.0 * lam, cfg.roughness_rms_m, 1.0)
         hl = cfg.hills_wavelength_m
         hills = Waves.random(
             rng, N_HILL_WAVES, 0.5 * hl, 2.0 * hl, cfg.hills_amplitude_m / math.sqrt(2.0), 0.0
         )
-        return cls(cfg, route, rough, hills)
+        profile = None
+        if cfg.road_class != "none":
+            # Drawn after the waves, and only with a profile: the waves stay the same.
+            profile = RoadProfile(
+                cfg.road_class,
+                int(rng.integers(0, 2**62)),
+                track_m,
+                cfg.road_min_wavelength_m,
+                cfg.road_max_wavelength_m,
+                cfg.contact_patch_m,
+            )
+        return cls(cfg, route, rough, hills, profile)
 
     # -- route coordinates ---------------------------------------------------------------
 
@@ -561,6 +631,14 @@ class Terrain:
             Rz, Rg = self.rough.eval(xy)
             z += Rz
             grad += Rg
+        if self.profile is not None:
+            on = np.abs(lat) < ROAD_HALF_WIDTH_M + SHOULDER_M
+            if np.any(on):
+                zp, zps, zpl = self.profile.eval(s[on], lat[on])
+                r_on, dr_on = rho[on], drho[on]
+                z[on] += r_on * zp
+                dz_ds[on] += r_on * zps
+                dz_dl[on] += r_on * zpl + dr_on * zp
         # Chain rule: grad s = t / (1 - kappa l), grad l = left normal (-t_y, t_x).
         gs = dz_ds / np.maximum(1.0 - kap * lat, 0.1)
         grad[:, 0] += gs * t[:, 0] - dz_dl * t[:, 1]

@@ -553,6 +553,188 @@ def _friction_step(denom, p_mom, t_fric_dt):  # type: ignore[no-untyped-def]
 
 
 @jit
+def strut_lengths(car, hit, dist):  # type: ignore[no-untyped-def]
+    """Massless wheels: spring lengths (4,) m (hit distance minus the radius, full droop
+    when out of reach), in-contact flags (4,) and the anti-roll bar forces of the front
+    and rear axle (N, + on the left wheel): the bars couple left and right."""
+    r = car["wheel_radius"]
+    len_max = car["len_max"]
+    length = np.full(4, len_max)
+    touch = np.zeros(4, np.bool_)
+    for i in range(4):
+        if hit[i]:
+            li = dist[i] - r
+            if li <= len_max:
+                length[i] = li
+                touch[i] = True
+    arb_f = car["anti_roll_front"] * (length[1] - length[0])  # = k (x_l - x_r)
+    arb_r = car["anti_roll_rear"] * (length[3] - length[2])
+    return length, touch, arb_f, arb_r
+
+
+@jit
+def strut_load(wt, car, li, arb, n0, n1, n2, z0, z1, z2, v0, v1, v2):  # type: ignore[no-untyped-def]
+    """Normal load (N, 0 when the strut would pull) of a massless wheel in contact: spring,
+    damper, anti-roll bar ``arb`` and bump stop at spring length ``li`` (m), with the
+    compression rate of a locally flat road, ``-(v_hp . n) / (z_m . n)``; (n.) the road
+    normal, (z.) z_m, (v.) the hardpoint velocity, all w."""
+    zn = z0 * n0 + z1 * n1 + z2 * n2
+    zn = zn if zn > 0.1 else 0.1  # noqa: FURB136 (the car on its side)
+    rate = -(v0 * n0 + v1 * n1 + v2 * n2) / zn
+    fs = wt["spring"] * (wt["free_length"] - li) + wt["damper"] * rate + arb
+    len_bump = car["len_bump"]
+    if li < len_bump:
+        db = len_bump - li
+        q = db / car["bump_stop_progression"]
+        fs += car["bump_stop_rate"] * db * (1.0 + q * q)
+    return fs / zn if fs > 0.0 else 0.0
+
+
+@jit
+def tyre_contact(  # noqa: C901 (the tyre of one wheel on the ground, one pass: axes,
+    # contact velocity, relaxation, the implicit spin step, the friction ellipse)
+    wt,
+    car,
+    fz,
+    n0,
+    n1,
+    n2,
+    v0,
+    v1,
+    v2,
+    x0,
+    x1,
+    x2,
+    y0,
+    y1,
+    y2,
+    z0,
+    z1,
+    z2,
+    sd,
+    cd,
+    use_rate,
+    wx,
+    wy,
+    wz,
+    dist_i,
+    omega_i,
+    kappa_i,
+    tan_alpha_i,
+    mu_i,
+    t_d,
+    t_b,
+    dt,
+):  # type: ignore[no-untyped-def]
+    """One wheel on the ground for one step: tyre forces and the implicit spin update.
+
+    wt one WHEEL_DTYPE record, car the CAR_DTYPE record; fz N the normal load (> 0);
+    (n0, n1, n2) the unit road normal, w; (v0, v1, v2) m/s the hardpoint velocity, w;
+    (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) the axes x_m, y_m, z_m in w (the columns
+    of C_m_w); sd, cd sine and cosine of the
+    road-wheel angle; use_rate with (wx, wy, wz) rad/s the chassis rate, w; dist_i m the
+    ray distance (hardpoint to contact); omega_i rad/s, kappa_i, tan_alpha_i the wheel
+    state; mu_i the road friction; t_d N m drive, t_b N m brake torque; dt s.
+
+    Returns ``(F0, F1, F2, omega, slip_ratio, slip_angle, kappa, tan_alpha)``: the ground
+    reaction (N, w: fz n + F_x e_f + F_y e_l) and the new wheel state with the
+    diagnostics of WheelState.
+    """
+    r = car["wheel_radius"]
+    inertia = car["wheel_inertia"]
+    sig_x, sig_y = car["sigma_x"], car["sigma_y"]
+    v_low, v_clip, v_eps = car["v_low"], car["v_clip"], car["v_eps"]
+    c_low0 = car["low_speed_damping"]
+    f_rr_r = car["f_rr_r"]
+    # Tyre axes: heading after steer projected onto the contact plane; left = n x f.
+    h0 = cd * y0 - sd * x0
+    h1 = cd * y1 - sd * x1
+    h2 = cd * y2 - sd * x2
+    hn = h0 * n0 + h1 * n1 + h2 * n2
+    f0, f1, f2 = h0 - hn * n0, h1 - hn * n1, h2 - hn * n2
+    fn = 1.0 / math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
+    f0, f1, f2 = f0 * fn, f1 * fn, f2 * fn
+    l0 = n1 * f2 - n2 * f1
+    l1 = n2 * f0 - n0 * f2
+    l2 = n0 * f1 - n1 * f0
+    if use_rate:
+        # Chassis point at the contact: lever -distance * z_m from the hardpoint.
+        dd = -dist_i
+        a0, a1, a2 = dd * z0, dd * z1, dd * z2
+        v0 += wy * a2 - wz * a1
+        v1 += wz * a0 - wx * a2
+        v2 += wx * a1 - wy * a0
+    vx = v0 * f0 + v1 * f1 + v2 * f2
+    vl = v0 * l0 + v1 * l1 + v2 * l2
+    avx = vx if vx > 0.0 else -vx
+    vc = avx if avx > v_clip else v_clip  # noqa: FURB136
+
+    # Lateral relaxation, backward Euler (unconditionally stable, exact steady
+    # state); clipped to the peak slip at low speed (the tyre slides, no wind-up).
+    ta = (sig_y * tan_alpha_i + dt * vl) / (sig_y + dt * avx)
+    # Longitudinal: kappa_n = a + b omega_n (relaxation, backward Euler) and
+    # I (omega_n - omega_o) = dt (T_d - r F) - friction, with F linearised about
+    # kappa_o: F = F0 + K (kappa_n - kappa_o) + c_low (r omega_n - vx).
+    ko = kappa_i
+    fx_o, fy, kx, dx, dy, kpk, apk = _tyre(wt["tyre"], fz, mu_i, ko, ta)
+    lim = (vl if vl > 0.0 else -vl) / vc
+    lim = lim if lim > apk else apk  # noqa: FURB136
+    if ta > lim or ta < -lim:
+        ta = lim if ta > 0.0 else -lim
+
+    # Low-speed damper, faded out by v_low (cosine blend: no kink in the force) and
+    # by the slip (normalised rho = 1 at the peak): it damps the tyre spring while
+    # the tyre grips and leaves a sliding tyre to its sliding friction.
+    c_low = 0.0
+    if avx < v_low:
+        xo, yo = ko / kpk, ta / apk
+        adh = 1.0 - math.sqrt(xo * xo + yo * yo)
+        if adh > 0.0:
+            c_low = c_low0 * fz * adh * 0.5 * (1.0 + math.cos(math.pi * avx / v_low))
+
+    den = sig_x + dt * avx
+    a = (sig_x * ko - dt * vx) / den
+    b = dt * r / den
+    g = fx_o + kx * (a - ko) - c_low * vx
+    hh = kx * b + c_low * r
+    t_fric_dt = dt * (t_b + f_rr_r * fz)
+    w = _friction_step(inertia + dt * r * hh, inertia * omega_i + dt * (t_d - r * g), t_fric_dt)
+    ka = a + b * w
+    fx = g + hh * w  # the force the wheel saw: F0 + K (kappa_n - kappa_o) + damper
+    lim = abs(w * r - vx) / vc
+    lim = lim if lim > kpk else kpk  # noqa: FURB136
+    if ka > lim or ka < -lim:
+        ka = lim if ka > 0.0 else -lim
+
+    fy -= c_low * vl
+    # Friction ellipse: neither the dampers nor the linearisation may add grip the
+    # road does not have. Saturated, the force no longer depends on omega: redo the
+    # wheel with it (Coulomb friction, stable).
+    ex, ey = fx / dx, fy / dy
+    e2 = ex * ex + ey * ey
+    if e2 > 1.0:
+        sc = 1.0 / math.sqrt(e2)
+        fx *= sc
+        fy *= sc
+        w = _friction_step(inertia, inertia * omega_i + dt * (t_d - r * fx), t_fric_dt)
+        ka = a + b * w
+        if ka > lim or ka < -lim:
+            ka = lim if ka > 0.0 else -lim
+
+    vden = avx if avx > v_eps else v_eps  # noqa: FURB136
+    return (
+        fz * n0 + fx * f0 + fy * l0,
+        fz * n1 + fx * f1 + fy * l1,
+        fz * n2 + fx * f2 + fy * l2,
+        w,
+        (w * r - vx) / vden,
+        math.atan2(vl, vden),
+        ka,
+        ta,
+    )
+
+
+@jit
 def wheel_step(  # noqa: C901 (one compiled pass over the four wheels: contact, suspension,
     # spin and tyre per wheel in sequence; split, each piece would re-read the same records)
     wheel_tab,
@@ -587,13 +769,7 @@ def wheel_step(  # noqa: C901 (one compiled pass over the four wheels: contact, 
     array).
     """
     car = car_tab[()]
-    r = car["wheel_radius"]
     inertia = car["wheel_inertia"]
-    sig_x, sig_y = car["sigma_x"], car["sigma_y"]
-    v_low, v_clip, v_eps = car["v_low"], car["v_clip"], car["v_eps"]
-    c_low0 = car["low_speed_damping"]
-    f_rr_r = car["f_rr_r"]
-    len_max, len_bump = car["len_max"], car["len_bump"]
     x0, y0, z0 = C_m_w[0, 0], C_m_w[0, 1], C_m_w[0, 2]
     x1, y1, z1 = C_m_w[1, 0], C_m_w[1, 1], C_m_w[1, 2]
     x2, y2, z2 = C_m_w[2, 0], C_m_w[2, 1], C_m_w[2, 2]
@@ -608,17 +784,7 @@ def wheel_step(  # noqa: C901 (one compiled pass over the four wheels: contact, 
     )
     brake = 0.0 if brake < 0.0 else (1.0 if brake > 1.0 else brake)  # noqa: FURB136
 
-    # Spring lengths first: the anti-roll bars couple left and right.
-    length = np.full(4, len_max)
-    touch = np.zeros(4, np.bool_)
-    for i in range(4):
-        if hit[i]:
-            li = dist[i] - r
-            if li <= len_max:
-                length[i] = li
-                touch[i] = True
-    arb_f = car["anti_roll_front"] * (length[1] - length[0])  # = k (x_l - x_r)
-    arb_r = car["anti_roll_rear"] * (length[3] - length[2])
+    length, touch, arb_f, arb_r = strut_lengths(car, hit, dist)
 
     o_omega, o_load, o_sr, o_sa = o["omega"], o["load"], o["slip_ratio"], o["slip_angle"]
     o_kappa, o_ta, o_steer = o["kappa"], o["tan_alpha"], o["steer"]
@@ -639,108 +805,52 @@ def wheel_step(  # noqa: C901 (one compiled pass over the four wheels: contact, 
         n0 = n1 = n2 = v0 = v1 = v2 = 0.0
         if touch[i]:
             n0, n1, n2 = normal_w[i, 0], normal_w[i, 1], normal_w[i, 2]
-            zn = z0 * n0 + z1 * n1 + z2 * n2
-            zn = zn if zn > 0.1 else 0.1  # noqa: FURB136 (the car on its side)
             v0, v1, v2 = v_hp_w[i, 0], v_hp_w[i, 1], v_hp_w[i, 2]
-            rate = -(v0 * n0 + v1 * n1 + v2 * n2) / zn
-            li = length[i]
-            fs = wt["spring"] * (wt["free_length"] - li) + wt["damper"] * rate + arb
-            if li < len_bump:
-                db = len_bump - li
-                q = db / car["bump_stop_progression"]
-                fs += car["bump_stop_rate"] * db * (1.0 + q * q)
-            if fs > 0.0:
-                fz = fs / zn
+            fz = strut_load(wt, car, length[i], arb, n0, n1, n2, z0, z1, z2, v0, v1, v2)
         if fz <= 0.0:
             # Out of contact (or unloaded): the wheel spins under its torques only.
             o_omega[i] = _friction_step(inertia, inertia * omega[i] + dt * t_d, dt * t_b)
             continue
 
-        # Tyre axes: heading after steer projected onto the contact plane; left = n x f.
-        h0 = cd * y0 - sd * x0
-        h1 = cd * y1 - sd * x1
-        h2 = cd * y2 - sd * x2
-        hn = h0 * n0 + h1 * n1 + h2 * n2
-        f0, f1, f2 = h0 - hn * n0, h1 - hn * n1, h2 - hn * n2
-        fn = 1.0 / math.sqrt(f0 * f0 + f1 * f1 + f2 * f2)
-        f0, f1, f2 = f0 * fn, f1 * fn, f2 * fn
-        l0 = n1 * f2 - n2 * f1
-        l1 = n2 * f0 - n0 * f2
-        l2 = n0 * f1 - n1 * f0
-        if use_rate:
-            # Chassis point at the contact: lever -distance * z_m from the hardpoint.
-            dd = -dist[i]
-            a0, a1, a2 = dd * z0, dd * z1, dd * z2
-            v0 += wy * a2 - wz * a1
-            v1 += wz * a0 - wx * a2
-            v2 += wx * a1 - wy * a0
-        vx = v0 * f0 + v1 * f1 + v2 * f2
-        vl = v0 * l0 + v1 * l1 + v2 * l2
-        avx = vx if vx > 0.0 else -vx
-        vc = avx if avx > v_clip else v_clip  # noqa: FURB136
-
-        # Lateral relaxation, backward Euler (unconditionally stable, exact steady
-        # state); clipped to the peak slip at low speed (the tyre slides, no wind-up).
-        ta = (sig_y * tan_alpha[i] + dt * vl) / (sig_y + dt * avx)
-        # Longitudinal: kappa_n = a + b omega_n (relaxation, backward Euler) and
-        # I (omega_n - omega_o) = dt (T_d - r F) - friction, with F linearised about
-        # kappa_o: F = F0 + K (kappa_n - kappa_o) + c_low (r omega_n - vx).
-        ko = kappa[i]
-        fx_o, fy, kx, dx, dy, kpk, apk = _tyre(wt["tyre"], fz, mu[i], ko, ta)
-        lim = (vl if vl > 0.0 else -vl) / vc
-        lim = lim if lim > apk else apk  # noqa: FURB136
-        if ta > lim or ta < -lim:
-            ta = lim if ta > 0.0 else -lim
-
-        # Low-speed damper, faded out by v_low (cosine blend: no kink in the force) and
-        # by the slip (normalised rho = 1 at the peak): it damps the tyre spring while
-        # the tyre grips and leaves a sliding tyre to its sliding friction.
-        c_low = 0.0
-        if avx < v_low:
-            xo, yo = ko / kpk, ta / apk
-            adh = 1.0 - math.sqrt(xo * xo + yo * yo)
-            if adh > 0.0:
-                c_low = c_low0 * fz * adh * 0.5 * (1.0 + math.cos(math.pi * avx / v_low))
-
-        den = sig_x + dt * avx
-        a = (sig_x * ko - dt * vx) / den
-        b = dt * r / den
-        g = fx_o + kx * (a - ko) - c_low * vx
-        hh = kx * b + c_low * r
-        t_fric_dt = dt * (t_b + f_rr_r * fz)
-        w = _friction_step(
-            inertia + dt * r * hh, inertia * omega[i] + dt * (t_d - r * g), t_fric_dt
+        f0, f1, f2, w, sr, sa, ka, ta = tyre_contact(
+            wt,
+            car,
+            fz,
+            n0,
+            n1,
+            n2,
+            v0,
+            v1,
+            v2,
+            x0,
+            x1,
+            x2,
+            y0,
+            y1,
+            y2,
+            z0,
+            z1,
+            z2,
+            sd,
+            cd,
+            use_rate,
+            wx,
+            wy,
+            wz,
+            dist[i],
+            omega[i],
+            kappa[i],
+            tan_alpha[i],
+            mu[i],
+            t_d,
+            t_b,
+            dt,
         )
-        ka = a + b * w
-        fx = g + hh * w  # the force the wheel saw: F0 + K (kappa_n - kappa_o) + damper
-        lim = abs(w * r - vx) / vc
-        lim = lim if lim > kpk else kpk  # noqa: FURB136
-        if ka > lim or ka < -lim:
-            ka = lim if ka > 0.0 else -lim
-
-        fy -= c_low * vl
-        # Friction ellipse: neither the dampers nor the linearisation may add grip the
-        # road does not have. Saturated, the force no longer depends on omega: redo the
-        # wheel with it (Coulomb friction, stable).
-        ex, ey = fx / dx, fy / dy
-        e2 = ex * ex + ey * ey
-        if e2 > 1.0:
-            sc = 1.0 / math.sqrt(e2)
-            fx *= sc
-            fy *= sc
-            w = _friction_step(inertia, inertia * omega[i] + dt * (t_d - r * fx), t_fric_dt)
-            ka = a + b * w
-            if ka > lim or ka < -lim:
-                ka = lim if ka > 0.0 else -lim
-
-        o_force[i, 0] = fz * n0 + fx * f0 + fy * l0
-        o_force[i, 1] = fz * n1 + fx * f1 + fy * l1
-        o_force[i, 2] = fz * n2 + fx * f2 + fy * l2
-        vden = avx if avx > v_eps else v_eps  # noqa: FURB136
+        o_force[i, 0], o_force[i, 1], o_force[i, 2] = f0, f1, f2
         o_omega[i] = w
         o_load[i] = fz
-        o_sr[i] = (w * r - vx) / vden
-        o_sa[i] = math.atan2(vl, vden)
+        o_sr[i] = sr
+        o_sa[i] = sa
         o_kappa[i] = ka
         o_ta[i] = ta
         o_contact[i] = 1.0
