@@ -12,6 +12,13 @@ simulator uses it too, and neither side should import the other's private module
 decorator. ``align`` never imports pybullet or ``vehiclesim``; this package imports
 neither ``align`` nor ``vehiclesim``.
 
+Numba's cache checks only the stamp of the file a function lives in, so a kernel that
+inlines a function or a constant from another module would keep running the old compiled
+code after that module changed. :func:`jit` therefore keys each module's cache on a
+digest of its source and of every project module it imports (transitively): when the
+digest differs from the one stored beside the cache, that module's cached kernels are
+removed before numba looks for them.
+
 ``ALIGN_NUMBA=0`` in the environment (read at import) or a missing numba selects the
 uncompiled path: the decorated functions then run as ordinary Python (the filter uses
 its numpy reference functions instead of the loop kernels, see :mod:`align.kalman`).
@@ -20,9 +27,14 @@ Tests compare both paths.
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
+import hashlib
 import os
+import sys
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
@@ -40,9 +52,93 @@ ENABLED: bool = numba is not None and os.environ.get("ALIGN_NUMBA", "1") != "0"
 _F = TypeVar("_F", bound=Callable[..., object])
 
 
+_ROOT = Path(__file__).resolve().parent.parent
+_PACKAGES = ("align", "compiled", "vehiclesim")
+
+
+def _module_file(name: str) -> Path | None:
+    """The source file of the project module ``name`` (None: not one of ours)."""
+    if name.split(".")[0] not in _PACKAGES:
+        return None
+    base = _ROOT.joinpath(*name.split("."))
+    for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+@functools.cache
+def _imported_modules(path: Path) -> tuple[str, ...]:
+    """Names of the project modules a source file imports (``from a import b`` may name a
+    module b or a name in a: both are tried)."""
+    names: list[str] = []
+    for node in ast.walk(ast.parse(path.read_bytes())):
+        if isinstance(node, ast.Import):
+            names += [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.append(node.module)
+            names += [f"{node.module}.{a.name}" for a in node.names]
+    return tuple(n for n in names if _module_file(n) is not None)
+
+
+@functools.cache
+def source_digest(path: Path) -> str:
+    """SHA-256 over the source of ``path`` and of every project module it imports,
+    transitively: what a compiled kernel of that file may have inlined."""
+    seen: dict[Path, bytes] = {}
+    todo = [path]
+    while todo:
+        p = todo.pop()
+        if p in seen:
+            continue
+        seen[p] = p.read_bytes()
+        todo += [f for f in map(_module_file, _imported_modules(p)) if f is not None]
+    h = hashlib.sha256()
+    for p in sorted(seen):
+        h.update(str(p.relative_to(_ROOT)).encode() + b"\0" + seen[p])
+    return h.hexdigest()
+
+
+def _cache_dir(fn: Callable[..., object], py_file: Path) -> Path | None:
+    from numba.core.caching import CacheImpl
+
+    for locator_class in CacheImpl._locator_classes:
+        locator = locator_class.from_function(fn, str(py_file))
+        if locator is not None:
+            return Path(locator.get_cache_path())
+    return None
+
+
+@functools.cache
+def _drop_stale_cache(module: str) -> None:
+    """Remove the cached kernels of ``module`` when its digest changed (once a process)."""
+    py_file = getattr(sys.modules.get(module), "__file__", None)
+    if py_file is None or _module_file(module) is None:
+        return
+    path = Path(py_file).resolve()
+    cache = _cache_dir(lambda: None, path)
+    if cache is None:
+        return
+    stamp = cache / f"{path.stem}.sources.sha256"
+    digest = source_digest(path)
+    try:
+        if stamp.read_text() == digest:
+            return
+    except OSError:
+        pass
+    for old in cache.glob(f"{path.stem}.*.nb[ic]"):
+        old.unlink(missing_ok=True)
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # a read-only cache: numba then compiles in memory every run
+        pass
+
+
 def jit(fn: _F) -> _F:
     """``numba.njit(cache=True)`` when :data:`ENABLED`, else ``fn`` itself."""
     if ENABLED:
+        _drop_stale_cache(fn.__module__)
         return numba.njit(cache=True)(fn)  # type: ignore[no-any-return]
     return fn
 
