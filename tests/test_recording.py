@@ -117,7 +117,7 @@ def test_every_series_in_the_blueprint_is_styled() -> None:
     groups = (
         P.MISALIGNMENT,
         P.INSTALLATION,
-        P.RADAR_SCALE,
+        P.SCALE_FACTOR,
         P.GYRO_DRIFT,
         P.ACCEL_BIAS,
         P.SPEED,
@@ -184,3 +184,82 @@ def test_killed_run_leaves_a_readable_recording(tmp_path: Path) -> None:
     # Rows are contiguous at 100 Hz from 0: nothing in the middle was lost.
     assert t[0] == 0.0
     assert np.allclose(np.diff(t), 0.01, atol=1e-6)
+
+
+def test_terrain_normals_point_up_and_follow_the_slope() -> None:
+    # A plane z = 0.5 x (slope 26.6 deg) in either winding: the normal is (-0.5, 0, 1)/|.|.
+    g = np.stack(np.meshgrid(np.arange(4.0), np.arange(4.0)), -1).reshape(-1, 2)
+    vertices = np.c_[g, 0.5 * g[:, 0]]
+    cells = [(i * 4 + j) for i in range(3) for j in range(3)]
+    faces = np.array([(a, a + 1, a + 5) for a in cells] + [(a, a + 5, a + 4) for a in cells])
+    expected = np.array([-0.5, 0.0, 1.0]) / np.sqrt(1.25)
+    for f in (faces, faces[:, ::-1]):
+        n = R.vertex_normals(vertices, f)
+        assert n.shape == vertices.shape
+        assert np.allclose(n, expected, atol=1e-6)  # float32 normals
+    # A vertex in no face gets the vertical.
+    n = R.vertex_normals(np.vstack([vertices, [9.0, 9.0, 9.0]]), faces)
+    assert np.allclose(n[-1], [0.0, 0.0, 1.0])
+
+
+def _state(status: str, ratio: float | None, warning: bool = False) -> dict:
+    return {
+        "status": status,
+        "unit": "arcmin",
+        "error": None if ratio is None else 2.0 * ratio,
+        "sigma": 2.0,
+        "error_over_sigma": ratio,
+        "inside_3sigma_fraction": 0.5,
+        "longest_outside_3sigma_s": 40.0 if warning else 0.0,
+        "warning": warning,
+    }
+
+
+def test_state_verdicts_say_which_estimates_to_trust() -> None:
+    assert R.state_verdict(_state("not estimated", 0.1)) == "not estimated"
+    assert R.state_verdict(_state("unobserved", 0.1)) == "unobserved"
+    assert R.state_verdict(_state("estimated", 0.9)) == "inside 3 sigma"
+    assert R.state_verdict(_state("estimated", -3.5)) == "OUTSIDE 3 sigma"
+    # Back inside at the end but out for over 30 s on the way: still a warning.
+    assert R.state_verdict(_state("estimated", 0.5, warning=True)) == "OUTSIDE 3 sigma"
+    assert R.state_verdict(_state("estimated", None)) == "estimated (no truth)"
+    assert R.state_verdict(None) == ""
+
+
+def test_result_document_and_end_layout_are_in_the_file(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    arcmin = np.pi / 180 / 60
+    final = SimpleNamespace(phi_sigma=np.array([1.0, 1.0, 10.0]) * arcmin, rejected={"nhc": 2})
+    result = SimpleNamespace(t_end=60.0, final=final, error=np.array([0.5, -4.0, 3.0]) * arcmin)
+    states = {
+        "installation_x": _state("estimated", 0.5),
+        "installation_y": _state("not estimated", 0.0),
+        "gyro_drift_z": _state("estimated", 4.0),
+    }
+    text = R.result_markdown("trajectory2", result, states)
+    lines = text.splitlines()
+    assert "| east | 0.5 | 1 | inside 3 sigma |" in lines
+    assert "| north | -4 | 1 | **OUTSIDE 3 sigma** |" in lines
+    assert any(ln.startswith("| installation y ") and "**not estimated**" in ln for ln in lines)
+    assert any(ln.startswith("| gyro drift z ") and "**OUTSIDE 3 sigma**" in ln for ln in lines)
+    assert "Rejected updates: nhc 2" in lines
+    assert "no result" in R.result_markdown("x", None, None)
+
+    path = tmp_path / "end.rrd"
+    view = R.RunView((1.0, 2.0, 0.0), (0.0, 0.0, 0.0), (100.0, 300.0, 5.0), 0, states, "odometer")
+    with R.Recorder(path, "test_recording") as rec:
+        rec.log_document(P.RESULT, "# going")
+        rec.log_scalars(0.0, {P.misalignment_error("up"): 1.0})
+        rec.log_document(P.RESULT, text)
+        rec.send_blueprint(R.default_blueprint(view))
+    docs = [
+        ch.to_record_batch()
+        for ch in rrc.RrdReader(path).stream()
+        if str(ch.entity_path) == f"/{P.RESULT}"
+    ]
+    texts = [t for b in docs for t in b.column("TextDocument:text").to_pylist()]
+    assert texts[-1] == [text]  # static: the viewer shows the last one logged
+    # The start layout (save) and the end layout (send_blueprint).
+    assert len(rrc.RrdReader(path).blueprints()) == 2
+    assert len(R.TABS) == 9

@@ -17,6 +17,7 @@ CAR_BODY = "world/car/body"  # static Boxes3D in the m frame
 PATHS = "world/paths"  # LineStrips3D segments: world/paths/<name>/seg_00000, ...
 PATH_NAMES = ("truth", "sins", "dr")
 EVENTS = "events"  # TextLog
+RESULT = "result"  # static TextDocument (markdown): the run's answer, written at the end
 PLOTS = "plots"
 
 AXES_ENU = ("east", "north", "up")
@@ -38,7 +39,8 @@ def misalignment_bound(axis: str, sign: str) -> str:
 
 
 INSTALLATION = "plots/installation_angle"  # /<x|y|z>/estimate|truth, arcmin
-RADAR_SCALE = "plots/radar_scale_factor"  # /estimate|truth, ppm
+# The aiding sensor's (radar or odometer) scale factor error: /estimate|truth, ppm.
+SCALE_FACTOR = "plots/scale_factor"
 GYRO_DRIFT = "plots/gyro_drift"  # /<x|y|z>/estimate|truth, deg/h
 ACCEL_BIAS = "plots/accel_bias"  # /<x|y|z>/estimate|truth, micro-g
 SPEED = "plots/speed"  # /radar|odometer|truth, m/s
@@ -72,3 +74,8 @@ def estimate(group: str, axis: str | None = None) -> str:
 def truth(group: str, axis: str | None = None) -> str:
     """Entity of the truth matching :func:`estimate`."""
     return f"{group}/{axis}/truth" if axis else f"{group}/truth"
+
+
+def estimate_bound(group: str, axis: str | None, sign: str) -> str:
+    """Entity of the estimate + 3 sigma (``sign="plus"``) or - 3 sigma of :func:`estimate`."""
+    return f"{group}/{axis}/{sign}_3sigma" if axis else f"{group}/{sign}_3sigma"

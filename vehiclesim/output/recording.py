@@ -3,7 +3,7 @@
 A :class:`Recorder` streams to an ``.rrd`` file from the first step (a file sink; nothing
 is held until the end). One timeline, ``sim_time``, in simulated seconds.
 
-Cost model (rerun-sdk 0.41, measured, DESIGN.md section 8): one ``log`` call costs
+Cost model (rerun-sdk 0.41, measured with scripts/bench_recording.py): one ``log`` call costs
 30-95 us, so per-step data (scalars, poses) is buffered in Python lists and sent as
 columns (``send_columns``) about once a second of wall time, followed by ``flush()``:
 a killed run loses at most about that second. Rare data (events, terrain, paths) is
@@ -12,6 +12,13 @@ logged directly.
 Inputs are plain arrays in the project's conventions (``align`` docstring): positions in
 the PyBullet world w (x East, y North, z Up, metres), quaternions scalar first
 ``[w, x, y, z]``. Rerun wants ``[x, y, z, w]``; the conversion happens here only.
+
+What a user sees first: the viewer opens a finished run at its end on the Result tab
+(the misalignment error against the filter's sigma, every state's verdict), the 3D view
+following the car with the terrain shaded by its normals, a whole-route view, and plot
+names that say which estimates to trust. A run still going opens following the newest
+data. The end-of-run layout is sent when the sink closes (:func:`default_blueprint`
+with a :class:`RunView`); ``scripts/screenshot.py`` shows it in the real viewer.
 
 Entity paths live in :mod:`vehiclesim.output.paths` (no rerun import) so the pipeline, the
 tests and the blueprint agree.
@@ -25,6 +32,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
@@ -49,8 +57,9 @@ from vehiclesim.output.paths import (
     INSTALLATION,
     MISALIGNMENT,
     PATHS,
-    RADAR_SCALE,
     REJECTED,
+    RESULT,
+    SCALE_FACTOR,
     SIDE_SLIP,
     SPEED,
     TERRAIN,
@@ -63,6 +72,7 @@ from vehiclesim.output.paths import (
     WHEEL_SLIP,
     WHEELS,
     WORLD,
+    estimate_bound,
     misalignment_bound,
     misalignment_error,
     ratio_series,
@@ -80,7 +90,19 @@ _AXIS_RGB = {
     "up": (38, 110, 210),
 }
 _GREY = (150, 150, 150)
-_PATH_RGB = {"truth": (40, 200, 40), "sins": (230, 80, 40), "dr": (60, 140, 255)}
+_TRUTH_RGB = (235, 235, 235)  # truths light on the viewer's dark background
+# Paths drawn widest first underneath, so where they overlap all three still show.
+_PATH_RGB = {"truth": (245, 245, 245), "sins": (240, 60, 60), "dr": (40, 190, 255)}
+_PATH_WIDTH = {"truth": 4.0, "sins": 2.5, "dr": 1.2}  # UI points
+_PATH_LEGEND = "truth white, SINS red, DR cyan"
+
+# The estimated states: (group entity, axes or (None,), unit, state key prefix in summary.json).
+_STATE_GROUPS = (
+    (INSTALLATION, AXES_XYZ, "arcmin", "installation"),
+    (GYRO_DRIFT, AXES_XYZ, "deg/h", "gyro_drift"),
+    (ACCEL_BIAS, AXES_XYZ, "ug", "accel_bias"),
+    (SCALE_FACTOR, (None,), "ppm", "scale_factor"),
+)
 
 
 def _lighter(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
@@ -94,30 +116,31 @@ def _series_table() -> dict[str, tuple[str, tuple[int, int, int], float]]:
         s[misalignment_error(a)] = (f"{a} error [arcmin]", _AXIS_RGB[a], 2.0)
         s[misalignment_bound(a, "plus")] = ("+3 sigma", _GREY, 1.0)
         s[misalignment_bound(a, "minus")] = ("-3 sigma", _GREY, 1.0)
-    for group, unit in ((INSTALLATION, "arcmin"), (GYRO_DRIFT, "deg/h"), (ACCEL_BIAS, "ug")):
-        for a in AXES_XYZ:
-            s[estimate_path(group, a)] = (f"{a} estimate [{unit}]", _AXIS_RGB[a], 2.0)
-            s[truth_path(group, a)] = (f"{a} truth [{unit}]", _lighter(_AXIS_RGB[a]), 1.5)
-    s[estimate_path(RADAR_SCALE)] = ("estimate [ppm]", _AXIS_RGB["z"], 2.0)
-    s[truth_path(RADAR_SCALE)] = ("truth [ppm]", _lighter(_AXIS_RGB["z"]), 1.5)
-    s[f"{SPEED}/truth"] = ("true speed [m/s]", (40, 40, 40), 1.5)
+    for group, axes, unit, _ in _STATE_GROUPS:
+        for a in axes:
+            rgb = _AXIS_RGB[a or "z"]
+            s[estimate_path(group, a)] = (f"estimate [{unit}]", rgb, 2.0)
+            s[truth_path(group, a)] = (f"truth [{unit}]", _TRUTH_RGB, 1.5)
+            s[estimate_bound(group, a, "plus")] = ("estimate +3 sigma", _lighter(rgb), 1.0)
+            s[estimate_bound(group, a, "minus")] = ("estimate -3 sigma", _lighter(rgb), 1.0)
+    s[f"{SPEED}/truth"] = ("true speed [m/s]", _TRUTH_RGB, 1.5)
     s[f"{SPEED}/radar"] = ("radar [m/s]", (38, 110, 210), 1.0)
     s[f"{SPEED}/odometer"] = ("odometer [m/s]", (230, 120, 20), 1.0)
-    s[f"{HEIGHT}/truth"] = ("true height [m]", (40, 40, 40), 1.5)
+    s[f"{HEIGHT}/truth"] = ("true height [m]", _TRUTH_RGB, 1.5)
     s[f"{HEIGHT}/baro"] = ("baro [m]", (150, 60, 200), 1.0)
     for w, rgb in zip(
         WHEELS, ((220, 50, 47), (230, 150, 20), (38, 110, 210), (60, 160, 60)), strict=False
     ):
         s[f"{WHEEL_SLIP}/{w}"] = (f"{w} slip ratio [-]", rgb, 1.0)
     s[f"{SIDE_SLIP}/angle"] = ("side-slip angle [deg]", (150, 60, 200), 1.5)
-    s[f"{REJECTED}/total"] = ("rejected updates (total)", (220, 50, 47), 1.5)
+    s[f"{REJECTED}/total"] = ("rejected updates (total) [count]", (220, 50, 47), 1.5)
     for a in AXES_XYZ:
         s[f"{IMU_RATE}/{a}"] = (f"gyro {a} [deg/s]", _AXIS_RGB[a], 1.0)
         s[f"{IMU_FORCE}/{a}"] = (f"accelerometer {a} [m/s^2]", _AXIS_RGB[a], 1.0)
     for name, rgb in zip(TEST_RATIO_MEASUREMENTS, _RATIO_RGB, strict=True):
         s[ratio_series(name)] = (f"{_RATIO_LABEL[name]} test ratio [-]", rgb, 1.5)
     s[f"{TEST_RATIO}/limit_normal"] = ("0.5: normal below", _GREY, 1.0)
-    s[f"{TEST_RATIO}/limit_reject"] = ("1.0: rejected above", (40, 40, 40), 1.0)
+    s[f"{TEST_RATIO}/limit_reject"] = ("1.0: rejected above", _TRUTH_RGB, 1.0)
     s[f"{VIBRATION_CONING}/metric"] = (
         "coning |dtheta_prev x dtheta| [urad^2]",
         (150, 60, 200),
@@ -147,9 +170,98 @@ _RATIO_LABEL = {
 
 SERIES = _series_table()
 
+TABS = (
+    "Result",
+    "Misalignment",
+    "Installation",
+    "Gyro",
+    "Accel",
+    "Motion",
+    "IMU",
+    "Health",
+    "Events",
+)
+FOLLOW_OFFSET_M = (-14.0, -14.0, 8.0)  # eye from the car (w: E, N, U) at the start
 
-def default_blueprint() -> rrb.Blueprint:
-    """3D scene and event log on the left; tabs of time series on the right."""
+
+@dataclass(frozen=True)
+class RunView:
+    """What the end of a run tells the blueprint: where to look and what to say.
+
+    ``car_w`` (3,) m, the car's last position in w (None: no physics); ``route_min_w`` /
+    ``route_max_w`` (3,) m, the corners of the box around the drawn paths (None: no path);
+    ``n_events`` events logged; ``states`` the per-state report of
+    :class:`~vehiclesim.output.consistency.StateConsistency` (key -> status, error,
+    sigma, ...), or None; ``aiding`` the speed sensor ("radar", "odometer") or None."""
+
+    car_w: tuple[float, float, float] | None = None
+    route_min_w: tuple[float, float, float] | None = None
+    route_max_w: tuple[float, float, float] | None = None
+    n_events: int | None = None
+    states: Mapping[str, Mapping[str, Any]] | None = None
+    aiding: str | None = None
+
+
+def state_verdict(state: Mapping[str, Any] | None) -> str:
+    """A few words on whether to trust a state's estimate: "not estimated", "unobserved",
+    "OUTSIDE 3 sigma" or "inside 3 sigma" ("" without a verdict)."""
+    if not state:
+        return ""
+    status = state.get("status")
+    if status in ("not estimated", "unobserved"):
+        return str(status)
+    ratio = state.get("error_over_sigma")
+    if state.get("warning") or (ratio is not None and abs(ratio) > 3.0):
+        return "OUTSIDE 3 sigma"
+    if ratio is None:
+        return "estimated (no truth)"
+    return "inside 3 sigma"
+
+
+def _state_key(prefix: str, axis: str | None, aiding: str | None) -> str:
+    if prefix == "scale_factor":
+        return f"{aiding or 'radar'}_scale_factor"
+    return f"{prefix}_{axis}"
+
+
+def _follow_eye(car_w: tuple[float, float, float] | None) -> rrb.EyeControls3D:
+    """An orbital eye a few car lengths behind and above the car, tracking its body (the
+    body, not the car frame: tracking a frame puts the eye at its origin)."""
+    c = np.zeros(3) if car_w is None else np.asarray(car_w, float)
+    return rrb.EyeControls3D(
+        position=(c + FOLLOW_OFFSET_M).tolist(),
+        look_target=c.tolist(),
+        eye_up=[0.0, 0.0, 1.0],
+        tracking_entity=CAR_BODY,
+    )
+
+
+def _route_eye(view: RunView) -> rrb.EyeControls3D | None:
+    """High above the middle of the route, tilted a little to the north so the relief
+    shows, far enough to frame the whole box."""
+    if view.route_min_w is None or view.route_max_w is None:
+        return None
+    lo, hi = np.asarray(view.route_min_w, float), np.asarray(view.route_max_w, float)
+    centre = 0.5 * (lo + hi)
+    extent = max(float(np.max(hi[:2] - lo[:2])), 50.0)
+    return rrb.EyeControls3D(
+        position=(centre + np.array([0.0, -0.5 * extent, 1.5 * extent])).tolist(),
+        look_target=centre.tolist(),
+        eye_up=[0.0, 0.0, 1.0],
+    )
+
+
+def default_blueprint(view: RunView | None = None, active_tab: int | None = None) -> rrb.Blueprint:
+    """The 3D scene (following the car) over a whole-route view on the left; tabs of time
+    series on the right. Without ``view`` (a run starting): the time cursor follows the
+    newest data and the Misalignment tab is open. With it (a finished run): the Result
+    tab is open, the route view frames the route, the plot names say which estimates to
+    trust and the Events tab counts the events. ``active_tab`` opens another tab (an index
+    into :data:`TABS`)."""
+    view = view or RunView()
+    final = view.route_min_w is not None or view.n_events is not None
+    states = view.states or {}
+    sensor = view.aiding or "aiding sensor"
 
     # the whole run on the x axis (the viewer's default follows the cursor in a ~50 s window)
     whole_run = rrb.TimeAxis(
@@ -160,15 +272,25 @@ def default_blueprint() -> rrb.Blueprint:
 
     def ts(origin: str, name: str) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(
-            origin=origin, name=name, plot_legend=rrb.PlotLegend("RightTop"), axis_x=whole_run
+            origin=origin, name=name, plot_legend=rrb.PlotLegend("LeftTop"), axis_x=whole_run
         )
 
-    scene = rrb.Spatial3DView(
+    def state_plot(group: str, axis: str | None, prefix: str, title: str) -> rrb.TimeSeriesView:
+        verdict = state_verdict(states.get(_state_key(prefix, axis, view.aiding)))
+        origin = f"{group}/{axis}" if axis else group
+        return ts(origin, f"{title}: {verdict}" if verdict else title)
+
+    follow = rrb.Spatial3DView(
         origin=WORLD,
-        name="Scene (w: x East, y North, z Up)",
-        # No tracking_entity: tracking puts the eye inside the car box (seen in the viewer);
-        # the default eye frames the whole scene. Double-click the car in the viewer to follow it.
+        name=f"Car, followed (paths: {_PATH_LEGEND})",
+        eye_controls=_follow_eye(view.car_w),
     )
+    route = rrb.Spatial3DView(
+        origin=WORLD,
+        name=f"Whole route (paths: {_PATH_LEGEND})",
+        eye_controls=_route_eye(view),
+    )
+    result = rrb.TextDocumentView(origin=RESULT, name="Result")
     misalign = rrb.Vertical(
         *(
             ts(f"{MISALIGNMENT}/{a}", f"Misalignment error {a} [arcmin], +/-3 sigma")
@@ -177,39 +299,57 @@ def default_blueprint() -> rrb.Blueprint:
         name="Misalignment",
     )
     install = rrb.Vertical(
-        *(ts(f"{INSTALLATION}/{a}", f"Installation angle {a} [arcmin]") for a in AXES_XYZ),
+        *(
+            state_plot(INSTALLATION, a, "installation", f"Installation angle {a} [arcmin]")
+            for a in AXES_XYZ
+        ),
+        state_plot(SCALE_FACTOR, None, "scale_factor", f"{sensor} scale factor [ppm]"),
         name="Installation",
     )
-    sensor_err = rrb.Vertical(
-        ts(RADAR_SCALE, "Radar scale factor [ppm]"),
-        ts(GYRO_DRIFT, "Gyro drift [deg/h]"),
-        ts(ACCEL_BIAS, "Accelerometer bias [micro-g]"),
-        name="Sensor errors",
+    gyro = rrb.Vertical(
+        *(state_plot(GYRO_DRIFT, a, "gyro_drift", f"Gyro drift {a} [deg/h]") for a in AXES_XYZ),
+        name="Gyro",
     )
-    signals = rrb.Vertical(
+    accel = rrb.Vertical(
+        *(
+            state_plot(ACCEL_BIAS, a, "accel_bias", f"Accelerometer bias {a} [micro-g]")
+            for a in AXES_XYZ
+        ),
+        name="Accel",
+    )
+    motion = rrb.Vertical(
         ts(SPEED, "Speed [m/s]"),
+        ts(HEIGHT, "Height [m]"),
+        ts(WHEEL_SLIP, "Wheel slip ratio [-]"),
+        ts(SIDE_SLIP, "Side-slip angle [deg]"),
+        name="Motion",
+    )
+    imu = rrb.Vertical(
         ts(IMU_RATE, "IMU angular rate [deg/s]"),
         ts(IMU_FORCE, "IMU specific force [m/s^2]"),
-        ts(HEIGHT, "Height [m]"),
-        ts(WHEEL_SLIP, "Wheel slip ratio"),
-        ts(SIDE_SLIP, "Side-slip angle [deg]"),
-        ts(REJECTED, "Rejected updates"),
-        name="Signals",
+        name="IMU",
     )
     health = rrb.Vertical(
         ts(TEST_RATIO, "Test ratio NIS / gate (0.5 normal below, 1 rejected above)"),
+        ts(REJECTED, "Rejected updates [count]"),
         ts(VIBRATION_CONING, "Coning vibration [urad^2 per IMU interval]"),
         ts(VIBRATION_HF_ANGLE, "High-frequency delta angle [urad per IMU interval]"),
         ts(VIBRATION_HF_VELOCITY, "High-frequency delta velocity [mm/s per IMU interval]"),
-        row_shares=[2, 1, 1, 1],
+        row_shares=[2, 1, 1, 1, 1],
         name="Health",
     )
+    n = view.n_events
+    events = rrb.TextLogView(origin=EVENTS, name="Events" if n is None else f"Events ({n})")
+    tabs = (result, misalign, install, gyro, accel, motion, imu, health, events)
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(scene, rrb.TextLogView(origin=EVENTS, name="Events"), row_shares=[3, 1]),
-            rrb.Tabs(misalign, install, sensor_err, signals, health, active_tab=0),
-            column_shares=[1, 1],
+            rrb.Vertical(follow, route, row_shares=[3, 2]),
+            rrb.Tabs(
+                *tabs, active_tab=active_tab if active_tab is not None else (0 if final else 1)
+            ),
+            column_shares=[45, 55],
         ),
+        rrb.TimePanel(state="collapsed", play_state="following"),
         collapse_panels=True,
     )
 
@@ -296,9 +436,12 @@ class Recorder:
     ) -> None:
         """Terrain mesh tile in w. ``vertices`` (N, 3) m, ``faces`` (M, 3) int vertex
         indices, ``colors`` (N, 3|4) uint8 per vertex (friction patches coloured)."""
+        v = np.asarray(vertices, dtype=np.float32)
+        f = np.asarray(faces, dtype=np.uint32)
         mesh = rr.Mesh3D(
-            vertex_positions=np.asarray(vertices, dtype=np.float32),
-            triangle_indices=np.asarray(faces, dtype=np.uint32),
+            vertex_positions=v,
+            triangle_indices=f,
+            vertex_normals=vertex_normals(v, f),
             vertex_colors=None if colors is None else np.asarray(colors, dtype=np.uint8),
         )
         self._rec.log(f"{TERRAIN}/tile_{tile:03d}", mesh, static=True)
@@ -319,6 +462,16 @@ class Recorder:
             static=True,
         )
         self._rec.log(CAR, rr.TransformAxes3D(float(max(half_sizes)) * 0.8), static=True)
+
+    def log_document(self, entity: str, markdown: str) -> None:
+        """A static markdown document (replaces an earlier one at ``entity``)."""
+        self._rec.log(
+            entity, rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True
+        )
+
+    def send_blueprint(self, blueprint: rrb.Blueprint) -> None:
+        """Replace the layout the viewer opens the file with (active and default)."""
+        self._rec.send_blueprint(blueprint, make_active=True, make_default=True)
 
     # --- per-step content (buffered) ----------------------------------------------
     def log_scalars(self, t: float, values: Mapping[str, float]) -> None:
@@ -373,7 +526,11 @@ class Recorder:
         self._rec.set_time("sim_time", duration=path.last_t)
         self._rec.log(
             f"{PATHS}/{name}/seg_{path.n_segments:05d}",
-            rr.LineStrips3D([path.points], colors=[rgb], radii=rr.Radius.ui_points(1.5)),
+            rr.LineStrips3D(
+                [path.points],
+                colors=[rgb],
+                radii=rr.Radius.ui_points(_PATH_WIDTH.get(name, 1.5)),
+            ),
         )
         path.n_segments += 1
         # The next segment starts where this one ended, so the drawn path is unbroken.
@@ -457,6 +614,22 @@ SLIDE_SIDE_SLIP_DEG = 2.0  # an event when the side slip exceeds this ...
 SLIDE_MIN_SPEED_MPS = 2.0  # ... at more than this speed
 
 
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit normals (N, 3) of a mesh's vertices (N, 3), the area-weighted mean of their
+    faces' (M, 3) normals, turned upward (+z): the viewer shades the relief with them."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    n = np.zeros_like(v)
+    if len(f):
+        face_n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+        face_n *= np.where(face_n[:, 2:3] < 0.0, -1.0, 1.0)  # either winding: upward
+        for k in range(3):
+            np.add.at(n, f[:, k], face_n)
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    n = np.where(norm > 0.0, n / np.where(norm > 0.0, norm, 1.0), (0.0, 0.0, 1.0))
+    return n.astype(np.float32)
+
+
 class _TerrainTiles:
     """Terrain mesh tiles along the route, logged (static) as the car approaches them, so
     a short run of a long route draws only what it reaches and the cost is spread."""
@@ -485,6 +658,14 @@ class _TerrainTiles:
             self.next += 1
 
 
+def _state_scalars(
+    out: dict[str, float], group: str, axis: str | None, value: float, sigma: float
+) -> None:
+    out[estimate_path(group, axis)] = float(value)
+    out[estimate_bound(group, axis, "plus")] = float(value + 3.0 * sigma)
+    out[estimate_bound(group, axis, "minus")] = float(value - 3.0 * sigma)
+
+
 def alignment_scalars(estimate: Any, true: Any) -> dict[str, float]:
     """Plot values of one estimate (entity -> value, in the legend's unit); ``true`` the
     run's :class:`~vehiclesim.output.table.TrueSensorValues` or None."""
@@ -496,18 +677,22 @@ def alignment_scalars(estimate: Any, true: Any) -> dict[str, float]:
             out[misalignment_error(ax)] = float(err[i] * am)
         out[misalignment_bound(ax, "plus")] = float(3 * est.phi_sigma[i] * am)
         out[misalignment_bound(ax, "minus")] = float(-3 * est.phi_sigma[i] * am)
-    for i, ax in enumerate(AXES_XYZ):
-        out[estimate_path(INSTALLATION, ax)] = float(est.alpha[i] * am)
-        out[estimate_path(GYRO_DRIFT, ax)] = float(est.eps[i] * RADPS_TO_DEGPH)
-        out[estimate_path(ACCEL_BIAS, ax)] = float(est.nabla[i] * MPS2_TO_UG)
-        if true is not None:
+    for group, values, sigmas, scale in (
+        (INSTALLATION, est.alpha, est.alpha_sigma, am),
+        (GYRO_DRIFT, est.eps, est.eps_sigma, RADPS_TO_DEGPH),
+        (ACCEL_BIAS, est.nabla, est.nabla_sigma, MPS2_TO_UG),
+    ):
+        for i, ax in enumerate(AXES_XYZ):
+            _state_scalars(out, group, ax, values[i] * scale, sigmas[i] * scale)
+    if true is not None:
+        for i, ax in enumerate(AXES_XYZ):
             out[truth_path(INSTALLATION, ax)] = float(true.alpha[i] * am)
             out[truth_path(GYRO_DRIFT, ax)] = float(true.eps[i] * RADPS_TO_DEGPH)
             out[truth_path(ACCEL_BIAS, ax)] = float(true.nabla[i] * MPS2_TO_UG)
-    out[estimate_path(RADAR_SCALE)] = float(est.dK * 1e6)
+    _state_scalars(out, SCALE_FACTOR, None, est.dK * 1e6, est.dK_sigma * 1e6)
     dk_true = None if estimate.truth is None else estimate.truth.dk_true
     if dk_true is not None:
-        out[truth_path(RADAR_SCALE)] = float(dk_true * 1e6)
+        out[truth_path(SCALE_FACTOR)] = float(dk_true * 1e6)
     out[f"{REJECTED}/total"] = float(sum(est.rejected.values()))
     health = getattr(estimate, "health", None)
     if health is not None:
@@ -539,8 +724,18 @@ class RecordingSink:
         route_length_m: float = 0.0,
         notes: tuple[str, ...] = (),
         states: Any = None,
+        aiding: str | None = None,
     ) -> None:
         self.rec = Recorder(path, "vehiclesim", recording_name=name)
+        self._name = name
+        self._aiding = aiding or getattr(states, "scale_factor_name", None)
+        self.rec.log_document(
+            RESULT, f"# {name}\n\nThe run is going: the result appears here at its end."
+        )
+        self._car_w: np.ndarray | None = None
+        self._lo = np.full(3, np.inf)
+        self._hi = np.full(3, -np.inf)
+        self._n_events = 0
         # a full-size car body over the m origin (rear axle centre), RFU
         self.rec.log_car_box(np.array([0.9, 2.25, 0.55]), np.array([0.0, 1.35, 0.45]))
         self._origin = origin
@@ -557,7 +752,7 @@ class RecordingSink:
         self._airborne = False
         self._sliding = False
         for note in notes:
-            self.rec.log_event(0.0, note, "WARN")
+            self._event(0.0, note, "WARN")
 
     def on_frame(self, frame: Any) -> None:
         for msg in frame.messages:
@@ -591,6 +786,7 @@ class RecordingSink:
         self._s_travelled += float(np.linalg.norm(row.v_n[:2])) * self._pose_every * self._pose_dt
         if self._tiles is not None:
             self._tiles.update(self.rec, self._s_travelled)
+        self._car_w = np.asarray(truth.car_w, dtype=np.float64)
         self.rec.log_pose(row.t, truth.car_w, quat_from_rotation_matrix(truth.C_m_w))
         values = {
             f"{WHEEL_SLIP}/{w}": float(row.wheels.slip_ratio[i]) for i, w in enumerate(WHEELS)
@@ -602,7 +798,7 @@ class RecordingSink:
     def _log_physics_events(self, t: float, row: Any) -> None:
         """Take-off and landing; a slide's start and end."""
         if row.airborne != self._airborne:
-            self.rec.log_event(
+            self._event(
                 t,
                 "jump: all wheels off the ground" if row.airborne else "landing",
                 "WARN" if row.airborne else "INFO",
@@ -613,25 +809,124 @@ class RecordingSink:
             and float(np.hypot(*row.v_n[:2])) > SLIDE_MIN_SPEED_MPS
         )
         if slide != self._sliding:
-            self.rec.log_event(
+            self._event(
                 t,
                 f"side slip {row.side_slip_deg:+.1f} deg" if slide else "side slip over",
                 "WARN" if slide else "INFO",
             )
             self._sliding = slide
 
+    def _event(self, t: float, text: str, level: str) -> None:
+        self.rec.log_event(t, text, level)
+        self._n_events += 1
+
+    def _path_point(self, t: float, name: str, p_w: np.ndarray) -> None:
+        p = np.asarray(p_w, dtype=np.float64)
+        if np.isfinite(p).all():
+            self._lo = np.minimum(self._lo, p)
+            self._hi = np.maximum(self._hi, p)
+        self.rec.log_path_point(t, name, p)
+
     def on_estimate(self, estimate: Any) -> None:
         t = estimate.t
         self.rec.log_scalars(t, alignment_scalars(estimate, self._true))
         if estimate.truth is not None:
-            self.rec.log_path_point(t, "truth", estimate.truth.imu_w)
-        self.rec.log_path_point(t, "sins", local_xy(*estimate.sins_llh, self._origin))
-        self.rec.log_path_point(t, "dr", local_xy(*estimate.dr_llh, self._origin))
+            self._path_point(t, "truth", estimate.truth.imu_w)
+        self._path_point(t, "sins", local_xy(*estimate.sins_llh, self._origin))
+        self._path_point(t, "dr", local_xy(*estimate.dr_llh, self._origin))
         events = list(estimate.events)
         if self._states is not None:
             events += self._states.add(estimate)
         for te, text, level in events:
-            self.rec.log_event(te, text, level)
+            self._event(te, text, level)
 
     def close(self, result: Any) -> None:
-        self.rec.close()
+        """Write the result document and the finished run's layout, then the file."""
+        try:
+            states = self._states.report() if self._states is not None else None
+            self.rec.log_document(RESULT, result_markdown(self._name, result, states, self._true))
+            bounded = bool(np.isfinite(self._lo).all())
+            self.rec.send_blueprint(
+                default_blueprint(
+                    RunView(
+                        car_w=None if self._car_w is None else tuple(self._car_w.tolist()),
+                        route_min_w=tuple(self._lo.tolist()) if bounded else None,
+                        route_max_w=tuple(self._hi.tolist()) if bounded else None,
+                        n_events=self._n_events,
+                        states=states,
+                        aiding=self._aiding,
+                    )
+                )
+            )
+        finally:
+            self.rec.close()
+
+
+def _cell(x: float | None, digits: int = 3) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
+
+
+def result_markdown(
+    name: str,
+    result: Any,
+    states: Mapping[str, Mapping[str, Any]] | None,
+    true: Any = None,
+) -> str:
+    """The Result tab: the misalignment error against the filter's sigma and every state
+    with its verdict, from a :class:`~vehiclesim.pipeline.frames.RunResult` (None: the
+    run failed) and the per-state report."""
+    if result is None:
+        return (
+            f"# {name}: no result\n\nThe run failed or was interrupted; "
+            "`summary.json` says why. The plots show what was recorded."
+        )
+    est = result.final
+    lines = [
+        f"# {name}: the answer at t = {result.t_end:.1f} s",
+        "",
+        f"Paths in the 3D views: {_PATH_LEGEND}.",
+        "",
+        "## Misalignment (true residual SINS attitude error)",
+        "",
+        "| axis | error [arcmin] | filter 1 sigma [arcmin] | verdict |",
+        "|---|---:|---:|---|",
+    ]
+    for i, ax in enumerate(AXES_ENU):
+        sigma = float(est.phi_sigma[i] / ARCMIN)
+        if result.error is None:
+            err, verdict = None, "no truth"
+        else:
+            err = float(result.error[i] / ARCMIN)
+            verdict = "inside 3 sigma" if abs(err) <= 3.0 * sigma else "**OUTSIDE 3 sigma**"
+        lines.append(f"| {ax} | {_cell(err)} | {_cell(sigma)} | {verdict} |")
+    if states:
+        lines += [
+            "",
+            "## Estimated states (error = estimate - truth)",
+            "",
+            "| state | unit | error | sigma | error / sigma | inside 3 sigma | verdict |",
+            "|---|---|---:|---:|---:|---:|---|",
+        ]
+        for key, st in states.items():
+            verdict = state_verdict(st)
+            if verdict.startswith("OUTSIDE") or verdict in ("not estimated", "unobserved"):
+                verdict = f"**{verdict}**"
+            frac = st.get("inside_3sigma_fraction")
+            lines.append(
+                f"| {key.replace('_', ' ')} | {st.get('unit', '')} | {_cell(st.get('error'))} "
+                f"| {_cell(st.get('sigma'))} | {_cell(st.get('error_over_sigma'), 2)} "
+                f"| {'-' if frac is None else f'{100 * frac:.0f} %'} | {verdict} |"
+            )
+        lines += [
+            "",
+            "*not estimated*: the filter never updates it; *unobserved*: its sigma ended "
+            "within 5 % of its prior, so the estimate says nothing about it.",
+        ]
+    rejected = dict(getattr(est, "rejected", {}) or {})
+    total = sum(rejected.values())
+    lines += [
+        "",
+        "Rejected updates: "
+        + (", ".join(f"{k} {v}" for k, v in rejected.items() if v) if total else "none"),
+    ]
+    return "\n".join(lines) + "\n"
