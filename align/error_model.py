@@ -232,7 +232,8 @@ def _dr_velocity_error_partials(
     lever_alpha: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     d_phi = _skew(v_n)
-    d_alpha = -_mm(C_b_n, _skew(v_imu_m)) + _mm(C_b_n, _mm(C_m_b, lever_alpha))
+    # the installation turns v_imu_m before C_b_n: both terms carry C_m_n = C_b_n C_m_b
+    d_alpha = _mm(_mm(C_b_n, C_m_b), lever_alpha - _skew(v_imu_m))
     d_dk = speed * _mv(C_b_n, C_m_b[:, 1])
     return d_phi, d_alpha, d_dk
 

@@ -351,6 +351,11 @@ class LinearizationPoint:
                  latest compensated gyro rate minus the Earth and transport rate
     omega_nb_m   the same in m, ``C_b_m omega_nb_b``
     v_imu_m      IMU-point velocity in m from ``speed`` and the lever arms, m/s (3,)
+    speed_lin, v_imu_m_lin  the same from the SINS (its velocity moved to the sensor
+                 point): where the velocity difference is linearised. Linearised at the
+                 measured speed, H would carry the speed's own noise n, and with
+                 z ~ -n the update's H^T z has the mean sigma_n^2: a bias that walked
+                 the barely observable scale factor to +2000 ppm on straight drives
     lever_alpha  partial of ``v_imu_m`` wrt alpha (3, 3), see
                  :func:`align.error_model.lever_arm_alpha_partial`
     f_n          specific force in n, mean over the filter interval, m/s^2 (3,)
@@ -371,6 +376,8 @@ class LinearizationPoint:
     omega_nb_b: np.ndarray
     omega_nb_m: np.ndarray
     v_imu_m: np.ndarray
+    speed_lin: float
+    v_imu_m_lin: np.ndarray
     lever_alpha: np.ndarray
     f_n: np.ndarray
     a_forward: float
@@ -407,6 +414,9 @@ def linearization_point(
     omega_in_n = omega_ie_n(lat) + omega_en_n(lat, h, v_n)
     omega_nb_b = omega_ib_b - C_b_n.T @ omega_in_n
     omega_nb_m = C_b_m @ omega_nb_b
+    arm = np.asarray(r_sensor_m, dtype=float) - np.asarray(r_imu_m, dtype=float)
+    v_sensor_m = C_b_m @ (C_b_n.T @ v_n) + np.cross(omega_nb_m, arm)
+    speed_lin = float(v_sensor_m[1])
     return LinearizationPoint(
         t=float(t),
         C_b_n=C_b_n,
@@ -420,6 +430,8 @@ def linearization_point(
         omega_nb_b=omega_nb_b,
         omega_nb_m=omega_nb_m,
         v_imu_m=imu_velocity_m_from_speed(speed, omega_nb_m, r_sensor_m, r_imu_m),
+        speed_lin=speed_lin,
+        v_imu_m_lin=imu_velocity_m_from_speed(speed_lin, omega_nb_m, r_sensor_m, r_imu_m),
         lever_alpha=lever_arm_alpha_partial(omega_nb_m, r_sensor_m, r_imu_m),
         f_n=f_n,
         # the body squats with the drive force: the specific force along the vehicle
@@ -556,8 +568,8 @@ class VelocityDifference(MeasurementModel):
             H,
             _f3(p.v_n),
             _f3(p.C_b_n_dr),
-            _f3(p.v_imu_m),
-            float(p.speed),
+            _f3(p.v_imu_m_lin),
+            float(p.speed_lin),
             _f3(p.C_m_b),
             _f3(p.lever_alpha),
         ):

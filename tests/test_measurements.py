@@ -105,11 +105,6 @@ def _dx(rng: np.random.Generator) -> np.ndarray:
 #             from the computed attitude, velocity, position (Earth and transport rate)
 #             and the gyro residual eps, and it moves the lever-arm velocities by
 #             |d omega| |r| (|r_imu| for the constraint, + |r_sensor| for the DR velocity).
-# installation  velocity: its alpha columns use C_b_n_D [v_imu_m x] where the exact
-#             partial is C_m_n_D [v_imu_m x] = C_b_n_D C_m_b [v_imu_m x]; the omitted
-#             C_b_n_D (C_m_b - I) [v_imu_m x] alpha, at most |alpha_hat| |alpha| |v_imu_m|
-#             (~1e-5 m/s here), is added for each dx (the constraint's H is exact here);
-#             what is left of the alpha residual is O(dx^3), inside the truncation term.
 # squat       H holds the constraint's known deviation -squat_gain a_forward V constant:
 #             a_forward moves with alpha (|f| |alpha|) and nabla, V with dK; in the DR
 #             velocity its direction z_m of the DR also turns with phi_D and alpha. The
@@ -129,7 +124,6 @@ def _models(**changes: object) -> dict[str, ms.MeasurementModel]:
 class Case(NamedTuple):
     model: ms.MeasurementModel
     rate_arm: float = 0.0  # m, see "body rate"
-    installation: bool = False
     squat_direction_turns: bool = False  # the velocity's z_m of the DR
 
 
@@ -138,13 +132,9 @@ _ARM_DR = float(np.linalg.norm(R_IMU) + np.linalg.norm(R_SENSOR))
 CASES = {
     "attitude": Case(_models()["attitude"]),
     "baro": Case(_models()["baro"]),
-    "velocity_along_track": Case(_models()["velocity"], _ARM_DR, installation=True),
-    "velocity": Case(
-        _models(use_nhc=False, nhc_squat_gain=0.0)["velocity"], _ARM_DR, installation=True
-    ),
-    "velocity_squat": Case(
-        _models(use_nhc=False)["velocity"], _ARM_DR, installation=True, squat_direction_turns=True
-    ),
+    "velocity_along_track": Case(_models()["velocity"], _ARM_DR),
+    "velocity": Case(_models(use_nhc=False, nhc_squat_gain=0.0)["velocity"], _ARM_DR),
+    "velocity_squat": Case(_models(use_nhc=False)["velocity"], _ARM_DR, squat_direction_turns=True),
     "nhc": Case(_models(nhc_squat_gain=0.0)["nhc"], _ARM_NHC),
     "nhc_squat": Case(_models()["nhc"], _ARM_NHC),
 }
@@ -166,11 +156,6 @@ def _tolerance(case: Case, op: Operating, dx: np.ndarray, lin: np.ndarray) -> fl
     )
     tol += case.rate_arm * d_omega
     d_alpha = float(np.linalg.norm(dx[em.ALPHA]))
-    if case.installation:  # the omitted C_m_b of the alpha columns, for this dx
-        omitted = p0.C_b_n_dr @ (p0.C_m_b - np.eye(3)) @ np.cross(p0.v_imu_m, dx[em.ALPHA])
-        if getattr(case.model, "along_track_only", False):
-            omitted = (p0.C_b_n_dr @ p0.C_m_b)[:, 1] @ omitted
-        tol += float(np.max(np.abs(omitted)))
     gain = _squat_gain(case.model)
     if gain:
         dK = abs(dx[em.I_DK])

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from vehiclesim.output.consistency import WARN_OUTSIDE_S, StateConsistency
+from vehiclesim.output.consistency import WARN_OUTSIDE_S, RideAngles, StateConsistency
 from vehiclesim.output.table import TrueSensorValues
 from vehiclesim.pipeline import run_scenario
 from vehiclesim.scenario import load_scenario, with_overrides
@@ -27,7 +27,7 @@ def _estimate(t: float, alpha_x: float, alpha_sigma_x: float, eps_sigma: float) 
         dK=0.0,
         dK_sigma=1e-3,
     )
-    return SimpleNamespace(filter=f, truth=SimpleNamespace(dk_true=0.0))
+    return SimpleNamespace(filter=f, truth=SimpleNamespace(dk_true=0.0, row=None))
 
 
 def test_a_state_outside_3_sigma_too_long_warns_once_and_unobserved_states_are_marked() -> None:
@@ -65,3 +65,26 @@ def test_odometer_runs_score_the_odometer_scale_factor(tmp_path: Path) -> None:
     assert truth_ppm is not None and truth_ppm != 0.0
     state = s["states"]["odometer_scale_factor"]
     assert state["error"] == pytest.approx(s["odometer_scale_factor_ppm"]["estimate"] - truth_ppm)
+
+
+def _rot_x(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def test_ride_angles_give_the_installation_the_velocity_sees() -> None:
+    """A body pitched nose-up by theta over a level path: the rear axle's velocity in m
+    points theta below y_m, so the constraint (v_z = 0 in m) sees alpha_x + theta; under
+    acceleration (squat, modelled apart) and below walking speed nothing is counted."""
+    theta = np.radians(0.5 / 60.0)
+    C_m_n = _rot_x(theta)  # y_m tilted up by theta
+    ride = RideAngles()
+    for k in range(50):  # accelerating at 0.5 m/s^2: not counted
+        ride.add(0.1 * k, C_m_n, np.array([0.0, 5.0 + 0.05 * k, 0.0]))
+    assert ride.n == 0
+    for k in range(50, 100):
+        ride.add(0.1 * k, C_m_n, np.array([0.0, 15.0, 0.0]))
+    configured = np.radians(np.array([3.0, 10.0, 5.0]) / 60.0)
+    np.testing.assert_allclose(
+        ride.installation(configured) - configured, [theta, 0.0, 0.0], atol=1e-9
+    )

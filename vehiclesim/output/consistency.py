@@ -9,6 +9,17 @@ rotation about the direction of motion) and "unobserved" when its sigma ended wi
 :data:`UNOBSERVED_SIGMA_RATIO` of its prior (a straight drive does not separate some
 biases): a flat zero estimate then says nothing, and is marked as such. A state outside
 3 sigma for longer than :data:`WARN_OUTSIDE_S` is a warning.
+
+Installation x and z are scored against the physical quantity the states stand for when
+the truth has the chassis motion: the angle between the rear axle's velocity and the
+vehicle frame m, which the configured installation sets only in part. The body rides
+pitched on its suspension (load split front to rear, grade), so at steady speed the
+rear-axle velocity has a vertical component in m of ``beta_z V`` and the filter, which
+constrains it to zero, sees ``alpha_x - beta_z``; likewise ``alpha_z + beta_x``
+(measured on trajectory 1 with ideal sensors: mean beta_z = -0.69', estimate 3.64'
+against 3.0' configured and 3.69' physical). :class:`RideAngles` keeps the running mean
+of beta over steady-speed motion (the squat under acceleration is the constraint's
+modelled deviation, not installation); both scores are reported.
 """
 
 from __future__ import annotations
@@ -65,6 +76,42 @@ class _Track:
         return None
 
 
+RIDE_MIN_SPEED = 2.0  # m/s: below it the velocity's direction is not defined
+RIDE_MAX_ACCEL = 0.1  # m/s^2: steady speed (the squat is modelled apart)
+
+
+@dataclass
+class RideAngles:
+    """Running mean of the rear axle's velocity direction in m at steady speed:
+    ``beta_x = v_x / v_y`` and ``beta_z = v_z / v_y`` (rad). Feed every estimate's
+    physics truth row (``C_m_n``, ``v_n`` of the m origin, the rear-axle centre)."""
+
+    n: int = 0
+    sum_x: float = 0.0
+    sum_z: float = 0.0
+    _last: tuple[float, float] | None = None  # t, forward speed
+
+    def add(self, t: float, C_m_n: np.ndarray, v_n: np.ndarray) -> None:
+        v_m = C_m_n.T @ v_n
+        last, self._last = self._last, (t, float(v_m[1]))
+        if last is None or t <= last[0] or v_m[1] < RIDE_MIN_SPEED:
+            return
+        if abs(v_m[1] - last[1]) > RIDE_MAX_ACCEL * (t - last[0]):
+            return
+        self.n += 1
+        self.sum_x += float(v_m[0] / v_m[1])
+        self.sum_z += float(v_m[2] / v_m[1])
+
+    def installation(self, configured: np.ndarray) -> np.ndarray:
+        """The installation the velocity sees (rad, x y z); the configured one until the
+        car has driven at steady speed."""
+        if self.n == 0:
+            return np.asarray(configured, dtype=float)
+        return np.asarray(configured, dtype=float) + np.array(
+            [-self.sum_z / self.n, 0.0, self.sum_x / self.n]
+        )
+
+
 @dataclass
 class StateConsistency:
     """Feed :meth:`add` every estimate; :meth:`report` at the end (JSON-ready)."""
@@ -73,6 +120,8 @@ class StateConsistency:
     scale_factor_name: str  # "radar" or "odometer": whose scale factor the state is
     estimate_alpha_y: bool = False
     tracks: dict[str, _Track] = field(default_factory=dict)
+    ride: RideAngles = field(default_factory=RideAngles)
+    configured_error: dict[str, float] = field(default_factory=dict)  # last, SI
 
     def add(self, estimate: object) -> list[tuple[float, str, str]]:
         """Score one estimate; events (t, text, level) for states that just left 3 sigma
@@ -80,9 +129,14 @@ class StateConsistency:
         f = estimate.filter  # type: ignore[attr-defined]
         truth = estimate.truth  # type: ignore[attr-defined]
         dk_true = None if truth is None else truth.dk_true
+        row = None if truth is None else truth.row
+        if row is not None:
+            self.ride.add(f.t, np.asarray(row.C_m_n), np.asarray(row.v_n))
+        alpha_true = self.ride.installation(np.asarray(self.true.alpha))
         rows = []
         for i, ax in enumerate("xyz"):
-            rows.append((f"installation_{ax}", f.alpha[i] - self.true.alpha[i], f.alpha_sigma[i]))
+            self.configured_error[f"installation_{ax}"] = f.alpha[i] - self.true.alpha[i]
+            rows.append((f"installation_{ax}", f.alpha[i] - alpha_true[i], f.alpha_sigma[i]))
             rows.append((f"gyro_drift_{ax}", f.eps[i] - self.true.eps[i], f.eps_sigma[i]))
             rows.append((f"accel_bias_{ax}", f.nabla[i] - self.true.nabla[i], f.nabla_sigma[i]))
         rows.append(("scale_factor", np.nan if dk_true is None else f.dK - dk_true, f.dK_sigma))
@@ -136,4 +190,7 @@ class StateConsistency:
                 "longest_outside_from_s": tr.longest_outside_from_s,
                 "warning": bool(tr.estimated and tr.longest_outside_s > WARN_OUTSIDE_S),
             }
+            if name in ("installation_x", "installation_z") and self.ride.n:
+                out[key]["truth"] = "physical: configured + mean ride angle at steady speed"
+                out[key]["error_vs_configured"] = float(self.configured_error[name] * scale)
         return out
