@@ -3,9 +3,10 @@
     .venv/bin/python scripts/monte_carlo.py trajectory1 trajectory2 trajectory3 \
         --seeds 10 --variants full no-nhc no-attitude-diff --root out/mc --workers 2
 
-Prints, per scenario and variant, the statistics of vehiclesim.analysis.campaign (arcmin) and
-writes them to ROOT/statistics.json. Heavy: a 600 s scenario is one PyBullet drive plus
-one replay per seed and variant.
+Prints, per scenario and variant, the statistics of vehiclesim.analysis.campaign (arcmin;
+per state in its unit) and writes them to ROOT/statistics.json. Heavy: a 600 s scenario
+is one PyBullet drive per seed; the filter-only variants run on that drive's log. An
+interrupted campaign resumes where it stopped (finished trials are kept).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from vehiclesim.scenario import load_scenario, with_overrides
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     p.add_argument("scenarios", nargs="+")
-    p.add_argument("--seeds", type=int, default=10, help="trials 0..N-1 (default 10)")
+    p.add_argument("--seeds", type=int, default=10, help="number of trials (default 10)")
+    p.add_argument("--first-seed", type=int, default=0, help="seeds FIRST..FIRST+N-1 (default 0)")
     p.add_argument("--variants", nargs="+", default=["full"], choices=sorted(VARIANTS))
     p.add_argument("--root", type=Path, default=Path("out/mc"))
     p.add_argument("--workers", type=int, default=2)
@@ -43,7 +45,7 @@ def main() -> None:
         t0 = time.perf_counter()
         run_campaign(
             sc,
-            range(args.seeds),
+            range(args.first_seed, args.first_seed + args.seeds),
             args.root,
             args.variants,
             args.workers,
@@ -64,6 +66,7 @@ def main() -> None:
                 "error_max_arcmin",
                 "sigma_mean_arcmin",
                 "rms_over_sigma",
+                "inside_3sigma_fraction",
                 "steady_state_std_arcmin",
                 "installation_error_rms_arcmin",
                 "installation_sigma_mean_arcmin",
@@ -77,6 +80,13 @@ def main() -> None:
                 f"[{s['nees_band_95'][0]:.2f}, {s['nees_band_95'][1]:.2f}]; time inside band "
                 f"{s['nees_time_inside_band_fraction']:.2f}"
             )
+            for state, st in s["states"].items():
+                print(
+                    f"  {state:24s} RMS {st['error_rms']:10.3f}  sigma {st['sigma_mean']:10.3f}"
+                    f"  ratio {st['rms_over_sigma']:5.2f}  inside 3 sigma "
+                    f"{st['inside_3sigma_fraction']:.3f}  warned {st['trials_warned']}"
+                    f"  {st['unit']}  {st['status_counts']}"
+                )
             print(
                 f"  fraction |up| within 3.2/3.4/3.5': {s['fraction_up_within']}; rejected "
                 f"updates (mean) {s['rejected_updates_mean']:.1f}"

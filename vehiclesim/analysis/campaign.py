@@ -1,16 +1,19 @@
 """Monte Carlo campaigns: many seeds, each a physically different drive.
 
-Each trial seed drives the scenario in PyBullet (the seed draws the terrain roughness
-and the scenario's random disturbances) and saves the physics-rate truth; every variant
-then replays that seed's truth through the sensors drawn from the same seed and the
-aligner. ``shared_drive`` keeps the older study: one drive (the scenario's own seed),
-only the sensor errors vary. Drives and trials run in local worker processes
-(``workers``); each is a pure function of (scenario, variant, seed).
+By default each trial seed drives the scenario live in PyBullet (the seed draws the
+terrain roughness, the scenario's random disturbances and the sensor errors) as the
+first variant; the other variants that change only the filter (``alignment.*``
+settings) run the aligner on that drive's own sensor log, so they see the very same
+samples at a fraction of the cost. ``shared_drive`` keeps the older study: one drive
+(the scenario's own seed, its physics-rate truth saved), replayed through each seed's
+sensor errors. Trials run in local worker processes (``workers``); each is a pure
+function of (scenario, variant, seed), and a trial whose ``summary.json`` exists is not
+run again (an interrupted campaign resumes).
 
-Outputs under ``root``: ``<scenario>/drives/seed_NNN/`` (or ``<scenario>/physics/``
-for the shared drive: the live runs that produced the truth),
-``<scenario>/<variant>/seed_NNN/`` (one replay each: ``alignment.csv``,
-``summary.json``), and :func:`campaign_statistics` turns them into numbers.
+Outputs under ``root``: ``<scenario>/<variant>/seed_NNN/`` (``alignment.csv``,
+``summary.json``; the first variant's folder also holds the drive's sensor logs and
+truth), ``<scenario>/physics/`` for the shared drive, and :func:`campaign_statistics`
+turns them into numbers.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ import numpy as np
 from align.kalman import chi2_quantile
 from vehiclesim.output.table import FILE_NAME as TABLE_FILE
 from vehiclesim.output.table import read_alignment_table
-from vehiclesim.pipeline import run_scenario
+from vehiclesim.pipeline import align_log, run_scenario
 from vehiclesim.scenario import Scenario, parse_scenario, with_overrides
 
 VARIANTS: dict[str, dict[str, object]] = {
@@ -56,18 +59,36 @@ def physics_truth(scenario: Scenario, root: Path, seed: int | None = None) -> Pa
     return npz
 
 
-def _drive(args: tuple[str, str, int | None]) -> str:
-    scenario_json, root, seed = args
-    return str(physics_truth(parse_scenario(json.loads(scenario_json)), Path(root), seed))
-
-
 def _trial(args: tuple[str, dict[str, object], int, str, str]) -> str:
     scenario_json, overrides, seed, truth, out = args
-    scenario = parse_scenario(json.loads(scenario_json))
-    if overrides:
-        scenario = with_overrides(scenario, **overrides)
-    run_scenario(scenario, seed=seed, out_dir=out, record=False, truth_replay=truth)
+    if not (Path(out) / "summary.json").exists():
+        scenario = parse_scenario(json.loads(scenario_json))
+        if overrides:
+            scenario = with_overrides(scenario, **overrides)
+        run_scenario(scenario, seed=seed, out_dir=out, record=False, truth_replay=truth)
     return out
+
+
+def filter_only(overrides: Mapping[str, object]) -> bool:
+    """True when a variant changes only the filter, so it can run on a drive's log."""
+    return all(key.startswith("alignment.") for key in overrides)
+
+
+def _seed_trials(args: tuple[str, list[tuple[dict[str, object], str]], int]) -> list[str]:
+    """One seed: the first (variant, folder) drives live; the filter-only variants after
+    it run on that drive's sensor log, the others drive again."""
+    scenario_json, trials, seed = args
+    scenario = parse_scenario(json.loads(scenario_json))
+    (first, first_out), *rest = trials
+    for overrides, out in trials:
+        if (Path(out) / "summary.json").exists():
+            continue
+        if out != first_out and filter_only(overrides) and filter_only(first):
+            align_log(first_out, out, overrides=dict(overrides), record=False)
+        else:
+            sc = with_overrides(scenario, **overrides) if overrides else scenario
+            run_scenario(sc, seed=seed, out_dir=out, record=False, save_physics_truth=False)
+    return [out for _, out in trials]
 
 
 def run_campaign(
@@ -82,30 +103,35 @@ def run_campaign(
 
     By default each seed drives its own car (terrain roughness and the scenario's random
     disturbances drawn from the seed) and draws its own sensor errors, so the spread over
-    trials covers physically different drives; the variants of one seed replay that
-    seed's drive. ``shared_drive``: every trial replays the scenario's one drive (its own
-    seed), for sensor-only studies.
+    trials covers physically different drives; the filter-only variants of one seed run
+    on that seed's sensor log. ``shared_drive``: every trial replays the scenario's one
+    drive (its own seed), for sensor-only studies.
     """
     root = Path(root)
     sc_json = scenario.model_dump_json()
-    drive_seeds: list[int | None] = [None] if shared_drive else [int(s) for s in seeds]
-    truths = dict(
-        zip(
-            drive_seeds,
-            _map(_drive, [(sc_json, str(root), s) for s in drive_seeds], workers),
-            strict=True,
-        )
-    )
-    jobs = []
-    for v in variants:
-        for seed in seeds:
-            out = root / scenario.name / v / f"seed_{seed:03d}"
-            truth = truths[None if shared_drive else int(seed)]
-            jobs.append((sc_json, VARIANTS[v], int(seed), truth, str(out)))
-    done = _map(_trial, jobs, workers)
+
+    def folder(v: str, seed: int) -> str:
+        return str(root / scenario.name / v / f"seed_{seed:03d}")
+
     by_variant: dict[str, list[Path]] = {v: [] for v in variants}
-    for j, out in zip(jobs, done, strict=True):
-        by_variant[next(v for v in variants if VARIANTS[v] == j[1])].append(Path(out))
+    if shared_drive:
+        truth = physics_truth(scenario, root)
+        jobs = [
+            (sc_json, VARIANTS[v], int(seed), str(truth), folder(v, int(seed)))
+            for v in variants
+            for seed in seeds
+        ]
+        for job in jobs:
+            by_variant[next(v for v in variants if VARIANTS[v] == job[1])].append(Path(job[4]))
+        _map(_trial, jobs, workers)
+        return by_variant
+    seed_jobs = [
+        (sc_json, [(VARIANTS[v], folder(v, int(seed))) for v in variants], int(seed))
+        for seed in seeds
+    ]
+    for outs in _map(_seed_trials, seed_jobs, workers):
+        for v, out in zip(variants, outs, strict=True):
+            by_variant[v].append(Path(out))
     return by_variant
 
 
@@ -129,10 +155,12 @@ class TrialSeries:
     alpha_sigma: np.ndarray
     alpha_true: np.ndarray
     rejected: np.ndarray  # (N,) cumulative count
+    states: Mapping[str, Mapping[str, Any]]  # summary.json "states": per-state verdicts
 
 
 def read_trial(folder: Path) -> TrialSeries:
     col = read_alignment_table(folder / TABLE_FILE)
+    summary = json.loads((folder / "summary.json").read_text())
 
     def stack(*names: str) -> np.ndarray:
         return np.stack([col[n] for n in names], axis=1)
@@ -150,6 +178,7 @@ def read_trial(folder: Path) -> TrialSeries:
         stack("alpha_sigma_x", "alpha_sigma_y", "alpha_sigma_z"),
         stack("alpha_true_x", "alpha_true_y", "alpha_true_z"),
         col["rejected_total"],
+        summary.get("states") or {},
     )
 
 
@@ -160,6 +189,36 @@ def chi2_band(dof: int, n: int, p: float = 0.95) -> tuple[float, float]:
     lo = chi2_quantile((1 - p) / 2, k) / n
     hi = chi2_quantile((1 + p) / 2, k) / n
     return lo, hi
+
+
+def state_statistics(trials: Sequence[TrialSeries]) -> dict[str, dict[str, Any]]:
+    """Per estimated state over seeds, in the state's unit: RMS of the final error, mean
+    final sigma, their ratio, the fraction of (seed, update) samples inside 3 sigma (the
+    trials' fractions averaged: every trial has the same updates), the trials that
+    warned, and how many trials the state was estimated / unobserved / not estimated in."""
+    out: dict[str, dict[str, Any]] = {}
+    for name in sorted({k for tr in trials for k in tr.states}):
+        rows = [tr.states[name] for tr in trials if name in tr.states]
+        status = [r["status"] for r in rows]
+        scored = [r for r in rows if r["error"] is not None and r["sigma"] is not None]
+        err = np.array([r["error"] for r in scored], dtype=float)
+        sig = np.array([r["sigma"] for r in scored], dtype=float)
+        inside = [
+            r["inside_3sigma_fraction"] for r in rows if r["inside_3sigma_fraction"] is not None
+        ]
+        rms = float(np.sqrt(np.mean(err**2))) if len(err) else math.nan
+        mean_sig = float(np.mean(sig)) if len(sig) else math.nan
+        out[name] = {
+            "unit": rows[0]["unit"],
+            "error_rms": rms,
+            "error_mean": float(np.mean(err)) if len(err) else math.nan,
+            "sigma_mean": mean_sig,
+            "rms_over_sigma": rms / mean_sig if mean_sig > 0 else math.nan,
+            "inside_3sigma_fraction": float(np.mean(inside)) if inside else math.nan,
+            "trials_warned": int(sum(bool(r["warning"]) for r in rows)),
+            "status_counts": {st: status.count(st) for st in sorted(set(status))},
+        }
+    return out
 
 
 def time_within(t: np.ndarray, err: np.ndarray, limit: float) -> float:
@@ -214,6 +273,9 @@ def campaign_statistics(
         "error_max_arcmin": d(np.max(np.abs(end_err), axis=0)),
         "error_mean_arcmin": d(np.mean(end_err, axis=0)),
         "sigma_mean_arcmin": d(np.mean(end_sig, axis=0)),
+        "inside_3sigma_fraction": d(
+            np.mean([np.mean(np.abs(tr.err) <= 3.0 * tr.sigma, axis=0) for tr in trials], axis=0)
+        ),
         "rms_over_sigma": d(np.sqrt(np.mean(end_err**2, axis=0)) / np.mean(end_sig, axis=0)),
         "steady_state_std_arcmin": d(np.mean(steady, axis=0)),
         "installation_error_rms_arcmin": d(np.sqrt(np.mean(al_err**2, axis=0)), xyz),
@@ -226,6 +288,7 @@ def campaign_statistics(
         "nees_time_inside_band_fraction": inside,
         "time_to_1arcmin_EN_5arcmin_U_s_median": d(_nanmedian(t_conv)),
         "rejected_updates_mean": float(np.mean([tr.rejected[-1] for tr in trials])),
+        "states": state_statistics(trials),
         "fraction_up_within": {
             str(x): float(np.mean(np.abs(end_err[:, 2]) <= x)) for x in (3.2, 3.4, 3.5)
         },
