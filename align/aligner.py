@@ -97,6 +97,7 @@ class AlignerConfig:
     use_nhc: bool = True
     use_baro: bool = True
     gate_probability: float = 0.9999
+    gating: bool = True  # False: every update is applied (its test ratio still reported)
     update_rate_hz: float = 10.0
     aiding: Literal["radar", "odometer"] = "radar"
     max_speed_step: float = 3.0  # m/s between consecutive speed samples: above, a spike
@@ -478,7 +479,8 @@ class Aligner:
             if not self.cfg.estimate_alpha_y:
                 m.H[:, em.ALPHA.start + 1] = 0.0
             gate = self._gates.get(m.z.size)
-            x, P, nis, status = kalman.joseph_update(x, P, m.z, m.H, m.R, gate, self._work)
+            applied_gate = gate if self.cfg.gating else None
+            x, P, nis, status = kalman.joseph_update(x, P, m.z, m.H, m.R, applied_gate, self._work)
             accepted = status == 0
             if status == 2:
                 self._fault(t, "numerical", f"{m.name}: innovation covariance not PD: skipped")

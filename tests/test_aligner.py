@@ -144,9 +144,11 @@ def test_faulty_input_is_reported_and_skipped() -> None:
     assert np.all(np.isfinite(al.nav.C_b_n))
 
 
-def test_gating_counts_an_nhc_outlier() -> None:
-    """A 1 m/s lateral jump of the SINS velocity is 20 NHC sigma: rejected and counted."""
-    al, _ = _run(3.0, AlignerConfig())
+@pytest.mark.parametrize("gating", [True, False])
+def test_gating_counts_an_nhc_outlier(gating: bool) -> None:
+    """A 1 m/s lateral jump of the SINS velocity is 20 NHC sigma: rejected and counted;
+    without gating it is applied (no rejection) and its test ratio still reported."""
+    al, _ = _run(3.0, AlignerConfig(gating=gating))
     nav = al.nav
     right_n = nav.C_b_n[:, 0]
     al.navigator.sins.correct(np.zeros(3), -1.0 * right_n, 0.0, 0.0, 0.0)  # v <- v + 1 m/s right
@@ -163,6 +165,10 @@ def test_gating_counts_an_nhc_outlier() -> None:
                 nav.C_b_n.T @ np.array([0.0, 0.0, 9.7966]) / IMU_HZ,
             )
         )
+    if not gating:
+        assert al.rejected["nhc"] == n_before == 0
+        assert al.test_ratio_over_one["nhc"] >= 1
+        return
     assert al.rejected["nhc"] == n_before + 1
     assert al.rejections[-1][1] == "nhc" and al.rejections[-1][2] > 100.0
 

@@ -300,6 +300,7 @@ class Alignment(_Model):
     use_nhc: bool = True
     use_baro: bool = True
     gate_probability: Annotated[float, Field(gt=0.5, lt=1)] = 0.9999
+    gating: bool = True  # false: no innovation gating (what the gate buys, in campaigns)
     update_rate_hz: Annotated[float, Field(gt=0, le=200)] = 10.0
 
 

@@ -66,6 +66,7 @@ def aligner_config(scenario: Scenario) -> AlignerConfig:
         use_nhc=a.use_nhc,
         use_baro=a.use_baro,
         gate_probability=a.gate_probability,
+        gating=a.gating,
         update_rate_hz=a.update_rate_hz,
         aiding=a.aiding,
         gyro_range=s.imu.gyro_range_deg_per_s * DEG,
