@@ -10,7 +10,7 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from vehiclesim.output.report import load_run, make_report, run_labels
+from vehiclesim.output.report import load_run, make_report, run_labels, state_status
 from vehiclesim.output.table import read_alignment_table
 
 AXES = ("x", "y", "z")
@@ -90,8 +90,12 @@ def test_make_report_writes_readable_pngs(tmp_path: Path) -> None:
         "sensor_errors.png",
         "rejected_updates.png",
     } <= names
+    # The installation sigmas shrink (60 -> 0.3 arcmin): each angle has its own figure; the
+    # other sigmas stay at their first value (unobserved): none.
+    states = {f"{p.parent.name}/{p.name}" for p in paths if p.parent.name == "states"}
+    assert states == {f"states/installation_{a}.png" for a in AXES}
     for p in paths:
-        assert p.parent == out and p.exists()
+        assert p.parent in (out, out / "states") and p.exists()
         # A figure with axes, lines and text compresses to well over 20 kB; a blank one
         # to a few kB.
         assert p.stat().st_size > 20_000, p
@@ -111,3 +115,68 @@ def test_make_report_without_truth_still_plots_sigma(tmp_path: Path) -> None:
 def test_make_report_rejects_a_folder_without_csv(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError, match="alignment.csv"):
         make_report([tmp_path], tmp_path / "out")
+
+
+def _with_states(folder: Path, aiding: str, states: dict) -> Path:
+    summary = json.loads((folder / "summary.json").read_text())
+    summary.update(aiding=aiding, states=states)
+    (folder / "summary.json").write_text(json.dumps(summary))
+    return folder
+
+
+def test_state_verdicts_come_from_the_summary(tmp_path: Path) -> None:
+    rng = np.random.default_rng(4)
+    states = {
+        "installation_y": {"status": "not estimated", "error_over_sigma": 0.7},
+        "gyro_drift_z": {"status": "unobserved", "error_over_sigma": 0.7},
+        "accel_bias_z": {
+            "status": "estimated",
+            "error_over_sigma": 2.1,
+            "warning": True,
+            "longest_outside_3sigma_s": 207.0,
+        },
+        "accel_bias_x": {"status": "estimated", "error_over_sigma": -4.0, "warning": False},
+        "installation_x": {
+            "status": "estimated",
+            "error_over_sigma": 0.5,
+            "inside_3sigma_fraction": 0.99,
+        },
+        "odometer_scale_factor": {"status": "estimated", "error_over_sigma": 0.2},
+    }
+    run = load_run(
+        _with_states(write_synthetic_run(tmp_path / "a", rng, nhc=True, n=20), "odometer", states)
+    )
+    assert state_status(run, "alpha_y")["text"].startswith("NOT ESTIMATED")
+    assert state_status(run, "eps_z")["text"].startswith("UNOBSERVED")
+    v = state_status(run, "nabla_z")  # back inside at the end, but out for 207 s
+    assert v["outside"] and v["text"] == "OUTSIDE 3σ (error / σ = +2.1 at the end), out for 207 s"
+    assert state_status(run, "nabla_x")["outside"]
+    v = state_status(run, "alpha_x")
+    assert not v["outside"] and v["text"] == "inside 3σ (error / σ = +0.5, 99 % of updates inside)"
+    # The scale factor is the odometer's on an odometer run.
+    assert not state_status(run, "dk")["outside"]
+
+
+def test_without_states_a_sigma_near_its_prior_is_unobserved(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    run = load_run(write_synthetic_run(tmp_path / "a", rng, nhc=True, n=300))
+    assert state_status(run, "alpha_x")["status"] == "estimated"  # 60.3 -> 0.3 arcmin
+    run.columns["alpha_sigma_x"] = np.full(300, 15.0)
+    assert state_status(run, "alpha_x")["status"] == "unobserved"
+
+
+@pytest.mark.slow
+def test_odometer_runs_name_their_scale_factor(tmp_path: Path) -> None:
+    rng = np.random.default_rng(6)
+    states = {
+        "installation_y": {"status": "not estimated"},
+        "odometer_scale_factor": {"status": "estimated", "error_over_sigma": 0.3},
+    }
+    folder = _with_states(
+        write_synthetic_run(tmp_path / "odo", rng, nhc=True, n=100), "odometer", states
+    )
+    paths = make_report([folder], tmp_path / "out")
+    names = {f"{p.parent.name}/{p.name}" for p in paths}
+    assert "states/odometer_scale_factor.png" in names
+    assert "states/radar_scale_factor.png" not in names
+    assert "states/installation_y.png" not in names  # not estimated: no figure of its own

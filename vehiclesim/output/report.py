@@ -10,7 +10,7 @@ rate) and ``summary.json``. Columns of ``alignment.csv`` (an empty cell = no val
 ``alpha_{x,y,z}``                      arcmin    installation angle estimates (b against m)
 ``alpha_sigma_{x,y,z}``                arcmin    their 1 sigma
 ``alpha_true_{x,y,z}``                 arcmin    true installation angles
-``dk, dk_sigma, dk_true``              -         radar scale factor error
+``dk, dk_sigma, dk_true``              -         the aiding sensor's scale factor error
 ``eps_{x,y,z}`` (+ ``_sigma_``/``_true_``)  deg/h  gyro drift
 ``nabla_{x,y,z}`` (+ ``_sigma_``/``_true_``)  micro-g  accelerometer bias
 ``rejected_total``                     count     measurement updates rejected so far
@@ -18,6 +18,12 @@ rate) and ``summary.json``. Columns of ``alignment.csv`` (an empty cell = no val
 
 Several runs are overlaid, labelled by what differs between them (e.g. "with
 constraint" / "without constraint" from the summary flags), else by folder name.
+
+Which estimates to trust: every state's subplot says, from the ``states`` section of
+``summary.json`` (or, without it, from the sigma: a state whose sigma ended within 5 % of
+its prior is unobserved), whether the state was not estimated, unobserved, inside or
+outside its 3 sigma, and shades the stretches where the estimate was more than 3 sigma
+from the truth.
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ import matplotlib
 matplotlib.use("Agg")  # headless: no display on CI or here
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
 from vehiclesim.output.summary import RunSummary
 from vehiclesim.output.table import FILE_NAME as TABLE_FILE
@@ -140,32 +147,124 @@ def _steady_limits(runs: list[Run], key: str) -> tuple[float, float] | None:
 
 
 def _misalignment_figure(runs: list[Run], path: Path, zoom: bool) -> Path:
+    """``zoom``: signed error, y scaled to the second half (the settled error); otherwise
+    the absolute error and the 3 sigma on a log scale, so the start-up transient and the
+    settled arcminute both read."""
     fig, axes = plt.subplots(3, 1, figsize=(9, 9), sharex=True, constrained_layout=True)
     for ax, (key, name) in zip(axes, _ENU, strict=False):
         for r, color in zip(runs, _RUN_COLORS * 10, strict=False):
             t = r.col("t")
             s3 = 3.0 * r.col(f"sigma_{key}")
+            err = r.col(f"err_{key}")
+            if zoom:
+                if r.has(f"sigma_{key}"):
+                    ax.fill_between(t, -s3, s3, color=color, alpha=0.12, linewidth=0)
+                    ax.plot(t, s3, color=color, lw=0.8, ls="--")
+                    ax.plot(t, -s3, color=color, lw=0.8, ls="--", label=f"{r.label}: filter ±3σ")
+                if r.has(f"err_{key}"):
+                    ax.plot(t, err, color=color, lw=1.3, label=f"{r.label}: error")
+                continue
             if r.has(f"sigma_{key}"):
-                ax.fill_between(t, -s3, s3, color=color, alpha=0.12, linewidth=0)
-                ax.plot(t, s3, color=color, lw=0.8, ls="--")
-                ax.plot(t, -s3, color=color, lw=0.8, ls="--", label=f"{r.label}: filter ±3σ")
+                ax.plot(t, s3, color=color, lw=1.0, ls="--", label=f"{r.label}: filter 3σ")
             if r.has(f"err_{key}"):
-                ax.plot(t, r.col(f"err_{key}"), color=color, lw=1.3, label=f"{r.label}: error")
-        ax.axhline(0.0, color="k", lw=0.5)
-        ax.set_ylabel(f"{name} error [arcmin]")
-        ax.grid(True, alpha=0.3)
-        if zoom and (lim := _steady_limits(runs, key)) is not None:
-            ax.set_ylim(*lim)
+                ax.plot(t, np.abs(err), color=color, lw=1.1, label=f"{r.label}: |error|")
+                _shade_outside(ax, t, np.abs(err) > s3, color="tab:red")
+        if zoom:
+            ax.axhline(0.0, color="k", lw=0.5)
+            ax.set_ylabel(f"{name} error [arcmin]")
+            if (lim := _steady_limits(runs, key)) is not None:
+                ax.set_ylim(*lim)
+        else:
+            ax.set_yscale("log")
+            ax.set_ylabel(f"|{name} error| [arcmin], log")
+        ax.grid(True, alpha=0.3, which="both" if not zoom else "major")
         ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time [s]")
-    what = "steady state (second half scaled)" if zoom else "whole run"
+    if zoom:
+        what = "steady state (y scaled to the second half)"
+        note = "shaded: the filter's ±3σ"
+    else:
+        what = "whole run, log scale"
+        note = "dashed: the filter's 3σ; red: the error outside it"
     fig.suptitle(
         f"Misalignment estimation error (true residual SINS attitude error), {what}\n"
-        f"scenario: {_scenario_title(runs)}; shaded: the filter's ±3σ"
+        f"scenario: {_scenario_title(runs)}; {note}"
     )
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _shade_outside(ax: Any, t: np.ndarray, outside: np.ndarray, color: str) -> None:
+    """Shade the time spans where ``outside`` (N,) bool is true."""
+    if not outside.any():
+        return
+    edges = np.flatnonzero(np.diff(np.r_[0, outside.astype(np.int8), 0]))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        ax.axvspan(t[a], t[min(b, len(t) - 1)], color=color, alpha=0.12, linewidth=0)
+
+
+# state key in summary.json -> alignment.csv column
+def _state_key(col: str, aiding: str | None) -> str:
+    if col == "dk":
+        return f"{aiding or 'radar'}_scale_factor"
+    base, axis = col.rsplit("_", 1)
+    return {"alpha": "installation", "eps": "gyro_drift", "nabla": "accel_bias"}[base] + f"_{axis}"
+
+
+def state_status(run: Run, col: str) -> dict[str, Any]:
+    """The verdict on the state in column ``col`` (alpha_x, dk, ...): ``status``
+    (estimated / unobserved / not estimated), ``outside`` (bool: more than 3 sigma from
+    the truth at the end or for over 30 s), ``text`` (a few words for a title). From the
+    summary's ``states``; without it, from the sigma's fall below 95 % of its first value."""
+    st = (run.summary.get("states") or {}).get(_state_key(col, run.summary.get("aiding")))
+    if st is None:
+        sig = run.col(_sigma_truth_names(col)[0])
+        sig = sig[np.isfinite(sig)]
+        observed = sig.size > 1 and sig[-1] < 0.95 * sig[0]
+        st = {"status": "estimated" if observed else "unobserved"}
+    status = st.get("status", "estimated")
+    ratio = st.get("error_over_sigma")
+    outside = status == "estimated" and bool(
+        st.get("warning") or (ratio is not None and abs(ratio) > 3.0)
+    )
+    if status == "not estimated":
+        text = "NOT ESTIMATED (the filter never updates it)"
+    elif status == "unobserved":
+        text = "UNOBSERVED (sigma still near its prior: the estimate says nothing)"
+    elif outside:
+        text = (
+            f"OUTSIDE 3σ (error / σ = {ratio:+.1f} at the end)"
+            if ratio is not None
+            else ("OUTSIDE 3σ")
+        )
+        if st.get("warning"):
+            text += f", out for {st.get('longest_outside_3sigma_s', 0):.0f} s"
+    elif ratio is not None:
+        frac = st.get("inside_3sigma_fraction")
+        text = f"inside 3σ (error / σ = {ratio:+.1f}"
+        text += f", {100 * frac:.0f} % of updates inside)" if frac is not None else ")"
+    else:
+        text = "estimated (no truth to score it)"
+    return {"status": status, "outside": outside, "text": text}
+
+
+_VERDICT_COLOR = {"not estimated": "0.4", "unobserved": "0.4"}
+
+
+def _verdict_title(ax: Any, runs: list[Run], col: str, name: str) -> None:
+    verdicts = [state_status(r, col) for r in runs]
+    if len(runs) == 1:
+        text = f"{name}: {verdicts[0]['text']}"
+    else:
+        text = f"{name}: " + "; ".join(
+            f"{r.label} {v['text'].split(' (')[0]}" for r, v in zip(runs, verdicts, strict=True)
+        )
+    if any(v["outside"] for v in verdicts):
+        color = "tab:red"
+    else:
+        color = _VERDICT_COLOR.get(verdicts[0]["status"], "k")
+    ax.set_title(text, fontsize=9, color=color, loc="left")
 
 
 def _estimate_figure(
@@ -181,12 +280,13 @@ def _estimate_figure(
     if not rows:
         return None
     fig, axes = plt.subplots(
-        len(rows), 1, figsize=(9, 2.6 * len(rows) + 1), sharex=True, constrained_layout=True
+        len(rows), 1, figsize=(9, 2.8 * len(rows) + 1), sharex=True, constrained_layout=True
     )
     axes = np.atleast_1d(axes)
     for ax, (col, ylabel) in zip(axes, rows, strict=False):
         sig_col, true_col = _sigma_truth_names(col)
-        truths = [r.col(true_col) for r in runs if r.has(true_col)]
+        scale = 1e6 if col == "dk" else 1.0  # the scale factor in ppm
+        truths = [r.col(true_col) * scale for r in runs if r.has(true_col)]
         # One black truth line when all runs share it (the usual case: same scenario).
         shared_truth = len(truths) == len(runs) and all(
             np.allclose(x[np.isfinite(x)][:1], truths[0][np.isfinite(truths[0])][:1])
@@ -196,18 +296,19 @@ def _estimate_figure(
         for r, color in zip(runs, _RUN_COLORS * 10, strict=False):
             t = r.col("t")
             half = t >= t[0] + 0.5 * (t[-1] - t[0])
-            est = r.col(col)
-            s3 = 3.0 * r.col(sig_col) if r.has(sig_col) else np.zeros_like(est)
+            est = r.col(col) * scale
+            s3 = 3.0 * scale * r.col(sig_col) if r.has(sig_col) else np.zeros_like(est)
             if r.has(sig_col):
                 ax.fill_between(t, est - s3, est + s3, color=color, alpha=0.15, linewidth=0)
             ax.plot(t, est, color=color, lw=1.3, label=f"{r.label}: estimate (±3σ shaded)")
             late += [(est - s3)[half], (est + s3)[half]]
             if r.has(true_col):
-                late.append(r.col(true_col)[half])
+                true = r.col(true_col) * scale
+                late.append(true[half])
+                if state_status(r, col)["status"] == "estimated":
+                    _shade_outside(ax, t, np.abs(est - true) > s3, color="tab:red")
                 if not shared_truth:
-                    ax.plot(
-                        t, r.col(true_col), color=color, lw=1.2, ls="--", label=f"{r.label}: truth"
-                    )
+                    ax.plot(t, true, color=color, lw=1.2, ls="--", label=f"{r.label}: truth")
         if shared_truth:
             ax.plot(runs[0].col("t"), truths[0], color="k", lw=1.2, ls="--", label="truth")
         v = np.concatenate(late)
@@ -218,11 +319,15 @@ def _estimate_figure(
             pad = 0.15 * max(hi - lo, 1e-12)
             ax.set_ylim(lo - pad, hi + pad)
         ax.set_ylabel(ylabel)
+        _verdict_title(ax, runs, col, ylabel.split(" [")[0])
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time [s]")
     what = "y scaled to the second half of the run" if zoom else "whole run"
-    fig.suptitle(f"{title} ({what})\nscenario: {_scenario_title(runs)}")
+    fig.suptitle(
+        f"{title} ({what})\nscenario: {_scenario_title(runs)}; red shading: estimate more "
+        "than 3σ from the truth"
+    )
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -236,30 +341,109 @@ def _sigma_truth_names(col: str) -> tuple[str, str]:
 
 
 def _rejected_figure(runs: list[Run], path: Path) -> Path | None:
+    """When the gate rejected updates (a tick per rejection, the running count) and how
+    many of each measurement (from the summary); says so when there were none."""
     if not any(r.has("rejected_total") for r in runs):
         return None
-    fig, ax = plt.subplots(figsize=(9, 3), constrained_layout=True)
+    fig, (ax, bars) = plt.subplots(
+        1, 2, figsize=(10, 3.4), width_ratios=(3, 1), constrained_layout=True
+    )
+    total = 0
     for r, color in zip(runs, _RUN_COLORS * 10, strict=False):
-        ax.step(r.col("t"), r.col("rejected_total"), where="post", color=color, label=r.label)
+        t, n = r.col("t"), np.nan_to_num(r.col("rejected_total"))
+        ax.step(t, n, where="post", color=color, label=f"{r.label}: {int(n.max())} rejected")
+        new = np.flatnonzero(np.diff(np.r_[0.0, n]) > 0)
+        ax.plot(t[new], n[new], "|", color=color, ms=10)
+        total += int(n.max()) if n.size else 0
+    kinds = sorted({k for r in runs for k in (r.summary.get("rejected_updates") or {})})
+    width = 0.8 / max(len(runs), 1)
+    for i, (r, color) in enumerate(zip(runs, _RUN_COLORS * 10, strict=False)):
+        counts = [(r.summary.get("rejected_updates") or {}).get(k, 0) for k in kinds]
+        bars.bar(np.arange(len(kinds)) + i * width, counts, width, color=color)
+    bars.set_xticks(np.arange(len(kinds)) + 0.4 - width / 2, kinds, rotation=30, fontsize=8)
+    bars.set_title("by measurement", fontsize=9)
+    for a in (ax, bars):
+        a.yaxis.set_major_locator(MaxNLocator(integer=True))
+        a.set_ylim(bottom=0, top=max(1, a.get_ylim()[1]))
+        a.grid(True, alpha=0.3, axis="y")
+    if total == 0:
+        ax.text(0.5, 0.5, "no update rejected", transform=ax.transAxes, ha="center", va="center")
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("rejected updates (cumulative)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f"Measurement updates rejected by the gate; scenario: {_scenario_title(runs)}")
+    ax.set_ylabel("rejected updates [count]")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(
+        f"Updates rejected by the innovation gate (tick: a rejection); "
+        f"scenario: {_scenario_title(runs)}",
+        fontsize=10,
+    )
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _state_figure(runs: list[Run], col: str, ylabel: str, path: Path) -> Path:
+    """One state over the whole run: estimate, truth and ±3σ band, and below it the error
+    over sigma against the ±3 lines (red shading: outside)."""
+    sig_col, true_col = _sigma_truth_names(col)
+    scale = 1e6 if col == "dk" else 1.0
+    fig, (ax, ax_r) = plt.subplots(
+        2, 1, figsize=(9, 5.6), sharex=True, height_ratios=(3, 2), constrained_layout=True
+    )
+    for r, color in zip(runs, _RUN_COLORS * 10, strict=False):
+        t, est, s = r.col("t"), r.col(col) * scale, r.col(sig_col) * scale
+        ax.fill_between(t, est - 3 * s, est + 3 * s, color=color, alpha=0.15, linewidth=0)
+        ax.plot(t, est, color=color, lw=1.3, label=f"{r.label}: estimate (±3σ shaded)")
+        if r.has(true_col):
+            true = r.col(true_col) * scale
+            ax.plot(t, true, color=color, lw=1.2, ls="--", label=f"{r.label}: truth")
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ratio = (est - true) / s
+            ax_r.plot(t, ratio, color=color, lw=1.1, label=r.label)
+            _shade_outside(ax_r, t, np.abs(ratio) > 3.0, color="tab:red")
+    for y in (-3.0, 3.0):
+        ax_r.axhline(y, color="k", lw=0.8, ls="--")
+    ax_r.set_ylabel("(estimate - truth) / σ")
+    ax.set_ylabel(ylabel)
+    _verdict_title(ax, runs, col, ylabel.split(" [")[0])
+    for a in (ax, ax_r):
+        a.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    ax_r.set_xlabel("time [s]")
+    fig.suptitle(
+        f"{ylabel.split(' [')[0]}: estimate, truth, ±3σ; scenario: {_scenario_title(runs)}"
+    )
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def _sensor_name(runs: list[Run]) -> str:
+    names = {r.summary.get("aiding") for r in runs}
+    return str(names.pop()) if len(names) == 1 and None not in names else "aiding sensor"
+
+
+def _state_rows(runs: list[Run]) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    sensor = _sensor_name(runs)
+    inst = [(f"alpha_{a}", f"installation {a} [arcmin]") for a in _XYZ]
+    sens = [("dk", f"{sensor} scale factor [ppm]")]
+    sens += [(f"eps_{a}", f"gyro drift {a} [deg/h]") for a in _XYZ]
+    sens += [(f"nabla_{a}", f"accel bias {a} [µg]") for a in _XYZ]
+    return inst, sens
 
 
 def make_report(run_dirs: list[Path], out_dir: Path) -> list[Path]:
     """Write the figures for the runs in ``run_dirs`` (overlaid) into ``out_dir``;
     returns the PNG paths written:
 
-    - ``misalignment_error.png``: E, N, U error against time, whole run (paper Fig. 3/6).
-    - ``misalignment_error_steady.png``: the same scaled to the second half (Fig. 4/7).
-    - ``installation_angles.png``: x, y, z estimates with truth (Fig. 8).
-    - ``sensor_errors.png``: radar scale factor, gyro drift, accelerometer bias.
-    - ``rejected_updates.png``: cumulative gate rejections (if recorded).
+    - ``misalignment_error.png``: E, N, U |error| and 3 sigma, whole run, log scale.
+    - ``misalignment_error_steady.png``: the signed error scaled to the second half
+      (the paper's Fig. 4/7).
+    - ``installation_angles.png``: x, y, z estimates with truth (Fig. 8), each with its
+      verdict (inside / outside 3 sigma, not estimated, unobserved).
+    - ``sensor_errors.png``: the aiding sensor's scale factor, gyro drift, accel bias.
+    - ``rejected_updates.png``: gate rejections over time and by measurement.
+    - ``states/<state>.png``: one figure per estimated state (estimate, truth, ±3 sigma
+      and the error over sigma), e.g. ``states/installation_x.png``.
     """
     if not run_dirs:
         raise ValueError("make_report needs at least one run folder")
@@ -272,7 +456,7 @@ def make_report(run_dirs: list[Path], out_dir: Path) -> list[Path]:
         _misalignment_figure(runs, out_dir / "misalignment_error.png", zoom=False),
         _misalignment_figure(runs, out_dir / "misalignment_error_steady.png", zoom=True),
     ]
-    inst = [(f"alpha_{a}", f"installation {a} [arcmin]") for a in _XYZ]
+    inst, sensor = _state_rows(runs)
     p = _estimate_figure(
         runs,
         out_dir / "installation_angles.png",
@@ -280,13 +464,18 @@ def make_report(run_dirs: list[Path], out_dir: Path) -> list[Path]:
         "Installation angle estimates (IMU b against vehicle m) and truth",
     )
     written.append(p)
-    sensor = [("dk", "radar scale factor error [-]")]
-    sensor += [(f"eps_{a}", f"gyro drift {a} [deg/h]") for a in _XYZ]
-    sensor += [(f"nabla_{a}", f"accel bias {a} [µg]") for a in _XYZ]
     written.append(
         _estimate_figure(
             runs, out_dir / "sensor_errors.png", sensor, "Sensor error estimates and truth"
         )
     )
     written.append(_rejected_figure(runs, out_dir / "rejected_updates.png"))
+    for col, ylabel in inst + sensor:
+        if not any(r.has(col) and state_status(r, col)["status"] == "estimated" for r in runs):
+            continue
+        key = _state_key(col, runs[0].summary.get("aiding") if len(runs) == 1 else None)
+        if col == "dk":
+            key = f"{_sensor_name(runs).replace(' ', '_')}_scale_factor"
+        (out_dir / "states").mkdir(exist_ok=True)
+        written.append(_state_figure(runs, col, ylabel, out_dir / "states" / f"{key}.png"))
     return [p for p in written if p is not None]
