@@ -17,13 +17,17 @@ Every CSV has one header line naming the columns; times are seconds of simulatio
 clock). Numbers are written with Python's shortest round-trip ``repr``, so a float64
 reads back bit for bit (like ``%.17g``, only shorter).
 
-Writers stream: rows are buffered and flushed about once a second of wall time, so a
-killed run keeps all but its last second. The reader never crashes on bad data: NaN rows,
+Each stream may instead be a Parquet file of the same columns (``imu.parquet``, ...,
+float64, zstd): a quarter of the CSV's size and no text formatting on the writer's side.
+The reader takes ``<stream>.parquet`` where it exists, else ``<stream>.csv``.
+
+CSV writers stream: rows are buffered and flushed about once a second of wall time, so a
+killed run keeps all but its last second (a Parquet file is readable once closed). The reader never crashes on bad data: NaN rows,
 out-of-order or duplicate times are dropped and reported, gaps are reported (the aligner
 decides what to do); a file that cannot be parsed raises :class:`LogFormatError` naming
 the file, line and column.
 
-numpy only: ``align`` knows nothing of the simulator.
+numpy and pyarrow only: ``align`` knows nothing of the simulator.
 """
 
 from __future__ import annotations
@@ -36,6 +40,8 @@ from pathlib import Path
 from typing import Any, Self
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from align.log_metadata import (
     FORMAT_NAME,
@@ -179,6 +185,93 @@ class CsvStreamWriter:
         self.close()
 
 
+class ParquetStreamWriter:
+    """Append rows to a Parquet file in columnar blocks (float64 columns).
+
+    Rows go into a preallocated (``block_rows``, n_cols) array; a full block, or the
+    first row after ``flush_interval_s`` of wall time, becomes one row group (zstd,
+    byte-stream-split floats: about 70 % of the raw size, written by pyarrow's C++
+    outside the interpreter). The file is readable once closed: a killed run loses its
+    Parquet logs (CSV streams keep all but their last second).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        columns: Sequence[str],
+        flush_interval_s: float = 1.0,
+        block_rows: int = 65536,
+    ) -> None:
+        self.path = Path(path)
+        self.columns = tuple(columns)
+        self._n_cols = len(self.columns)
+        schema = pa.schema([(c, pa.float64()) for c in self.columns])
+        self._file = pq.ParquetWriter(
+            self.path,
+            schema,
+            compression="zstd",
+            use_dictionary=False,
+            use_byte_stream_split=True,
+            write_statistics=False,
+        )
+        self._block = np.empty((int(block_rows), self._n_cols))
+        self._n = 0
+        self._interval = float(flush_interval_s)
+        self._last_flush = time.monotonic()
+        self.rows_written = 0
+
+    def write_row(self, values: Sequence[float]) -> None:
+        """Append one row (len == number of columns)."""
+        if len(values) != self._n_cols:
+            raise ValueError(
+                f"{self.path.name}: row has {len(values)} values, expected {self._n_cols}"
+            )
+        self._block[self._n] = values
+        self._n += 1
+        self.rows_written += 1
+        if self._n == self._block.shape[0] or (
+            self._n % 256 == 0 and time.monotonic() - self._last_flush >= self._interval
+        ):
+            self.flush()
+
+    def write_rows(self, rows: np.ndarray) -> None:
+        """Append rows of a (k, n_cols) array."""
+        rows = np.asarray(rows, dtype=float)
+        if rows.ndim != 2 or rows.shape[1] != self._n_cols:
+            raise ValueError(f"{self.path.name}: rows of shape {rows.shape}")
+        self.flush()
+        self._write_block(rows)
+        self.rows_written += rows.shape[0]
+
+    def _write_block(self, block: np.ndarray) -> None:
+        if block.shape[0]:
+            arrays = [pa.array(np.ascontiguousarray(block[:, j])) for j in range(self._n_cols)]
+            self._file.write_table(pa.Table.from_arrays(arrays, names=list(self.columns)))
+
+    def flush(self) -> None:
+        self._write_block(self._block[: self._n])
+        self._n = 0
+        self._last_flush = time.monotonic()
+
+    def close(self) -> None:
+        if self._file is not None:
+            self.flush()
+            self._file.close()
+            self._file = None
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+LOG_FORMATS = ("csv", "parquet")
+"""File formats of a sensor log: ``<stream>.csv`` (text, streamed) or ``<stream>.parquet``."""
+
+_STREAM_WRITERS = {"csv": CsvStreamWriter, "parquet": ParquetStreamWriter}
+
+
 def make_metadata(
     scenario_name: str,
     imu_rate_hz: float,
@@ -223,6 +316,8 @@ class LogWriter:
     ``metadata``: the ``log.json`` dict (see :func:`make_metadata`), written at once.
     Feed messages with :meth:`write` (or the typed methods) and truth rows with
     :meth:`write_truth`; call :meth:`close` at the end (or use it as a context manager).
+    ``log_format``: one of :data:`LOG_FORMATS` (``imu.csv`` or ``imu.parquet``, ...; the
+    same columns either way).
     """
 
     def __init__(
@@ -231,18 +326,22 @@ class LogWriter:
         metadata: LogMetadata,
         with_truth: bool = True,
         flush_interval_s: float = 1.0,
+        log_format: str = "csv",
     ) -> None:
+        if log_format not in LOG_FORMATS:
+            raise ValueError(f"log format {log_format!r}: expected one of {LOG_FORMATS}")
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         (self.directory / "log.json").write_text(
             json.dumps(metadata, indent=2, allow_nan=False) + "\n"
         )
+        writer = _STREAM_WRITERS[log_format]
         self._w = {
-            k: CsvStreamWriter(self.directory / f"{k}.csv", cols, flush_interval_s)
+            k: writer(self.directory / f"{k}.{log_format}", cols, flush_interval_s)
             for k, cols in STREAMS.items()
         }
         self._truth = (
-            CsvStreamWriter(self.directory / "truth.csv", TRUTH_COLUMNS, flush_interval_s)
+            writer(self.directory / f"truth.{log_format}", TRUTH_COLUMNS, flush_interval_s)
             if with_truth
             else None
         )
@@ -457,6 +556,57 @@ def clean_series(
     return out
 
 
+def read_parquet(
+    path: str | Path, columns: Sequence[str], optional: Sequence[str] = ()
+) -> np.ndarray:
+    """Read a log Parquet file (:class:`ParquetStreamWriter`); returns a (rows,
+    len(columns)) float array in the order of ``columns``, like :func:`read_csv` (extra
+    columns ignored, a missing optional column NaN). Raises :class:`LogFormatError` for
+    a missing column, a column that is not numeric, or a file that is not Parquet."""
+    path = Path(path)
+    try:
+        table = pq.read_table(path)
+    except (OSError, pa.ArrowException) as err:
+        raise LogFormatError(f"{path}: cannot read it as Parquet ({err})") from None
+    got = table.column_names
+    missing = [c for c in columns if c not in got and c not in optional]
+    if missing:
+        raise LogFormatError(
+            f"{path}: columns {','.join(got)!r} lack column(s) {', '.join(missing)} "
+            f"(expected {','.join(columns)})"
+        )
+    out = np.full((table.num_rows, len(columns)), np.nan)
+    for j, c in enumerate(columns):
+        if c not in got:
+            continue
+        try:
+            out[:, j] = table.column(c).to_numpy().astype(float)
+        except (TypeError, ValueError, pa.ArrowException):
+            raise LogFormatError(
+                f"{path}: column {c!r} of type {table.schema.field(c).type}: expected numbers"
+            ) from None
+    return out
+
+
+def stream_path(directory: Path, kind: str) -> Path:
+    """The file of a stream (``imu``, ..., ``truth``) in a log folder: ``<kind>.parquet``
+    when it exists, else ``<kind>.csv`` (also when neither does, for the message)."""
+    parquet = directory / f"{kind}.parquet"
+    return parquet if parquet.exists() else directory / f"{kind}.csv"
+
+
+def read_table(
+    path: Path,
+    columns: Sequence[str],
+    issues: list[LogIssue] | None = None,
+    optional: Sequence[str] = (),
+) -> np.ndarray:
+    """:func:`read_parquet` or :func:`read_csv`, by the file's suffix."""
+    if path.suffix == ".parquet":
+        return read_parquet(path, columns, optional)
+    return read_csv(path, columns, issues, optional)
+
+
 def read_sensor_log(
     directory: str | Path,
 ) -> tuple[list[ImuSample | SpeedSample | BaroSample], LogMetadata, dict[str, np.ndarray] | None]:
@@ -496,19 +646,19 @@ def read_sensor_log(
     sensors = meta["sensors"]
     arrays: dict[str, np.ndarray] = {}
     for kind, cols in STREAMS.items():
-        path = d / f"{kind}.csv"
+        path = stream_path(d, kind)
         if not path.exists():
             if kind == "imu":
                 raise LogFormatError(f"{path}: missing; a log needs IMU data")
             issues.append(LogIssue(path.name, 0, "missing_file", "no such file"))
             continue
         rate = sensors.get(kind, {}).get("rate_hz")
-        arrays[kind] = clean_series(read_csv(path, cols, issues), path.name, rate, issues)
+        arrays[kind] = clean_series(read_table(path, cols, issues), path.name, rate, issues)
         if arrays[kind].shape[0] == 0:
             issues.append(LogIssue(path.name, 0, "empty", "no usable rows"))
     if arrays["imu"].shape[0] < 2:
         raise LogFormatError(
-            f"{d / 'imu.csv'}: {arrays['imu'].shape[0]} usable rows; a log needs IMU data"
+            f"{stream_path(d, 'imu')}: {arrays['imu'].shape[0]} usable rows; a log needs IMU data"
         )
     for kind, a in arrays.items():
         if kind in sensors or a.shape[0] < 2:
@@ -516,11 +666,11 @@ def read_sensor_log(
         sensors[kind] = {"rate_hz": float(1.0 / np.median(np.diff(a[:, 0])))}
     messages = _merged_messages(arrays)
     truth = None
-    tpath = d / "truth.csv"
+    tpath = stream_path(d, "truth")
     if tpath.exists():
         imu_rate = sensors.get("imu", {}).get("rate_hz")
         t_arr = clean_series(
-            read_csv(tpath, TRUTH_COLUMNS, issues, optional=TRUTH_OPTIONAL),
+            read_table(tpath, TRUTH_COLUMNS, issues, optional=TRUTH_OPTIONAL),
             tpath.name,
             imu_rate,
             issues,

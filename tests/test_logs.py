@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 from align.logs import (
@@ -22,7 +24,7 @@ from vehiclesim.truth import analytic as ft
 from vehiclesim.truth.builder import TruthBuilder, sensor_log_truth_values
 
 
-def _write_log(directory, duration_s=1.0):
+def _write_log(directory, duration_s=1.0, log_format="csv"):
     sc = parse_scenario(
         {
             "name": "logs",
@@ -47,7 +49,7 @@ def _write_log(directory, duration_s=1.0):
     tb = TruthBuilder(sc)
     suite = SensorSuite(sc, 3, ideal=False)
     msgs, truth = [], []
-    with LogWriter(directory, meta) as w:
+    with LogWriter(directory, meta, log_format=log_format) as w:
         for st in ft.sinusoidal().states(duration_s, sc.physics.rate_hz):
             row = tb.step(st)
             out = suite.step(st, row)
@@ -70,8 +72,10 @@ def _same(a, b):
     return a.height == b.height
 
 
-def test_round_trip_is_bit_exact(tmp_path):
-    msgs, meta, truth = _write_log(tmp_path)
+@pytest.mark.parametrize("log_format", ["csv", "parquet"])
+def test_round_trip_is_bit_exact(tmp_path, log_format):
+    msgs, meta, truth = _write_log(tmp_path, log_format=log_format)
+    assert (tmp_path / f"imu.{log_format}").exists()
     back, meta_back, truth_back = read_sensor_log(tmp_path)
     assert meta_back["issues"] == []
     assert meta_back["sensors"] == json.loads(json.dumps(meta["sensors"]))
@@ -79,6 +83,38 @@ def test_round_trip_is_bit_exact(tmp_path):
     assert all(_same(a, b) for a, b in zip(msgs, back, strict=True))
     got = np.column_stack([truth_back[c] for c in TRUTH_COLUMNS])
     assert np.array_equal(got, truth)
+
+
+def test_parquet_log_names_a_missing_column_and_a_file_that_is_not_parquet(tmp_path):
+    _write_log(tmp_path, log_format="parquet")
+    p = tmp_path / "imu.parquet"
+    table = pq.read_table(p)
+    pq.write_table(table.drop_columns(["dv_z"]), p)
+    with pytest.raises(LogFormatError, match=r"imu.parquet: .*lack column\(s\) dv_z"):
+        read_sensor_log(tmp_path)
+    pq.write_table(table.set_column(6, "dv_z", pa.array(["x"] * table.num_rows)), p)
+    with pytest.raises(LogFormatError, match="column 'dv_z' of type string"):
+        read_sensor_log(tmp_path)
+    p.write_bytes(b"PAR1 not really")
+    with pytest.raises(LogFormatError, match="imu.parquet: cannot read it as Parquet"):
+        read_sensor_log(tmp_path)
+
+
+def test_parquet_log_reports_faulty_rows_like_csv(tmp_path):
+    """The reader cleans a Parquet stream as it cleans a CSV one (NaN and backward rows
+    dropped and reported)."""
+    msgs, _, _ = _write_log(tmp_path, log_format="parquet")
+    p = tmp_path / "imu.parquet"
+    table = pq.read_table(p)
+    cols = {c: table.column(c).to_numpy().copy() for c in table.column_names}
+    cols["dv_x"][10] = np.nan
+    cols["t"][20] = cols["t"][19]
+    pq.write_table(pa.table(cols), p)
+    back, meta, _ = read_sensor_log(tmp_path)
+    kinds = sorted(i.kind for i in meta["issues"])
+    assert kinds == ["duplicate", "gap", "gap", "nan"]  # each dropped row leaves a gap
+    n_imu = sum(isinstance(m, ImuSample) for m in msgs)
+    assert sum(isinstance(m, ImuSample) for m in back) == n_imu - 2
 
 
 def _lines(path):

@@ -30,12 +30,13 @@ output folder (--out DIR):
   alignment.csv    the filter's history at its update rate (error, sigma, estimates, truth)
   recording.rrd    Rerun recording streamed as the run goes (open with: rerun recording.rrd);
                    readable even if the run was killed
-  imu.csv radar.csv odometer.csv baro.csv log.json
-                   the sensor logs (align.logs format; DIR itself is a LOGDIR for
-                   `vehiclesim align`)
-  truth.csv        truth of the IMU at every IMU time (lat, lon, h, v ENU, C_b^n quaternion,
+  imu.parquet radar.parquet odometer.parquet baro.parquet log.json
+                   the sensor logs (align.logs format; .csv with --log-format csv; DIR
+                   itself is a LOGDIR for `vehiclesim align`)
+  truth.parquet    truth of the IMU at every IMU time (lat, lon, h, v ENU, C_b^n quaternion,
                    slip columns)
-  truth_physics.npz  every physics step: chassis, wheels, slip, IMU point (numpy arrays)
+  truth_physics.npz  with --save-physics-truth: every physics step (chassis, wheels, slip,
+                   IMU point; numpy arrays), what a truth replay needs
   report/*.png     figures: misalignment error, installation angles, sensor errors
 """
 
@@ -105,6 +106,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration", type=float, metavar="S", help="simulated seconds (default: scenario's)"
     )
     run.add_argument("--ideal-sensors", action="store_true", help="every sensor error source off")
+    run.add_argument(
+        "--log-format", choices=("parquet", "csv"), default="parquet", help="sensor log files"
+    )
+    run.add_argument("--save-physics-truth", action="store_true", help="write truth_physics.npz")
     _alignment_options(run)
     _output_options(run, "output folder (default: out/<scenario>)")
 
@@ -191,6 +196,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             out_dir=out_dir,
             record=not args.no_record,
             progress=progress,
+            save_physics_truth=args.save_physics_truth,
+            sensor_logs=args.log_format,
         )
     finally:
         if progress is not None:

@@ -39,10 +39,11 @@ ProgressFn = Callable[[float, float, float, np.ndarray | None], None]
 
 class SensorLogSink:
     """The sensor messages and the IMU-point truth in the open log format of
-    :mod:`align.logs` (``imu.csv``, ``radar.csv``, ..., ``truth.csv``, ``log.json``)."""
+    :mod:`align.logs` (``imu.csv``, ``radar.csv``, ..., ``truth.csv``, ``log.json``;
+    ``log_format`` "parquet": ``imu.parquet``, ...)."""
 
-    def __init__(self, out: Path, metadata: LogMetadata) -> None:
-        self._writer = LogWriter(out, metadata)
+    def __init__(self, out: Path, metadata: LogMetadata, log_format: str = "csv") -> None:
+        self._writer = LogWriter(out, metadata, log_format=log_format)
 
     def on_frame(self, frame: Frame) -> None:
         imu_step = False

@@ -23,6 +23,7 @@ import numpy as np
 from align.aligner import AlignerConfig
 from align.coarse import given_coarse_alignment
 from align.logs import (
+    LOG_FORMATS,
     LogFormatError,
     LogMetadata,
     make_metadata,
@@ -200,6 +201,7 @@ def run_scenario(
     chassis_source: Iterable[ChassisState] | None = None,
     truth_replay: str | Path | None = None,
     save_physics_truth: bool = True,
+    sensor_logs: str | None = "csv",
 ) -> RunSummary:
     """Run one scenario and return its summary (also written to ``summary.json``).
 
@@ -207,7 +209,14 @@ def run_scenario(
     starting at t = 0 at the physics rate, e.g. :mod:`vehiclesim.truth.analytic`), or from
     ``truth_replay``: the ``truth_physics.npz`` of an earlier run of the same scenario,
     replayed through fresh sensors (this seed) and the aligner without PyBullet.
+
+    Outputs besides ``summary.json`` and ``alignment.csv``: ``record`` the Rerun
+    recording; ``save_physics_truth`` ``truth_physics.npz`` (every physics step, what a
+    truth replay needs; never written by a replay); ``sensor_logs`` the sensor log in
+    that format of :data:`align.logs.LOG_FORMATS` ("csv" or "parquet"), None for none.
     """
+    if sensor_logs is not None and sensor_logs not in LOG_FORMATS:
+        raise ValueError(f"sensor_logs {sensor_logs!r}: expected one of {LOG_FORMATS} or None")
     seed = scenario.seed if seed is None else int(seed)
     out = prepare_run_folder(out_dir, () if truth_replay is None else (truth_replay,))
     ss_physics, ss_sensors, ss_align = np.random.SeedSequence(seed).spawn(3)
@@ -233,10 +242,10 @@ def run_scenario(
             "source": "live" if truth_replay is None else f"truth replay {truth_replay}",
         }
         summary = SummarySink(out, scenario.name, seed, config, true_values, extra)
-        sinks: list[Sink] = [
-            SensorLogSink(out, _log_metadata(scenario, seed, suite, config, nav0)),
-            AlignmentTableSink(out, true_values),
-        ]
+        sinks: list[Sink] = [AlignmentTableSink(out, true_values)]
+        if sensor_logs is not None:
+            metadata = _log_metadata(scenario, seed, suite, config, nav0)
+            sinks.insert(0, SensorLogSink(out, metadata, sensor_logs))
         if record:
             sinks.append(_recording_sink(out, scenario, origin, true_values, source))
         if progress is not None:

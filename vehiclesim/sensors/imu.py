@@ -38,31 +38,37 @@ from align.earth import gravity_f as _gravity_f
 from align.earth import omega_in_f as _omega_in
 from align.messages import ImuSample
 from align.units import DEG, G0
+from compiled import jit
 from vehiclesim.scenario import Imu as ImuConfig
 from vehiclesim.truth.builder import TruthRow
 
 Vec3 = tuple[float, float, float]
 
 
-def inverse_strapdown_step_f(
-    C0: list[list[float]],
-    C1: list[list[float]],
-    v0: Vec3,
-    v1: Vec3,
+@jit
+def inverse_strapdown_f(
+    C0: np.ndarray,
+    C1: np.ndarray,
+    v0: np.ndarray,
+    v1: np.ndarray,
     lat0: float,
     lat1: float,
     h0: float,
     h1: float,
     dt: float,
 ) -> tuple[Vec3, Vec3]:
-    """True gyro and accelerometer increments over one physics step (floats kernel).
+    """True gyro and accelerometer increments over one physics step (compiled kernel).
 
-    C0, C1 : C_b_n at the ends of the step, nested lists (row-major)
-    v0, v1 : ENU velocity of the IMU point, m/s; lat rad, h m; dt s
+    C0, C1 : (3, 3) C_b_n at the ends of the step
+    v0, v1 : (3,) ENU velocity of the IMU point, m/s; lat rad, h m; dt s
     Returns ``(dtheta_b, dv_b)`` in rad and m/s (see the module docstring).
     """
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = C0
-    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = C1
+    a00, a01, a02 = C0[0, 0], C0[0, 1], C0[0, 2]
+    a10, a11, a12 = C0[1, 0], C0[1, 1], C0[1, 2]
+    a20, a21, a22 = C0[2, 0], C0[2, 1], C0[2, 2]
+    b00, b01, b02 = C1[0, 0], C1[0, 1], C1[0, 2]
+    b10, b11, b12 = C1[1, 0], C1[1, 1], C1[1, 2]
+    b20, b21, b22 = C1[2, 0], C1[2, 1], C1[2, 2]
     # R = C0^T C1; only its trace and antisymmetric part are needed
     r01 = a00 * b01 + a10 * b11 + a20 * b21
     r10 = a01 * b00 + a11 * b10 + a21 * b20
@@ -120,6 +126,31 @@ def inverse_strapdown_step_f(
     return dth, dv
 
 
+def inverse_strapdown_step_f(
+    C0: list[list[float]],
+    C1: list[list[float]],
+    v0: Vec3,
+    v1: Vec3,
+    lat0: float,
+    lat1: float,
+    h0: float,
+    h1: float,
+    dt: float,
+) -> tuple[Vec3, Vec3]:
+    """:func:`inverse_strapdown_f` of nested lists (row-major C_b_n) and velocity tuples."""
+    return inverse_strapdown_f(
+        np.asarray(C0, dtype=float),
+        np.asarray(C1, dtype=float),
+        np.asarray(v0, dtype=float),
+        np.asarray(v1, dtype=float),
+        lat0,
+        lat1,
+        h0,
+        h1,
+        dt,
+    )
+
+
 def inverse_strapdown_step(
     C_b_n0: np.ndarray,
     C_b_n1: np.ndarray,
@@ -131,12 +162,12 @@ def inverse_strapdown_step(
     h1: float,
     dt: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """numpy wrapper of :func:`inverse_strapdown_step_f`: ``(dtheta_b (3,), dv_b (3,))``."""
-    dth, dv = inverse_strapdown_step_f(
-        C_b_n0.tolist(),
-        C_b_n1.tolist(),
-        tuple(v0_n.tolist()),
-        tuple(v1_n.tolist()),
+    """numpy form of :func:`inverse_strapdown_f`: ``(dtheta_b (3,), dv_b (3,))``."""
+    dth, dv = inverse_strapdown_f(
+        np.asarray(C_b_n0, dtype=float),
+        np.asarray(C_b_n1, dtype=float),
+        np.asarray(v0_n, dtype=float),
+        np.asarray(v1_n, dtype=float),
         lat0,
         lat1,
         h0,
@@ -144,6 +175,28 @@ def inverse_strapdown_step(
         dt,
     )
     return np.array(dth), np.array(dv)
+
+
+@jit
+def imu_step_f(
+    state: np.ndarray,
+    C0: np.ndarray,
+    C1: np.ndarray,
+    v0: np.ndarray,
+    v1: np.ndarray,
+    lat0: float,
+    lat1: float,
+    h0: float,
+    h1: float,
+    dt: float,
+) -> None:
+    """Add one physics step's true increments to ``state[:6]`` (dtheta_b, dv_b) and count
+    it in ``state[6]`` (compiled kernel; :class:`VirtualImu`)."""
+    dth, dv = inverse_strapdown_f(C0, C1, v0, v1, lat0, lat1, h0, h1, dt)
+    for i in range(3):
+        state[i] += dth[i]
+        state[3 + i] += dv[i]
+    state[6] += 1.0
 
 
 @dataclass(frozen=True)
@@ -313,42 +366,37 @@ class VirtualImu:
         self._ba = e.accel_bias_b.tolist()
         self._noise = NormalStream(rng, 6)
         self._prev: TruthRow | None = None
-        self._prev_C: list[list[float]] = []
-        self._prev_v: Vec3 = (0.0, 0.0, 0.0)
         self._t_last = 0.0
-        self._n = 0
-        self._acc = [0.0] * 6
+        self._acc = np.zeros(7)  # dtheta_b, dv_b summed over the interval, steps in it
         self.last_true: tuple[np.ndarray, np.ndarray] | None = None
 
     def step(self, row: TruthRow) -> ImuSample | None:
         """Take the truth of one physics step; return a sample at the end of an IMU
         interval, else None."""
-        C1 = row.C_b_n.tolist()
-        v1 = tuple(row.imu_v_n.tolist())
         prev = self._prev
-        C0, v0 = self._prev_C, self._prev_v
-        self._prev, self._prev_C, self._prev_v = row, C1, v1
+        self._prev = row
         if prev is None:
             self._t_last = row.t
             return None
-        (d0, d1, d2), (u0, u1, u2) = inverse_strapdown_step_f(
-            C0, C1, v0, v1, prev.imu_lat, row.imu_lat, prev.imu_h, row.imu_h, row.t - prev.t
-        )
         acc = self._acc
-        acc[0] += d0
-        acc[1] += d1
-        acc[2] += d2
-        acc[3] += u0
-        acc[4] += u1
-        acc[5] += u2
-        self._n += 1
-        if self._n < self.decimation:
+        imu_step_f(
+            acc,
+            prev.C_b_n,
+            row.C_b_n,
+            prev.imu_v_n,
+            row.imu_v_n,
+            prev.imu_lat,
+            row.imu_lat,
+            prev.imu_h,
+            row.imu_h,
+            row.t - prev.t,
+        )
+        if acc[6] < self.decimation:
             return None
         dt = row.t - self._t_last
         self._t_last = row.t
-        self._n = 0
-        g0, g1, g2, a0, a1, a2 = acc
-        self._acc = [0.0] * 6
+        g0, g1, g2, a0, a1, a2, _ = acc.tolist()
+        acc[:] = 0.0
         self.last_true = (np.array((g0, g1, g2)), np.array((a0, a1, a2)))
         if self._ideal:
             return ImuSample(row.t, self.last_true[0].copy(), self.last_true[1].copy())

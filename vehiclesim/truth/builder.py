@@ -54,6 +54,7 @@ from align.rotations import (
     rotation_matrix_from_rotvec,
 )
 from align.units import ARCMIN
+from compiled import jit
 from vehiclesim.scenario import Scenario
 from vehiclesim.truth.types import WHEEL_NAMES, ChassisState, WheelState
 
@@ -65,6 +66,7 @@ def C_b_m_from_installation(installation_arcmin: tuple[float, float, float]) -> 
     return rotation_matrix_from_rotvec(np.asarray(installation_arcmin, dtype=float) * ARCMIN)
 
 
+@jit
 def geodetic_step(
     lat: float,
     lon: float,
@@ -87,6 +89,7 @@ def geodetic_step(
     )
 
 
+@jit
 def offset_geodetic(
     lat: float, lon: float, h: float, d_n: tuple[float, float, float]
 ) -> tuple[float, float, float]:
@@ -99,118 +102,21 @@ def offset_geodetic(
     )
 
 
-def side_slip_deg(v_n: tuple[float, float, float], C_m_n: list[list[float]]) -> float:
-    """Chassis side-slip angle in degrees (see the module docstring), at the point whose
-    ENU velocity is v_n; C_m_n as nested lists or a (3, 3) array."""
-    ve, vn = v_n[0], v_n[1]
+@jit
+def side_slip_deg_f(ve: float, vn: float, c01: float, c11: float) -> float:
+    """:func:`side_slip_deg` from the ENU velocity's horizontal part and ``C_m_n[0, 1]``,
+    ``C_m_n[1, 1]`` (the horizontal projection of the forward axis y_m)."""
     if math.hypot(ve, vn) < SIDE_SLIP_MIN_SPEED:
         return 0.0
     course = math.atan2(-ve, vn)  # counter-clockwise from north, like yaw
-    yaw = math.atan2(-C_m_n[0][1], C_m_n[1][1])
+    yaw = math.atan2(-c01, c11)
     return (math.degrees(course - yaw) + 180.0) % 360.0 - 180.0
 
 
-@dataclass(slots=True)
-class TruthRow:
-    """Truth at one physics step (treat as read-only).
-
-    Of the m origin (rear axle centre): ``lat, lon`` rad, ``h`` m, ``v_n`` (3,) m/s ENU,
-    ``C_m_n`` (3, 3), ``omega_wm_m`` (3,) rad/s (= omega_nm_m by the convention).
-    Of the IMU point: ``imu_lat, imu_lon, imu_h``, ``imu_v_n`` (3,), ``C_b_n`` (3, 3).
-    ``wheels``: the physics' WheelState; ``side_slip_deg``; ``airborne``.
-    """
-
-    t: float
-    lat: float
-    lon: float
-    h: float
-    v_n: np.ndarray
-    C_m_n: np.ndarray
-    omega_wm_m: np.ndarray
-    imu_lat: float
-    imu_lon: float
-    imu_h: float
-    imu_v_n: np.ndarray
-    C_b_n: np.ndarray
-    wheels: WheelState
-    side_slip_deg: float
-    airborne: bool
-
-
-class TruthBuilder:
-    """Consume chassis states one by one (physics order) and build truth rows.
-
-    ``step(state)`` returns the :class:`TruthRow` and, if a ``log`` was given, appends
-    it there.
-    """
-
-    def __init__(self, scenario: Scenario, log: TruthLog | None = None) -> None:
-        o = scenario.origin
-        self._origin = (math.radians(o.lat_deg), math.radians(o.lon_deg), float(o.h_m))
-        self._r_imu = tuple(float(x) for x in scenario.sensors.imu.lever_arm_m)
-        self.C_b_m = C_b_m_from_installation(scenario.sensors.imu.installation_arcmin)
-        self.log = log
-        self._prev: TruthRow | None = None
-        self._v0: tuple[float, float, float] = (0.0, 0.0, 0.0)
-        self._vi0: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    @property
-    def last(self) -> TruthRow | None:
-        return self._prev
-
-    def step(self, state: ChassisState) -> TruthRow:
-        C = state.C_m_w
-        Cl = C.tolist()
-        v = tuple(state.v_w.tolist())
-        wx, wy, wz = state.omega_wm_m.tolist()
-        rx, ry, rz = self._r_imu
-        # lever-arm velocity omega x r in m, then in n
-        ux, uy, uz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
-        (c00, c01, c02), (c10, c11, c12), (c20, c21, c22) = Cl
-        vi = (
-            v[0] + c00 * ux + c01 * uy + c02 * uz,
-            v[1] + c10 * ux + c11 * uy + c12 * uz,
-            v[2] + c20 * ux + c21 * uy + c22 * uz,
-        )
-        prev = self._prev
-        if prev is None:
-            lat, lon, h = self._origin
-            d_n = (
-                c00 * rx + c01 * ry + c02 * rz,
-                c10 * rx + c11 * ry + c12 * rz,
-                c20 * rx + c21 * ry + c22 * rz,
-            )
-            ilat, ilon, ih = offset_geodetic(lat, lon, h, d_n)
-        else:
-            dt = state.t - prev.t
-            lat, lon, h = geodetic_step(prev.lat, prev.lon, prev.h, self._v0, v, dt)
-            ilat, ilon, ih = geodetic_step(
-                prev.imu_lat, prev.imu_lon, prev.imu_h, self._vi0, vi, dt
-            )
-        wheels = state.wheels
-        row = TruthRow(
-            state.t,
-            lat,
-            lon,
-            h,
-            state.v_w,
-            C,
-            state.omega_wm_m,
-            ilat,
-            ilon,
-            ih,
-            np.array(vi),
-            C @ self.C_b_m,
-            wheels,
-            side_slip_deg(v, Cl),
-            True not in wheels.in_contact.tolist(),
-        )
-        self._prev = row
-        self._v0 = v
-        self._vi0 = vi
-        if self.log is not None:
-            self.log.append(row)
-        return row
+def side_slip_deg(v_n: tuple[float, float, float], C_m_n: list[list[float]]) -> float:
+    """Chassis side-slip angle in degrees (see the module docstring), at the point whose
+    ENU velocity is v_n; C_m_n as nested lists or a (3, 3) array."""
+    return side_slip_deg_f(float(v_n[0]), float(v_n[1]), float(C_m_n[0][1]), float(C_m_n[1][1]))
 
 
 def _wheel_cols(prefix: str) -> tuple[str, ...]:
@@ -258,9 +164,214 @@ TRUTH_LOG_COLUMNS: tuple[str, ...] = (
 """Columns of :class:`TruthLog`: of the m origin (q = C_m^n, omega = omega_wm_m), per-wheel
 values (rad/s, N, 0/1, -, rad, rad), then the IMU point (q = C_b^n)."""
 
+_COL = {c: i for i, c in enumerate(TRUTH_LOG_COLUMNS)}
+_N_COLS = len(TRUTH_LOG_COLUMNS)
+# where the builder's kernel writes (positions in TRUTH_LOG_COLUMNS; C_b_n, row-major,
+# follows the columns in the kernel's output)
+_LAT, _V, _QM, _OMEGA = _COL["lat"], _COL["v_e"], _COL["q_w"], _COL["omega_x"]
+_WHEELS, _SLIP = _COL["wheel_omega_fl"], _COL["side_slip_deg"]
+_IMU_LAT, _IMU_V, _QB = _COL["imu_lat"], _COL["imu_v_e"], _COL["imu_q_w"]
+_CBN = _N_COLS
+_SENSOR_LOG_INDEX = np.array(
+    [_COL["t"], _IMU_LAT, _IMU_LAT + 1, _IMU_LAT + 2, _IMU_V, _IMU_V + 1, _IMU_V + 2]
+    + [_QB, _QB + 1, _QB + 2, _QB + 3, _SLIP, _SLIP + 1]
+    + [_COL[c] for c in _wheel_cols("slip_ratio")]
+)
+"""Positions of :data:`align.logs.TRUTH_COLUMNS` (the sensor log's IMU-point truth) in a
+row of :data:`TRUTH_LOG_COLUMNS`."""
 
-def truth_row_values(row: TruthRow) -> list[float]:
-    """The row as floats in the order of :data:`TRUTH_LOG_COLUMNS`."""
+
+@dataclass(slots=True)
+class TruthRow:
+    """Truth at one physics step (treat as read-only).
+
+    Of the m origin (rear axle centre): ``lat, lon`` rad, ``h`` m, ``v_n`` (3,) m/s ENU,
+    ``C_m_n`` (3, 3), ``omega_wm_m`` (3,) rad/s (= omega_nm_m by the convention).
+    Of the IMU point: ``imu_lat, imu_lon, imu_h``, ``imu_v_n`` (3,), ``C_b_n`` (3, 3).
+    ``wheels``: the physics' WheelState; ``side_slip_deg``; ``airborne``.
+    ``values``: the same as one row of :data:`TRUTH_LOG_COLUMNS` (float64, the builder's
+    or the saved log's), or None (then :func:`truth_row_values` computes it).
+    """
+
+    t: float
+    lat: float
+    lon: float
+    h: float
+    v_n: np.ndarray
+    C_m_n: np.ndarray
+    omega_wm_m: np.ndarray
+    imu_lat: float
+    imu_lon: float
+    imu_h: float
+    imu_v_n: np.ndarray
+    C_b_n: np.ndarray
+    wheels: WheelState
+    side_slip_deg: float
+    airborne: bool
+    values: np.ndarray | None = None
+
+
+@jit
+def truth_step_f(
+    state: np.ndarray,
+    params: np.ndarray,
+    t: float,
+    C: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    wheel_omega: np.ndarray,
+    load: np.ndarray,
+    contact: np.ndarray,
+    slip_ratio: np.ndarray,
+    slip_angle: np.ndarray,
+    steer: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """One physics step of :class:`TruthBuilder` (compiled kernel).
+
+    state  : (14,) has-previous flag, previous t, lat, lon, h, IMU lat, lon, h, the m
+             origin's and the IMU point's previous ENU velocity (updated in place)
+    params : (15,) origin lat, lon (rad), h (m), lever arm r_imu_m (m), C_b_m row-major
+    t, C, v, w : the chassis state (C_m_w (3, 3), v_w (3,) m/s, omega_wm_m (3,) rad/s)
+    wheel_* : the WheelState arrays, (4,) each (contact bool)
+    out    : (len(TRUTH_LOG_COLUMNS) + 9,) the row of TRUTH_LOG_COLUMNS, then C_b_n
+    """
+    c00, c01, c02 = C[0, 0], C[0, 1], C[0, 2]
+    c10, c11, c12 = C[1, 0], C[1, 1], C[1, 2]
+    c20, c21, c22 = C[2, 0], C[2, 1], C[2, 2]
+    vv = (v[0], v[1], v[2])
+    wx, wy, wz = w[0], w[1], w[2]
+    rx, ry, rz = params[3], params[4], params[5]
+    # lever-arm velocity omega x r in m, then in n
+    ux, uy, uz = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+    vi = (
+        vv[0] + c00 * ux + c01 * uy + c02 * uz,
+        vv[1] + c10 * ux + c11 * uy + c12 * uz,
+        vv[2] + c20 * ux + c21 * uy + c22 * uz,
+    )
+    if state[0] == 0.0:
+        lat, lon, h = params[0], params[1], params[2]
+        d_n = (
+            c00 * rx + c01 * ry + c02 * rz,
+            c10 * rx + c11 * ry + c12 * rz,
+            c20 * rx + c21 * ry + c22 * rz,
+        )
+        ilat, ilon, ih = offset_geodetic(lat, lon, h, d_n)
+    else:
+        dt = t - state[1]
+        v0 = (state[8], state[9], state[10])
+        vi0 = (state[11], state[12], state[13])
+        lat, lon, h = geodetic_step(state[2], state[3], state[4], v0, vv, dt)
+        ilat, ilon, ih = geodetic_step(state[5], state[6], state[7], vi0, vi, dt)
+    state[0] = 1.0
+    state[1] = t
+    state[2], state[3], state[4] = lat, lon, h
+    state[5], state[6], state[7] = ilat, ilon, ih
+    for i in range(3):
+        state[8 + i] = vv[i]
+        state[11 + i] = vi[i]
+        out[_V + i] = vv[i]
+        out[_OMEGA + i] = w[i]
+        out[_IMU_V + i] = vi[i]
+    out[0] = t
+    out[_LAT], out[_LAT + 1], out[_LAT + 2] = lat, lon, h
+    out[_IMU_LAT], out[_IMU_LAT + 1], out[_IMU_LAT + 2] = ilat, ilon, ih
+    q = quat_from_matrix_f((c00, c01, c02, c10, c11, c12, c20, c21, c22))
+    airborne = 1.0
+    for k in range(4):
+        out[_QM + k] = q[k]
+        out[_WHEELS + k] = wheel_omega[k]
+        out[_WHEELS + 4 + k] = load[k]
+        out[_WHEELS + 8 + k] = 1.0 if contact[k] else 0.0
+        out[_WHEELS + 12 + k] = slip_ratio[k]
+        out[_WHEELS + 16 + k] = slip_angle[k]
+        out[_WHEELS + 20 + k] = steer[k]
+        if contact[k]:
+            airborne = 0.0
+    out[_SLIP] = side_slip_deg_f(vv[0], vv[1], c01, c11)
+    out[_SLIP + 1] = airborne
+    # C_b_n = C_m_n C_b_m
+    for i in range(3):
+        for j in range(3):
+            out[_CBN + 3 * i + j] = (
+                C[i, 0] * params[6 + j] + C[i, 1] * params[9 + j] + C[i, 2] * params[12 + j]
+            )
+    b = out[_CBN:]
+    qb = quat_from_matrix_f((b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]))
+    for k in range(4):
+        out[_QB + k] = qb[k]
+
+
+class TruthBuilder:
+    """Consume chassis states one by one (physics order) and build truth rows.
+
+    ``step(state)`` returns the :class:`TruthRow` and, if a ``log`` was given, appends
+    it there.
+    """
+
+    def __init__(self, scenario: Scenario, log: TruthLog | None = None) -> None:
+        o = scenario.origin
+        origin = (math.radians(o.lat_deg), math.radians(o.lon_deg), float(o.h_m))
+        r_imu = tuple(float(x) for x in scenario.sensors.imu.lever_arm_m)
+        self.C_b_m = C_b_m_from_installation(scenario.sensors.imu.installation_arcmin)
+        self._params = np.array(origin + r_imu + tuple(self.C_b_m.ravel().tolist()))
+        self._state = np.zeros(14)
+        self.log = log
+        self._prev: TruthRow | None = None
+
+    @property
+    def last(self) -> TruthRow | None:
+        return self._prev
+
+    def step(self, state: ChassisState) -> TruthRow:
+        w = state.wheels
+        out = np.empty(_CBN + 9)
+        truth_step_f(
+            self._state,
+            self._params,
+            state.t,
+            state.C_m_w,
+            state.v_w,
+            state.omega_wm_m,
+            w.omega,
+            w.load,
+            w.in_contact,
+            w.slip_ratio,
+            w.slip_angle,
+            w.steer,
+            out,
+        )
+        f = out.tolist()
+        values = out[:_CBN]
+        row = TruthRow(
+            state.t,
+            f[_LAT],
+            f[_LAT + 1],
+            f[_LAT + 2],
+            state.v_w,
+            state.C_m_w,
+            state.omega_wm_m,
+            f[_IMU_LAT],
+            f[_IMU_LAT + 1],
+            f[_IMU_LAT + 2],
+            out[_IMU_V : _IMU_V + 3],
+            out[_CBN:].reshape(3, 3),
+            w,
+            f[_SLIP],
+            f[_SLIP + 1] > 0.5,
+            values,
+        )
+        self._prev = row
+        if self.log is not None:
+            self.log.append(row)
+        return row
+
+
+def truth_row_values(row: TruthRow) -> list[float] | np.ndarray:
+    """The row as floats in the order of :data:`TRUTH_LOG_COLUMNS` (its ``values`` when
+    it carries them)."""
+    if row.values is not None:
+        return row.values
     w = row.wheels
     v = row.v_n.tolist()
     vi = row.imu_v_n.tolist()
@@ -362,9 +473,11 @@ class TruthLog:
         return log
 
 
-def sensor_log_truth_values(row: TruthRow) -> list[float]:
+def sensor_log_truth_values(row: TruthRow) -> list[float] | np.ndarray:
     """The row in the order of :data:`align.logs.TRUTH_COLUMNS` (IMU-point truth for the
     open sensor-log format)."""
+    if row.values is not None:
+        return row.values[_SENSOR_LOG_INDEX]
     v = row.imu_v_n.tolist()
     return [
         row.t,
@@ -381,6 +494,12 @@ def sensor_log_truth_values(row: TruthRow) -> list[float]:
     ]
 
 
+def _matrices_from_quats(q: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) ``C_a_b`` from (N, 4) ``q_a_b``: :func:`rotation_matrix_from_quat` on
+    every row at once (the same arithmetic, element by element)."""
+    return rotation_matrix_from_quat(q.T).transpose(2, 0, 1).copy()
+
+
 def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
     """The rows of a saved truth log as :class:`TruthRow` again (the inverse of
     :func:`truth_row_values`), so a saved physics run can be replayed through the
@@ -391,8 +510,8 @@ def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
     def block(names: tuple[str, ...]) -> np.ndarray:
         return np.stack([log[n] for n in names], axis=1)
 
-    q_m = block(("q_w", "q_x", "q_y", "q_z"))
-    q_b = block(("imu_q_w", "imu_q_x", "imu_q_y", "imu_q_z"))
+    C_m = _matrices_from_quats(block(("q_w", "q_x", "q_y", "q_z")))
+    C_b = _matrices_from_quats(block(("imu_q_w", "imu_q_x", "imu_q_y", "imu_q_z")))
     v = block(("v_e", "v_n", "v_u"))
     vi = block(("imu_v_e", "imu_v_n", "imu_v_u"))
     w = block(("omega_x", "omega_y", "omega_z"))
@@ -400,45 +519,36 @@ def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
         p: block(_wheel_cols(p))
         for p in ("wheel_omega", "load", "contact", "slip_ratio", "slip_angle", "steer")
     }
-    scalars = {
-        c: log[c]
-        for c in (
-            "t",
-            "lat",
-            "lon",
-            "h",
-            "imu_lat",
-            "imu_lon",
-            "imu_h",
-            "side_slip_deg",
-            "airborne",
-        )
-        if c in cols
-    }
-    for i in range(len(log)):
+    contact = wheel["contact"] > 0.5
+    names = ("t", "lat", "lon", "h", "imu_lat", "imu_lon", "imu_h", "side_slip_deg")
+    scalars = np.stack([log[c] for c in names], axis=1).tolist()
+    airborne = (log["airborne"] > 0.5).tolist()
+    values = log.data if cols == TRUTH_LOG_COLUMNS else None
+    for i, (t, lat, lon, h, ilat, ilon, ih, slip) in enumerate(scalars):
         yield TruthRow(
-            float(scalars["t"][i]),
-            float(scalars["lat"][i]),
-            float(scalars["lon"][i]),
-            float(scalars["h"][i]),
+            t,
+            lat,
+            lon,
+            h,
             v[i],
-            rotation_matrix_from_quat(q_m[i]),
+            C_m[i],
             w[i],
-            float(scalars["imu_lat"][i]),
-            float(scalars["imu_lon"][i]),
-            float(scalars["imu_h"][i]),
+            ilat,
+            ilon,
+            ih,
             vi[i],
-            rotation_matrix_from_quat(q_b[i]),
+            C_b[i],
             WheelState(
                 omega=wheel["wheel_omega"][i],
                 load=wheel["load"][i],
-                in_contact=wheel["contact"][i] > 0.5,
+                in_contact=contact[i],
                 slip_ratio=wheel["slip_ratio"][i],
                 slip_angle=wheel["slip_angle"][i],
                 steer=wheel["steer"][i],
             ),
-            float(scalars["side_slip_deg"][i]),
-            bool(scalars["airborne"][i] > 0.5),
+            slip,
+            airborne[i],
+            None if values is None else values[i],
         )
 
 
