@@ -220,3 +220,40 @@ def test_write_json_atomic_replaces_whole_file(tmp_path: Path) -> None:
     # A failed write leaves the previous file intact and no temporary behind.
     assert json.loads(path.read_text())["seed"] == 2
     assert os.listdir(path.parent) == ["summary.json"]
+
+
+def test_progress_rate_is_recent_not_a_running_average() -> None:
+    stream = io.StringIO()
+    p = console.Progress(stream, log_interval_s=2.0)
+    # 20 s of set-up before the first step, then 10x real time.
+    p(t=0.0, duration=600.0, wall_elapsed=20.0)
+    for k in range(1, 11):
+        p(t=10.0 * k, duration=600.0, wall_elapsed=20.0 + k)
+    lines = stream.getvalue().splitlines()
+    assert "- real time" in lines[0]  # nothing to measure a rate over yet
+    # A running average would read 100 / 30 = 3.3x.
+    assert all("10.0x real time" in ln for ln in lines[1:]), lines
+
+
+def test_results_table_marks_states_not_to_trust() -> None:
+    summary = _summary()
+    summary["aiding"] = "odometer"
+    summary["radar_scale_factor_ppm"] = {"estimate": 120.0, "sigma": 900.0, "truth": 400.0}
+    summary["states"] = {
+        "installation_x": {"status": "estimated", "error_over_sigma": 4.2, "warning": False},
+        "installation_y": {"status": "not estimated", "error_over_sigma": 0.1},
+        "installation_z": {"status": "estimated", "error_over_sigma": 0.4, "warning": False},
+        "odometer_scale_factor": {"status": "unobserved", "error_over_sigma": 0.3},
+    }
+    lines = console.format_results(summary).splitlines()
+    row = next(ln for ln in lines if ln.startswith("installation estimate")).split()
+    assert row[3:] == ["3.100", "OUT", "0.000", "n/e", "4.800"]  # z: to be trusted, no mark
+    assert "odometer scale factor [ppm]: estimate 120 unobs, sigma 900, truth 400" in lines
+    assert any(ln.startswith("marks: OUT = more than 3 sigma") for ln in lines)
+
+
+def test_results_of_a_log_say_aligned_not_simulated() -> None:
+    summary = _summary()
+    summary["source"] = "log out/t2"
+    text = console.format_results(summary)
+    assert "aligned a log of" in text and "simulated" not in text

@@ -7,15 +7,21 @@ from __future__ import annotations
 
 import math
 import sys
+from collections import deque
 from collections.abc import Mapping, Sequence
 from typing import Any, TextIO
+
+RATE_WINDOW_S = 5.0  # wall seconds over which the real-time factor is measured
 
 
 class Progress:
     """Progress line on a stream (stderr): simulated time, real-time factor, current
     misalignment error. The pipeline calls it at every estimate; it draws at most every
     ``interval_s`` of wall time, so it costs a comparison per call. On a terminal it
-    redraws one line; otherwise (a log file, CI) it prints a line every ``log_interval_s``."""
+    redraws one line; otherwise (a log file, CI) it prints a line every ``log_interval_s``.
+    The real-time factor is the simulated over the wall time of the last
+    :data:`RATE_WINDOW_S` (since the previous line at least): the set-up before the first
+    step does not drag it down, and "-" until a draw has a predecessor."""
 
     def __init__(
         self, stream: TextIO | None = None, interval_s: float = 0.25, log_interval_s: float = 10.0
@@ -25,6 +31,7 @@ class Progress:
         self.interval_s = interval_s if self.tty else log_interval_s
         self._next = 0.0
         self._drawn = False
+        self._draws: deque[tuple[float, float]] = deque()  # (wall s, simulated s)
 
     def __call__(
         self,
@@ -36,7 +43,14 @@ class Progress:
         if wall_elapsed < self._next and t < duration:
             return
         self._next = wall_elapsed + self.interval_s
-        line = format_progress(t, duration, wall_elapsed, err_arcmin)
+        draws = self._draws
+        while len(draws) > 1 and wall_elapsed - draws[1][0] >= RATE_WINDOW_S:
+            draws.popleft()
+        rate = None
+        if draws and wall_elapsed > draws[0][0]:
+            rate = (t - draws[0][1]) / (wall_elapsed - draws[0][0])
+        draws.append((wall_elapsed, t))
+        line = format_progress(t, duration, wall_elapsed, err_arcmin, rate=rate)
         if self.tty:
             self.stream.write("\r" + line + "\x1b[K")
         else:
@@ -58,11 +72,13 @@ def format_progress(
     wall_elapsed: float,
     err_arcmin: Sequence[float] | None,
     width: int = 24,
+    rate: float | None = None,
 ) -> str:
-    """One progress line: bar, simulated time (s), real-time factor, error (arcmin)."""
+    """One progress line: bar, simulated time (s), real-time factor ``rate`` (simulated
+    over wall seconds, "-" if None), error (arcmin)."""
     frac = min(max(t / duration, 0.0), 1.0) if duration > 0 else 1.0
     filled = round(frac * width)
-    rtf = f"{t / wall_elapsed:6.1f}x real time" if wall_elapsed > 0 else "      - real time"
+    rtf = f"{rate:6.1f}x real time" if rate is not None else "      - real time"
     line = f"[{'#' * filled}{'.' * (width - filled)}] {t:7.1f}/{duration:.0f} s {rtf}"
     if err_arcmin is not None:
         e, n, u = (float(x) for x in err_arcmin)
@@ -90,19 +106,28 @@ def format_results(summary: Mapping[str, Any], misfit_warn_s: float = 5.0) -> st
             vals = [_fmt(d.get(k)) for k in keys]
             rows.append((name, vals[0], vals[1], vals[2]))
 
+    states = summary.get("states") or {}
+
+    def add_estimates(name: str, d: Mapping[str, Any] | None, prefix: str) -> None:
+        """Estimate cells marked with their state's verdict (see MARKS)."""
+        if d:
+            rows.append(
+                (name, *(_fmt(d.get(k)) + state_mark(states.get(f"{prefix}_{k}")) for k in xyz))
+            )
+
     enu, xyz = ("east", "north", "up"), ("x", "y", "z")
     add("misalignment error [arcmin]", summary.get("misalignment_error_arcmin"), enu)
     add("filter 1 sigma [arcmin]", summary.get("misalignment_sigma_arcmin"), enu)
     add("steady-state std [arcmin]", summary.get("misalignment_steady_state_std_arcmin"), enu)
     add("inside 3 sigma [fraction]", summary.get("misalignment_within_3sigma_fraction"), enu)
-    inst = summary.get("installation_angle_arcmin") or {}
-    add("installation estimate [arcmin]", inst.get("estimate"), xyz)
-    add("installation sigma [arcmin]", inst.get("sigma"), xyz)
-    add("installation truth [arcmin]", inst.get("truth"), xyz)
-    for key, label in (("gyro_drift_deg_per_h", "gyro drift"), ("accel_bias_ug", "accel bias")):
-        unit = "deg/h" if key.startswith("gyro") else "ug"
+    for key, label, unit, prefix in (
+        ("installation_angle_arcmin", "installation", "arcmin", "installation"),
+        ("gyro_drift_deg_per_h", "gyro drift", "deg/h", "gyro_drift"),
+        ("accel_bias_ug", "accel bias", "ug", "accel_bias"),
+    ):
         d = summary.get(key) or {}
-        add(f"{label} estimate [{unit}]", d.get("estimate"), xyz)
+        add_estimates(f"{label} estimate [{unit}]", d.get("estimate"), prefix)
+        add(f"{label} sigma [{unit}]", d.get("sigma"), xyz)
         add(f"{label} truth [{unit}]", d.get("truth"), xyz)
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     lines = [
@@ -112,17 +137,29 @@ def format_results(summary: Mapping[str, Any], misfit_warn_s: float = 5.0) -> st
         for r in rows
     ]
     lines.insert(1, "  ".join("-" * w for w in widths))
+    replay = str(summary.get("source") or "").startswith("log")
     head = [
         (
             f"scenario {summary.get('scenario')}  seed {summary.get('seed')}  "
             f"aiding {summary.get('aiding') or '-'}"
         ),
         (
-            f"simulated {_fmt(summary.get('sim_time_s'), 1)} s in "
+            f"{'aligned a log of' if replay else 'simulated'} "
+            f"{_fmt(summary.get('sim_time_s'), 1)} s in "
             f"{_fmt(summary.get('wall_time_s'), 1)} s wall "
             f"({_fmt(summary.get('real_time_factor'), 1)}x real time)"
         ),
     ]
+    sf = summary.get("radar_scale_factor_ppm") or {}
+    aiding = summary.get("aiding") or "radar"
+    if sf:
+        mark = state_mark(states.get(f"{aiding}_scale_factor"))
+        lines.append(
+            f"{aiding} scale factor [ppm]: estimate {_fmt(sf.get('estimate'), 0)}{mark}, "
+            f"sigma {_fmt(sf.get('sigma'), 0)}, truth {_fmt(sf.get('truth'), 0)}"
+        )
+    if states:
+        lines.append(MARKS_LEGEND)
     rej = summary.get("rejected_updates") or {}
     kinds = summary.get("sensor_fault_kinds") or {}
     tail = [
@@ -168,6 +205,27 @@ def format_results(summary: Mapping[str, Any], misfit_warn_s: float = 5.0) -> st
             f"{mean('coning_rad2', 1e12)} urad^2"
         )
     return "\n".join(head + [""] + lines + [""] + tail)
+
+
+MARKS = {"outside": " OUT", "unobserved": " unobs", "not estimated": " n/e"}
+MARKS_LEGEND = (
+    "marks: OUT = more than 3 sigma from the truth (at the end, or for over 30 s);\n"
+    "       unobs = unobserved (sigma still near its prior: the value says nothing);\n"
+    "       n/e = not estimated (the filter never updates it)"
+)
+
+
+def state_mark(state: Mapping[str, Any] | None) -> str:
+    """The mark after an estimate in the results table ("" for a state to trust)."""
+    if not state:
+        return ""
+    status = state.get("status")
+    if status in MARKS:
+        return MARKS[status]
+    ratio = state.get("error_over_sigma")
+    if state.get("warning") or (ratio is not None and abs(ratio) > 3.0):
+        return MARKS["outside"]
+    return ""
 
 
 def state_lines(states: Mapping[str, Any]) -> list[str]:
