@@ -20,6 +20,8 @@ SCRIPTS = ROOT / "scripts"
 def _cases(tmp: str) -> dict[str, list[str]]:
     return {
         "allan_check.py": ["--seconds", "60"],
+        "bench.py": ["smoke", "--duration", "3", "--repeats", "1", "--work", f"{tmp}/bench"]
+        + ["--skip", "pyins,campaign"],
         "bench_align.py": ["--duration", "10", "--log", f"{tmp}/bench_align_log", "--regen"],
         "bench_nav.py": ["2000"],
         "bench_physics.py": ["smoke", "2"],
