@@ -237,17 +237,19 @@ def _follow_eye(car_w: tuple[float, float, float] | None) -> rrb.EyeControls3D:
 
 
 def _route_eye(view: RunView) -> rrb.EyeControls3D | None:
-    """High above the middle of the route, tilted a little to the north so the relief
-    shows, far enough to frame the whole box."""
+    """From the side of the route's long axis, raised 40 degrees, far enough to frame
+    the paths' box: the route runs across the wide view and the relief shows."""
     if view.route_min_w is None or view.route_max_w is None:
         return None
     lo, hi = np.asarray(view.route_min_w, float), np.asarray(view.route_max_w, float)
     centre = 0.5 * (lo + hi)
-    extent = max(float(np.max(hi[:2] - lo[:2])), 50.0)
+    dx, dy = float(hi[0] - lo[0]), float(hi[1] - lo[1])
+    extent = max(dx, dy, 50.0)
+    # look across the long axis: from the south at an east-west route, from the west else
+    side = np.array([0.0, -1.0, 0.0]) if dx >= dy else np.array([-1.0, 0.0, 0.0])
+    eye = centre + extent * (0.45 * side + np.array([0.0, 0.0, 0.38]))
     return rrb.EyeControls3D(
-        position=(centre + np.array([0.0, -0.5 * extent, 1.5 * extent])).tolist(),
-        look_target=centre.tolist(),
-        eye_up=[0.0, 0.0, 1.0],
+        position=eye.tolist(), look_target=centre.tolist(), eye_up=[0.0, 0.0, 1.0]
     )
 
 
@@ -339,7 +341,18 @@ def default_blueprint(view: RunView | None = None, active_tab: int | None = None
         name="Health",
     )
     n = view.n_events
-    events = rrb.TextLogView(origin=EVENTS, name="Events" if n is None else f"Events ({n})")
+    events = rrb.TextLogView(
+        origin=EVENTS,
+        name="Events" if n is None else f"Events ({n})",
+        # one entity: its path says nothing, the body needs the width
+        columns=rrb.TextLogColumns(
+            text_log_columns=[
+                rrb.components.TextLogColumn("EntityPath", visible=False),
+                rrb.components.TextLogColumn("LogLevel"),
+                rrb.components.TextLogColumn("Body"),
+            ]
+        ),
+    )
     tabs = (result, misalign, install, gyro, accel, motion, imu, health, events)
     return rrb.Blueprint(
         rrb.Horizontal(
