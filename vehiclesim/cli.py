@@ -23,13 +23,28 @@ from typing import Any
 from vehiclesim.output.console import Progress, format_results
 from vehiclesim.scenario import ScenarioError, load_scenario, scenario_names, with_overrides
 
-OUTPUTS = """\
-output folder (--out DIR):
-  summary.json     final results: misalignment error and filter sigma (arcmin, E/N/U),
-                   installation angles estimate/sigma/truth, rejected updates, flags, timing
+_COMMON_OUTPUTS = """\
+  summary.json     final results (written last, atomically): misalignment error and filter
+                   sigma (arcmin, E/N/U), every state's estimate, sigma, truth and verdict
+                   (states: estimated / unobserved / not estimated, inside 3 sigma),
+                   rejected updates, health, flags, timing
   alignment.csv    the filter's history at its update rate (error, sigma, estimates, truth)
-  recording.rrd    Rerun recording streamed as the run goes (open with: rerun recording.rrd);
-                   readable even if the run was killed
+  recording.rrd    Rerun recording streamed as the run goes; readable even if the run was
+                   killed; open with: .venv/bin/rerun DIR/recording.rrd
+"""
+_REPORT_FILES = """\
+  misalignment_error.png         |error| and 3 sigma, E/N/U, whole run, log scale
+  misalignment_error_steady.png  signed error and +/-3 sigma, second half scaled
+  installation_angles.png        installation angles x/y/z with truth and verdicts
+  sensor_errors.png              aiding sensor's scale factor, gyro drift, accel bias
+  rejected_updates.png           gate rejections over time and by measurement
+  states/<state>.png             one per estimated state: estimate, truth, +/-3 sigma
+"""
+_REPORT_UNLESS = "  report/          the figures below, unless --no-report:\n"
+RUN_OUTPUTS = (
+    "writes into the output folder (--out DIR):\n"
+    + _COMMON_OUTPUTS
+    + """\
   imu.parquet radar.parquet odometer.parquet baro.parquet log.json
                    the sensor logs (align.logs format; .csv with --log-format csv; DIR
                    itself is a LOGDIR for `vehiclesim align`)
@@ -37,7 +52,21 @@ output folder (--out DIR):
                    slip columns)
   truth_physics.npz  with --save-physics-truth: every physics step (chassis, wheels, slip,
                    IMU point; numpy arrays), what a truth replay needs
-  report/*.png     figures: misalignment error, installation angles, sensor errors
+"""
+    + _REPORT_UNLESS
+    + _REPORT_FILES.replace("\n  ", "\n    ").replace("  ", "    ", 1)
+)
+ALIGN_OUTPUTS = (
+    "writes into the output folder (--out DIR; the sensor logs stay in LOGDIR):\n"
+    + _COMMON_OUTPUTS
+    + _REPORT_UNLESS
+    + _REPORT_FILES.replace("\n  ", "\n    ").replace("  ", "    ", 1)
+)
+REPORT_OUTPUTS = "writes into --out DIR (overlaid runs, one line each):\n" + _REPORT_FILES
+TOP_EPILOG = """\
+Each command's --help lists the files it writes. Exit status: 0 an honest result, 1 the
+run failed (summary.json says why), 2 bad input (one line naming the file and field),
+130 Ctrl-C, 143 SIGTERM.
 """
 
 
@@ -83,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Moving-base SINS alignment aided by Doppler radar, tested physics-in-the-"
         "loop: a PyBullet car on terrain is the ground truth, virtual sensors feed a "
         "25-state Kalman filter, everything streams to a Rerun recording.",
-        epilog=OUTPUTS,
+        epilog=TOP_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -93,7 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate a scenario and align live",
         description="Simulate SCENARIO (physics, sensors, filter in one loop) and write the "
         "results to --out.",
-        epilog=OUTPUTS,
+        epilog=RUN_OUTPUTS,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     run.add_argument(
@@ -118,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run the filter on recorded sensor logs",
         description="Run the same filter on the sensor logs of an earlier run (LOGDIR, the "
         "--out folder of `vehiclesim run`), without physics.",
-        epilog=OUTPUTS,
+        epilog=ALIGN_OUTPUTS,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     align.add_argument("logdir", type=Path, metavar="LOGDIR", help="folder of a previous run")
@@ -134,6 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Write PNG figures (misalignment error with the filter's 3 sigma, "
         "installation angles with truth, sensor errors) for the given run folders, overlaid "
         "and labelled by what differs between them (e.g. with/without constraint).",
+        epilog=REPORT_OUTPUTS,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     rep.add_argument("dirs", type=Path, nargs="+", metavar="DIR", help="run folders")
     rep.add_argument("--out", type=Path, metavar="DIR", required=True, help="folder for PNGs")
