@@ -151,7 +151,7 @@ class ChassisControl(_Model):
     abs: bool = False
     traction_control: Literal["driver", "system", "off"] = "driver"
     # ABS: wheel deceleration (m/s^2 at the rim) and slip that start a pressure release
-    abs_decel_threshold_mps2: Annotated[float, Field(ge=5, le=200)] = 30.0
+    abs_decel_threshold_mps2: Annotated[float, Field(ge=5, le=300)] = 60.0
     abs_slip_threshold: Annotated[float, Field(ge=0.02, le=0.5)] = 0.15
     # TC: target slip of the driven wheels and the speed margin added to it
     tc_target_slip: Annotated[float, Field(ge=0.01, le=0.3)] = 0.03

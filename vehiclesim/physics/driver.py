@@ -49,6 +49,7 @@ Compiled
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -812,6 +813,9 @@ class Driver:
         steer_gains: SteerGains | None = None,
     ) -> Driver:
         sg, tg = gains_from_params(params if params is not None else VehicleParams())
+        if scenario.chassis_control.traction_control != "driver":
+            # The car's own traction control (or none) replaces the driver's throttle fade.
+            sg = dataclasses.replace(sg, tc_slip_start=math.inf)
         return cls(
             route=route_path,
             curve=PathCurve.from_route(scenario.route, float(route_path.yaw(0.0))),

@@ -112,7 +112,10 @@ class World:
     ``World(scenario, terrain, params)``: gravity ``(0, 0, -g)`` with g the normal
     gravity at the scenario origin (so the flat world's gravity matches the Earth model
     at the start), step ``1 / physics.rate_hz``, the car at the route start at the
-    static ride height on the terrain, yaw = the route's initial direction.
+    static ride height on the terrain, yaw = the route's initial direction. ``body``
+    (mass kg, CoM (3,) m in m, principal inertia (3,) kg m^2) replaces the URDF's
+    whole-car body after the URDF is checked: the sprung chassis when the wheels have
+    mass (:func:`vehiclesim.physics.unsprung.sprung_body`).
     """
 
     def __init__(
@@ -121,6 +124,7 @@ class World:
         terrain: Terrain,
         params: VehicleParams,
         urdf_path: Path = CAR_URDF,
+        body: tuple[float, np.ndarray, np.ndarray] | None = None,
     ):
         self.scenario = scenario
         self.terrain = terrain
@@ -164,6 +168,14 @@ class World:
         # Reported relative to the CoM frame; createMultiBody wants the link frame.
         frame_m = (np.asarray(box[0][5]) + self.com_m).tolist()
         pb.removeBody(urdf_car, physicsClientId=c)
+        if body is not None:
+            # The box stays where the URDF has it in m (frame_m above); only the mass,
+            # the CoM and the inertia change.
+            mass, com_m, inertia = body
+            self.urdf_mass = float(mass)
+            self.inertia_diag = np.asarray(inertia, dtype=float)
+            self.com_m = np.asarray(com_m, dtype=float)
+            self._com_list = self.com_m.tolist()
         shape = pb.createCollisionShape(
             pb.GEOM_BOX, halfExtents=half, collisionFramePosition=frame_m, physicsClientId=c
         )

@@ -1,0 +1,352 @@
+"""How the realistic car shakes, brakes and pulls away, measured in PyBullet.
+
+    .venv/bin/python scripts/car_realism.py [--only psd abs tc jump] [--out DIR]
+        [--seconds S]
+
+Builds its scenarios as dicts (``vehiclesim.scenario.parse_scenario``), drives them in
+PyBullet (``PhysicsSim`` + ``TruthBuilder``) and reads what an error-free IMU would
+measure (``vehiclesim.sensors.imu.inverse_strapdown_step_f`` per physics step, averaged
+over the 200 Hz IMU intervals):
+
+psd   at a steady 15 m/s on ISO 8608 class B and C roads (unsprung wheels 40 kg) and on
+      the default car (massless wheels, seeded waves), and standing still: power
+      spectral densities of the vertical and lateral specific force and the pitch and
+      roll rates, peaks marked (body 0.5-3 Hz, wheel hop 8-20 Hz), in ``psd.png``; RMS
+      of the vertical specific force (mean removed) and of the rates.
+abs   straight-line stops with the brake pedal floored, from 20 m/s on a dry road (mu
+      0.9) and 12 m/s on ice (mu 0.1), with and without anti-lock brakes: mean
+      deceleration over mu g and the front-left wheel's pressure release rate.
+tc    a 0.6 throttle burst on ice at 12 m/s with the driver's throttle fade, the
+      production traction control and none: peak and mean driven-wheel slip, peak yaw
+      rate, speed gained.
+jump  trajectory 3's kicker (0.3 m x 8 m at 15 m/s) with massless and unsprung wheels:
+      air time, the largest one-step change of a wheel load and the peak forward and
+      vertical specific force within 0.3 s of touchdown.
+
+Takes about two minutes with the defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from vehiclesim.physics.simulation import PhysicsSim
+from vehiclesim.scenario import Scenario, parse_scenario
+from vehiclesim.sensors.imu import inverse_strapdown_step_f
+from vehiclesim.truth.builder import TruthBuilder
+
+G = 9.80665
+IMU_HZ = 200
+REALISTIC = {
+    "vehicle": {
+        "unsprung_mass_kg": 40.0,
+        "throttle_rate_per_s": 5.0,
+        "brake_rate_per_s": 8.0,
+    },
+    "chassis_control": {"abs": True, "traction_control": "system"},
+}
+
+
+def scenario(
+    name: str,
+    duration_s: float,
+    speed: list[tuple[float, float]],
+    terrain: dict,
+    extra: dict | None = None,
+    events: list[dict] | None = None,
+) -> Scenario:
+    """A straight road heading north from a few dicts (schema: vehiclesim/scenario.py)."""
+    return parse_scenario(
+        {
+            "name": name,
+            "duration_s": duration_s,
+            "route": {"segments": [{"length_m": 5000.0}]},
+            "speed_profile": [{"t_s": t, "speed_mps": v} for t, v in speed],
+            "terrain": terrain,
+            "events": events or [],
+            **(extra or {}),
+        }
+    )
+
+
+def drive(sc: Scenario) -> dict[str, np.ndarray]:
+    """Settle, drive the scenario; per physics step: t, forward speed, yaw rate, wheel
+    loads, slips, contact, the ABS pressures; per IMU interval: t_imu, f_b (3,) m/s^2 and
+    w_b (3,) rad/s of an error-free IMU."""
+    sim = PhysicsSim(sc)
+    builder = TruthBuilder(sc)
+    dec = sc.physics.rate_hz // IMU_HZ
+    rec: dict[str, list] = {k: [] for k in ("t", "v", "yaw_rate", "load", "slip", "contact", "p")}
+    t_imu, f_imu, w_imu = [], [], []
+    acc_f, acc_w, k = np.zeros(3), np.zeros(3), 0
+    st = sim.settle()
+    prev = builder.step(st)
+    for _ in range(round(sc.duration_s * sc.physics.rate_hz)):
+        st = sim.step()
+        row = builder.step(st)
+        dt = row.t - prev.t
+        dth, dv = inverse_strapdown_step_f(
+            prev.C_b_n.tolist(),
+            row.C_b_n.tolist(),
+            tuple(prev.imu_v_n.tolist()),
+            tuple(row.imu_v_n.tolist()),
+            prev.imu_lat,
+            row.imu_lat,
+            prev.imu_h,
+            row.imu_h,
+            dt,
+        )
+        acc_f += np.array(dv) / dt
+        acc_w += np.array(dth) / dt
+        k += 1
+        if k == dec:
+            t_imu.append(row.t)
+            f_imu.append(acc_f / dec)
+            w_imu.append(acc_w / dec)
+            acc_f, acc_w, k = np.zeros(3), np.zeros(3), 0
+        prev = row
+        C = st.C_m_w
+        w = st.wheels
+        rec["t"].append(st.t)
+        rec["v"].append(float(st.v_w @ C[:, 1]))
+        rec["yaw_rate"].append(float(C[2] @ st.omega_wm_m))
+        rec["load"].append(w.load.copy())
+        rec["slip"].append(w.slip_ratio.copy())
+        rec["contact"].append(w.in_contact.copy())
+        ext = sim.ext
+        rec["p"].append(ext.control["pressure"].copy() if ext is not None else np.zeros(4))
+    sim.close()
+    out = {k: np.array(v) for k, v in rec.items()}
+    out["t_imu"], out["f_b"], out["w_b"] = np.array(t_imu), np.array(f_imu), np.array(w_imu)
+    return out
+
+
+def welch(x: np.ndarray, fs: float, nseg: int) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided PSD (units^2 / Hz) by Welch's method: Hann segments, 50 % overlap."""
+    x = x - x.mean()
+    nseg = min(nseg, len(x))
+    win = np.hanning(nseg)
+    scale = 1.0 / (fs * (win @ win))
+    segs = [x[i : i + nseg] for i in range(0, len(x) - nseg + 1, nseg // 2)]
+    p = np.mean([np.abs(np.fft.rfft(win * s)) ** 2 for s in segs], axis=0) * scale
+    p[1:-1] *= 2.0
+    return np.fft.rfftfreq(nseg, 1.0 / fs), p
+
+
+def peak(f: np.ndarray, p: np.ndarray, lo: float, hi: float) -> tuple[float, float]:
+    """(frequency Hz, PSD) of the largest PSD value in [lo, hi] Hz."""
+    band = (f >= lo) & (f <= hi)
+    i = np.flatnonzero(band)[np.argmax(p[band])]
+    return float(f[i]), float(p[i])
+
+
+# --------------------------------------------------------------------------- psd
+
+CHANNELS = (
+    ("vertical specific force f_z", "f_b", 2, "(m/s^2)^2/Hz"),
+    ("lateral specific force f_x", "f_b", 0, "(m/s^2)^2/Hz"),
+    ("pitch rate w_x", "w_b", 0, "(deg/s)^2/Hz"),
+    ("roll rate w_y", "w_b", 1, "(deg/s)^2/Hz"),
+)
+
+
+def psd_cases(seconds: float) -> dict[str, Scenario]:
+    ramp = [(0.0, 0.0), (10.0, 15.0), (10.0 + seconds, 15.0)]
+    dur = 15.0 + seconds
+    realistic = {"vehicle": {"unsprung_mass_kg": 40.0}}
+    return {
+        "class B, unsprung": scenario(
+            "psd-b", dur, ramp, {"road_class": "B", "roughness_rms_m": 0.0}, realistic
+        ),
+        "class C, unsprung": scenario(
+            "psd-c", dur, ramp, {"road_class": "C", "roughness_rms_m": 0.0}, realistic
+        ),
+        "default car (waves 6 mm)": scenario("psd-default", dur, ramp, {"roughness_rms_m": 0.006}),
+        "standing, class B": scenario(
+            "psd-idle", min(dur, 30.0), [(0.0, 0.0)], {"road_class": "B"}, realistic
+        ),
+    }
+
+
+def run_psd(seconds: float, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(13, 9))
+    print(f"PSD at 15 m/s ({seconds:.0f} s after the speed is reached), IMU {IMU_HZ} Hz:")
+    for label, sc in psd_cases(seconds).items():
+        d = drive(sc)
+        keep = d["t_imu"] > (15.0 if sc.speed_profile[-1].speed_mps > 0 else 2.0)
+        parts = []
+        for ax, (title, key, j, unit) in zip(axes.ravel(), CHANNELS, strict=True):
+            x = d[key][keep, j]
+            if key == "w_b":
+                x = np.degrees(x)
+            f, p = welch(x, IMU_HZ, 1024)
+            ax.loglog(f[1:], p[1:], label=label, lw=1)
+            if sc.speed_profile[-1].speed_mps > 0:
+                fb, pb = peak(f, p, 0.5, 3.0)
+                fw, pw = peak(f, p, 8.0, 20.0)
+                ax.plot([fb, fw], [pb, pw], "kv", ms=5)
+                ax.annotate(f"{fb:.1f} Hz", (fb, pb), fontsize=7)
+                ax.annotate(f"{fw:.1f} Hz", (fw, pw), fontsize=7)
+                parts.append(f"{title.split()[0]} body {fb:.2f} Hz, hop {fw:.1f} Hz")
+            ax.set_title(title)
+            ax.set_xlabel("Hz")
+            ax.set_ylabel(unit)
+            ax.grid(True, which="both", lw=0.3)
+        fz = d["f_b"][keep, 2]
+        rms = math.sqrt(float(np.var(fz)))
+        rates = np.degrees(d["w_b"][keep]).std(axis=0)
+        print(
+            f"  {label:26s} RMS f_z {rms:.3f} m/s^2, f_x {d['f_b'][keep, 0].std():.3f} "
+            f"m/s^2; rate RMS pitch {rates[0]:.3f} roll {rates[1]:.3f} yaw {rates[2]:.3f} "
+            "deg/s"
+        )
+        for s in parts:
+            print(f"    {s}")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Error-free IMU at 15 m/s and standing (markers: body and wheel-hop peaks)")
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "psd.png", dpi=110)
+    print(f"  wrote {out / 'psd.png'}")
+
+
+# --------------------------------------------------------------------------- abs
+
+
+def run_abs(seconds: float) -> None:
+    print("Straight-line stops, brake pedal floored at 2 s (pedal actuator 8 /s):")
+    for mu, v0 in ((0.9, 20.0), (0.1, 12.0)):
+        for abs_on in (False, True):
+            extra = {
+                "vehicle": {"unsprung_mass_kg": 40.0, "brake_rate_per_s": 8.0},
+                "chassis_control": {"abs": abs_on},
+            }
+            dur = min(seconds, 2.0 + 1.3 * v0 / (mu * G))
+            sc = scenario(
+                "abs",
+                dur + 20.0,
+                [(0.0, 0.0), (18.0, v0)],
+                {"mu": 0.9, "roughness_rms_m": 0.0, "patches": _ice(mu, v0)},
+                extra,
+                [{"t_s": 20.0, "duration_s": dur, "kind": "brake", "magnitude": 1.0}],
+            )
+            d = drive(sc)
+            on = (d["t"] > 20.4) & (d["t"] < 20.0 + dur) & (d["v"] > 1.0)
+            t, v = d["t"][on], d["v"][on]
+            a = -np.polyfit(t, v, 1)[0] if len(t) > 10 else math.nan
+            p0 = d["p"][on, 0]
+            rel = np.flatnonzero((np.diff(p0)[1:] < 0) & (np.diff(p0)[:-1] >= 0))
+            f_cyc = len(rel) / (t[-1] - t[0]) if abs_on and len(t) > 10 else 0.0
+            locked = float(np.mean(d["slip"][on] < -0.9))
+            print(
+                f"  mu {mu:.1f} from {v0:.0f} m/s, ABS {'on ' if abs_on else 'off'}: mean "
+                f"deceleration {a:.2f} m/s^2 = {a / (mu * G):.2f} mu g, wheels locked "
+                f"{100 * locked:.0f} % of the time, front-left releases {f_cyc:.1f} /s, "
+                f"mean slip {d['slip'][on].mean():+.3f}"
+            )
+
+
+def _ice(mu: float, v0: float) -> list[dict]:
+    """An icy stretch from where the stop starts (s of the profile at 20 s) to 400 m on."""
+    if mu >= 0.9:
+        return []
+    s0 = 0.5 * v0 * 18.0 + 2.0 * v0
+    return [{"s_start_m": s0 - 10.0, "s_end_m": s0 + 400.0, "mu": mu}]
+
+
+# --------------------------------------------------------------------------- tc
+
+
+def run_tc(seconds: float) -> None:
+    print("Throttle 0.6 for 2 s on ice (mu 0.1) at 12 m/s:")
+    for mode in ("driver", "system", "off"):
+        s0 = 0.5 * 12.0 * 12.0 + 8.0 * 12.0
+        sc = scenario(
+            "tc",
+            20.0 + min(seconds, 6.0),
+            [(0.0, 0.0), (12.0, 12.0)],
+            {
+                "roughness_rms_m": 0.0,
+                "patches": [{"s_start_m": s0 - 20.0, "s_end_m": s0 + 300.0, "mu": 0.1}],
+            },
+            {
+                "vehicle": {"unsprung_mass_kg": 40.0, "throttle_rate_per_s": 5.0},
+                "chassis_control": {"traction_control": mode},
+            },
+            [{"t_s": 20.0, "duration_s": 2.0, "kind": "throttle", "magnitude": 0.6}],
+        )
+        d = drive(sc)
+        on = (d["t"] > 20.0) & (d["t"] < 22.5)
+        rear = d["slip"][on][:, 2:]
+        v = d["v"][on]
+        print(
+            f"  {mode:6s}: driven slip mean {rear.mean():.3f}, max {rear.max():.3f} (ice peak "
+            f"~0.013); peak yaw rate {np.degrees(np.abs(d['yaw_rate'][on]).max()):.1f} "
+            f"deg/s; speed {v[0]:.1f} -> {v.max():.1f} m/s"
+        )
+
+
+# --------------------------------------------------------------------------- jump
+
+
+def run_jump(seconds: float) -> None:
+    print("Kicker 0.3 m x 8 m at 15 m/s:")
+    for label, extra in (("massless wheels", {}), ("unsprung 40 kg, TC", REALISTIC)):
+        sc = scenario(
+            "jump",
+            25.0 + min(seconds, 5.0),
+            [(0.0, 0.0), (10.0, 15.0)],
+            {
+                "roughness_rms_m": 0.0,
+                "bumps": [{"s_m": 75.0 + 15.0 * 12.0, "height_m": 0.3, "length_m": 8.0}],
+            },
+            extra,
+        )
+        d = drive(sc)
+        air = ~d["contact"].any(axis=1)
+        if not air.any():
+            print(f"  {label}: no air time")
+            continue
+        i_land = np.flatnonzero(air)[-1] + 1
+        t_land = d["t"][min(i_land, len(d["t"]) - 1)]
+        air_s = air.sum() / sc.physics.rate_hz
+        near = (d["t_imu"] > t_land - 0.05) & (d["t_imu"] < t_land + 0.3)
+        f = d["f_b"][near]
+        dload = np.abs(np.diff(d["load"], axis=0)).max()
+        slip_air = d["slip"][air][:, 2:]
+        print(
+            f"  {label:20s}: all wheels off {air_s:.2f} s; largest one-step load change "
+            f"{dload / 1000:.1f} kN; after touchdown forward f_y {f[:, 1].min():+.1f}.."
+            f"{f[:, 1].max():+.1f} m/s^2, vertical f_z up to {f[:, 2].max() / G:.1f} g; "
+            f"driven-wheel slip in the air up to {slip_air.max():.2f}"
+        )
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--only", nargs="+", choices=("psd", "abs", "tc", "jump"))
+    ap.add_argument("--out", type=Path, default=Path("out/car-realism"))
+    ap.add_argument("--seconds", type=float, default=60.0, help="measuring time per case")
+    args = ap.parse_args(argv)
+    todo = args.only or ("psd", "abs", "tc", "jump")
+    if "psd" in todo:
+        run_psd(args.seconds, args.out)
+    if "abs" in todo:
+        run_abs(args.seconds)
+    if "tc" in todo:
+        run_tc(args.seconds)
+    if "jump" in todo:
+        run_jump(args.seconds)
+
+
+if __name__ == "__main__":
+    main()
