@@ -72,12 +72,26 @@ def test_list_prints_every_scenario() -> None:
 def test_help_names_subcommands_and_output_files() -> None:
     res = _cli("--help")
     assert res.returncode == 0
-    for word in ("run", "align", "list", "report", "summary.json", "recording.rrd"):
+    for word in ("run", "align", "list", "report", "--help lists the files it writes"):
         assert word in res.stdout
     res = _cli("run", "--help")
     assert res.returncode == 0
     for opt in ("--seed", "--duration", "--no-nhc", "--aiding", "--no-record", "--out"):
         assert opt in res.stdout
+    run_files = ("summary.json", "alignment.csv", "recording.rrd", "imu.", "truth.", "log.json")
+    figures = ("misalignment_error.png", "rejected_updates.png", "states/<state>.png")
+    for name in run_files + figures + (".venv/bin/rerun DIR/recording.rrd",):
+        assert name in res.stdout, name
+    # align writes no sensor logs and no truth: its help does not claim them.
+    res = _cli("align", "--help")
+    assert res.returncode == 0
+    for name in run_files[:3] + figures:
+        assert name in res.stdout, name
+    for name in ("imu.", "truth.", "log.json", "truth_physics"):
+        assert name not in res.stdout, name
+    res = _cli("report", "--help")
+    assert all(name in res.stdout for name in figures)
+    assert "summary.json" not in res.stdout
 
 
 def test_bad_scenario_file_exits_2_naming_the_field(tmp_path: Path) -> None:
