@@ -20,6 +20,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from vehiclesim.analysis.campaign_command import add_campaign_parser, cmd_campaign
 from vehiclesim.output.console import Progress, format_results
 from vehiclesim.scenario import ScenarioError, load_scenario, scenario_names, with_overrides
 
@@ -168,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("dirs", type=Path, nargs="+", metavar="DIR", help="run folders")
     rep.add_argument("--out", type=Path, metavar="DIR", required=True, help="folder for PNGs")
+    add_campaign_parser(sub, f"scenario names ({', '.join(names)}) or .toml paths")
     return parser
 
 
@@ -295,7 +297,13 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "align": cmd_align, "list": cmd_list, "report": cmd_report}
+COMMANDS = {
+    "run": cmd_run,
+    "align": cmd_align,
+    "list": cmd_list,
+    "report": cmd_report,
+    "campaign": cmd_campaign,
+}
 
 
 class Terminated(KeyboardInterrupt):

@@ -28,19 +28,12 @@ from typing import Any
 
 import numpy as np
 
-from align.kalman import chi2_quantile
+from vehiclesim.analysis.campaign_table import chi2_band
+from vehiclesim.analysis.trials import VARIANTS, filter_only, time_within
 from vehiclesim.output.table import FILE_NAME as TABLE_FILE
 from vehiclesim.output.table import read_alignment_table
 from vehiclesim.pipeline import align_log, run_scenario
 from vehiclesim.scenario import Scenario, parse_scenario, with_overrides
-
-VARIANTS: dict[str, dict[str, object]] = {
-    "full": {},
-    "no-nhc": {"alignment.use_nhc": False},
-    "no-attitude-diff": {"alignment.use_attitude_difference": False},
-    "odometer": {"alignment.aiding": "odometer"},
-}
-"""Named alignment settings a campaign can compare (overrides of the scenario)."""
 
 
 def physics_truth(scenario: Scenario, root: Path, seed: int | None = None) -> Path:
@@ -67,11 +60,6 @@ def _trial(args: tuple[str, dict[str, object], int, str, str]) -> str:
             scenario = with_overrides(scenario, **overrides)
         run_scenario(scenario, seed=seed, out_dir=out, record=False, truth_replay=truth)
     return out
-
-
-def filter_only(overrides: Mapping[str, object]) -> bool:
-    """True when a variant changes only the filter, so it can run on a drive's log."""
-    return all(key.startswith("alignment.") for key in overrides)
 
 
 def _seed_trials(args: tuple[str, list[tuple[dict[str, object], str]], int]) -> list[str]:
@@ -182,15 +170,6 @@ def read_trial(folder: Path) -> TrialSeries:
     )
 
 
-def chi2_band(dof: int, n: int, p: float = 0.95) -> tuple[float, float]:
-    """Two-sided band of the average of n chi-square(dof) draws (Wilson-Hilferty)."""
-
-    k = dof * n
-    lo = chi2_quantile((1 - p) / 2, k) / n
-    hi = chi2_quantile((1 + p) / 2, k) / n
-    return lo, hi
-
-
 def state_statistics(trials: Sequence[TrialSeries]) -> dict[str, dict[str, Any]]:
     """Per estimated state over seeds, in the state's unit: RMS of the final error, mean
     final sigma, their ratio, the fraction of (seed, update) samples inside 3 sigma (the
@@ -219,15 +198,6 @@ def state_statistics(trials: Sequence[TrialSeries]) -> dict[str, dict[str, Any]]
             "status_counts": {st: status.count(st) for st in sorted(set(status))},
         }
     return out
-
-
-def time_within(t: np.ndarray, err: np.ndarray, limit: float) -> float:
-    """First time after which |err| stays below ``limit`` (nan if never)."""
-    outside = np.nonzero(np.abs(err) >= limit)[0]
-    if len(outside) == 0:
-        return float(t[0])
-    i = outside[-1] + 1
-    return float(t[i]) if i < len(t) else math.nan
 
 
 def campaign_statistics(

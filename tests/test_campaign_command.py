@@ -1,0 +1,100 @@
+"""``vehiclesim campaign``: trials as pure functions, the same rows locally and on a Dask
+cluster, a table that survives interruption and resumes, figures a person can open."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow.csv as pa_csv
+import pyarrow.parquet as pq
+import pytest
+
+from vehiclesim.analysis.campaign_command import run_campaign_command
+from vehiclesim.analysis.trials import filter_only, time_within
+from vehiclesim.cli import main
+from vehiclesim.scenario import load_scenario, with_overrides
+
+DURATION_S = 3.0
+_NOT_COMPARED = {"wall_time_s", "commit"}  # the tree may move on between the runs
+
+
+def _scenario():
+    return with_overrides(load_scenario("smoke"), duration_s=DURATION_S)
+
+
+def _rows(folder: Path) -> list[dict]:
+    rows = pq.read_table(folder / "trials.parquet").to_pylist()
+    return [{k: v for k, v in r.items() if k not in _NOT_COMPARED} for r in rows]
+
+
+def _same(a: list[dict], b: list[dict]) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert x.keys() == y.keys()
+        for k in x:
+            if isinstance(x[k], float) and np.isnan(x[k]):
+                assert np.isnan(y[k]), k
+            else:
+                assert x[k] == y[k], (k, x[k], y[k])
+
+
+def test_filter_only_variants_and_convergence_time() -> None:
+    assert filter_only({"alignment.use_nhc": False, "alignment.gating": False})
+    assert not filter_only({"alignment.aiding": "odometer"})  # the sensor model changes
+    t = np.arange(5.0)
+    assert time_within(t, np.array([3.0, 2.0, 0.5, 0.2, 0.1]), 1.0) == 2.0
+    assert time_within(t, np.array([[0.1, 3.0], [0.1, 0.2]] + [[0.1, 0.1]] * 3), 1.0) == 1.0
+    assert np.isnan(time_within(t, np.array([0.0, 0.0, 0.0, 0.0, 2.0]), 1.0))
+
+
+@pytest.mark.slow
+def test_local_and_dask_cluster_give_identical_rows_and_a_run_resumes(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    sc = _scenario()
+    variants = ("full", "no-nhc", "odometer")
+    local = tmp_path / "local"
+    stats = run_campaign_command([sc], [0, 1], variants, local, workers=1, progress=None)
+    rows = _rows(local)
+    assert [(r["variant"], r["seed"]) for r in rows] == sorted(
+        (v, s) for v in variants for s in (0, 1)
+    )
+    # the seed is a different drive; the filter-only variant sees the same samples
+    by = {(r["variant"], r["seed"]): r for r in rows}
+    assert by[("full", 0)]["error_east_arcmin"] != by[("full", 1)]["error_east_arcmin"]
+    assert by[("odometer", 0)]["odometer_scale_factor_status"] != ""
+    assert stats["smoke"]["full"]["trials"] == 2
+    csv_rows = pa_csv.read_csv(local / "trials.csv").to_pylist()
+    assert len(csv_rows) == len(rows)
+    for name in ("errors_smoke.png", "convergence_smoke.png"):
+        assert (local / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert json.loads((local / "statistics.json").read_text())["smoke"]["no-nhc"]["trials"] == 2
+
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cluster:
+        on_dask = tmp_path / "dask"
+        run_campaign_command(
+            [sc], [0, 1], variants, on_dask, scheduler=cluster.scheduler_address, progress=None
+        )
+    _same(_rows(on_dask), rows)
+
+    # interrupted after seed 0: the table holds seed 0; the rerun adds only seed 1
+    partial = tmp_path / "partial"
+    run_campaign_command([sc], [0], variants, partial, workers=1, progress=None)
+    before = {
+        (r["variant"], r["seed"]): r["wall_time_s"]
+        for r in pq.read_table(partial / "trials.parquet").to_pylist()
+    }
+    run_campaign_command([sc], [0, 1], variants, partial, workers=1, progress=None)
+    after = pq.read_table(partial / "trials.parquet").to_pylist()
+    assert {(r["variant"], r["seed"]): r["wall_time_s"] for r in after if r["seed"] == 0} == before
+    _same(_rows(partial), rows)
+
+
+def test_bad_campaign_arguments_exit_2_naming_the_argument(tmp_path: Path, capsys) -> None:
+    assert main(["campaign", "smoke", "--seeds", "0", "--out", str(tmp_path / "c")]) == 2
+    assert "--seeds" in capsys.readouterr().err
+    assert main(["campaign", "smoke", "--variants", "nope", "--out", str(tmp_path / "c")]) == 2
+    assert "nope" in capsys.readouterr().err

@@ -1,0 +1,196 @@
+"""Campaign trials as pure functions: (scenario, variant, seed) in, one table row out.
+
+A variant is a named set of scenario overrides (:data:`VARIANTS`). The trials of one
+seed are run together by :func:`seed_trials`: the first variant drives the car live
+(PyBullet, sensors drawn from the seed); a later variant that changes only the filter
+(:func:`filter_only`) runs the aligner on that drive's sensor log, the same samples at
+a fraction of the cost; any other variant (another aiding sensor, other sensors)
+drives again with the same seed, which gives the same car and road. Nothing depends on
+state outside the arguments, so a seed's trials run the same in a local process or on a
+Dask worker, and its rows are identical.
+
+A row (:data:`ROW_FIELDS`): scenario, variant, seed; the final misalignment error and
+sigma (E, N, U, arcmin), the attitude NEES at the end; per estimated state the final
+error and sigma in its unit; times to converge within 1' (tilt: E and N) and 5' (up);
+rejected updates by measurement; wall time; project version and commit. Beside the row,
+a trial's history (error and sigma of E, N, U against time, 1 Hz) draws the convergence
+envelope over seeds.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from align import __version__
+from vehiclesim.output.table import FILE_NAME as TABLE_FILE
+from vehiclesim.output.table import read_alignment_table
+from vehiclesim.scenario import parse_scenario, with_overrides
+
+VARIANTS: dict[str, dict[str, object]] = {
+    "full": {},
+    "no-nhc": {"alignment.use_nhc": False},
+    "no-attitude-diff": {"alignment.use_attitude_difference": False},
+    "no-gating": {"alignment.gating": False},
+    "odometer": {"alignment.aiding": "odometer"},
+    "odometer-no-gating": {"alignment.aiding": "odometer", "alignment.gating": False},
+}
+"""Named alignment settings a campaign compares (overrides of the scenario)."""
+
+# settings a log's filter takes over unchanged (the aiding sensor also changes the filter's
+# speed-sensor model, which only a drive of that scenario sets up)
+_FILTER_SETTINGS = frozenset(
+    {
+        "alignment.use_nhc",
+        "alignment.use_attitude_difference",
+        "alignment.use_velocity_difference",
+        "alignment.use_baro",
+        "alignment.gating",
+        "alignment.gate_probability",
+    }
+)
+
+CONVERGED_TILT_ARCMIN = 1.0
+CONVERGED_UP_ARCMIN = 5.0
+HISTORY_RATE_HZ = 1.0
+_AXES = ("east", "north", "up")
+_MEASUREMENTS = ("attitude", "velocity", "nhc", "baro")
+
+
+def filter_only(overrides: Mapping[str, object]) -> bool:
+    """True when a variant changes only what a log's filter can take over."""
+    return all(key in _FILTER_SETTINGS for key in overrides)
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One trial: its table row and its history (t (N,) s, err (N, 3), sigma (N, 3)
+    arcmin, E N U, at :data:`HISTORY_RATE_HZ`)."""
+
+    row: dict[str, Any]
+    t: np.ndarray
+    err: np.ndarray
+    sigma: np.ndarray
+
+
+def time_within(t: np.ndarray, err: np.ndarray, limit: float) -> float:
+    """First time after which every |err| (N,) or (N, k) stays below ``limit`` (nan if
+    never)."""
+    bad = np.abs(err) >= limit
+    outside = np.nonzero(bad if bad.ndim == 1 else bad.any(axis=1))[0]
+    if len(outside) == 0:
+        return float(t[0])
+    i = outside[-1] + 1
+    return float(t[i]) if i < len(t) else math.nan
+
+
+@cache
+def project_commit() -> str:
+    """The git commit of the project's checkout ("unknown" outside one)."""
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short=12", "HEAD"],
+            cwd=Path(__file__).resolve().parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() or "unknown"
+
+
+def trial_result(
+    folder: Path, scenario: str, variant: str, seed: int, wall_s: float
+) -> TrialResult:
+    """The row and history of a finished trial folder (``summary.json``, alignment table)."""
+    summary = json.loads((folder / "summary.json").read_text())
+    col = read_alignment_table(folder / TABLE_FILE)
+    t = col["t"]
+    err = np.stack([col[f"err_{a}"] for a in "enu"], axis=1)
+    sigma = np.stack([col[f"sigma_{a}"] for a in "enu"], axis=1)
+    P = np.array(
+        [
+            [col["p_ee"][-1], col["p_en"][-1], col["p_eu"][-1]],
+            [col["p_en"][-1], col["p_nn"][-1], col["p_nu"][-1]],
+            [col["p_eu"][-1], col["p_nu"][-1], col["p_uu"][-1]],
+        ]
+    )
+    row: dict[str, Any] = {"scenario": scenario, "variant": variant, "seed": int(seed)}
+    for i, axis in enumerate(_AXES):
+        row[f"error_{axis}_arcmin"] = float(err[-1, i])
+        row[f"sigma_{axis}_arcmin"] = float(sigma[-1, i])
+    row["nees"] = float(err[-1] @ np.linalg.solve(P, err[-1]))
+    for name, st in sorted((summary.get("states") or {}).items()):
+        row[f"{name}_error"] = _number(st.get("error"))
+        row[f"{name}_sigma"] = _number(st.get("sigma"))
+        row[f"{name}_status"] = st.get("status", "")
+    row["t_converge_tilt_s"] = time_within(t, err[:, :2], CONVERGED_TILT_ARCMIN)
+    row["t_converge_up_s"] = time_within(t, err[:, 2], CONVERGED_UP_ARCMIN)
+    rejected = summary.get("rejected_updates", {})
+    for m in _MEASUREMENTS:
+        row[f"rejected_{m}"] = int(rejected.get(m, 0))
+    row["wall_time_s"] = float(wall_s)
+    row["version"] = __version__
+    row["commit"] = project_commit()
+    keep = _decimate(t, HISTORY_RATE_HZ)
+    return TrialResult(row, t[keep], err[keep], sigma[keep])
+
+
+def seed_trials(
+    scenario_json: str,
+    variants: Sequence[str],
+    seed: int,
+    keep_dir: str | None = None,
+) -> list[TrialResult]:
+    """Run every variant of one seed (see the module docstring); returns one result per
+    variant, in order. ``keep_dir``: keep the trial folders (logs, alignment table,
+    summary) under ``keep_dir/<variant>/seed_NNN``; None: a temporary folder, removed."""
+    from vehiclesim.pipeline import align_log, run_scenario  # the heavy part, in the worker
+
+    scenario = parse_scenario(json.loads(scenario_json))
+    work = Path(keep_dir) if keep_dir else Path(tempfile.mkdtemp(prefix="campaign-"))
+    try:
+        first = VARIANTS[variants[0]]
+        first_out = work / variants[0] / f"seed_{seed:03d}"
+        results = []
+        for variant in variants:
+            overrides = VARIANTS[variant]
+            out = work / variant / f"seed_{seed:03d}"
+            t0 = time.perf_counter()
+            if out != first_out and filter_only(overrides) and filter_only(first):
+                align_log(first_out, out, overrides=dict(overrides), record=False)
+            else:
+                sc = with_overrides(scenario, **overrides) if overrides else scenario
+                run_scenario(sc, seed=seed, out_dir=out, record=False, save_physics_truth=False)
+            wall = time.perf_counter() - t0
+            results.append(trial_result(out, scenario.name, variant, seed, wall))
+        return results
+    finally:
+        if not keep_dir:
+            shutil.rmtree(work, ignore_errors=True)
+
+
+def _decimate(t: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Indices of the first sample in each 1/rate_hz bin, and the last sample."""
+    bins = np.floor(t * rate_hz + 1e-9)
+    keep = np.nonzero(np.diff(bins, prepend=-1.0))[0]
+    if len(t) and keep[-1] != len(t) - 1:
+        keep = np.append(keep, len(t) - 1)
+    return keep
+
+
+def _number(x: object) -> float:
+    return math.nan if x is None else float(x)  # type: ignore[arg-type]
