@@ -98,3 +98,17 @@ def test_bad_campaign_arguments_exit_2_naming_the_argument(tmp_path: Path, capsy
     assert "--seeds" in capsys.readouterr().err
     assert main(["campaign", "smoke", "--variants", "nope", "--out", str(tmp_path / "c")]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_a_failing_trial_is_a_row_and_the_campaign_goes_on(tmp_path: Path) -> None:
+    """An IMU gap too long to bridge fails the drive (ImuGapError): the trial is a row
+    naming the error, the filter-only variant on its log fails too, the statistics count
+    both and the table is written."""
+    sc = with_overrides(_scenario(), **{"faults.imu_gaps": [{"t_s": 1.0, "duration_s": 1.5}]})
+    run_campaign_command([sc], [0], ("full", "no-nhc"), tmp_path, progress=None)
+    rows = pq.read_table(tmp_path / "trials.parquet").to_pylist()
+    assert [r["variant"] for r in rows] == ["full", "no-nhc"]
+    assert rows[0]["failure"].startswith("ImuGapError")
+    assert rows[1]["failure"]
+    stats = json.loads((tmp_path / "statistics.json").read_text())
+    assert stats["smoke"]["full"] == {"failed": 1}

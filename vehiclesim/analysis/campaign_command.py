@@ -37,6 +37,11 @@ class CampaignProgress:
     def trials_done(self, rows: Sequence[dict[str, Any]]) -> None:
         self.done += len(rows)
         for r in rows:
+            if r.get("failure"):
+                self._print(
+                    f"{r['scenario']:14s} {r['variant']:18s} {r['seed']:5d} FAILED {r['failure']}"
+                )
+                continue
             rej = sum(v for k, v in r.items() if k.startswith("rejected_"))
             self._print(
                 f"{r['scenario']:14s} {r['variant']:18s} {r['seed']:5d} "
@@ -176,6 +181,9 @@ def cmd_campaign(args: Any) -> int:
     )
     for scenario, by_variant in stats.items():
         for variant, s in by_variant.items():
+            if "trials" not in s:
+                print(f"{scenario} / {variant}: every trial failed ({s['failed']})")
+                continue
             rms = "  ".join(
                 f"{a[0].upper()} {s[a]['error_rms_arcmin']:.3f}'" for a in ("east", "north", "up")
             )

@@ -27,7 +27,7 @@ _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab
 
 
 def error_distribution(rows: Sequence[dict[str, Any]], scenario: str, path: Path) -> Path:
-    rs = [r for r in rows if r["scenario"] == scenario]
+    rs = [r for r in rows if r["scenario"] == scenario and not r.get("failure")]
     variants = list(dict.fromkeys(r["variant"] for r in rs))
     fig, axes = plt.subplots(1, 3, figsize=(12, 4.2), constrained_layout=True)
     rng = np.random.default_rng(0)  # jitter only
@@ -52,7 +52,7 @@ def error_distribution(rows: Sequence[dict[str, Any]], scenario: str, path: Path
 def convergence_envelope(
     root: Path, rows: Sequence[dict[str, Any]], scenario: str, path: Path
 ) -> Path:
-    rs = [r for r in rows if r["scenario"] == scenario]
+    rs = [r for r in rows if r["scenario"] == scenario and not r.get("failure")]
     variants = list(dict.fromkeys(r["variant"] for r in rs))
     fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), constrained_layout=True, sharex=True)
     for i, v in enumerate(variants):
@@ -87,7 +87,7 @@ def convergence_envelope(
 
 def campaign_figures(root: Path, rows: Sequence[dict[str, Any]]) -> list[Path]:
     out = []
-    for scenario in dict.fromkeys(r["scenario"] for r in rows):
+    for scenario in dict.fromkeys(r["scenario"] for r in rows if not r.get("failure")):
         out.append(error_distribution(rows, scenario, root / f"errors_{scenario}.png"))
         out.append(convergence_envelope(root, rows, scenario, root / f"convergence_{scenario}.png"))
     return out

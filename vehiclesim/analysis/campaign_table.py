@@ -56,6 +56,7 @@ class CampaignTable:
                 t=res.t,
                 err=res.err,
                 sigma=res.sigma,
+                P=res.P,
             )
             self.rows = [x for x in self.rows if _key(x) != _key(r)] + [r]
         self._write()
@@ -111,18 +112,46 @@ def chi2_band(dof: int, n: int, p: float = 0.95) -> tuple[float, float]:
     return chi2_quantile((1 - p) / 2, k) / n, chi2_quantile((1 + p) / 2, k) / n
 
 
-def statistics(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+def statistics(
+    rows: Sequence[dict[str, Any]], root: Path | None = None
+) -> dict[str, dict[str, Any]]:
     """Per scenario and variant: trials; RMS, mean and max of the final error, mean sigma,
     RMS over sigma (E, N, U, arcmin); mean NEES and its 95 % band; per state RMS error,
     mean sigma and their ratio over the trials that estimated it; median times to
-    converge; mean rejected updates by measurement; median wall time."""
+    converge; mean rejected updates by measurement; median wall time. With ``root`` (the
+    histories): the fraction of (seed, time) samples inside 3 sigma per axis and of the
+    time the seed-averaged NEES spent inside its band."""
     out: dict[str, dict[str, Any]] = {}
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["scenario"], r["variant"]), []).append(r)
-    for (scenario, variant), rs in sorted(groups.items()):
-        out.setdefault(scenario, {})[variant] = _group_statistics(rs)
+    for (scenario, variant), all_rs in sorted(groups.items()):
+        rs = [r for r in all_rs if not r.get("failure")]
+        s: dict[str, Any] = {"failed": len(all_rs) - len(rs)}
+        if rs:
+            s.update(_group_statistics(rs))
+            if root is not None:
+                s.update(_history_statistics(root, rs))
+        out.setdefault(scenario, {})[variant] = s
     return out
+
+
+def _history_statistics(root: Path, rs: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    hist = [np.load(history_path(root, r["scenario"], r["variant"], int(r["seed"]))) for r in rs]
+    m = min(len(h["t"]) for h in hist)
+    err = np.stack([h["err"][:m] for h in hist])  # (seeds, time, 3)
+    sig = np.stack([h["sigma"][:m] for h in hist])
+    P = np.stack([h["P"][:m] for h in hist])
+    nees = np.einsum("sti,sti->st", err, np.linalg.solve(P, err[..., None])[..., 0])
+    lo, hi = chi2_band(3, len(rs))
+    mean_nees = nees.mean(axis=0)
+    inside = np.mean(np.abs(err) <= 3.0 * sig, axis=(0, 1))
+    return {
+        "inside_3sigma_fraction": dict(
+            zip(("east", "north", "up"), map(float, inside), strict=True)
+        ),
+        "nees_time_inside_band_fraction": float(np.mean((mean_nees >= lo) & (mean_nees <= hi))),
+    }
 
 
 def _group_statistics(rs: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -171,7 +200,7 @@ def _group_statistics(rs: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def write_statistics(root: Path, rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    stats = statistics(rows)
+    stats = statistics(rows, root)
     tmp = root / f".{STATISTICS}.tmp"
     tmp.write_text(json.dumps(_json_safe(stats), indent=2) + "\n")
     os.replace(tmp, root / STATISTICS)

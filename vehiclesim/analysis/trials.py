@@ -75,13 +75,14 @@ def filter_only(overrides: Mapping[str, object]) -> bool:
 
 @dataclass(frozen=True)
 class TrialResult:
-    """One trial: its table row and its history (t (N,) s, err (N, 3), sigma (N, 3)
-    arcmin, E N U, at :data:`HISTORY_RATE_HZ`)."""
+    """One trial: its table row and its history at :data:`HISTORY_RATE_HZ`: t (N,) s,
+    err (N, 3) and sigma (N, 3) arcmin E N U, P (N, 3, 3) arcmin^2 the attitude block."""
 
     row: dict[str, Any]
     t: np.ndarray
     err: np.ndarray
     sigma: np.ndarray
+    P: np.ndarray
 
 
 def time_within(t: np.ndarray, err: np.ndarray, limit: float) -> float:
@@ -121,14 +122,13 @@ def trial_result(
     t = col["t"]
     err = np.stack([col[f"err_{a}"] for a in "enu"], axis=1)
     sigma = np.stack([col[f"sigma_{a}"] for a in "enu"], axis=1)
-    P = np.array(
-        [
-            [col["p_ee"][-1], col["p_en"][-1], col["p_eu"][-1]],
-            [col["p_en"][-1], col["p_nn"][-1], col["p_nu"][-1]],
-            [col["p_eu"][-1], col["p_nu"][-1], col["p_uu"][-1]],
-        ]
+    pe, pn, pu, pen, peu, pnu = (col[c] for c in ("p_ee", "p_nn", "p_uu", "p_en", "p_eu", "p_nu"))
+    P_t = np.stack(
+        [np.stack([pe, pen, peu], 1), np.stack([pen, pn, pnu], 1), np.stack([peu, pnu, pu], 1)], 1
     )
+    P = P_t[-1]
     row: dict[str, Any] = {"scenario": scenario, "variant": variant, "seed": int(seed)}
+    row["failure"] = ""
     for i, axis in enumerate(_AXES):
         row[f"error_{axis}_arcmin"] = float(err[-1, i])
         row[f"sigma_{axis}_arcmin"] = float(sigma[-1, i])
@@ -146,7 +146,21 @@ def trial_result(
     row["version"] = __version__
     row["commit"] = project_commit()
     keep = _decimate(t, HISTORY_RATE_HZ)
-    return TrialResult(row, t[keep], err[keep], sigma[keep])
+    return TrialResult(row, t[keep], err[keep], sigma[keep], P_t[keep])
+
+
+def failed_result(
+    scenario: str, variant: str, seed: int, wall_s: float, err: BaseException
+) -> TrialResult:
+    """The row of a trial that raised: its key, ``failure`` naming the error, NaN
+    numbers (statistics leave it out and count it)."""
+    row: dict[str, Any] = {"scenario": scenario, "variant": variant, "seed": int(seed)}
+    row["failure"] = f"{type(err).__name__}: {err}"[:500]
+    row["wall_time_s"] = float(wall_s)
+    row["version"] = __version__
+    row["commit"] = project_commit()
+    empty = np.zeros((0, 3))
+    return TrialResult(row, np.zeros(0), empty, empty, np.zeros((0, 3, 3)))
 
 
 def seed_trials(
@@ -170,11 +184,16 @@ def seed_trials(
             overrides = VARIANTS[variant]
             out = work / variant / f"seed_{seed:03d}"
             t0 = time.perf_counter()
-            if out != first_out and filter_only(overrides) and filter_only(first):
-                align_log(first_out, out, overrides=dict(overrides), record=False)
-            else:
-                sc = with_overrides(scenario, **overrides) if overrides else scenario
-                run_scenario(sc, seed=seed, out_dir=out, record=False, save_physics_truth=False)
+            try:
+                if out != first_out and filter_only(overrides) and filter_only(first):
+                    align_log(first_out, out, overrides=dict(overrides), record=False)
+                else:
+                    sc = with_overrides(scenario, **overrides) if overrides else scenario
+                    run_scenario(sc, seed=seed, out_dir=out, record=False, save_physics_truth=False)
+            except Exception as err:  # a failed trial is a result, not the end of the campaign
+                wall = time.perf_counter() - t0
+                results.append(failed_result(scenario.name, variant, seed, wall, err))
+                continue
             wall = time.perf_counter() - t0
             results.append(trial_result(out, scenario.name, variant, seed, wall))
         return results
