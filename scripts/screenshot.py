@@ -94,6 +94,13 @@ def display(number: int):
         proc.wait(10)
 
 
+def save_small(img: Image.Image, png: Path) -> None:
+    """A 256-colour PNG: the viewer's flat UI loses nothing visible, the file a third."""
+    img.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT).save(
+        png, optimize=True
+    )
+
+
 def screenshot(rrd: Path, blueprint: Path, png: Path, disp: str, width: int) -> float:
     """One screenshot of ``rrd`` opened with ``blueprint``; returns the wall seconds."""
     home = Path(tempfile.mkdtemp(prefix="rerun-home-"))
@@ -101,14 +108,16 @@ def screenshot(rrd: Path, blueprint: Path, png: Path, disp: str, width: int) -> 
     runtime.mkdir(mode=0o700)
     env = dict(os.environ, HOME=str(home), DISPLAY=disp, XDG_RUNTIME_DIR=str(runtime))
     raw = home / "shot.png"
+    log = home / "rerun.log"
     t0 = time.monotonic()
-    proc = subprocess.Popen(
-        [str(RERUN), str(rrd), str(blueprint), "--screenshot-to", str(raw)]
-        + ["--window-size", "1600x900", "--renderer", "vulkan"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    with open(log, "w") as log_file:
+        proc = subprocess.Popen(
+            [str(RERUN), str(rrd), str(blueprint), "--screenshot-to", str(raw)]
+            + ["--window-size", "1600x900", "--renderer", "vulkan"],
+            env=env,
+            stdout=log_file,
+            stderr=subprocess.STDOUT,
+        )
     try:
         while proc.poll() is None:  # keep the pointer in a corner: no hover tooltip
             if shutil.which("xdotool"):
@@ -118,11 +127,12 @@ def screenshot(rrd: Path, blueprint: Path, png: Path, disp: str, width: int) -> 
                 proc.kill()
                 raise RuntimeError(f"rerun took over 300 s on {rrd}")
         if proc.returncode != 0 or not raw.exists():
-            raise RuntimeError(f"rerun exited {proc.returncode} without a screenshot")
+            tail = "\n".join(log.read_text(errors="replace").splitlines()[-5:])
+            raise RuntimeError(f"rerun exited {proc.returncode} without a screenshot:\n{tail}")
         img = Image.open(raw).convert("RGB")
         img = img.resize((width, round(img.height * width / img.width)), Image.LANCZOS)
         png.parent.mkdir(parents=True, exist_ok=True)
-        img.save(png, optimize=True)
+        save_small(img, png)
     finally:
         shutil.rmtree(home, ignore_errors=True)
     return time.monotonic() - t0
@@ -149,7 +159,11 @@ def main(argv: list[str] | None = None) -> int:
             bp = Path(tmp) / f"{tab}.rbl"
             default_blueprint(view, active_tab=TABS.index(tab)).save("vehiclesim", bp)
             png = args.out / f"{name}-{tab.lower()}.png"
-            wall = screenshot(rrd, bp, png, disp, args.width)
+            try:
+                wall = screenshot(rrd, bp, png, disp, args.width)
+            except RuntimeError as err:  # the software renderer fails now and then: again
+                print(f"{png}: {err}; once more", file=sys.stderr, flush=True)
+                wall = screenshot(rrd, bp, png, disp, args.width)
             print(f"{png}  {png.stat().st_size / 1e3:.0f} kB  {wall:.0f} s", flush=True)
     return 0
 
