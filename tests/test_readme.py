@@ -88,6 +88,8 @@ def _as_run_here(args: list[str]) -> list[str]:
     cmd = [str(ROOT / args[0]), *args[1:]]
     if Path(args[0]).name == "vehiclesim" and args[1] == "run":
         cmd += ["--duration", SHORT_S]
+    if Path(args[0]).name == "vehiclesim" and args[1] == "campaign":
+        cmd += ["--duration", "3", "--seeds", "1", "--workers", "1", "--no-progress"]
     return cmd
 
 

@@ -34,17 +34,6 @@ def _cases(tmp: str) -> dict[str, list[str]]:
         "describe_truth.py": [f"{tmp}/truth_physics.npz"],
         "hour_drive.py": ["--duration", "15", "--out", f"{tmp}/hour"],
         "information_limit.py": ["smoke", "--duration", "4", "--out", f"{tmp}/limit"],
-        "monte_carlo.py": [
-            "smoke",
-            "--duration",
-            "3",
-            "--seeds",
-            "2",
-            "--workers",
-            "1",
-            "--root",
-            f"{tmp}/mc",
-        ],
         "tyre_curves.py": [],
     }
 
