@@ -14,7 +14,14 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "assets" / "scenarios"
 
@@ -180,6 +187,52 @@ class DriverEvent(_Model):
         return self
 
 
+class DriverSettings(_Model):
+    """Who drives (vehiclesim.physics.human_driver). ``model``: "ideal" the controller
+    alone (it tracks the centre line and the speed profile exactly); "human" the same
+    controller seen through a person: the state perceived ``reaction_time_s`` late, speed
+    misjudged, the aimed lane position wandering, steering through the arms' lag with
+    motor noise, pedal noise. ``preset`` gives every value; a field set here replaces the
+    preset's. Random parts drawn from ``seed`` (None: the scenario's seed)."""
+
+    model: Literal["ideal", "human"] = "ideal"
+    preset: Literal["calm", "nervous"] = "calm"
+    seed: Annotated[int, Field(ge=0)] | None = None
+    reaction_time_s: Annotated[float, Field(ge=0, le=1.5)] | None = None
+    neuromuscular_lag_s: Annotated[float, Field(ge=0, le=1)] | None = None
+    preview_time_s: Annotated[float, Field(ge=0.3, le=5)] | None = None  # path look-ahead
+    steer_noise_deg: Annotated[float, Field(ge=0, le=5)] | None = None  # road-wheel angle
+    steer_noise_correlation_s: Annotated[float, Field(gt=0, le=10)] | None = None
+    wander_m: Annotated[float, Field(ge=0, le=2)] | None = None  # aimed lane position, std
+    wander_correlation_s: Annotated[float, Field(gt=0, le=120)] | None = None
+    lane_half_width_m: Annotated[float, Field(gt=0, le=3)] | None = None
+    speed_gain: Annotated[float, Field(gt=0, le=5)] | None = None  # (m/s^2) per (m/s)
+    speed_noise_mps: Annotated[float, Field(ge=0, le=5)] | None = None  # misjudged speed
+    speed_noise_correlation_s: Annotated[float, Field(gt=0, le=60)] | None = None
+    pedal_noise: Annotated[float, Field(ge=0, le=0.5)] | None = None  # pedal fraction, std
+    pedal_noise_correlation_s: Annotated[float, Field(gt=0, le=10)] | None = None
+
+
+class Wind(_Model):
+    """Wind on the car (vehiclesim.physics.wind): a mean wind and Dryden turbulence of its
+    lateral component, a frozen field the car drives through, pushing the chassis
+    sideways with ``0.5 rho A C_y_beta V_air w_lateral``. All zero by default."""
+
+    mean_speed_mps: Annotated[float, Field(ge=0, le=40)] = 0.0
+    from_deg: Annotated[float, Field(ge=0, lt=360)] = 270.0  # blowing from, cw from north
+    turbulence_sigma_mps: Annotated[float, Field(ge=0, le=10)] = 0.0  # lateral, std
+    # Dryden length scale of the lateral component (MIL-F-8785C low altitude at 3 m: 23 m)
+    turbulence_length_m: Annotated[float, Field(ge=1, le=1000)] = 23.0
+    frontal_area_m2: Annotated[float, Field(gt=0, le=10)] = 2.2
+    side_force_per_rad: Annotated[float, Field(ge=0, le=10)] = 2.5  # C_y_beta on that area
+    air_density_kg_m3: Annotated[float, Field(gt=0, le=2)] = 1.2
+    seed: Annotated[int, Field(ge=0)] | None = None  # None: the scenario's seed
+
+    @property
+    def any(self) -> bool:
+        return self.mean_speed_mps > 0.0 or self.turbulence_sigma_mps > 0.0
+
+
 class Imu(_Model):
     rate_hz: Annotated[int, Field(ge=50, le=2000)] = 200
     lever_arm_m: Vec3 = (0.0, 1.35, 0.3)  # m frame, from the rear axle centre
@@ -197,12 +250,51 @@ class Imu(_Model):
     accel_range_g: Annotated[float, Field(ge=2, le=100)] = 16.0
 
 
+Surface = Literal["ice", "snow", "wet", "gravel", "dry"]
+
+# Mean return signal-to-noise ratio of a ground-speed radar by surface, dB: rough gravel
+# scatters back strongly, smooth asphalt less (a smooth surface reflects the beam away
+# like a mirror), water and ice least. Relative values, not a data sheet's: see
+# vehiclesim.sensors.radar_geometry.
+SURFACE_SNR_DB: dict[str, float] = {
+    "gravel": 22.0,
+    "snow": 16.0,
+    "dry": 14.0,
+    "wet": 8.0,
+    "ice": 2.0,
+}
+
+
 class Radar(_Model):
+    """Doppler ground-speed radar (vehiclesim.sensors.radar). ``geometry``: "axis" the
+    speed along the vehicle axis y_m itself (no beam, every sample valid); "single" one
+    beam at ``depression_deg`` below the vehicle's x-y plane and ``azimuth_deg`` from
+    its forward axis (+ left), converted to ground speed assuming level ground; "janus"
+    two beams, forward and aft at the same depression, their difference. With a beam
+    the return depends on the surface under its footprint (``surface_snr_db``, with
+    fading): below ``snr_threshold_db`` the sample is flagged invalid; the noise scales
+    as 1 / sqrt(SNR), ``noise_mps`` (ground speed, one beam) at ``snr_reference_db``."""
+
     rate_hz: Annotated[int, Field(ge=1, le=1000)] = 50
     lever_arm_m: Vec3 = (0.0, 2.5, 0.2)  # m frame, from the rear axle centre
     scale_factor_sigma: Annotated[float, Field(ge=0, le=0.1)] = 1e-3  # Markov, steady
     scale_factor_correlation_s: Annotated[float, Field(gt=0, le=1e5)] = 300.0
     noise_mps: Annotated[float, Field(ge=0, le=5)] = 0.1
+    geometry: Literal["axis", "single", "janus"] = "axis"
+    depression_deg: Annotated[float, Field(ge=10, le=80)] = 35.0
+    azimuth_deg: Annotated[float, Field(ge=-60, le=60)] = 0.0  # single beam, + left
+    mount_height_m: Annotated[float, Field(ge=0.1, le=3)] = 0.55  # above the road, m
+    surface_snr_db: dict[Surface, Annotated[float, Field(ge=-30, le=60)]] = SURFACE_SNR_DB
+    snr_reference_db: Annotated[float, Field(ge=-30, le=60)] = 14.0
+    snr_threshold_db: Annotated[float, Field(ge=-30, le=60)] = 6.0
+    fading_sigma_db: Annotated[float, Field(ge=0, le=20)] = 3.0
+    fading_length_m: Annotated[float, Field(gt=0, le=100)] = 0.5  # along the track
+
+    @field_validator("surface_snr_db", mode="before")
+    @classmethod
+    def _surfaces(cls, value: object) -> object:
+        # a file names only the surfaces it changes; the others keep their defaults
+        return {**SURFACE_SNR_DB, **value} if isinstance(value, dict) else value
 
 
 class Odometer(_Model):
@@ -317,6 +409,8 @@ class Scenario(_Model):
     vehicle: Vehicle = Vehicle()
     chassis_control: ChassisControl = ChassisControl()
     events: list[DriverEvent] = []
+    driver: DriverSettings = DriverSettings()
+    wind: Wind = Wind()
     sensors: Sensors = Sensors()
     alignment: Alignment = Alignment()
     faults: Faults = Faults()
