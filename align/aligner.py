@@ -224,6 +224,7 @@ class Aligner:
         self._speed_fresh = False  # a valid speed within the timeout, at the last IMU step
         self._dropout = False  # the aiding speed went stale and has not come back
         self._coast = 0.0  # raw speed the DR coasts on in a dropout: the SINS's, m/s
+        self._speed_invalid = False  # the latest aiding sample was flagged invalid
 
     # --- input ------------------------------------------------------------------------
 
@@ -232,7 +233,13 @@ class Aligner:
         self.events.append((float(t), text))
 
     def on_speed(self, s: SpeedSample) -> None:
-        """Aiding speed along y_m at the sensor point, m/s (radar or odometer)."""
+        """Aiding speed along y_m at the sensor point, m/s (radar or odometer). A sample
+        the sensor flags invalid is counted and not used: from it on the speed is stale
+        (the DR coasts, as through a dropout) until a valid sample arrives."""
+        if not s.valid and math.isfinite(s.t):
+            self.faults["speed_invalid"] = self.faults.get("speed_invalid", 0) + 1
+            self._speed_invalid = True
+            return
         if not (math.isfinite(s.t) and math.isfinite(s.speed)):
             self._fault(s.t, "speed_nonfinite", "speed sample not finite: skipped")
             return
@@ -252,6 +259,7 @@ class Aligner:
             return
         self._speed = float(s.speed)
         self._t_speed = float(s.t)
+        self._speed_invalid = False
 
     def on_baro(self, b: BaroSample) -> None:
         if not (math.isfinite(b.t) and math.isfinite(b.height)):
@@ -329,14 +337,18 @@ class Aligner:
         # the latest body rate, for lever arms at the update instant (the interval mean
         # lags body bounce at 1-2 Hz by half an update interval: ~0.02 m/s at 1.35 m)
         self._rate_b = (ax / dt, ay / dt, az / dt)
-        fresh = self._speed is not None and s.t - self._t_speed <= self._speed_timeout
+        fresh = (
+            self._speed is not None
+            and s.t - self._t_speed <= self._speed_timeout
+            and not self._speed_invalid
+        )
         if fresh != self._speed_fresh and self._speed is not None:
             if not fresh:
                 self._fault(
                     s.t,
                     "speed_dropout",
-                    f"no aiding speed since t = "
-                    f"{self._t_speed:.2f} s: DR coasts on the SINS speed, speed "
+                    ("aiding speed flagged invalid" if self._speed_invalid else "no aiding speed")
+                    + f" since t = {self._t_speed:.2f} s: DR coasts on the SINS speed, speed "
                     "measurements skipped",
                 )
                 self._dropout = True

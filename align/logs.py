@@ -5,7 +5,8 @@ A log is a folder::
     log.json      format version, scenario name, units and frames, sensor configuration
     imu.csv       t, dtheta_x, dtheta_y, dtheta_z, dv_x, dv_y, dv_z
                   increments over the interval (t_prev, t], IMU frame b (RFU), rad and m/s
-    radar.csv     t, speed        Doppler speed over ground along y_m at the radar, m/s
+    radar.csv     t, speed[, valid]  Doppler speed over ground along y_m at the radar, m/s;
+                  valid 1 or 0, the radar's flag (optional: a log without it is all valid)
     odometer.csv  t, speed        speed from the driven wheels' spin, m/s
     baro.csv      t, height       barometric height above the ellipsoid, m
     truth.csv     t, lat, lon, h, v_e, v_n, v_u, q_w, q_x, q_y, q_z, side_slip_deg,
@@ -22,7 +23,8 @@ float64, zstd): a quarter of the CSV's size and no text formatting on the writer
 The reader takes ``<stream>.parquet`` where it exists, else ``<stream>.csv``.
 
 CSV writers stream: rows are buffered and flushed about once a second of wall time, so a
-killed run keeps all but its last second (a Parquet file is readable once closed). The reader never crashes on bad data: NaN rows,
+killed run keeps all but its last second (a Parquet file is readable once closed). The
+reader never crashes on bad data: NaN rows,
 out-of-order or duplicate times are dropped and reported, gaps are reported (the aligner
 decides what to do); a file that cannot be parsed raises :class:`LogFormatError` naming
 the file, line and column.
@@ -75,6 +77,9 @@ __all__ = [  # the metadata's names, re-exported: a log reader's user needs them
 
 IMU_COLUMNS = ("t", "dtheta_x", "dtheta_y", "dtheta_z", "dv_x", "dv_y", "dv_z")
 SPEED_COLUMNS = ("t", "speed")
+RADAR_COLUMNS = ("t", "speed", "valid")
+STREAM_OPTIONAL = {"radar": ("valid",)}
+"""Columns a stream may lack (read as NaN: a radar sample without a flag is valid)."""
 BARO_COLUMNS = ("t", "height")
 TRUTH_REQUIRED = ("t", "lat", "lon", "h", "v_e", "v_n", "v_u", "q_w", "q_x", "q_y", "q_z")
 TRUTH_OPTIONAL = (
@@ -89,7 +94,7 @@ TRUTH_COLUMNS = TRUTH_REQUIRED + TRUTH_OPTIONAL
 """``truth.csv``: a navigation log's columns, then the simulator's (NaN when absent)."""
 STREAMS = {
     "imu": IMU_COLUMNS,
-    "radar": SPEED_COLUMNS,
+    "radar": RADAR_COLUMNS,
     "odometer": SPEED_COLUMNS,
     "baro": BARO_COLUMNS,
 }
@@ -98,7 +103,8 @@ UNITS_AND_FRAMES = {
     "time": "s, simulation time (sensor clock); increments cover (t_prev, t]",
     "imu.csv": "dtheta_* rad, dv_* m/s (integral of specific force); IMU frame b, "
     "x right, y forward, z up",
-    "radar.csv": "speed m/s along the vehicle's forward axis y_m at the radar point",
+    "radar.csv": "speed m/s along the vehicle's forward axis y_m at the radar point; "
+    "valid 1, or 0 when the radar had no usable return (speed then not a measurement)",
     "odometer.csv": "speed m/s from the rear wheels' spin (mean omega * radius)",
     "baro.csv": "height m above the WGS-84 ellipsoid",
     "truth.csv": "lat, lon rad (geodetic WGS-84), h m; v_e, v_n, v_u m/s ENU; "
@@ -353,7 +359,10 @@ class LogWriter:
     def write_speed(self, s: SpeedSample) -> None:
         if s.source not in ("radar", "odometer"):
             raise ValueError(f"unknown speed source {s.source!r}")
-        self._w[s.source].write_row((s.t, s.speed))
+        if s.source == "radar":
+            self._w["radar"].write_row((s.t, s.speed, 1.0 if s.valid else 0.0))
+        else:
+            self._w["odometer"].write_row((s.t, s.speed))
 
     def write_baro(self, s: BaroSample) -> None:
         self._w["baro"].write_row((s.t, s.height))
@@ -653,7 +662,14 @@ def read_sensor_log(
             issues.append(LogIssue(path.name, 0, "missing_file", "no such file"))
             continue
         rate = sensors.get(kind, {}).get("rate_hz")
-        arrays[kind] = clean_series(read_table(path, cols, issues), path.name, rate, issues)
+        optional = STREAM_OPTIONAL.get(kind, ())
+        arrays[kind] = clean_series(
+            read_table(path, cols, issues, optional),
+            path.name,
+            rate,
+            issues,
+            n_required=len(cols) - len(optional),
+        )
         if arrays[kind].shape[0] == 0:
             issues.append(LogIssue(path.name, 0, "empty", "no usable rows"))
     if arrays["imu"].shape[0] < 2:
@@ -705,6 +721,8 @@ def _merged_messages(arrays: dict[str, np.ndarray]) -> list[ImuSample | SpeedSam
             messages.append(ImuSample(row[0], imu_a[r, 1:4].copy(), imu_a[r, 4:7].copy()))
         elif kind == "baro":
             messages.append(BaroSample(row[0], row[1]))
+        elif kind == "radar":
+            messages.append(SpeedSample(row[0], row[1], kind, row[2] != 0.0))
         else:
             messages.append(SpeedSample(row[0], row[1], kind))
     return messages

@@ -29,12 +29,15 @@ class SpeedSample:
     """Speed along the vehicle's forward axis y_m, m/s (signed: negative reversing).
 
     ``source`` names the sensor: ``"radar"`` (Doppler, speed over ground at the radar's
-    mounting point) or ``"odometer"`` (wheel spin, corrupted by wheel slip).
+    mounting point) or ``"odometer"`` (wheel spin, corrupted by wheel slip). ``valid``:
+    the sensor's own flag; False (a radar without a usable return) means ``speed`` is not
+    a measurement and the aligner does not use it.
     """
 
     t: float
     speed: float
     source: str = "radar"
+    valid: bool = True
 
 
 @dataclass(frozen=True, slots=True)

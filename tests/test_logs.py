@@ -147,7 +147,7 @@ def test_malformed_field_names_file_line_and_column(tmp_path):
     _write_log(tmp_path, 0.2)
     p = tmp_path / "radar.csv"
     lines = _lines(p)
-    lines[3] = lines[3].split(",")[0] + ",fast\n"
+    lines[3] = lines[3].split(",")[0] + ",fast,1\n"  # t, speed, valid
     p.write_text("".join(lines))
     with pytest.raises(LogFormatError, match=r"radar\.csv: line 4, column 2: cannot read 'fast'"):
         read_sensor_log(tmp_path)

@@ -87,7 +87,7 @@ class SensorSuite:
         s = scenario.sensors
         rate = scenario.physics.rate_hz
         self.imu = VirtualImu(s.imu, rate, gens["imu"], ideal)
-        self.radar = VirtualRadar(s.radar, rate, gens["radar"], ideal)
+        self.radar = VirtualRadar(s.radar, rate, gens["radar"], ideal, scenario)
         self.odometer = VirtualOdometer(s.odometer, rate, gens["odometer"], ideal, wheel_radius_m)
         self.baro = VirtualBaro(s.baro, rate, gens["baro"], ideal)
         # the scenario's [faults] (None without any); its Generator is spawned from the
