@@ -35,6 +35,8 @@ def _cases(tmp: str) -> dict[str, list[str]]:
         "hour_drive.py": ["--duration", "15", "--out", f"{tmp}/hour"],
         "information_limit.py": ["smoke", "--duration", "4", "--out", f"{tmp}/limit"],
         "tyre_curves.py": [],
+        "radar_errors.py": ["--duration", "4", "--out", f"{tmp}/radar_errors"],
+        "driver_stats.py": ["--duration", "3", "--drivers", "calm"],
     }
 
 

@@ -812,11 +812,22 @@ class Driver:
         speed_gains: SpeedGains | None = None,
         steer_gains: SteerGains | None = None,
     ) -> Driver:
+        """The scenario's driver: this ideal one with ``driver.model = "ideal"`` and no
+        wind; otherwise a :class:`vehiclesim.physics.human_driver.HumanDriver` around it
+        (a person's perception and action, the wind's side force)."""
         sg, tg = gains_from_params(params if params is not None else VehicleParams())
         if scenario.chassis_control.traction_control != "driver":
             # The car's own traction control (or none) replaces the driver's throttle fade.
             sg = dataclasses.replace(sg, tc_slip_start=math.inf)
-        return cls(
+        human = scenario.driver.model == "human"
+        if human:
+            from vehiclesim.physics.human_driver import human_params
+
+            hp = human_params(scenario.driver)
+            # the person's look-ahead and speed-loop gain (the integral kept in proportion)
+            tg = dataclasses.replace(tg, lookahead_time_s=hp.preview_time_s)
+            sg = dataclasses.replace(sg, kp=hp.speed_gain, ki=sg.ki * hp.speed_gain / sg.kp)
+        driver = cls(
             route=route_path,
             curve=PathCurve.from_route(scenario.route, float(route_path.yaw(0.0))),
             profile=SpeedProfile.from_points(scenario.speed_profile),
@@ -825,6 +836,9 @@ class Driver:
             steer_gains=steer_gains if steer_gains is not None else tg,
             default_dt=1.0 / scenario.physics.rate_hz,
         )
+        if not (human or scenario.wind.any):
+            return driver
+        return _wrapped(driver, scenario, hp if human else None)
 
     def reset(self) -> None:
         io = self._io
@@ -933,3 +947,30 @@ class Driver:
         if n < 1e-6:
             return np.zeros(3)
         return np.array((f * rx / n, f * ry / n, 0.0))
+
+
+def _wrapped(driver: Driver, scenario: Scenario, hp: object) -> Driver:
+    """``driver`` inside a HumanDriver with the scenario's person (``hp``, or None) and
+    wind, each drawing from its own generator: ``driver.seed`` / ``wind.seed`` or the
+    scenario's seed, keyed apart from every other consumer of that seed."""
+    from vehiclesim.physics.human_driver import HumanDriver
+    from vehiclesim.physics.wind import CrosswindTurbulence
+
+    d, w = scenario.driver, scenario.wind
+    dt = 1.0 / scenario.physics.rate_hz
+    driver_seed = scenario.seed if d.seed is None else d.seed
+    wind_seed = scenario.seed if w.seed is None else w.seed
+    rng = np.random.default_rng(np.random.SeedSequence(driver_seed, spawn_key=(_DRIVER_KEY,)))
+    wind = (
+        CrosswindTurbulence(
+            w, np.random.default_rng(np.random.SeedSequence(wind_seed, spawn_key=(_WIND_KEY,))), dt
+        )
+        if w.any
+        else None
+    )
+    return HumanDriver(driver, hp, wind, rng, dt)  # type: ignore[arg-type, return-value]
+
+
+# spawn keys of the driver's and the wind's generators (apart from SeedSequence.spawn's
+# children, which count from 0)
+_DRIVER_KEY, _WIND_KEY = 0x4452, 0x5749
