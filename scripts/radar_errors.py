@@ -158,6 +158,8 @@ def _figure(series, s_of, sc: Scenario, t0: float, rate: float, path: Path) -> N
         if h["t"][h["t"] >= t0].size > 300:
             m = (h["t"] >= t0) & ok
             f, p = _psd((h["measured"] - h["true"])[m], rate)
+            if np.max(p) < 1e-12:  # Janus ideal: zero to rounding, nothing to draw
+                continue
             a3.loglog(f[1:], p[1:], color=colours[g], lw=1.0, ls="-" if "ideal" in name else ":")
             a3.lines[-1].set_label(name)
     s_axis = s_of[next(iter(series))]
