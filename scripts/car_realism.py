@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from vehiclesim.physics.brake_control import APPLY, REAPPLY, RELEASE
+from vehiclesim.physics.powertrain import RPM, state_fields
 from vehiclesim.physics.simulation import PhysicsSim
 from vehiclesim.scenario import Scenario, parse_scenario
 from vehiclesim.sensors.imu import inverse_strapdown_step_f
@@ -80,7 +82,8 @@ def drive(sc: Scenario) -> dict[str, np.ndarray]:
     sim = PhysicsSim(sc)
     builder = TruthBuilder(sc)
     dec = sc.physics.rate_hz // IMU_HZ
-    rec: dict[str, list] = {k: [] for k in ("t", "v", "yaw_rate", "load", "slip", "contact", "p")}
+    keys = ("t", "v", "yaw_rate", "load", "slip", "contact", "p", "phase", "gear", "rpm")
+    rec: dict[str, list] = {k: [] for k in keys}
     t_imu, f_imu, w_imu = [], [], []
     acc_f, acc_w, k = np.zeros(3), np.zeros(3), 0
     st = sim.settle()
@@ -119,6 +122,10 @@ def drive(sc: Scenario) -> dict[str, np.ndarray]:
         rec["contact"].append(w.in_contact.copy())
         ext = sim.ext
         rec["p"].append(ext.control["pressure"].copy() if ext is not None else np.zeros(4))
+        rec["phase"].append(ext.control["phase"].copy() if ext is not None else np.zeros(4))
+        pt = state_fields(ext.pt_state) if ext is not None else None
+        rec["gear"].append(pt.gear if pt is not None else 0.0)
+        rec["rpm"].append(pt.omega_e / RPM if pt is not None else 0.0)
     sim.close()
     out = {k: np.array(v) for k, v in rec.items()}
     out["t_imu"], out["f_b"], out["w_b"] = np.array(t_imu), np.array(f_imu), np.array(w_imu)
@@ -243,16 +250,28 @@ def run_abs(seconds: float) -> None:
             on = (d["t"] > 20.4) & (d["t"] < 20.0 + dur) & (d["v"] > 1.0)
             t, v = d["t"][on], d["v"][on]
             a = -np.polyfit(t, v, 1)[0] if len(t) > 10 else math.nan
-            p0 = d["p"][on, 0]
-            rel = np.flatnonzero((np.diff(p0)[1:] < 0) & (np.diff(p0)[:-1] >= 0))
-            f_cyc = len(rel) / (t[-1] - t[0]) if abs_on and len(t) > 10 else 0.0
+            f_cyc = _cycles_per_s(d["phase"][on], t) if abs_on and len(t) > 10 else 0.0
             locked = float(np.mean(d["slip"][on] < -0.9))
             print(
                 f"  mu {mu:.1f} from {v0:.0f} m/s, ABS {'on ' if abs_on else 'off'}: mean "
                 f"deceleration {a:.2f} m/s^2 = {a / (mu * G):.2f} mu g, wheels locked "
-                f"{100 * locked:.0f} % of the time, front-left releases {f_cyc:.1f} /s, "
-                f"mean slip {d['slip'][on].mean():+.3f}"
+                f"{100 * locked:.0f} % of the time, control cycles {f_cyc:.1f} Hz "
+                f"(mean of the four wheels), mean slip {d['slip'][on].mean():+.3f}"
             )
+
+
+def _cycles_per_s(phase: np.ndarray, t: np.ndarray) -> float:
+    """Control cycles per second per wheel: the entries into a pressure release from
+    a build-up or a hold after a build-up (a second release in the same cycle, from
+    the hold that follows the first, is not a new cycle)."""
+    n = 0
+    for i in range(phase.shape[1]):
+        armed = False
+        for ph in phase[:, i]:
+            if ph == RELEASE and armed:
+                n += 1
+            armed = (armed and ph != RELEASE) or ph in (APPLY, REAPPLY)
+    return n / phase.shape[1] / (t[-1] - t[0])
 
 
 def _ice(mu: float, v0: float) -> list[dict]:

@@ -157,12 +157,30 @@ class ChassisControl(_Model):
 
     abs: bool = False
     traction_control: Literal["driver", "system", "off"] = "driver"
-    # ABS: wheel deceleration (m/s^2 at the rim) and slip that start a pressure release
-    abs_decel_threshold_mps2: Annotated[float, Field(ge=5, le=300)] = 60.0
+    # ABS: the rim deceleration beyond the car's (m/s^2) and the slip that start a
+    # pressure release, on a surface of friction 1 (both scale with the friction the car
+    # uses, vehiclesim.physics.brake_control)
+    abs_decel_threshold_mps2: Annotated[float, Field(ge=5, le=300)] = 30.0
     abs_slip_threshold: Annotated[float, Field(ge=0.02, le=0.5)] = 0.15
     # TC: target slip of the driven wheels and the speed margin added to it
     tc_target_slip: Annotated[float, Field(ge=0.01, le=0.3)] = 0.03
     tc_margin_mps: Annotated[float, Field(ge=0, le=3)] = 0.3
+
+
+class Powertrain(_Model):
+    """Engine, clutch, 6-speed gearbox and engine mounts (vehiclesim.physics.powertrain).
+    ``enabled`` false keeps the drive torque map of the massless car (no gears, no engine
+    vibration)."""
+
+    enabled: bool = False
+    idle_rpm: Annotated[float, Field(ge=500, le=1500)] = 800.0
+    torque_lag_s: Annotated[float, Field(gt=0, le=2)] = 0.12  # first-order torque lag
+    shift_time_s: Annotated[float, Field(ge=0.05, le=2)] = 0.4  # torque interruption
+    # engine-on-mounts modes (vertical bounce, roll about the crankshaft), Hz, and the
+    # mounts' loss factor (rubber 0.1-0.3)
+    mount_vertical_hz: Annotated[float, Field(ge=3, le=40)] = 10.0
+    mount_roll_hz: Annotated[float, Field(ge=3, le=40)] = 12.0
+    mount_loss_factor: Annotated[float, Field(ge=0.01, le=1)] = 0.2
 
 
 DriverEventKind = Literal["throttle", "brake", "steer", "gust"]
@@ -408,6 +426,7 @@ class Scenario(_Model):
     terrain: Terrain = Terrain()
     vehicle: Vehicle = Vehicle()
     chassis_control: ChassisControl = ChassisControl()
+    powertrain: Powertrain = Powertrain()
     events: list[DriverEvent] = []
     driver: DriverSettings = DriverSettings()
     wind: Wind = Wind()

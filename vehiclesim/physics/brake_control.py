@@ -8,24 +8,39 @@ Actuators
     Throttle and brake pressure follow the driver's pedals at most at
     ``throttle_rate`` / ``brake_rate`` (full range per second; 0: at once).
 
-Anti-lock brakes (per wheel; the cycle of Bosch's ABS, Bosch Automotive Handbook, "Antilock
-braking system": pressure build-up, hold, release by wheel deceleration and slip)
-    Reference speed: the integral of the forward acceleration the ESC's sensor cluster
-    measures, pulled up to the fastest wheel's rim speed at once (of the undriven wheels
-    while the engine drives) and down towards it no faster than ``REF_MARGIN_MPS2`` (a
-    braked wheel never turns faster than the car).
-    Slip ``(v_ref - omega r) / v_ref`` and the rim deceleration (low-passed over 5 ms)
-    drive four phases: APPLY (pressure follows the pedal), RELEASE when the rim
-    deceleration passes ``decel_threshold`` with some slip, or the slip passes
-    ``slip_threshold`` (pressure dumped at ``DUMP_RATE``; the pressure at that moment is
-    remembered as the lock pressure, not below ``LOCK_MEMORY`` of the last), HOLD once
-    the wheel stops slowing down, REAPPLY when it has recovered (slip below half the
-    threshold, no longer accelerating): a fast build-up (``FAST_RATE``) to
-    ``REAPPLY_STEP`` of the lock pressure, then a slow rise at ``REAPPLY_RATE`` lock
-    pressures per second until the wheel starts to lock again. The cycle is a few Hz on
-    any friction because the rates are relative to the lock pressure the wheel found. A
-    wheel in the air holds a low pressure (it would lock at once) and reapplies on
-    landing.
+Anti-lock brakes (per wheel; the control cycle of Bosch's ABS, Bosch Automotive
+Handbook, "Antilock braking system": pressure build-up, hold and reduction switched by
+wheel deceleration and slip thresholds, a stepped build-up after each cycle)
+    Reference speed: the fastest wheel's rim speed (of the undriven wheels while the
+    engine drives) until the brake is pressed; then the integral of the forward
+    acceleration the ESC's sensor cluster measures, pulled towards the fastest wheel
+    up at most ``REF_RISE_MPS2`` and down at most ``REF_MARGIN_MPS2`` faster than the
+    integral (a braked wheel never turns faster than the car for long, and a wheel
+    recovering from a lock overshoots it for a moment). The same acceleration, low-passed
+    (``A_VEH_TAU_S``), is the friction the car uses, ``mu_u = -a / g``: the thresholds
+    scale with it, so they follow the surface (a tyre's peak slip and the deceleration
+    an over-braked wheel shows both shrink with the friction).
+    Thresholds: slip ``s_th = max(slip_threshold mu, MIN_SLIP) + DV_MIN_MPS / v_ref``;
+    wheel deceleration beyond the car's ``d_th = max(decel_threshold mu, MIN_DECEL_MPS2)``
+    with ``mu`` at least ``MU_PRIOR`` until the first release of a stop (the onset of
+    braking tells nothing of the surface; the first wheel to lock does), then the most
+    friction the car has used, falling by ``MU_DECAY_PER_S`` (braking less after a
+    release does not make the road slippery; a slippery stretch makes it fall). Below
+    ``V_OFF_MPS`` the pedal acts directly.
+    Phases: APPLY (pressure follows the pedal through the inlet valve) -> RELEASE when the
+    slip passes ``s_th``, or the rim decelerates ``d_th`` faster than the car with half
+    that slip (the pressure then is the lock pressure, at least ``LOCK_MEMORY`` of the
+    last): the outlet valve dumps -> HOLD once the rim stops slowing faster than the
+    car or the slip has recovered -> REAPPLY when the slip is back
+    under ``RECOVER`` s_th or after ``HOLD_MAX_S`` at a steady slip (further RELEASE if
+    it still slides at the held pressure):
+    the inlet valve restores ``REAPPLY_STEP`` of the lock pressure, then pulses raise it
+    by ``REAPPLY_RATE`` lock pressures per second until the wheel starts to lock again.
+    Hydraulics (pressure as a fraction of full brake): the valves are orifices, so the
+    flow goes with the square root of the pressure difference: build ``dp/dt = K_BUILD
+    sqrt(p_pedal - p)``, dump ``dp/dt = -K_DUMP sqrt(p)`` (full pressure built in
+    ``2 / K_BUILD`` = 0.2 s, dumped in ``2 / K_DUMP`` = 0.1 s). A wheel in the air holds
+    a low pressure (it would lock at once) and reapplies on landing.
 
 Traction control ("system")
     Driven-wheel slip against the undriven (front) wheels' mean rim speed; a PI
@@ -46,15 +61,24 @@ import numpy as np
 from compiled import jit
 
 APPLY, RELEASE, HOLD, REAPPLY = 0, 1, 2, 3
-DUMP_RATE = 12.0  # 1/s, full brake to zero in 83 ms
-LOCK_MIN_SLIP = 0.6  # a deceleration alarm counts from this fraction of the slip threshold
-LOCK_MEMORY = 0.8  # a new lock pressure is at least this fraction of the last one
-REAPPLY_STEP = 0.85  # fraction of the lock pressure restored fast
-FAST_RATE = 6.0  # 1/s, the fast build-up
-REAPPLY_RATE = 3.0  # lock pressures per second of slow build-up
+K_BUILD = 10.0  # 1/s: inlet valve, dp/dt = K sqrt(p_pedal - p)
+K_DUMP = 20.0  # 1/s: outlet valve, dp/dt = -K sqrt(p)
+MIN_SLIP = 0.02  # slip threshold floor (wheel-speed resolution, road noise)
+MIN_DECEL_MPS2 = 2.0  # floor of the deceleration threshold, m/s^2 beyond the car's
+RECOVER = 0.5  # slip, in thresholds, under which a held wheel has recovered
+REAPPLY_STEP = 0.8  # fraction of the lock pressure restored at once
+REAPPLY_RATE = 1.0  # lock pressures per second of pulsed build-up
+MU_PRIOR = 1.0  # friction the thresholds assume until the first pressure release
+A_VEH_TAU_S = 0.02  # s, low-pass of the car's deceleration (the friction in use)
+HOLD_MAX_S = 0.15  # s: a wheel held this long at a steady slip builds up again
 AIR_PRESSURE = 0.05  # brake fraction held on a wheel in the air
 DECEL_TAU_S = 0.005  # s, low-pass of the rim deceleration
-REF_MARGIN_MPS2 = 0.5  # m/s^2: the reference falls towards the wheels at most this fast
+REF_MARGIN_MPS2 = 0.1  # m/s^2: the reference falls towards the wheels at most this fast
+REF_RISE_MPS2 = 1.0  # m/s^2: braking, the reference rises towards the wheels at most this fast
+MU_DECAY_PER_S = 0.5  # friction estimate's fall per second below the friction in use
+DV_MIN_MPS = 0.3  # m/s added to the slip threshold (wheel-speed noise at low speed)
+V_OFF_MPS = 1.5  # m/s: below this reference speed the ABS leaves the brakes to the pedal
+LOCK_MEMORY = 0.7  # a new lock pressure is at least this fraction of the last one
 TC_KP = 4.0  # torque factor per unit slip over the target
 TC_KI = 40.0  # torque factor per unit slip and second
 TC_BRAKE_GAIN = 300.0  # N m per m/s of one driven wheel's rim speed over the other's
@@ -71,7 +95,11 @@ STATE_DTYPE = np.dtype(
         ("p_lock", np.float64, 4),
         ("omega_prev", np.float64, 4),
         ("decel", np.float64, 4),
+        ("timer", np.float64, 4),
         ("v_ref", np.float64),
+        ("a_veh", np.float64),
+        ("abs_active", np.float64),
+        ("mu_est", np.float64),
         ("throttle", np.float64),
         ("brake", np.float64),
         ("tc_factor", np.float64),
@@ -105,8 +133,8 @@ class ControlSettings:
     tc_on: bool = False
     throttle_rate: float = 0.0
     brake_rate: float = 0.0
-    decel_threshold: float = 60.0  # m/s^2 at the rim
-    slip_threshold: float = 0.15
+    decel_threshold: float = 30.0  # m/s^2 at the rim beyond the car's, per unit friction
+    slip_threshold: float = 0.15  # at unit friction
     target_slip: float = 0.03
     margin: float = 0.3  # m/s
     wheel_radius: float = 0.31
@@ -164,19 +192,15 @@ def control_step(cfg, st, throttle, brake, omega, in_contact, a_fwd, dt, brake_t
         # recovers from a lock), is no reference.
         if (i < 2 or thr <= 0.0) and dec[i] > -0.5 * cfg["decel_threshold"]:
             vmax = max(vmax, omega[i] * r)
-    # Reference speed: the accelerometer's prediction, pulled up to the fastest wheel
-    # (no wheel turns faster than the car while braking) and down towards it at most
-    # REF_MARGIN_MPS2 faster than the accelerometer says.
-    v_pred = st["v_ref"] + a_fwd * dt
-    v_ref = vmax if vmax > v_pred else max(vmax, v_pred - REF_MARGIN_MPS2 * dt)
-    st["v_ref"] = v_ref
+    v_ref, s_th, d_th = _reference(cfg, st, brk, vmax, a_fwd, dt)
     vden = max(v_ref, 1.0)
-    s_th = cfg["slip_threshold"]
+    abs_on = cfg["abs_on"] != 0.0
     for i in range(4):
         p = brk
-        if cfg["abs_on"] != 0.0 and brk > 0.0 and v_ref > 1.0:
+        if abs_on and brk > 0.0 and v_ref > V_OFF_MPS:
             slip = (v_ref - omega[i] * r) / vden
-            p = _abs_wheel(cfg, st, i, brk, slip, s_th, in_contact[i], dt)
+            excess = dec[i] + st["a_veh"]  # rim deceleration beyond the car's
+            p = _abs_wheel(st, i, brk, slip, excess, s_th, d_th, in_contact[i], dt)
         else:
             st["phase"][i] = APPLY
             st["pressure"][i] = brk
@@ -187,42 +211,90 @@ def control_step(cfg, st, throttle, brake, omega, in_contact, a_fwd, dt, brake_t
 
 
 @jit
-def _abs_wheel(cfg, st, i, demand, slip, s_th, contact, dt):  # type: ignore[no-untyped-def]
-    """The ABS phase machine of wheel i: returns its brake fraction."""
+def _reference(cfg, st, brk, vmax, a_fwd, dt):  # type: ignore[no-untyped-def]
+    """The reference speed (m/s) and the slip and deceleration thresholds of this step
+    (see the module docstring); updates the estimates in ``st``."""
+    # Reference speed: the free wheels while nobody brakes; braking, the
+    # accelerometer's prediction, pulled towards the fastest wheel no faster than
+    # REF_RISE_MPS2 (a wheel recovering from a lock overshoots the car for a moment)
+    # and down towards it at most REF_MARGIN_MPS2 faster than the accelerometer says.
+    v_pred = st["v_ref"] + a_fwd * dt
+    if brk <= 0.0:
+        v_ref = vmax
+    elif vmax > v_pred:
+        v_ref = min(vmax, v_pred + REF_RISE_MPS2 * dt)
+    else:
+        v_ref = max(vmax, v_pred - REF_MARGIN_MPS2 * dt)
+    st["v_ref"] = v_ref
+    vden = max(v_ref, 1.0)
+    if cfg["abs_on"] != 0.0:
+        st["a_veh"] += dt / (A_VEH_TAU_S + dt) * (a_fwd - st["a_veh"])
+    mu_u = max(-st["a_veh"], 0.0) / 9.80665
+    if brk <= 0.0 or v_ref <= V_OFF_MPS:
+        st["abs_active"] = 0.0
+    if st["abs_active"] == 0.0:
+        mu = max(mu_u, MU_PRIOR)  # until a wheel has shown where the surface peaks
+        st["mu_est"] = mu_u
+    else:
+        # the surface's friction: the most the car used lately (braking less after a
+        # release does not make the road slippery)
+        mu = max(mu_u, st["mu_est"] - MU_DECAY_PER_S * dt)
+        st["mu_est"] = mu
+    s_th = max(cfg["slip_threshold"] * mu, MIN_SLIP) + DV_MIN_MPS / vden
+    d_th = max(cfg["decel_threshold"] * mu, MIN_DECEL_MPS2)
+    return v_ref, s_th, d_th
+
+
+@jit
+def _abs_wheel(st, i, demand, slip, excess, s_th, d_th, contact, dt):  # type: ignore[no-untyped-def]
+    """The ABS phase machine and valves of wheel i: returns its brake fraction."""
     ph = st["phase"][i]
     p = st["pressure"][i]
-    dec = st["decel"][i]
     lock = st["p_lock"][i]
-    d_th = cfg["decel_threshold"]
     if contact == 0.0:
         ph = HOLD
         p = min(p, AIR_PRESSURE * demand)
     elif ph in (APPLY, REAPPLY):
-        if (dec > d_th and slip > LOCK_MIN_SLIP * s_th) or slip > s_th:
+        if slip > s_th or (excess > d_th and slip > 0.5 * s_th):
             ph = RELEASE
             lock = max(p, LOCK_MEMORY * lock)
+            st["abs_active"] = 1.0
         elif ph == APPLY:
-            p = demand
+            p = _build(p, demand, dt)
         else:
-            # fast back to REAPPLY_STEP of the lock pressure, then slowly on
-            rise = FAST_RATE if p < REAPPLY_STEP * lock else REAPPLY_RATE * lock
-            p = min(p + rise * dt, demand)
-            lock = max(lock, p)  # past the old lock pressure: the road holds more
+            target = REAPPLY_STEP * lock
+            if p < target:
+                p = min(_build(p, demand, dt), target)
+            else:
+                p = min(p + REAPPLY_RATE * lock * dt, _build(p, demand, dt))
             if p >= demand:
                 ph = APPLY
     elif ph == RELEASE:
-        p = max(p - DUMP_RATE * dt, 0.0)
-        if dec < 0.0:  # the wheel has stopped slowing down: hold
+        p -= K_DUMP * np.sqrt(max(p, 0.0)) * dt
+        p = max(p, 0.0)
+        if excess < 0.0 or slip < RECOVER * s_th:  # no longer slowing faster than the car
             ph = HOLD
-    elif dec > -0.1 * d_th:  # HOLD and no longer spinning up
-        if slip < 0.5 * s_th:  # recovered: build up again
-            ph = REAPPLY
-        elif slip > s_th:  # still sliding at the held pressure: release further
-            ph = RELEASE
+    elif slip < RECOVER * s_th or st["timer"][i] > HOLD_MAX_S:  # HOLD, recovered
+        ph = REAPPLY
+    elif slip > s_th and excess > 0.0:  # still sliding at the held pressure
+        ph = RELEASE
+    if ph != st["phase"][i]:
+        st["timer"][i] = 0.0
+    else:
+        st["timer"][i] += dt
     st["phase"][i] = ph
     st["pressure"][i] = p
     st["p_lock"][i] = lock
     return p
+
+
+@jit
+def _build(p, demand, dt):  # type: ignore[no-untyped-def]
+    """Pressure after a step of the inlet valve open towards the pedal's ``demand``
+    (never past it; a pedal released below the wheel's pressure takes it down)."""
+    if demand <= p:
+        return demand
+    return min(p + K_BUILD * np.sqrt(demand - p) * dt, demand)
 
 
 @jit

@@ -26,6 +26,15 @@ from vehiclesim.physics.brake_control import (
     initial_state,
 )
 from vehiclesim.physics.chassis_kernels import hardpoints_w, wrench_about_com
+from vehiclesim.physics.powertrain import (
+    PT_PARAMS_VIEW,
+    PT_STATE_VIEW,
+    PowertrainParams,
+    mount_wrench,
+    params_record,
+    powertrain_step,
+)
+from vehiclesim.physics.powertrain import initial_state as initial_powertrain
 from vehiclesim.physics.terrain import ray_cast_road
 from vehiclesim.physics.unsprung import (
     CORNER_OUT_DTYPE,
@@ -69,6 +78,7 @@ def wants_extended(scenario: Scenario) -> bool:
         or v.brake_rate_per_s > 0.0
         or c.abs
         or c.traction_control != "driver"
+        or scenario.powertrain.enabled
     )
 
 
@@ -105,6 +115,22 @@ class ExtendedCar:
             unsprung_ray_length(params, self.corners) if self.massive else ray_length(params)
         )
         self.in_contact = np.ones(4)
+        pt = scenario.powertrain
+        self.powertrain = PowertrainParams(
+            idle_rpm=pt.idle_rpm,
+            torque_lag_s=pt.torque_lag_s,
+            shift_time_s=pt.shift_time_s,
+            mount_vertical_hz=pt.mount_vertical_hz,
+            mount_roll_hz=pt.mount_roll_hz,
+            mount_loss_factor=pt.mount_loss_factor,
+        )
+        self._pt_enabled = pt.enabled
+        self.pt_state = initial_powertrain()
+        self.pt_params = params_record(self.powertrain, params.com_m, enabled=False)
+
+    def set_body_com(self, com_m: np.ndarray) -> None:
+        """The chassis body's CoM (3,) m in m (the engine's lever is from it)."""
+        self.pt_params = params_record(self.powertrain, com_m, enabled=self._pt_enabled)
 
     def body(self, params: VehicleParams) -> tuple[float, np.ndarray, np.ndarray] | None:
         """The chassis body's (mass, CoM in m, principal inertia) when the wheels have
@@ -149,6 +175,8 @@ def car_step(  # type: ignore[no-untyped-def]
     dt,
     g,
     extra_force_w,
+    pt_params,
+    pt_state,
     ray,
     out,
 ):
@@ -210,6 +238,8 @@ def car_step(  # type: ignore[no-untyped-def]
         dt,
         g,
         extra_force_w,
+        pt_params,
+        pt_state,
         ray,
         out,
     )
@@ -239,6 +269,8 @@ def car_forces(  # type: ignore[no-untyped-def]
     dt,
     g,
     extra_force_w,
+    pt_params,
+    pt_state,
     ray,
     out,
 ):
@@ -264,14 +296,17 @@ def car_forces(  # type: ignore[no-untyped-def]
     )
     o["throttle"] = thr
     car = car_tab[()]
-    t_d = _drive_torque(
-        car["max_drive_torque"],
-        car["max_power"],
-        car["omega_max"],
-        thr,
-        0.5 * (omega[2] + omega[3]),
-    )
+    w_driven = 0.5 * (omega[2] + omega[3])
+    t_d = _drive_torque(car["max_drive_torque"], car["max_power"], car["omega_max"], thr, w_driven)
     t_drive = np.zeros(4)
+    inertia_add = np.zeros(4)
+    ptp = pt_params.view(PT_PARAMS_VIEW)[0]
+    pts = pt_state.view(PT_STATE_VIEW)[0]
+    engine = ptp.enabled != 0.0
+    if engine:
+        # t_d is the driver's wheel-torque demand; the powertrain delivers what it can
+        t_d = powertrain_step(ptp, pts, thr, control[()]["brake"], w_driven, 2.0 * t_d, dt)
+        inertia_add[2] = inertia_add[3] = pts.inertia_add
     t_drive[2] = t_drive[3] = t_d
     om = ch["omega_w"]
     wheel_step_ext(
@@ -294,6 +329,7 @@ def car_forces(  # type: ignore[no-untyped-def]
         rate,
         t_drive,
         bt,
+        inertia_add,
         steer,
         dt,
         g,
@@ -318,3 +354,5 @@ def car_forces(  # type: ignore[no-untyped-def]
     for j in range(3):
         apply[4, 3 + j] = com[j]
     wrench_about_com(apply, com, o["wrench"])
+    if engine:
+        mount_wrench(ptp, pts, dt, 1.0 / dt, C, o["wrench"])

@@ -229,6 +229,8 @@ class PhysicsSim:
         self.ext = ExtendedCar(scenario, self.params) if wants_extended(scenario) else None
         body = self.ext.body(self.params) if self.ext is not None else None
         self.world = World(scenario, self.terrain, self.params, body=body)
+        if self.ext is not None:
+            self.ext.set_body_com(self.world.com_m)
         self.driver = (
             driver
             if driver is not None
@@ -398,6 +400,8 @@ class PhysicsSim:
             self.dt,
             self.world.g,
             extra,
+            ext.pt_params,
+            ext.pt_state,
         )
         if car_step(
             self._chassis,

@@ -178,6 +178,7 @@ def wheel_step_ext(  # noqa: C901 (one compiled pass over the four corners: vert
     rate,
     t_drive,
     brake,
+    inertia_add,
     steer,
     dt,
     g,
@@ -196,7 +197,9 @@ def wheel_step_ext(  # noqa: C901 (one compiled pass over the four corners: vert
     (m/s) and acceleration (m/s^2), w; hit (4,) bool, dist (4,) m, point_w, normal_w
     (4, 3), mu (4,) the ray casts; omega, kappa, tan_alpha (4,) the wheel states;
     length, rate (4,) m, m/s the corners' spring lengths and rates (unused when
-    massless); t_drive, brake (4,) N m the wheel torques; steer rad; dt s; g m/s^2
+    massless); t_drive, brake (4,) N m the wheel torques; inertia_add (4,) kg m^2 the
+    spin inertia the driveline adds to each wheel (the engine through a closed clutch);
+    steer rad; dt s; g m/s^2
     gravity; (wx, wy, wz) rad/s the chassis rate, w. Fills ``o`` (WHEEL_OUT_DTYPE:
     ``force`` the ground reaction) and ``co`` (CORNER_OUT_DTYPE: the forces on the
     chassis and their points).
@@ -283,6 +286,7 @@ def wheel_step_ext(  # noqa: C901 (one compiled pass over the four corners: vert
                 t_drive[i],
                 brake[i],
                 dt,
+                inertia + inertia_add[i],
             )
             o_force[i, 0], o_force[i, 1], o_force[i, 2] = g0, g1, g2
             o_omega[i] = w
@@ -293,9 +297,8 @@ def wheel_step_ext(  # noqa: C901 (one compiled pass over the four corners: vert
             o_ta[i] = ta
             o_contact[i] = 1.0
         else:
-            o_omega[i] = _friction_step(
-                inertia, inertia * omega[i] + dt * t_drive[i], dt * brake[i]
-            )
+            j = inertia + inertia_add[i]
+            o_omega[i] = _friction_step(j, j * omega[i] + dt * t_drive[i], dt * brake[i])
         if not massive:
             c_len[i], c_rate[i] = li, 0.0
             for j in range(3):

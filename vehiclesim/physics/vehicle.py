@@ -625,6 +625,7 @@ def tyre_contact(  # noqa: C901 (the tyre of one wheel on the ground, one pass: 
     t_d,
     t_b,
     dt,
+    inertia,
 ):  # type: ignore[no-untyped-def]
     """One wheel on the ground for one step: tyre forces and the implicit spin update.
 
@@ -634,14 +635,14 @@ def tyre_contact(  # noqa: C901 (the tyre of one wheel on the ground, one pass: 
     of C_m_w); sd, cd sine and cosine of the
     road-wheel angle; use_rate with (wx, wy, wz) rad/s the chassis rate, w; dist_i m the
     ray distance (hardpoint to contact); omega_i rad/s, kappa_i, tan_alpha_i the wheel
-    state; mu_i the road friction; t_d N m drive, t_b N m brake torque; dt s.
+    state; mu_i the road friction; t_d N m drive, t_b N m brake torque; dt s; inertia
+    kg m^2 the spin inertia about the axle (the wheel's, plus what the driveline adds).
 
     Returns ``(F0, F1, F2, omega, slip_ratio, slip_angle, kappa, tan_alpha)``: the ground
     reaction (N, w: fz n + F_x e_f + F_y e_l) and the new wheel state with the
     diagnostics of WheelState.
     """
     r = car["wheel_radius"]
-    inertia = car["wheel_inertia"]
     sig_x, sig_y = car["sigma_x"], car["sigma_y"]
     v_low, v_clip, v_eps = car["v_low"], car["v_clip"], car["v_eps"]
     c_low0 = car["low_speed_damping"]
@@ -845,6 +846,7 @@ def wheel_step(  # noqa: C901 (one compiled pass over the four wheels: contact, 
             t_d,
             t_b,
             dt,
+            inertia,
         )
         o_force[i, 0], o_force[i, 1], o_force[i, 2] = f0, f1, f2
         o_omega[i] = w

@@ -1,0 +1,513 @@
+"""Engine, clutch, gearbox and engine mounts of the car (pure maths, compiled).
+
+A mid-size rear-wheel-drive saloon's powertrain: a 2.0 l four-cylinder turbocharged
+petrol engine mounted longitudinally behind the front axle, a single dry clutch, a
+6-speed gearbox shifted by its own controller (an automated manual: the driver model
+knows nothing of gears) and the final drive with an open differential.
+
+Pedal
+    The throttle the car receives (after the pedal actuator and the traction control)
+    is the driver's wheel-torque demand as a fraction of the car's tractive envelope,
+    ``throttle x min(T_max, P_max / omega)`` per driven wheel
+    (:func:`vehiclesim.physics.vehicle._drive_torque`), as a torque-structured engine
+    management reads the pedal: the driver model's authority is then the same in every
+    gear. The engine delivers it as far as its full-load curve allows in the gear
+    engaged: ``T_e = T_w / (i_g i_f eta)``, at most ``T_full(n)`` (torque plateau, then
+    the power limit, a fuel cut at the rev limit); with the pedal released and the
+    clutch closed it drags (overrun fuel cut: friction and pumping). The delivered
+    torque follows its target with a first-order lag (``torque_lag_s``: manifold
+    filling, turbo and driveline wind-up lumped).
+
+Engine speed
+    Clutch closed: ``omega_e = i_g i_f (omega_rl + omega_rr) / 2`` (the wheels of the
+    last step). The engine's inertia then loads the driven wheels: ``J_e (i_g i_f)^2 /
+    2`` is added to each driven wheel's spin inertia (exact while both turn alike, the
+    mass factor of a car in low gear; a wheel spinning alone sees twice the share the
+    open differential would give it). Clutch open (standing, braking hard, during a
+    shift) or slipping (moving off): the engine runs on its own towards the idle speed,
+    the launch speed while the driver asks for torque (the clutch then passes the
+    engine's torque to the wheels and closes once the gearbox input has caught up), or
+    the next gear's synchronous speed in a shift. The clutch opens when the brake
+    passes ``DECLUTCH_BRAKE`` and when the engine would fall below idle.
+
+Gear changes
+    Up when the next gear would turn the engine at ``n_after(p) = N_AFTER_0 + N_AFTER_1
+    p`` (pedal p), down when the engine falls below ``n_down(p) = N_DOWN_0 + N_DOWN_1 p``
+    or when the demand exceeds what the gear can give (kick-down), at least
+    ``MIN_IN_GEAR_S`` after the last change. A change interrupts the torque for
+    ``shift_time_s``: a quarter ramping down, half in neutral with the clutch open
+    (the engine synchronised to the new gear), a quarter ramping up.
+
+Vibration (closed form, no extra bodies)
+    The crank angle integrates ``omega_e``. An inline four's first-order forces and
+    couples and its odd torque orders cancel; what remains is at the even orders:
+
+    - the free vertical inertia force of the reciprocating masses ``m`` (per cylinder,
+      crank radius ``r``, ``lambda = r / l``):
+      ``F = 4 m r omega^2 (lambda cos 2theta - (lambda^3 / 4 + 15 lambda^5 / 128) cos
+      4theta)``, along the cylinder axes (z_m);
+    - the torque about the crankshaft (y_m) the block reacts: the gas torque at orders
+      2 and 4, ``4 A r (c_k0 + c_k1 IMEP)`` (A the piston area; tangential-pressure
+      harmonics linear in the indicated mean effective pressure, IMEP from the
+      indicated torque: brake torque plus friction and pumping), and the inertia torque
+      ``-m r^2 omega^2 (2 sin 2theta + lambda^2 sin 4theta)``.
+
+    Each order reaches the chassis through the mounts as through a single-degree mount
+    mode with hysteretic (rubber) damping, the steady-state transmissibility ``H(f) =
+    (1 + i eta) / (1 - (f / f_n)^2 + i eta)`` at the order's frequency (vertical mode
+    for the force, roll mode for the torque), averaged over the physics step (the
+    impulse of the step is exact) and faded out between 30 % and 45 % of the physics
+    rate (orders the step cannot carry). The force acts at the engine's position.
+
+Units SI (rad/s inside; rpm only in the parameter names that say so).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from compiled import fields, jit, new_record, record_view
+
+__all__ = [
+    "PT_PARAMS_VIEW",
+    "PT_STATE_VIEW",
+    "PowertrainParams",
+    "PowertrainState",
+    "full_load_torque",
+    "mount_wrench",
+    "powertrain_step",
+]
+
+RPM = 2.0 * math.pi / 60.0  # rad/s per rpm
+N_GEARS_MAX = 8
+DECLUTCH_BRAKE = 0.3  # brake pedal above which the clutch is opened
+MIN_IN_GEAR_S = 1.0  # s between gear changes (no hunting)
+N_AFTER_0, N_AFTER_1 = 1300.0, 2200.0  # rpm: upshift once the next gear runs this fast
+N_DOWN_0, N_DOWN_1 = 1050.0, 1500.0  # rpm: downshift below this
+KICKDOWN = 0.95  # demand over the gear's full-load wheel torque that asks for a lower gear
+ENGINE_TAU_S = 0.15  # s, the free engine's speed response (idle governor, launch)
+SYNC = 0.03  # relative speed difference at which a slipping clutch closes
+ENGAGE = 1.25  # gearbox input over idle above which an open clutch closes again
+LAUNCH_RPM = 1500.0  # rpm above idle at a launch with half the pedal or more
+FADE_LO, FADE_HI = 0.30, 0.45  # fraction of the physics rate: vibration orders faded out
+
+
+@dataclass(frozen=True)
+class PowertrainParams:
+    """The powertrain's numbers (SI; rpm where the name says so).
+
+    Engine: 2.0 l turbocharged inline four (bore = stroke = 86 mm), 300 N m from 1500 to
+    4500 rpm, 165 kW, idle 800 rpm, rev limit 6500 rpm. Gearbox: 6 speeds, final drive
+    3.46, efficiency 0.92 (gears, final drive, joints). Mounts: vertical mode 10 Hz,
+    roll mode 12 Hz (below idle firing / sqrt 2 = 18.9 Hz, so idle is isolated), loss
+    factor 0.2.
+    """
+
+    enabled: float = 1.0
+    bore_m: float = 0.086
+    crank_radius_m: float = 0.043  # half the stroke
+    conrod_m: float = 0.145
+    reciprocating_kg: float = 0.55  # per cylinder: piston, pin, rings, a third of the rod
+    engine_inertia: float = 0.15  # kg m^2: crank, flywheel, clutch, gearbox input
+    displacement_m3: float = 2.0e-3
+    idle_rpm: float = 800.0
+    torque_max: float = 300.0  # N m, the plateau
+    plateau_rpm: float = 1500.0  # rpm where it begins (turbo boost)
+    torque_at_idle: float = 150.0  # N m at idle, linear up to the plateau
+    power_max: float = 165e3  # W
+    rev_limit_rpm: float = 6500.0
+    # Friction mean effective pressure, Pa: f0 + f1 (n / 1000 rpm) + f2 (n / 1000 rpm)^2
+    fmep0: float = 0.97e5
+    fmep1: float = 0.15e5
+    fmep2: float = 0.05e5
+    pmep_closed: float = 0.6e5  # Pa, pumping with the throttle closed
+    # Gas-torque harmonics per cylinder (tangential pressure, Pa): c_k0 + c_k1 IMEP
+    gas2_0: float = 1.0e5
+    gas2_1: float = 0.35
+    gas4_0: float = 0.4e5
+    gas4_1: float = 0.10
+    gas_phase2: float = math.radians(30.0)  # order-2 gas torque peaks 15 deg after TDC
+    gas_phase4: float = math.radians(60.0)
+    n_gears: float = 6.0
+    ratios: tuple[float, ...] = (4.11, 2.25, 1.40, 1.00, 0.80, 0.66)
+    final_drive: float = 3.46
+    efficiency: float = 0.92
+    torque_lag_s: float = 0.12
+    shift_time_s: float = 0.4
+    mount_vertical_hz: float = 10.0
+    mount_roll_hz: float = 12.0
+    mount_loss_factor: float = 0.2
+    # engine position (the block's centre) in m, from the rear axle centre
+    engine_m: tuple[float, float, float] = (0.0, 2.45, 0.15)
+
+
+@dataclass
+class PowertrainRecord:
+    """The kernel's view of :class:`PowertrainParams` (one float64 storage array)."""
+
+    enabled: float = 0.0
+    area_r: float = 0.0  # piston area x crank radius, m^3
+    m_r: float = 0.0  # reciprocating mass x crank radius, kg m
+    m_r2: float = 0.0
+    lam: float = 0.0
+    a4: float = 0.0  # lambda^3 / 4 + 15 lambda^5 / 128
+    j_e: float = 0.0
+    vd_4pi: float = 0.0  # displacement / 4 pi, m^3
+    w_idle: float = 0.0
+    t_max: float = 0.0
+    w_plateau: float = 0.0
+    t_idle: float = 0.0
+    p_max: float = 0.0
+    w_limit: float = 0.0
+    fmep0: float = 0.0
+    fmep1: float = 0.0
+    fmep2: float = 0.0
+    pmep: float = 0.0
+    gas2_0: float = 0.0
+    gas2_1: float = 0.0
+    gas4_0: float = 0.0
+    gas4_1: float = 0.0
+    phase2: float = 0.0
+    phase4: float = 0.0
+    n_gears: float = 0.0
+    ratio: np.ndarray = field(default=None, metadata={"shape": (N_GEARS_MAX,)})  # type: ignore[assignment]
+    final: float = 0.0
+    eta: float = 0.0
+    lag_tau: float = 0.0
+    t_down: float = 0.0
+    t_neutral: float = 0.0
+    t_up: float = 0.0
+    f_vert: float = 0.0
+    f_roll: float = 0.0
+    loss: float = 0.0
+    lever_m: np.ndarray = field(default=None, metadata={"shape": (3,)})  # type: ignore[assignment]
+
+
+@dataclass
+class PowertrainState:
+    """The powertrain's state and its outputs of the last step (one storage array)."""
+
+    started: float = 0.0
+    gear: float = 1.0  # 1 .. n_gears
+    target: float = 1.0  # the gear a shift goes to
+    shift_t: float = -1.0  # s into the shift, -1: not shifting
+    since_shift: float = 0.0  # s in the gear
+    clutch: float = 0.0  # 0 open, 1 slipping, 2 closed
+    omega_e: float = 0.0  # rad/s
+    theta: float = 0.0  # rad, crank angle mod 2 pi
+    torque: float = 0.0  # N m, the engine's delivered (lagged) brake torque
+    wheel_torque: float = 0.0  # N m per driven wheel
+    inertia_add: float = 0.0  # kg m^2 per driven wheel
+    imep: float = 0.0  # Pa
+    mount_force: float = 0.0  # N along z_m on the chassis, the step's mean
+    mount_torque: float = 0.0  # N m about y_m on the chassis, the step's mean
+
+
+PT_PARAMS_VIEW = record_view(PowertrainRecord)
+PT_STATE_VIEW = record_view(PowertrainState)
+
+
+def params_record(p: PowertrainParams, com_m: np.ndarray, enabled: bool = True) -> np.ndarray:
+    """The float64 storage of the kernel's parameters; ``com_m`` (3,) m the chassis body's
+    centre of mass in m (the vibration force's lever is from it)."""
+    if not 1 <= len(p.ratios) <= N_GEARS_MAX or len(p.ratios) != int(p.n_gears):
+        raise ValueError("PowertrainParams: n_gears must match the ratios (1 to 8)")
+    arr = new_record(PowertrainRecord)
+    f = fields(arr, PowertrainRecord)
+    lam = p.crank_radius_m / p.conrod_m
+    f.enabled = 1.0 if enabled and p.enabled else 0.0
+    f.area_r = 0.25 * math.pi * p.bore_m**2 * p.crank_radius_m
+    f.m_r = p.reciprocating_kg * p.crank_radius_m
+    f.m_r2 = p.reciprocating_kg * p.crank_radius_m**2
+    f.lam = lam
+    f.a4 = lam**3 / 4.0 + 15.0 * lam**5 / 128.0
+    f.j_e = p.engine_inertia
+    f.vd_4pi = p.displacement_m3 / (4.0 * math.pi)
+    f.w_idle = p.idle_rpm * RPM
+    f.t_max = p.torque_max
+    f.w_plateau = p.plateau_rpm * RPM
+    f.t_idle = p.torque_at_idle
+    f.p_max = p.power_max
+    f.w_limit = p.rev_limit_rpm * RPM
+    f.fmep0, f.fmep1, f.fmep2, f.pmep = p.fmep0, p.fmep1, p.fmep2, p.pmep_closed
+    f.gas2_0, f.gas2_1, f.gas4_0, f.gas4_1 = p.gas2_0, p.gas2_1, p.gas4_0, p.gas4_1
+    f.phase2, f.phase4 = p.gas_phase2, p.gas_phase4
+    f.n_gears = float(len(p.ratios))
+    f.ratio[: len(p.ratios)] = p.ratios
+    f.final = p.final_drive
+    f.eta = p.efficiency
+    f.lag_tau = p.torque_lag_s
+    f.t_down = 0.25 * p.shift_time_s
+    f.t_neutral = 0.5 * p.shift_time_s
+    f.t_up = 0.25 * p.shift_time_s
+    f.f_vert, f.f_roll, f.loss = p.mount_vertical_hz, p.mount_roll_hz, p.mount_loss_factor
+    f.lever_m[:] = np.asarray(p.engine_m, dtype=float) - np.asarray(com_m, dtype=float)
+    return arr
+
+
+def initial_state() -> np.ndarray:
+    """Storage of a :class:`PowertrainState`: first gear, clutch open, not started (the
+    first step puts the engine at idle)."""
+    arr = new_record(PowertrainState)
+    f = fields(arr, PowertrainState)
+    f.gear = f.target = 1.0
+    f.shift_t = -1.0
+    return arr
+
+
+def state_fields(arr: np.ndarray):  # type: ignore[no-untyped-def]
+    """Attribute access to a state's storage (scripts, tests)."""
+    return fields(arr, PowertrainState)
+
+
+@jit
+def full_load_torque(pt, w):  # type: ignore[no-untyped-def]
+    """Full-load brake torque (N m) at engine speed w (rad/s): linear from idle to the
+    plateau, the plateau, the power limit, a fuel cut over the last 200 rpm."""
+    if w <= pt.w_idle:
+        t = pt.t_idle
+    elif w < pt.w_plateau:
+        t = pt.t_idle + (pt.t_max - pt.t_idle) * (w - pt.w_idle) / (pt.w_plateau - pt.w_idle)
+    else:
+        t = pt.t_max
+    if w * t > pt.p_max:
+        t = pt.p_max / w
+    cut = (pt.w_limit - w) / (200.0 * 2.0 * math.pi / 60.0)
+    if cut < 1.0:
+        t *= max(cut, 0.0)
+    return t
+
+
+@jit
+def _friction_mep(pt, w):  # type: ignore[no-untyped-def]
+    """Friction mean effective pressure (Pa) at engine speed w (rad/s)."""
+    k = w / (1000.0 * 2.0 * math.pi / 60.0)
+    return pt.fmep0 + pt.fmep1 * k + pt.fmep2 * k * k
+
+
+@jit
+def _ratio(pt, gear):  # type: ignore[no-untyped-def]
+    return pt.ratio[int(gear) - 1] * pt.final
+
+
+@jit
+def _rpm(w):  # type: ignore[no-untyped-def]
+    return w / (2.0 * math.pi / 60.0)
+
+
+@jit
+def _gear_for_speed(pt, p, w_wheels):  # type: ignore[no-untyped-def]
+    """The gear the schedule settles in at pedal p and wheel speed w_wheels (rad/s):
+    the highest whose speed the next-lower gear's upshift rule reaches."""
+    g = 1.0
+    while g < pt.n_gears and _rpm(_ratio(pt, g + 1.0) * w_wheels) >= N_AFTER_0 + N_AFTER_1 * p:
+        g += 1.0
+    return g
+
+
+@jit
+def _shift_decision(pt, gear, p, w_in, demand_w):  # type: ignore[no-untyped-def]
+    """The gear to change to (``gear``: no change) at pedal p, gearbox input speed w_in
+    (rad/s) and wheel-torque demand demand_w (N m, both driven wheels)."""
+    rpm = _rpm(w_in)
+    ratio = _ratio(pt, gear)
+    if gear < pt.n_gears:
+        nxt = rpm * _ratio(pt, gear + 1.0) / ratio
+        if nxt >= N_AFTER_0 + N_AFTER_1 * p or w_in > 0.97 * pt.w_limit:
+            return gear + 1.0
+    if gear > 1.0:
+        lower = rpm * _ratio(pt, gear - 1.0) / ratio
+        # not into a gear the upshift rule would leave at once (it looks at this rpm)
+        if rpm < N_AFTER_0 + N_AFTER_1 * p:
+            if rpm < N_DOWN_0 + N_DOWN_1 * p:
+                return gear - 1.0
+            avail = full_load_torque(pt, w_in) * ratio * pt.eta
+            if demand_w > KICKDOWN * avail and lower < 0.9 * _rpm(pt.w_limit):
+                return gear - 1.0
+    return gear
+
+
+@jit
+def _gearbox(pt, s, p, w_wheels, demand_w, dt):  # type: ignore[no-untyped-def]
+    """Gear changes: starts and advances a shift; returns (the torque factor of the
+    shift, whether the gearbox is in neutral)."""
+    s.since_shift += dt
+    if s.shift_t >= 0.0:
+        s.shift_t += dt
+        if s.shift_t >= pt.t_down:
+            s.gear = s.target  # the new gear goes in during the neutral phase
+        if s.shift_t >= pt.t_down + pt.t_neutral + pt.t_up:
+            s.shift_t = -1.0
+    elif s.since_shift >= MIN_IN_GEAR_S and s.clutch == 2.0:
+        g = _shift_decision(pt, s.gear, p, _ratio(pt, s.gear) * w_wheels, demand_w)
+        if g != s.gear:
+            s.target = g
+            s.shift_t = 0.0
+            s.since_shift = 0.0
+    t = s.shift_t
+    if t < 0.0:
+        return 1.0, False
+    if t < pt.t_down:
+        return 1.0 - t / pt.t_down, False
+    if t < pt.t_down + pt.t_neutral:
+        return 0.0, True
+    return min((t - pt.t_down - pt.t_neutral) / pt.t_up, 1.0), False
+
+
+@jit
+def _clutch(pt, s, p, brake, neutral, w_wheels):  # type: ignore[no-untyped-def]
+    """The clutch's new state (0 open, 1 slipping, 2 closed); while it is open the
+    gearbox preselects the gear for the speed (no torque flows, nothing is felt)."""
+    w_in = _ratio(pt, s.gear) * w_wheels
+    if neutral or brake > DECLUTCH_BRAKE:
+        clutch = 0.0
+    elif w_in >= pt.w_idle and (s.clutch == 2.0 or w_in >= (1.0 - SYNC) * s.omega_e):
+        clutch = 2.0  # closed, or closing once the engine and the gearbox turn alike
+    elif p > 0.0 or w_in >= ENGAGE * pt.w_idle:
+        clutch = 1.0  # slipping: moving off, or engaging again after a shift or a stop
+    else:
+        clutch = 0.0
+    if clutch == 0.0 and not neutral:
+        s.gear = s.target = _gear_for_speed(pt, p, w_wheels)
+    return clutch
+
+
+@jit
+def _engine_speed(pt, s, p, clutch, neutral, w_in, dt):  # type: ignore[no-untyped-def]
+    """Engine speed (rad/s): the gearbox's through a closed clutch, else the free
+    engine's first-order approach to its target (synchronising in a shift, the launch
+    speed while moving off, idle)."""
+    if clutch == 2.0:
+        return w_in
+    if neutral:
+        target = max(w_in, pt.w_idle)
+    elif clutch == 1.0:
+        w_launch = pt.w_idle + LAUNCH_RPM * RPM * min(2.0 * p, 1.0)
+        target = max(w_launch, w_in) if p > 0.0 else w_in
+    else:
+        target = pt.w_idle
+    return s.omega_e + dt / (ENGINE_TAU_S + dt) * (target - s.omega_e)
+
+
+@jit
+def powertrain_step(pt, s, thr, brake, w_wheels, demand_w, dt):  # type: ignore[no-untyped-def]
+    """One step: gearbox, clutch, engine speed and torque (see the module docstring).
+    pt, s: PT_PARAMS_VIEW and PT_STATE_VIEW records; thr the throttle after the
+    actuator and traction control (0..1; below 0 treated as 0); brake the brake demand
+    (0..1); w_wheels rad/s the driven wheels' mean spin of the last step; demand_w N m
+    the driver's wheel-torque demand (both driven wheels). Returns and writes
+    ``s.wheel_torque`` (N m per driven wheel); writes ``s.inertia_add`` (kg m^2 per
+    driven wheel) and the rest of the state."""
+    p = thr if thr > 0.0 else 0.0
+    if s.started == 0.0:
+        s.omega_e = pt.w_idle
+        s.started = 1.0
+    factor, neutral = _gearbox(pt, s, p, w_wheels, demand_w, dt)
+    clutch = _clutch(pt, s, p, brake, neutral, w_wheels)
+    s.clutch = clutch
+    ratio = _ratio(pt, s.gear)
+    s.omega_e = _engine_speed(pt, s, p, clutch, neutral, ratio * w_wheels, dt)
+    w_e = s.omega_e
+    # Engine torque target: the demand through the gear, capped by the full-load curve;
+    # overrun drag with the pedal released and the clutch closed; the lag. Nothing
+    # passes an open clutch.
+    gear_ratio = ratio * pt.eta
+    t_loss = pt.vd_4pi * (_friction_mep(pt, w_e) + pt.pmep)  # friction and pumping
+    target = 0.0
+    if clutch != 0.0 and p > 0.0:
+        target = min(demand_w / gear_ratio, full_load_torque(pt, w_e))
+    elif clutch == 2.0:
+        target = -t_loss
+    s.torque += (1.0 - math.exp(-dt / pt.lag_tau)) * (factor * target - s.torque)
+    if clutch == 0.0:
+        s.torque = 0.0
+    s.wheel_torque = 0.5 * s.torque * gear_ratio
+    s.inertia_add = 0.5 * pt.j_e * ratio * ratio if clutch == 2.0 else 0.0
+    # Indicated mean effective pressure, T = IMEP Vd / (4 pi): combustion gives the
+    # brake torque plus the losses; none in overrun (fuel cut); idling it holds the
+    # engine up against its losses.
+    ind = s.torque + t_loss if s.torque >= 0.0 else 0.0
+    s.imep = (t_loss if clutch == 0.0 else ind) / pt.vd_4pi
+    return s.wheel_torque
+
+
+@jit
+def _transmit(f_n, loss, f):  # type: ignore[no-untyped-def]
+    """Mount transmissibility (re, im) at frequency f (Hz) for mode f_n (Hz), loss
+    factor ``loss``: (1 + i eta) / (1 - (f / f_n)^2 + i eta)."""
+    r2 = (f / f_n) ** 2
+    den_re = 1.0 - r2
+    d = den_re * den_re + loss * loss
+    return (den_re + loss * loss) / d, (loss * den_re - loss) / d
+
+
+@jit
+def _order_mean(amp, phase, k, th0, dth, h_re, h_im, fade):  # type: ignore[no-untyped-def]
+    """Mean over the step of Re{amp H e^{i (k theta + phase)}} with theta from th0 over
+    dth (rad)."""
+    a0 = k * th0 + phase
+    if dth > 1e-9:
+        kd = k * dth
+        # mean of e^{i a} over [a0, a0 + kd]: (e^{i (a0 + kd)} - e^{i a0}) / (i kd)
+        c = (math.sin(a0 + kd) - math.sin(a0)) / kd
+        s = -(math.cos(a0 + kd) - math.cos(a0)) / kd
+    else:
+        c = math.cos(a0)
+        s = math.sin(a0)
+    return amp * fade * (h_re * c - h_im * s)
+
+
+@jit
+def mount_wrench(pt, s, dt, rate_hz, C, wrench):  # type: ignore[no-untyped-def]
+    """Advance the crank angle over the step and add the mounts' vibration force and
+    torque (the step's means) to ``wrench`` (6,) (N, N m about the CoM, w); C the
+    chassis attitude C_m_w (3, 3)."""
+    w = s.omega_e
+    th0 = s.theta
+    dth = w * dt
+    s.theta = (th0 + dth) % (2.0 * math.pi)
+    f_rot = w / (2.0 * math.pi)
+    w2 = w * w
+    force = 0.0
+    torque = 0.0
+    ar4 = 4.0 * pt.area_r
+    for k in (2.0, 4.0):
+        f = k * f_rot
+        fade = (FADE_HI * rate_hz - f) / ((FADE_HI - FADE_LO) * rate_hz)
+        if fade <= 0.0:
+            continue
+        fade = min(fade, 1.0)
+        if k == 2.0:
+            f_amp = 4.0 * pt.m_r * w2 * pt.lam
+            gas = ar4 * (pt.gas2_0 + pt.gas2_1 * s.imep)
+            ph_g = pt.phase2
+            inert = 2.0 * pt.m_r2 * w2
+        else:
+            f_amp = -4.0 * pt.m_r * w2 * pt.a4
+            gas = ar4 * (pt.gas4_0 + pt.gas4_1 * s.imep)
+            ph_g = pt.phase4
+            inert = pt.lam * pt.lam * pt.m_r2 * w2
+        hv_re, hv_im = _transmit(pt.f_vert, pt.loss, f)
+        hr_re, hr_im = _transmit(pt.f_roll, pt.loss, f)
+        force += _order_mean(f_amp, 0.0, k, th0, dth, hv_re, hv_im, fade)
+        # crank torque: gas sin(k theta + phase) - inertia sin(k theta), as cosines
+        torque += _order_mean(gas, ph_g - 0.5 * math.pi, k, th0, dth, hr_re, hr_im, fade)
+        torque -= _order_mean(inert, -0.5 * math.pi, k, th0, dth, hr_re, hr_im, fade)
+    torque = -torque  # the block reacts the crank torque
+    s.mount_force = force
+    s.mount_torque = torque
+    # In w: the force along z_m at the engine, the torque about y_m.
+    fz = (C[0, 2] * force, C[1, 2] * force, C[2, 2] * force)
+    lm = pt.lever_m
+    r0 = C[0, 0] * lm[0] + C[0, 1] * lm[1] + C[0, 2] * lm[2]
+    r1 = C[1, 0] * lm[0] + C[1, 1] * lm[1] + C[1, 2] * lm[2]
+    r2 = C[2, 0] * lm[0] + C[2, 1] * lm[1] + C[2, 2] * lm[2]
+    wrench[0] += fz[0]
+    wrench[1] += fz[1]
+    wrench[2] += fz[2]
+    wrench[3] += r1 * fz[2] - r2 * fz[1] + C[0, 1] * torque
+    wrench[4] += r2 * fz[0] - r0 * fz[2] + C[1, 1] * torque
+    wrench[5] += r0 * fz[1] - r1 * fz[0] + C[2, 1] * torque
