@@ -74,17 +74,30 @@ def _rot_x(angle: float) -> np.ndarray:
 
 def test_ride_angles_give_the_installation_the_velocity_sees() -> None:
     """A body pitched nose-up by theta over a level path: the rear axle's velocity in m
-    points theta below y_m, so the constraint (v_z = 0 in m) sees alpha_x + theta; under
-    acceleration (squat, modelled apart) and below walking speed nothing is counted."""
-    theta = np.radians(0.5 / 60.0)
-    C_m_n = _rot_x(theta)  # y_m tilted up by theta
-    ride = RideAngles()
-    for k in range(50):  # accelerating at 0.5 m/s^2: not counted
-        ride.add(0.1 * k, C_m_n, np.array([0.0, 5.0 + 0.05 * k, 0.0]))
-    assert ride.n == 0
-    for k in range(50, 100):
-        ride.add(0.1 * k, C_m_n, np.array([0.0, 15.0, 0.0]))
+    points theta below y_m (beta_z = -tan theta), so the constraint sees alpha_x + theta
+    less what the squat model explains of it: gain f_y, where the specific force along
+    y_m f_y = a cos theta + g sin theta (gravity along the pitched axis, as the filter's
+    a_forward has it). Under acceleration the model's own squat pitch cancels to first
+    order."""
+    gain, g = 0.0036, 9.80665
     configured = np.radians(np.array([3.0, 10.0, 5.0]) / 60.0)
+
+    def expected(theta: float, a: float) -> float:
+        return np.tan(theta) - gain * (a * np.cos(theta) + g * np.sin(theta))
+
+    theta = np.radians(0.5 / 60.0)
+    ride = RideAngles(squat_gain=gain)
+    for k in range(50):  # level cruise at 15 m/s, pitched by theta
+        ride.add(0.1 * k, _rot_x(theta), np.array([0.0, 15.0, 0.0]))
     np.testing.assert_allclose(
-        ride.installation(configured) - configured, [theta, 0.0, 0.0], atol=1e-9
+        ride.installation(configured) - configured, [expected(theta, 0.0), 0.0, 0.0], atol=1e-12
     )
+    a = 2.0  # m/s^2 forward, the body pitched nose-up by the model's gain * a
+    squat = RideAngles(squat_gain=gain)
+    for k in range(50):
+        squat.add(0.1 * k, _rot_x(gain * a), np.array([0.0, 5.0 + a * 0.1 * k, 0.0]))
+    residual = squat.installation(configured)[0] - configured[0]
+    assert residual == pytest.approx(expected(gain * a, a), abs=1e-12)
+    assert abs(residual) < 0.05 * gain * a  # the squat is the constraint's, not alpha's
+    assert squat.n == 49
+    np.testing.assert_array_equal(RideAngles().installation(configured), configured)  # not moved

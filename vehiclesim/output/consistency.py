@@ -12,14 +12,15 @@ biases): a flat zero estimate then says nothing, and is marked as such. A state 
 
 Installation x and z are scored against the physical quantity the states stand for when
 the truth has the chassis motion: the angle between the rear axle's velocity and the
-vehicle frame m, which the configured installation sets only in part. The body rides
-pitched on its suspension (load split front to rear, grade), so at steady speed the
-rear-axle velocity has a vertical component in m of ``beta_z V`` and the filter, which
-constrains it to zero, sees ``alpha_x - beta_z``; likewise ``alpha_z + beta_x``
-(measured on trajectory 1 with ideal sensors: mean beta_z = -0.69', estimate 3.64'
-against 3.0' configured and 3.69' physical). :class:`RideAngles` keeps the running mean
-of beta over steady-speed motion (the squat under acceleration is the constraint's
-modelled deviation, not installation); both scores are reported.
+vehicle frame m that the filter's constraint model leaves to them. The body rides
+pitched on its suspension, so the rear-axle velocity has a vertical component in m of
+``beta_z V``; the constraint model removes the part that follows the drive force (the
+squat, ``-squat_gain a_forward`` rad) and the filter, which constrains the rest to zero,
+sees ``alpha_x - (beta_z + squat_gain a_forward)``; likewise ``alpha_z + beta_x``.
+Measured on trajectory 1 with ideal sensors: beta_z alone ranges from -0.3' to -1.2'
+(level, grade, acceleration), the residual stays at -0.59' to -0.69' in every stretch,
+and the estimate ends at 3.64' against 3.0' configured and 3.59' physical.
+:class:`RideAngles` keeps the running mean; both scores are reported.
 """
 
 from __future__ import annotations
@@ -77,34 +78,36 @@ class _Track:
 
 
 RIDE_MIN_SPEED = 2.0  # m/s: below it the velocity's direction is not defined
-RIDE_MAX_ACCEL = 0.1  # m/s^2: steady speed (the squat is modelled apart)
+GRAVITY = 9.80665  # m/s^2, for the specific force along y_m (the filter's squat input)
 
 
 @dataclass
 class RideAngles:
-    """Running mean of the rear axle's velocity direction in m at steady speed:
-    ``beta_x = v_x / v_y`` and ``beta_z = v_z / v_y`` (rad). Feed every estimate's
-    physics truth row (``C_m_n``, ``v_n`` of the m origin, the rear-axle centre)."""
+    """Running mean of the rear axle's velocity direction in m, less the constraint
+    model's squat: ``beta_x = v_x / v_y`` and ``beta_z = v_z / v_y + squat_gain f_y``
+    (rad), f_y the specific force along y_m from the truth's acceleration. Feed every
+    estimate's physics truth row (``C_m_n``, ``v_n`` of the m origin, the rear axle)."""
 
+    squat_gain: float = 0.0
     n: int = 0
     sum_x: float = 0.0
     sum_z: float = 0.0
-    _last: tuple[float, float] | None = None  # t, forward speed
+    _last: tuple[float, np.ndarray] | None = None  # t, v_n
 
     def add(self, t: float, C_m_n: np.ndarray, v_n: np.ndarray) -> None:
+        last, self._last = self._last, (t, np.array(v_n, dtype=float))
         v_m = C_m_n.T @ v_n
-        last, self._last = self._last, (t, float(v_m[1]))
         if last is None or t <= last[0] or v_m[1] < RIDE_MIN_SPEED:
             return
-        if abs(v_m[1] - last[1]) > RIDE_MAX_ACCEL * (t - last[0]):
-            return
+        a_n = (v_n - last[1]) / (t - last[0])
+        f_y = float(C_m_n[:, 1] @ a_n + GRAVITY * C_m_n[2, 1])
         self.n += 1
         self.sum_x += float(v_m[0] / v_m[1])
-        self.sum_z += float(v_m[2] / v_m[1])
+        self.sum_z += float(v_m[2] / v_m[1]) + self.squat_gain * f_y
 
     def installation(self, configured: np.ndarray) -> np.ndarray:
         """The installation the velocity sees (rad, x y z); the configured one until the
-        car has driven at steady speed."""
+        car has moved."""
         if self.n == 0:
             return np.asarray(configured, dtype=float)
         return np.asarray(configured, dtype=float) + np.array(
@@ -119,9 +122,13 @@ class StateConsistency:
     true: TrueSensorValues
     scale_factor_name: str  # "radar" or "odometer": whose scale factor the state is
     estimate_alpha_y: bool = False
+    squat_gain: float = 0.0  # the filter's constraint model, see RideAngles
     tracks: dict[str, _Track] = field(default_factory=dict)
-    ride: RideAngles = field(default_factory=RideAngles)
+    ride: RideAngles = field(init=False)
     configured_error: dict[str, float] = field(default_factory=dict)  # last, SI
+
+    def __post_init__(self) -> None:
+        self.ride = RideAngles(self.squat_gain)
 
     def add(self, estimate: object) -> list[tuple[float, str, str]]:
         """Score one estimate; events (t, text, level) for states that just left 3 sigma
@@ -191,6 +198,6 @@ class StateConsistency:
                 "warning": bool(tr.estimated and tr.longest_outside_s > WARN_OUTSIDE_S),
             }
             if name in ("installation_x", "installation_z") and self.ride.n:
-                out[key]["truth"] = "physical: configured + mean ride angle at steady speed"
+                out[key]["truth"] = "physical: configured + mean ride angle less the squat model"
                 out[key]["error_vs_configured"] = float(self.configured_error[name] * scale)
         return out

@@ -108,7 +108,12 @@ class SummarySink:
         self._states = (
             None
             if true_values is None
-            else StateConsistency(true_values, config.aiding, config.estimate_alpha_y)
+            else StateConsistency(
+                true_values,
+                config.aiding,
+                config.estimate_alpha_y,
+                squat_gain=config.nhc_squat_gain,
+            )
         )
         self.summary: RunSummary | None = None
 

@@ -278,7 +278,11 @@ def _recording_sink(
         true_values,
         source.scenery,
         scenario.route_length_m,
-        states=StateConsistency(true_values, scenario.alignment.aiding),
+        states=StateConsistency(
+            true_values,
+            scenario.alignment.aiding,
+            squat_gain=aligner_config(scenario).nhc_squat_gain,
+        ),
     )
 
 
