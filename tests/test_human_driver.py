@@ -172,3 +172,19 @@ def test_a_west_wind_pushes_a_north_bound_car_east() -> None:
     f = CrosswindTurbulence(cfg, np.random.default_rng(0), 0.01).force_w(0.0, _Moving())  # type: ignore[arg-type]
     # 0.5 rho A C_y_beta V_air w = 0.5 * 1.2 * 2.2 * 2.5 * 20 * 10
     assert f == pytest.approx((660.0, 0.0, 0.0))
+
+
+def test_each_run_seed_drives_its_own_person_unless_the_scenario_fixes_one() -> None:
+    """A campaign trial's seed draws the person and the wind (physically different
+    drives); ``driver.seed`` in the scenario pins the person for every trial."""
+    sc = _scenario(driver={"model": "human"})
+    route = RoutePath.from_scenario(sc.route, 0.0)
+
+    def first_draws(scenario, seed: int) -> np.ndarray:
+        d = Driver.from_scenario(scenario, route, seed=seed)
+        return d._rng.standard_normal(4)  # type: ignore[attr-defined]
+
+    assert not np.array_equal(first_draws(sc, 1), first_draws(sc, 2))
+    np.testing.assert_array_equal(first_draws(sc, 1), first_draws(sc, 1))
+    pinned = _scenario(driver={"model": "human", "seed": 7})
+    np.testing.assert_array_equal(first_draws(pinned, 1), first_draws(pinned, 2))

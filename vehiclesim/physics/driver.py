@@ -811,10 +811,13 @@ class Driver:
         params: VehicleParams | None = None,
         speed_gains: SpeedGains | None = None,
         steer_gains: SteerGains | None = None,
+        seed: int | None = None,
     ) -> Driver:
         """The scenario's driver: this ideal one with ``driver.model = "ideal"`` and no
         wind; otherwise a :class:`vehiclesim.physics.human_driver.HumanDriver` around it
-        (a person's perception and action, the wind's side force)."""
+        (a person's perception and action, the wind's side force). ``seed``: the run's
+        seed (a campaign trial's), which the person and the wind draw from unless the
+        scenario fixes ``driver.seed`` / ``wind.seed``; None: the scenario's seed."""
         sg, tg = gains_from_params(params if params is not None else VehicleParams())
         if scenario.chassis_control.traction_control != "driver":
             # The car's own traction control (or none) replaces the driver's throttle fade.
@@ -838,7 +841,7 @@ class Driver:
         )
         if not (human or scenario.wind.any):
             return driver
-        return _wrapped(driver, scenario, hp if human else None)
+        return _wrapped(driver, scenario, hp if human else None, seed)
 
     def reset(self) -> None:
         io = self._io
@@ -949,17 +952,18 @@ class Driver:
         return np.array((f * rx / n, f * ry / n, 0.0))
 
 
-def _wrapped(driver: Driver, scenario: Scenario, hp: object) -> Driver:
+def _wrapped(driver: Driver, scenario: Scenario, hp: object, seed: int | None) -> Driver:
     """``driver`` inside a HumanDriver with the scenario's person (``hp``, or None) and
     wind, each drawing from its own generator: ``driver.seed`` / ``wind.seed`` or the
-    scenario's seed, keyed apart from every other consumer of that seed."""
+    run's ``seed`` (None: the scenario's), keyed apart from every other consumer of it."""
     from vehiclesim.physics.human_driver import HumanDriver
     from vehiclesim.physics.wind import CrosswindTurbulence
 
     d, w = scenario.driver, scenario.wind
     dt = 1.0 / scenario.physics.rate_hz
-    driver_seed = scenario.seed if d.seed is None else d.seed
-    wind_seed = scenario.seed if w.seed is None else w.seed
+    run_seed = scenario.seed if seed is None else int(seed)
+    driver_seed = run_seed if d.seed is None else d.seed
+    wind_seed = run_seed if w.seed is None else w.seed
     rng = np.random.default_rng(np.random.SeedSequence(driver_seed, spawn_key=(_DRIVER_KEY,)))
     wind = (
         CrosswindTurbulence(

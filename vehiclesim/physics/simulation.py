@@ -234,7 +234,7 @@ class PhysicsSim:
         self.driver = (
             driver
             if driver is not None
-            else Driver.from_scenario(scenario, self.route, self.params)
+            else Driver.from_scenario(scenario, self.route, self.params, seed=self.seed)
         )
         self.dt = self.world.dt
         self.t = 0.0
