@@ -1,7 +1,7 @@
 """How the realistic car shakes, brakes and pulls away, measured in PyBullet.
 
-    .venv/bin/python scripts/car_realism.py [--only psd abs tc jump] [--out DIR]
-        [--seconds S]
+    .venv/bin/python scripts/car_realism.py [--only psd engine gears abs tc jump]
+        [--out DIR] [--seconds S]
 
 Builds its scenarios as dicts (``vehiclesim.scenario.parse_scenario``), drives them in
 PyBullet (``PhysicsSim`` + ``TruthBuilder``) and reads what an error-free IMU would
@@ -13,9 +13,15 @@ psd   at a steady 15 m/s on ISO 8608 class B and C roads (unsprung wheels 40 kg)
       spectral densities of the vertical and lateral specific force and the pitch and
       roll rates, peaks marked (body 0.5-3 Hz, wheel hop 8-20 Hz), in ``psd.png``; RMS
       of the vertical specific force (mean removed) and of the rates.
+engine idle standing and 15 m/s (smooth road and class B) with the powertrain on: PSDs
+      with the 2nd and 4th engine orders marked (aliased where above the IMU's Nyquist)
+      in ``engine_psd.png``, the RMS of each order at the IMU.
+gears pulling away to 25 m/s: each gear change, engine speeds, the forward specific
+      force before and its least during the torque interruption, the pitch rate.
 abs   straight-line stops with the brake pedal floored, from 20 m/s on a dry road (mu
       0.9) and 12 m/s on ice (mu 0.1), with and without anti-lock brakes: mean
-      deceleration over mu g and the front-left wheel's pressure release rate.
+      deceleration over mu g, control cycles per second (pressure releases after a
+      build-up, per wheel).
 tc    a 0.6 throttle burst on ice at 12 m/s with the driver's throttle fade, the
       production traction control and none: peak and mean driven-wheel slip, peak yaw
       rate, speed gained.
@@ -23,7 +29,7 @@ jump  trajectory 3's kicker (0.3 m x 8 m at 15 m/s) with massless and unsprung w
       air time, the largest one-step change of a wheel load and the peak forward and
       vertical specific force within 0.3 s of touchdown.
 
-Takes about two minutes with the defaults.
+Takes about ten minutes with the defaults on a loaded machine.
 """
 
 from __future__ import annotations
@@ -226,6 +232,127 @@ def run_psd(seconds: float, out: Path) -> None:
     print(f"  wrote {out / 'psd.png'}")
 
 
+# --------------------------------------------------------------------------- engine
+
+POWERTRAIN = {"powertrain": {"enabled": True}}
+
+
+def _with(extra: dict, more: dict) -> dict:
+    out = {k: dict(v) for k, v in extra.items()}
+    for k, v in more.items():
+        out[k] = {**out.get(k, {}), **v}
+    return out
+
+
+def engine_cases(seconds: float) -> dict[str, tuple[Scenario, float]]:
+    """Idle standing and a steady 15 m/s, with the engine (unsprung wheels), on a smooth
+    road (the engine alone) and at 15 m/s on class B; (scenario, measuring start s)."""
+    ramp = [(0.0, 0.0), (10.0, 15.0), (10.0 + seconds, 15.0)]
+    dur = 15.0 + seconds
+    car = _with({"vehicle": {"unsprung_mass_kg": 40.0, "throttle_rate_per_s": 5.0}}, POWERTRAIN)
+    smooth = {"roughness_rms_m": 0.0}
+    return {
+        "idle, standing": (
+            scenario("eng-idle", min(dur, 30.0), [(0.0, 0.0)], smooth, car),
+            2.0,
+        ),
+        "15 m/s, smooth road": (scenario("eng-cruise", dur, ramp, smooth, car), 15.0),
+        "15 m/s, class B": (
+            scenario("eng-cruise-b", dur, ramp, {"road_class": "B", **smooth}, car),
+            15.0,
+        ),
+    }
+
+
+def _alias(f: float, fs: float) -> float:
+    """Where a tone at f Hz appears in a spectrum sampled at fs."""
+    f = f % fs
+    return fs - f if f > fs / 2 else f
+
+
+def run_engine(seconds: float, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(13, 9))
+    print(f"Engine vibration at the IMU ({IMU_HZ} Hz; error-free IMU):")
+    for label, (sc, t0) in engine_cases(seconds).items():
+        d = drive(sc)
+        keep = d["t_imu"] > t0
+        rpm = float(np.median(d["rpm"][d["t"] > t0]))
+        gear = int(np.median(d["gear"][d["t"] > t0]))
+        orders = {k: _alias(k * rpm / 60.0, IMU_HZ) for k in (2, 4)}
+        parts = []
+        for ax, (title, key, j, unit) in zip(axes.ravel(), CHANNELS, strict=True):
+            x = d[key][keep, j]
+            if key == "w_b":
+                x = np.degrees(x)
+            f, p = welch(x, IMU_HZ, 1024)
+            line = ax.semilogy(f[1:], p[1:], label=f"{label} ({rpm:.0f} rpm)", lw=1)[0]
+            for k, fk in orders.items():
+                band = np.abs(f - fk) < 1.5
+                pk = float(p[band].max())
+                ax.plot([fk], [pk], "v", color=line.get_color(), ms=6)
+                ax.annotate(f"{k}.", (fk, pk), fontsize=7)
+                # the tone's RMS: its power over the bins around it (Hann: a few bins)
+                rms = math.sqrt(float(np.sum(p[band])) * (f[1] - f[0]))
+                u = "deg/s" if key == "w_b" else "m/s^2"
+                parts.append(f"{title}: order {k} at {fk:.1f} Hz, RMS {rms:.3g} {u}")
+            ax.set_title(title)
+            ax.set_xlabel("Hz")
+            ax.set_ylabel(unit)
+            ax.grid(True, which="both", lw=0.3)
+        fz = d["f_b"][keep, 2]
+        rates = np.degrees(d["w_b"][keep]).std(axis=0)
+        f4 = 4 * rpm / 60
+        alias = f", aliased to {orders[4]:.1f} Hz" if f4 > IMU_HZ / 2 else ""
+        print(
+            f"  {label:20s} gear {gear}, {rpm:.0f} rpm (2nd order {2 * rpm / 60:.1f} Hz, 4th "
+            f"{f4:.1f} Hz{alias}): "
+            f"RMS f_z {np.std(fz):.3f}, f_x {d['f_b'][keep, 0].std():.3f}, f_y "
+            f"{d['f_b'][keep, 1].std():.3f} m/s^2; rates pitch {rates[0]:.3f} roll "
+            f"{rates[1]:.3f} yaw {rates[2]:.3f} deg/s"
+        )
+        for s_ in parts:
+            print(f"    {s_}")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Engine at idle and at 15 m/s (markers: 2nd and 4th engine orders)")
+    fig.tight_layout()
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "engine_psd.png", dpi=110)
+    print(f"  wrote {out / 'engine_psd.png'}")
+
+
+def run_gears(seconds: float) -> None:
+    """Pulling away to 25 m/s at 0.15 g (the driver's pedal), the gear changes."""
+    sc = scenario(
+        "gears",
+        min(30.0, 8.0 + seconds),
+        [(0.0, 0.0), (3.0, 0.0), (20.0, 25.0), (30.0, 25.0)],
+        {"roughness_rms_m": 0.0},
+        _with({"vehicle": {"unsprung_mass_kg": 40.0, "throttle_rate_per_s": 5.0}}, POWERTRAIN),
+    )
+    d = drive(sc)
+    t, gear, rpm = d["t"], d["gear"], d["rpm"]
+    fy = d["f_b"][:, 1]
+    pitch = np.degrees(d["w_b"][:, 0])
+    print("Pulling away at 1.5 m/s^2 to 25 m/s (automated 6-speed, torque interruption):")
+    for k in np.flatnonzero(np.diff(gear) != 0):
+        i0 = max(k - 60, 0)  # 0.15 s before the gear goes in (a quarter of the shift)
+        before = (d["t_imu"] > t[i0] - 0.3) & (d["t_imu"] < t[i0] - 0.05)
+        during = (d["t_imu"] > t[i0]) & (d["t_imu"] < t[i0] + 0.6)
+        if not before.any() or not during.any():
+            continue
+        print(
+            f"  {t[k]:5.2f} s gear {gear[k]:.0f} -> {gear[k + 1]:.0f}: {rpm[i0]:.0f} -> "
+            f"{rpm[min(k + 120, len(rpm) - 1)]:.0f} rpm; forward f_y {fy[before].mean():+.2f} "
+            f"before, {fy[during].min():+.2f} at least during the shift; pitch rate "
+            f"{pitch[during].min():+.2f}..{pitch[during].max():+.2f} deg/s"
+        )
+
+
 # --------------------------------------------------------------------------- abs
 
 
@@ -352,13 +479,17 @@ def run_jump(seconds: float) -> None:
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", nargs="+", choices=("psd", "abs", "tc", "jump"))
+    ap.add_argument("--only", nargs="+", choices=("psd", "engine", "gears", "abs", "tc", "jump"))
     ap.add_argument("--out", type=Path, default=Path("out/car-realism"))
     ap.add_argument("--seconds", type=float, default=60.0, help="measuring time per case")
     args = ap.parse_args(argv)
-    todo = args.only or ("psd", "abs", "tc", "jump")
+    todo = args.only or ("psd", "engine", "gears", "abs", "tc", "jump")
     if "psd" in todo:
         run_psd(args.seconds, args.out)
+    if "engine" in todo:
+        run_engine(args.seconds, args.out)
+    if "gears" in todo:
+        run_gears(args.seconds)
     if "abs" in todo:
         run_abs(args.seconds)
     if "tc" in todo:

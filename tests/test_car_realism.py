@@ -273,9 +273,13 @@ def _stop(mu: float, v0: float, abs_on: bool) -> dict[str, float]:
         [{"t_s": 20.0, "duration_s": 4.0, "kind": "brake", "magnitude": 1.0}],
     )
     d = mod.drive(sc)
-    on = (d["t"] > 20.4) & (d["v"] > 1.0)
+    on = (d["t"] > 20.4) & (d["v"] > 1.5)  # the ABS leaves the brakes to the pedal below
     a = -np.polyfit(d["t"][on], d["v"][on], 1)[0]
-    return {"decel_mu_g": a / (mu * 9.80665), "locked": float(np.mean(d["slip"][on] < -0.9))}
+    return {
+        "decel_mu_g": a / (mu * 9.80665),
+        "locked": float(np.mean(d["slip"][on] < -0.9)),
+        "cycles_hz": mod._cycles_per_s(d["phase"][on], d["t"][on]) if abs_on else 0.0,
+    }
 
 
 @pytest.mark.slow
@@ -287,4 +291,18 @@ def test_abs_stop_on_dry_road_keeps_the_wheels_turning() -> None:
     on = _stop(0.9, 20.0, True)
     assert off["locked"] > 0.5
     assert on["locked"] < 0.05
-    assert on["decel_mu_g"] > 0.8
+    assert on["decel_mu_g"] > off["decel_mu_g"] + 0.05  # the tyre's peak, not its slide
+    assert 2.0 < on["cycles_hz"] < 6.0  # production cycling, a few per second
+
+
+@pytest.mark.slow
+def test_abs_stop_on_ice_beats_locked_wheels() -> None:
+    """Floored brake from 12 m/s on mu 0.1 (the tyre peaks at 1.3 % slip there): the
+    anti-lock car stops at least as hard as the locked one (its sliding friction, 0.83
+    mu g measured) and cycles at a few hertz, where thresholds fixed for dry asphalt
+    released early and cycled at 13 Hz."""
+    off = _stop(0.1, 12.0, False)
+    on = _stop(0.1, 12.0, True)
+    assert on["locked"] < 0.05
+    assert on["decel_mu_g"] >= off["decel_mu_g"]
+    assert 2.0 < on["cycles_hz"] < 6.0

@@ -27,6 +27,7 @@ def _cases(tmp: str) -> dict[str, list[str]]:
         "bench_physics.py": ["smoke", "2"],
         "bench_recording.py": ["--duration", "20"],
         "bench_run.py": ["smoke", "--duration", "3", "--out", f"{tmp}/bench_run"],
+        "car_realism.py": ["--only", "gears", "--seconds", "2", "--out", f"{tmp}/car_realism"],
         "characterize_physics.py": ["--only", "ice-brake"],
         "check_consistency.py": ["smoke", "--duration", "3"],
         "check_scenarios.py": ["smoke", "--until", "3"],

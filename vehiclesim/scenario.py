@@ -147,6 +147,11 @@ class Vehicle(_Model):
     # full range per second; 0: the pedals act at once (no limit)
     throttle_rate_per_s: Annotated[float, Field(ge=0, le=1000)] = 0.0
     brake_rate_per_s: Annotated[float, Field(ge=0, le=1000)] = 0.0
+    # Jounce bumper (VehicleParams when unset): travel from static to its first touch,
+    # its rate there and its progression length d_p (F = k d (1 + (d / d_p)^2))
+    bump_travel_m: Annotated[float, Field(ge=0.02, le=0.2)] | None = None
+    bump_stop_rate_n_per_m: Annotated[float, Field(ge=1e4, le=5e6)] | None = None
+    bump_stop_progression_m: Annotated[float, Field(ge=0.005, le=0.1)] | None = None
 
 
 class ChassisControl(_Model):

@@ -1,9 +1,11 @@
 """The physics step of the car with its realism switched on: unsprung wheels, pedal
-actuators, anti-lock brakes and traction control (one compiled kernel per step).
+actuators, anti-lock brakes, traction control and the powertrain (one compiled kernel
+per step).
 
 :class:`vehiclesim.physics.simulation.PhysicsSim` takes this path when a scenario asks
-for any of ``vehicle.unsprung_mass_kg > 0``, pedal rate limits, ``chassis_control.abs``
-or a traction control other than the driver's ("system", "off"); otherwise it keeps the
+for any of ``vehicle.unsprung_mass_kg > 0``, pedal rate limits, ``chassis_control.abs``,
+a traction control other than the driver's ("system", "off") or ``powertrain.enabled``;
+otherwise it keeps the
 massless-wheel step of :func:`vehiclesim.physics.simulation.wheels_step`, so the
 defaults reproduce the earlier runs bit for bit.
 
@@ -11,11 +13,16 @@ Per step, :func:`car_step`: hardpoints and their accelerations (from the last st
 velocities), the terrain ray casts, the controllers
 (:func:`vehiclesim.physics.brake_control.control_step`) on the wheel speeds of the last
 step, the drive torque of the rear wheels (:func:`vehiclesim.physics.vehicle._drive_torque`,
-open differential), the wheels and corners
-(:func:`vehiclesim.physics.unsprung.wheel_step_ext`), drag, and the wrench about the CoM.
+open differential; with the powertrain that map is the driver's demand, which
+:func:`vehiclesim.physics.powertrain.powertrain_step` delivers through the gearbox), the
+wheels and corners (:func:`vehiclesim.physics.unsprung.wheel_step_ext`), drag, the
+wrench about the CoM and the engine mounts' vibration
+(:func:`vehiclesim.physics.powertrain.mount_wrench`).
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
@@ -67,6 +74,21 @@ EXT_DTYPE = np.dtype(
         ("brake_torque", _F8, 4),  # N m per wheel after the ABS
     ]
 )
+
+
+def vehicle_params(scenario: Scenario, params: VehicleParams) -> VehicleParams:
+    """``params`` with the scenario's jounce-bumper fields where they are set."""
+    v = scenario.vehicle
+    changes = {
+        name: value
+        for name, value in (
+            ("bump_travel", v.bump_travel_m),
+            ("bump_stop_rate", v.bump_stop_rate_n_per_m),
+            ("bump_stop_progression", v.bump_stop_progression_m),
+        )
+        if value is not None
+    }
+    return dataclasses.replace(params, **changes) if changes else params
 
 
 def wants_extended(scenario: Scenario) -> bool:

@@ -32,11 +32,13 @@ Engine speed
 
 Gear changes
     Up when the next gear would turn the engine at ``n_after(p) = N_AFTER_0 + N_AFTER_1
-    p`` (pedal p), down when the engine falls below ``n_down(p) = N_DOWN_0 + N_DOWN_1 p``
-    or when the demand exceeds what the gear can give (kick-down), at least
-    ``MIN_IN_GEAR_S`` after the last change. A change interrupts the torque for
-    ``shift_time_s``: a quarter ramping down, half in neutral with the clutch open
-    (the engine synchronised to the new gear), a quarter ramping up.
+    p`` (pedal p) and could give the demand (``UP_RESERVE`` of the kick-down limit),
+    down when the engine falls below ``n_down(p) = N_DOWN_0 + N_DOWN_1 p`` or when the
+    demand exceeds what the gear can give (kick-down), at least ``MIN_IN_GEAR_S`` after
+    the last change. A change interrupts the torque for ``shift_time_s``: a quarter
+    ramping down, half in neutral with the clutch open (the engine synchronised to the
+    new gear), a quarter ramping up (the ignition cuts and restores the torque; the air
+    path's lag does not delay it).
 
 Vibration (closed form, no extra bodies)
     The crank angle integrates ``omega_e``. An inline four's first-order forces and
@@ -88,6 +90,7 @@ MIN_IN_GEAR_S = 1.0  # s between gear changes (no hunting)
 N_AFTER_0, N_AFTER_1 = 1300.0, 2200.0  # rpm: upshift once the next gear runs this fast
 N_DOWN_0, N_DOWN_1 = 1050.0, 1500.0  # rpm: downshift below this
 KICKDOWN = 0.95  # demand over the gear's full-load wheel torque that asks for a lower gear
+UP_RESERVE = 0.9  # an upshift needs the next gear to give the demand with this margin
 ENGINE_TAU_S = 0.15  # s, the free engine's speed response (idle governor, launch)
 SYNC = 0.03  # relative speed difference at which a slipping clutch closes
 ENGAGE = 1.25  # gearbox input over idle above which an open clutch closes again
@@ -315,8 +318,12 @@ def _shift_decision(pt, gear, p, w_in, demand_w):  # type: ignore[no-untyped-def
     rpm = _rpm(w_in)
     ratio = _ratio(pt, gear)
     if gear < pt.n_gears:
-        nxt = rpm * _ratio(pt, gear + 1.0) / ratio
-        if nxt >= N_AFTER_0 + N_AFTER_1 * p or w_in > 0.97 * pt.w_limit:
+        r_next = _ratio(pt, gear + 1.0)
+        w_next = w_in * r_next / ratio
+        # up when the next gear runs fast enough and can give the demand (else the
+        # kick-down below would take it back), or at the rev limit
+        can = demand_w <= KICKDOWN * UP_RESERVE * full_load_torque(pt, w_next) * r_next * pt.eta
+        if (_rpm(w_next) >= N_AFTER_0 + N_AFTER_1 * p and can) or w_in > 0.97 * pt.w_limit:
             return gear + 1.0
     if gear > 1.0:
         lower = rpm * _ratio(pt, gear - 1.0) / ratio
@@ -412,24 +419,26 @@ def powertrain_step(pt, s, thr, brake, w_wheels, demand_w, dt):  # type: ignore[
     s.omega_e = _engine_speed(pt, s, p, clutch, neutral, ratio * w_wheels, dt)
     w_e = s.omega_e
     # Engine torque target: the demand through the gear, capped by the full-load curve;
-    # overrun drag with the pedal released and the clutch closed; the lag. Nothing
-    # passes an open clutch.
+    # overrun drag with the pedal released and the clutch closed; the air path's lag.
+    # A shift cuts and restores the torque by the ignition, at once (the factor on the
+    # lagged torque); nothing passes an open clutch.
     gear_ratio = ratio * pt.eta
     t_loss = pt.vd_4pi * (_friction_mep(pt, w_e) + pt.pmep)  # friction and pumping
     target = 0.0
-    if clutch != 0.0 and p > 0.0:
+    if (clutch != 0.0 or neutral) and p > 0.0:
         target = min(demand_w / gear_ratio, full_load_torque(pt, w_e))
     elif clutch == 2.0:
         target = -t_loss
-    s.torque += (1.0 - math.exp(-dt / pt.lag_tau)) * (factor * target - s.torque)
-    if clutch == 0.0:
+    s.torque += (1.0 - math.exp(-dt / pt.lag_tau)) * (target - s.torque)
+    if clutch == 0.0 and not neutral:
         s.torque = 0.0
-    s.wheel_torque = 0.5 * s.torque * gear_ratio
+    delivered = factor * s.torque if clutch != 0.0 else 0.0
+    s.wheel_torque = 0.5 * delivered * gear_ratio
     s.inertia_add = 0.5 * pt.j_e * ratio * ratio if clutch == 2.0 else 0.0
     # Indicated mean effective pressure, T = IMEP Vd / (4 pi): combustion gives the
     # brake torque plus the losses; none in overrun (fuel cut); idling it holds the
     # engine up against its losses.
-    ind = s.torque + t_loss if s.torque >= 0.0 else 0.0
+    ind = delivered + t_loss if delivered >= 0.0 else 0.0
     s.imep = (t_loss if clutch == 0.0 else ind) / pt.vd_4pi
     return s.wheel_torque
 

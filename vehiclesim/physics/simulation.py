@@ -22,7 +22,14 @@ import time
 import numpy as np
 
 from compiled import jit
-from vehiclesim.physics.car_step import EXT_DTYPE, ExtendedCar, car_forces, car_step, wants_extended
+from vehiclesim.physics.car_step import (
+    EXT_DTYPE,
+    ExtendedCar,
+    car_forces,
+    car_step,
+    vehicle_params,
+    wants_extended,
+)
 from vehiclesim.physics.chassis_kernels import (
     CHASSIS_DTYPE,
     chassis_from_com,
@@ -221,7 +228,7 @@ class PhysicsSim:
         self.scenario = scenario
         self.seed = scenario.seed if seed is None else seed
         rngs = component_rngs(self.seed)
-        self.params = params if params is not None else VehicleParams()
+        self.params = vehicle_params(scenario, params if params is not None else VehicleParams())
         self.route = RoutePath.from_scenario(scenario.route, scenario.origin.heading_deg)
         self.terrain = Terrain.from_scenario(
             scenario.terrain, self.route, rngs["terrain"], self.params.track_front
