@@ -261,7 +261,8 @@ def _pyins(args: argparse.Namespace) -> dict[str, Any]:
     )
     # warm-up on the first second (pyins compiles its numba kernels on first use)
     strapdown.Integrator(pva).integrate(increments.iloc[:200])
-    filters.run_feedback_filter(pva, 10.0, 0.5, 1.0, 5.0, increments.iloc[:200])
+    warm = [measurements.BodyVelocity(vel.iloc[:5], 0.1)]
+    filters.run_feedback_filter(pva, 10.0, 0.5, 1.0, 5.0, increments.iloc[:200], measurements=warm)
     t0, c0 = time.perf_counter(), time.process_time()
     integrator = strapdown.Integrator(pva)
     integrator.integrate(increments)

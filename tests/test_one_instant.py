@@ -43,7 +43,7 @@ def test_speed_stamped_slightly_earlier_gives_the_same_result(
     early = tmp_path / "early"
     shutil.copytree(log, early)
     lines = (early / "radar.csv").read_text().splitlines()
-    rows = [f"{float(t) - 1e-4!r},{v}" for t, v in (r.split(",") for r in lines[1:])]
+    rows = [f"{float(t) - 1e-4!r},{rest}" for t, rest in (r.split(",", 1) for r in lines[1:])]
     (early / "radar.csv").write_text("\n".join([lines[0], *rows]) + "\n")
     same = align_log(log, tmp_path / "same-replay", record=False)
     shifted = align_log(early, tmp_path / "early-replay", record=False)

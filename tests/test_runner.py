@@ -225,8 +225,8 @@ def test_faulty_log_is_reported_and_survived(live_run: tuple[Path, dict], tmp_pa
     del rows[1200:1300]  # a 0.5 s gap
     (bad / "imu.csv").write_text(header + "".join(rows))
     radar = (bad / "radar.csv").read_text().splitlines(keepends=True)
-    t, _ = radar[300].split(",")
-    radar[300] = f"{t},250.0\n"  # a spike
+    t, _, rest = radar[300].split(",", 2)
+    radar[300] = f"{t},250.0,{rest}"  # a spike (the valid column kept)
     (bad / "radar.csv").write_text("".join(radar))
 
     s = align_log(bad, tmp_path / "out", record=False)

@@ -43,8 +43,21 @@ def _cases(tmp: str) -> dict[str, list[str]]:
 
 def test_every_script_has_a_case() -> None:
     have = {p.name for p in SCRIPTS.glob("*.py")}
-    # make_car_urdf runs in-process below; golden_summaries is run by tests/test_golden.py
-    assert have - set(_cases("x")) == {"make_car_urdf.py", "golden_summaries.py"}
+    # make_car_urdf runs in-process below; golden_summaries is run by tests/test_golden.py;
+    # screenshot needs a display and Debian's viewer libraries (docs/viewer.md), which a
+    # fresh CI machine has not: its --help runs below
+    assert have - set(_cases("x")) == {"make_car_urdf.py", "golden_summaries.py", "screenshot.py"}
+
+
+def test_screenshot_script_answers_help() -> None:
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / "screenshot.py"), "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 0 and "--tabs" in proc.stdout, proc.stderr[-2000:]
 
 
 def _saved_truth(folder: Path) -> None:
