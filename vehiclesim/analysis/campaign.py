@@ -28,11 +28,11 @@ from typing import Any
 
 import numpy as np
 
-from vehiclesim.analysis.campaign_table import chi2_band
-from vehiclesim.analysis.trials import VARIANTS, filter_only, time_within
+from vehiclesim.analysis.campaign_table import chi2_band, nanmedian
+from vehiclesim.analysis.trials import VARIANTS, attitude_covariance, seed_trials, time_within
 from vehiclesim.output.table import FILE_NAME as TABLE_FILE
 from vehiclesim.output.table import read_alignment_table
-from vehiclesim.pipeline import align_log, run_scenario
+from vehiclesim.pipeline import run_scenario
 from vehiclesim.scenario import Scenario, parse_scenario, with_overrides
 
 
@@ -62,21 +62,8 @@ def _trial(args: tuple[str, dict[str, object], int, str, str]) -> str:
     return out
 
 
-def _seed_trials(args: tuple[str, list[tuple[dict[str, object], str]], int]) -> list[str]:
-    """One seed: the first (variant, folder) drives live; the filter-only variants after
-    it run on that drive's sensor log, the others drive again."""
-    scenario_json, trials, seed = args
-    scenario = parse_scenario(json.loads(scenario_json))
-    (first, first_out), *rest = trials
-    for overrides, out in trials:
-        if (Path(out) / "summary.json").exists():
-            continue
-        if out != first_out and filter_only(overrides) and filter_only(first):
-            align_log(first_out, out, overrides=dict(overrides), record=False)
-        else:
-            sc = with_overrides(scenario, **overrides) if overrides else scenario
-            run_scenario(sc, seed=seed, out_dir=out, record=False, save_physics_truth=False)
-    return [out for _, out in trials]
+def _seed_trials(args: tuple[str, tuple[str, ...], int, str]) -> None:
+    seed_trials(*args)
 
 
 def run_campaign(
@@ -104,22 +91,17 @@ def run_campaign(
     by_variant: dict[str, list[Path]] = {v: [] for v in variants}
     if shared_drive:
         truth = physics_truth(scenario, root)
-        jobs = [
-            (sc_json, VARIANTS[v], int(seed), str(truth), folder(v, int(seed)))
-            for v in variants
-            for seed in seeds
-        ]
-        for job in jobs:
-            by_variant[next(v for v in variants if VARIANTS[v] == job[1])].append(Path(job[4]))
+        jobs = []
+        for v in variants:
+            for seed in seeds:
+                jobs.append((sc_json, VARIANTS[v], int(seed), str(truth), folder(v, int(seed))))
+                by_variant[v].append(Path(folder(v, int(seed))))
         _map(_trial, jobs, workers)
         return by_variant
-    seed_jobs = [
-        (sc_json, [(VARIANTS[v], folder(v, int(seed))) for v in variants], int(seed))
-        for seed in seeds
-    ]
-    for outs in _map(_seed_trials, seed_jobs, workers):
-        for v, out in zip(variants, outs, strict=True):
-            by_variant[v].append(Path(out))
+    keep = str(root / scenario.name)
+    _map(_seed_trials, [(sc_json, tuple(variants), int(seed), keep) for seed in seeds], workers)
+    for v in variants:
+        by_variant[v] = [Path(folder(v, int(seed))) for seed in seeds]
     return by_variant
 
 
@@ -153,15 +135,11 @@ def read_trial(folder: Path) -> TrialSeries:
     def stack(*names: str) -> np.ndarray:
         return np.stack([col[n] for n in names], axis=1)
 
-    pe, pn, pu, pen, peu, pnu = (col[c] for c in ("p_ee", "p_nn", "p_uu", "p_en", "p_eu", "p_nu"))
-    P = np.stack(
-        [np.stack([pe, pen, peu], 1), np.stack([pen, pn, pnu], 1), np.stack([peu, pnu, pu], 1)], 1
-    )
     return TrialSeries(
         col["t"],
         stack("err_e", "err_n", "err_u"),
         stack("sigma_e", "sigma_n", "sigma_u"),
-        P,
+        attitude_covariance(col),
         stack("alpha_x", "alpha_y", "alpha_z"),
         stack("alpha_sigma_x", "alpha_sigma_y", "alpha_sigma_z"),
         stack("alpha_true_x", "alpha_true_y", "alpha_true_z"),
@@ -285,10 +263,5 @@ def summarize(
 
 
 def _nanmedian(x: np.ndarray) -> np.ndarray:
-    """Median over seeds ignoring nan (never converged); nan where no seed converged."""
-    out = np.full(x.shape[1], math.nan)
-    for i in range(x.shape[1]):
-        ok = x[~np.isnan(x[:, i]), i]
-        if len(ok):
-            out[i] = float(np.median(ok))
-    return out
+    """Median over seeds per column, ignoring nan (never converged)."""
+    return np.array([nanmedian(x[:, i]) for i in range(x.shape[1])])

@@ -186,8 +186,8 @@ def _group_statistics(rs: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "sigma_mean": mean_sig,
             "rms_over_sigma": rms / mean_sig if mean_sig > 0 else math.nan,
         }
-    s["t_converge_tilt_s_median"] = _nanmedian(col("t_converge_tilt_s"))
-    s["t_converge_up_s_median"] = _nanmedian(col("t_converge_up_s"))
+    s["t_converge_tilt_s_median"] = nanmedian(col("t_converge_tilt_s"))
+    s["t_converge_up_s_median"] = nanmedian(col("t_converge_up_s"))
     s["never_converged"] = {
         "tilt": int(np.isnan(col("t_converge_tilt_s")).sum()),
         "up": int(np.isnan(col("t_converge_up_s")).sum()),
@@ -221,6 +221,7 @@ def _float(x: object) -> float:
     return math.nan if x is None else float(x)  # type: ignore[arg-type]
 
 
-def _nanmedian(x: np.ndarray) -> float:
+def nanmedian(x: np.ndarray) -> float:
+    """Median ignoring nan; nan when nothing is left."""
     ok = x[~np.isnan(x)]
     return float(np.median(ok)) if len(ok) else math.nan

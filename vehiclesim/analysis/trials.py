@@ -113,6 +113,15 @@ def project_commit() -> str:
     return out.stdout.strip() or "unknown"
 
 
+def attitude_covariance(col: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The attitude covariance (N, 3, 3), arcmin^2 E N U, from an alignment table's
+    ``p_*`` columns."""
+    pe, pn, pu, pen, peu, pnu = (col[c] for c in ("p_ee", "p_nn", "p_uu", "p_en", "p_eu", "p_nu"))
+    return np.stack(
+        [np.stack([pe, pen, peu], 1), np.stack([pen, pn, pnu], 1), np.stack([peu, pnu, pu], 1)], 1
+    )
+
+
 def trial_result(
     folder: Path, scenario: str, variant: str, seed: int, wall_s: float
 ) -> TrialResult:
@@ -122,10 +131,7 @@ def trial_result(
     t = col["t"]
     err = np.stack([col[f"err_{a}"] for a in "enu"], axis=1)
     sigma = np.stack([col[f"sigma_{a}"] for a in "enu"], axis=1)
-    pe, pn, pu, pen, peu, pnu = (col[c] for c in ("p_ee", "p_nn", "p_uu", "p_en", "p_eu", "p_nu"))
-    P_t = np.stack(
-        [np.stack([pe, pen, peu], 1), np.stack([pen, pn, pnu], 1), np.stack([peu, pnu, pu], 1)], 1
-    )
+    P_t = attitude_covariance(col)
     P = P_t[-1]
     row: dict[str, Any] = {"scenario": scenario, "variant": variant, "seed": int(seed)}
     row["failure"] = ""
@@ -171,7 +177,8 @@ def seed_trials(
 ) -> list[TrialResult]:
     """Run every variant of one seed (see the module docstring); returns one result per
     variant, in order. ``keep_dir``: keep the trial folders (logs, alignment table,
-    summary) under ``keep_dir/<variant>/seed_NNN``; None: a temporary folder, removed."""
+    summary) under ``keep_dir/<variant>/seed_NNN``, where a finished trial (its summary
+    written) is read back, not run again; None: a temporary folder, removed."""
     from vehiclesim.pipeline import align_log, run_scenario  # the heavy part, in the worker
 
     scenario = parse_scenario(json.loads(scenario_json))
@@ -183,6 +190,10 @@ def seed_trials(
         for variant in variants:
             overrides = VARIANTS[variant]
             out = work / variant / f"seed_{seed:03d}"
+            if keep_dir and (out / "summary.json").exists():
+                wall = json.loads((out / "summary.json").read_text())["wall_time_s"]
+                results.append(trial_result(out, scenario.name, variant, seed, wall))
+                continue
             t0 = time.perf_counter()
             try:
                 if out != first_out and filter_only(overrides) and filter_only(first):
