@@ -1,4 +1,4 @@
-"""The moving-base aligner: SINS + gyro/radar DR + 25-state Kalman filter, closed loop.
+"""The moving-base aligner: SINS + gyro/radar DR + 26-state Kalman filter, closed loop.
 
 Feed sensor messages in time order (:meth:`Aligner.on_imu`, :meth:`on_speed`,
 :meth:`on_baro`). The navigators run at the IMU rate; the filter predicts and updates at
@@ -88,8 +88,9 @@ class AlignerConfig:
     # measurements only through small lever-arm terms, which then pick up model errors
     # (its estimate wandered 6-24' on the paper's trajectories). Off: it is not updated.
     estimate_alpha_y: bool = False
-    baro_noise: float = 0.5
-    baro_bias_sigma: float = 0.0  # not a state: added to the baro noise
+    baro_noise: float = 0.5  # m, white, per sample
+    baro_bias_sigma: float = 0.0  # m, steady sigma of the bias (a Markov state)
+    baro_bias_tau: float = 3600.0  # s, its correlation time
     r_imu_m: tuple[float, float, float] = (0.0, 1.35, 0.3)
     r_sensor_m: tuple[float, float, float] = (0.0, 2.5, 0.2)
     use_attitude_difference: bool = True
@@ -144,12 +145,14 @@ class AlignerEstimate:
     eps_sigma: np.ndarray
     nabla: np.ndarray
     nabla_sigma: np.ndarray
+    baro_bias: float  # m, the barometer reads h + baro_bias
+    baro_bias_sigma: float
     rejected: dict[str, int]
     nis: dict[str, float]  # mean NIS per measurement (accepted and rejected)
 
 
 def initial_covariance(cfg: AlignerConfig, lat: float, h: float) -> np.ndarray:
-    """P0 (25, 25). The DR starts from the SINS's attitude and position, so the phi and
+    """P0 (26, 26). The DR starts from the SINS's attitude and position, so the phi and
     phi_D blocks (and the two position blocks) are fully correlated."""
     P = np.zeros((em.N_STATES, em.N_STATES))
     att = np.diag(np.square(cfg.attitude_sigma))
@@ -167,6 +170,7 @@ def initial_covariance(cfg: AlignerConfig, lat: float, h: float) -> np.ndarray:
     P[em.NABLA, em.NABLA] = np.eye(3) * cfg.accel_bias_sigma**2
     P[em.ALPHA, em.ALPHA] = np.eye(3) * cfg.installation_sigma**2
     P[em.I_DK, em.I_DK] = cfg.scale_factor_sigma**2
+    P[em.I_BARO, em.I_BARO] = cfg.baro_bias_sigma**2
     # a tiny floor keeps Cholesky of S well defined with exactly correlated blocks
     return P + np.eye(em.N_STATES) * 1e-30
 
@@ -189,6 +193,8 @@ class Aligner:
             config.scale_factor_sigma,
             config.scale_factor_tau,
             config.speed_noise / math.sqrt(config.speed_rate_hz),
+            config.baro_bias_sigma,
+            config.baro_bias_tau,
         )
         self._q = np.diag(em.Q_matrix(self._noise)).copy()  # Q is diagonal
         self._t_imu = float(initial_nav.t)
@@ -198,6 +204,7 @@ class Aligner:
         self._t_speed = -math.inf
         self._baro: BaroSample | None = None
         self._t_baro = -math.inf
+        self._baro_bias = 0.0  # m, estimate (closed loop: x[BARO] is its residual)
         self._F = np.zeros((em.N_STATES, em.N_STATES))
         self._G = np.zeros((em.N_STATES, em.N_NOISE))
         self._GQGt = np.zeros((em.N_STATES, em.N_STATES))
@@ -414,7 +421,7 @@ class Aligner:
         if self._speed is not None and not self._speed_fresh:
             self._coast = self._sins_speed_raw()
         speed = self._speed if self._speed_fresh else self._coast
-        self._lin = nav.linearize(self._F, self._G, speed, cfg.scale_factor_tau)
+        self._lin = nav.linearize(self._F, self._G, speed, cfg.scale_factor_tau, cfg.baro_bias_tau)
         self.P = kalman.covariance_predict(
             self.P, self._F, self._G, self._q, T, self._work, self._GQGt
         )
@@ -424,8 +431,9 @@ class Aligner:
                 self.P[i, i] += q
         if self._speed is not None and not self._speed_fresh:
             self._hold_dr_covariance(T)
-        # the scale factor's Markov mean decays over the interval
+        # the Markov states' means decay over the interval
         nav.end_interval(math.exp(-T / cfg.scale_factor_tau))
+        self._baro_bias *= math.exp(-T / cfg.baro_bias_tau)
         self._t_update = t
 
     def _hold_dr_covariance(self, T: float) -> None:
@@ -455,7 +463,7 @@ class Aligner:
         C_b_m, C_m_b, _, _, _, speed, f_n = self._lin
         baro_height = None
         if cfg.use_baro and self._baro is not None and t - self._t_baro < 1.0:
-            baro_height = self._baro.height
+            baro_height = self._baro.height - self._baro_bias
             self._baro = None
         nav = self._sins.state
         if not self._speed_fresh:
@@ -514,6 +522,7 @@ class Aligner:
         self._feedback(x)
 
     def _feedback(self, x: np.ndarray) -> None:
+        self._baro_bias += float(x[em.I_BARO])
         self._navigator.correct(x)
         self.x = x  # zeroed in place
 
@@ -547,6 +556,8 @@ class Aligner:
             eps_sigma=sig[em.EPS].copy(),
             nabla=est.nabla,
             nabla_sigma=sig[em.NABLA].copy(),
+            baro_bias=self._baro_bias,
+            baro_bias_sigma=float(sig[em.I_BARO]),
             rejected=dict(self.rejected),
             nis={
                 k: (self._nis_sum[k] / self._nis_n[k] if self._nis_n[k] else float("nan"))

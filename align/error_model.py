@@ -1,4 +1,4 @@
-"""The 25-state error model of the SINS + gyro/radar dead-reckoning pair (paper section 4).
+"""The 26-state error model of the SINS + gyro/radar dead-reckoning pair (paper section 4).
 
 State vector (named slices below)::
 
@@ -12,10 +12,18 @@ State vector (named slices below)::
     ALPHA 21:24  residual installation angles of b against m, rad:
                  ``alpha_true - alpha_hat`` with ``C_b_m = rotation_matrix_from_rotvec(alpha)``
     DK    24     residual radar (or odometer) scale factor: speed used = (1 + dK) true speed
+    BARO  25     residual barometer bias, m: the barometer reads h + b, ``b_true - b_hat``
 
 Closed loop: every state is the *residual* after the feedback already applied, so the
 aligner adds ``x[EPS]`` to its gyro compensation, ``x[ALPHA]`` to ``alpha_hat`` and
-``x[DK]`` to ``dK_hat`` and resets them to zero.
+``x[DK]`` to ``dK_hat`` (the aligner ``x[BARO]`` to its barometer bias) and resets
+them to zero.
+
+The barometer bias is a state because it is not white: a first-order Markov process of
+about 2 m over an hour drifts by about 1 m in ten minutes, a false climb of 2 mm/s,
+which through the constraint (vertical speed = V times pitch) reads as 0.4' of pitch at
+15 m/s. Folded into the height noise as if white, it moved the pitch and the forward
+accelerometer bias by that much, at a sigma of a third of it.
 
 The DR velocity error is algebraic (not a state). With the DR velocity
 ``v_D^n = C_b_n_D C_m_b_hat v_imu_m'`` (v_imu_m' from the compensated speed):
@@ -27,11 +35,13 @@ alpha)``; that is the same expression for the opposite sign of alpha. The sign h
 the one the finite-difference tests confirm for ``alpha = alpha_true - alpha_hat``.)
 
 Noise inputs w (G columns): gyro white noise (3, b), accelerometer white noise (3, b),
-radar scale-factor Markov driving noise (1), radar speed white noise (1, along y_m).
+radar scale-factor Markov driving noise (1), radar speed white noise (1, along y_m),
+barometer-bias Markov driving noise (1).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -41,7 +51,7 @@ from align.earth import OMEGA_IE, gravity_f, omega_in_f, radii_f, radius_slopes_
 from align.rotations import skew
 from compiled import jit
 
-N_STATES = 25
+N_STATES = 26
 PHI = slice(0, 3)
 DV = slice(3, 6)
 DPOS = slice(6, 9)
@@ -52,6 +62,8 @@ DPOS_D = slice(18, 21)
 ALPHA = slice(21, 24)
 DK = slice(24, 25)
 I_DK = 24
+BARO = slice(25, 26)
+I_BARO = 25
 
 STATE_NAMES: tuple[str, ...] = (
     "phi_E",
@@ -79,13 +91,15 @@ STATE_NAMES: tuple[str, ...] = (
     "alpha_y",
     "alpha_z",
     "dK",
+    "baro_bias",
 )
 
-N_NOISE = 8
+N_NOISE = 9
 W_GYRO = slice(0, 3)
 W_ACCEL = slice(3, 6)
 W_DK = 6
 W_SPEED = 7
+W_BARO = 8
 
 
 class _Nav(Protocol):
@@ -111,6 +125,8 @@ class NoiseModel:
     dk_tau          its correlation time, s
     speed_psd       root PSD of the speed white noise as it enters the DR position,
                     m/s/sqrt(Hz) (= sigma_speed / sqrt(speed rate))
+    baro_sigma      steady-state sigma of the barometer-bias Markov process, m
+    baro_tau        its correlation time, s
     """
 
     gyro_arw: float
@@ -118,6 +134,8 @@ class NoiseModel:
     dk_sigma: float
     dk_tau: float
     speed_psd: float
+    baro_sigma: float = 0.0
+    baro_tau: float = math.inf
 
 
 # --- the model, in the numpy subset that numba compiles -----------------------------------
@@ -275,8 +293,9 @@ def fill_F(
     C_m_b: np.ndarray,
     tau_dk: float,
     lever_alpha: np.ndarray,
+    tau_baro: float,
 ) -> None:
-    """Write F (25, 25) in place; see :func:`F_matrix` (C, v, lat, h: SINS; C_D, latD,
+    """Write F (26, 26) in place; see :func:`F_matrix` (C, v, lat, h: SINS; C_D, latD,
     hD: DR; every array C-contiguous float64)."""
     F[:, :] = 0.0
     w_ie, w_en, M_v, d_lat_en, d_h_en = _rate_partials(lat, h, v)
@@ -330,6 +349,7 @@ def fill_F(
     F[_DPOS_D : _DPOS_D + 3, _DPOS_D : _DPOS_D + 3] = A_pD
 
     F[I_DK, I_DK] = -1.0 / tau_dk
+    F[I_BARO, I_BARO] = -1.0 / tau_baro
 
 
 def F_matrix(
@@ -342,14 +362,15 @@ def F_matrix(
     C_m_b: np.ndarray,
     tau_dk: float,
     lever_alpha: np.ndarray | None = None,
+    tau_baro: float = math.inf,
 ) -> np.ndarray:
-    """Continuous-time system matrix F, shape (25, 25), of ``dx/dt = F x + G w``.
+    """Continuous-time system matrix F, shape (26, 26), of ``dx/dt = F x + G w``.
 
     nav     SINS state (C_b_n, v_n, lat, h); dr: DR state (C_b_n, lat, h)
     f_n     specific force in n, m/s^2 (mean over the interval)
     v_dr_n  DR velocity of the IMU point in n, m/s; v_imu_m: the same in m
     speed   aiding speed at the sensor point, m/s; C_m_b: current m-to-b estimate
-    tau_dk  scale-factor correlation time, s
+    tau_dk  scale-factor correlation time, s; tau_baro: the barometer bias's
     lever_alpha  :func:`lever_arm_alpha_partial` of the current rate and lever arms
                  (None: the lever-arm term is neglected)
     """
@@ -371,6 +392,7 @@ def F_matrix(
         _f3(C_m_b),
         float(tau_dk),
         lever,
+        float(tau_baro),
     )
     return F
 
@@ -379,18 +401,19 @@ def F_matrix(
 def fill_G(
     G: np.ndarray, C: np.ndarray, C_D: np.ndarray, latD: float, hD: float, C_m_b: np.ndarray
 ) -> None:
-    """Write G (25, 8) in place; see :func:`G_matrix` (C: SINS, C_D: DR attitude)."""
+    """Write G (26, 9) in place; see :func:`G_matrix` (C: SINS, C_D: DR attitude)."""
     G[:, :] = 0.0
     G[_PHI : _PHI + 3, 0:3] = -C  # W_GYRO
     G[_PHI_D : _PHI_D + 3, 0:3] = -C_D
     G[_DV : _DV + 3, 3:6] = C  # W_ACCEL
     G[I_DK, W_DK] = 1.0
+    G[I_BARO, W_BARO] = 1.0
     A_vD, _ = _position_rows(latD, hD, np.zeros(3))
     G[_DPOS_D : _DPOS_D + 3, W_SPEED] = _mv(A_vD, _mv(C_D, C_m_b[:, 1]))
 
 
 def G_matrix(nav: _Nav, dr: _Dr, dr_C_m_b: np.ndarray) -> np.ndarray:
-    """Noise input matrix G, shape (25, 8), for the inputs listed in the module docstring.
+    """Noise input matrix G, shape (26, 9), for the inputs listed in the module docstring.
 
     Gyro noise is the same physical noise in both navigators, so it drives phi and
     phi_D through the same columns (their difference carries none of it).
@@ -401,12 +424,13 @@ def G_matrix(nav: _Nav, dr: _Dr, dr_C_m_b: np.ndarray) -> np.ndarray:
 
 
 def Q_matrix(noise: NoiseModel) -> np.ndarray:
-    """Continuous white-noise PSD matrix, shape (8, 8), for G_matrix's inputs."""
+    """Continuous white-noise PSD matrix, shape (9, 9), for G_matrix's inputs."""
     q = np.empty(N_NOISE)
     q[W_GYRO] = noise.gyro_arw**2
     q[W_ACCEL] = noise.accel_vrw**2
     q[W_DK] = 2.0 * noise.dk_sigma**2 / noise.dk_tau
     q[W_SPEED] = noise.speed_psd**2
+    q[W_BARO] = 2.0 * noise.baro_sigma**2 / noise.baro_tau
     return np.diag(q)
 
 

@@ -1,8 +1,8 @@
-"""Measurement models of the 25-state filter (paper section 4).
+"""Measurement models of the 26-state filter (paper section 4).
 
 Every model answers one interface, :class:`MeasurementModel`: ``name``; ``evaluate(p)``,
 the nonlinear measurement z computed from the navigators' outputs; ``jacobian(p)``, its
-H (m, 25); ``covariance(p)``, R (m, m); and ``measure(p)``, the three as one
+H (m, 26); ``covariance(p)``, R (m, m); and ``measure(p)``, the three as one
 :class:`Measurement` or ``None`` when the measurement is unavailable (non-finite inputs,
 no aiding speed yet, no fresh barometer sample). ``p`` is the :class:`LinearizationPoint`
 of the update, built by :func:`linearization_point` from what the aligner holds; the
@@ -34,6 +34,7 @@ from align.error_model import (
     _PHI,
     _PHI_D,
     DPOS,
+    I_BARO,
     I_DK,
     N_STATES,
     _dr_velocity_error_partials,
@@ -52,7 +53,7 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True, slots=True)
 class Measurement:
-    """One measurement set: name, z (m,), H (m, 25), R (m, m)."""
+    """One measurement set: name, z (m,), H (m, 26), R (m, m)."""
 
     name: str
     z: np.ndarray
@@ -138,7 +139,7 @@ def fill_velocity(
     C_m_b: np.ndarray,
     lever_alpha: np.ndarray,
 ) -> bool:
-    """z (3,), H (3, 25) of :func:`velocity_measurement`."""
+    """z (3,), H (3, 26) of :func:`velocity_measurement`."""
     if not (
         np.isfinite(v_sins_n).all()
         and np.isfinite(C_b_n_dr).all()
@@ -170,7 +171,7 @@ def fill_nhc(
     omega_nb_b: np.ndarray,
     r_imu_m: np.ndarray,
 ) -> bool:
-    """z (2,), H (2, 25) of :func:`nhc_measurement`."""
+    """z (2,), H (2, 26) of :func:`nhc_measurement`."""
     if not (
         np.isfinite(C_b_n).all()
         and np.isfinite(v_n).all()
@@ -204,7 +205,7 @@ def attitude_measurement(
 
 
 def attitude_H() -> np.ndarray:
-    """H (3, 25) of the attitude difference: I on phi, -I on phi_D."""
+    """H (3, 26) of the attitude difference: I on phi, -I on phi_D."""
     H = np.zeros((3, N_STATES))
     for i in range(3):
         H[i, _PHI + i] = 1.0
@@ -324,11 +325,12 @@ def nhc_measurement(
 
 
 def baro_measurement(h_sins: float, height: float, sigma_m: float) -> Measurement | None:
-    """SINS height minus barometric height (1)."""
+    """SINS height minus barometric height (1), ``height`` less the bias estimate."""
     if not (math.isfinite(h_sins) and math.isfinite(height)):
         return None
     H = np.zeros((1, N_STATES))
     H[0, DPOS.start + 2] = 1.0
+    H[0, I_BARO] = -1.0  # the barometer reads h + b: z = dh - (b - b_hat)
     return Measurement("baro", np.array([h_sins - height]), H, np.array([[sigma_m**2]]))
 
 
@@ -361,7 +363,8 @@ class LinearizationPoint:
     f_n          specific force in n, mean over the filter interval, m/s^2 (3,)
     a_forward    specific force along the vehicle axis y_m (acceleration plus the grade's
                  share of gravity), m/s^2
-    baro_height  barometric height of a fresh sample, m; None when there is none
+    baro_height  barometric height of a fresh sample less the bias estimate, m; None
+                 when there is none
     """
 
     t: float
@@ -494,7 +497,7 @@ class MeasurementModel(ABC):
 
     @abstractmethod
     def jacobian(self, p: LinearizationPoint) -> np.ndarray:
-        """H (m, 25): ``dz = H dx`` to first order in the error state."""
+        """H (m, 26): ``dz = H dx`` to first order in the error state."""
 
     @abstractmethod
     def covariance(self, p: LinearizationPoint) -> np.ndarray:
@@ -626,7 +629,8 @@ class NonHolonomic(MeasurementModel):
 
 @dataclass(frozen=True, slots=True)
 class BaroHeight(MeasurementModel):
-    """SINS height minus barometric height (1), m; ``sigma_m`` its noise (bias included)."""
+    """SINS height minus barometric height (1), m, the height less the bias estimate;
+    ``sigma_m`` its white noise (the bias is the state BARO)."""
 
     sigma_m: float
     name: ClassVar[str] = "baro"
@@ -641,6 +645,7 @@ class BaroHeight(MeasurementModel):
     def jacobian(self, p: LinearizationPoint) -> np.ndarray:
         H = np.zeros((1, N_STATES))
         H[0, DPOS.start + 2] = 1.0
+        H[0, I_BARO] = -1.0
         return H
 
     def covariance(self, p: LinearizationPoint) -> np.ndarray:
@@ -666,5 +671,5 @@ def measurement_models(cfg: AlignerConfig) -> tuple[MeasurementModel, ...]:
         r = tuple(float(c) for c in cfg.r_imu_m)
         models.append(NonHolonomic((r[0], r[1], r[2]), constraint))
     if cfg.use_baro:
-        models.append(BaroHeight(math.hypot(cfg.baro_noise, cfg.baro_bias_sigma)))
+        models.append(BaroHeight(cfg.baro_noise))
     return tuple(models)

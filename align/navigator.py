@@ -14,6 +14,7 @@ the linearisation point (:meth:`Navigator.linearize`) and feeds its estimates ba
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -123,6 +124,7 @@ def _linearize(
     r_s: np.ndarray,
     r_i: np.ndarray,
     tau_dk: float,
+    tau_baro: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
     """F and G at the current estimates and the interval means; see Navigator.linearize.
 
@@ -153,7 +155,9 @@ def _linearize(
     C_D = d.C.reshape((3, 3))
     v_dr_n = em._mv(C_D, em._mv(C_m_b, v_imu_m))
     lever = em._lever_arm_alpha_partial(omega_m, r_s, r_i)
-    em.fill_F(F, C, v, lat, h, f_n, C_D, d.lat, d.h, v_dr_n, v_imu_m, spd, C_m_b, tau_dk, lever)
+    em.fill_F(
+        F, C, v, lat, h, f_n, C_D, d.lat, d.h, v_dr_n, v_imu_m, spd, C_m_b, tau_dk, lever, tau_baro
+    )
     em.fill_G(G, C, C_D, d.lat, d.h, C_m_b)
     return C_b_m, C_m_b, v_imu_m, lever, omega_nb_b, spd, f_n
 
@@ -166,7 +170,8 @@ def _feedback(
     dr_params: np.ndarray,
     comp: np.ndarray,
 ) -> None:
-    """Closed loop: apply every estimate of the error state x (25,), then reset x.
+    """Closed loop: apply every estimate of the error state x (26,), then reset x (the
+    barometer bias, not the navigator's, is taken by the aligner before).
 
     SINS attitude, velocity, position; DR attitude, position; gyro and accelerometer
     compensation; installation (the DR's C_m_b follows) and scale factor.
@@ -263,10 +268,16 @@ class Navigator:
         return float(self._acc_f.duration)
 
     def linearize(
-        self, F: np.ndarray, G: np.ndarray, speed: float, tau_dk: float
+        self,
+        F: np.ndarray,
+        G: np.ndarray,
+        speed: float,
+        tau_dk: float,
+        tau_baro: float = math.inf,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray]:
-        """Fill the error model's F (25, 25) and G (25, 8) at the current states and the
-        interval means (raw aiding ``speed``, scale-factor time constant ``tau_dk`` s).
+        """Fill the error model's F (26, 26) and G (26, 9) at the current states and the
+        interval means (raw aiding ``speed``, time constants of the scale factor
+        ``tau_dk`` and of the barometer bias ``tau_baro``, s).
 
         Returns ``(C_b_m, C_m_b, v_imu_m, lever_alpha, omega_nb_b, speed_compensated,
         f_n)``, the linearisation the measurement models use.
@@ -282,6 +293,7 @@ class Navigator:
             self._r_s,
             self._r_i,
             tau_dk,
+            tau_baro,
         )
 
     def end_interval(self, dK_decay: float = 1.0) -> None:
@@ -293,7 +305,7 @@ class Navigator:
         self._acc_f.dv[:] = 0.0
 
     def correct(self, x: np.ndarray) -> None:
-        """Closed-loop feedback of the 25-state error estimate x (layout
+        """Closed-loop feedback of the 26-state error estimate x (layout
         :mod:`align.error_model`, errors computed minus true, residuals of the
         compensation): SINS, DR, compensation; x is reset to zero in place."""
         _feedback(x, self._sins.record, self._dr.record, self._dr.params, self._comp)

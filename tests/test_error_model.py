@@ -163,6 +163,20 @@ def test_dk_is_first_order_markov() -> None:
     assert Q[em.W_DK, em.W_DK] * 300.0 / 2.0 == pytest.approx(1e-6)
 
 
+def test_baro_bias_is_first_order_markov() -> None:
+    nav, dr = _initial(OPERATING_POINTS["north"])
+    F = em.F_matrix(
+        nav, dr, np.zeros(3), np.zeros(3), np.zeros(3), 0.0, np.eye(3), 300.0, tau_baro=3600.0
+    )
+    assert F[em.I_BARO, em.I_BARO] == pytest.approx(-1.0 / 3600.0)
+    # decoupled: nothing else drives it, it drives nothing (it enters through H only)
+    assert np.count_nonzero(F[em.I_BARO]) == 1 and np.count_nonzero(F[:, em.I_BARO]) == 1
+    G = em.G_matrix(nav, dr, np.eye(3))
+    assert G[em.I_BARO, em.W_BARO] == 1.0 and np.count_nonzero(G[:, em.W_BARO]) == 1
+    Q = em.Q_matrix(em.NoiseModel(1e-6, 1e-4, 1e-3, 300.0, 0.01, 2.0, 3600.0))
+    assert Q[em.W_BARO, em.W_BARO] * 3600.0 / 2.0 == pytest.approx(4.0)  # sigma^2 = 4 m^2
+
+
 def test_discretize_matches_matrix_exponential() -> None:
     from scipy.linalg import expm
 
@@ -183,6 +197,7 @@ def test_discretize_matches_matrix_exponential() -> None:
         + [1e-6, 1e-6, 10.0]
         + [1e-3] * 3
         + [1e-3]
+        + [1.0]
     )
     scaled = (Phi - expm(F * 0.1)) * D[None, :] / D[:, None]
     np.testing.assert_allclose(scaled, 0.0, atol=1e-6)
@@ -215,14 +230,16 @@ def test_compiled_F_and_G_match_the_interpreted_code() -> None:
         np.ascontiguousarray(C_b_m.T),
         300.0,
         lever,
+        3600.0,
     )
-    F_c, F_p = np.zeros((25, 25)), np.zeros((25, 25))
+    n, k = em.N_STATES, em.N_NOISE
+    F_c, F_p = np.zeros((n, n)), np.zeros((n, n))
     em.fill_F(F_c, *args)
     em.fill_F.py_func(F_p, *args)
     # same operations in the same order; only libm sin/cos/tan may differ by an ulp
     np.testing.assert_allclose(F_c, F_p, rtol=1e-9, atol=0.0)
     assert np.count_nonzero(F_p) > 100  # the check covers the filled blocks
-    G_c, G_p = np.zeros((25, 8)), np.zeros((25, 8))
+    G_c, G_p = np.zeros((n, k)), np.zeros((n, k))
     em.fill_G(G_c, args[0], args[5], args[6], args[7], args[11])
     em.fill_G.py_func(G_p, args[0], args[5], args[6], args[7], args[11])
     np.testing.assert_allclose(G_c, G_p, rtol=1e-9, atol=0.0)

@@ -78,7 +78,7 @@ def _point(op: Operating, dx: np.ndarray) -> ms.LinearizationPoint:
         omega_ib_b + dx[em.EPS],
         R_SENSOR,
         R_IMU,
-        baro_height=H0,
+        baro_height=H0 + dx[em.I_BARO],  # the reading less the bias estimate
     )
 
 
@@ -94,6 +94,7 @@ def _dx(rng: np.random.Generator) -> np.ndarray:
     dx[em.DPOS_D] = [1e-7, -1e-7, 0.3]
     dx[em.ALPHA] = rng.normal(size=3) * 1e-4
     dx[em.I_DK] = 1e-4
+    dx[em.I_BARO] = 0.3
     return dx
 
 
@@ -181,6 +182,7 @@ BLOCKS = {
     "dpos_D": em.DPOS_D,
     "alpha": em.ALPHA,
     "dK": em.DK,
+    "baro": em.BARO,
 }
 
 
@@ -305,8 +307,9 @@ def test_measurement_models_follow_the_configuration() -> None:
     assert isinstance(vel, ms.VelocityDifference) and not vel.along_track_only
     assert isinstance(_models()["velocity"], ms.VelocityDifference)
     assert _models()["velocity"].along_track_only  # type: ignore[attr-defined]
+    # the bias is a state (BARO), not noise: the measurement keeps the white noise only
     baro = _models(baro_noise=0.3, baro_bias_sigma=0.4)["baro"]
-    assert isinstance(baro, ms.BaroHeight) and baro.sigma_m == pytest.approx(0.5)
+    assert isinstance(baro, ms.BaroHeight) and baro.sigma_m == pytest.approx(0.3)
 
 
 def test_models_unavailable_without_their_inputs() -> None:
@@ -323,6 +326,7 @@ def test_models_unavailable_without_their_inputs() -> None:
         assert models[name].measure(nan_dr) is None
     b = models["baro"].measure(dataclasses.replace(p, h=H0 + 1.0))
     assert b is not None and b.z[0] == pytest.approx(1.0) and b.H[0, 8] == 1.0
+    assert b.H[0, em.I_BARO] == -1.0
 
 
 def test_attitude_difference_is_phi_minus_phi_D() -> None:
@@ -347,6 +351,7 @@ def test_nhc_needs_the_lever_arm_and_builders_reject_nonfinite() -> None:
     assert ms.baro_measurement(400.0, float("inf"), 1.0) is None
     b = ms.baro_measurement(401.0, 400.0, 1.0)
     assert b is not None and b.z[0] == pytest.approx(1.0) and b.H[0, 8] == 1.0
+    assert b.H[0, em.I_BARO] == -1.0
 
 
 def test_compiled_rows_match_the_interpreted_code() -> None:

@@ -26,8 +26,11 @@ def _estimate(t: float, alpha_x: float, alpha_sigma_x: float, eps_sigma: float) 
         nabla_sigma=np.full(3, 1e-3),
         dK=0.0,
         dK_sigma=1e-3,
+        baro_bias=0.0,
+        baro_bias_sigma=2.0,
     )
-    return SimpleNamespace(filter=f, truth=SimpleNamespace(dk_true=0.0, row=None))
+    truth = SimpleNamespace(dk_true=0.0, row=None, baro_bias_true=0.0)
+    return SimpleNamespace(filter=f, truth=truth)
 
 
 def test_a_state_outside_3_sigma_too_long_warns_once_and_unobserved_states_are_marked() -> None:
@@ -65,6 +68,8 @@ def test_odometer_runs_score_the_odometer_scale_factor(tmp_path: Path) -> None:
     assert truth_ppm is not None and truth_ppm != 0.0
     state = s["states"]["odometer_scale_factor"]
     assert state["error"] == pytest.approx(s["odometer_scale_factor_ppm"]["estimate"] - truth_ppm)
+    baro = s["states"]["baro_bias"]  # scored against the barometer's own drawn bias
+    assert baro["unit"] == "m" and baro["error"] is not None and baro["sigma"] > 0.0
 
 
 def _rot_x(angle: float) -> np.ndarray:

@@ -83,8 +83,9 @@ def run_campaign_command(
     table = CampaignTable(out)
     done = table.done()
     jobs = []
-    for sc in scenarios:
-        for seed in seeds:
+    # seed-major: a campaign stopped early has the same seeds of every scenario
+    for seed in seeds:
+        for sc in scenarios:
             if all((sc.name, v, int(seed)) in done for v in variants):
                 continue
             keep = str(out / "trials" / sc.name) if keep_logs else None

@@ -200,7 +200,11 @@ def seed_trials(
                     align_log(first_out, out, overrides=dict(overrides), record=False)
                 else:
                     sc = with_overrides(scenario, **overrides) if overrides else scenario
-                    run_scenario(sc, seed=seed, out_dir=out, record=False, save_physics_truth=False)
+                    # a kept drive keeps its physics truth: what an information limit
+                    # or a truth replay of it needs later
+                    run_scenario(
+                        sc, seed=seed, out_dir=out, record=False, save_physics_truth=bool(keep_dir)
+                    )
             except Exception as err:  # a failed trial is a result, not the end of the campaign
                 wall = time.perf_counter() - t0
                 results.append(failed_result(scenario.name, variant, seed, wall, err))

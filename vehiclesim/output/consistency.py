@@ -41,6 +41,7 @@ UNITS = {
     "gyro_drift": ("deg/h", RADPS_TO_DEGPH),
     "accel_bias": ("ug", MPS2_TO_UG),
     "scale_factor": ("ppm", 1e6),
+    "baro_bias": ("m", 1.0),
 }
 
 
@@ -147,6 +148,9 @@ class StateConsistency:
             rows.append((f"gyro_drift_{ax}", f.eps[i] - self.true.eps[i], f.eps_sigma[i]))
             rows.append((f"accel_bias_{ax}", f.nabla[i] - self.true.nabla[i], f.nabla_sigma[i]))
         rows.append(("scale_factor", np.nan if dk_true is None else f.dK - dk_true, f.dK_sigma))
+        baro_true = None if truth is None else truth.baro_bias_true
+        baro_error = np.nan if baro_true is None else f.baro_bias - baro_true
+        rows.append(("baro_bias", baro_error, f.baro_bias_sigma))
         events = []
         for name, error, sigma in rows:
             track = self.tracks.get(name)
@@ -168,13 +172,15 @@ class StateConsistency:
     def _label(self, name: str) -> str:
         if name == "scale_factor":
             return f"{self.scale_factor_name} scale factor"
+        if name == "baro_bias":
+            return "barometer bias"
         group, ax = name.rsplit("_", 1)
         return f"{group.replace('_', ' ')} {ax}"
 
     def report(self) -> dict[str, dict[str, object]]:
         out: dict[str, dict[str, object]] = {}
         for name, tr in self.tracks.items():
-            group = name if name == "scale_factor" else name.rsplit("_", 1)[0]
+            group = name if name in ("scale_factor", "baro_bias") else name.rsplit("_", 1)[0]
             unit, scale = UNITS[group]
             _, error, sigma = tr.last
             if not tr.estimated:

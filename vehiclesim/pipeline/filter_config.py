@@ -27,6 +27,7 @@ SCALE_FACTOR_FLOOR = 1e-5  # 10 ppm, 1/100 of the radar's 1e-3
 ATTITUDE_PRIOR_FLOOR_DEG = 0.05  # 3': a given coarse error of zero is still a coarse error
 POSITION_PRIOR_FLOOR_M = 1.0  # the given protocol's 15 m may be set to zero
 BARO_NOISE_FLOOR_M = 0.05
+BARO_BIAS_FLOOR_M = 0.01  # a state with no prior and no process noise is singular
 # The static coarse alignment's own accuracy, floored like the sensors it comes from
 COARSE_ACCEL_BIAS_FLOOR_G = 1e-5
 COARSE_GYRO_DRIFT_FLOOR_DEG_PER_H = 1e-3
@@ -57,7 +58,8 @@ def aligner_config(scenario: Scenario) -> AlignerConfig:
         attitude_sigma=initial_attitude_sigma(scenario),
         position_sigma=max(a.initial_position_error_m, POSITION_PRIOR_FLOOR_M),
         baro_noise=max(s.baro.noise_m, BARO_NOISE_FLOOR_M),
-        baro_bias_sigma=s.baro.bias_sigma_m,
+        baro_bias_sigma=max(s.baro.bias_sigma_m, BARO_BIAS_FLOOR_M),
+        baro_bias_tau=s.baro.bias_correlation_s,
         r_imu_m=tuple(s.imu.lever_arm_m),
         # the odometer measures at the rear axle centre, the origin of m
         r_sensor_m=(0.0, 0.0, 0.0) if odometer else tuple(s.radar.lever_arm_m),

@@ -33,6 +33,7 @@ class FrameTruth:
     C_b_n   : (3, 3) true IMU attitude
     imu_w   : (3,) m, IMU point in w (for the truth path)
     dk_true : the radar's true scale-factor error now (None on a log)
+    baro_bias_true : m, the barometer's true bias at its latest sample (None on a log)
     row     : the full physics truth (None on a log: only ``truth.csv``'s columns)
     car_w, C_m_w : (3,), (3, 3) the m origin and the vehicle frame in w (None on a log)
     """
@@ -43,6 +44,7 @@ class FrameTruth:
     row: TruthRow | None = None
     car_w: np.ndarray | None = None
     C_m_w: np.ndarray | None = None
+    baro_bias_true: float | None = None
 
 
 @dataclass(frozen=True, slots=True)

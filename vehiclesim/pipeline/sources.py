@@ -139,6 +139,7 @@ def sensed_frames(
             row,
             step.car_w,
             step.C_m_w,
+            suite.true_errors.baro.bias.value,
         )
         yield Frame(row.t, messages, truth)
 
