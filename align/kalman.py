@@ -8,7 +8,7 @@ here with the exact integer-dof CDF and bisection, so scipy is not needed at run
 The filter's time and measurement updates have two backends behind one interface,
 :func:`covariance_predict` and :func:`joseph_update`: compiled loop kernels
 (:func:`predict_covariance`, :func:`noise_covariance`, :func:`joseph_correct`; numba,
-in place, exploiting the sparsity of the 25-state model) and the numpy reference
+in place, exploiting the sparsity of the 26-state model) and the numpy reference
 (:func:`align.error_model.discretize`, :func:`correct`). :data:`COMPILED` picks one at
 call time; it follows :data:`compiled.ENABLED` (``ALIGN_NUMBA=0`` selects the
 reference). Tests run both and compare.
@@ -85,7 +85,7 @@ def correct(
     z (m,), H (m, n), R (m, m). ``gate`` is the NIS threshold (e.g. from
     :func:`chi2_quantile`); above it the measurement is rejected and x, P are returned
     unchanged. The Joseph form ``(I-KH) P (I-KH)^T + K R K^T`` keeps P symmetric positive
-    definite even with the rounding of a 25-state filter fed very precise measurements.
+    definite even with the rounding of a 26-state filter fed very precise measurements.
     """
     innovation = z - H @ x
     PHt = P @ H.T
@@ -107,7 +107,7 @@ def correct(
 
 # --- the compiled backend: dense loop kernels (used when COMPILED) ----------------------
 # References: align.error_model.discretize + Phi P Phi^T + Qd, and correct above.
-# F, Phi and G Q G^T are sparse (a 25-state model of coupled 3x3 blocks): the products
+# F, Phi and G Q G^T are sparse (a 26-state model of coupled 3x3 blocks): the products
 # skip zero left factors, which leaves the sums, in order, those of a dense loop.
 
 

@@ -1,4 +1,4 @@
-"""Covariance-only analysis of the 25-state filter: what the information allows.
+"""Covariance-only analysis of the 26-state filter: what the information allows.
 
 No noise and no errors are simulated: P is propagated with F and Qd built on the true
 trajectory and updated with the H and R of the measurements the aligner uses

@@ -4,7 +4,9 @@
 refactor must reproduce every number in it to 1e-9 relative. It is rewritten only by a
 commit that changes behaviour on purpose and says so (the first version, stored before
 the run pipeline was redesigned, held through that redesign; the second comes with the
-messages of one instant handled as one instant). The absolute floor, 1e-9 in the key's
+messages of one instant handled as one instant; later ones with the velocity difference
+linearised at the SINS speed, the installation scored against the physical angle, and
+the barometer bias as a state). The absolute floor, 1e-9 in the key's
 own unit (arcmin, ppm, deg/h, micro-g), is far below any quantity the summary reports
 and only covers values that are zero to rounding (an unobserved state's estimate).
 """

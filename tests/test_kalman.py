@@ -48,7 +48,7 @@ def test_kalman_equals_batch_least_squares() -> None:
 
 
 def test_joseph_keeps_P_symmetric_positive_definite() -> None:
-    """Very precise measurements on a badly scaled P (the situation of the 25-state filter)."""
+    """Very precise measurements on a badly scaled P (the situation of the 26-state filter)."""
     rng = np.random.default_rng(2)
     n = 25
     scales = np.logspace(-9, 2, n)

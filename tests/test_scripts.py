@@ -27,6 +27,7 @@ def _cases(tmp: str) -> dict[str, list[str]]:
         "bench_physics.py": ["smoke", "2"],
         "bench_recording.py": ["--duration", "20"],
         "bench_run.py": ["smoke", "--duration", "3", "--out", f"{tmp}/bench_run"],
+        "campaign_limits.py": [f"{tmp}/campaign"],
         "car_realism.py": ["--only", "gears", "--seconds", "2", "--out", f"{tmp}/car_realism"],
         "characterize_physics.py": ["--only", "ice-brake"],
         "check_consistency.py": ["smoke", "--duration", "3"],
@@ -82,6 +83,8 @@ def test_script_runs(script: str, tmp_path: Path) -> None:
     args = _cases(str(tmp_path))[script]
     if script == "describe_truth.py":
         _saved_truth(tmp_path)
+    if script == "campaign_limits.py":  # a kept drive where a campaign keeps it
+        _saved_truth(tmp_path / "campaign" / "trials" / "smoke" / "full" / "seed_001")
     proc = subprocess.run(
         [sys.executable, str(SCRIPTS / script), *args],
         cwd=tmp_path,

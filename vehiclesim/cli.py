@@ -112,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="vehiclesim",
         description="Moving-base SINS alignment aided by Doppler radar, tested physics-in-the-"
         "loop: a PyBullet car on terrain is the ground truth, virtual sensors feed a "
-        "25-state Kalman filter, everything streams to a Rerun recording.",
+        "26-state Kalman filter, everything streams to a Rerun recording.",
         epilog=TOP_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
