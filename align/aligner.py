@@ -72,7 +72,13 @@ class AlignerConfig:
     # plus a ride-pitch offset; in turns the rear slip angle, see constraint_sigmas)
     nhc_lateral_sigma: float = 0.02  # m/s
     nhc_vertical_sigma: float = 0.05  # m/s
-    nhc_slip_gain: float = 0.004  # s^2/m: rear slip angle per lateral acceleration
+    nhc_slip_gain: float = 0.004  # s^2/m: rear slip angle per lateral acceleration (R)
+    # The rear axle slides outwards in a turn by expected_slip_gain a_lat V, removed from
+    # the constraint before the update like the squat (the slip R above stays for the
+    # tyres' spread about it). A property of the car: 0.0035 rad/(m/s^2) fitted to the
+    # truth of trajectory 2, seed 101 (0.0037 measured earlier); 0 for a car without
+    # tyres (the analytic chassis source).
+    nhc_expected_slip_gain: float = 0.0035
     # Body squat on the suspension: the chassis pitches by gain * a_forward (rad; a_forward
     # the specific force along the vehicle axis, m/s^2), so the constraint's vertical
     # velocity is -gain * a_forward * V, removed before the update. A property of the car:

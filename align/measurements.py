@@ -450,7 +450,8 @@ class ConstraintDeviation:
 
     A known part: the body squats and dives on its suspension with the drive and brake
     force, pitching by ``squat_gain * a_forward`` (rad), so the rear axle moves along z_m
-    at :meth:`squat_velocity` ``= -squat_gain * a_forward * V``. The two models that rest
+    at :meth:`squat_velocity` ``= -squat_gain * a_forward * V``; in a turn the rear axle
+    slides outwards along x_m at :meth:`slip_velocity`. The two models that rest
     on the constraint (the explicit constraint and the DR velocity, which assumes motion
     along y_m) subtract it from z; H holds it constant (its own state dependence, through
     alpha and dK, is of order ``squat_gain |f| |alpha| V``). An uncertain part, R: the
@@ -463,10 +464,21 @@ class ConstraintDeviation:
     slip_gain: float
     pitch_gain: float
     squat_gain: float
+    expected_slip_gain: float = 0.0
 
     def squat_velocity(self, p: LinearizationPoint) -> float:
         """Expected rear-axle velocity along z_m, m/s."""
         return -self.squat_gain * p.a_forward * p.speed
+
+    def slip_velocity(self, p: LinearizationPoint) -> float:
+        """Expected rear-axle velocity along x_m, m/s: in a turn the rear tyres run at a
+        slip angle ``expected_slip_gain * a_lat`` and the axle slides outwards (to the
+        right, +x_m, in a left turn, omega_z > 0): ``expected_slip_gain omega_z V^2``."""
+        return self.expected_slip_gain * float(p.omega_nb_m[2]) * p.speed * p.speed
+
+    def expected_m(self, p: LinearizationPoint) -> np.ndarray:
+        """The known deviation as a rear-axle velocity in m (3,), m/s."""
+        return np.array([self.slip_velocity(p), 0.0, self.squat_velocity(p)])
 
     def sigmas(self, p: LinearizationPoint) -> tuple[float, float]:
         """(lateral, vertical) sigma of the constraint now, m/s."""
@@ -559,7 +571,7 @@ class VelocityDifference(MeasurementModel):
     def evaluate(self, p: LinearizationPoint) -> np.ndarray:
         C_m_n = p.C_b_n_dr @ p.C_m_b
         z = velocity_difference(p.v_n, dr_velocity_n(p.C_b_n_dr, p.C_m_b, p.v_imu_m))
-        z = z - self.constraint.squat_velocity(p) * C_m_n[:, 2]
+        z = z - C_m_n @ self.constraint.expected_m(p)
         if self.along_track_only:
             return np.array([C_m_n[:, 1] @ z])
         return z
@@ -612,7 +624,8 @@ class NonHolonomic(MeasurementModel):
 
     def evaluate(self, p: LinearizationPoint) -> np.ndarray:
         z = nhc_velocity(p.C_b_n, p.v_n, p.C_b_m, p.omega_nb_b, np.array(self.r_imu_m))
-        return z - np.array([0.0, self.constraint.squat_velocity(p)])
+        expected = self.constraint.expected_m(p)
+        return z - expected[[0, 2]]
 
     def jacobian(self, p: LinearizationPoint) -> np.ndarray:
         z, H = np.empty(2), np.empty((2, N_STATES))
@@ -661,6 +674,7 @@ def measurement_models(cfg: AlignerConfig) -> tuple[MeasurementModel, ...]:
         cfg.nhc_slip_gain,
         cfg.nhc_pitch_gain,
         cfg.nhc_squat_gain,
+        cfg.nhc_expected_slip_gain,
     )
     models: list[MeasurementModel] = []
     if cfg.use_attitude_difference:

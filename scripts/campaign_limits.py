@@ -2,7 +2,8 @@
 
     .venv/bin/python scripts/campaign_limits.py out/consistency [--per-scenario 5]
 
-A campaign run with ``--keep-logs`` keeps each live drive's ``truth_physics.npz``; for the
+A campaign run with ``--keep-logs`` keeps each live drive's ``truth_physics.npz`` (or,
+with ``--drives``, names the kept drive it replayed); for the
 first ``--per-scenario`` seeds of every scenario (all by default) this computes the
 limit of that very drive (:func:`vehiclesim.analysis.information_limit.information_limit`:
 the same filter model on the drive's truth with error-free sensors; cached in the trial
@@ -31,6 +32,20 @@ from vehiclesim.scenario import load_scenario, with_overrides  # noqa: E402
 AXES = ("east", "north", "up")
 CACHE = "information_limit.npz"
 WITHIN = 0.25  # the issue's "sigma within 25 % of the limit"
+REPLAY = "truth replay "  # summary.json's source of a replayed drive
+
+
+def drive_truth(folder: Path) -> Path | None:
+    """The physics truth of the drive a trial folder ran: its own, or the kept drive it
+    replayed (``vehiclesim campaign --drives``); None when neither is there."""
+    if (folder / "truth_physics.npz").exists():
+        return folder / "truth_physics.npz"
+    summary = json.loads((folder / "summary.json").read_text())
+    source = str(summary.get("source", ""))
+    if source.startswith(REPLAY):
+        npz = Path(source[len(REPLAY) :])
+        return npz if npz.exists() else None
+    return None
 
 
 def end_limit(folder: Path) -> np.ndarray:
@@ -40,7 +55,9 @@ def end_limit(folder: Path) -> np.ndarray:
         return np.load(cache)["phi_sigma_end_arcmin"]
     summary = json.loads((folder / "summary.json").read_text())
     sc = with_overrides(load_scenario(summary["scenario"]), duration_s=summary["sim_time_s"])
-    limit = information_limit(sc, folder / "truth_physics.npz")
+    npz = drive_truth(folder)
+    assert npz is not None
+    limit = information_limit(sc, npz)
     end = limit.phi_sigma[-1] / ARCMIN
     np.savez(cache, t=limit.t, phi_sigma_arcmin=limit.phi_sigma / ARCMIN, phi_sigma_end_arcmin=end)
     return end
@@ -51,8 +68,7 @@ def drives(out: Path, variant: str, per_scenario: int | None) -> list[tuple[str,
     found = []
     for scenario_dir in sorted((out / "trials").iterdir()):
         folders = sorted((scenario_dir / variant).glob("seed_*"))
-        folders = [f for f in folders if (f / "truth_physics.npz").exists()]
-        folders = [f for f in folders if (f / "summary.json").exists()]
+        folders = [f for f in folders if (f / "summary.json").exists() and drive_truth(f)]
         for f in folders[:per_scenario]:
             found.append((scenario_dir.name, int(f.name.split("_")[1]), f))
     return sorted(found, key=lambda d: (d[1], d[0]))

@@ -11,7 +11,7 @@ import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 import pytest
 
-from vehiclesim.analysis.campaign_command import run_campaign_command
+from vehiclesim.analysis.campaign_command import kept_drive, run_campaign_command
 from vehiclesim.analysis.trials import filter_only, time_within
 from vehiclesim.cli import main
 from vehiclesim.scenario import load_scenario, with_overrides
@@ -29,13 +29,15 @@ def _rows(folder: Path) -> list[dict]:
     return [{k: v for k, v in r.items() if k not in _NOT_COMPARED} for r in rows]
 
 
-def _same(a: list[dict], b: list[dict]) -> None:
+def _same(a: list[dict], b: list[dict], rel: float = 0.0) -> None:
     assert len(a) == len(b)
     for x, y in zip(a, b, strict=True):
         assert x.keys() == y.keys()
         for k in x:
             if isinstance(x[k], float) and np.isnan(x[k]):
                 assert np.isnan(y[k]), k
+            elif isinstance(x[k], float) and rel:
+                assert x[k] == pytest.approx(y[k], rel=rel, abs=1e-12), (k, x[k], y[k])
             else:
                 assert x[k] == y[k], (k, x[k], y[k])
 
@@ -112,3 +114,25 @@ def test_a_failing_trial_is_a_row_and_the_campaign_goes_on(tmp_path: Path) -> No
     assert rows[1]["failure"]
     stats = json.loads((tmp_path / "statistics.json").read_text())
     assert stats["smoke"]["full"] == {"failed": 1}
+
+
+def test_kept_drives_replay_to_the_same_rows(tmp_path: Path) -> None:
+    """``--drives``: a campaign that replays another's kept drives (same seeds) gives the
+    same rows as the drives themselves (same sensor samples, same filter), without
+    PyBullet; a kept drive of another length is refused, a seed it lacks is driven."""
+    sc = _scenario()
+    first = tmp_path / "first"
+    run_campaign_command([sc], [0], ("full", "no-nhc"), first, keep_logs=True, progress=None)
+    assert (first / "trials" / "smoke" / "full" / "seed_000" / "truth_physics.npz").exists()
+    again = tmp_path / "again"
+    run_campaign_command([sc], [0], ("full", "no-nhc"), again, drives=first, progress=None)
+    # the saved truth rows round-trip through the npz: the same to 1e-13 relative
+    _same(_rows(first), _rows(again), rel=1e-9)
+    summary = json.loads(
+        (first / "trials" / "smoke" / "full" / "seed_000" / "summary.json").read_text()
+    )
+    assert summary["source"] == "live"
+    assert kept_drive(first, sc, "full", 1) is None  # not driven there: driven live
+    longer = with_overrides(sc, duration_s=DURATION_S + 1.0)
+    with pytest.raises(ValueError, match="--drives"):
+        kept_drive(first, longer, "full", 0)

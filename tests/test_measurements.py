@@ -112,6 +112,10 @@ def _dx(rng: np.random.Generator) -> np.ndarray:
 #             along-track row is orthogonal to z_m and does not see it. Bound:
 #             gain V ((|f| |alpha| + |nabla|)(1 + |dK|) + |a_forward| |dK|)
 #             (+ |v_squat| (|phi_D| + |alpha|) for the DR velocity).
+# slip        the same for the expected rear slip slip_gain omega_z V^2 along x_m:
+#             omega_z moves with eps and alpha (|d omega| + |omega| |alpha|), V with dK.
+#             Bound: gain V^2 (|d omega| + |omega| |alpha| + 2 |omega_z| |dK|)
+#             (+ |v_slip| (|phi_D| + |alpha|) for the DR velocity).
 RTOL = 1e-6
 ABS_FLOOR = 1e-12
 
@@ -134,9 +138,12 @@ CASES = {
     "attitude": Case(_models()["attitude"]),
     "baro": Case(_models()["baro"]),
     "velocity_along_track": Case(_models()["velocity"], _ARM_DR),
-    "velocity": Case(_models(use_nhc=False, nhc_squat_gain=0.0)["velocity"], _ARM_DR),
+    "velocity": Case(
+        _models(use_nhc=False, nhc_squat_gain=0.0, nhc_expected_slip_gain=0.0)["velocity"],
+        _ARM_DR,
+    ),
     "velocity_squat": Case(_models(use_nhc=False)["velocity"], _ARM_DR, squat_direction_turns=True),
-    "nhc": Case(_models(nhc_squat_gain=0.0)["nhc"], _ARM_NHC),
+    "nhc": Case(_models(nhc_squat_gain=0.0, nhc_expected_slip_gain=0.0)["nhc"], _ARM_NHC),
     "nhc_squat": Case(_models()["nhc"], _ARM_NHC),
 }
 
@@ -146,6 +153,13 @@ def _squat_gain(model: ms.MeasurementModel) -> float:
     if constraint is None or getattr(model, "along_track_only", False):
         return 0.0
     return float(constraint.squat_gain)
+
+
+def _slip_gain(model: ms.MeasurementModel) -> float:
+    constraint = getattr(model, "constraint", None)
+    if constraint is None or getattr(model, "along_track_only", False):
+        return 0.0
+    return float(constraint.expected_slip_gain)
 
 
 def _tolerance(case: Case, op: Operating, dx: np.ndarray, lin: np.ndarray) -> float:
@@ -168,6 +182,14 @@ def _tolerance(case: Case, op: Operating, dx: np.ndarray, lin: np.ndarray) -> fl
         if case.squat_direction_turns:
             v_squat = abs(case.model.constraint.squat_velocity(p0))  # type: ignore[attr-defined]
             tol += v_squat * (np.linalg.norm(dx[em.PHI_D]) + d_alpha)
+    slip = _slip_gain(case.model)
+    if slip:
+        w = float(np.linalg.norm(p0.omega_nb_m))
+        dK = abs(dx[em.I_DK])
+        tol += slip * op.speed**2 * (d_omega + w * d_alpha + 2.0 * abs(p0.omega_nb_m[2]) * dK)
+        if case.squat_direction_turns:
+            v_slip = abs(case.model.constraint.slip_velocity(p0))  # type: ignore[attr-defined]
+            tol += v_slip * (np.linalg.norm(dx[em.PHI_D]) + d_alpha)
     return tol
 
 
@@ -278,18 +300,24 @@ def test_measure_is_evaluate_jacobian_covariance(case_name: str, point_name: str
         np.testing.assert_allclose(m.z, 0.0, atol=1e-12)
 
 
-def test_squat_is_the_constraint_deviation() -> None:
-    """The known squat velocity is removed from the constraint's z_m row (and from the DR
-    velocity along its z_m), nothing else changes; with the gain 0 nothing is removed."""
-    p = _point(POINTS["climbing"], np.zeros(em.N_STATES))
-    gain = _CFG.nhc_squat_gain
-    assert gain > 0.0 and p.speed > 0.0 and abs(p.a_forward) > 1.0  # 0.8 m/s^2 + the grade
-    expected = -gain * p.a_forward * p.speed
-    assert CASES["nhc_squat"].model.constraint.squat_velocity(p) == pytest.approx(expected)  # type: ignore[attr-defined]
+@pytest.mark.parametrize("point", ["climbing", "turning"])
+def test_squat_and_slip_are_the_constraint_deviation(point: str) -> None:
+    """The known deviation, squat along z_m and the rear slip along x_m, is removed from
+    the constraint's rows (and from the DR velocity along its x_m and z_m); H does not
+    change; with the gains 0 nothing is removed."""
+    p = _point(POINTS[point], np.zeros(em.N_STATES))
+    c = CASES["nhc_squat"].model.constraint  # type: ignore[attr-defined]
+    assert c.squat_gain > 0.0 and c.expected_slip_gain > 0.0 and p.speed > 0.0
+    squat = -c.squat_gain * p.a_forward * p.speed
+    slip = c.expected_slip_gain * p.omega_nb_m[2] * p.speed**2  # outwards: +x_m turning left
+    assert c.squat_velocity(p) == pytest.approx(squat)
+    assert c.slip_velocity(p) == pytest.approx(slip)
+    assert abs(squat) > 1e-3 if point == "climbing" else abs(slip) > 1e-3
     dz = CASES["nhc_squat"].model.evaluate(p) - CASES["nhc"].model.evaluate(p)
-    np.testing.assert_allclose(dz, [0.0, -expected], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(dz, [-slip, -squat], rtol=1e-12, atol=1e-15)
     dz = CASES["velocity_squat"].model.evaluate(p) - CASES["velocity"].model.evaluate(p)
-    np.testing.assert_allclose(dz, -expected * (p.C_b_n_dr @ p.C_m_b)[:, 2], rtol=1e-12, atol=1e-15)
+    C_m_n = p.C_b_n_dr @ p.C_m_b
+    np.testing.assert_allclose(dz, -C_m_n @ [slip, 0.0, squat], rtol=1e-12, atol=1e-15)
     for a, b in (("nhc", "nhc_squat"), ("velocity", "velocity_squat")):
         np.testing.assert_array_equal(CASES[a].model.jacobian(p), CASES[b].model.jacobian(p))
         np.testing.assert_array_equal(CASES[a].model.covariance(p), CASES[b].model.covariance(p))

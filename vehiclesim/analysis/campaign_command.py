@@ -8,6 +8,7 @@ resumes with the trials it lacks. At the end: ``statistics.json`` and the figure
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from collections.abc import Sequence
@@ -69,9 +70,12 @@ def run_campaign_command(
     workers: int = 1,
     scheduler: Any = None,
     keep_logs: bool = False,
+    drives: Path | None = None,
     progress: TextIO | None = sys.stderr,
 ) -> dict[str, Any]:
-    """Run what ``out`` lacks of the campaign; returns the statistics (also written)."""
+    """Run what ``out`` lacks of the campaign; returns the statistics (also written).
+    ``drives``: an earlier campaign folder (run with ``keep_logs``) whose kept drives are
+    replayed instead of driven again (:func:`kept_drive`)."""
     from vehiclesim.analysis.campaign_figures import campaign_figures
     from vehiclesim.analysis.campaign_table import CampaignTable, write_statistics
     from vehiclesim.analysis.executors import run_jobs
@@ -89,7 +93,8 @@ def run_campaign_command(
             if all((sc.name, v, int(seed)) in done for v in variants):
                 continue
             keep = str(out / "trials" / sc.name) if keep_logs else None
-            jobs.append((sc.model_dump_json(), tuple(variants), int(seed), keep))
+            drive = None if drives is None else kept_drive(drives, sc, variants[0], int(seed))
+            jobs.append((sc.model_dump_json(), tuple(variants), int(seed), keep, drive))
     bar = CampaignProgress(len(jobs) * len(variants), progress)
     if done:
         bar._print(f"resuming: {len(done)} trials already in {out}")
@@ -117,6 +122,23 @@ campaign folder (--out DIR):
   histories/       per trial the error and sigma at 1 Hz (the convergence envelope)
   trials/          with --keep-logs: every trial's run folder (sensor logs, summary)
 Run again with the same --out to resume: finished trials are kept."""
+
+
+def kept_drive(drives: Path, scenario: Scenario, variant: str, seed: int) -> str | None:
+    """The ``truth_physics.npz`` of (scenario, seed) in an earlier campaign folder
+    ``drives`` (its ``variant`` trial, as ``--keep-logs`` keeps it), or None when it has
+    none. A kept drive of another duration is an error, not a silent mismatch."""
+    folder = drives / "trials" / scenario.name / variant / f"seed_{seed:03d}"
+    npz = folder / "truth_physics.npz"
+    if not (npz.exists() and (folder / "summary.json").exists()):
+        return None
+    sim_time = json.loads((folder / "summary.json").read_text()).get("sim_time_s")
+    if sim_time is None or abs(float(sim_time) - scenario.duration_s) > 0.01:
+        raise ValueError(
+            f"--drives: {folder} drove {sim_time} s, the campaign's {scenario.name} runs "
+            f"{scenario.duration_s} s"
+        )
+    return str(npz)
 
 
 def add_campaign_parser(sub: Any, scenario_help: str) -> None:
@@ -153,6 +175,14 @@ def add_campaign_parser(sub: Any, scenario_help: str) -> None:
         "--scheduler", metavar="ADDRESS", help="dask.distributed scheduler, e.g. tcp://host:8786"
     )
     p.add_argument("--keep-logs", action="store_true", help="keep every trial's run folder")
+    p.add_argument(
+        "--drives",
+        type=Path,
+        metavar="DIR",
+        help="an earlier campaign folder run with --keep-logs: replay its kept drives "
+        "(same seed, same sensor samples) instead of driving them again, e.g. after a "
+        "filter change; seeds it lacks are driven",
+    )
     p.add_argument("--no-progress", action="store_true", help="no running table on stderr")
 
 
@@ -178,21 +208,54 @@ def cmd_campaign(args: Any) -> int:
         workers=args.workers,
         scheduler=args.scheduler,
         keep_logs=args.keep_logs,
+        drives=args.drives,
         progress=None if args.no_progress else sys.stderr,
     )
+    for line in statistics_lines(stats):
+        print(line)
+    print(args.out)
+    return 0
+
+
+def statistics_lines(stats: dict[str, dict[str, Any]]) -> list[str]:
+    """The campaign's statistics as text: per scenario and variant the misalignment over
+    seeds (RMS, mean sigma, their ratio, (seed, time) samples inside 3 sigma, NEES against
+    its band), then per state (RMS and mean error, mean sigma, ratio, inside 3 sigma,
+    trials that warned, status counts)."""
+    axes = ("east", "north", "up")
+    lines = []
     for scenario, by_variant in stats.items():
         for variant, s in by_variant.items():
             if "trials" not in s:
-                print(f"{scenario} / {variant}: every trial failed ({s['failed']})")
+                lines.append(f"{scenario} / {variant}: every trial failed ({s['failed']})")
                 continue
-            rms = "  ".join(
-                f"{a[0].upper()} {s[a]['error_rms_arcmin']:.3f}'" for a in ("east", "north", "up")
-            )
-            ratio = "  ".join(f"{s[a]['rms_over_sigma']:.2f}" for a in ("east", "north", "up"))
+
+            def three(key: str, fmt: str, s: dict[str, Any] = s) -> str:
+                return " / ".join(format(s[a][key], fmt) for a in axes)
+
             lo, hi = s["nees_band_95"]
-            print(
-                f"{scenario} / {variant}: {s['trials']} trials; RMS {rms}; RMS/sigma {ratio}; "
-                f"NEES {s['nees_mean']:.2f} (95 % band {lo:.2f}-{hi:.2f})"
+            line = (
+                f"{scenario} / {variant}: {s['trials']} trials ({s['failed']} failed); E/N/U "
+                f"RMS {three('error_rms_arcmin', '.3f')}', "
+                f"mean {three('error_mean_arcmin', '.3f')}', "
+                f"sigma {three('sigma_mean_arcmin', '.3f')}', "
+                f"RMS/sigma {three('rms_over_sigma', '.2f')}"
             )
-    print(args.out)
-    return 0
+            inside = s.get("inside_3sigma_fraction")
+            if inside:
+                line += f", inside 3 sigma {' / '.join(f'{inside[a]:.3f}' for a in axes)}"
+            line += f"; NEES {s['nees_mean']:.2f} (95 % band {lo:.2f}-{hi:.2f})"
+            if "nees_time_inside_band_fraction" in s:
+                line += f", time in band {s['nees_time_inside_band_fraction']:.2f}"
+            lines.append(line)
+            for name, st in s["states"].items():
+                status = ", ".join(f"{k} {v}" for k, v in st["status"].items())
+                if not st["estimated_in"]:
+                    lines.append(f"    {name:28s} {status}")
+                    continue
+                lines.append(
+                    f"    {name:28s} RMS {st['error_rms']:10.4g} mean {st['error_mean']:10.4g} "
+                    f"sigma {st['sigma_mean']:10.4g} ratio {st['rms_over_sigma']:5.2f} "
+                    f"inside {st['inside_3sigma_fraction']:.3f} warned {st['warned']}  ({status})"
+                )
+    return lines

@@ -116,8 +116,10 @@ def statistics(
     rows: Sequence[dict[str, Any]], root: Path | None = None
 ) -> dict[str, dict[str, Any]]:
     """Per scenario and variant: trials; RMS, mean and max of the final error, mean sigma,
-    RMS over sigma (E, N, U, arcmin); mean NEES and its 95 % band; per state RMS error,
-    mean sigma and their ratio over the trials that estimated it; median times to
+    RMS over sigma (E, N, U, arcmin); mean NEES and its 95 % band; per state, over the
+    trials that estimated it, the RMS and mean error, mean sigma, their ratio, the
+    fraction of (seed, update) samples inside 3 sigma and the trials that warned, and the
+    status counts over all trials; median times to
     converge; mean rejected updates by measurement; median wall time. With ``root`` (the
     histories): the fraction of (seed, time) samples inside 3 sigma per axis and of the
     time the seed-averaged NEES spent inside its band."""
@@ -178,13 +180,22 @@ def _group_statistics(rs: Sequence[dict[str, Any]]) -> dict[str, Any]:
         est = [r for r in rs if r.get(f"{name}_status") == "estimated"]
         e = np.array([_float(r.get(f"{name}_error")) for r in est])
         sig = np.array([_float(r.get(f"{name}_sigma")) for r in est])
-        rms = float(np.sqrt(np.nanmean(e**2))) if len(est) else math.nan
-        mean_sig = float(np.nanmean(sig)) if len(est) else math.nan
+        inside = np.array([_float(r.get(f"{name}_inside_3sigma")) for r in est])
+        rms = _nan_rms(e)
+        mean_sig = _nan_mean(sig)
         s["states"][name] = {
             "estimated_in": len(est),
             "error_rms": rms,
+            "error_mean": _nan_mean(e),
             "sigma_mean": mean_sig,
             "rms_over_sigma": rms / mean_sig if mean_sig > 0 else math.nan,
+            # equal-length runs: the mean of the per-run fractions is the (seed, update) one
+            "inside_3sigma_fraction": _nan_mean(inside),
+            "warned": sum(bool(r.get(f"{name}_warning")) for r in est),
+            "status": {
+                st: sum(r.get(f"{name}_status") == st for r in rs)
+                for st in sorted({r.get(f"{name}_status") for r in rs if r.get(f"{name}_status")})
+            },
         }
     s["t_converge_tilt_s_median"] = nanmedian(col("t_converge_tilt_s"))
     s["t_converge_up_s_median"] = nanmedian(col("t_converge_up_s"))
@@ -215,6 +226,17 @@ def _json_safe(x: Any) -> Any:
     if isinstance(x, float) and not math.isfinite(x):
         return None
     return x
+
+
+def _nan_mean(x: np.ndarray) -> float:
+    """Mean ignoring nan; nan when nothing is left (no warning)."""
+    ok = x[~np.isnan(x)]
+    return float(np.mean(ok)) if len(ok) else math.nan
+
+
+def _nan_rms(x: np.ndarray) -> float:
+    ok = x[~np.isnan(x)]
+    return float(np.sqrt(np.mean(ok**2))) if len(ok) else math.nan
 
 
 def _float(x: object) -> float:

@@ -11,7 +11,8 @@ Dask worker, and its rows are identical.
 
 A row (:data:`ROW_FIELDS`): scenario, variant, seed; the final misalignment error and
 sigma (E, N, U, arcmin), the attitude NEES at the end; per estimated state the final
-error and sigma in its unit; times to converge within 1' (tilt: E and N) and 5' (up);
+error and sigma in its unit, its status, the fraction of the run it spent inside 3 sigma
+and whether it warned; times to converge within 1' (tilt: E and N) and 5' (up);
 rejected updates by measurement; wall time; project version and commit. Beside the row,
 a trial's history (error and sigma of E, N, U against time, 1 Hz) draws the convergence
 envelope over seeds.
@@ -143,6 +144,8 @@ def trial_result(
         row[f"{name}_error"] = _number(st.get("error"))
         row[f"{name}_sigma"] = _number(st.get("sigma"))
         row[f"{name}_status"] = st.get("status", "")
+        row[f"{name}_inside_3sigma"] = _number(st.get("inside_3sigma_fraction"))
+        row[f"{name}_warning"] = bool(st.get("warning", False))
     row["t_converge_tilt_s"] = time_within(t, err[:, :2], CONVERGED_TILT_ARCMIN)
     row["t_converge_up_s"] = time_within(t, err[:, 2], CONVERGED_UP_ARCMIN)
     rejected = summary.get("rejected_updates", {})
@@ -174,11 +177,15 @@ def seed_trials(
     variants: Sequence[str],
     seed: int,
     keep_dir: str | None = None,
+    drive: str | None = None,
 ) -> list[TrialResult]:
     """Run every variant of one seed (see the module docstring); returns one result per
     variant, in order. ``keep_dir``: keep the trial folders (logs, alignment table,
     summary) under ``keep_dir/<variant>/seed_NNN``, where a finished trial (its summary
-    written) is read back, not run again; None: a temporary folder, removed."""
+    written) is read back, not run again; None: a temporary folder, removed. ``drive``:
+    the ``truth_physics.npz`` of this scenario and seed driven before (a kept campaign
+    drive): replayed instead of driven, which with the same seed gives the very same
+    sensor samples, so a changed filter is measured again without PyBullet."""
     from vehiclesim.pipeline import align_log, run_scenario  # the heavy part, in the worker
 
     scenario = parse_scenario(json.loads(scenario_json))
@@ -203,7 +210,12 @@ def seed_trials(
                     # a kept drive keeps its physics truth: what an information limit
                     # or a truth replay of it needs later
                     run_scenario(
-                        sc, seed=seed, out_dir=out, record=False, save_physics_truth=bool(keep_dir)
+                        sc,
+                        seed=seed,
+                        out_dir=out,
+                        record=False,
+                        save_physics_truth=bool(keep_dir),
+                        truth_replay=drive,
                     )
             except Exception as err:  # a failed trial is a result, not the end of the campaign
                 wall = time.perf_counter() - t0

@@ -11,6 +11,7 @@ coarse-alignment streams.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from collections.abc import Iterable
@@ -191,6 +192,23 @@ def _log_metadata(
     )
 
 
+RIGID_CHASSIS = "rigid"  # truth_physics.npz "chassis": an analytic body on its path
+
+
+def _rigid_chassis(
+    chassis_source: Iterable[ChassisState] | None, truth_replay: str | Path | None
+) -> bool:
+    """Whether the truth is a rigid body moved along its path (a chassis source, or the
+    replay of one), which the constraint's known deviation (tyre slip, squat) does not
+    fit."""
+    if chassis_source is not None:
+        return True
+    if truth_replay is None:
+        return False
+    with np.load(truth_replay) as z:
+        return "chassis" in z.files and str(z["chassis"]) == RIGID_CHASSIS
+
+
 def run_scenario(
     scenario: Scenario,
     seed: int | None = None,
@@ -232,6 +250,10 @@ def run_scenario(
         suite = SensorSuite(scenario, ss_sensors)
         true_values = true_sensor_values(suite)
         config = aligner_config(scenario)
+        rigid = _rigid_chassis(chassis_source, truth_replay)
+        if rigid:
+            # a rigid body on its path: no tyres to slip, no suspension to squat
+            config = dataclasses.replace(config, nhc_squat_gain=0.0, nhc_expected_slip_gain=0.0)
         if scenario.alignment.coarse == "static":
             nav0, start = None, StaticStart(scenario.alignment.coarse_duration_s, *origin)
         else:
@@ -260,7 +282,8 @@ def run_scenario(
     finally:
         source.close()
     if truth_log is not None:
-        np.savez_compressed(out / "truth_physics.npz", **truth_log.as_dict())
+        chassis = np.array(RIGID_CHASSIS if rigid else "pybullet")
+        np.savez_compressed(out / "truth_physics.npz", **truth_log.as_dict(), chassis=chassis)
     _raise_if_failed(result)
     assert summary.summary is not None
     return summary.summary
