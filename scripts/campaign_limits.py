@@ -63,10 +63,14 @@ def end_limit(folder: Path) -> np.ndarray:
     return end
 
 
-def drives(out: Path, variant: str, per_scenario: int | None) -> list[tuple[str, int, Path]]:
+def drives(
+    out: Path, variant: str, per_scenario: int | None, scenarios: list[str] | None = None
+) -> list[tuple[str, int, Path]]:
     """(scenario, seed, folder) of the kept drives with a physics truth, seed-major."""
     found = []
     for scenario_dir in sorted((out / "trials").iterdir()):
+        if scenarios and scenario_dir.name not in scenarios:
+            continue
         folders = sorted((scenario_dir / variant).glob("seed_*"))
         folders = [f for f in folders if (f / "summary.json").exists() and drive_truth(f)]
         for f in folders[:per_scenario]:
@@ -79,9 +83,11 @@ def main() -> None:
     p.add_argument("out", type=Path, help="the campaign's --out folder (run with --keep-logs)")
     p.add_argument("--variant", default="full", help="the live variant whose drives to use")
     p.add_argument("--per-scenario", type=int, help="first N seeds of each scenario (all)")
+    p.add_argument("--scenarios", nargs="+", metavar="NAME", help="only these (all)")
+    p.add_argument("--csv", default="limits.csv", help="file name in OUT (limits.csv)")
     args = p.parse_args()
     rows = []
-    for scenario, seed, folder in drives(args.out, args.variant, args.per_scenario):
+    for scenario, seed, folder in drives(args.out, args.variant, args.per_scenario, args.scenarios):
         limit = end_limit(folder)
         summary = json.loads((folder / "summary.json").read_text())
         sigma = np.array([summary["misalignment_sigma_arcmin"][a] for a in AXES])
@@ -91,7 +97,7 @@ def main() -> None:
             f"filter/limit {' / '.join(f'{x:.3f}' for x in sigma / limit)}",
             flush=True,
         )
-    with open(args.out / "limits.csv", "w", newline="") as fh:
+    with open(args.out / args.csv, "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(
             ["scenario", "seed"]
