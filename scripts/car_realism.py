@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -224,12 +225,12 @@ def run_psd(seconds: float, out: Path) -> None:
         )
         for s in parts:
             print(f"    {s}")
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle("Error-free IMU at 15 m/s and standing (markers: body and wheel-hop peaks)")
-    fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out / "psd.png", dpi=110)
-    print(f"  wrote {out / 'psd.png'}")
+    _save_psd(
+        fig,
+        axes,
+        "Error-free IMU at 15 m/s and standing (markers: body and wheel-hop peaks)",
+        out / "psd.png",
+    )
 
 
 # --------------------------------------------------------------------------- engine
@@ -317,12 +318,22 @@ def run_engine(seconds: float, out: Path) -> None:
         )
         for s_ in parts:
             print(f"    {s_}")
+    _save_psd(
+        fig,
+        axes,
+        "Engine at idle and at 15 m/s (markers: 2nd and 4th engine orders)",
+        out / "engine_psd.png",
+    )
+
+
+def _save_psd(fig: Any, axes: Any, title: str, path: Path) -> None:
+    """Legend, title and layout of a PSD figure, written to ``path``."""
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle("Engine at idle and at 15 m/s (markers: 2nd and 4th engine orders)")
+    fig.suptitle(title)
     fig.tight_layout()
-    out.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out / "engine_psd.png", dpi=110)
-    print(f"  wrote {out / 'engine_psd.png'}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    print(f"  wrote {path}")
 
 
 def run_gears(seconds: float) -> None:

@@ -180,7 +180,7 @@ class StateConsistency:
     def report(self) -> dict[str, dict[str, object]]:
         out: dict[str, dict[str, object]] = {}
         for name, tr in self.tracks.items():
-            group = name if name in ("scale_factor", "baro_bias") else name.rsplit("_", 1)[0]
+            group = name if name in UNITS else name.rsplit("_", 1)[0]  # per-axis states
             unit, scale = UNITS[group]
             _, error, sigma = tr.last
             if not tr.estimated:
