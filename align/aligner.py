@@ -68,17 +68,25 @@ class AlignerConfig:
     velocity_sigma: float = 0.1
     attitude_difference_sigma: float = 2.0 * ARCMIN / 60.0  # 2 arcsec: same gyros
     # the non-holonomic constraint's own error (measured on the project's car, trajectory 1:
-    # lateral 0.003 m/s straight, vertical 0.018 m/s of body bounce correlated over ~0.5 s
-    # plus a ride-pitch offset; in turns the rear slip angle, see constraint_sigmas)
-    nhc_lateral_sigma: float = 0.02  # m/s
+    # vertical 0.018 m/s of body bounce correlated over ~0.5 s plus a ride-pitch offset; in
+    # turns the rear slip angle, see constraint_sigmas). Lateral: the rear axle's sideways
+    # velocity less the turn-slip model, as white noise at the 10 Hz update rate (std of
+    # its 1, 10 and 30 s means times sqrt(samples)), is 0.0010 to 0.0052 m/s on 8 drives
+    # of trajectories 1-3 (slides left out): 0.006. It was 0.02, which made north
+    # pessimistic on all three (campaign RMS/sigma 0.85, 0.76, 0.83).
+    nhc_lateral_sigma: float = 0.006  # m/s
     nhc_vertical_sigma: float = 0.05  # m/s
-    nhc_slip_gain: float = 0.004  # s^2/m: rear slip angle per lateral acceleration (R)
     # The rear axle slides outwards in a turn by expected_slip_gain a_lat V, removed from
-    # the constraint before the update like the squat (the slip R above stays for the
-    # tyres' spread about it). A property of the car: 0.0035 rad/(m/s^2) fitted to the
-    # truth of trajectory 2, seed 101 (0.0037 measured earlier); 0 for a car without
-    # tyres (the analytic chassis source).
+    # the constraint before the update like the squat. A property of the car: 0.0035
+    # rad/(m/s^2) fitted to the truth of trajectory 2 (20 drives, seeds 101-120: 0.00354 to
+    # 0.00358); 0 for a car without tyres (the analytic chassis source).
     nhc_expected_slip_gain: float = 0.0035
+    # R's share of the turn: the spread of the slip about that model, s^2/m. On the dry
+    # road it is small (the same 20 drives: 0.0044 m/s RMS in turns against 0.0038 on the
+    # straights, i.e. 0.00013 per unit of omega_z V^2); the tyre's magic formula (C_y 1.3)
+    # needs 10.7 % more slip angle than the linear model at half the friction limit, which a
+    # wet or loose road reaches in the same turn: 10 % of the expected gain.
+    nhc_slip_gain: float = 0.00035
     # Body squat on the suspension: the chassis pitches by gain * a_forward (rad; a_forward
     # the specific force along the vehicle axis, m/s^2), so the constraint's vertical
     # velocity is -gain * a_forward * V, removed before the update. A property of the car:

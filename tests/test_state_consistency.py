@@ -106,3 +106,21 @@ def test_ride_angles_give_the_installation_the_velocity_sees() -> None:
     assert abs(residual) < 0.05 * gain * a  # the squat is the constraint's, not alpha's
     assert squat.n == 49
     np.testing.assert_array_equal(RideAngles().installation(configured), configured)  # not moved
+
+
+def test_ride_angles_leave_out_slides_and_the_modelled_turn_slip() -> None:
+    """The installation z the velocity sees is the crab angle the constraint model does not
+    explain: in a steady turn the rear axle slides outwards by expected_slip_gain omega_z V^2
+    (the model's, so alpha_z keeps its configured value), and a 5 s slide at 5 deg in a
+    60 s cruise must not move it (the mean would, by 25')."""
+    gain, speed, omega_z, offset = 0.0035, 15.0, 0.1, np.radians(1.0 / 60.0)
+    configured = np.radians(np.array([3.0, 10.0, 5.0]) / 60.0)
+    ride = RideAngles(expected_slip_gain=gain)
+    for k in range(600):
+        t = 0.1 * k
+        crab = offset + (np.radians(5.0) if 20.0 <= t < 25.0 else 0.0)
+        v_x = speed * np.tan(crab) + gain * omega_z * speed**2
+        ride.add(t, np.eye(3), np.array([v_x, speed, 0.0]), omega_z)
+    seen = ride.installation(configured) - configured
+    np.testing.assert_allclose(seen, [0.0, 0.0, offset], atol=1e-12)
+    assert ride.n == 599

@@ -25,7 +25,7 @@ import numpy as np
 from align.strapdown import NavState
 from vehiclesim.pipeline.filter_config import aligner_config
 from vehiclesim.pipeline.frames import Estimate, Frame, RunResult
-from vehiclesim.pipeline.run import drive
+from vehiclesim.pipeline.run import drive, is_rigid_chassis
 from vehiclesim.pipeline.session import KnownStart
 from vehiclesim.pipeline.sources import SavedTruthSource, sensed_frames
 from vehiclesim.scenario import Scenario, with_overrides
@@ -91,7 +91,7 @@ def information_limit(scenario: Scenario, truth_npz: str | Path) -> InformationL
     drive(
         frames,
         start,
-        aligner_config(scenario),
+        aligner_config(scenario, rigid_chassis=is_rigid_chassis(None, truth_npz)),
         ideal.sensors.imu.rate_hz,
         [collector],
         ideal.duration_s,

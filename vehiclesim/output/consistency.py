@@ -16,11 +16,13 @@ vehicle frame m that the filter's constraint model leaves to them. The body ride
 pitched on its suspension, so the rear-axle velocity has a vertical component in m of
 ``beta_z V``; the constraint model removes the part that follows the drive force (the
 squat, ``-squat_gain a_forward`` rad) and the filter, which constrains the rest to zero,
-sees ``alpha_x - (beta_z + squat_gain a_forward)``; likewise ``alpha_z + beta_x``.
+sees ``alpha_x - (beta_z + squat_gain a_forward)``; likewise ``alpha_z + beta_x`` less
+the rear tyres' expected slip in turns (``expected_slip_gain omega_z V``).
 Measured on trajectory 1 with ideal sensors: beta_z alone ranges from -0.3' to -1.2'
 (level, grade, acceleration), the residual stays at -0.59' to -0.69' in every stretch,
 and the estimate ends at 3.64' against 3.0' configured and 3.59' physical.
-:class:`RideAngles` keeps the running mean; both scores are reported.
+:class:`RideAngles` keeps the running median (a slide must not move it); both scores
+are reported.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from align.aligner import AlignerConfig
 from align.units import ARCMIN, MPS2_TO_UG, RADPS_TO_DEGPH
 from vehiclesim.output.table import TrueSensorValues
 
@@ -82,38 +85,43 @@ RIDE_MIN_SPEED = 2.0  # m/s: below it the velocity's direction is not defined
 GRAVITY = 9.80665  # m/s^2, for the specific force along y_m (the filter's squat input)
 
 
-@dataclass
 class RideAngles:
-    """Running mean of the rear axle's velocity direction in m, less the constraint
-    model's squat: ``beta_x = v_x / v_y`` and ``beta_z = v_z / v_y + squat_gain f_y``
-    (rad), f_y the specific force along y_m from the truth's acceleration. Feed every
-    estimate's physics truth row (``C_m_n``, ``v_n`` of the m origin, the rear axle)."""
+    """The rear axle's velocity direction in m, less the constraint model's known
+    deviation: per update at speed ``beta_x = v_x / v_y - expected_slip_gain omega_z v_y``
+    (the slip in turns) and ``beta_z = v_z / v_y + squat_gain f_y`` (rad), f_y the specific
+    force along y_m from the truth's acceleration; the installation they leave to alpha is
+    their running median. The median, not the mean: a slide on ice turns the velocity
+    degrees off the axis for seconds, which the filter's gate and slip noise leave out but
+    a mean does not (trajectory 3, seed 104: mean beta_x -1.61', median +0.001'; on the
+    turns of trajectory 2 the two agree to 0.01'). Feed every estimate's physics truth row
+    (``C_m_n``, ``v_n`` and ``omega_z`` of the m origin, the rear axle)."""
 
-    squat_gain: float = 0.0
-    n: int = 0
-    sum_x: float = 0.0
-    sum_z: float = 0.0
-    _last: tuple[float, np.ndarray] | None = None  # t, v_n
+    def __init__(self, squat_gain: float = 0.0, expected_slip_gain: float = 0.0) -> None:
+        self.squat_gain, self.expected_slip_gain = squat_gain, expected_slip_gain
+        self.n = 0
+        self._beta = np.empty((2, 1024))  # rows beta_x, beta_z; grown by doubling
+        self._last: tuple[float, np.ndarray] | None = None  # t, v_n
 
-    def add(self, t: float, C_m_n: np.ndarray, v_n: np.ndarray) -> None:
+    def add(self, t: float, C_m_n: np.ndarray, v_n: np.ndarray, omega_z: float = 0.0) -> None:
         last, self._last = self._last, (t, np.array(v_n, dtype=float))
         v_m = C_m_n.T @ v_n
         if last is None or t <= last[0] or v_m[1] < RIDE_MIN_SPEED:
             return
         a_n = (v_n - last[1]) / (t - last[0])
         f_y = float(C_m_n[:, 1] @ a_n + GRAVITY * C_m_n[2, 1])
+        if self.n == self._beta.shape[1]:
+            self._beta = np.concatenate([self._beta, np.empty_like(self._beta)], axis=1)
+        self._beta[0, self.n] = v_m[0] / v_m[1] - self.expected_slip_gain * omega_z * v_m[1]
+        self._beta[1, self.n] = v_m[2] / v_m[1] + self.squat_gain * f_y
         self.n += 1
-        self.sum_x += float(v_m[0] / v_m[1])
-        self.sum_z += float(v_m[2] / v_m[1]) + self.squat_gain * f_y
 
     def installation(self, configured: np.ndarray) -> np.ndarray:
         """The installation the velocity sees (rad, x y z); the configured one until the
         car has moved."""
         if self.n == 0:
             return np.asarray(configured, dtype=float)
-        return np.asarray(configured, dtype=float) + np.array(
-            [-self.sum_z / self.n, 0.0, self.sum_x / self.n]
-        )
+        beta_x, beta_z = np.median(self._beta[:, : self.n], axis=1)
+        return np.asarray(configured, dtype=float) + np.array([-beta_z, 0.0, beta_x])
 
 
 @dataclass
@@ -124,12 +132,25 @@ class StateConsistency:
     scale_factor_name: str  # "radar" or "odometer": whose scale factor the state is
     estimate_alpha_y: bool = False
     squat_gain: float = 0.0  # the filter's constraint model, see RideAngles
+    expected_slip_gain: float = 0.0
     tracks: dict[str, _Track] = field(default_factory=dict)
     ride: RideAngles = field(init=False)
     configured_error: dict[str, float] = field(default_factory=dict)  # last, SI
 
     def __post_init__(self) -> None:
-        self.ride = RideAngles(self.squat_gain)
+        self.ride = RideAngles(self.squat_gain, self.expected_slip_gain)
+
+    @classmethod
+    def for_filter(cls, true: TrueSensorValues, config: AlignerConfig) -> StateConsistency:
+        """Scored against what this filter configuration's constraint model leaves to
+        the states."""
+        return cls(
+            true,
+            config.aiding,
+            config.estimate_alpha_y,
+            squat_gain=config.nhc_squat_gain,
+            expected_slip_gain=config.nhc_expected_slip_gain,
+        )
 
     def add(self, estimate: object) -> list[tuple[float, str, str]]:
         """Score one estimate; events (t, text, level) for states that just left 3 sigma
@@ -139,7 +160,7 @@ class StateConsistency:
         dk_true = None if truth is None else truth.dk_true
         row = None if truth is None else truth.row
         if row is not None:
-            self.ride.add(f.t, np.asarray(row.C_m_n), np.asarray(row.v_n))
+            self.ride.add(f.t, np.asarray(row.C_m_n), np.asarray(row.v_n), float(row.omega_wm_m[2]))
         alpha_true = self.ride.installation(np.asarray(self.true.alpha))
         rows = []
         for i, ax in enumerate("xyz"):
@@ -204,6 +225,8 @@ class StateConsistency:
                 "warning": bool(tr.estimated and tr.longest_outside_s > WARN_OUTSIDE_S),
             }
             if name in ("installation_x", "installation_z") and self.ride.n:
-                out[key]["truth"] = "physical: configured + mean ride angle less the squat model"
+                out[key]["truth"] = (
+                    "physical: configured + median ride angle less the squat and slip models"
+                )
                 out[key]["error_vs_configured"] = float(self.configured_error[name] * scale)
         return out

@@ -106,14 +106,7 @@ class SummarySink:
         self._vibration: list[tuple[float, float, float]] = []
         self._health: Health | None = None  # the latest
         self._states = (
-            None
-            if true_values is None
-            else StateConsistency(
-                true_values,
-                config.aiding,
-                config.estimate_alpha_y,
-                squat_gain=config.nhc_squat_gain,
-            )
+            None if true_values is None else StateConsistency.for_filter(true_values, config)
         )
         self.summary: RunSummary | None = None
 

@@ -11,6 +11,7 @@ paper's grades are 30 to 1000 times larger), so a floor never changes a realisti
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from align.aligner import AlignerConfig
@@ -36,13 +37,15 @@ COARSE_PRIOR_MARGIN = 2.0  # a 1 deg prior on an 8' heading lets the first few r
 ODOMETER_SCALE_FACTOR_TAU_S = 1e5  # the wheel radius changes over hours, not minutes
 
 
-def aligner_config(scenario: Scenario) -> AlignerConfig:
+def aligner_config(scenario: Scenario, rigid_chassis: bool = False) -> AlignerConfig:
     """The filter model for ``scenario``: its sigmas with the floors above, lever arms
-    from the scenario, switches from ``[alignment]``."""
+    from the scenario, switches from ``[alignment]``. A ``rigid_chassis`` (an analytic
+    body moved along its path, or the replay of one) has no tyres to slip and no
+    suspension to squat: the constraint's known deviation is zero there."""
     s, a = scenario.sensors, scenario.alignment
     odometer = a.aiding == "odometer"
     speed = s.odometer if odometer else s.radar
-    return AlignerConfig(
+    config = AlignerConfig(
         gyro_drift_sigma=max(s.imu.gyro_bias_sigma_deg_per_h, GYRO_DRIFT_FLOOR_DEG_PER_H)
         * DEG
         / 3600.0,
@@ -74,6 +77,9 @@ def aligner_config(scenario: Scenario) -> AlignerConfig:
         gyro_range=s.imu.gyro_range_deg_per_s * DEG,
         accel_range=s.imu.accel_range_g * G0,
     )
+    if rigid_chassis:
+        config = dataclasses.replace(config, nhc_squat_gain=0.0, nhc_expected_slip_gain=0.0)
+    return config
 
 
 def initial_attitude_sigma(scenario: Scenario) -> tuple[float, float, float]:

@@ -11,7 +11,6 @@ coarse-alignment streams.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import math
 from collections.abc import Iterable
@@ -195,7 +194,7 @@ def _log_metadata(
 RIGID_CHASSIS = "rigid"  # truth_physics.npz "chassis": an analytic body on its path
 
 
-def _rigid_chassis(
+def is_rigid_chassis(
     chassis_source: Iterable[ChassisState] | None, truth_replay: str | Path | None
 ) -> bool:
     """Whether the truth is a rigid body moved along its path (a chassis source, or the
@@ -249,11 +248,8 @@ def run_scenario(
             raise RuntimeError("the chassis source produced no state")
         suite = SensorSuite(scenario, ss_sensors)
         true_values = true_sensor_values(suite)
-        config = aligner_config(scenario)
-        rigid = _rigid_chassis(chassis_source, truth_replay)
-        if rigid:
-            # a rigid body on its path: no tyres to slip, no suspension to squat
-            config = dataclasses.replace(config, nhc_squat_gain=0.0, nhc_expected_slip_gain=0.0)
+        rigid = is_rigid_chassis(chassis_source, truth_replay)
+        config = aligner_config(scenario, rigid_chassis=rigid)
         if scenario.alignment.coarse == "static":
             nav0, start = None, StaticStart(scenario.alignment.coarse_duration_s, *origin)
         else:
@@ -269,7 +265,7 @@ def run_scenario(
             metadata = _log_metadata(scenario, seed, suite, config, nav0)
             sinks.insert(0, SensorLogSink(out, metadata, sensor_logs))
         if record:
-            sinks.append(_recording_sink(out, scenario, origin, true_values, source))
+            sinks.append(_recording_sink(out, scenario, origin, config, true_values, source))
         if progress is not None:
             sinks.append(ProgressSink(progress, scenario.duration_s))
         sinks.append(summary)  # last: summary.json is written after every other file
@@ -290,7 +286,12 @@ def run_scenario(
 
 
 def _recording_sink(
-    out: Path, scenario: Scenario, origin: Any, true_values: TrueSensorValues, source: TruthSource
+    out: Path,
+    scenario: Scenario,
+    origin: Any,
+    config: AlignerConfig,
+    true_values: TrueSensorValues,
+    source: TruthSource,
 ) -> Sink:
     return RecordingSink(
         out / "recording.rrd",
@@ -301,11 +302,7 @@ def _recording_sink(
         true_values,
         source.scenery,
         scenario.route_length_m,
-        states=StateConsistency(
-            true_values,
-            scenario.alignment.aiding,
-            squat_gain=aligner_config(scenario).nhc_squat_gain,
-        ),
+        states=StateConsistency.for_filter(true_values, config),
     )
 
 
