@@ -32,6 +32,7 @@ from align.dead_reckoning import DRState
 from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
 from align.kalman import chi2_quantile
+from align.linearization import linearization_point
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.navigator import Navigator
 from align.rotations import rotation_matrix_from_rotvec
@@ -484,7 +485,7 @@ class Aligner:
             # no (fresh) aiding speed: the constraint's noise model takes the SINS speed
             # along the vehicle axis; the speed-based measurements are skipped
             speed = float((C_b_m @ (nav.C_b_n.T @ nav.v_n))[1]) if self._speed is not None else 0.0
-        point = ms.linearization_point(
+        point = linearization_point(
             t,
             nav.C_b_n,
             nav.v_n,

@@ -26,8 +26,7 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from align.dead_reckoning import imu_velocity_m_from_speed
-from align.earth import omega_en_n, omega_ie_n
+from align.constraint import ConstraintDeviation
 from align.error_model import (
     _ALPHA,
     _DV,
@@ -42,8 +41,8 @@ from align.error_model import (
     _mm,
     _mv,
     _skew,
-    lever_arm_alpha_partial,
 )
+from align.linearization import LinearizationPoint
 from align.rotations import rotvec_from_rotation_matrix
 from compiled import jit
 
@@ -237,31 +236,6 @@ def velocity_measurement(
     return Measurement("velocity", z, H, np.eye(3) * sigma_mps**2)
 
 
-def constraint_sigmas(
-    omega_z: float,
-    a_forward: float,
-    speed: float,
-    sigma_lateral: float,
-    sigma_vertical: float,
-    slip_gain: float,
-    pitch_gain: float,
-) -> tuple[float, float]:
-    """How wrong the non-holonomic constraint is now: (lateral, vertical) sigma, m/s.
-
-    Real tyres corner with a slip angle: the rear axle slides sideways by about
-    ``slip_gain * a_lat * V`` with ``a_lat = omega_z V`` (``slip_gain``, s^2/m, is the rear
-    slip angle per lateral acceleration; 0.0037 measured on the project's car, 0.62 deg
-    at 0.3 g). The body squats and dives on its suspension with the drive and brake
-    force, so the velocity leaves the chassis plane by ``pitch_gain * a_forward * V``
-    (``a_forward``: specific force along the vehicle axis, m/s^2, i.e. acceleration plus
-    the grade's share of gravity; ``pitch_gain``, s^2/m, the body pitch per unit of it).
-    Each is added to the steady level ``sigma_lateral`` / ``sigma_vertical``.
-    """
-    turn = slip_gain * abs(omega_z) * speed * speed
-    squat = pitch_gain * abs(a_forward) * abs(speed)
-    return math.hypot(sigma_lateral, turn), math.hypot(sigma_vertical, squat)
-
-
 def velocity_noise_along_track(
     m: Measurement,
     C_m_n: np.ndarray,
@@ -334,163 +308,7 @@ def baro_measurement(h_sins: float, height: float, sigma_m: float) -> Measuremen
     return Measurement("baro", np.array([h_sins - height]), H, np.array([[sigma_m**2]]))
 
 
-# --- the linearisation point and the measurement models ---------------------------------
-
-
-@dataclass(frozen=True, eq=False)
-class LinearizationPoint:
-    """What the measurement models read at one filter update (SI units).
-
-    t            the update instant, s
-    C_b_n        SINS attitude, b to ENU (3, 3)
-    v_n          SINS velocity of the IMU point, ENU, m/s (3,)
-    h            SINS height, m
-    C_b_n_dr     DR attitude, b to ENU (3, 3)
-    C_b_m, C_m_b the current installation estimate, b to m and m to b (3, 3)
-    speed        the aiding speed at the sensor point divided by ``1 + dK_hat``, m/s
-    speed_valid  False until the first aiding speed has arrived (``speed`` is then 0)
-    omega_nb_b   body rate against the local level at the update instant, b, rad/s: the
-                 latest compensated gyro rate minus the Earth and transport rate
-    omega_nb_m   the same in m, ``C_b_m omega_nb_b``
-    v_imu_m      IMU-point velocity in m from ``speed`` and the lever arms, m/s (3,)
-    speed_lin, v_imu_m_lin  the same from the SINS (its velocity moved to the sensor
-                 point): where the velocity difference is linearised. Linearised at the
-                 measured speed, H would carry the speed's own noise n, and with
-                 z ~ -n the update's H^T z has the mean sigma_n^2: a bias that walked
-                 the barely observable scale factor to +2000 ppm on straight drives
-    lever_alpha  partial of ``v_imu_m`` wrt alpha (3, 3), see
-                 :func:`align.error_model.lever_arm_alpha_partial`
-    f_n          specific force in n, mean over the filter interval, m/s^2 (3,)
-    a_forward    specific force along the vehicle axis y_m (acceleration plus the grade's
-                 share of gravity), m/s^2
-    baro_height  barometric height of a fresh sample less the bias estimate, m; None
-                 when there is none
-    """
-
-    t: float
-    C_b_n: np.ndarray
-    v_n: np.ndarray
-    h: float
-    C_b_n_dr: np.ndarray
-    C_b_m: np.ndarray
-    C_m_b: np.ndarray
-    speed: float
-    speed_valid: bool
-    omega_nb_b: np.ndarray
-    omega_nb_m: np.ndarray
-    v_imu_m: np.ndarray
-    speed_lin: float
-    v_imu_m_lin: np.ndarray
-    lever_alpha: np.ndarray
-    f_n: np.ndarray
-    a_forward: float
-    baro_height: float | None
-
-
-def linearization_point(
-    t: float,
-    C_b_n: np.ndarray,
-    v_n: np.ndarray,
-    lat: float,
-    h: float,
-    C_b_n_dr: np.ndarray,
-    C_b_m: np.ndarray,
-    C_m_b: np.ndarray,
-    speed: float,
-    f_n: np.ndarray,
-    omega_ib_b: np.ndarray,
-    r_sensor_m: np.ndarray,
-    r_imu_m: np.ndarray,
-    *,
-    speed_valid: bool = True,
-    baro_height: float | None = None,
-) -> LinearizationPoint:
-    """The point of one update from the navigators' values.
-
-    ``C_b_n``, ``v_n``, ``lat``, ``h``: the SINS; ``C_b_n_dr``: the DR; ``C_b_m``,
-    ``C_m_b``: the installation estimate; ``speed``: the compensated aiding speed;
-    ``f_n``: the interval's mean specific force in n; ``omega_ib_b``: the latest gyro
-    rate, compensated (velocities are compared at the update instant, so the lever arms
-    use it rather than the interval mean, which lags body bounce at 1-2 Hz by half an
-    update interval: ~0.02 m/s at 1.35 m); ``r_sensor_m``, ``r_imu_m``: the lever arms.
-    """
-    omega_in_n = omega_ie_n(lat) + omega_en_n(lat, h, v_n)
-    omega_nb_b = omega_ib_b - C_b_n.T @ omega_in_n
-    omega_nb_m = C_b_m @ omega_nb_b
-    arm = np.asarray(r_sensor_m, dtype=float) - np.asarray(r_imu_m, dtype=float)
-    v_sensor_m = C_b_m @ (C_b_n.T @ v_n) + np.cross(omega_nb_m, arm)
-    speed_lin = float(v_sensor_m[1])
-    return LinearizationPoint(
-        t=float(t),
-        C_b_n=C_b_n,
-        v_n=v_n,
-        h=h,
-        C_b_n_dr=C_b_n_dr,
-        C_b_m=C_b_m,
-        C_m_b=C_m_b,
-        speed=speed,
-        speed_valid=speed_valid,
-        omega_nb_b=omega_nb_b,
-        omega_nb_m=omega_nb_m,
-        v_imu_m=imu_velocity_m_from_speed(speed, omega_nb_m, r_sensor_m, r_imu_m),
-        speed_lin=speed_lin,
-        v_imu_m_lin=imu_velocity_m_from_speed(speed_lin, omega_nb_m, r_sensor_m, r_imu_m),
-        lever_alpha=lever_arm_alpha_partial(omega_nb_m, r_sensor_m, r_imu_m),
-        f_n=f_n,
-        # the body squats with the drive force: the specific force along the vehicle
-        # axis, not the kinematic acceleration
-        a_forward=float(f_n @ (C_b_n @ C_m_b[:, 1])),
-        baro_height=baro_height,
-    )
-
-
-@dataclass(frozen=True, slots=True)
-class ConstraintDeviation:
-    """How the car departs from the non-holonomic constraint at the rear axle.
-
-    A known part: the body squats and dives on its suspension with the drive and brake
-    force, pitching by ``squat_gain * a_forward`` (rad), so the rear axle moves along z_m
-    at :meth:`squat_velocity` ``= -squat_gain * a_forward * V``; in a turn the rear axle
-    slides outwards along x_m at :meth:`slip_velocity`. The two models that rest
-    on the constraint (the explicit constraint and the DR velocity, which assumes motion
-    along y_m) subtract it from z; H holds it constant (its own state dependence, through
-    alpha and dK, is of order ``squat_gain |f| |alpha| V``). An uncertain part, R: the
-    steady levels ``sigma_lateral``, ``sigma_vertical`` plus the slip in turns and the
-    unmodelled pitch, see :func:`constraint_sigmas` (``slip_gain``, ``pitch_gain``).
-    """
-
-    sigma_lateral: float
-    sigma_vertical: float
-    slip_gain: float
-    pitch_gain: float
-    squat_gain: float
-    expected_slip_gain: float = 0.0
-
-    def squat_velocity(self, p: LinearizationPoint) -> float:
-        """Expected rear-axle velocity along z_m, m/s."""
-        return -self.squat_gain * p.a_forward * p.speed
-
-    def slip_velocity(self, p: LinearizationPoint) -> float:
-        """Expected rear-axle velocity along x_m, m/s: in a turn the rear tyres run at a
-        slip angle ``expected_slip_gain * a_lat`` and the axle slides outwards (to the
-        right, +x_m, in a left turn, omega_z > 0): ``expected_slip_gain omega_z V^2``."""
-        return self.expected_slip_gain * float(p.omega_nb_m[2]) * p.speed * p.speed
-
-    def expected_m(self, p: LinearizationPoint) -> np.ndarray:
-        """The known deviation as a rear-axle velocity in m (3,), m/s."""
-        return np.array([self.slip_velocity(p), 0.0, self.squat_velocity(p)])
-
-    def sigmas(self, p: LinearizationPoint) -> tuple[float, float]:
-        """(lateral, vertical) sigma of the constraint now, m/s."""
-        return constraint_sigmas(
-            float(p.omega_nb_m[2]),
-            p.a_forward,
-            p.speed,
-            self.sigma_lateral,
-            self.sigma_vertical,
-            self.slip_gain,
-            self.pitch_gain,
-        )
+# --- the measurement models -------------------------------------------------------------
 
 
 class MeasurementModel(ABC):
@@ -668,14 +486,7 @@ class BaroHeight(MeasurementModel):
 def measurement_models(cfg: AlignerConfig) -> tuple[MeasurementModel, ...]:
     """The enabled models of ``cfg``, in the order the filter applies them (attitude,
     velocity, constraint, barometer); the two constraint users share one deviation."""
-    constraint = ConstraintDeviation(
-        cfg.nhc_lateral_sigma,
-        cfg.nhc_vertical_sigma,
-        cfg.nhc_slip_gain,
-        cfg.nhc_pitch_gain,
-        cfg.nhc_squat_gain,
-        cfg.nhc_expected_slip_gain,
-    )
+    constraint = ConstraintDeviation.from_config(cfg)
     models: list[MeasurementModel] = []
     if cfg.use_attitude_difference:
         models.append(AttitudeDifference(cfg.attitude_difference_sigma))

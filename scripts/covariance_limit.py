@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a ch
 from align import error_model as em
 from align import measurements as ms
 from align.aligner import ARCMIN, DEG, AlignerConfig, initial_covariance
+from align.constraint import constraint_sigmas
 from align.dead_reckoning import DRState, imu_velocity_m_from_speed
 from align.earth import geodetic_rates, gravity_n, omega_en_n, omega_ie_n
 from align.kalman import correct
@@ -84,7 +85,7 @@ def run(turn: bool, cfg: AlignerConfig) -> dict[str, float]:
         Phi, Qd = em.discretize(F, G @ Qc @ G.T, dt)
         P = Phi @ P @ Phi.T + Qd
         # the aligner's measurement model: velocity along track, constraint across it
-        sig_lat, sig_vert = ms.constraint_sigmas(
+        sig_lat, sig_vert = constraint_sigmas(
             yaw_rate,
             acc,
             speed,

@@ -22,8 +22,10 @@ import pytest
 from align import error_model as em
 from align import measurements as ms
 from align.aligner import AlignerConfig
+from align.constraint import constraint_sigmas
 from align.dead_reckoning import imu_velocity_m_from_speed
 from align.earth import omega_en_n, omega_ie_n
+from align.linearization import LinearizationPoint, linearization_point
 from align.rotations import C_b_n_from_euler, rotation_matrix_from_rotvec
 
 R_IMU = np.array([0.1, 1.35, 0.3])
@@ -52,7 +54,7 @@ POINTS = {
 }
 
 
-def _point(op: Operating, dx: np.ndarray) -> ms.LinearizationPoint:
+def _point(op: Operating, dx: np.ndarray) -> LinearizationPoint:
     """The linearisation point of navigators whose errors are ``dx``."""
     C = C_b_n_from_euler(op.pitch, op.roll, op.yaw)
     C_b_m = rotation_matrix_from_rotvec(ALPHA_TRUE)
@@ -64,7 +66,7 @@ def _point(op: Operating, dx: np.ndarray) -> ms.LinearizationPoint:
     C_s = rotation_matrix_from_rotvec(-dx[em.PHI]) @ C
     C_d = rotation_matrix_from_rotvec(-dx[em.PHI_D]) @ C
     C_b_m_hat = rotation_matrix_from_rotvec(-dx[em.ALPHA]) @ C_b_m
-    return ms.linearization_point(
+    return linearization_point(
         0.0,
         C_s,
         v_n + dx[em.DV],
@@ -421,20 +423,16 @@ def test_velocity_noise_along_track_only_where_the_sensor_measures() -> None:
 
 
 def test_constraint_sigma_grows_with_lateral_acceleration() -> None:
-    lat0, vert = ms.constraint_sigmas(0.0, 0.0, 15.0, 0.02, 0.05, 0.004, 0.0025)
+    lat0, vert = constraint_sigmas(0.0, 0.0, 15.0, 0.02, 0.05, 0.004, 0.0025)
     assert (lat0, vert) == (pytest.approx(0.02), pytest.approx(0.05))
     # a 0.3 g turn at 12.1 m/s (omega 0.243 rad/s): rear slip ~0.6 deg -> ~0.14 m/s sideways
-    lat, _ = ms.constraint_sigmas(0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)
+    lat, _ = constraint_sigmas(0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)
     assert 0.12 < lat < 0.16
-    assert ms.constraint_sigmas(-0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)[0] == pytest.approx(
-        lat
-    )
+    assert constraint_sigmas(-0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)[0] == pytest.approx(lat)
 
 
 def test_constraint_sigma_vertical_grows_with_longitudinal_acceleration() -> None:
     # braking at 0.5 g from 20 m/s: the body dives ~0.7 deg -> ~0.25 m/s out of plane
-    _, vert = ms.constraint_sigmas(0.0, -4.9, 20.0, 0.02, 0.05, 0.0025, 0.0025)
+    _, vert = constraint_sigmas(0.0, -4.9, 20.0, 0.02, 0.05, 0.0025, 0.0025)
     assert 0.2 < vert < 0.3
-    assert ms.constraint_sigmas(0.0, 4.9, 20.0, 0.02, 0.05, 0.0025, 0.0025)[1] == pytest.approx(
-        vert
-    )
+    assert constraint_sigmas(0.0, 4.9, 20.0, 0.02, 0.05, 0.0025, 0.0025)[1] == pytest.approx(vert)
