@@ -34,7 +34,8 @@ import rerun.chunk as rrc
 from PIL import Image
 
 from vehiclesim.output.paths import CAR, EVENTS, PATHS
-from vehiclesim.output.recording import TABS, RunView, default_blueprint
+from vehiclesim.output.plot_ranges import SettledRanges
+from vehiclesim.output.recording import SETTLED_PLOTS, TABS, RunView, default_blueprint
 
 ROOT = Path(__file__).resolve().parent.parent
 RERUN = ROOT / ".venv" / "bin" / "rerun"
@@ -65,6 +66,7 @@ def run_view(rrd: Path, summary: dict) -> RunView:
     )
     p = np.asarray(points, dtype=float).reshape(-1, 3)
     return RunView(
+        plot_ranges=settled_ranges(store),
         car_w=car_w,
         route_min_w=tuple(p.min(axis=0)) if len(p) else None,
         route_max_w=tuple(p.max(axis=0)) if len(p) else None,
@@ -72,6 +74,26 @@ def run_view(rrd: Path, summary: dict) -> RunView:
         states=summary.get("states"),
         aiding=summary.get("aiding"),
     )
+
+
+def settled_ranges(store: rrc.ChunkStore) -> dict[str, tuple[float, float]]:
+    """The y ranges the run's own end layout gives the estimate plots, from the file's
+    series (:class:`vehiclesim.output.plot_ranges.SettledRanges`)."""
+    ranges = SettledRanges(SETTLED_PLOTS)
+    rows: dict[float, dict[str, float]] = {}
+    for prefix in SETTLED_PLOTS:
+        table = store.reader(index="sim_time", contents=f"/{prefix}/**").to_arrow_table()
+        t = table["sim_time"].cast(pa.int64()).to_numpy() / 1e9
+        for name in table.column_names:
+            if not name.endswith(":Scalars:scalars"):
+                continue
+            path = name[1 : -len(":Scalars:scalars")]
+            for ti, cell in zip(t, table[name].to_pylist(), strict=True):
+                if cell:
+                    rows.setdefault(float(ti), {})[path] = float(cell[0])
+    for ti in sorted(rows):
+        ranges.add(ti, rows[ti])
+    return ranges.ranges()
 
 
 @contextlib.contextmanager

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
+import rerun.blueprint as rrb
 import rerun.chunk as rrc
 
 from vehiclesim.output import paths as P
@@ -263,3 +264,45 @@ def test_result_document_and_end_layout_are_in_the_file(tmp_path: Path) -> None:
     # The start layout (save) and the end layout (send_blueprint).
     assert len(rrc.RrdReader(path).blueprints()) == 2
     assert len(R.TABS) == 9
+
+
+def test_finished_layout_frames_the_settled_estimates_not_the_start_up() -> None:
+    """Installation x starts at its prior (3 sigma 45') and settles at 3.0' +- 0.3': the
+    finished layout's y range holds the last half of the run (3 +- its band there plus a
+    10 % margin), not the +-45' of the start, which would flatten the answer to a line."""
+    from vehiclesim.output.plot_ranges import SettledRanges
+
+    origin = f"{P.INSTALLATION}/x"
+    ranges = SettledRanges((P.INSTALLATION,))
+    for k in range(601):
+        t = float(k)
+        sigma = 15.0 * np.exp(-t / 20.0) + 0.1
+        ranges.add(
+            t,
+            {
+                P.estimate(P.INSTALLATION, "x"): 3.0,
+                P.estimate_bound(P.INSTALLATION, "x", "plus"): 3.0 + 3 * sigma,
+                P.estimate_bound(P.INSTALLATION, "x", "minus"): 3.0 - 3 * sigma,
+                P.misalignment_error("east"): 100.0,  # not a kept plot
+            },
+        )
+    found = ranges.ranges()
+    assert set(found) == {origin}
+    lo, hi = found[origin]
+    half = 3 * (15.0 * np.exp(-300.0 / 20.0) + 0.1)  # the widest band in the last half
+    assert lo == pytest.approx(3.0 - 1.2 * half) and hi == pytest.approx(3.0 + 1.2 * half)
+
+    def views(x: object) -> list:
+        if isinstance(x, rrb.View):
+            return [x]
+        return [
+            v
+            for y in getattr(x, "contents", None) or []
+            if not isinstance(y, str)
+            for v in views(y)
+        ]
+
+    bp = R.default_blueprint(R.RunView(plot_ranges=found))
+    by_origin = {str(v.origin): v for v in views(bp.root_container)}
+    assert "ScalarAxis" in by_origin[origin].properties
+    assert "ScalarAxis" not in by_origin[f"{P.INSTALLATION}/z"].properties  # no range: fit

@@ -79,6 +79,7 @@ from vehiclesim.output.paths import (
 )
 from vehiclesim.output.paths import estimate as estimate_path
 from vehiclesim.output.paths import truth as truth_path
+from vehiclesim.output.plot_ranges import SettledRanges
 from vehiclesim.truth.geodesy import local_xy
 
 _AXIS_RGB = {
@@ -103,6 +104,10 @@ _STATE_GROUPS = (
     (ACCEL_BIAS, AXES_XYZ, "ug", "accel_bias"),
     (SCALE_FACTOR, (None,), "ppm", "scale_factor"),
 )
+
+
+# the estimate plots whose finished layout frames the settled part of the run
+SETTLED_PLOTS = (MISALIGNMENT, INSTALLATION, GYRO_DRIFT, ACCEL_BIAS, SCALE_FACTOR)
 
 
 def _lighter(rgb: tuple[int, int, int]) -> tuple[int, int, int]:
@@ -192,7 +197,9 @@ class RunView:
     ``route_max_w`` (3,) m, the corners of the box around the drawn paths (None: no path);
     ``n_events`` events logged; ``states`` the per-state report of
     :class:`~vehiclesim.output.consistency.StateConsistency` (key -> status, error,
-    sigma, ...), or None; ``aiding`` the speed sensor ("radar", "odometer") or None."""
+    sigma, ...), or None; ``aiding`` the speed sensor ("radar", "odometer") or None;
+    ``plot_ranges`` plot origin -> the y range it opens on
+    (:class:`~vehiclesim.output.plot_ranges.SettledRanges`), or None (scaled to fit)."""
 
     car_w: tuple[float, float, float] | None = None
     route_min_w: tuple[float, float, float] | None = None
@@ -200,6 +207,7 @@ class RunView:
     n_events: int | None = None
     states: Mapping[str, Mapping[str, Any]] | None = None
     aiding: str | None = None
+    plot_ranges: Mapping[str, tuple[float, float]] | None = None
 
 
 def state_verdict(state: Mapping[str, Any] | None) -> str:
@@ -272,9 +280,16 @@ def default_blueprint(view: RunView | None = None, active_tab: int | None = None
         )
     )
 
+    ranges = view.plot_ranges or {}
+
     def ts(origin: str, name: str) -> rrb.TimeSeriesView:
+        y = ranges.get(origin)
         return rrb.TimeSeriesView(
-            origin=origin, name=name, plot_legend=rrb.PlotLegend("LeftTop"), axis_x=whole_run
+            origin=origin,
+            name=name,
+            plot_legend=rrb.PlotLegend("LeftTop"),
+            axis_x=whole_run,
+            axis_y=None if y is None else rrb.ScalarAxis(range=y, zoom_lock=False),
         )
 
     def state_plot(group: str, axis: str | None, prefix: str, title: str) -> rrb.TimeSeriesView:
@@ -749,6 +764,7 @@ class RecordingSink:
         self._lo = np.full(3, np.inf)
         self._hi = np.full(3, -np.inf)
         self._n_events = 0
+        self._ranges = SettledRanges(SETTLED_PLOTS)
         # a full-size car body over the m origin (rear axle centre), RFU
         self.rec.log_car_box(np.array([0.9, 2.25, 0.55]), np.array([0.0, 1.35, 0.45]))
         self._origin = origin
@@ -842,7 +858,9 @@ class RecordingSink:
 
     def on_estimate(self, estimate: Any) -> None:
         t = estimate.t
-        self.rec.log_scalars(t, alignment_scalars(estimate, self._true))
+        scalars = alignment_scalars(estimate, self._true)
+        self.rec.log_scalars(t, scalars)
+        self._ranges.add(t, scalars)
         if estimate.truth is not None:
             self._path_point(t, "truth", estimate.truth.imu_w)
         self._path_point(t, "sins", local_xy(*estimate.sins_llh, self._origin))
@@ -868,6 +886,7 @@ class RecordingSink:
                         n_events=self._n_events,
                         states=states,
                         aiding=self._aiding,
+                        plot_ranges=self._ranges.ranges(),
                     )
                 )
             )
