@@ -70,12 +70,13 @@ class AlignerConfig:
     attitude_difference_sigma: float = 2.0 * ARCMIN / 60.0  # 2 arcsec: same gyros
     # the non-holonomic constraint's own error (measured on the project's car, trajectory 1:
     # vertical 0.018 m/s of body bounce correlated over ~0.5 s plus a ride-pitch offset; in
-    # turns the rear slip angle, see constraint_sigmas). Lateral: the rear axle's sideways
-    # velocity less the turn-slip model, as white noise at the 10 Hz update rate (std of
-    # its 1, 10 and 30 s means times sqrt(samples)), is 0.0010 to 0.0052 m/s on 8 drives
-    # of trajectories 1-3 (slides left out): 0.006. It was 0.02, which made north
-    # pessimistic on all three (campaign RMS/sigma 0.85, 0.76, 0.83).
-    nhc_lateral_sigma: float = 0.006  # m/s
+    # turns the rear slip angle, see constraint_sigmas). Lateral: the rear axle's own
+    # sideways velocity less the turn-slip model is only 0.001 to 0.005 m/s as white noise
+    # at 10 Hz (8 drives of trajectories 1-3), but the filter's lateral channel carries a
+    # further systematic error not yet found: at 0.006, with error-free sensors on
+    # trajectory 1 (seed 101), east ended at 0.249' instead of 0.020', and over 12 drives
+    # of trajectory 3 the up error grew to 2.4 times its sigma. 0.02 stays until it is.
+    nhc_lateral_sigma: float = 0.02  # m/s
     nhc_vertical_sigma: float = 0.05  # m/s
     # The rear axle slides outwards in a turn by expected_slip_gain a_lat V, removed from
     # the constraint before the update like the squat. A property of the car: 0.0035
