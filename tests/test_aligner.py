@@ -89,9 +89,15 @@ def _run(duration: float, cfg: AlignerConfig, tamper=None):
     return al, phi
 
 
+# The truth here is a rigid body on its path: no tyres to slip in the turn, no suspension
+# to squat, so the constraint's model of a real car's deviation is switched off (as the
+# pipeline does for an analytic chassis).
+RIGID = AlignerConfig(nhc_expected_slip_gain=0.0, nhc_squat_gain=0.0)
+
+
 @pytest.fixture(scope="module")
 def converged():
-    return _run(150.0, AlignerConfig())
+    return _run(150.0, RIGID)
 
 
 @pytest.mark.slow

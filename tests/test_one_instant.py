@@ -21,7 +21,10 @@ from vehiclesim.truth import analytic as ft
 
 @pytest.fixture(scope="module")
 def error_free_log(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
-    sc = with_overrides(load_scenario("smoke"), duration_s=60.0, **{"sensors.ideal": True})
+    # 120 s: at 60 s the forward bias estimate was still leaving its 1 deg start (-3.3
+    # micro-g with the constraint's slip noise at the spread of the slip, -2.4 with it at
+    # the slip's full size; -0.5 and -0.1 at 120 s), while the bug stayed at 7
+    sc = with_overrides(load_scenario("smoke"), duration_s=120.0, **{"sensors.ideal": True})
     motion = ft.VehicleMotion(
         forward=ft.Profile(c0=10.0, amp=2.0, freq_hz=0.02), yaw=ft.Profile(amp=0.4, freq_hz=0.03)
     )
