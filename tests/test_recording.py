@@ -306,3 +306,25 @@ def test_finished_layout_frames_the_settled_estimates_not_the_start_up() -> None
     by_origin = {str(v.origin): v for v in views(bp.root_container)}
     assert "ScalarAxis" in by_origin[origin].properties
     assert "ScalarAxis" not in by_origin[f"{P.INSTALLATION}/z"].properties  # no range: fit
+
+
+def test_installation_truth_line_is_what_the_verdict_scores(tmp_path: Path) -> None:
+    """On a PyBullet drive the body rides pitched on its suspension, so installation x is
+    scored against the physical angle, not the configured one; the plotted truth must be
+    that same angle, or an estimate called "inside 3 sigma" is drawn outside its band."""
+    from vehiclesim.pipeline import run_scenario
+    from vehiclesim.scenario import load_scenario
+
+    sc = load_scenario("smoke")
+    summary = run_scenario(sc, seed=2, out_dir=tmp_path / "run", record=True)
+    store = rrc.RrdReader(tmp_path / "run" / "recording.rrd").stream().collect()
+    for i, ax in enumerate("xz"):
+        path = P.truth(P.INSTALLATION, ax)
+        table = store.reader(index="sim_time", contents=f"/{path}").to_arrow_table()
+        last = [c[0] for c in table[f"/{path}:Scalars:scalars"].to_pylist() if c][-1]
+        state = summary["states"][f"installation_{ax}"]
+        configured = sc.sensors.imu.installation_arcmin[2 * i]
+        physical = configured + state["error_vs_configured"] - state["error"]
+        assert last == pytest.approx(physical, abs=1e-9)
+        if ax == "x":  # the ride pitch moves it: 0.035' on this drive
+            assert abs(physical - configured) > 0.01

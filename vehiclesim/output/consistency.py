@@ -161,7 +161,7 @@ class StateConsistency:
         row = None if truth is None else truth.row
         if row is not None:
             self.ride.add(f.t, np.asarray(row.C_m_n), np.asarray(row.v_n), float(row.omega_wm_m[2]))
-        alpha_true = self.ride.installation(np.asarray(self.true.alpha))
+        alpha_true = self.installation_truth()
         rows = []
         for i, ax in enumerate("xyz"):
             self.configured_error[f"installation_{ax}"] = f.alpha[i] - self.true.alpha[i]
@@ -189,6 +189,11 @@ class StateConsistency:
                     )
                 )
         return events
+
+    def installation_truth(self) -> np.ndarray:
+        """The installation (rad, x y z) the states are scored against now: the physical
+        one where the truth has the chassis motion, else the configured one."""
+        return self.ride.installation(np.asarray(self.true.alpha))
 
     def _label(self, name: str) -> str:
         if name == "scale_factor":

@@ -858,16 +858,21 @@ class RecordingSink:
 
     def on_estimate(self, estimate: Any) -> None:
         t = estimate.t
+        events = list(estimate.events)
+        if self._states is not None:
+            events += self._states.add(estimate)
         scalars = alignment_scalars(estimate, self._true)
+        if self._states is not None and self._true is not None:
+            # the truth line is what the verdict scores: the physical installation
+            alpha = self._states.installation_truth() / ARCMIN
+            for i, ax in enumerate(AXES_XYZ):
+                scalars[truth_path(INSTALLATION, ax)] = float(alpha[i])
         self.rec.log_scalars(t, scalars)
         self._ranges.add(t, scalars)
         if estimate.truth is not None:
             self._path_point(t, "truth", estimate.truth.imu_w)
         self._path_point(t, "sins", local_xy(*estimate.sins_llh, self._origin))
         self._path_point(t, "dr", local_xy(*estimate.dr_llh, self._origin))
-        events = list(estimate.events)
-        if self._states is not None:
-            events += self._states.add(estimate)
         for te, text, level in events:
             self._event(te, text, level)
 
