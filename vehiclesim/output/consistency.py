@@ -136,6 +136,7 @@ class StateConsistency:
     tracks: dict[str, _Track] = field(default_factory=dict)
     ride: RideAngles = field(init=False)
     configured_error: dict[str, float] = field(default_factory=dict)  # last, SI
+    _alpha_true: np.ndarray | None = field(init=False, default=None)  # the last add's
 
     def __post_init__(self) -> None:
         self.ride = RideAngles(self.squat_gain, self.expected_slip_gain)
@@ -161,7 +162,7 @@ class StateConsistency:
         row = None if truth is None else truth.row
         if row is not None:
             self.ride.add(f.t, np.asarray(row.C_m_n), np.asarray(row.v_n), float(row.omega_wm_m[2]))
-        alpha_true = self.installation_truth()
+        alpha_true = self._alpha_true = self.ride.installation(np.asarray(self.true.alpha))
         rows = []
         for i, ax in enumerate("xyz"):
             self.configured_error[f"installation_{ax}"] = f.alpha[i] - self.true.alpha[i]
@@ -191,9 +192,11 @@ class StateConsistency:
         return events
 
     def installation_truth(self) -> np.ndarray:
-        """The installation (rad, x y z) the states are scored against now: the physical
+        """The installation (rad, x y z) the last :meth:`add` scored against: the physical
         one where the truth has the chassis motion, else the configured one."""
-        return self.ride.installation(np.asarray(self.true.alpha))
+        if self._alpha_true is None:
+            return np.asarray(self.true.alpha, dtype=float)
+        return self._alpha_true
 
     def _label(self, name: str) -> str:
         if name == "scale_factor":

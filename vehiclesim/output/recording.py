@@ -694,9 +694,13 @@ def _state_scalars(
     out[estimate_bound(group, axis, "minus")] = float(value - 3.0 * sigma)
 
 
-def alignment_scalars(estimate: Any, true: Any) -> dict[str, float]:
+def alignment_scalars(
+    estimate: Any, true: Any, installation_true: np.ndarray | None = None
+) -> dict[str, float]:
     """Plot values of one estimate (entity -> value, in the legend's unit); ``true`` the
-    run's :class:`~vehiclesim.output.table.TrueSensorValues` or None."""
+    run's :class:`~vehiclesim.output.table.TrueSensorValues` or None;
+    ``installation_true`` (rad, x y z) the installation the verdict scores against (the
+    physical one), else ``true``'s configured one."""
     est, err = estimate.filter, estimate.error
     am = 1.0 / ARCMIN
     out: dict[str, float] = {}
@@ -713,8 +717,9 @@ def alignment_scalars(estimate: Any, true: Any) -> dict[str, float]:
         for i, ax in enumerate(AXES_XYZ):
             _state_scalars(out, group, ax, values[i] * scale, sigmas[i] * scale)
     if true is not None:
+        alpha = true.alpha if installation_true is None else installation_true
         for i, ax in enumerate(AXES_XYZ):
-            out[truth_path(INSTALLATION, ax)] = float(true.alpha[i] * am)
+            out[truth_path(INSTALLATION, ax)] = float(alpha[i] * am)
             out[truth_path(GYRO_DRIFT, ax)] = float(true.eps[i] * RADPS_TO_DEGPH)
             out[truth_path(ACCEL_BIAS, ax)] = float(true.nabla[i] * MPS2_TO_UG)
     _state_scalars(out, SCALE_FACTOR, None, est.dK * 1e6, est.dK_sigma * 1e6)
@@ -861,12 +866,9 @@ class RecordingSink:
         events = list(estimate.events)
         if self._states is not None:
             events += self._states.add(estimate)
-        scalars = alignment_scalars(estimate, self._true)
-        if self._states is not None and self._true is not None:
-            # the truth line is what the verdict scores: the physical installation
-            alpha = self._states.installation_truth() / ARCMIN
-            for i, ax in enumerate(AXES_XYZ):
-                scalars[truth_path(INSTALLATION, ax)] = float(alpha[i])
+        # the truth line is what the verdict scores: the physical installation
+        alpha = None if self._states is None else self._states.installation_truth()
+        scalars = alignment_scalars(estimate, self._true, alpha)
         self.rec.log_scalars(t, scalars)
         self._ranges.add(t, scalars)
         if estimate.truth is not None:
