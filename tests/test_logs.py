@@ -10,11 +10,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from align.log_writer import LogWriter, make_metadata
 from align.logs import (
     TRUTH_COLUMNS,
     LogFormatError,
-    LogWriter,
-    make_metadata,
     read_sensor_log,
 )
 from align.messages import BaroSample, ImuSample, SpeedSample

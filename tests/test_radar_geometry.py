@@ -8,7 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from align.logs import LogWriter, make_metadata, read_sensor_log
+from align.log_writer import LogWriter, make_metadata
+from align.logs import read_sensor_log
 from align.messages import SpeedSample
 from vehiclesim.scenario import load_scenario, with_overrides
 from vehiclesim.sensors.radar import VirtualRadar, forward_speed_at

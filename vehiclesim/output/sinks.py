@@ -14,7 +14,8 @@ import numpy as np
 
 from align.aligner import AlignerConfig
 from align.health import VIBRATION_TAU_S
-from align.logs import CsvStreamWriter, LogMetadata, LogWriter
+from align.log_metadata import LogMetadata
+from align.log_writer import CsvStreamWriter, LogWriter
 from align.messages import ImuSample
 from align.units import ARCMIN
 from vehiclesim.output.consistency import StateConsistency

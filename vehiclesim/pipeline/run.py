@@ -22,11 +22,11 @@ import numpy as np
 
 from align.aligner import AlignerConfig
 from align.coarse import given_coarse_alignment
+from align.log_writer import make_metadata
 from align.logs import (
     LOG_FORMATS,
     LogFormatError,
     LogMetadata,
-    make_metadata,
     nav_from_dict,
     nav_to_dict,
     read_sensor_log,

@@ -46,7 +46,8 @@ from pathlib import Path
 import numpy as np
 
 from align.earth import radii_f
-from align.logs import CsvStreamWriter, LogFormatError, read_csv
+from align.log_writer import CsvStreamWriter
+from align.logs import LogFormatError, read_csv
 from align.rotations import (
     mat9,
     quat_from_matrix_f,
