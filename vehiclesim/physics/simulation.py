@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from compiled import jit
+from vehiclesim.physics.body_contact import BodyContact, box_points_m
 from vehiclesim.physics.car_step import (
     EXT_DTYPE,
     ExtendedCar,
@@ -254,6 +255,13 @@ class PhysicsSim:
         self._ray_len = self.ext.ray_length if self.ext is not None else ray_length(self.params)
         self._no_force = np.zeros(3)
         self._s_hint = np.array([self.route.project(hp[:2])[0] for hp in self._hp_w_now()])
+        frame_m, half = self.world.collision_box_m
+        points_m = box_points_m(np.asarray(frame_m), np.asarray(half))
+        self.body_contact = BodyContact(
+            self.terrain,
+            points_m,
+            np.full(len(points_m), float(self._s_hint.mean())),
+        )
         self._profile = self.terrain.profile is not None
         if self._profile:
             self._cover_profile()
@@ -327,6 +335,12 @@ class PhysicsSim:
             out = self._advance_ext(cmd, extra)
         else:
             out = self._advance_massless(cmd, extra)
+        ch = self._chassis
+        body = self.body_contact.wrench(
+            ch["p_w"], ch["v_w"], ch["C_m_w"], ch["omega_wm_m"], ch["com_w"]
+        )
+        if body is not None:
+            out["wrench"] += body
         self.last_cmd = cmd
         self._out = out
         t1 = clock() if timed else 0.0

@@ -287,6 +287,9 @@ class World:
             )
             self._tile_body = pb.createMultiBody(0, self._tile_shape, physicsClientId=c)
             pb.changeDynamics(self._tile_body, -1, lateralFriction=1.0, physicsClientId=c)
+            # The body meets the ground through vehiclesim.physics.body_contact (compliant,
+            # on the exact terrain), not PyBullet's rigid box-on-heightfield contact.
+            pb.setCollisionFilterPair(self.car, self._tile_body, -1, -1, 0, physicsClientId=c)
         else:
             # removeBody fails for heightfields in pybullet 3.2.7; replacing the data in
             # place keeps one shape (bounded memory) and costs well under a millisecond.
