@@ -150,10 +150,24 @@ def test_profile_tracks_at_the_wheels() -> None:
 # --------------------------------------------------------------------------- defaults
 
 
-@pytest.mark.parametrize("name", ["trajectory1", "trajectory2", "trajectory3", "wheel-slip"])
-def test_defaults_keep_the_massless_car(name: str) -> None:
-    """No shipped paper or slip scenario switches any realism on: the earlier step runs."""
+@pytest.mark.parametrize("name", ["trajectory1", "trajectory2", "trajectory3"])
+def test_paper_trajectories_drive_the_real_car(name: str) -> None:
+    """The paper's trajectories run on the real car: unsprung wheels, an ISO 8608 road, the
+    engine, anti-lock brakes and the traction control (none of the idealised car's roads)."""
     sc = load_scenario(name)
+    assert sc.terrain.road_class == "B" and sc.terrain.roughness_rms_m == 0.0
+    assert sc.vehicle.unsprung_mass_kg > 0 and sc.powertrain.enabled
+    assert sc.chassis_control.abs and sc.chassis_control.traction_control == "system"
+    sim = PhysicsSim(sc)
+    try:
+        assert sim.ext is not None and sim.terrain.profile is not None
+    finally:
+        sim.close()
+
+
+def test_scenarios_that_ask_for_nothing_keep_the_massless_car() -> None:
+    """A scenario that leaves the realism sections out gets the earlier step."""
+    sc = load_scenario("wheel-slip")
     assert sc.terrain.road_class == "none"
     sim = PhysicsSim(sc)
     try:

@@ -149,9 +149,9 @@ def test_mount_force_is_the_second_order_through_the_mount() -> None:
 
 
 def test_only_the_powertrain_switch_turns_it_on() -> None:
-    """The default scenarios keep the massless drive map; the switch alone asks for the
-    extended step."""
-    sc = load_scenario("trajectory1")
+    """A scenario without the powertrain section keeps the massless drive map; the switch
+    alone asks for the extended step."""
+    sc = load_scenario("wheel-slip")
     assert not sc.powertrain.enabled and not wants_extended(sc)
     assert wants_extended(with_overrides(sc, **{"powertrain.enabled": True}))
     assert load_scenario("realistic-car").powertrain.enabled
