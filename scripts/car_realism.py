@@ -1,6 +1,6 @@
 """How the realistic car shakes, brakes and pulls away, measured in PyBullet.
 
-    .venv/bin/python scripts/car_realism.py [--only psd engine gears abs tc jump]
+    .venv/bin/python scripts/car_realism.py [--only psd engine gears abs steer tc jump]
         [--out DIR] [--seconds S]
 
 Builds its scenarios as dicts (``vehiclesim.scenario.parse_scenario``), drives them in
@@ -18,6 +18,10 @@ engine idle standing and 15 m/s (smooth road and class B) with the powertrain on
       in ``engine_psd.png``, the RMS of each order at the IMU.
 gears pulling away to 25 m/s: each gear change, engine speeds, the forward specific
       force before and its least during the torque interruption, the pitch rate.
+steer a +3 deg road-wheel steer 0.3 s into a stop with the pedal floored, on a dry road
+      and a wet one (mu 0.3), anti-lock brakes off and on, beside the same steer without
+      braking: the peak yaw rate in its first 0.7 s (locked front wheels do not steer;
+      later the driver's path keeping steers back).
 abs   straight-line stops with the brake pedal floored, from 20 m/s on a dry road (mu
       0.9) and 12 m/s on ice (mu 0.1), with and without anti-lock brakes: mean
       deceleration over mu g, control cycles per second (pressure releases after a
@@ -133,8 +137,10 @@ def drive(sc: Scenario) -> dict[str, np.ndarray]:
         pt = state_fields(ext.pt_state) if ext is not None else None
         rec["gear"].append(pt.gear if pt is not None else 0.0)
         rec["rpm"].append(pt.omega_e / RPM if pt is not None else 0.0)
+    touched = sim.body_contact.steps_in_contact
     sim.close()
     out = {k: np.array(v) for k, v in rec.items()}
+    out["body_contact_steps"] = np.array(touched)
     out["t_imu"], out["f_b"], out["w_b"] = np.array(t_imu), np.array(f_imu), np.array(w_imu)
     return out
 
@@ -398,6 +404,40 @@ def run_abs(seconds: float) -> None:
             )
 
 
+def run_steer(seconds: float) -> None:
+    print("Steering while braking: +3 deg road-wheel steer at 20.3 s; pedal floored at 20 s:")
+    for mu, v0 in ((0.9, 20.0), (0.3, 15.0)):
+        peaks = []
+        for label, abs_on, brake in (
+            ("no brake", False, 0.0),
+            ("ABS off", False, 1.0),
+            ("ABS on", True, 1.0),
+        ):
+            extra = {
+                "vehicle": {"unsprung_mass_kg": 40.0, "brake_rate_per_s": 8.0},
+                "chassis_control": {"abs": abs_on},
+            }
+            events = [{"t_s": 20.3, "duration_s": 1.0, "kind": "steer", "magnitude": 3.0}]
+            if brake:
+                events.append({"t_s": 20.0, "duration_s": 1.5, "kind": "brake", "magnitude": 1.0})
+            sc = scenario(
+                "steer",
+                21.5,
+                [(0.0, 0.0), (18.0, v0)],
+                {"mu": 0.9, "roughness_rms_m": 0.0, "patches": _ice(mu, v0)},
+                extra,
+                events,
+            )
+            d = drive(sc)
+            # the first 0.7 s of the steer: the driver's path keeping then steers back
+            on = (d["t"] > 20.3) & (d["t"] < 21.0)
+            peaks.append((label, np.degrees(d["yaw_rate"][on].max())))
+        print(
+            f"  mu {mu:.1f} at {v0:.0f} m/s, peak yaw rate: "
+            + ", ".join(f"{label} {r:.1f} deg/s" for label, r in peaks)
+        )
+
+
 def _cycles_per_s(phase: np.ndarray, t: np.ndarray) -> float:
     """Control cycles per second per wheel: the entries into a pressure release from
     a build-up or a hold after a build-up (a second release in the same cycle, from
@@ -469,6 +509,7 @@ def run_jump(seconds: float) -> None:
             extra,
         )
         d = drive(sc)
+        touched = d["body_contact_steps"]
         air = ~d["contact"].any(axis=1)
         if not air.any():
             print(f"  {label}: no air time")
@@ -484,17 +525,21 @@ def run_jump(seconds: float) -> None:
             f"  {label:20s}: all wheels off {air_s:.2f} s; largest one-step load change "
             f"{dload / 1000:.1f} kN; after touchdown forward f_y {f[:, 1].min():+.1f}.."
             f"{f[:, 1].max():+.1f} m/s^2, vertical f_z up to {f[:, 2].max() / G:.1f} g; "
-            f"driven-wheel slip in the air up to {slip_air.max():.2f}"
+            f"driven-wheel slip in the air up to {slip_air.max():.2f}; body on the road "
+            f"for {touched} steps"
         )
+
+
+CASES = ("psd", "engine", "gears", "abs", "steer", "tc", "jump")
 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--only", nargs="+", choices=("psd", "engine", "gears", "abs", "tc", "jump"))
+    ap.add_argument("--only", nargs="+", choices=CASES)
     ap.add_argument("--out", type=Path, default=Path("out/car-realism"))
     ap.add_argument("--seconds", type=float, default=60.0, help="measuring time per case")
     args = ap.parse_args(argv)
-    todo = args.only or ("psd", "engine", "gears", "abs", "tc", "jump")
+    todo = args.only or CASES
     if "psd" in todo:
         run_psd(args.seconds, args.out)
     if "engine" in todo:
@@ -503,6 +548,8 @@ def main(argv: list[str] | None = None) -> None:
         run_gears(args.seconds)
     if "abs" in todo:
         run_abs(args.seconds)
+    if "steer" in todo:
+        run_steer(args.seconds)
     if "tc" in todo:
         run_tc(args.seconds)
     if "jump" in todo:

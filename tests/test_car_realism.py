@@ -268,13 +268,19 @@ def test_abs_releases_a_locking_wheel_and_tc_cuts_a_spinning_one() -> None:
     assert thr == 0.0
 
 
-def _stop(mu: float, v0: float, abs_on: bool) -> dict[str, float]:
+def _car_realism():  # type: ignore[no-untyped-def]
+    """scripts/car_realism.py as a module (its scenarios and drive loop)."""
     spec = importlib.util.spec_from_file_location(
         "car_realism", ROOT / "scripts" / "car_realism.py"
     )
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    return mod
+
+
+def _stop(mu: float, v0: float, abs_on: bool) -> dict[str, float]:
+    mod = _car_realism()
     sc = mod.scenario(
         "abs",
         24.0,
@@ -320,3 +326,38 @@ def test_abs_stop_on_ice_beats_locked_wheels() -> None:
     assert on["locked"] < 0.05
     assert on["decel_mu_g"] >= off["decel_mu_g"]
     assert 2.0 < on["cycles_hz"] < 6.0
+
+
+def _peak_yaw_rate_after_steer(abs_on: bool, brake: bool) -> float:
+    """Peak yaw rate (rad/s) in the first 0.7 s of a +3 deg road-wheel steer at 20 m/s on
+    a dry road, 0.3 s into a stop with the pedal floored (or with no brake)."""
+    mod = _car_realism()
+    events = [{"t_s": 20.3, "duration_s": 1.0, "kind": "steer", "magnitude": 3.0}]
+    if brake:
+        events.append({"t_s": 20.0, "duration_s": 1.5, "kind": "brake", "magnitude": 1.0})
+    sc = mod.scenario(
+        "steer",
+        21.0,
+        [(0.0, 0.0), (18.0, 20.0)],
+        {"mu": 0.9, "roughness_rms_m": 0.0},
+        {
+            "vehicle": {"unsprung_mass_kg": 40.0, "brake_rate_per_s": 8.0},
+            "chassis_control": {"abs": abs_on},
+        },
+        events,
+    )
+    d = mod.drive(sc)
+    on = (d["t"] > 20.3) & (d["t"] < 21.0)
+    return float(d["yaw_rate"][on].max())
+
+
+@pytest.mark.slow
+def test_abs_keeps_the_car_steerable_while_stopping() -> None:
+    """Locked front wheels do not steer (no yaw from the steer); under ABS the car turns
+    with more than half the yaw rate it has unbraked (measured 9.5 against 15.0 deg/s)."""
+    free = _peak_yaw_rate_after_steer(abs_on=False, brake=False)
+    locked = _peak_yaw_rate_after_steer(abs_on=False, brake=True)
+    abs_on = _peak_yaw_rate_after_steer(abs_on=True, brake=True)
+    assert free > math.radians(10.0)
+    assert locked < 0.1 * free
+    assert abs_on > 0.5 * free
