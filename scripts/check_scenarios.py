@@ -24,9 +24,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from vehiclesim.physics.driver import SpeedProfile, speed_target
 from vehiclesim.physics.route import RoutePath
 from vehiclesim.physics.simulation import PhysicsSim
+from vehiclesim.physics.speed_profile import SpeedProfile, speed_target
 from vehiclesim.scenario import Scenario, load_scenario, with_overrides
 
 SLIP_DEG = 2.0  # side-slip threshold, deg

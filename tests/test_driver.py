@@ -10,25 +10,31 @@ import pytest
 
 import compiled as kernels
 import vehiclesim.physics.driver as driver_mod
+import vehiclesim.physics.driver_events as events_mod
+import vehiclesim.physics.speed_profile as profile_mod
 from vehiclesim.physics.driver import (
     Driver,
-    EventSchedule,
     PathCurve,
     SpeedGains,
-    SpeedProfile,
     SteerGains,
-    gust_force,
-    pedal_override,
     pedals_from_accel,
-    profile_distance,
-    pulse_shape,
     rate_limit,
     speed_control,
-    speed_target,
-    speed_target_accel,
     steer_feedforward,
 )
+from vehiclesim.physics.driver_events import (
+    EventSchedule,
+    gust_force,
+    pedal_override,
+    pulse_shape,
+)
 from vehiclesim.physics.route import RoutePath
+from vehiclesim.physics.speed_profile import (
+    SpeedProfile,
+    profile_distance,
+    speed_target,
+    speed_target_accel,
+)
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.truth.types import ChassisState, WheelState
 
@@ -466,9 +472,9 @@ def test_compiled_control_laws_match_their_python_source() -> None:
             driver_mod._steer_feedback,
             lambda: (rng.uniform(-3, 3), rng.uniform(-0.5, 0.5), rng.uniform(-2, 30), tg),
         ),
-        (driver_mod._profile_at, lambda: (PROFILE.array, rng.uniform(-5, 45))),
-        (driver_mod._pedal_override, lambda: (events[0], events[1], rng.uniform(0, 4))),
-        (driver_mod._pulse_sum, lambda: (events[int(rng.integers(0, 4))], rng.uniform(0, 4), 0.3)),
+        (profile_mod.profile_at, lambda: (PROFILE.array, rng.uniform(-5, 45))),
+        (events_mod.pedal_override_at, lambda: (events[0], events[1], rng.uniform(0, 4))),
+        (events_mod.pulse_sum, lambda: (events[int(rng.integers(0, 4))], rng.uniform(0, 4), 0.3)),
         (pulse_shape, lambda: (rng.uniform(-1, 3), 0.0, 2.0, rng.uniform(0, 1.5))),
         (driver_mod.wrap_angle, lambda: (rng.uniform(-20, 20),)),
         (rate_limit, lambda: (rng.uniform(-1, 1), rng.uniform(-1, 1), 0.5, rng.uniform(0, 0.1))),

@@ -192,7 +192,7 @@ def test_unknown_scenario_name_lists_the_choices() -> None:
 
 
 def test_trajectory3_disturbances_sit_where_the_car_is_at_their_times() -> None:
-    from vehiclesim.physics.driver import SpeedProfile, profile_distance
+    from vehiclesim.physics.speed_profile import SpeedProfile, profile_distance
 
     sc = load_scenario("trajectory3")
     prof = SpeedProfile.from_points(sc.speed_profile)
@@ -211,7 +211,7 @@ def test_trajectory3_disturbances_sit_where_the_car_is_at_their_times() -> None:
 
 
 def test_wheel_slip_pedal_events_fire_on_low_friction() -> None:
-    from vehiclesim.physics.driver import SpeedProfile, profile_distance
+    from vehiclesim.physics.speed_profile import SpeedProfile, profile_distance
 
     sc = load_scenario("wheel-slip")
     prof = SpeedProfile.from_points(sc.speed_profile)

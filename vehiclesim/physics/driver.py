@@ -29,7 +29,8 @@ Path (lateral)
     same distance at every speed. A slow integral on e removes the steady offset that
     cross slope and tyre slip leave. The steering command is rate limited (30 deg/s).
 
-Events (``scenario.events``)
+Events (``scenario.events``, tables in :mod:`vehiclesim.physics.driver_events`; the
+speed profile in :mod:`vehiclesim.physics.speed_profile`)
     ``throttle`` / ``brake`` replace the controller's pedals with the given fraction for
     the event's duration (the other pedal released, the integrator frozen); ``steer``
     adds a road-wheel angle pulse (deg, + left) with raised-cosine edges, after the rate
@@ -51,21 +52,29 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from align.units import G0
 from compiled import jit, record_dtype
+from vehiclesim.physics.driver_events import (
+    EventSchedule,
+    pedal_override_at,
+    pulse_sum,
+)
 from vehiclesim.physics.route import (
     RoutePath,
     _yaw_kappa_exact,
     curvature_breakpoints,
     route_project,
 )
+from vehiclesim.physics.speed_profile import (
+    SpeedProfile,
+    profile_at,
+)
 from vehiclesim.physics.vehicle import Commands, VehicleParams
-from vehiclesim.scenario import DriverEvent, Route, Scenario, SpeedPoint
+from vehiclesim.scenario import Route, Scenario
 from vehiclesim.truth.types import ChassisState
 
 _TWO_PI = 2.0 * math.pi
@@ -87,89 +96,6 @@ def _record(obj: object) -> np.ndarray:
     rec = np.array([tuple(getattr(obj, n) for n in dt.names)], dtype=dt)
     rec.flags.writeable = False
     return rec
-
-
-# -- speed profile ----------------------------------------------------------------------
-
-
-@dataclass(frozen=True, slots=True)
-class SpeedProfile:
-    """Knots of a piecewise-linear speed profile: times ``t_s`` (s, strictly increasing)
-    and speeds ``v_mps`` (m/s). Constant before the first and after the last knot.
-    ``array`` (2, n): the same knots for the kernels (row 0 times, row 1 speeds)."""
-
-    t_s: tuple[float, ...]
-    v_mps: tuple[float, ...]
-    array: np.ndarray = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        _frozen_array(self, "array", np.array((self.t_s, self.v_mps), dtype=float))
-
-    @classmethod
-    def from_points(cls, points: Sequence[SpeedPoint]) -> SpeedProfile:
-        return cls(tuple(p.t_s for p in points), tuple(p.speed_mps for p in points))
-
-
-@jit
-def _knot_index(t_k, t):  # type: ignore[no-untyped-def]
-    """Index i of the piece [t_i, t_i+1] of the knot times t_k (n,) holding t; -1
-    before, n-1 after the knots (``bisect_right(t_k, t) - 1``)."""
-    lo, hi = 0, t_k.shape[0]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if t < t_k[mid]:
-            hi = mid
-        else:
-            lo = mid + 1
-    return lo - 1
-
-
-@jit
-def _profile_at(knots, t):  # type: ignore[no-untyped-def]
-    """Target speed (m/s) and its slope (m/s^2) at time t (s) from the profile knots
-    (2, n) (:attr:`SpeedProfile.array`). Outside the knots: the end speed, slope 0; at a
-    knot the slope of the piece that starts there."""
-    t_k, v_k = knots[0], knots[1]
-    n = t_k.shape[0]
-    i = _knot_index(t_k, t)
-    if i < 0:
-        return v_k[0], 0.0
-    if i >= n - 1:
-        return v_k[n - 1], 0.0
-    t0, t1 = t_k[i], t_k[i + 1]
-    v0, v1 = v_k[i], v_k[i + 1]
-    return v0 + (v1 - v0) * (t - t0) / (t1 - t0), (v1 - v0) / (t1 - t0)
-
-
-def speed_target(profile: SpeedProfile, t: float | np.ndarray) -> float | np.ndarray:
-    """Target speed (m/s) at time t (s); vectorised for an ndarray of times."""
-    if isinstance(t, np.ndarray):
-        return np.interp(t, profile.t_s, profile.v_mps)
-    return _profile_at(profile.array, float(t))[0]
-
-
-def speed_target_accel(profile: SpeedProfile, t: float) -> float:
-    """Slope of the target speed (m/s^2) at time t; 0 outside the knots. At a knot the
-    slope of the piece that starts there."""
-    return _profile_at(profile.array, float(t))[1]
-
-
-def profile_distance(profile: SpeedProfile, t: float | np.ndarray) -> float | np.ndarray:
-    """Distance (m) driven by time t when the profile is followed exactly from t_s[0]
-    (exact integral of the piecewise-linear speed): used to place patches and bumps."""
-    tk = np.asarray(profile.t_s, dtype=float)
-    vk = np.asarray(profile.v_mps, dtype=float)
-    s_k = np.concatenate(([0.0], np.cumsum(0.5 * (vk[:-1] + vk[1:]) * np.diff(tk))))
-    tt = np.asarray(t, dtype=float)
-    tc = np.clip(tt, tk[0], tk[-1])
-    i = np.clip(np.searchsorted(tk, tc, side="right") - 1, 0, max(len(tk) - 2, 0))
-    if len(tk) == 1:
-        s = vk[0] * (tt - tk[0])
-    else:
-        dt = tc - tk[i]
-        slope = (vk[i + 1] - vk[i]) / (tk[i + 1] - tk[i])
-        s = s_k[i] + vk[i] * dt + 0.5 * slope * dt * dt + vk[-1] * np.maximum(tt - tk[-1], 0.0)
-    return float(s) if np.ndim(s) == 0 else s
 
 
 # -- route curvature and heading, scalar -----------------------------------------------
@@ -412,107 +338,6 @@ def wrap_angle(a):  # type: ignore[no-untyped-def]
     return (a + math.pi) % _TWO_PI - math.pi
 
 
-@jit
-def pulse_shape(t, t0, duration, edge_s):  # type: ignore[no-untyped-def]
-    """Smooth pulse in [0, 1]: 0 outside [t0, t0 + duration], raised-cosine ramps of
-    ``edge_s`` (clipped to half the duration) at both ends, 1 between."""
-    u = t - t0
-    if u <= 0.0 or u >= duration:
-        return 0.0
-    edge = min(edge_s, 0.5 * duration)
-    if edge <= 0.0:
-        return 1.0
-    d = min(u, duration - u)
-    if d >= edge:
-        return 1.0
-    return 0.5 - 0.5 * math.cos(math.pi * d / edge)
-
-
-# -- events -----------------------------------------------------------------------------
-
-EVENT_DTYPE = np.dtype(
-    [("t0", np.float64), ("duration", np.float64), ("magnitude", np.float64)]
-)  # a row of EventSchedule.tables
-
-
-@dataclass(frozen=True, slots=True)
-class EventSchedule:
-    """The scenario's events split by kind, as (t0, duration, magnitude) float tuples
-    sorted by start (steer magnitudes converted to rad). ``tables``: the same four kinds
-    as read-only structured arrays (dtype :data:`EVENT_DTYPE`) for the kernels, in the
-    order (throttle, brake, steer, gust)."""
-
-    throttle: tuple[tuple[float, float, float], ...] = ()
-    brake: tuple[tuple[float, float, float], ...] = ()
-    steer: tuple[tuple[float, float, float], ...] = ()
-    gust: tuple[tuple[float, float, float], ...] = ()
-    edge_s: float = 0.3  # raised-cosine edge of steer pulses and gusts
-    tables: tuple[np.ndarray, ...] = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        tabs = []
-        for rows in (self.throttle, self.brake, self.steer, self.gust):
-            tab = np.array([tuple(r) for r in rows], dtype=EVENT_DTYPE)
-            tab.flags.writeable = False
-            tabs.append(tab)
-        object.__setattr__(self, "tables", tuple(tabs))
-
-    @classmethod
-    def from_events(cls, events: Sequence[DriverEvent], edge_s: float = 0.3) -> EventSchedule:
-        def pick(kind: str, scale: float = 1.0) -> tuple[tuple[float, float, float], ...]:
-            rows = [(e.t_s, e.duration_s, e.magnitude * scale) for e in events if e.kind == kind]
-            return tuple(sorted(rows))
-
-        return cls(
-            pick("throttle"), pick("brake"), pick("steer", math.pi / 180.0), pick("gust"), edge_s
-        )
-
-
-@jit
-def _pedal_override(throttles, brakes, t):  # type: ignore[no-untyped-def]
-    """(forced, throttle, brake) from the throttle and brake event tables at time t:
-    the first brake event active at t wins, else the first throttle event."""
-    for j in range(brakes.shape[0]):
-        e = brakes[j]
-        if e["t0"] <= t < e["t0"] + e["duration"]:
-            return True, 0.0, e["magnitude"]
-    for j in range(throttles.shape[0]):
-        e = throttles[j]
-        if e["t0"] <= t < e["t0"] + e["duration"]:
-            return True, e["magnitude"], 0.0
-    return False, 0.0, 0.0
-
-
-def pedal_override(schedule: EventSchedule, t: float) -> tuple[float, float] | None:
-    """(throttle, brake) forced by a throttle or brake event active at t, else None.
-    When both kinds overlap, the brake wins (and the throttle is released)."""
-    thr, brk, _, _ = schedule.tables
-    forced, throttle, brake = _pedal_override(thr, brk, float(t))
-    return (throttle, brake) if forced else None
-
-
-@jit
-def _pulse_sum(events, t, edge_s):  # type: ignore[no-untyped-def]
-    """Sum of the smooth pulses of an event table (one kind) at time t."""
-    total = 0.0
-    for j in range(events.shape[0]):
-        e = events[j]
-        t0, dur = e["t0"], e["duration"]
-        if t0 < t < t0 + dur:
-            total += e["magnitude"] * pulse_shape(t, t0, dur, edge_s)
-    return total
-
-
-def steer_pulse(schedule: EventSchedule, t: float) -> float:
-    """Road-wheel angle added by steer events at t, rad (+ left)."""
-    return _pulse_sum(schedule.tables[2], float(t), schedule.edge_s)
-
-
-def gust_force(schedule: EventSchedule, t: float) -> float:
-    """Lateral gust force at t, N (+ to the right of the car)."""
-    return _pulse_sum(schedule.tables[3], float(t), schedule.edge_s)
-
-
 # -- one control step -------------------------------------------------------------------
 
 # The driver's constants (one record): the gains and the scalars the step needs. The
@@ -603,8 +428,8 @@ def driver_step(
     w["t_prev"] = t
 
     # Longitudinal.
-    v_t, a_t = _profile_at(profile, t)
-    forced, throttle, brake = _pedal_override(throttles, brakes, t)
+    v_t, a_t = profile_at(profile, t)
+    forced, throttle, brake = pedal_override_at(throttles, brakes, t)
     if not forced:  # else the integrator stays frozen
         throttle, brake, w["speed_integ"] = _speed_control(
             v_t, a_t, v_forward, w["speed_integ"], dt, sg
@@ -631,14 +456,14 @@ def driver_step(
     max_steer = tg["max_steer_rad"]
     delta = min(max(delta, -max_steer), max_steer)
     w["steer_ctrl"] = rate_limit(w["steer_ctrl"], delta, tg["max_rate_rad_s"], dt)
-    pulse = _pulse_sum(steers, t, edge_s)
+    pulse = pulse_sum(steers, t, edge_s)
     steer = w["steer_ctrl"] + pulse
     steer = min(max(steer, -max_steer), max_steer)
 
     w["throttle"], w["brake"], w["steer"], w["pulse"] = throttle, brake, steer, pulse
     w["v_target"], w["v_forward"], w["lateral"] = v_t, v_forward, lat
     w["head_err"], w["overridden"] = head_err, forced
-    w["gust"] = _pulse_sum(gusts, t, edge_s)
+    w["gust"] = pulse_sum(gusts, t, edge_s)
     return True
 
 
@@ -941,7 +766,7 @@ class Driver:
         car's right axis (+ magnitude pushes to the right)."""
         t_last, f = self._gust
         if t_last != t:  # not the time of the last step
-            f = _pulse_sum(self.schedule.tables[3], float(t), self.schedule.edge_s)
+            f = pulse_sum(self.schedule.tables[3], float(t), self.schedule.edge_s)
         if f == 0.0:
             return np.zeros(3)
         C = chassis.C_m_w
