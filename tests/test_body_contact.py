@@ -13,6 +13,14 @@ G = 9.80665
 UP = np.array([0.0, 0.0, 1.0])
 
 
+def _wrench(
+    points: np.ndarray, velocities: np.ndarray, ground: np.ndarray, normals: np.ndarray
+) -> tuple[np.ndarray, int]:
+    wrench = np.full(6, np.nan)
+    n = bc.contact_wrench(points, velocities, ground, normals, np.zeros(3), wrench)
+    return wrench, n
+
+
 def _flat(points: np.ndarray, depth: float) -> tuple[np.ndarray, np.ndarray]:
     """The ground under each point, ``depth`` above it, on level ground."""
     ground = points + depth * UP
@@ -34,7 +42,7 @@ def test_points_are_the_box_corners_and_bottom_edge_midpoints() -> None:
 def test_a_resting_floor_pushes_up_by_the_spring_with_no_torque() -> None:
     pts = bc.box_points_m(np.zeros(3), np.array([0.9, 2.25, 0.5]))[[0, 1, 2, 3, 8, 9, 10, 11]]
     ground, normals = _flat(pts, 0.01)
-    wrench, n = bc.contact_wrench(pts, np.zeros_like(pts), ground, normals, np.zeros(3))
+    wrench, n = _wrench(pts, np.zeros_like(pts), ground, normals)
     assert n == 8
     np.testing.assert_allclose(wrench[:3], [0, 0, 8 * bc.POINT_STIFFNESS_N_PER_M * 0.01])
     np.testing.assert_allclose(wrench[3:], 0.0, atol=1e-9)
@@ -43,19 +51,19 @@ def test_a_resting_floor_pushes_up_by_the_spring_with_no_torque() -> None:
 def test_points_above_the_ground_or_leaving_it_fast_do_not_pull() -> None:
     pts = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
     ground, normals = _flat(pts, -0.02)  # ground 2 cm below both points
-    wrench, n = bc.contact_wrench(pts, np.zeros_like(pts), ground, normals, np.zeros(3))
+    wrench, n = _wrench(pts, np.zeros_like(pts), ground, normals)
     assert n == 0 and not wrench.any()
     ground, normals = _flat(pts, 0.01)
     leaving = np.tile([0.0, 0.0, 1.0], (2, 1))  # c v_n = 10 kN > k d = 2 kN
-    wrench, n = bc.contact_wrench(pts, leaving, ground, normals, np.zeros(3))
-    assert n == 2 and not wrench.any()
+    wrench, n = _wrench(pts, leaving, ground, normals)
+    assert n == 2 and not wrench.any()  # touching, but no pull
 
 
 def test_sliding_friction_opposes_the_slide_at_most_mu_times_the_load() -> None:
     pts = np.array([[0.0, 3.0, 0.0]])  # a bumper corner 3 m ahead of the CoM
     ground, normals = _flat(pts, 0.02)
     v = np.array([[0.0, 15.0, 0.0]])
-    wrench, _ = bc.contact_wrench(pts, v, ground, normals, np.zeros(3))
+    wrench, _ = _wrench(pts, v, ground, normals)
     push = bc.POINT_STIFFNESS_N_PER_M * 0.02
     assert wrench[2] == pytest.approx(push)
     assert wrench[1] < 0.0 and abs(wrench[1]) <= bc.SLIDING_FRICTION * push
@@ -113,3 +121,33 @@ def test_a_nose_down_landing_scrapes_the_bumper_instead_of_stopping_the_car() ->
     assert accel[after[k:]].min() > -2.0 * G
     assert speed[after].min() > 13.5
     assert speed[-1] > 14.0
+
+
+def test_compiled_cast_and_general_cast_give_the_same_wrench() -> None:
+    """The body lowered 2 cm into the road: the compiled step (the fast ray cast) and the
+    general path (Terrain.ray_cast, used off the road among hills) push alike."""
+    from vehiclesim.scenario import load_scenario
+
+    sim = PhysicsSim(load_scenario("smoke"))
+    try:
+        st = sim.settle()
+        body = sim.body_contact
+        pts = st.p_w + body.points_m @ st.C_m_w.T
+        _, _, ground, _, _ = sim.terrain.ray_cast(
+            pts + [0, 0, 1.0], np.tile([0.0, 0.0, -1.0], (12, 1)), 3.0
+        )
+        p_low = st.p_w - [0.0, 0.0, (pts[:, 2] - ground[:, 2]).min() + 0.02]
+        v = np.array([0.3, 2.0, -0.1])
+        omega = np.array([0.01, -0.02, 0.05])
+        com = p_low + st.C_m_w @ sim.world.com_m
+        body.steps_since_cast = bc.RECAST_STEPS
+        fast = body.wrench(p_low, v, st.C_m_w, omega, com)
+        n_fast = body.contacts
+        general = np.empty(6)
+        n_general = body._general_cast(com)
+        general[:] = body._wrench
+    finally:
+        sim.close()
+    assert fast is not None and n_fast == n_general >= 1
+    np.testing.assert_allclose(fast, general, rtol=1e-6, atol=1e-6 * np.abs(fast).max())
+    assert fast[2] > 0.0  # it pushes up
