@@ -302,7 +302,7 @@ ONE: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
 
 
 def _campaign(args: argparse.Namespace, workers: int) -> dict[str, Any]:
-    from vehiclesim.analysis.campaign import run_campaign
+    from vehiclesim.analysis.campaign_command import run_campaign_command
     from vehiclesim.scenario import load_scenario, with_overrides
 
     sc = with_overrides(load_scenario(args.scenario), duration_s=args.campaign_duration)
@@ -310,7 +310,7 @@ def _campaign(args: argparse.Namespace, workers: int) -> dict[str, Any]:
     shutil.rmtree(root, ignore_errors=True)
     seeds = list(range(1, args.campaign_seeds + 1))
     t0 = time.perf_counter()
-    run_campaign(sc, seeds, root, workers=workers)
+    run_campaign_command([sc], seeds, ["full"], root, workers=workers, progress=None)
     return {"wall": time.perf_counter() - t0, "trials": len(seeds)}
 
 

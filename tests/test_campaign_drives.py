@@ -1,5 +1,6 @@
 """Campaign trials are physically different drives: each seed drives its own car, and
-the filter-only variants of a seed run on that drive's own sensor log."""
+the filter-only variants of a seed run on that drive's own sensor log; a shared drive
+(a sensor-only study) replays one drive through every seed's sensors."""
 
 from __future__ import annotations
 
@@ -9,30 +10,42 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vehiclesim.analysis.campaign import run_campaign
+from align.logs import TRUTH_COLUMNS, read_table, stream_path
+from vehiclesim.analysis.campaign_command import run_campaign_command
 from vehiclesim.pipeline import run_scenario
 from vehiclesim.scenario import load_scenario, with_overrides
 
 
 def _truth(folder: Path) -> dict[str, np.ndarray]:
-    table = np.genfromtxt(folder / "truth.csv", delimiter=",", names=True)
-    return {k: table[k] for k in ("t", "v_u", "q_x")}
+    table = read_table(stream_path(folder, "truth"), TRUTH_COLUMNS)
+    return {k: table[:, TRUTH_COLUMNS.index(k)] for k in ("t", "v_u", "q_x")}
+
+
+def _trial(out: Path, variant: str, seed: int) -> Path:
+    return out / "trials" / "smoke" / variant / f"seed_{seed:03d}"
 
 
 @pytest.mark.slow
 def test_two_seeds_drive_two_different_cars_and_a_shared_drive_one(tmp_path: Path) -> None:
     sc = with_overrides(load_scenario("smoke"), duration_s=4.0)
-    run_campaign(sc, seeds=[0, 1], root=tmp_path / "own", workers=1)
-    a, b = (_truth(tmp_path / "own" / "smoke" / "full" / f"seed_{s:03d}") for s in (0, 1))
+    own = tmp_path / "own"
+    run_campaign_command([sc], [0, 1], ["full"], own, keep_logs=True, progress=None)
+    a, b = (_truth(_trial(own, "full", s)) for s in (0, 1))
     assert np.array_equal(a["t"], b["t"])
     # the seed draws the road roughness: the body's bounce and pitch differ
     assert np.max(np.abs(a["v_u"] - b["v_u"])) > 1e-3
     assert np.max(np.abs(a["q_x"] - b["q_x"])) > 1e-5
-    shared = run_campaign(sc, seeds=[0, 1], root=tmp_path / "shared", workers=1, shared_drive=True)
-    assert (tmp_path / "shared" / "smoke" / "physics" / "truth_physics.npz").exists()
-    assert [p.name for p in shared["full"]] == ["seed_000", "seed_001"]
-    c, d = (_truth(tmp_path / "shared" / "smoke" / "full" / f"seed_{s:03d}") for s in (0, 1))
+    shared = tmp_path / "shared"
+    stats = run_campaign_command(
+        [sc], [0, 1], ["full"], shared, keep_logs=True, shared_drive=True, progress=None
+    )
+    assert (shared / "shared_drive" / "smoke" / "truth_physics.npz").exists()
+    assert stats["smoke"]["full"]["trials"] == 2
+    c, d = (_truth(_trial(shared, "full", s)) for s in (0, 1))
     np.testing.assert_array_equal(c["v_u"], d["v_u"])
+    # ... through each seed's own sensor errors
+    e0, e1 = (json.loads((_trial(shared, "full", s) / "summary.json").read_text()) for s in (0, 1))
+    assert e0["misalignment_error_arcmin"] != e1["misalignment_error_arcmin"]
 
 
 @pytest.mark.slow
@@ -40,10 +53,9 @@ def test_a_filter_only_variant_on_the_log_equals_its_own_live_drive(tmp_path: Pa
     """no-nhc run on the full trial's log gives the numbers of a live drive of no-nhc
     with the same seed (same samples, same filter); a second call reruns nothing."""
     sc = with_overrides(load_scenario("smoke"), duration_s=4.0)
-    folders = run_campaign(
-        sc, seeds=[3], root=tmp_path / "c", variants=["full", "no-nhc"], workers=1
-    )
-    on_log = folders["no-nhc"][0]
+    out = tmp_path / "c"
+    run_campaign_command([sc], [3], ["full", "no-nhc"], out, keep_logs=True, progress=None)
+    on_log = _trial(out, "no-nhc", 3)
     live = run_scenario(
         with_overrides(sc, **{"alignment.use_nhc": False}),
         seed=3,
@@ -56,5 +68,5 @@ def test_a_filter_only_variant_on_the_log_equals_its_own_live_drive(tmp_path: Pa
         for axis, value in live[key].items():
             assert logged[key][axis] == pytest.approx(value, rel=1e-9, abs=1e-12), (key, axis)
     stamp = (on_log / "summary.json").stat().st_mtime_ns
-    run_campaign(sc, seeds=[3], root=tmp_path / "c", variants=["full", "no-nhc"], workers=1)
+    run_campaign_command([sc], [3], ["full", "no-nhc"], out, keep_logs=True, progress=None)
     assert (on_log / "summary.json").stat().st_mtime_ns == stamp

@@ -16,7 +16,7 @@ import rerun.chunk as rrc
 from align.logs import read_csv
 from align.rotations import rotation_matrix_from_rotvec
 from align.units import ARCMIN
-from vehiclesim.analysis.campaign import campaign_statistics, load_variant, run_campaign
+from vehiclesim.analysis.campaign_command import run_campaign_command
 from vehiclesim.output import paths as R
 from vehiclesim.output.table import ALIGNMENT_COLUMNS
 from vehiclesim.pipeline import align_log, run_scenario
@@ -145,16 +145,14 @@ def test_other_seed_other_noise(live_run: tuple[Path, dict], tmp_path: Path) -> 
 @pytest.mark.slow
 def test_campaign_on_a_short_pybullet_drive(tmp_path: Path) -> None:
     sc = with_overrides(load_scenario("smoke"), duration_s=6.0)
-    folders = run_campaign(sc, seeds=[0, 1], root=tmp_path, variants=["full", "no-nhc"], workers=1)
-    assert [len(v) for v in folders.values()] == [2, 2]
-    stats = campaign_statistics(load_variant(tmp_path, "smoke", "full"))
-    assert stats["seeds"] == 2
-    assert stats["t_end_s"] == pytest.approx(6.0)
-    lo, hi = stats["nees_band_95"]
+    stats = run_campaign_command([sc], [0, 1], ["full", "no-nhc"], tmp_path, progress=None)
+    assert {v: s["trials"] for v, s in stats["smoke"].items()} == {"full": 2, "no-nhc": 2}
+    full = stats["smoke"]["full"]
+    lo, hi = full["nees_band_95"]
     assert 0 < lo < 3 < hi
     for axis in ("east", "north", "up"):
-        assert stats["sigma_mean_arcmin"][axis] > 0
-        assert np.isfinite(stats["error_rms_arcmin"][axis])
+        assert full[axis]["sigma_mean_arcmin"] > 0
+        assert np.isfinite(full[axis]["error_rms_arcmin"])
 
 
 def _static_scenario(duration_s: float = 14.0, coarse_s: float = 6.0):

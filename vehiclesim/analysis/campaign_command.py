@@ -71,11 +71,14 @@ def run_campaign_command(
     scheduler: Any = None,
     keep_logs: bool = False,
     drives: Path | None = None,
+    shared_drive: bool = False,
     progress: TextIO | None = sys.stderr,
 ) -> dict[str, Any]:
     """Run what ``out`` lacks of the campaign; returns the statistics (also written).
     ``drives``: an earlier campaign folder (run with ``keep_logs``) whose kept drives are
-    replayed instead of driven again (:func:`kept_drive`)."""
+    replayed instead of driven again (:func:`kept_drive`). ``shared_drive``: every seed
+    replays one drive of each scenario (its own seed, driven once into
+    ``out/shared_drive/``) through its own sensor errors: a sensor-only study."""
     from vehiclesim.analysis.campaign_figures import campaign_figures
     from vehiclesim.analysis.campaign_table import CampaignTable, write_statistics
     from vehiclesim.analysis.executors import run_jobs
@@ -84,7 +87,10 @@ def run_campaign_command(
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
         raise ValueError(f"unknown variant(s) {unknown}: choose from {sorted(VARIANTS)}")
+    if shared_drive and drives is not None:
+        raise ValueError("shared_drive and drives exclude each other")
     table = CampaignTable(out)
+    shared = {sc.name: shared_drive_truth(sc, out) for sc in scenarios} if shared_drive else {}
     done = table.done()
     jobs = []
     # seed-major: a campaign stopped early has the same seeds of every scenario
@@ -93,7 +99,10 @@ def run_campaign_command(
             if all((sc.name, v, int(seed)) in done for v in variants):
                 continue
             keep = str(out / "trials" / sc.name) if keep_logs else None
-            drive = None if drives is None else kept_drive(drives, sc, variants[0], int(seed))
+            if shared_drive:
+                drive = shared[sc.name]
+            else:
+                drive = None if drives is None else kept_drive(drives, sc, variants[0], int(seed))
             jobs.append((sc.model_dump_json(), tuple(variants), int(seed), keep, drive))
     bar = CampaignProgress(len(jobs) * len(variants), progress)
     if done:
@@ -121,6 +130,7 @@ campaign folder (--out DIR):
   errors_<scenario>.png, convergence_<scenario>.png   figures
   histories/       per trial the error and sigma at 1 Hz (the convergence envelope)
   trials/          with --keep-logs: every trial's run folder (sensor logs, summary)
+  shared_drive/    with --shared-drive: the one drive of each scenario
 Run again with the same --out to resume: finished trials are kept."""
 
 
@@ -138,6 +148,23 @@ def kept_drive(drives: Path, scenario: Scenario, variant: str, seed: int) -> str
             f"--drives: {folder} drove {sim_time} s, the campaign's {scenario.name} runs "
             f"{scenario.duration_s} s"
         )
+    return str(npz)
+
+
+def shared_drive_truth(scenario: Scenario, out: Path) -> str:
+    """The ``truth_physics.npz`` of one drive of ``scenario`` (its own seed) under
+    ``out/shared_drive/<name>``, driven unless already there for this very scenario (its
+    JSON is kept beside it: a changed scenario is driven again)."""
+    from vehiclesim.pipeline import run_scenario
+
+    folder = out / "shared_drive" / scenario.name
+    npz, stamp = folder / "truth_physics.npz", folder / "scenario.json"
+    fingerprint = scenario.model_dump_json()
+    if not (npz.exists() and stamp.exists() and stamp.read_text() == fingerprint):
+        run_scenario(
+            scenario, seed=scenario.seed, out_dir=folder, record=False, save_physics_truth=True
+        )
+        stamp.write_text(fingerprint)
     return str(npz)
 
 
@@ -183,6 +210,12 @@ def add_campaign_parser(sub: Any, scenario_help: str) -> None:
         "(same seed, same sensor samples) instead of driving them again, e.g. after a "
         "filter change; seeds it lacks are driven",
     )
+    p.add_argument(
+        "--shared-drive",
+        action="store_true",
+        help="a sensor-only study: one drive per scenario (its own seed), replayed through "
+        "every seed's sensor errors (default: each seed drives its own car)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no running table on stderr")
 
 
@@ -194,6 +227,8 @@ def cmd_campaign(args: Any) -> int:
         raise UsageError("argument --seeds: must be >= 1 (and --first-seed >= 0)")
     if args.workers < 1:
         raise UsageError("argument --workers: must be >= 1")
+    if args.shared_drive and args.drives is not None:
+        raise UsageError("argument --shared-drive: not allowed with --drives")
     scenarios = []
     for name in args.scenarios:
         sc = load_scenario(name)
@@ -209,6 +244,7 @@ def cmd_campaign(args: Any) -> int:
         scheduler=args.scheduler,
         keep_logs=args.keep_logs,
         drives=args.drives,
+        shared_drive=args.shared_drive,
         progress=None if args.no_progress else sys.stderr,
     )
     for line in statistics_lines(stats):
