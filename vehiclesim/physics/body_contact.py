@@ -2,9 +2,9 @@
 
 When a landing, a rollover or a bottomed suspension brings the body down onto the road,
 a real car touches it with plastic bumpers, the sills and the floor pan: parts that give
-by centimetres and slide. PyBullet's rigid box-on-heightfield contact instead resolved a
-nose-down landing on trajectory 3's kicker as a 200 g stop (the box's front face taken
-as the contact normal, the car halted from 14.6 to 2 m/s in 0.1 s). Here the body is the
+by centimetres and slide. PyBullet's rigid box on its 2 m heightfield tile instead turned a
+10 deg nose-down landing on trajectory 3's kicker into a 200 g stop (from 14.6 to 2 m/s
+in 0.1 s) and gave 3-4 g forward spikes on milder ones. Here the body is the
 collision box's 8 corners and the midpoints of its 4 bottom edges; each point that is
 below the terrain pushes along the terrain's normal with a spring-damper and slides with
 Coulomb friction, regularised near zero speed. Frames: w world (ENU at the origin), m
