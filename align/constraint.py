@@ -5,7 +5,7 @@ breaks it in two ways the models of :mod:`align.measurements` need: a known part
 subtracted from the measurement (the rear tyres' slip in turns along x_m, the body's
 squat on its suspension along z_m) and an uncertain part that sets R (a steady level,
 the spread of the slip about its model, the unmodelled pitch). Velocities in m/s in the
-vehicle frame m (x right, y forward, z up); gains as in :class:`align.aligner.AlignerConfig`.
+vehicle frame m (x right, y forward, z up); gains as in :class:`align.aligner_config.AlignerConfig`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
-    from align.aligner import AlignerConfig
+    from align.aligner_config import AlignerConfig
     from align.linearization import LinearizationPoint
 
 

@@ -47,7 +47,7 @@ from align.rotations import rotvec_from_rotation_matrix
 from compiled import jit
 
 if TYPE_CHECKING:
-    from align.aligner import AlignerConfig
+    from align.aligner_config import AlignerConfig
 
 
 @dataclass(frozen=True, slots=True)

@@ -21,7 +21,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from align.aligner import Aligner, AlignerConfig
+from align.aligner import Aligner
+from align.aligner_config import AlignerConfig
 from align.logs import read_sensor_log
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.strapdown import NavState

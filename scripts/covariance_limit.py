@@ -22,13 +22,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a ch
 
 from align import error_model as em
 from align import measurements as ms
-from align.aligner import ARCMIN, DEG, AlignerConfig, initial_covariance
+from align.aligner_config import AlignerConfig, initial_covariance
 from align.constraint import constraint_sigmas
 from align.dead_reckoning import DRState, imu_velocity_m_from_speed
 from align.earth import geodetic_rates, gravity_n, omega_en_n, omega_ie_n
 from align.kalman import correct
 from align.rotations import rot_z
 from align.strapdown import NavState
+from align.units import ARCMIN, DEG
 
 LAT0, H0 = 34.0 * DEG, 400.0
 DURATION = 600.0

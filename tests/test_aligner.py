@@ -12,11 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from align.aligner import ARCMIN, DEG, Aligner, AlignerConfig
+from align.aligner import Aligner
+from align.aligner_config import AlignerConfig
 from align.earth import geodetic_rates
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.rotations import rot_z, rotation_matrix_from_rotvec, rotvec_from_rotation_matrix
 from align.strapdown import NavState
+from align.units import ARCMIN, DEG
 from vehiclesim.sensors.imu import inverse_strapdown_step
 
 IMU_HZ = 100

@@ -21,7 +21,7 @@ import pytest
 
 from align import error_model as em
 from align import measurements as ms
-from align.aligner import AlignerConfig
+from align.aligner_config import AlignerConfig
 from align.constraint import constraint_sigmas
 from align.dead_reckoning import imu_velocity_m_from_speed
 from align.earth import omega_en_n, omega_ie_n

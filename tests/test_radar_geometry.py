@@ -160,7 +160,8 @@ def test_radar_log_carries_the_flag_and_old_logs_read_valid(tmp_path) -> None:  
 def test_aligner_does_not_use_an_invalid_sample() -> None:
     """An invalid sample makes the speed stale at once: the DR coasts on the SINS speed
     (not on the invalid 0 m/s, nor on the last valid speed) and the event says why."""
-    from align.aligner import Aligner, AlignerConfig
+    from align.aligner import Aligner
+    from align.aligner_config import AlignerConfig
     from align.strapdown import NavState
     from vehiclesim.truth import analytic as ft
 

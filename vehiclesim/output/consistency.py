@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from align.aligner import AlignerConfig
+from align.aligner_config import AlignerConfig
 from align.units import ARCMIN, MPS2_TO_UG, RADPS_TO_DEGPH
 from vehiclesim.output.table import TrueSensorValues
 

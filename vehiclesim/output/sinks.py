@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from align.aligner import AlignerConfig
+from align.aligner_config import AlignerConfig
 from align.health import VIBRATION_TAU_S
 from align.log_metadata import LogMetadata
 from align.log_writer import CsvStreamWriter, LogWriter

@@ -1,5 +1,5 @@
 """The filter's model of a scenario: its sensor sigmas (the belief, never the drawn truth),
-lever arms and switches, as an :class:`~align.aligner.AlignerConfig`.
+lever arms and switches, as an :class:`~align.aligner_config.AlignerConfig`.
 
 A scenario may set a sensor error to zero (``sensors.ideal``, or a perfect sensor in a
 study). The filter cannot take a zero: a state with zero prior and zero process noise
@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from align.aligner import AlignerConfig
+from align.aligner_config import AlignerConfig
 from align.coarse import static_coarse_accuracy
 from align.units import DEG, G0
 from vehiclesim.scenario import Scenario

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from align.aligner import AlignerConfig
+from align.aligner_config import AlignerConfig
 from align.coarse import given_coarse_alignment
 from align.log_writer import make_metadata
 from align.logs import (

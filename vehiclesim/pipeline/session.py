@@ -15,7 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from align.aligner import Aligner, AlignerConfig, AlignerEstimate
+from align.aligner import Aligner, AlignerEstimate
+from align.aligner_config import AlignerConfig
 from align.coarse import motion_at_rest, static_coarse_alignment
 from align.health import VibrationMetrics
 from align.messages import BaroSample, ImuSample, SpeedSample
