@@ -404,34 +404,37 @@ def run_abs(seconds: float) -> None:
             )
 
 
+def peak_yaw_rate_after_steer(mu: float, v0: float, abs_on: bool, brake: bool) -> float:
+    """Peak yaw rate (rad/s) in the first 0.7 s of a +3 deg road-wheel steer at 20.3 s, at
+    ``v0`` m/s on a road of friction ``mu``, 0.3 s into a stop with the pedal floored (or
+    with no brake); later the driver's path keeping steers back."""
+    events = [{"t_s": 20.3, "duration_s": 1.0, "kind": "steer", "magnitude": 3.0}]
+    if brake:
+        events.append({"t_s": 20.0, "duration_s": 1.5, "kind": "brake", "magnitude": 1.0})
+    sc = scenario(
+        "steer",
+        21.0,
+        [(0.0, 0.0), (18.0, v0)],
+        {"mu": 0.9, "roughness_rms_m": 0.0, "patches": _ice(mu, v0)},
+        {
+            "vehicle": {"unsprung_mass_kg": 40.0, "brake_rate_per_s": 8.0},
+            "chassis_control": {"abs": abs_on},
+        },
+        events,
+    )
+    d = drive(sc)
+    on = (d["t"] > 20.3) & (d["t"] < 21.0)
+    return float(d["yaw_rate"][on].max())
+
+
 def run_steer(seconds: float) -> None:
     print("Steering while braking: +3 deg road-wheel steer at 20.3 s; pedal floored at 20 s:")
+    cases = (("no brake", False, False), ("ABS off", False, True), ("ABS on", True, True))
     for mu, v0 in ((0.9, 20.0), (0.3, 15.0)):
-        peaks = []
-        for label, abs_on, brake in (
-            ("no brake", False, 0.0),
-            ("ABS off", False, 1.0),
-            ("ABS on", True, 1.0),
-        ):
-            extra = {
-                "vehicle": {"unsprung_mass_kg": 40.0, "brake_rate_per_s": 8.0},
-                "chassis_control": {"abs": abs_on},
-            }
-            events = [{"t_s": 20.3, "duration_s": 1.0, "kind": "steer", "magnitude": 3.0}]
-            if brake:
-                events.append({"t_s": 20.0, "duration_s": 1.5, "kind": "brake", "magnitude": 1.0})
-            sc = scenario(
-                "steer",
-                21.5,
-                [(0.0, 0.0), (18.0, v0)],
-                {"mu": 0.9, "roughness_rms_m": 0.0, "patches": _ice(mu, v0)},
-                extra,
-                events,
-            )
-            d = drive(sc)
-            # the first 0.7 s of the steer: the driver's path keeping then steers back
-            on = (d["t"] > 20.3) & (d["t"] < 21.0)
-            peaks.append((label, np.degrees(d["yaw_rate"][on].max())))
+        peaks = [
+            (label, math.degrees(peak_yaw_rate_after_steer(mu, v0, abs_on, brake)))
+            for label, abs_on, brake in cases
+        ]
         print(
             f"  mu {mu:.1f} at {v0:.0f} m/s, peak yaw rate: "
             + ", ".join(f"{label} {r:.1f} deg/s" for label, r in peaks)

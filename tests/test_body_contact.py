@@ -7,7 +7,7 @@ import pytest
 
 from vehiclesim.physics import body_contact as bc
 from vehiclesim.physics.simulation import PhysicsSim
-from vehiclesim.scenario import parse_scenario
+from vehiclesim.scenario import Scenario, parse_scenario
 
 G = 9.80665
 UP = np.array([0.0, 0.0, 1.0])
@@ -73,7 +73,7 @@ def test_sliding_friction_opposes_the_slide_at_most_mu_times_the_load() -> None:
     assert wrench[3] > 0.0
 
 
-def _kicker(seed: int) -> dict:
+def _kicker(seed: int) -> Scenario:
     """Trajectory 3's kicker (0.3 m x 8 m at 15 m/s) on the real car on a class B road."""
     return parse_scenario(
         {
@@ -143,9 +143,8 @@ def test_compiled_cast_and_general_cast_give_the_same_wrench() -> None:
         body.steps_since_cast = bc.RECAST_STEPS
         fast = body.wrench(p_low, v, st.C_m_w, omega, com)
         n_fast = body.contacts
-        general = np.empty(6)
         n_general = body._general_cast(com)
-        general[:] = body._wrench
+        general = body._wrench.copy()
     finally:
         sim.close()
     assert fast is not None and n_fast == n_general >= 1

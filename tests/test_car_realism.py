@@ -328,36 +328,14 @@ def test_abs_stop_on_ice_beats_locked_wheels() -> None:
     assert 2.0 < on["cycles_hz"] < 6.0
 
 
-def _peak_yaw_rate_after_steer(abs_on: bool, brake: bool) -> float:
-    """Peak yaw rate (rad/s) in the first 0.7 s of a +3 deg road-wheel steer at 20 m/s on
-    a dry road, 0.3 s into a stop with the pedal floored (or with no brake)."""
-    mod = _car_realism()
-    events = [{"t_s": 20.3, "duration_s": 1.0, "kind": "steer", "magnitude": 3.0}]
-    if brake:
-        events.append({"t_s": 20.0, "duration_s": 1.5, "kind": "brake", "magnitude": 1.0})
-    sc = mod.scenario(
-        "steer",
-        21.0,
-        [(0.0, 0.0), (18.0, 20.0)],
-        {"mu": 0.9, "roughness_rms_m": 0.0},
-        {
-            "vehicle": {"unsprung_mass_kg": 40.0, "brake_rate_per_s": 8.0},
-            "chassis_control": {"abs": abs_on},
-        },
-        events,
-    )
-    d = mod.drive(sc)
-    on = (d["t"] > 20.3) & (d["t"] < 21.0)
-    return float(d["yaw_rate"][on].max())
-
-
 @pytest.mark.slow
 def test_abs_keeps_the_car_steerable_while_stopping() -> None:
     """Locked front wheels do not steer (no yaw from the steer); under ABS the car turns
     with more than half the yaw rate it has unbraked (measured 9.5 against 15.0 deg/s)."""
-    free = _peak_yaw_rate_after_steer(abs_on=False, brake=False)
-    locked = _peak_yaw_rate_after_steer(abs_on=False, brake=True)
-    abs_on = _peak_yaw_rate_after_steer(abs_on=True, brake=True)
+    peak = _car_realism().peak_yaw_rate_after_steer
+    free = peak(0.9, 20.0, abs_on=False, brake=False)
+    locked = peak(0.9, 20.0, abs_on=False, brake=True)
+    abs_on = peak(0.9, 20.0, abs_on=True, brake=True)
     assert free > math.radians(10.0)
     assert locked < 0.1 * free
     assert abs_on > 0.5 * free
