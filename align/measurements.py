@@ -257,8 +257,26 @@ def velocity_noise_along_track(
     R = _velocity_covariance(C_m_n, sigma_speed, sigma_lateral, sigma_vertical, along_track_only)
     if along_track_only:
         u = C_m_n[:, 1]
-        return Measurement(m.name, np.array([u @ m.z]), (u @ m.H)[None, :], R)
+        return Measurement(m.name, np.array([u @ m.z]), along_track_jacobian(m.H, C_m_n, m.z), R)
     return Measurement(m.name, m.z, m.H, R)
+
+
+def along_track_jacobian(H: np.ndarray, C_m_n: np.ndarray, dv_n: np.ndarray) -> np.ndarray:
+    """H (1, 26) of ``u . dv_n``, the velocity difference ``dv_n`` (H (3, 26)) along the DR's
+    vehicle axis ``u = C_m_n[:, 1]``.
+
+    ``u`` turns with the DR attitude and the installation estimate; ``u . v_DR`` does not
+    (it is the speed), but ``u . dv_n`` does as soon as ``dv_n`` has a part across the axis:
+    in a slide several m/s, so the row's heading sensitivity is ``V sin(beta)``, not zero.
+    With ``C_m_n_hat = (I - [theta x]) C_m_n``, ``theta = phi_D - C_m_n alpha``, the extra
+    term is ``-(u x dv_n) . theta``.
+    """
+    u = C_m_n[:, 1]
+    row = u @ H
+    turn = np.cross(u, dv_n)
+    row[_PHI_D : _PHI_D + 3] -= turn
+    row[_ALPHA : _ALPHA + 3] += turn @ C_m_n
+    return row[None, :]
 
 
 def _velocity_covariance(
@@ -408,7 +426,7 @@ class VelocityDifference(MeasurementModel):
         ):
             raise ValueError("velocity difference: inputs not finite")
         if self.along_track_only:
-            return ((p.C_b_n_dr @ p.C_m_b)[:, 1] @ H)[None, :]
+            return along_track_jacobian(H, p.C_b_n_dr @ p.C_m_b, z)
         return H
 
     def covariance(self, p: LinearizationPoint) -> np.ndarray:

@@ -44,6 +44,7 @@ class Operating(NamedTuple):
     speed: float
     omega_nb_b: np.ndarray
     accel: float
+    slide: float = 0.0  # m/s, the rear axle's sideways velocity (x_m): the tyres slide
 
 
 POINTS = {
@@ -51,6 +52,9 @@ POINTS = {
     "straight": Operating(0.0, 0.0, 0.4, 15.0, np.zeros(3), 1.0),
     "turning": Operating(0.01, -0.02, 2.0, 12.0, np.array([0.0, 0.0, 0.1]), -0.5),
     "climbing": Operating(0.08, 0.03, -1.0, 10.0, np.array([0.01, 0.0, -0.02]), 0.8),
+    # a slide: the velocity leaves the vehicle axis by 14 deg, so the SINS-minus-DR velocity
+    # is 3 m/s across it and the along-track row's direction matters to first order
+    "sliding": Operating(0.0, 0.05, 1.0, 12.0, np.array([0.0, 0.0, 0.3]), -2.0, slide=3.0),
 }
 
 
@@ -59,7 +63,8 @@ def _point(op: Operating, dx: np.ndarray) -> LinearizationPoint:
     C = C_b_n_from_euler(op.pitch, op.roll, op.yaw)
     C_b_m = rotation_matrix_from_rotvec(ALPHA_TRUE)
     omega_m = C_b_m @ op.omega_nb_b
-    v_n = C @ C_b_m.T @ imu_velocity_m_from_speed(op.speed, omega_m, R_SENSOR, R_IMU)
+    v_m = imu_velocity_m_from_speed(op.speed, omega_m, R_SENSOR, R_IMU) + [op.slide, 0.0, 0.0]
+    v_n = C @ C_b_m.T @ v_m
     # specific force: along-track and centripetal acceleration, plus gravity's reaction
     f_b = C_b_m.T @ np.array([-omega_m[2] * op.speed, op.accel, 0.0]) + C.T @ [0.0, 0.0, G]
     omega_ib_b = op.omega_nb_b + C.T @ (omega_ie_n(LAT) + omega_en_n(LAT, H0, v_n))
@@ -298,8 +303,15 @@ def test_measure_is_evaluate_jacobian_covariance(case_name: str, point_name: str
     assert m.H.shape == (n, em.N_STATES) and m.R.shape == (n, n)
     np.testing.assert_allclose(m.R, m.R.T, rtol=0.0, atol=0.0)
     assert np.all(np.linalg.eigvalsh(m.R) > 0.0)
-    if not _squat_gain(model):
-        np.testing.assert_allclose(m.z, 0.0, atol=1e-12)
+    if _squat_gain(model):
+        return
+    if POINTS[point_name].slide and m.name in ("velocity", "nhc") and n > 1:
+        # the slide breaks the constraint: the across-track rows see it, the speed does not
+        C_m_n = p.C_b_n_dr @ p.C_m_b
+        across = C_m_n[:, 0] @ m.z if n == 3 else m.z[0]
+        assert across == pytest.approx(POINTS[point_name].slide, rel=1e-9)
+        return
+    np.testing.assert_allclose(m.z, 0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize("point", ["climbing", "turning"])
