@@ -21,7 +21,7 @@ from align.aligner import ImuGapError
 from align.messages import ImuSample, SpeedSample
 from vehiclesim.pipeline import run_scenario
 from vehiclesim.scenario import load_scenario, parse_scenario, with_overrides
-from vehiclesim.sensors.faults import FaultInjector, saturate
+from vehiclesim.sensors.faults import FaultInjector, offset_speed, saturate
 from vehiclesim.truth import analytic as ft
 
 sys.path.insert(0, str(Path(__file__).parent))  # test_aligner's drive, for aligner-level tests
@@ -170,3 +170,12 @@ def test_injector_functions() -> None:
     sat = saturate(imu, 0.01, np.radians(400.0), 16 * 9.80665, "gyro")
     np.testing.assert_allclose(sat.dtheta_b, np.array([1, -1, 1]) * np.radians(400.0) * 0.01)
     np.testing.assert_array_equal(sat.dv_b, imu.dv_b)
+
+
+def test_outlier_keeps_the_sample_validity() -> None:
+    """An outlier added to a radar sample without a return leaves it without a return:
+    the aligner must still not use it."""
+    invalid = SpeedSample(2.5, 10.0, "radar", valid=False)
+    spiked = offset_speed(invalid, 5.0)
+    assert spiked == SpeedSample(2.5, 15.0, "radar", valid=False)
+    assert offset_speed(SpeedSample(1.0, 3.0, "odometer"), -1.0).valid

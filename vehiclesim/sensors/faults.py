@@ -9,6 +9,7 @@ unchanged), so a run with faults is as reproducible as one without.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -44,7 +45,8 @@ def spike(s: ImuSample, gyro_rad: float, accel_mps: float) -> ImuSample:
 
 
 def offset_speed(s: SpeedSample, offset_mps: float) -> SpeedSample:
-    return SpeedSample(s.t, s.speed + offset_mps, s.source)
+    """The sample with its speed offset; its time, source and validity flag kept."""
+    return dataclasses.replace(s, speed=s.speed + offset_mps)
 
 
 class FaultInjector:
