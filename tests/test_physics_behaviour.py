@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from vehiclesim.physics.simulation import PhysicsSim
-from vehiclesim.physics.vehicle import Commands, VehicleParams
+from vehiclesim.physics.vehicle import Commands, VehicleParams, static_loads
 from vehiclesim.scenario import Scenario, parse_scenario
 from vehiclesim.truth.builder import TruthBuilder
 from vehiclesim.truth.types import ChassisState
@@ -205,3 +205,35 @@ def test_locked_wheel_deceleration_is_about_mu_g(ice_brake_run):
     # (here sin(C_x pi / 2) = 0.81 by the shape factor), plus rolling/aero drag: within
     # 30 % of mu g.
     assert decel == pytest.approx(MU_ICE * G, rel=0.30)
+
+
+@pytest.fixture(scope="module")
+def crown_run() -> dict[str, np.ndarray]:
+    # 0 -> 15 m/s in 5 s, then steady, in the right lane of a road crowned at 2.5 %
+    # (its crown line 1.75 m left of the lane centre): the lane falls 2.5 % to the right.
+    sc = _scenario(
+        14.0,
+        [{"length_m": 400.0}],
+        [(0.0, 0.0), (5.0, 15.0), (14.0, 15.0)],
+        {"crown_percent": 2.5, "crown_offset_m": 1.75},
+    )
+    return _drive(sc)
+
+
+def test_a_crowned_road_pushes_the_car_off_its_axis(crown_run):
+    """Gravity's component down the crown's fall, W k, must be carried by the tyres: at
+    the rear axle (its share of the weight) through a slip angle F / C_alpha(Fz), the
+    velocity pointing right of the nose (down the slope). The driver steers the car
+    straight, so it is a steady side slip no slip-free model has."""
+    p, k = PARAMS, 0.025
+    fz_rear = static_loads(p)[2]
+    c_alpha = (
+        p.p_ky1
+        * p.fz_nominal
+        * math.sin(2.0 * math.atan(fz_rear / (p.p_ky2 * p.fz_nominal)))
+        * p.rear_cornering_factor
+    )
+    expected_deg = -math.degrees(fz_rear * k / c_alpha)  # about -0.049 deg
+    m = _win(crown_run, 8.0, 14.0)
+    assert float(np.mean(crown_run["v"][m])) == pytest.approx(15.0, abs=0.3)  # precondition
+    assert float(np.mean(crown_run["ss"][m])) == pytest.approx(expected_deg, rel=0.15)

@@ -7,7 +7,7 @@ import pytest
 
 from vehiclesim.physics.route import RoutePath
 from vehiclesim.physics.terrain import Terrain
-from vehiclesim.scenario import Bump, FrictionPatch, Grade, Route, RouteSegment
+from vehiclesim.scenario import Bump, FrictionPatch, Grade, Route, RouteSegment, Rut
 from vehiclesim.scenario import Terrain as TerrainConfig
 
 ROUTE = Route(
@@ -33,6 +33,8 @@ FULL = {
     "roughness_min_wavelength_m": 3.0,
     "hills_amplitude_m": 3.0,
     "cross_slope_percent": 3.0,
+    "crown_percent": 2.0,
+    "ruts": [Rut(s_start_m=20, s_end_m=300, depth_m=0.03)],
     "grades": [
         Grade(s_start_m=40, s_end_m=120, grade_percent=6.0),
         Grade(s_start_m=120, s_end_m=200, grade_percent=-4.0),
@@ -204,3 +206,41 @@ def test_compiled_kernels_equal_their_python_source():
     hit = ra["hit"] != 0.0
     assert hit.all()
     np.testing.assert_allclose(ra["point"][:, 2], t.height(ra["point"][:, :2]), atol=RAY_TOL_M)
+
+
+def test_crown_and_ruts_have_their_shape():
+    """The crown falls at its slope to both sides of its crown line (rounded at the
+    crest); each rut is a trough of its depth at +-spacing / 2, entered over 10 m."""
+    ter = _terrain(
+        roughness_rms_m=0.0,
+        crown_percent=2.0,
+        crown_offset_m=1.75,
+        ruts=[Rut(s_start_m=300, s_end_m=480, depth_m=0.03, width_m=0.6, spacing_m=1.9)],
+    )
+    t = ter.route.tangent(350.0)
+    left = np.array([-t[1], t[0]])
+
+    def z(s: float, lat: float) -> float:
+        return float(ter.height((ter.route.point(s) + lat * left)[None, :])[0])
+
+    k, r = 0.02, 0.5  # slope, crest rounding (m)
+    assert z(250.0, 1.75) == pytest.approx(-k * r / 2, abs=1e-9)
+    for lat in (0.0, -2.0, 4.5):  # 1.75, 3.75, 2.75 m from the crown line
+        assert z(250.0, lat) == pytest.approx(-k * abs(lat - 1.75), abs=1e-9)
+    crown_at = {lat: z(350.0, lat) - z(250.0, lat) for lat in (-0.95, 0.95, 0.0, -1.25, 0.65)}
+    assert crown_at[-0.95] == pytest.approx(-0.03, abs=1e-9)  # trough bottoms
+    assert crown_at[0.95] == pytest.approx(-0.03, abs=1e-9)
+    for lat in (0.0, -1.25, 0.65):  # between and beside the troughs: no rut
+        assert crown_at[lat] == pytest.approx(0.0, abs=1e-9)
+    assert z(305.0, 0.95) - z(250.0, 0.95) == pytest.approx(-0.015, abs=1e-9)  # mid-ramp
+    assert z(295.0, 0.95) == pytest.approx(z(250.0, 0.95), abs=1e-9)  # before the section
+
+
+def test_the_scenarios_rut_limit_is_the_kernels():
+    from vehiclesim.physics.cross_section import MAX_RUTS
+    from vehiclesim.scenario import Terrain as Cfg
+
+    rut = {"s_start_m": 0.0, "s_end_m": 10.0, "depth_m": 0.01}
+    Cfg(ruts=[rut] * MAX_RUTS)
+    with pytest.raises(ValueError, match="ruts"):
+        Cfg(ruts=[rut] * (MAX_RUTS + 1))

@@ -114,6 +114,26 @@ class FrictionPatch(_Model):
         return self
 
 
+class Rut(_Model):
+    """Two wheel-track troughs over a route section (vehiclesim.physics.cross_section):
+    each ``depth_m`` deep and ``width_m`` wide, their centres ``spacing_m`` apart (trucks
+    wear them 1.8-2.0 m apart, wider than a car's 1.55 m track)."""
+
+    s_start_m: NonNegative
+    s_end_m: NonNegative
+    depth_m: Annotated[float, Field(gt=0, le=0.06)]
+    width_m: Annotated[float, Field(ge=0.2, le=1.2)] = 0.6
+    spacing_m: Annotated[float, Field(ge=1.0, le=2.5)] = 1.9
+
+    @model_validator(mode="after")
+    def _ordered(self) -> Rut:
+        if self.s_end_m <= self.s_start_m:
+            raise ValueError("s_end_m must be greater than s_start_m")
+        if self.width_m > self.spacing_m:
+            raise ValueError("width_m must not exceed spacing_m (the two troughs would overlap)")
+        return self
+
+
 class Terrain(_Model):
     mu: Annotated[float, Field(gt=0, le=1.5)] = 0.9  # road friction outside patches
     # Seeded random roughness: sum of smooth waves, rms height and shortest wavelength.
@@ -123,6 +143,10 @@ class Terrain(_Model):
     hills_amplitude_m: Annotated[float, Field(ge=0, le=50)] = 0.0
     hills_wavelength_m: Annotated[float, Field(ge=50, le=5000)] = 400.0
     cross_slope_percent: Annotated[float, Field(ge=-10, le=10)] = 0.0
+    # The road falls at crown_percent to both sides of its crown line, crown_offset_m
+    # left of the car's lane centre (a two-lane road: half a lane)
+    crown_percent: Annotated[float, Field(ge=0, le=6)] = 0.0
+    crown_offset_m: Annotated[float, Field(ge=-5, le=5)] = 1.75
     # ISO 8608 road roughness class of the two wheel tracks (vehiclesim.physics.road_profile);
     # "none": no profile (the seeded waves above are then the only roughness)
     road_class: Literal["none", "A", "B", "C", "D"] = "none"
@@ -133,6 +157,7 @@ class Terrain(_Model):
     grades: list[Grade] = []
     bumps: list[Bump] = []
     patches: list[FrictionPatch] = []
+    ruts: Annotated[list[Rut], Field(max_length=16)] = []  # cross_section.MAX_RUTS
 
 
 class Vehicle(_Model):

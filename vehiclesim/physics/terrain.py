@@ -14,8 +14,8 @@ G   road elevation: the integral of the scenario ``grades`` (percent, + uphill i
     G applies across the whole terrain, so the land rises and falls with the road.
 B   cosine ``bumps`` across the road, ``height_m * (1 + cos(2 pi (s - s_m) / length_m)) / 2``
     for ``|s - s_m| < length_m / 2`` (centred on ``s_m``; zero slope at the edges).
-X   cross slope (+ rises to the left of travel): linear on the road (|l| < 6 m), eased
-    to a constant over the next 8 m so the land beside the road is level again.
+X   the road's cross-section (:mod:`vehiclesim.physics.cross_section`): cross slope
+    (+ rises to the left of travel), crown and ruts, each eased to level beside the road.
 H   rolling hills (6 seeded waves, rms ``hills_amplitude_m / sqrt 2``, wavelengths
     0.5..2 x ``hills_wavelength_m``), faded out near the route: zero for |l| <= 5 m,
     full beyond 5 m + max(7 m, 4 x hills_amplitude_m) (so the bank stays below ~1:3).
@@ -38,6 +38,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from compiled import jit
+from vehiclesim.physics.cross_section import (
+    MAX_RUTS,
+    RUT_COLUMNS,
+    cross_section,
+    cross_section_many,
+)
 from vehiclesim.physics.road_profile import META_N, RoadProfile, profile_height
 from vehiclesim.physics.route import RoutePath, _count_le, route_project
 from vehiclesim.scenario import Terrain as TerrainConfig
@@ -45,16 +51,14 @@ from vehiclesim.scenario import Terrain as TerrainConfig
 GRADE_RAMP_M = 20.0  # m: longest vertical-curve length at a grade change
 ROAD_HALF_WIDTH_M = 5.0  # m: rho = 1 inside (bumps and the road's own profile)
 SHOULDER_M = 7.0  # m: rho falls from 1 to 0 over this width beyond the road
-CROSS_LINEAR_M = 6.0  # m: cross slope is exact out to this lateral offset
-CROSS_EASE_M = 8.0  # m: and eases to level over this width
 PATCH_RAMP_M = 0.5  # m: friction blend at patch edges
 N_ROUGH_WAVES = 16
 N_HILL_WAVES = 6
 _NEAR_ROUTE_M = 15.0  # m: points closer than this get the exact (Newton) projection
 
 # -- compiled scalar kernels of the per-step ray cast -----------------------------------
-# The road model for the kernels (Terrain.kernel_tables): a record of the scalars
-# (ROAD_DTYPE) and four float64 tables of rows: the grade profile (bp, G, g, slope:
+# The road model for the kernels (Terrain.kernel_tables): a record of the scalars and
+# the rut sections (ROAD_DTYPE) and four float64 tables of rows: the grade profile (bp, G, g, slope:
 # piecewise-quadratic G(s) on sorted breakpoints), the bumps sorted by start (start,
 # s_m, height_m, length_m), the roughness waves (kx, ky, phase, A, -A kx, -A ky, -A kx^2,
 # -A kx ky, -A ky^2) and the friction patches (s_start, s_end, lat_min, lat_max, mu).
@@ -64,6 +68,10 @@ ROAD_DTYPE = np.dtype(
         ("cross", np.float64),
         ("has_hills", np.bool_),
         ("mu", np.float64),
+        ("crown", np.float64),
+        ("crown_l0", np.float64),
+        ("n_ruts", np.int64),
+        ("ruts", np.float64, (MAX_RUTS, RUT_COLUMNS)),
     ]
 )
 # One row of the output of ray_cast_road: hit (1.0 / 0.0), distance along the ray,
@@ -94,10 +102,11 @@ def _count_lt(rows, x):  # type: ignore[no-untyped-def]
 
 
 @jit
-def road_height(grades, bumps, bump_max_len, cross, s, lat):  # type: ignore[no-untyped-def]
-    """Road part of the height (grades, bumps, cross slope; no hills, no roughness):
+def road_height(rd, grades, bumps, s, lat):  # type: ignore[no-untyped-def]
+    """Road part of the height (grades, bumps, cross-section; no hills, no roughness):
     ``(z, dz/ds, dz/dl)`` (m, 1, 1) at route coordinates (s, l), scalar (the model of
-    :meth:`Terrain._surface`)."""
+    :meth:`Terrain._surface`); ``rd`` the road record (ROAD_DTYPE)."""
+    bump_max_len = rd["bump_max_len"]
     z = 0.0
     dz_ds = 0.0
     i = _count_le(grades, s) - 1
@@ -121,11 +130,10 @@ def road_height(grades, bumps, bump_max_len, cross, s, lat):  # type: ignore[no-
                 z += rho * B
                 dz_ds -= rho * math.pi * hb / Lb * math.sin(u)
                 dz_dl += drho * B
-    if cross != 0.0:
-        e = min(max(al - CROSS_LINEAR_M, 0.0), CROSS_EASE_M)
-        z += cross * sign * (min(al, CROSS_LINEAR_M) + e - e * e / (2 * CROSS_EASE_M))
-        dz_dl += cross * (1.0 - e / CROSS_EASE_M)
-    return z, dz_ds, dz_dl
+    zx, zxs, zxl = cross_section(
+        rd["cross"], rd["crown"], rd["crown_l0"], rd["n_ruts"], rd["ruts"], s, lat
+    )
+    return z + zx, dz_ds + zxs, dz_dl + zxl
 
 
 @jit
@@ -221,7 +229,7 @@ def ray_cast_road(
     exact to ~1e-9 m. Newton starts at that roughness-free hit, so two steps suffice.
     """
     rd = road[()]
-    bump_max_len, cross, has_hills, mu0 = rd["bump_max_len"], rd["cross"], rd["has_hills"], rd["mu"]
+    has_hills, mu0 = rd["has_hills"], rd["mu"]
     has_profile = ptab.shape[0] > 0
     k = o.shape[0]
     frames = np.empty((k, 5))  # s0, l0, tx, ty, kappa of each ray origin
@@ -238,7 +246,7 @@ def ray_cast_road(
         s0, l0, tx, ty, kap = frames[j, 0], frames[j, 1], frames[j, 2], frames[j, 3], frames[j, 4]
         # Anchor of the wave model: where the ray meets the road surface without the
         # roughness (within d_xy x the roughness height of the true hit).
-        z_anchor = road_height(grades, bumps, bump_max_len, cross, s0, l0)[0]
+        z_anchor = road_height(rd, grades, bumps, s0, l0)[0]
         if has_profile:
             ok_p, zp, _, _ = _profile_on_road(pmeta, ptab, s0, l0)
             if not ok_p:
@@ -255,7 +263,7 @@ def ray_cast_road(
             ex, ey = dist * dx, dist * dy
             s = s0 + (ex * tx + ey * ty) * inv
             lat = l0 - ex * ty + ey * tx
-            zr, zs, zl = road_height(grades, bumps, bump_max_len, cross, s, lat)
+            zr, zs, zl = road_height(rd, grades, bumps, s, lat)
             if has_profile:
                 ok_p, zp, zps, zpl = _profile_on_road(pmeta, ptab, s, lat)
                 if not ok_p:
@@ -416,7 +424,6 @@ class Terrain:
         self._b_s = np.array([x.s_m for x in b])
         self._b_h = np.array([x.height_m for x in b])
         self._b_L = np.array([x.length_m for x in b])
-        self._cross = cfg.cross_slope_percent / 100.0
         self._has_hills = cfg.hills_amplitude_m > 0.0
         # Hills fade in over at least 4 amplitudes, so the bank beside the road is no
         # steeper than about 1 in 3 however high the hills are.
@@ -461,12 +468,19 @@ class Terrain:
             [(p.s_start_m, p.s_end_m, p.lateral_min_m, p.lateral_max_m, p.mu) for p in cfg.patches],
             dtype=float,
         ).reshape(-1, 5)
+        ruts = np.zeros((MAX_RUTS, RUT_COLUMNS))
+        for j, r in enumerate(cfg.ruts):
+            ruts[j] = (r.s_start_m, r.s_end_m, r.depth_m, r.width_m, r.spacing_m)
         road = np.array(
             (
                 float(self._b_L.max()) if self._b_L.size else 0.0,
-                self._cross,
+                cfg.cross_slope_percent / 100.0,
                 self._has_hills,
                 cfg.mu,
+                cfg.crown_percent / 100.0,
+                cfg.crown_offset_m,
+                len(cfg.ruts),
+                ruts,
             ),
             dtype=ROAD_DTYPE,
         )
@@ -608,15 +622,19 @@ class Terrain:
             z += rho * Bz
             dz_ds += rho * dB
             dz_dl += drho * Bz
-        if self._cross:
-            a = np.abs(lat)
-            e = np.clip(a - CROSS_LINEAR_M, 0.0, CROSS_EASE_M)
-            z += (
-                self._cross
-                * np.sign(lat)
-                * (np.minimum(a, CROSS_LINEAR_M) + e - e * e / (2 * CROSS_EASE_M))
-            )
-            dz_dl += self._cross * (1.0 - e / CROSS_EASE_M)
+        rd = self.kernel_tables[0][()]
+        zx, zxs, zxl = cross_section_many(
+            float(rd["cross"]),
+            float(rd["crown"]),
+            float(rd["crown_l0"]),
+            int(rd["n_ruts"]),
+            np.ascontiguousarray(rd["ruts"]),
+            np.ascontiguousarray(s, dtype=float),
+            np.ascontiguousarray(lat, dtype=float),
+        )
+        z += zx
+        dz_ds += zxs
+        dz_dl += zxl
         grad = np.zeros((len(s), 2))
         if self._has_hills and np.max(np.abs(lat)) > ROAD_HALF_WIDTH_M:
             rho_h, drho_h = smoothstep_down(
