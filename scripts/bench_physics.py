@@ -3,7 +3,7 @@
 Usage: .venv/bin/python scripts/bench_physics.py [SCENARIO] [SECONDS]
 (default: trajectory2, 600 s). Prints microseconds per step for the wheels (the
 compiled kernel: hardpoints, the four terrain ray casts, the tyre/suspension model,
-drag), PyBullet (forces + stepSimulation + tile streaming), the state read and
+drag), PyBullet (forces + stepSimulation), the state read and
 conversion, and the driver, and the real-time factor. The first run on a machine also
 compiles the numba kernels (cached in __pycache__ afterwards): that time is in "init".
 """
@@ -48,8 +48,8 @@ def main() -> None:
     rest = total - sum(us.values())
     print(f"  {'other':8s} {rest:7.1f} us/step   (total {total:.1f} us/step)")
     print(
-        f"final t = {st.t:.1f} s, position {st.p_w.round(1)}, tiles built "
-        f"{sim.world.tiles_built}, slow-path ray casts {sim.terrain.ray_fallbacks}, "
+        f"final t = {st.t:.1f} s, position {st.p_w.round(1)}, "
+        f"slow-path ray casts {sim.terrain.ray_fallbacks}, "
         f"route s = {sim.driver.last.s_m:.0f} m, "
         f"lateral {sim.driver.last.lateral_m:+.3f} m"
     )

@@ -63,11 +63,10 @@ def test_urdf_named_links_masses_and_inertia(world):
     finally:
         pb.disconnect(c)
     # The simulated chassis: one rigid body with the URDF's mass and inertia, no damping.
-    mass, friction, inertia, com = pb.getDynamicsInfo(world.car, -1, physicsClientId=world.cid)[:4]
+    mass, _, inertia, com = pb.getDynamicsInfo(world.car, -1, physicsClientId=world.cid)[:4]
     assert mass == pytest.approx(p.mass)
     np.testing.assert_allclose(inertia, p.inertia_m)
     np.testing.assert_allclose(com, p.com_m, atol=1e-9)
-    assert friction == pytest.approx(0.6)
     assert pb.getNumJoints(world.car, physicsClientId=world.cid) == 0
     np.testing.assert_allclose(world.hardpoints_m, p.hardpoints_m, atol=1e-9)
     assert world.wheel_radius == pytest.approx(p.wheel_radius)
@@ -115,17 +114,13 @@ def test_car_placed_at_route_start_at_ride_height(world):
     assert yaw == pytest.approx(ter.route.yaw(0.0), abs=1e-6)
 
 
-def test_ground_tile_follows_the_terrain_and_streams(world):
-    ter = world.terrain
-    # Tile grid points (2 m) match the analytic terrain; between them: linear facets.
-    xy = world.tile_center + np.array([[10.0, 20.0], [-30.0, 14.0], [40.0, -40.0]])
-    h_tile = np.array([world.ground_ray_height(p) for p in xy])
-    np.testing.assert_allclose(h_tile, ter.height(xy), atol=2e-3)  # float32 tile data
-    built = world.tiles_built
-    world._update_tile(world.tile_center + np.array([50.0, 0.0]))
-    assert world.tiles_built == built + 1
-    p = world.tile_center + np.array([-20.0, 32.0])
-    assert world.ground_ray_height(p) == pytest.approx(float(ter.height(p[None])[0]), abs=2e-3)
+def test_the_world_is_the_car_alone(world):
+    """No PyBullet ground: the body meets the road through body_contact, so PyBullet
+    has the car's one body and nothing to collide it with."""
+    import pybullet as pb
+
+    assert pb.getNumBodies(physicsClientId=world.cid) == 1
+    assert pb.getBodyUniqueId(0, physicsClientId=world.cid) == world.car
 
 
 def test_wrench_equals_the_forces_it_sums(world):

@@ -250,7 +250,7 @@ class RoadProfile:
         self.window_hi_m = s0 + (WINDOW_N - 3) * SAMPLE_M - WINDOW_MARGIN_M
         return True
 
-    # -- numpy evaluation (the general ray cast, the ground tiles, tests) -----------------
+    # -- numpy evaluation (the general ray cast, meshes, tests) ---------------------------
 
     def eval(self, s: np.ndarray, lat: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Profile height (k,) m and its derivatives d/ds, d/dl (k,) at route coordinates

@@ -216,7 +216,7 @@ class PhysicsSim:
 
     ``timing`` accumulates wall time (s) per phase: state (PyBullet read and
     conversion), wheels (the compiled ray casts + wheel model), driver, step (forces,
-    stepSimulation, ground tiles), for scripts/bench_physics.py.
+    stepSimulation), for scripts/bench_physics.py.
     """
 
     def __init__(
@@ -346,7 +346,7 @@ class PhysicsSim:
         t1 = clock() if timed else 0.0
         world = self.world
         world.apply_wrench(out["wrench"], self._com_w)
-        world.step(self.state.p_w[:2])
+        world.step()
         self.t += self.dt
         t2 = clock() if timed else 0.0
         self.state = self._read_state()

@@ -571,7 +571,7 @@ class Terrain:
         return s, lat, t, kap
 
     def _project_bulk(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Nearest route point for many points without hints (tiles, meshes)."""
+        """Nearest route point for many points without hints (meshes)."""
         route = self.route
         # Coarse search on every 10th sample (5 m), then project_many's +/- 6 m window
         # refines: 10x cheaper than searching all samples, same answer near the route.
@@ -603,7 +603,7 @@ class Terrain:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Height (k,) and gradient dz/dxy (k, 2) given the route coordinates."""
         # numpy, not the scalar kernels: it also has the hills, and serves the large grids
-        # (ground tiles, meshes) and the general ray cast; the kernels are the per-step path.
+        # (meshes) and the general ray cast; the kernels are the per-step path.
         dz_ds = np.zeros_like(s)
         z = np.zeros_like(s)
         if self._g_val.size:
@@ -794,14 +794,6 @@ class Terrain:
         s, lat, t, kap = self.route_coords(xy)
         z, _ = self._surface(xy, s, lat, t, kap)
         return n, xs, ys, xy, s, lat, z
-
-    def grid_heights(
-        self, center_xy: np.ndarray, size_m: float, resolution_m: float
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Heights on a square grid: ``(xs (n,), ys (n,), z (n, n))`` with z[i, j] at
-        (xs[j], ys[i]); n = round(size / resolution) + 1 samples per side."""
-        n, xs, ys, _, _, _, z = self._sample_grid(center_xy, size_m, resolution_m)
-        return xs, ys, z.reshape(n, n)
 
     def mesh(
         self, center_xy: np.ndarray, size_m: float, resolution_m: float

@@ -9,15 +9,10 @@ the ``suspension_*`` joint origins, wheel centres from ``steer_*``, the radius f
 computes their forces from analytic ray casts against :class:`vehiclesim.physics.terrain.Terrain`),
 so PyBullet simulates the chassis as ONE rigid body with the URDF's mass, inertia and
 collision box (the 12 wheel joints as a multibody cost 30-60 us per step for nothing),
-with damping 0, and collides that box with the ground only when the suspension bottoms
-out or the car rolls over.
-
-Ground collision: one heightfield tile (160 m, 2 m grid) sampled from the analytic
-terrain and streamed with the car: when the car comes within ``TILE_MARGIN_M`` of the
-edge, the tile's data are replaced in place (``removeBody`` fails on heightfields in
-pybullet 3.2.7) and it is re-centred ahead of the car, about every 100 m of driving,
-~50 ms each. Only the chassis touches it, so its coarse grid and the seams do not
-disturb the wheels; memory stays bounded (one tile, ~13 MB).
+with damping 0. PyBullet holds no ground: the body meets the road (when the suspension
+bottoms out, on a landing, in a roll-over) through the compliant contact of
+:mod:`vehiclesim.physics.body_contact` on the exact terrain, so the world is the car
+alone.
 
 PyBullet conventions converted here (the names say both ends): quaternions are scalar
 last ``[x, y, z, w]`` (ours: scalar first); the base pose and velocity PyBullet reports
@@ -40,10 +35,6 @@ from vehiclesim.scenario import Scenario
 from vehiclesim.truth.types import WHEEL_NAMES, ChassisState, WheelState
 
 CAR_URDF = Path(__file__).resolve().parents[2] / "assets" / "car.urdf"
-TILE_SIZE_M = 160.0  # m, side of the streamed ground tile (81^2 samples, ~13 MB)
-TILE_RESOLUTION_M = 2.0  # m, heightfield grid spacing (chassis collision only)
-TILE_MARGIN_M = 30.0  # m: re-centre when the car is closer than this to the tile edge
-CHASSIS_FRICTION = 0.6  # body-on-ground sliding friction (product with ground's 1.0)
 _GEOMETRY_TOL_M = 1e-4  # m: URDF geometry must match VehicleParams to this
 
 
@@ -107,7 +98,7 @@ def quat_xyzw_from_C(C: np.ndarray) -> tuple[float, float, float, float]:
 
 
 class World:
-    """A PyBullet DIRECT client holding the car and the streamed ground tile.
+    """A PyBullet DIRECT client holding the car (and nothing else).
 
     ``World(scenario, terrain, params)``: gravity ``(0, 0, -g)`` with g the normal
     gravity at the scenario origin (so the flat world's gravity matches the Earth model
@@ -193,15 +184,9 @@ class World:
             localInertiaDiagonal=self.inertia_diag.tolist(),
             linearDamping=0.0,
             angularDamping=0.0,
-            lateralFriction=CHASSIS_FRICTION,
             physicsClientId=c,
         )
         self.collision_box_m = (frame_m, half)
-        self._tile_body: int | None = None
-        self._tile_shape: int | None = None
-        self.tile_center = np.zeros(2)
-        self.tiles_built = 0
-        self._update_tile(p0[:2], force=True)
 
     # -- geometry from the URDF ----------------------------------------------------------
 
@@ -257,61 +242,6 @@ class World:
         if np.max(np.abs(self.inertia_diag - np.asarray(p.inertia_m))) > 1e-6 * p.mass:
             raise ValueError("car URDF inertia differs from VehicleParams.inertia_m")
 
-    # -- ground tiles ----------------------------------------------------------------------
-
-    def _update_tile(self, xy: np.ndarray, force: bool = False) -> None:
-        lim = 0.5 * TILE_SIZE_M - TILE_MARGIN_M
-        x, y = float(xy[0]), float(xy[1])
-        if not force and abs(x - self._tile_x) < lim and abs(y - self._tile_y) < lim:
-            return  # the per-step check, in plain floats
-        c = self.cid
-        if not force:
-            # Centre the new tile ahead of the car (along its motion since the last tile),
-            # so it drives ~2 x (half - margin) before the next rebuild.
-            dx, dy = x - self._tile_x, y - self._tile_y
-            norm = math.hypot(dx, dy)
-            x, y = x + lim * dx / norm, y + lim * dy / norm
-        xy = np.array((x, y))
-        xs, _ys, z = self.terrain.grid_heights(xy, TILE_SIZE_M, TILE_RESOLUTION_M)
-        n = len(xs)
-        z_mid = 0.5 * (float(z.min()) + float(z.max()))  # PyBullet re-centres the field
-        data = (z - z_mid).ravel().tolist()  # row-major: x (columns) varies fastest
-        if self._tile_body is None:
-            self._tile_shape = pb.createCollisionShape(
-                pb.GEOM_HEIGHTFIELD,
-                meshScale=[TILE_RESOLUTION_M, TILE_RESOLUTION_M, 1.0],
-                heightfieldData=data,
-                numHeightfieldRows=n,
-                numHeightfieldColumns=n,
-                physicsClientId=c,
-            )
-            self._tile_body = pb.createMultiBody(0, self._tile_shape, physicsClientId=c)
-            pb.changeDynamics(self._tile_body, -1, lateralFriction=1.0, physicsClientId=c)
-            # The body meets the ground through vehiclesim.physics.body_contact (compliant,
-            # on the exact terrain), not PyBullet's rigid box-on-heightfield contact.
-            pb.setCollisionFilterPair(self.car, self._tile_body, -1, -1, 0, physicsClientId=c)
-        else:
-            # removeBody fails for heightfields in pybullet 3.2.7; replacing the data in
-            # place keeps one shape (bounded memory) and costs well under a millisecond.
-            pb.createCollisionShape(
-                pb.GEOM_HEIGHTFIELD,
-                meshScale=[TILE_RESOLUTION_M, TILE_RESOLUTION_M, 1.0],
-                heightfieldData=data,
-                numHeightfieldRows=n,
-                numHeightfieldColumns=n,
-                replaceHeightfieldIndex=self._tile_shape,
-                physicsClientId=c,
-            )
-        pb.resetBasePositionAndOrientation(
-            self._tile_body,
-            [float(xy[0]), float(xy[1]), z_mid],
-            [0.0, 0.0, 0.0, 1.0],
-            physicsClientId=c,
-        )
-        self.tile_center = np.array(xy, dtype=float)
-        self._tile_x, self._tile_y = x, y
-        self.tiles_built += 1
-
     # -- state and forces ----------------------------------------------------------------
 
     def read_com(self) -> tuple[tuple, tuple, tuple, tuple]:
@@ -361,12 +291,10 @@ class World:
             self.car, -1, force_w.tolist(), com_w, pb.WORLD_FRAME, physicsClientId=self.cid
         )
 
-    def step(self, xy_hint: np.ndarray | None = None) -> None:
-        """Advance one physics step; ``xy_hint`` (2,) the car's position for the tile."""
+    def step(self) -> None:
+        """Advance one physics step."""
         pb.stepSimulation(physicsClientId=self.cid)
         self.t += self.dt
-        if xy_hint is not None:
-            self._update_tile(xy_hint)
 
     def reset_pose(self, p_m_w: np.ndarray, C_m_w: np.ndarray) -> None:
         """Put the car at rest with its m origin at p_m_w (3,) and attitude C_m_w."""
@@ -377,12 +305,6 @@ class World:
             physicsClientId=self.cid,
         )
         pb.resetBaseVelocity(self.car, [0, 0, 0], [0, 0, 0], physicsClientId=self.cid)
-
-    def ground_ray_height(self, xy: np.ndarray) -> float:
-        """Height (m) of the PyBullet ground tile at xy (2,) by a vertical ray (tests)."""
-        x, y = float(xy[0]), float(xy[1])
-        hit = pb.rayTest([x, y, 1e4], [x, y, -1e4], physicsClientId=self.cid)[0]
-        return float(hit[3][2]) if hit[0] == self._tile_body else math.nan
 
     def close(self) -> None:
         if self.cid is not None and pb.isConnected(self.cid):
