@@ -131,7 +131,7 @@ def test_every_series_in_the_blueprint_is_styled() -> None:
         P.TEST_RATIO,
         P.VIBRATION,
     )
-    for entity in R.SERIES:
+    for entity in (*R.SERIES, *R.POINT_SERIES):
         assert entity.startswith(groups), entity
     assert R.default_blueprint() is not None
 
@@ -328,3 +328,25 @@ def test_installation_truth_line_is_what_the_verdict_scores(tmp_path: Path) -> N
         assert last == pytest.approx(physical, abs=1e-9)
         if ax == "x":  # the ride pitch moves it: 0.035' on this drive
             assert abs(physical - configured) > 0.01
+
+
+def test_radar_samples_without_a_return_are_marked_not_drawn_as_speed(tmp_path: Path) -> None:
+    """The radar's validity flag reaches the file: valid samples on the radar's line,
+    samples without a return as markers of their own (not a measurement), each styled."""
+    from types import SimpleNamespace
+
+    from align.messages import SpeedSample
+
+    path = tmp_path / "valid.rrd"
+    sink = R.RecordingSink(path, "valid", (34.0, 108.0, 400.0), 200.0, None, None)
+    samples = [SpeedSample(0.02 * k, 10.0, "radar", valid=not 10 <= k < 15) for k in range(30)]
+    for s in samples:
+        sink.on_frame(SimpleNamespace(messages=[s], truth=None))
+    sink.close(None)
+    store = _store(path)
+    valid = _times_s(store, f"{P.SPEED}/radar")
+    invalid = _times_s(store, f"{P.SPEED}/radar_no_return")
+    np.testing.assert_allclose(valid, [s.t for s in samples if s.valid], atol=1e-9)
+    np.testing.assert_allclose(invalid, [s.t for s in samples if not s.valid], atol=1e-9)
+    style = store.reader(index=None, contents=f"/{P.SPEED}/radar_no_return").to_arrow_table()
+    assert any("SeriesPoints" in name for name in style.column_names)

@@ -174,6 +174,12 @@ _RATIO_LABEL = {
 
 
 SERIES = _series_table()
+# Entities drawn as markers, not lines: (legend label, RGB colour, marker size). A sample
+# the sensor flagged invalid (the radar had no usable return) is not a measurement and is
+# not on the sensor's line; its markers show where and what it read.
+POINT_SERIES: dict[str, tuple[str, tuple[int, int, int], float]] = {
+    f"{SPEED}/radar_no_return": ("radar, no return: not used [m/s]", (220, 50, 47), 3.0),
+}
 
 TABS = (
     "Result",
@@ -441,6 +447,15 @@ class Recorder:
         self.rows_sent = 0  # scalar and pose rows handed to rerun so far
         for entity, (label, rgb, width) in SERIES.items():
             self._style(entity, label, rgb, width)
+        for entity, (label, rgb, size) in POINT_SERIES.items():
+            self._rec.log(
+                entity,
+                rr.SeriesPoints(
+                    colors=[rgb], names=[label], marker_sizes=[size], markers=["cross"]
+                ),
+                static=True,
+            )
+            self._styled.add(entity)
 
     # --- static content -----------------------------------------------------------
     def _style(self, entity: str, label: str, rgb: tuple[int, int, int], width: float) -> None:
@@ -811,7 +826,8 @@ class RecordingSink:
                 )
                 self.rec.log_scalars(msg.t, values)
         elif hasattr(msg, "speed"):
-            self.rec.log_scalars(msg.t, {f"{SPEED}/{msg.source}": msg.speed})
+            name = msg.source if msg.valid else f"{msg.source}_no_return"
+            self.rec.log_scalars(msg.t, {f"{SPEED}/{name}": msg.speed})
         else:
             self.rec.log_scalars(msg.t, {f"{HEIGHT}/baro": msg.height})
 
