@@ -149,8 +149,8 @@ def test_mesh_shapes_and_patch_colour():
 def test_compiled_kernels_equal_their_python_source():
     """numba's compiled route projection and road ray cast and the same functions run as
     Python agree (ALIGN_NUMBA=0 runs the Python)."""
+    from vehiclesim.physics.road_kernels import RAY_DTYPE, ray_cast_road
     from vehiclesim.physics.route import route_project_many
-    from vehiclesim.physics.terrain import RAY_DTYPE, ray_cast_road
 
     t = _terrain(**{k: v for k, v in FULL.items() if k != "hills_amplitude_m"})
     route = t.route

@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from compiled import jit
-from vehiclesim.physics.terrain import RAY_DTYPE, Terrain, ray_cast_road
+from vehiclesim.physics.road_kernels import RAY_DTYPE, ray_cast_road
+from vehiclesim.physics.terrain import Terrain
 
 POINT_STIFFNESS_N_PER_M = 2.0e5
 POINT_DAMPING_N_S_PER_M = 1.0e4

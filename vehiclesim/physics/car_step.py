@@ -42,7 +42,7 @@ from vehiclesim.physics.powertrain import (
     powertrain_step,
 )
 from vehiclesim.physics.powertrain import initial_state as initial_powertrain
-from vehiclesim.physics.terrain import ray_cast_road
+from vehiclesim.physics.road_kernels import ray_cast_road
 from vehiclesim.physics.unsprung import (
     CORNER_OUT_DTYPE,
     corner_table,

@@ -38,8 +38,9 @@ from vehiclesim.physics.chassis_kernels import (
     wrench_about_com,
 )
 from vehiclesim.physics.driver import Driver
+from vehiclesim.physics.road_kernels import RAY_DTYPE, ray_cast_road, ray_outputs
 from vehiclesim.physics.route import RoutePath
-from vehiclesim.physics.terrain import RAY_DTYPE, Terrain, ray_cast_road, ray_outputs
+from vehiclesim.physics.terrain import Terrain
 from vehiclesim.physics.vehicle import (
     WHEEL_OUT_DTYPE,
     Commands,
