@@ -5,10 +5,11 @@ refactor must reproduce every number in it to 1e-9 relative. It is rewritten onl
 commit that changes behaviour on purpose and says so (the first version, stored before
 the run pipeline was redesigned, held through that redesign; the second comes with the
 messages of one instant handled as one instant; later ones with the velocity difference
-linearised at the SINS speed, the installation scored against the physical angle, and
-the barometer bias as a state). The absolute floor, 1e-9 in the key's
-own unit (arcmin, ppm, deg/h, micro-g), is far below any quantity the summary reports
-and only covers values that are zero to rounding (an unobserved state's estimate).
+linearised at the SINS speed, the installation scored against the physical angle, the
+barometer bias as a state, and the along-track row's H with the turn of its direction).
+The absolute floor, 1e-9 in the key's own unit (arcmin, ppm, deg/h, micro-g), is far
+below any quantity the summary reports and only covers values that are zero to rounding
+(an unobserved state's estimate).
 """
 
 from __future__ import annotations

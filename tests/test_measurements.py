@@ -419,7 +419,9 @@ def test_velocity_noise_along_track_only_where_the_sensor_measures() -> None:
     # R: the aiding noise along the vehicle axis, the constraint's across it; the explicit
     # constraint being on leaves only the along-track row (no information counted twice)
     rng = np.random.default_rng(3)
-    m = ms.Measurement("velocity", rng.normal(size=3), rng.normal(size=(3, 25)), np.eye(3))
+    m = ms.Measurement(
+        "velocity", rng.normal(size=3), rng.normal(size=(3, em.N_STATES)), np.eye(3)
+    )
     C_m_n = rotation_matrix_from_rotvec(np.array([0.02, -0.01, 0.6]))
     right, fwd, up = C_m_n.T
     full = ms.velocity_noise_along_track(m, C_m_n, 0.1, 0.02, 0.05, along_track_only=False)
@@ -428,10 +430,20 @@ def test_velocity_noise_along_track_only_where_the_sensor_measures() -> None:
     assert up @ full.R @ up == pytest.approx(0.05**2)
     assert right @ full.R @ fwd == pytest.approx(0.0, abs=1e-15)
     one = ms.velocity_noise_along_track(m, C_m_n, 0.1, 0.02, 0.05, along_track_only=True)
-    assert one.z.shape == (1,) and one.H.shape == (1, 25)
+    assert one.z.shape == (1,) and one.H.shape == (1, em.N_STATES)
     assert one.z[0] == pytest.approx(fwd @ m.z)
-    np.testing.assert_allclose(one.H[0], fwd @ m.H)
     assert one.R[0, 0] == pytest.approx(0.1**2)
+    # H: the rows projected on the axis, plus the axis's own turn where the difference
+    # has a part across it (only on the DR attitude and the installation) ...
+    turn = one.H[0] - fwd @ m.H
+    np.testing.assert_allclose(turn[em.PHI_D], -np.cross(fwd, m.z), rtol=1e-12)
+    others = np.ones(em.N_STATES, bool)
+    others[em.PHI_D] = others[em.ALPHA] = False
+    assert np.all(turn[others] == 0.0) and np.any(turn[em.ALPHA] != 0.0)
+    # ... which vanishes for a difference along the axis
+    along = ms.Measurement("velocity", 2.0 * fwd, m.H, m.R)
+    one = ms.velocity_noise_along_track(along, C_m_n, 0.1, 0.02, 0.05, along_track_only=True)
+    np.testing.assert_allclose(one.H[0], fwd @ m.H, rtol=0.0, atol=1e-15)
 
 
 def test_constraint_sigma_grows_with_lateral_acceleration() -> None:
