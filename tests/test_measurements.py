@@ -419,9 +419,7 @@ def test_velocity_noise_along_track_only_where_the_sensor_measures() -> None:
     # R: the aiding noise along the vehicle axis, the constraint's across it; the explicit
     # constraint being on leaves only the along-track row (no information counted twice)
     rng = np.random.default_rng(3)
-    m = ms.Measurement(
-        "velocity", rng.normal(size=3), rng.normal(size=(3, em.N_STATES)), np.eye(3)
-    )
+    m = ms.Measurement("velocity", rng.normal(size=3), rng.normal(size=(3, em.N_STATES)), np.eye(3))
     C_m_n = rotation_matrix_from_rotvec(np.array([0.02, -0.01, 0.6]))
     right, fwd, up = C_m_n.T
     full = ms.velocity_noise_along_track(m, C_m_n, 0.1, 0.02, 0.05, along_track_only=False)
