@@ -39,6 +39,8 @@ def _cases(tmp: str) -> dict[str, list[str]]:
         "tyre_curves.py": [],
         "radar_errors.py": ["--duration", "4", "--out", f"{tmp}/radar_errors"],
         "driver_stats.py": ["--duration", "3", "--drivers", "calm"],
+        "consistency_over_time.py": ["--scenario", "smoke", "--out", f"{tmp}/ratio.png"]
+        + [f"before={tmp}/camp_a", f"after={tmp}/camp_b"],
     }
 
 
@@ -77,6 +79,25 @@ def _saved_truth(folder: Path) -> None:
     )
 
 
+def _histories(folder: Path) -> None:
+    """Two seeds' histories as ``vehiclesim campaign`` writes them (t, err, sigma, P)."""
+    import numpy as np
+
+    out = folder / "histories" / "smoke" / "full"
+    out.mkdir(parents=True)
+    rng = np.random.default_rng(len(str(folder)))
+    t = np.arange(0.0, 31.0)
+    for seed in (1, 2):
+        sigma = np.tile([0.3, 0.3, 5.0], (t.size, 1))
+        np.savez(
+            out / f"seed_{seed}.npz",
+            t=t,
+            err=rng.normal(size=sigma.shape) * sigma,
+            sigma=sigma,
+            P=np.zeros((t.size, 3, 3)),
+        )
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("script", sorted(_cases("x")))
 def test_script_runs(script: str, tmp_path: Path) -> None:
@@ -85,6 +106,9 @@ def test_script_runs(script: str, tmp_path: Path) -> None:
         _saved_truth(tmp_path)
     if script == "campaign_limits.py":  # a kept drive where a campaign keeps it
         _saved_truth(tmp_path / "campaign" / "trials" / "smoke" / "full" / "seed_001")
+    if script == "consistency_over_time.py":  # two campaigns' 1 Hz histories
+        _histories(tmp_path / "camp_a")
+        _histories(tmp_path / "camp_b")
     proc = subprocess.run(
         [sys.executable, str(SCRIPTS / script), *args],
         cwd=tmp_path,
