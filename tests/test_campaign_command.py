@@ -44,7 +44,8 @@ def _same(a: list[dict], b: list[dict], rel: float = 0.0) -> None:
 
 def test_filter_only_variants_and_convergence_time() -> None:
     assert filter_only({"alignment.use_nhc": False, "alignment.gating": False})
-    assert not filter_only({"alignment.aiding": "odometer"})  # the sensor model changes
+    assert filter_only({"alignment.aiding": "odometer"})  # both speeds are in every drive
+    assert not filter_only({"sensors.radar.noise_mps": 0.1})  # another sensor: a drive
     t = np.arange(5.0)
     assert time_within(t, np.array([3.0, 2.0, 0.5, 0.2, 0.1]), 1.0) == 2.0
     assert time_within(t, np.array([[0.1, 3.0], [0.1, 0.2]] + [[0.1, 0.1]] * 3), 1.0) == 1.0

@@ -1,10 +1,12 @@
 """Campaign trials are physically different drives: each seed drives its own car, and
-the filter-only variants of a seed run on that drive's own sensor log; a shared drive
-(a sensor-only study) replays one drive through every seed's sensors."""
+the filter-only variants of a seed (radar or odometer aiding among them) run on that one
+drive; a shared drive (a sensor-only study) replays one drive through every seed's
+sensors."""
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +14,7 @@ import pytest
 
 from align.logs import TRUTH_COLUMNS, read_table, stream_path
 from vehiclesim.analysis.campaign_command import run_campaign_command
+from vehiclesim.analysis.trials import VARIANTS
 from vehiclesim.pipeline import run_scenario
 from vehiclesim.scenario import load_scenario, with_overrides
 
@@ -49,9 +52,9 @@ def test_two_seeds_drive_two_different_cars_and_a_shared_drive_one(tmp_path: Pat
 
 
 @pytest.mark.slow
-def test_a_filter_only_variant_on_the_log_equals_its_own_live_drive(tmp_path: Path) -> None:
-    """no-nhc run on the full trial's log gives the numbers of a live drive of no-nhc
-    with the same seed (same samples, same filter); a second call reruns nothing."""
+def test_a_filter_only_variant_on_the_shared_drive_equals_its_own_drive(tmp_path: Path) -> None:
+    """no-nhc beside full on one drive gives the numbers of a drive of no-nhc alone with
+    the same seed (same samples, same filter); a second call reruns nothing."""
     sc = with_overrides(load_scenario("smoke"), duration_s=4.0)
     out = tmp_path / "c"
     run_campaign_command([sc], [3], ["full", "no-nhc"], out, keep_logs=True, progress=None)
@@ -73,26 +76,31 @@ def test_a_filter_only_variant_on_the_log_equals_its_own_live_drive(tmp_path: Pa
 
 
 @pytest.mark.slow
-def test_a_variant_replays_the_drive_of_its_aiding_not_the_first(tmp_path: Path) -> None:
-    """odometer-no-gating differs from odometer only in the filter: it runs on the
-    odometer drive's log (no drive of its own) and gives the numbers of its own live
-    drive; the odometer variant itself drives again (another speed-sensor model)."""
+def test_radar_and_odometer_aiding_share_one_drive_and_score_every_state(
+    tmp_path: Path,
+) -> None:
+    """full, odometer and odometer-no-gating ride one drive (one physics truth, in the
+    first variant's folder); each gives the numbers of its own drive alone, and every
+    trial scores its aiding sensor's scale factor, gating or not."""
     sc = with_overrides(load_scenario("smoke"), duration_s=4.0)
     out = tmp_path / "c"
     variants = ["full", "odometer", "odometer-no-gating"]
     run_campaign_command([sc], [3], variants, out, keep_logs=True, progress=None)
     summaries = {v: json.loads((_trial(out, v, 3) / "summary.json").read_text()) for v in variants}
-    assert (_trial(out, "odometer", 3) / "truth_physics.npz").exists()  # driven
-    assert not (_trial(out, "odometer-no-gating", 3) / "truth_physics.npz").exists()
+    assert (_trial(out, "full", 3) / "truth_physics.npz").exists()
+    assert not (_trial(out, "odometer", 3) / "truth_physics.npz").exists()
     assert summaries["odometer-no-gating"]["aiding"] == "odometer"
-    live = run_scenario(
-        with_overrides(sc, **{"alignment.aiding": "odometer", "alignment.gating": False}),
-        seed=3,
-        out_dir=tmp_path / "live",
-        record=False,
-        save_physics_truth=False,
-    )
-    logged = summaries["odometer-no-gating"]
-    for key in ("misalignment_error_arcmin", "misalignment_sigma_arcmin"):
-        for axis, value in live[key].items():
-            assert logged[key][axis] == pytest.approx(value, rel=1e-9, abs=1e-12), (key, axis)
+    for v, sensor in (("full", "radar"), ("odometer", "odometer")):
+        state = summaries[v]["states"][f"{sensor}_scale_factor"]
+        assert state["error"] is not None and math.isfinite(state["error"]), v
+    assert summaries["odometer-no-gating"]["states"]["odometer_scale_factor"]["error"] is not None
+    for v in ("odometer", "odometer-no-gating"):
+        live = run_scenario(
+            with_overrides(sc, **VARIANTS[v]),
+            seed=3,
+            out_dir=tmp_path / f"live-{v}",
+            record=False,
+            save_physics_truth=False,
+        )
+        for key in ("misalignment_error_arcmin", "misalignment_sigma_arcmin", "states"):
+            assert summaries[v][key] == live[key], (v, key)

@@ -25,7 +25,8 @@ import numpy as np
 from align.strapdown import NavState
 from vehiclesim.pipeline.filter_config import aligner_config
 from vehiclesim.pipeline.frames import Estimate, Frame, RunResult
-from vehiclesim.pipeline.run import drive, is_rigid_chassis
+from vehiclesim.pipeline.loop import drive
+from vehiclesim.pipeline.run import is_rigid_chassis
 from vehiclesim.pipeline.session import KnownStart
 from vehiclesim.pipeline.sources import SavedTruthSource, sensed_frames
 from vehiclesim.scenario import Scenario, with_overrides

@@ -1,20 +1,21 @@
 """Campaign trials as pure functions: (scenario, variant, seed) in, one table row out.
 
 A variant is a named set of scenario overrides (:data:`VARIANTS`). The trials of one
-seed are run together by :func:`seed_trials`: the first variant drives the car live
-(PyBullet, sensors drawn from the seed); a later variant that differs from an earlier
-one of its seed only in the filter (:func:`drive_settings` equal) runs the aligner on
-that drive's sensor log, the same samples at a fraction of the cost; any other variant
-(another aiding sensor, other sensors) drives again with the same seed, which gives the
-same car and road (so "odometer-no-gating" replays the "odometer" drive). Nothing depends on
-state outside the arguments, so a seed's trials run the same in a local process or on a
-Dask worker, and its rows are identical.
+seed are run together by :func:`seed_trials`: variants that differ only in the filter
+(``alignment.*`` settings: the gating, the constraint, the aiding sensor; equal
+:func:`drive_settings`) share one live drive of the car (PyBullet, sensors drawn from
+the seed), each filter fed the same samples in the same loop
+(:func:`~vehiclesim.pipeline.run.run_filters`), so radar and odometer aiding meet the
+very same slips; a variant that changes the car or its sensors drives again with the
+same seed. Nothing depends on state outside the arguments, so a seed's trials run the
+same in a local process or on a Dask worker, and its rows are identical.
 
 A row (:data:`ROW_FIELDS`): scenario, variant, seed; the final misalignment error and
 sigma (E, N, U, arcmin), the attitude NEES at the end; per estimated state the final
 error and sigma in its unit, its status, the fraction of the run it spent inside 3 sigma
 and whether it warned; times to converge within 1' (tilt: E and N) and 5' (up);
-rejected updates by measurement; wall time; project version and commit. Beside the row,
+rejected updates by measurement; wall time (of the drive, which the variants on it
+share); project version and commit. Beside the row,
 a trial's history (error and sigma of E, N, U against time, 1 Hz) draws the convergence
 envelope over seeds.
 """
@@ -38,7 +39,7 @@ import numpy as np
 from align import __version__
 from vehiclesim.output.table import FILE_NAME as TABLE_FILE
 from vehiclesim.output.table import read_alignment_table
-from vehiclesim.scenario import parse_scenario, with_overrides
+from vehiclesim.scenario import Scenario, parse_scenario, with_overrides
 
 VARIANTS: dict[str, dict[str, object]] = {
     "full": {},
@@ -50,19 +51,6 @@ VARIANTS: dict[str, dict[str, object]] = {
 }
 """Named alignment settings a campaign compares (overrides of the scenario)."""
 
-# settings a log's filter takes over unchanged (the aiding sensor also changes the filter's
-# speed-sensor model, which only a drive of that scenario sets up)
-_FILTER_SETTINGS = frozenset(
-    {
-        "alignment.use_nhc",
-        "alignment.use_attitude_difference",
-        "alignment.use_velocity_difference",
-        "alignment.use_baro",
-        "alignment.gating",
-        "alignment.gate_probability",
-    }
-)
-
 CONVERGED_TILT_ARCMIN = 1.0
 CONVERGED_UP_ARCMIN = 5.0
 HISTORY_RATE_HZ = 1.0
@@ -71,14 +59,14 @@ _MEASUREMENTS = ("attitude", "velocity", "nhc", "baro")
 
 
 def filter_only(overrides: Mapping[str, object]) -> bool:
-    """True when a variant changes only what a log's filter can take over."""
+    """True when a variant changes only the filter (it can share another's drive)."""
     return not drive_settings(overrides)
 
 
 def drive_settings(overrides: Mapping[str, object]) -> dict[str, object]:
-    """The part of a variant's overrides a log's filter cannot take over: two variants
-    with equal drive settings can share one drive's sensor log."""
-    return {k: v for k, v in overrides.items() if k not in _FILTER_SETTINGS}
+    """The part of a variant's overrides that changes the car or its sensors: variants
+    with equal drive settings share one drive."""
+    return {k: v for k, v in overrides.items() if not k.startswith("alignment.")}
 
 
 @dataclass(frozen=True)
@@ -130,9 +118,7 @@ def attitude_covariance(col: Mapping[str, np.ndarray]) -> np.ndarray:
     )
 
 
-def trial_result(
-    folder: Path, scenario: str, variant: str, seed: int, wall_s: float
-) -> TrialResult:
+def trial_result(folder: Path, scenario: str, variant: str, seed: int) -> TrialResult:
     """The row and history of a finished trial folder (``summary.json``, alignment table)."""
     summary = json.loads((folder / "summary.json").read_text())
     col = read_alignment_table(folder / TABLE_FILE)
@@ -158,7 +144,7 @@ def trial_result(
     rejected = summary.get("rejected_updates", {})
     for m in _MEASUREMENTS:
         row[f"rejected_{m}"] = int(rejected.get(m, 0))
-    row["wall_time_s"] = float(wall_s)
+    row["wall_time_s"] = float(summary["wall_time_s"])
     row["version"] = __version__
     row["commit"] = project_commit()
     keep = _decimate(t, HISTORY_RATE_HZ)
@@ -187,60 +173,74 @@ def seed_trials(
     drive: str | None = None,
 ) -> list[TrialResult]:
     """Run every variant of one seed (see the module docstring); returns one result per
-    variant, in order. ``keep_dir``: keep the trial folders (logs, alignment table,
-    summary) under ``keep_dir/<variant>/seed_NNN``, where a finished trial (its summary
-    written) is read back, not run again; None: a temporary folder, removed. ``drive``:
-    the ``truth_physics.npz`` of this scenario and seed driven before (a kept campaign
+    variant, in order. ``keep_dir``: keep the trial folders (alignment table, summary;
+    the drive's sensor log and physics truth in its first variant's folder) under
+    ``keep_dir/<variant>/seed_NNN``, where a finished trial (its summary written) is read
+    back, not run again; None: a temporary folder, removed. ``drive``: the
+    ``truth_physics.npz`` of this scenario and seed driven before (a kept campaign
     drive): replayed instead of driven, which with the same seed gives the very same
     sensor samples, so a changed filter is measured again without PyBullet."""
-    from vehiclesim.pipeline import align_log, run_scenario  # the heavy part, in the worker
-
     scenario = parse_scenario(json.loads(scenario_json))
     work = Path(keep_dir) if keep_dir else Path(tempfile.mkdtemp(prefix="campaign-"))
     try:
-        settings = [drive_settings(VARIANTS[v]) for v in variants]
-        results = []
-        for i, variant in enumerate(variants):
-            overrides = VARIANTS[variant]
+        results: dict[str, TrialResult] = {}
+        todo: dict[str, list[str]] = {}  # drive settings (as JSON) -> variants to run on it
+        for variant in variants:
             out = work / variant / f"seed_{seed:03d}"
-            mine = settings[i]
-            driver = settings.index(mine)  # the first variant of this seed with this drive
-            log = None if driver == i else work / variants[driver] / f"seed_{seed:03d}"
             if keep_dir and (out / "summary.json").exists():
-                wall = json.loads((out / "summary.json").read_text())["wall_time_s"]
-                results.append(trial_result(out, scenario.name, variant, seed, wall))
-                continue
-            t0 = time.perf_counter()
-            try:
-                if log is not None:
-                    align_log(log, out, overrides=dict(overrides), record=False)
-                else:
-                    sc = with_overrides(scenario, **overrides) if overrides else scenario
-                    # a kept drive keeps its physics truth: what an information limit
-                    # or a truth replay of it needs later
-                    run_scenario(
-                        sc,
-                        seed=seed,
-                        out_dir=out,
-                        record=False,
-                        save_physics_truth=bool(keep_dir),
-                        truth_replay=drive,
-                        # the log only where a later variant replays it or it is kept;
-                        # Parquet, written in columnar blocks, costs a trial less than CSV
-                        sensor_logs="parquet" if keep_dir or mine in settings[i + 1 :] else None,
-                        # the campaign's workers have the CPUs already
-                        physics_process=False,
-                    )
-            except Exception as err:  # a failed trial is a result, not the end of the campaign
-                wall = time.perf_counter() - t0
-                results.append(failed_result(scenario.name, variant, seed, wall, err))
-                continue
-            wall = time.perf_counter() - t0
-            results.append(trial_result(out, scenario.name, variant, seed, wall))
-        return results
+                results[variant] = trial_result(out, scenario.name, variant, seed)
+            else:
+                key = json.dumps(drive_settings(VARIANTS[variant]), sort_keys=True, default=str)
+                todo.setdefault(key, []).append(variant)
+        for group in todo.values():
+            results.update(_drive_trials(scenario, group, seed, work, bool(keep_dir), drive))
+        return [results[v] for v in variants]
     finally:
         if not keep_dir:
             shutil.rmtree(work, ignore_errors=True)
+
+
+def _drive_trials(
+    scenario: Scenario, variants: list[str], seed: int, work: Path, keep: bool, drive: str | None
+) -> dict[str, TrialResult]:
+    """One drive of ``scenario`` with the first variant's drive settings, every variant's
+    filter on it; a trial's wall time is its drive's (as its summary says)."""
+    from vehiclesim.pipeline import run_filters  # the heavy part, in the worker
+
+    ride = drive_settings(VARIANTS[variants[0]])
+    sc = with_overrides(scenario, **ride) if ride else scenario
+    folders = {v: work / v / f"seed_{seed:03d}" for v in variants}
+    filters = [
+        ({k: x for k, x in VARIANTS[v].items() if k not in ride}, folders[v]) for v in variants
+    ]
+    t0 = time.perf_counter()
+    try:
+        outcomes: list[object] = list(
+            run_filters(
+                sc,
+                filters,
+                seed,
+                record=False,
+                # a kept drive keeps its physics truth and its sensor log: what an
+                # information limit, a truth replay or a log replay of it needs later
+                save_physics_truth=keep,
+                truth_replay=drive,
+                sensor_logs="parquet" if keep else None,
+                # the campaign's workers have the CPUs already
+                physics_process=False,
+            )
+        )
+    except Exception as err:  # a failed drive is a result, not the end of the campaign
+        outcomes = [err] * len(variants)
+    wall = time.perf_counter() - t0
+    return {
+        v: (
+            failed_result(scenario.name, v, seed, wall, outcome)
+            if isinstance(outcome, BaseException)
+            else trial_result(folders[v], scenario.name, v, seed)
+        )
+        for v, outcome in zip(variants, outcomes, strict=True)
+    }
 
 
 def _decimate(t: np.ndarray, rate_hz: float) -> np.ndarray:

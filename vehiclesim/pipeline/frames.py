@@ -13,8 +13,8 @@ y North, z Up, m, about the run's origin); ``C_m_w`` vehicle frame to w.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -32,7 +32,10 @@ class FrameTruth:
 
     C_b_n   : (3, 3) true IMU attitude
     imu_w   : (3,) m, IMU point in w (for the truth path)
-    dk_true : the radar's true scale-factor error now (None on a log)
+    dk_true : the aiding sensor's true scale-factor error now (None on a log); the
+              session sets it from ``scale_factors_true`` for the aiding it filters
+    scale_factors_true : each speed sensor's true scale-factor error now, by source
+              ("radar", "odometer"), so that filters of either aiding score on one drive
     baro_bias_true : m, the barometer's true bias at its latest sample (None on a log)
     row     : the full physics truth (None on a log: only ``truth.csv``'s columns)
     car_w, C_m_w : (3,), (3, 3) the m origin and the vehicle frame in w (None on a log)
@@ -45,6 +48,14 @@ class FrameTruth:
     car_w: np.ndarray | None = None
     C_m_w: np.ndarray | None = None
     baro_bias_true: float | None = None
+    scale_factors_true: Mapping[str, float] | None = None
+
+    def for_aiding(self, aiding: str) -> FrameTruth:
+        """This truth with ``dk_true`` the ``aiding`` sensor's (itself without
+        ``scale_factors_true``)."""
+        if self.scale_factors_true is None:
+            return self
+        return replace(self, dk_true=self.scale_factors_true.get(aiding))
 
 
 @dataclass(frozen=True, slots=True)

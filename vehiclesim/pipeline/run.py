@@ -1,10 +1,11 @@
-"""One run loop for live runs and replays: frames -> alignment session -> sinks.
+"""Live runs and log replays, both through the one run loop (:mod:`.loop`).
 
 A live run drives a truth source (PyBullet by default, an analytic motion, or the saved
-physics truth of an earlier run) through the virtual sensors; a log replay reads a
-recorded sensor log. Both then go through :func:`drive`: every frame to every sink, the
-session's estimates to every sink, and the result (or ``None`` if the run failed) to
-every sink's ``close``. One run is a pure function of the scenario and its seed: the
+physics truth of an earlier run) through the virtual sensors, into one filter
+(:func:`run_scenario`) or several on the same drive (:func:`run_filters`); a log replay
+reads a recorded sensor log (:func:`align_log`). The loop gives every frame to every
+sink, the session's estimates to every sink, and the result (or ``None`` if the run
+failed) to every sink's ``close``. One run is a pure function of the scenario and its seed: the
 master seed is split with ``numpy.random.SeedSequence`` into physics, sensor and
 coarse-alignment streams.
 """
@@ -14,7 +15,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -48,15 +49,10 @@ from vehiclesim.output.sinks import (
 from vehiclesim.output.summary import RunSummary
 from vehiclesim.output.table import TrueSensorValues
 from vehiclesim.pipeline.filter_config import aligner_config
-from vehiclesim.pipeline.frames import Frame, RunResult, Sink
+from vehiclesim.pipeline.frames import RunResult, Sink
+from vehiclesim.pipeline.loop import Lane, drive, drive_lanes
 from vehiclesim.pipeline.physics_process import PhysicsProcessSource, usable_cpus
-from vehiclesim.pipeline.session import (
-    AlignmentSession,
-    CoarseAlignmentError,
-    KnownStart,
-    Start,
-    StaticStart,
-)
+from vehiclesim.pipeline.session import KnownStart, Start, StaticStart
 from vehiclesim.pipeline.sources import (
     ChassisSource,
     PhysicsSource,
@@ -66,7 +62,7 @@ from vehiclesim.pipeline.sources import (
     log_frames,
     sensed_frames,
 )
-from vehiclesim.scenario import Scenario
+from vehiclesim.scenario import Scenario, with_overrides
 from vehiclesim.sensors.suite import SensorSuite
 from vehiclesim.truth.builder import TruthLog
 from vehiclesim.truth.types import ChassisState
@@ -80,53 +76,6 @@ class RunFailed(RuntimeError):
 def _raise_if_failed(result: RunResult) -> None:
     if result.failures:
         raise RunFailed("; ".join(result.failures))
-
-
-def drive(
-    frames: Iterable[Frame],
-    start: Start,
-    config: AlignerConfig,
-    imu_rate_hz: float,
-    sinks: list[Sink],
-    end_s: float = math.inf,
-) -> RunResult:
-    """The loop: frames to the sinks, through the coarse alignment's hand-over to the
-    session, its estimates to the sinks; ends after the frame at ``end_s`` (s)."""
-    session: AlignmentSession | None = None
-    result: RunResult | None = None
-    t = math.nan
-    try:
-        for frame in frames:
-            t = frame.t
-            for sink in sinks:
-                sink.on_frame(frame)
-            consumed = False
-            if session is None:
-                nav0, consumed = start.offer(frame)
-                if nav0 is not None:
-                    session = AlignmentSession(config, nav0, imu_rate_hz)
-            if session is not None and not consumed:
-                estimate = session.step(frame)
-                if estimate is not None:
-                    for sink in sinks:
-                        sink.on_estimate(estimate)
-            if t >= end_s - 1e-9:  # also before the hand-over: a source may never end
-                break
-        if session is None:
-            raise CoarseAlignmentError(
-                f"the data end at t = {t:.2f} s, before the fine alignment could start"
-                + (
-                    f" (static coarse alignment over the first {start.duration_s:g} s; give "
-                    "the initial navigation state, log.json initial_nav, or a shorter coarse_s)"
-                    if isinstance(start, StaticStart)
-                    else ""
-                )
-            )
-        result = session.result(t)
-    finally:
-        for sink in sinks:
-            sink.close(result)
-    return result
 
 
 def true_sensor_values(suite: SensorSuite) -> TrueSensorValues:
@@ -242,10 +191,51 @@ def run_scenario(
     (:mod:`vehiclesim.pipeline.physics_process`, the same numbers); None: when this
     process has a second CPU (and is on POSIX, which passes the child its pipe).
     """
-    if sensor_logs is not None and sensor_logs not in LOG_FORMATS:
-        raise ValueError(f"sensor_logs {sensor_logs!r}: expected one of {LOG_FORMATS} or None")
+    (out,) = run_filters(
+        scenario,
+        [({}, out_dir)],
+        seed,
+        record=record,
+        progress=progress,
+        chassis_source=chassis_source,
+        truth_replay=truth_replay,
+        save_physics_truth=save_physics_truth,
+        sensor_logs=sensor_logs,
+        physics_process=physics_process,
+    )
+    if isinstance(out, Exception):
+        raise out
+    return out
+
+
+FilterVariant = tuple[Mapping[str, object], str | Path]
+"""A filter on a drive: its ``alignment.*`` overrides of the scenario, its run folder."""
+
+
+def run_filters(
+    scenario: Scenario,
+    filters: Sequence[FilterVariant],
+    seed: int | None = None,
+    *,
+    record: bool = True,
+    progress: ProgressFn | None = None,
+    chassis_source: Iterable[ChassisState] | None = None,
+    truth_replay: str | Path | None = None,
+    save_physics_truth: bool = True,
+    sensor_logs: str | None = "csv",
+    physics_process: bool | None = None,
+) -> list[RunSummary | Exception]:
+    """One drive of ``scenario`` (see :func:`run_scenario`) through several filters: each
+    of ``filters`` with its own ``alignment.*`` overrides (the gating, the constraint, the
+    aiding sensor: nothing that changes the car or its sensors) and its own run folder,
+    fed the same samples in one loop (:func:`~vehiclesim.pipeline.loop.drive_lanes`).
+    Returns per filter, in order, its summary or what made it fail (a failed filter does
+    not stop the others). The sensor log, the physics truth and the progress belong to
+    the first filter's folder; each folder's results equal a run of that filter alone."""
+    _check_filters(filters, sensor_logs)
     seed = scenario.seed if seed is None else int(seed)
-    out = prepare_run_folder(out_dir, () if truth_replay is None else (truth_replay,))
+    inputs = () if truth_replay is None else (truth_replay,)
+    outs = [prepare_run_folder(out_dir, inputs) for _, out_dir in filters]
     ss_physics, ss_sensors, ss_align = np.random.SeedSequence(seed).spawn(3)
     o = scenario.origin
     origin = (math.radians(o.lat_deg), math.radians(o.lon_deg), o.h_m)
@@ -263,39 +253,61 @@ def run_scenario(
         suite = SensorSuite(scenario, ss_sensors)
         true_values = true_sensor_values(suite)
         rigid = is_rigid_chassis(chassis_source, truth_replay)
-        config = aligner_config(scenario, rigid_chassis=rigid)
-        if scenario.alignment.coarse == "static":
-            nav0, start = None, StaticStart(scenario.alignment.coarse_duration_s, *origin)
-        else:
-            nav0 = _given_start(scenario, first, ss_align)
-            start = KnownStart(nav0)
         extra = {
             "ideal_sensors": suite.ideal,
             "source": "live" if truth_replay is None else f"truth replay {truth_replay}",
         }
-        states = StateConsistency.for_filter(true_values, config)  # the summary's, the recording's
-        summary = SummarySink(out, scenario.name, seed, config, true_values, extra, states)
-        sinks: list[Sink] = [AlignmentTableSink(out, true_values)]
-        if sensor_logs is not None:
-            metadata = _log_metadata(scenario, seed, suite, config, nav0)
-            sinks.insert(0, SensorLogSink(out, metadata, sensor_logs))
-        if record:
-            sinks.append(_recording_sink(out, scenario, origin, states, true_values, source))
-        if progress is not None:
-            sinks.append(ProgressSink(progress, scenario.duration_s))
-        sinks.append(summary)  # last: summary.json is written after every other file
-        frames = sensed_frames(
-            itertools.chain([first], steps), suite, origin, scenario.alignment.aiding
-        )
-        result = drive(
-            frames, start, config, scenario.sensors.imu.rate_hz, sinks, scenario.duration_s
-        )
+        lanes, summaries = [], []
+        for i, ((overrides, _), out) in enumerate(zip(filters, outs, strict=True)):
+            sc = with_overrides(scenario, **overrides) if overrides else scenario
+            config = aligner_config(sc, rigid_chassis=rigid)
+            if sc.alignment.coarse == "static":
+                nav0, start = None, StaticStart(sc.alignment.coarse_duration_s, *origin)
+            else:
+                nav0 = _given_start(sc, first, ss_align)
+                start = KnownStart(nav0)
+            states = StateConsistency.for_filter(true_values, config)  # summary's, recording's
+            summaries.append(SummarySink(out, sc.name, seed, config, true_values, extra, states))
+            sinks: list[Sink] = [AlignmentTableSink(out, true_values)]
+            if sensor_logs is not None and i == 0:
+                metadata = _log_metadata(sc, seed, suite, config, nav0)
+                sinks.insert(0, SensorLogSink(out, metadata, sensor_logs))
+            if record:
+                sinks.append(_recording_sink(out, sc, origin, states, true_values, source))
+            if progress is not None and i == 0:
+                sinks.append(ProgressSink(progress, sc.duration_s))
+            # the summary last: summary.json is written after every other file
+            lanes.append(Lane(start, config, [*sinks, summaries[-1]]))
+        frames = sensed_frames(itertools.chain([first], steps), suite, origin)
+        results = drive_lanes(frames, lanes, scenario.sensors.imu.rate_hz, scenario.duration_s)
     finally:
         source.close()
     if truth_log is not None:
         chassis = np.array(RIGID_CHASSIS if rigid else "pybullet")
-        np.savez_compressed(out / "truth_physics.npz", **truth_log.as_dict(), chassis=chassis)
-    _raise_if_failed(result)
+        np.savez_compressed(outs[0] / "truth_physics.npz", **truth_log.as_dict(), chassis=chassis)
+    return [_outcome(r, summary) for r, summary in zip(results, summaries, strict=True)]
+
+
+def _check_filters(filters: Sequence[FilterVariant], sensor_logs: str | None) -> None:
+    if sensor_logs is not None and sensor_logs not in LOG_FORMATS:
+        raise ValueError(f"sensor_logs {sensor_logs!r}: expected one of {LOG_FORMATS} or None")
+    if not filters:
+        raise ValueError("run_filters: no filter to run")
+    for overrides, _ in filters:
+        for key in overrides:
+            if not key.startswith("alignment."):
+                raise ValueError(
+                    f"filter override {key!r}: one drive serves filters that differ only "
+                    "in alignment.* settings"
+                )
+
+
+def _outcome(result: RunResult | Exception, summary: SummarySink) -> RunSummary | Exception:
+    """A filter's summary, or why it has none (its exception, or its failures)."""
+    if isinstance(result, Exception):
+        return result
+    if result.failures:
+        return RunFailed("; ".join(result.failures))
     assert summary.summary is not None
     return summary.summary
 

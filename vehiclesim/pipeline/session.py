@@ -135,6 +135,8 @@ class AlignmentSession:
 
     def _estimate(self, truth: FrameTruth | None) -> Estimate:
         a = self.aligner
+        if truth is not None:
+            truth = truth.for_aiding(self.config.aiding)
         asym, eig = covariance_health(a.P)
         self.max_asymmetry = max(self.max_asymmetry, asym)
         self.min_eigenvalue = min(self.min_eigenvalue, eig)

@@ -133,22 +133,23 @@ def one_instant(messages: Iterable[Message]) -> list[Message]:
 
 
 def sensed_frames(
-    steps: Iterable[TruthStep], suite: SensorSuite, origin: Origin, aiding: str = "radar"
+    steps: Iterable[TruthStep], suite: SensorSuite, origin: Origin
 ) -> Iterator[Frame]:
     """Each truth step through the virtual sensors: the messages of that instant and the
-    truth that scores them (the ``aiding`` sensor's scale factor as drawn for this step)."""
-    odometer = aiding == "odometer"
+    truth that scores them (both speed sensors' scale factors as drawn for this step)."""
     for step in steps:
         row = step.row
         messages = one_instant(suite.step(None, row))
+        e = suite.true_errors
         truth = FrameTruth(
             row.C_b_n,
             local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin),
-            suite.true_errors.odometer_scale_factor if odometer else suite.true_errors.radar.dK,
+            None,
             row,
             step.car_w,
             step.C_m_w,
-            suite.true_errors.baro.bias.value,
+            e.baro.bias.value,
+            {"radar": e.radar.dK, "odometer": e.odometer_scale_factor},
         )
         yield Frame(row.t, messages, truth)
 

@@ -1,0 +1,127 @@
+"""The run loop: frames -> alignment sessions -> sinks, for one filter or several on one
+drive.
+
+A :class:`Lane` is one filter on the drive: where its fine alignment starts, its model,
+its sinks and, once the start hands over, its session. :func:`drive_lanes` feeds every
+frame to every lane in turn, so filters that differ only in their settings (the gating,
+the constraint, the aiding sensor) share one drive of the car: the same samples, one
+PyBullet run. A lane that raises is closed (its sinks with ``None``) and left behind; the
+others go on. :func:`drive` is the loop of one filter, raising what its lane raised.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from align.aligner_config import AlignerConfig
+from vehiclesim.pipeline.frames import Frame, RunResult, Sink
+from vehiclesim.pipeline.session import (
+    AlignmentSession,
+    CoarseAlignmentError,
+    Start,
+    StaticStart,
+)
+
+
+@dataclass
+class Lane:
+    """One filter on a drive (see the module docstring). ``error``: what ended it early."""
+
+    start: Start
+    config: AlignerConfig
+    sinks: list[Sink]
+    session: AlignmentSession | None = None
+    error: Exception | None = None
+    closed: bool = field(default=False, repr=False)
+
+    def feed(self, frame: Frame, imu_rate_hz: float) -> None:
+        """The frame to the sinks, through the start's hand-over to the session, its
+        estimate (if this frame makes one) to the sinks."""
+        for sink in self.sinks:
+            sink.on_frame(frame)
+        consumed = False
+        if self.session is None:
+            nav0, consumed = self.start.offer(frame)
+            if nav0 is not None:
+                self.session = AlignmentSession(self.config, nav0, imu_rate_hz)
+        if self.session is not None and not consumed:
+            estimate = self.session.step(frame)
+            if estimate is not None:
+                for sink in self.sinks:
+                    sink.on_estimate(estimate)
+
+    def finish(self, t_end: float) -> RunResult | Exception:
+        """The lane's end at ``t_end`` (s): its result, or what stopped it; the sinks
+        closed either way."""
+        if self.error is None:
+            try:
+                if self.session is None:
+                    raise CoarseAlignmentError(_no_handover(t_end, self.start))
+                result = self.session.result(t_end)
+                self.close(result)
+                return result
+            except Exception as err:
+                self.error = err
+        self.close(None)
+        return self.error
+
+    def close(self, result: RunResult | None) -> None:
+        if not self.closed:
+            self.closed = True
+            for sink in self.sinks:
+                sink.close(result)
+
+
+def drive_lanes(
+    frames: Iterable[Frame], lanes: list[Lane], imu_rate_hz: float, end_s: float = math.inf
+) -> list[RunResult | Exception]:
+    """Every frame to every lane until the frame at ``end_s`` (s); per lane, in order, its
+    result or the exception that ended it. An error of the frames' source ends every
+    lane (their sinks closed with ``None``) and is raised."""
+    t = math.nan
+    try:
+        for frame in frames:
+            t = frame.t
+            going = [lane for lane in lanes if lane.error is None]
+            if not going:
+                break
+            for lane in going:
+                try:
+                    lane.feed(frame, imu_rate_hz)
+                except Exception as err:  # this filter's failure, not the drive's
+                    lane.error = err
+                    lane.close(None)
+            if t >= end_s - 1e-9:  # also before the hand-over: a source may never end
+                break
+    except BaseException:
+        for lane in lanes:
+            lane.close(None)
+        raise
+    return [lane.finish(t) for lane in lanes]
+
+
+def drive(
+    frames: Iterable[Frame],
+    start: Start,
+    config: AlignerConfig,
+    imu_rate_hz: float,
+    sinks: list[Sink],
+    end_s: float = math.inf,
+) -> RunResult:
+    """The loop of one filter (:func:`drive_lanes` with one lane); raises what it raised."""
+    (out,) = drive_lanes(frames, [Lane(start, config, sinks)], imu_rate_hz, end_s)
+    if isinstance(out, Exception):
+        raise out
+    return out
+
+
+def _no_handover(t: float, start: Start) -> str:
+    text = f"the data end at t = {t:.2f} s, before the fine alignment could start"
+    if isinstance(start, StaticStart):
+        text += (
+            f" (static coarse alignment over the first {start.duration_s:g} s; give "
+            "the initial navigation state, log.json initial_nav, or a shorter coarse_s)"
+        )
+    return text
