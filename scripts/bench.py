@@ -1,7 +1,8 @@
 """Speed and footprint of the pipeline, each figure the median of repeated runs.
 
     .venv/bin/python scripts/bench.py [SCENARIO] [--duration 600] [--repeats 3]
-        [--campaign-seeds 4 --campaign-duration 60] [--skip pyins,campaign,...]
+        [--campaign-seeds 4 --campaign-duration 60 --campaign-variants full]
+        [--skip pyins,campaign,...]
 
 For one scenario (trajectory2, 600 s by default) it prints, as rates: the live pipeline's
 real-time factor with the recording on and off (the command line's defaults otherwise:
@@ -324,6 +325,7 @@ def _campaign(args: argparse.Namespace, workers: int, dask: bool = False) -> dic
     root = args.work / f"campaign_{'dask' if dask else ''}{workers}"
     shutil.rmtree(root, ignore_errors=True)
     seeds = list(range(1, args.campaign_seeds + 1))
+    variants = args.campaign_variants.split(",")
     with contextlib.ExitStack() as stack:
         scheduler = None
         if dask:
@@ -335,10 +337,10 @@ def _campaign(args: argparse.Namespace, workers: int, dask: bool = False) -> dic
             scheduler = cluster.scheduler_address
         t0 = time.perf_counter()
         run_campaign_command(
-            [sc], seeds, ["full"], root, workers=workers, scheduler=scheduler, progress=None
+            [sc], seeds, variants, root, workers=workers, scheduler=scheduler, progress=None
         )
         wall = time.perf_counter() - t0
-    return {"wall": wall, "trials": len(seeds)}
+    return {"wall": wall, "trials": len(seeds) * len(variants)}
 
 
 ONE["campaign_1"] = lambda a: _campaign(a, 1)
@@ -370,6 +372,7 @@ def _measure(args: argparse.Namespace, item: str, repeats: int) -> list[dict[str
     cmd += ["--pyins-dir", str(args.pyins_dir)]
     cmd += ["--campaign-seeds", str(args.campaign_seeds)]
     cmd += ["--campaign-duration", str(args.campaign_duration)]
+    cmd += ["--campaign-variants", args.campaign_variants]
     cmd += ["--pyins-duration", str(args.pyins_duration)]
     out = []
     for _ in range(repeats):
@@ -409,6 +412,12 @@ def main() -> None:
     p.add_argument("--pyins-dir", type=Path, default=Path("/tmp/radar-align-bench/pyins"))
     p.add_argument("--campaign-seeds", type=int, default=4, help="trials per campaign")
     p.add_argument("--campaign-duration", type=float, default=60.0, help="s per trial")
+    p.add_argument(
+        "--campaign-variants",
+        default="full",
+        help="comma-separated variants per seed (one drive serves those that differ only "
+        "in the filter), e.g. full,odometer,no-gating,odometer-no-gating",
+    )
     p.add_argument(
         "--pyins-duration",
         type=float,
