@@ -73,8 +73,11 @@ class NavInfo(TypedDict):
 class LogMetadata(TypedDict, total=False):
     """``log.json``: what the aligner needs besides the samples. ``format``,
     ``format_version`` and ``sensors`` are always there; a live run adds its scenario,
-    seed, the filter settings (``aligner_config``) and the coarse alignment
-    (``initial_nav`` or ``coarse_s``); the reader adds ``issues``."""
+    seed, the filter settings (``aligner_config``), the filter's model of each speed
+    sensor (``speed_sensor_models``: per source, the :data:`SPEED_MODEL_SETTINGS` that
+    aiding with it takes, so a log of a radar-aided run aligns with the odometer's own
+    model) and the coarse alignment (``initial_nav`` or ``coarse_s``); the reader adds
+    ``issues``."""
 
     format: str
     format_version: int
@@ -88,7 +91,18 @@ class LogMetadata(TypedDict, total=False):
     seed: int
     ideal_sensors: bool
     aligner_config: dict[str, object]
+    speed_sensor_models: dict[str, dict[str, object]]
     issues: list[LogIssue]
+
+
+SPEED_MODEL_SETTINGS = (
+    "speed_noise",
+    "speed_rate_hz",
+    "scale_factor_sigma",
+    "scale_factor_tau",
+    "r_sensor_m",
+)
+"""The filter settings that belong to the aiding speed sensor rather than to the filter."""
 
 
 def load_json(path: Path) -> Any:
@@ -153,6 +167,9 @@ def check_metadata(meta: Any, path: Path | str = "log.json") -> LogMetadata:
     if "coarse_s" in meta:
         _number(meta["coarse_s"], f"{path}: coarse_s", 0.0, 3600.0, lo_open=True)
     _check_settings(meta.get("aligner_config", {}), f"{path}: aligner_config")
+    models = _object(meta.get("speed_sensor_models", {}), f"{path}: speed_sensor_models")
+    for source, model in models.items():
+        _check_settings(model, f"{path}: speed_sensor_models.{source}")
     return meta
 
 

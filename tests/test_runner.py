@@ -120,6 +120,31 @@ def test_log_replay_switches_measurements(live_run: tuple[Path, dict], tmp_path:
     assert not np.allclose(_alignment(tmp_path / "nonhc"), _alignment(out))
 
 
+def test_a_radar_log_aligns_with_the_odometer_on_its_own_model(
+    live_run: tuple[Path, dict], tmp_path: Path
+) -> None:
+    """--aiding odometer on a radar-aided run's log takes the odometer's noise, scale
+    factor and lever arm from the log (speed_sensor_models), not the radar's: it gives the
+    alignment of a live run aided by the odometer, same seed and motion."""
+    out, _ = live_run
+    meta = json.loads((out / "log.json").read_text())
+    models = meta["speed_sensor_models"]
+    assert models["radar"]["speed_noise"] != models["odometer"]["speed_noise"]
+    assert models["odometer"]["r_sensor_m"] == [0.0, 0.0, 0.0]
+    on_log = tmp_path / "on_log"
+    align_log(out, on_log, record=False, overrides={"alignment.aiding": "odometer"})
+    sc = with_overrides(
+        load_scenario("smoke"), duration_s=DURATION_S, **{"alignment.aiding": "odometer"}
+    )
+    states = _motion().states(sc.duration_s, sc.physics.rate_hz)
+    live = tmp_path / "live"
+    run_scenario(sc, seed=5, out_dir=live, chassis_source=states, record=False)
+    keep = [i for i, c in enumerate(ALIGNMENT_COLUMNS) if "true" not in c]
+    np.testing.assert_allclose(
+        _alignment(on_log)[:, keep], _alignment(live)[:, keep], rtol=1e-9, atol=1e-9
+    )
+
+
 def test_truth_replay_reproduces_the_live_run(live_run: tuple[Path, dict], tmp_path: Path) -> None:
     out, summary = live_run
     sc = with_overrides(load_scenario("smoke"), duration_s=DURATION_S)

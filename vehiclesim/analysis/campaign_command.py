@@ -176,9 +176,10 @@ def add_campaign_parser(sub: Any, scenario_help: str) -> None:
         "campaign",
         help="Monte Carlo campaign: scenarios x variants x seeds, local or on Dask",
         description="Run every (scenario, variant, seed) trial: each seed drives its own car "
-        "(terrain and sensor errors from the seed); variants that differ only in the filter "
-        "(gating, constraint, radar or odometer aiding) share that drive. Local processes by default; --scheduler sends the work to a "
-        "dask.distributed cluster (start one from this project's .venv: "
+        "(terrain and sensor errors from the seed); variants that differ only in the "
+        "filter (gating, constraint, radar or odometer aiding) share that drive. Local "
+        "processes by default; --scheduler sends the work to a dask.distributed cluster "
+        "(start one from this project's .venv: "
         "`dask scheduler` and `dask worker tcp://HOST:8786`).",
         epilog=CAMPAIGN_OUTPUTS,
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -24,6 +24,7 @@ import numpy as np
 
 from align.aligner_config import AlignerConfig
 from align.coarse import given_coarse_alignment
+from align.log_metadata import SPEED_MODEL_SETTINGS
 from align.log_writer import make_metadata
 from align.logs import (
     LOG_FORMATS,
@@ -124,9 +125,19 @@ def _truth_source(
 
 
 def _log_metadata(
-    scenario: Scenario, seed: int, suite: SensorSuite, config: AlignerConfig, nav0: NavState | None
+    scenario: Scenario,
+    seed: int,
+    suite: SensorSuite,
+    config: AlignerConfig,
+    nav0: NavState | None,
+    rigid: bool,
 ) -> LogMetadata:
     s, o = scenario.sensors, scenario.origin
+    models = {}
+    for source in ("radar", "odometer"):
+        sc = with_overrides(scenario, **{"alignment.aiding": source})
+        model = asdict(aligner_config(sc, rigid_chassis=rigid))
+        models[source] = {k: model[k] for k in SPEED_MODEL_SETTINGS}
     return make_metadata(
         scenario.name,
         s.imu.rate_hz,
@@ -141,6 +152,7 @@ def _log_metadata(
         seed=seed,
         ideal_sensors=suite.ideal,
         aligner_config=asdict(config),
+        speed_sensor_models=models,
         coarse_s=scenario.alignment.coarse_duration_s,
         **({} if nav0 is None else {"initial_nav": nav_to_dict(nav0)}),
     )
@@ -270,7 +282,7 @@ def run_filters(
             summaries.append(SummarySink(out, sc.name, seed, config, true_values, extra, states))
             sinks: list[Sink] = [AlignmentTableSink(out, true_values)]
             if sensor_logs is not None and i == 0:
-                metadata = _log_metadata(sc, seed, suite, config, nav0)
+                metadata = _log_metadata(sc, seed, suite, config, nav0, rigid)
                 sinks.insert(0, SensorLogSink(out, metadata, sensor_logs))
             if record:
                 sinks.append(_recording_sink(out, sc, origin, states, true_values, source))
@@ -435,7 +447,13 @@ def config_from_log(meta: LogMetadata, overrides: dict[str, object]) -> AlignerC
         if field not in names:
             raise ValueError(f"override {key!r}: not an aligner setting")
         given[field] = value
-    if overrides.get("alignment.aiding") == "odometer":
+    aiding = given.get("aiding", defaults.aiding)
+    model = (meta.get("speed_sensor_models") or {}).get(str(aiding))
+    if model is not None:  # the aiding sensor's own noise, scale factor and lever arm
+        given.update(
+            {k: (tuple(v) if isinstance(v, list) else v) for k, v in model.items() if k in names}
+        )
+    elif overrides.get("alignment.aiding") == "odometer":
         given["r_sensor_m"] = (0.0, 0.0, 0.0)  # the odometer measures at the rear axle
     for key, value in given.items():
         _check_setting(key, value, getattr(defaults, key))
