@@ -9,6 +9,7 @@ frames of a recorded log's messages (grouped by time stamp) and its ``truth.csv`
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -173,21 +174,22 @@ def log_frames(
 
 
 class _TruthLookup:
-    """t -> FrameTruth from ``truth.csv`` columns (exact time match), or None."""
+    """t -> FrameTruth from ``truth.csv`` columns (exact time match), or None; the
+    attitudes and positions converted for every row at once."""
 
     def __init__(self, truth: dict[str, Any] | None, origin: Origin) -> None:
-        self._t = None if truth is None or len(truth.get("t", [])) == 0 else truth["t"]
-        self._truth = truth
-        self._origin = origin
-        if self._t is not None:
-            self._q = np.stack([truth["q_w"], truth["q_x"], truth["q_y"], truth["q_z"]], axis=1)
+        self._t: list[float] = []
+        if truth is None or len(truth.get("t", [])) == 0:
+            return
+        self._t = np.asarray(truth["t"], dtype=float).tolist()
+        # the scalar functions on whole columns: the same arithmetic, element by element
+        q = np.stack([truth["q_w"], truth["q_x"], truth["q_y"], truth["q_z"]])
+        self._C = np.moveaxis(rotation_matrix_from_quat(q), -1, 0)  # (N, 3, 3)
+        lat, lon, h = (np.asarray(truth[k], dtype=float) for k in ("lat", "lon", "h"))
+        self._imu_w = local_xy(lat, lon, h, origin).T  # type: ignore[arg-type]
 
     def __call__(self, t: float) -> FrameTruth | None:
-        if self._t is None:
-            return None
-        i = int(np.searchsorted(self._t, t))
+        i = bisect.bisect_left(self._t, t - 1e-6)
         if i >= len(self._t) or abs(self._t[i] - t) > 1e-6:
             return None
-        tr = self._truth
-        imu_w = local_xy(float(tr["lat"][i]), float(tr["lon"][i]), float(tr["h"][i]), self._origin)
-        return FrameTruth(rotation_matrix_from_quat(self._q[i]), imu_w)
+        return FrameTruth(self._C[i], self._imu_w[i])
