@@ -19,7 +19,6 @@ fault it raises on is an IMU gap longer than ``max_imu_gap_s``
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -29,7 +28,6 @@ from align import error_model as em
 from align import kalman
 from align import measurements as ms
 from align.aligner_config import AlignerConfig, initial_covariance
-from align.constraint import SlideMonitor
 from align.dead_reckoning import DRState
 from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
@@ -115,8 +113,6 @@ class Aligner:
         self.test_ratio_over_one: dict[str, int] = dict.fromkeys(self.rejected, 0)
         self._work = np.zeros((4, em.N_STATES, em.N_STATES))  # scratch of the kernels
         self._lin: tuple = ()  # linearisation of the last _predict, for _update
-        self._T_lin = 0.0  # s, the interval of that linearisation
-        self._slide = SlideMonitor(max(config.nhc_slide_tau_s, 1e-9))
         self._models = ms.measurement_models(config)  # the enabled ones, in update order
         self._rate_b = (0.0, 0.0, 0.0)  # latest IMU body rate, rad/s
         self._n_skipped = 0  # IMU samples rejected since the last one used
@@ -316,7 +312,6 @@ class Aligner:
             self._coast = self._sins_speed_raw()
         speed = self._speed if self._speed_fresh else self._coast
         self._lin = nav.linearize(self._F, self._G, speed, cfg.scale_factor_tau, cfg.baro_bias_tau)
-        self._T_lin = T
         self.P = kalman.covariance_predict(
             self.P, self._F, self._G, self._q, T, self._work, self._GQGt
         )
@@ -382,26 +377,7 @@ class Aligner:
             speed_valid=self._speed_fresh,
             baro_height=baro_height,
         )
-        if cfg.nhc_slide_tau_s > 0.0:
-            a_lateral, slide = self._slide.step(
-                self._T_lin,
-                point.f_lateral,
-                point.g_lateral,
-                point.omega_nb_m,
-                speed,
-                self._r_i,
-                cfg.nhc_expected_slip_gain,
-                self._lateral_accel_sigma(),
-            )
-            point = dataclasses.replace(point, a_lateral=a_lateral, slide=slide)
         return [model.measure(point) for model in self._models]
-
-    def _lateral_accel_sigma(self) -> float:
-        """The filter's sigma of the acceleration along x_m it cannot tell from a slide:
-        gravity through the larger tilt sigma, and the lateral accelerometer bias."""
-        P = self.P
-        tilt = math.sqrt(max(P[0, 0], P[1, 1], 0.0))
-        return math.hypot(G0 * tilt, math.sqrt(max(P[em.NABLA.start, em.NABLA.start], 0.0)))
 
     def _update(self, t: float) -> None:
         """Sequential gated updates (each gated on the P left by the previous one), then

@@ -68,15 +68,6 @@ class AlignerConfig:
     # constant 0.6' ride pitch is left to alpha_x). pitch_gain adds the model's uncertainty.
     nhc_squat_gain: float = 0.0036
     nhc_pitch_gain: float = 0.001
-    # A slide (the car's velocity turning away from its axis beyond the turn-slip model:
-    # on ice at the friction limit the rear runs at 6 deg where the model says 0.24) is a
-    # sideways velocity the constraint cannot know; the IMU sees it build up
-    # (align.constraint.SlideMonitor), and while it shows one the lateral row is left
-    # out. The time constant
-    # of the monitor's leak, s (0: no monitor): long enough to hold the 1.3 m/s an icy
-    # turn builds over 9 s at 0.14 m/s^2 (slip-side, seed 101), while what the filter's
-    # own tilt and bias uncertainty feeds it is left out (3 sigma times tau).
-    nhc_slide_tau_s: float = 10.0
     # The frame in which the constraint holds moves a little against the chassis (ride
     # pitch with the drive force and grade, slip-angle yaw): a random walk on alpha,
     # rad/sqrt(s), lets the filter follow it instead of blaming the SINS attitude.

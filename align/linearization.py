@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from align.dead_reckoning import imu_velocity_m_from_speed
-from align.earth import gravity, omega_en_n, omega_ie_n
+from align.earth import omega_en_n, omega_ie_n
 from align.error_model import lever_arm_alpha_partial
 
 
@@ -42,12 +42,6 @@ class LinearizationPoint:
     f_n          specific force in n, mean over the filter interval, m/s^2 (3,)
     a_forward    specific force along the vehicle axis y_m (acceleration plus the grade's
                  share of gravity), m/s^2
-    f_lateral, g_lateral  specific force and gravity along x_m at the IMU point, m/s^2
-    a_lateral    specific force along x_m at the rear axle (the tyres' side force per
-                 mass), m/s^2: ``f_lateral`` until the aligner's
-                 :class:`~align.constraint.SlideMonitor` moves it to the axle
-    slide        the sideways velocity the rolling tyres do not explain, m/s (0 until
-                 the monitor sets it)
     baro_height  barometric height of a fresh sample less the bias estimate, m; None
                  when there is none
     """
@@ -70,10 +64,6 @@ class LinearizationPoint:
     f_n: np.ndarray
     a_forward: float
     baro_height: float | None
-    f_lateral: float = 0.0
-    g_lateral: float = 0.0
-    a_lateral: float = 0.0
-    slide: float = 0.0
 
 
 def linearization_point(
@@ -109,8 +99,6 @@ def linearization_point(
     arm = np.asarray(r_sensor_m, dtype=float) - np.asarray(r_imu_m, dtype=float)
     v_sensor_m = C_b_m @ (C_b_n.T @ v_n) + np.cross(omega_nb_m, arm)
     speed_lin = float(v_sensor_m[1])
-    x_m_n, y_m_n = C_b_n @ C_m_b[:, 0], C_b_n @ C_m_b[:, 1]
-    f_lateral = float(f_n @ x_m_n)
     return LinearizationPoint(
         t=float(t),
         C_b_n=C_b_n,
@@ -130,9 +118,6 @@ def linearization_point(
         f_n=f_n,
         # the body squats with the drive force: the specific force along the vehicle
         # axis, not the kinematic acceleration
-        a_forward=float(f_n @ y_m_n),
+        a_forward=float(f_n @ (C_b_n @ C_m_b[:, 1])),
         baro_height=baro_height,
-        f_lateral=f_lateral,
-        g_lateral=-gravity(lat, h) * float(x_m_n[2]),
-        a_lateral=f_lateral,
     )

@@ -192,12 +192,9 @@ def _tolerance(case: Case, op: Operating, dx: np.ndarray, lin: np.ndarray) -> fl
             tol += v_squat * (np.linalg.norm(dx[em.PHI_D]) + d_alpha)
     slip = _slip_gain(case.model)
     if slip:
+        w = float(np.linalg.norm(p0.omega_nb_m))
         dK = abs(dx[em.I_DK])
-        f = float(np.linalg.norm(p0.f_n))
-        d_aV = op.speed * (
-            (f * d_alpha + np.linalg.norm(dx[em.NABLA])) * (1.0 + dK) + abs(p0.a_lateral) * dK
-        )
-        tol += slip * d_aV
+        tol += slip * op.speed**2 * (d_omega + w * d_alpha + 2.0 * abs(p0.omega_nb_m[2]) * dK)
         if case.squat_direction_turns:
             v_slip = abs(case.model.constraint.slip_velocity(p0))  # type: ignore[attr-defined]
             tol += v_slip * (np.linalg.norm(dx[em.PHI_D]) + d_alpha)
@@ -327,8 +324,7 @@ def test_squat_and_slip_are_the_constraint_deviation(point: str) -> None:
     c = CASES["nhc_squat"].model.constraint  # type: ignore[attr-defined]
     assert c.squat_gain > 0.0 and c.expected_slip_gain > 0.0 and p.speed > 0.0
     squat = -c.squat_gain * p.a_forward * p.speed
-    # outwards, against the side force: +x_m turning left, where a_lateral points left
-    slip = -c.expected_slip_gain * p.a_lateral * p.speed
+    slip = c.expected_slip_gain * p.omega_nb_m[2] * p.speed**2  # outwards: +x_m turning left
     assert c.squat_velocity(p) == pytest.approx(squat)
     assert c.slip_velocity(p) == pytest.approx(slip)
     assert abs(squat) > 1e-3 if point == "climbing" else abs(slip) > 1e-3
@@ -452,13 +448,10 @@ def test_velocity_noise_along_track_only_where_the_sensor_measures() -> None:
 def test_constraint_sigma_grows_with_lateral_acceleration() -> None:
     lat0, vert = constraint_sigmas(0.0, 0.0, 15.0, 0.02, 0.05, 0.004, 0.0025)
     assert (lat0, vert) == (pytest.approx(0.02), pytest.approx(0.05))
-    # a 0.3 g turn at 12.1 m/s: rear slip ~0.7 deg -> ~0.14 m/s sideways
-    lat, _ = constraint_sigmas(-2.94, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)
+    # a 0.3 g turn at 12.1 m/s (omega 0.243 rad/s): rear slip ~0.6 deg -> ~0.14 m/s sideways
+    lat, _ = constraint_sigmas(0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)
     assert 0.12 < lat < 0.16
-    assert constraint_sigmas(2.94, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)[0] == pytest.approx(lat)
-    # a slide leaves the lateral row out (1e-9 of a normal weight), the vertical one not
-    slid, vert = constraint_sigmas(-2.94, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025, slide=0.01)
-    assert (0.02 / slid) ** 2 < 1e-9 and vert == pytest.approx(0.05)
+    assert constraint_sigmas(-0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)[0] == pytest.approx(lat)
 
 
 def test_constraint_sigma_vertical_grows_with_longitudinal_acceleration() -> None:

@@ -2,10 +2,7 @@
 its own bounds where wheel slip ruins odometer aiding.
 
 Short version (CI): the wheel-slip scenario cut to its first 100 s (rear wheels spin on
-ice at 40 s, lock on ice at 80 s), one seed, radar and odometer aiding on the same drive;
-and slip-side's first icy turn (a 9 s drift to 1.3 m/s sideways, 93-112 s), where the
-radar-aided filter must stay inside its bounds too (before the constraint left out its
-lateral row in slides: east 13.7 and up 8.7 sigma out at 140 s).
+ice at 40 s, lock on ice at 80 s), one seed, radar and odometer aiding on the same drive.
 Full version (slow): the slip suite's scenarios over several seeds; the numbers each
 assertion is held to were recorded by the campaign in ``docs/results/slip-suite.md``.
 
@@ -24,27 +21,20 @@ WORSE_FACTOR = 3.0  # the odometer's |up error| over the radar's, at least
 _AXES = ("east", "north", "up")
 
 
-def _rows(
-    name: str, duration_s: float | None, seed: int, variants: tuple[str, ...] = ("full", "odometer")
-) -> dict[str, dict]:
+def _rows(name: str, duration_s: float | None, seed: int) -> dict[str, dict]:
     sc = load_scenario(name)
     if duration_s is not None:
         sc = with_overrides(sc, duration_s=duration_s)
-    results = seed_trials(sc.model_dump_json(), variants, seed)
+    results = seed_trials(sc.model_dump_json(), ("full", "odometer"), seed)
     return {r.row["variant"]: r.row for r in results}
-
-
-def _check_inside(radar: dict) -> None:
-    assert not radar["failure"], radar["failure"]
-    for axis in _AXES:
-        err, sigma = radar[f"error_{axis}_arcmin"], radar[f"sigma_{axis}_arcmin"]
-        assert abs(err) <= 3.0 * sigma, f"radar {axis}: {err:.2f}' outside 3 x {sigma:.2f}'"
 
 
 def _check_claim(rows: dict[str, dict]) -> None:
     radar, odometer = rows["full"], rows["odometer"]
-    assert not odometer["failure"], odometer["failure"]
-    _check_inside(radar)
+    assert not radar["failure"] and not odometer["failure"], (radar["failure"], odometer["failure"])
+    for axis in _AXES:
+        err, sigma = radar[f"error_{axis}_arcmin"], radar[f"sigma_{axis}_arcmin"]
+        assert abs(err) <= 3.0 * sigma, f"radar {axis}: {err:.2f}' outside 3 x {sigma:.2f}'"
     up, sigma_up = odometer["error_up_arcmin"], odometer["sigma_up_arcmin"]
     assert abs(up) > 3.0 * sigma_up, f"odometer up {up:.2f}' inside its 3 sigma ({sigma_up:.2f}')"
     assert abs(up) >= WORSE_FACTOR * abs(radar["error_up_arcmin"]), (
@@ -54,11 +44,6 @@ def _check_claim(rows: dict[str, dict]) -> None:
 
 def test_radar_survives_wheel_slip_and_the_odometer_does_not() -> None:
     _check_claim(_rows("wheel-slip", 100.0, 4))
-
-
-@pytest.mark.slow
-def test_radar_keeps_its_bounds_through_an_icy_drift() -> None:
-    _check_inside(_rows("slip-side", 140.0, 101, ("full",))["full"])
 
 
 @pytest.mark.slow

@@ -132,10 +132,9 @@ def test_ride_angles_give_the_installation_the_velocity_sees() -> None:
 
 def test_ride_angles_leave_out_slides_and_the_modelled_turn_slip() -> None:
     """The installation z the velocity sees is the crab angle the constraint model does not
-    explain: in a steady turn the tyres' side force (the specific force along x_m, here
-    -omega_z V from the truth's own velocity) makes the rear axle slide outwards by
-    -expected_slip_gain f_x V (the model's, so alpha_z keeps its configured value), and a
-    5 s slide at 5 deg in a 60 s cruise must not move it (the mean would, by 25')."""
+    explain: in a steady turn the rear axle slides outwards by expected_slip_gain omega_z V^2
+    (the model's, so alpha_z keeps its configured value), and a 5 s slide at 5 deg in a
+    60 s cruise must not move it (the mean would, by 25')."""
     gain, speed, omega_z, offset = 0.0035, 15.0, 0.1, np.radians(1.0 / 60.0)
     configured = np.radians(np.array([3.0, 10.0, 5.0]) / 60.0)
     ride = RideAngles(expected_slip_gain=gain)
@@ -143,10 +142,7 @@ def test_ride_angles_leave_out_slides_and_the_modelled_turn_slip() -> None:
         t = 0.1 * k
         crab = offset + (np.radians(5.0) if 20.0 <= t < 25.0 else 0.0)
         v_x = speed * np.tan(crab) + gain * omega_z * speed**2
-        c, s_ = np.cos(omega_z * t), np.sin(omega_z * t)
-        C_m_n = np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])  # turning left
-        ride.add(t, C_m_n, C_m_n @ np.array([v_x, speed, 0.0]))
+        ride.add(t, np.eye(3), np.array([v_x, speed, 0.0]), omega_z)
     seen = ride.installation(configured) - configured
-    # the acceleration from 10 Hz differences of the turning velocity: 2.3e-7 rad (0.0008')
-    np.testing.assert_allclose(seen, [0.0, 0.0, offset], atol=3e-7)
+    np.testing.assert_allclose(seen, [0.0, 0.0, offset], atol=1e-12)
     assert ride.n == 599

@@ -17,8 +17,7 @@ pitched on its suspension, so the rear-axle velocity has a vertical component in
 ``beta_z V``; the constraint model removes the part that follows the drive force (the
 squat, ``-squat_gain a_forward`` rad) and the filter, which constrains the rest to zero,
 sees ``alpha_x - (beta_z + squat_gain a_forward)``; likewise ``alpha_z + beta_x`` less
-the rear tyres' expected slip in turns (``-expected_slip_gain f_x``, f_x the specific
-force along x_m: the filter's model).
+the rear tyres' expected slip in turns (``expected_slip_gain omega_z V``).
 Measured on trajectory 1 with ideal sensors: beta_z alone ranges from -0.3' to -1.2'
 (level, grade, acceleration), the residual stays at -0.59' to -0.69' in every stretch,
 and the estimate ends at 3.64' against 3.0' configured and 3.59' physical.
@@ -88,15 +87,14 @@ GRAVITY = 9.80665  # m/s^2, for the specific force along y_m (the filter's squat
 
 class RideAngles:
     """The rear axle's velocity direction in m, less the constraint model's known
-    deviation: per update at speed ``beta_x = v_x / v_y + expected_slip_gain f_x`` (the
-    slip the side force makes) and ``beta_z = v_z / v_y + squat_gain f_y`` (rad), f_x and
-    f_y the specific force along x_m and y_m from the truth's acceleration; the
-    installation they leave to alpha is their running median. The median, not the mean:
-    a slide on ice turns the velocity degrees off the axis for seconds, which the
-    filter's gate and slip noise leave out but a mean does not (trajectory 3, seed 104:
-    mean beta_x -1.61', median +0.001'; on the turns of trajectory 2 the two agree to
-    0.01'). Feed every estimate's physics truth row (``C_m_n`` and ``v_n`` of the m
-    origin, the rear axle)."""
+    deviation: per update at speed ``beta_x = v_x / v_y - expected_slip_gain omega_z v_y``
+    (the slip in turns) and ``beta_z = v_z / v_y + squat_gain f_y`` (rad), f_y the specific
+    force along y_m from the truth's acceleration; the installation they leave to alpha is
+    their running median. The median, not the mean: a slide on ice turns the velocity
+    degrees off the axis for seconds, which the filter's gate and slip noise leave out but
+    a mean does not (trajectory 3, seed 104: mean beta_x -1.61', median +0.001'; on the
+    turns of trajectory 2 the two agree to 0.01'). Feed every estimate's physics truth row
+    (``C_m_n``, ``v_n`` and ``omega_z`` of the m origin, the rear axle)."""
 
     def __init__(self, squat_gain: float = 0.0, expected_slip_gain: float = 0.0) -> None:
         self.squat_gain, self.expected_slip_gain = squat_gain, expected_slip_gain
@@ -104,17 +102,16 @@ class RideAngles:
         self._beta = np.empty((2, 1024))  # rows beta_x, beta_z; grown by doubling
         self._last: tuple[float, np.ndarray] | None = None  # t, v_n
 
-    def add(self, t: float, C_m_n: np.ndarray, v_n: np.ndarray) -> None:
+    def add(self, t: float, C_m_n: np.ndarray, v_n: np.ndarray, omega_z: float = 0.0) -> None:
         last, self._last = self._last, (t, np.array(v_n, dtype=float))
         v_m = C_m_n.T @ v_n
         if last is None or t <= last[0] or v_m[1] < RIDE_MIN_SPEED:
             return
         a_n = (v_n - last[1]) / (t - last[0])
-        f_x = float(C_m_n[:, 0] @ a_n + GRAVITY * C_m_n[2, 0])
         f_y = float(C_m_n[:, 1] @ a_n + GRAVITY * C_m_n[2, 1])
         if self.n == self._beta.shape[1]:
             self._beta = np.concatenate([self._beta, np.empty_like(self._beta)], axis=1)
-        self._beta[0, self.n] = v_m[0] / v_m[1] + self.expected_slip_gain * f_x
+        self._beta[0, self.n] = v_m[0] / v_m[1] - self.expected_slip_gain * omega_z * v_m[1]
         self._beta[1, self.n] = v_m[2] / v_m[1] + self.squat_gain * f_y
         self.n += 1
 
@@ -170,7 +167,7 @@ class StateConsistency:
         dk_true = None if truth is None else truth.dk_true
         row = None if truth is None else truth.row
         if row is not None:
-            self.ride.add(f.t, np.asarray(row.C_m_n), np.asarray(row.v_n))
+            self.ride.add(f.t, np.asarray(row.C_m_n), np.asarray(row.v_n), float(row.omega_wm_m[2]))
         alpha_true = self._alpha_true = self.ride.installation(np.asarray(self.true.alpha))
         rows = []
         for i, ax in enumerate("xyz"):
