@@ -17,7 +17,7 @@ from align.kalman import chi2_quantile, correct
 from vehiclesim.cli import format_results
 from vehiclesim.output import paths as P
 from vehiclesim.output.summary import longest_stretch_over
-from vehiclesim.pipeline import run as run_module
+from vehiclesim.pipeline import loop as loop_module
 from vehiclesim.pipeline import run_scenario
 from vehiclesim.pipeline.session import AlignmentSession
 from vehiclesim.scenario import load_scenario, with_overrides
@@ -160,7 +160,7 @@ def tight_run(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-unty
         return r
 
     mp = pytest.MonkeyPatch()
-    mp.setattr(run_module, "AlignmentSession", Spied)
+    mp.setattr(loop_module, "AlignmentSession", Spied)
     mp.setattr(aligner_module, "test_ratio", spy)
     out = tmp_path_factory.mktemp("health")
     try:
