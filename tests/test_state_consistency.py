@@ -29,8 +29,8 @@ def _estimate(t: float, alpha_x: float, alpha_sigma_x: float, eps_sigma: float) 
         baro_bias=0.0,
         baro_bias_sigma=2.0,
     )
-    truth = SimpleNamespace(dk_true=0.0, row=None, baro_bias_true=0.0)
-    return SimpleNamespace(filter=f, truth=truth)
+    truth = SimpleNamespace(row=None, baro_bias_true=0.0)
+    return SimpleNamespace(filter=f, truth=truth, dk_true=0.0)
 
 
 def test_a_state_outside_3_sigma_too_long_warns_once_and_unobserved_states_are_marked() -> None:

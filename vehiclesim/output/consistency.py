@@ -164,7 +164,7 @@ class StateConsistency:
             return self._last[1]
         f = estimate.filter  # type: ignore[attr-defined]
         truth = estimate.truth  # type: ignore[attr-defined]
-        dk_true = None if truth is None else truth.dk_true
+        dk_true = estimate.dk_true  # type: ignore[attr-defined]
         row = None if truth is None else truth.row
         if row is not None:
             self.ride.add(f.t, np.asarray(row.C_m_n), np.asarray(row.v_n), float(row.omega_wm_m[2]))

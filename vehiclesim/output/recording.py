@@ -776,9 +776,8 @@ def alignment_scalars(
             out[truth_path(GYRO_DRIFT, ax)] = float(true.eps[i] * RADPS_TO_DEGPH)
             out[truth_path(ACCEL_BIAS, ax)] = float(true.nabla[i] * MPS2_TO_UG)
     _state_scalars(out, SCALE_FACTOR, None, est.dK * 1e6, est.dK_sigma * 1e6)
-    dk_true = None if estimate.truth is None else estimate.truth.dk_true
-    if dk_true is not None:
-        out[truth_path(SCALE_FACTOR)] = float(dk_true * 1e6)
+    if estimate.dk_true is not None:
+        out[truth_path(SCALE_FACTOR)] = float(estimate.dk_true * 1e6)
     out[f"{REJECTED}/total"] = float(sum(est.rejected.values()))
     health = getattr(estimate, "health", None)
     if health is not None:

@@ -72,9 +72,10 @@ class AlignmentTableSink:
         pass
 
     def on_estimate(self, estimate: Estimate) -> None:
-        dk_true = None if estimate.truth is None else estimate.truth.dk_true
         self._table.write_row(
-            alignment_row(estimate.filter, estimate.error, self._true, dk_true, estimate.P_phi)
+            alignment_row(
+                estimate.filter, estimate.error, self._true, estimate.dk_true, estimate.P_phi
+            )
         )
 
     def close(self, result: RunResult | None) -> None:

@@ -14,7 +14,7 @@ y North, z Up, m, about the run's origin); ``C_m_w`` vehicle frame to w.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -32,10 +32,9 @@ class FrameTruth:
 
     C_b_n   : (3, 3) true IMU attitude
     imu_w   : (3,) m, IMU point in w (for the truth path)
-    dk_true : the aiding sensor's true scale-factor error now (None on a log); the
-              session sets it from ``scale_factors_true`` for the aiding it filters
     scale_factors_true : each speed sensor's true scale-factor error now, by source
-              ("radar", "odometer"), so that filters of either aiding score on one drive
+              ("radar", "odometer"; None on a log), so that filters of either aiding
+              score on one drive
     baro_bias_true : m, the barometer's true bias at its latest sample (None on a log)
     row     : the full physics truth (None on a log: only ``truth.csv``'s columns)
     car_w, C_m_w : (3,), (3, 3) the m origin and the vehicle frame in w (None on a log)
@@ -43,19 +42,11 @@ class FrameTruth:
 
     C_b_n: np.ndarray
     imu_w: np.ndarray
-    dk_true: float | None = None
     row: TruthRow | None = None
     car_w: np.ndarray | None = None
     C_m_w: np.ndarray | None = None
     baro_bias_true: float | None = None
     scale_factors_true: Mapping[str, float] | None = None
-
-    def for_aiding(self, aiding: str) -> FrameTruth:
-        """This truth with ``dk_true`` the ``aiding`` sensor's (itself without
-        ``scale_factors_true``)."""
-        if self.scale_factors_true is None:
-            return self
-        return replace(self, dk_true=self.scale_factors_true.get(aiding))
 
 
 @dataclass(frozen=True, slots=True)
@@ -97,6 +88,7 @@ class Estimate:
     truth    : the frame's truth (None without)
     events   : (t, text, level) raised by the filter since the previous estimate
     health   : test ratios and vibration metrics (None from a source that has none)
+    dk_true  : the aiding sensor's true scale-factor error now (None without that truth)
     """
 
     filter: AlignerEstimate
@@ -107,6 +99,7 @@ class Estimate:
     truth: FrameTruth | None
     events: tuple[tuple[float, str, str], ...]
     health: Health | None = None
+    dk_true: float | None = None
 
     @property
     def t(self) -> float:

@@ -135,13 +135,13 @@ class AlignmentSession:
 
     def _estimate(self, truth: FrameTruth | None) -> Estimate:
         a = self.aligner
-        if truth is not None:
-            truth = truth.for_aiding(self.config.aiding)
         asym, eig = covariance_health(a.P)
         self.max_asymmetry = max(self.max_asymmetry, asym)
         self.min_eigenvalue = min(self.min_eigenvalue, eig)
         error = None if truth is None else misalignment_rad(truth.C_b_n, a.nav.C_b_n)
-        self._error, self._dk_true = error, None if truth is None else truth.dk_true
+        known = None if truth is None else truth.scale_factors_true
+        dk_true = None if known is None else known.get(self.config.aiding)
+        self._error, self._dk_true = error, dk_true
         nav, dr = a.nav, a.dr
         return Estimate(
             a.estimate(),
@@ -152,6 +152,7 @@ class AlignmentSession:
             truth,
             self._new_events(),
             self._health(),
+            dk_true,
         )
 
     def _health(self) -> Health:

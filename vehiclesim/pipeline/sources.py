@@ -145,7 +145,6 @@ def sensed_frames(
         truth = FrameTruth(
             row.C_b_n,
             local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin),
-            None,
             row,
             step.car_w,
             step.C_m_w,
