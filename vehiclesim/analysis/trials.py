@@ -48,8 +48,14 @@ VARIANTS: dict[str, dict[str, object]] = {
     "no-gating": {"alignment.gating": False},
     "odometer": {"alignment.aiding": "odometer"},
     "odometer-no-gating": {"alignment.aiding": "odometer", "alignment.gating": False},
+    # who drives and how the radar looks at the road: these change the drive
+    "calm-driver": {"driver.model": "human", "driver.preset": "calm"},
+    "nervous-driver": {"driver.model": "human", "driver.preset": "nervous"},
+    "single-beam": {"sensors.radar.geometry": "single"},
+    "janus": {"sensors.radar.geometry": "janus"},
 }
-"""Named alignment settings a campaign compares (overrides of the scenario)."""
+"""Named settings a campaign compares (overrides of the scenario): the filter's
+(``alignment.*``, sharing one drive), the driver's and the radar's (a drive each)."""
 
 CONVERGED_TILT_ARCMIN = 1.0
 CONVERGED_UP_ARCMIN = 5.0
