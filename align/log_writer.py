@@ -3,14 +3,15 @@
 CSV streams are buffered and flushed about once a second of wall time, so a killed run
 keeps all but its last second; Parquet streams are written in columnar blocks and are
 readable once closed. Numbers go out with Python's shortest round-trip ``repr``, so a
-float64 reads back bit for bit.
+float64 reads back bit for bit; in Parquet the simulator's truth diagnostics (side slip,
+airborne, wheel slip ratios: :data:`align.logs.TRUTH_OPTIONAL`) are float32.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Collection, Iterable, Sequence
 from pathlib import Path
 from typing import Any, Self
 
@@ -19,7 +20,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from align.log_metadata import FORMAT_NAME, FORMAT_VERSION, LogMetadata
-from align.logs import LOG_FORMATS, STREAMS, TRUTH_COLUMNS, UNITS_AND_FRAMES
+from align.logs import LOG_FORMATS, STREAMS, TRUTH_COLUMNS, TRUTH_OPTIONAL, UNITS_AND_FRAMES
 from align.messages import BaroSample, ImuSample, SpeedSample
 
 
@@ -32,15 +33,22 @@ class CsvStreamWriter:
     """Append rows to a CSV file, flushing to disk about every ``flush_interval_s``.
 
     Rows are kept as formatted strings and written in one go at each flush, so the
-    per-row cost is the formatting only.
+    per-row cost is the formatting only. Numbers are the shortest round-trip ``repr``
+    (bit for bit) or, with ``significant_digits``, rounded to that many (a table a
+    person reads: 12 digits are a third less text and far below any effect in it).
     """
 
     def __init__(
-        self, path: str | Path, columns: Sequence[str], flush_interval_s: float = 1.0
+        self,
+        path: str | Path,
+        columns: Sequence[str],
+        flush_interval_s: float = 1.0,
+        significant_digits: int | None = None,
     ) -> None:
         self.path = Path(path)
         self.columns = tuple(columns)
         self._n_cols = len(self.columns)
+        self._format = repr if significant_digits is None else f"{{:.{significant_digits}g}}".format
         self._file = open(self.path, "w", encoding="ascii", newline="\n")  # noqa: SIM115
         self._file.write(",".join(self.columns) + "\n")
         self._file.flush()
@@ -55,7 +63,7 @@ class CsvStreamWriter:
             raise ValueError(
                 f"{self.path.name}: row has {len(values)} values, expected {self._n_cols}"
             )
-        self._pending.append(",".join([repr(float(v)) for v in values]))
+        self._pending.append(",".join([self._format(float(v)) for v in values]))
         self.rows_written += 1
         if time.monotonic() - self._last_flush >= self._interval:
             self.flush()
@@ -65,7 +73,7 @@ class CsvStreamWriter:
         rows = np.asarray(rows, dtype=float)
         if rows.ndim != 2 or rows.shape[1] != self._n_cols:
             raise ValueError(f"{self.path.name}: rows of shape {rows.shape}")
-        self._pending.extend(",".join(map(repr, r)) for r in rows.tolist())
+        self._pending.extend(",".join(map(self._format, r)) for r in rows.tolist())
         self.rows_written += rows.shape[0]
         if time.monotonic() - self._last_flush >= self._interval:
             self.flush()
@@ -95,8 +103,10 @@ class ParquetStreamWriter:
     Rows go into a preallocated (``block_rows``, n_cols) array; a full block, or the
     first row after ``flush_interval_s`` of wall time, becomes one row group (zstd,
     byte-stream-split floats: about 70 % of the raw size, written by pyarrow's C++
-    outside the interpreter). The file is readable once closed: a killed run loses its
-    Parquet logs (CSV streams keep all but their last second).
+    outside the interpreter). Columns named in ``single_precision`` are stored as
+    float32 (diagnostics a person reads, never integrated: half the bytes). The file is
+    readable once closed: a killed run loses its Parquet logs (CSV streams keep all but
+    their last second).
     """
 
     def __init__(
@@ -105,11 +115,16 @@ class ParquetStreamWriter:
         columns: Sequence[str],
         flush_interval_s: float = 1.0,
         block_rows: int = 65536,
+        single_precision: Collection[str] = (),
     ) -> None:
         self.path = Path(path)
         self.columns = tuple(columns)
         self._n_cols = len(self.columns)
-        schema = pa.schema([(c, pa.float64()) for c in self.columns])
+        unknown = set(single_precision) - set(self.columns)
+        if unknown:
+            raise ValueError(f"{self.path.name}: no column(s) {sorted(unknown)}")
+        self._types = [pa.float32() if c in single_precision else pa.float64() for c in columns]
+        schema = pa.schema(list(zip(self.columns, self._types, strict=True)))
         self._file = pq.ParquetWriter(
             self.path,
             schema,
@@ -149,7 +164,10 @@ class ParquetStreamWriter:
 
     def _write_block(self, block: np.ndarray) -> None:
         if block.shape[0]:
-            arrays = [pa.array(np.ascontiguousarray(block[:, j])) for j in range(self._n_cols)]
+            arrays = [
+                pa.array(np.ascontiguousarray(block[:, j]), type=typ)
+                for j, typ in enumerate(self._types)
+            ]
             self._file.write_table(pa.Table.from_arrays(arrays, names=list(self.columns)))
 
     def flush(self) -> None:
@@ -241,11 +259,14 @@ class LogWriter:
             k: writer(self.directory / f"{k}.{log_format}", cols, flush_interval_s)
             for k, cols in STREAMS.items()
         }
-        self._truth = (
-            writer(self.directory / f"truth.{log_format}", TRUTH_COLUMNS, flush_interval_s)
-            if with_truth
-            else None
-        )
+        truth_path = self.directory / f"truth.{log_format}"
+        self._truth: CsvStreamWriter | ParquetStreamWriter | None = None
+        if with_truth and log_format == "parquet":
+            self._truth = ParquetStreamWriter(
+                truth_path, TRUTH_COLUMNS, flush_interval_s, single_precision=TRUTH_OPTIONAL
+            )
+        elif with_truth:
+            self._truth = writer(truth_path, TRUTH_COLUMNS, flush_interval_s)
 
     def write_imu(self, s: ImuSample) -> None:
         d, v = s.dtheta_b, s.dv_b

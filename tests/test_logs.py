@@ -13,6 +13,7 @@ import pytest
 from align.log_writer import LogWriter, make_metadata
 from align.logs import (
     TRUTH_COLUMNS,
+    TRUTH_REQUIRED,
     LogFormatError,
     read_sensor_log,
 )
@@ -81,7 +82,12 @@ def test_round_trip_is_bit_exact(tmp_path, log_format):
     assert len(back) == len(msgs)
     assert all(_same(a, b) for a, b in zip(msgs, back, strict=True))
     got = np.column_stack([truth_back[c] for c in TRUTH_COLUMNS])
-    assert np.array_equal(got, truth)
+    nav = len(TRUTH_REQUIRED)
+    assert np.array_equal(got[:, :nav], truth[:, :nav])
+    # Parquet keeps the simulator's diagnostics in float32: exactly the rounded values
+    diagnostics = truth[:, nav:].astype(np.float32) if log_format == "parquet" else truth[:, nav:]
+    assert np.array_equal(got[:, nav:], diagnostics)
+    assert np.any(diagnostics != truth[:, nav:]) == (log_format == "parquet")
 
 
 def test_parquet_log_names_a_missing_column_and_a_file_that_is_not_parquet(tmp_path):

@@ -28,6 +28,7 @@ from vehiclesim.output.summary import (
 from vehiclesim.output.table import (
     ALIGNMENT_COLUMNS,
     FILE_NAME,
+    TABLE_DIGITS,
     TrueSensorValues,
     alignment_row,
 )
@@ -65,7 +66,9 @@ class AlignmentTableSink:
     """``alignment.csv``: one row per estimate (:mod:`vehiclesim.output.table`)."""
 
     def __init__(self, out: Path, true_values: TrueSensorValues | None) -> None:
-        self._table = CsvStreamWriter(out / FILE_NAME, ALIGNMENT_COLUMNS)
+        self._table = CsvStreamWriter(
+            out / FILE_NAME, ALIGNMENT_COLUMNS, significant_digits=TABLE_DIGITS
+        )
         self._true = true_values
 
     def on_frame(self, frame: Frame) -> None:

@@ -3,7 +3,8 @@
 Units: angles arcmin, gyro drift deg/h, accelerometer bias micro-g, scale factor
 dimensionless. ``err_*`` are the true residual SINS attitude errors E, N, U (empty
 without truth); ``p_*`` the filter's attitude covariance block (arcmin^2), for NEES;
-``*_true_*`` what the sensors really had (empty on a log without truth).
+``*_true_*`` what the sensors really had (empty on a log without truth). Numbers to
+:data:`TABLE_DIGITS` significant digits.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from align.aligner import AlignerEstimate
 from align.units import ARCMIN, MPS2_TO_UG, RADPS_TO_DEGPH
 
 FILE_NAME = "alignment.csv"
+TABLE_DIGITS = 12
+"""Significant digits of the table's numbers (relative rounding 5e-13)."""
 
 ALIGNMENT_COLUMNS: tuple[str, ...] = (
     ("t", "err_e", "err_n", "err_u", "sigma_e", "sigma_n", "sigma_u")
