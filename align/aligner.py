@@ -28,11 +28,12 @@ from align import error_model as em
 from align import kalman
 from align import measurements as ms
 from align.aligner_config import AlignerConfig, initial_covariance
+from align.constraint import ConstraintDeviation
 from align.dead_reckoning import DRState
 from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
 from align.kalman import chi2_quantile
-from align.linearization import linearization_point
+from align.linearization import LinearizationPoint, linearization_point
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.navigator import Navigator
 from align.rotations import rotation_matrix_from_rotvec
@@ -122,6 +123,9 @@ class Aligner:
         self._dropout = False  # the aiding speed went stale and has not come back
         self._coast = 0.0  # raw speed the DR coasts on in a dropout: the SINS's, m/s
         self._speed_invalid = False  # the latest aiding sample was flagged invalid
+        self._point: LinearizationPoint | None = None  # of the latest update
+        self._deviation = ConstraintDeviation.from_config(config)
+        self._nhc_rejected_since = math.inf  # start of the constraint's rejections on a straight
 
     # --- input ------------------------------------------------------------------------
 
@@ -377,6 +381,7 @@ class Aligner:
             speed_valid=self._speed_fresh,
             baro_height=baro_height,
         )
+        self._point = point
         return [model.measure(point) for model in self._models]
 
     def _update(self, t: float) -> None:
@@ -408,8 +413,39 @@ class Aligner:
             if not accepted:
                 self.rejected[m.name] += 1
                 self.rejections.append((float(t), m.name, nis))
+            if m.name == "nhc" and self.cfg.gating and self.cfg.nhc_lockout_s is not None:
+                x, P = self._constraint_lockout(t, m, x, P, accepted)
         self.P = P
         self._feedback(x)
+
+    def _constraint_lockout(
+        self, t: float, m: ms.Measurement, x: np.ndarray, P: np.ndarray, accepted: bool
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """After ``nhc_lockout_s`` of constraint rejections on a straight, widen the
+        velocity covariance along what the constraint sees and apply the update (see
+        :class:`AlignerConfig`)."""
+        p = self._point
+        assert p is not None
+        straight = abs(self._deviation.slip_velocity(p)) < self._deviation.sigma_lateral
+        if accepted or not straight:
+            self._nhc_rejected_since = math.inf
+            return x, P
+        self._nhc_rejected_since = min(self._nhc_rejected_since, t)
+        held = t - self._nhc_rejected_since
+        if held < self.cfg.nhc_lockout_s:
+            return x, P
+        nu = m.z - m.H @ x
+        S = m.H @ P @ m.H.T + m.R
+        P[em.DV, em.DV] += kalman.widening_for_innovation(nu, S, m.H[:, em.DV])
+        x, P, _, status = kalman.joseph_update(x, P, m.z, m.H, m.R, None, self._work)
+        self._fault(
+            t,
+            "constraint_lockout",
+            f"constraint rejected for {held:.1f} s on a straight (innovation "
+            f"{np.array2string(nu, precision=3)} m/s): velocity sigma widened, update applied",
+        )
+        self._nhc_rejected_since = math.inf
+        return x, P
 
     def _feedback(self, x: np.ndarray) -> None:
         self._baro_bias += float(x[em.I_BARO])

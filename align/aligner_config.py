@@ -86,6 +86,14 @@ class AlignerConfig:
     use_nhc: bool = True
     use_baro: bool = True
     gate_probability: float = 0.9999
+    # A constraint rejected at every update for this long on a straight (the turn's slip
+    # below the constraint's steady sigma) is not a slide, which yaws the car, but a
+    # filter whose velocity is wrong and too sure of it (at the gate's 1e-4, 50 updates
+    # in a row are impossible for a consistent filter): after a slide the SINS can keep
+    # a lateral velocity error of 0.15 m/s with a sigma of 3 mm/s that no other
+    # measurement corrects. The velocity covariance is then widened along what the
+    # constraint sees until the innovation sits at one sigma, and the update applied.
+    nhc_lockout_s: float | None = 5.0  # None: never
     gating: bool = True  # False: every update is applied (its test ratio still reported)
     update_rate_hz: float = 10.0
     aiding: Literal["radar", "odometer"] = "radar"

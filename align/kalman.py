@@ -348,6 +348,16 @@ def joseph_update(
     return res.x, res.P, res.nis, 0 if res.accepted else 1
 
 
+def widening_for_innovation(nu: np.ndarray, S: np.ndarray, H_v: np.ndarray) -> np.ndarray:
+    """The covariance (n_v, n_v) to add to the states of ``H_v`` (k, n_v) so that each
+    component of the innovation ``nu`` (k,) sits at one sigma of its innovation
+    covariance ``S`` (k, k): ``H_v^+ diag(max(nu^2 - diag S, 0)) H_v^+T``. What a filter
+    that has refuted its own confidence in those states adds to them."""
+    short = np.maximum(np.square(nu) - np.diag(S), 0.0)
+    Hp = np.linalg.pinv(H_v)
+    return (Hp * short) @ Hp.T
+
+
 # --- chi-square quantiles without scipy -------------------------------------------------
 
 

@@ -8,6 +8,7 @@ by the project's inverse strapdown (vehiclesim.sensors.imu), so the SINS reprodu
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -61,7 +62,9 @@ def _truth(duration: float):
     return out
 
 
-def _run(duration: float, cfg: AlignerConfig, tamper=None):
+def _run(duration: float, cfg: AlignerConfig, tamper=None, at=None):
+    """The aligner over ``duration`` s of :func:`_truth`; ``at``: (t, fn) calls fn(aligner)
+    once the IMU time reaches t."""
     truth = _truth(duration)
     t0, C0, v0, lat0, lon0, h0, _ = truth[0]
     C_init = rotation_matrix_from_rotvec(-PHI0) @ C0
@@ -79,6 +82,9 @@ def _run(duration: float, cfg: AlignerConfig, tamper=None):
             msgs.insert(0, BaroSample(b[0], b[5]))
         if tamper is not None:
             msgs = tamper(k, msgs)
+        if at is not None and b[0] >= at[0]:
+            at[1](al)
+            at = None
         for m in msgs:
             if isinstance(m, ImuSample):
                 al.on_imu(m)
@@ -179,6 +185,39 @@ def test_gating_counts_an_nhc_outlier(gating: bool) -> None:
         return
     assert al.rejected["nhc"] == n_before + 1
     assert al.rejections[-1][1] == "nhc" and al.rejections[-1][2] > 100.0
+
+
+@pytest.mark.parametrize("lockout_s", [5.0, None])
+def test_a_constraint_locked_out_on_a_straight_recovers(lockout_s: float | None) -> None:
+    """After a slide the SINS can keep a lateral velocity error the filter is sure of, and
+    then every constraint update is rejected: nothing else observes the lateral velocity
+    (the velocity difference keeps its along-track row). 0.15 m/s injected at 35 s on the
+    straight (as slip-side seed 101 held from 450 s): after 5 s of rejections the
+    velocity covariance is widened once and the constraint brings the error back; with
+    the recovery off it stays, every update rejected."""
+    duration = 50.0
+
+    def lateral_error(al: Aligner) -> float:
+        """The SINS's sideways velocity in its own vehicle frame (what the constraint
+        sees; the truth's is 0 on the straight), m/s."""
+        C_b_m = rotation_matrix_from_rotvec(ALPHA)
+        return float((C_b_m @ al.nav.C_b_n.T @ al.nav.v_n)[0])
+
+    def slide_left_over(al: Aligner) -> None:
+        al.navigator.sins.correct(np.zeros(3), -0.15 * al.nav.C_b_n[:, 0], 0.0, 0.0, 0.0)
+
+    al, _ = _run(duration, replace(RIGID, nhc_lockout_s=lockout_s), at=(35.0, slide_left_over))
+    if lockout_s is None:
+        assert "constraint_lockout" not in al.faults
+        assert al.rejected["nhc"] >= 10 * (duration - 35.0) - 2
+        assert abs(lateral_error(al)) > 0.1
+        return
+    assert al.faults.get("constraint_lockout") == 1
+    (t_event, text), *_ = [e for e in al.events if "constraint rejected" in e[1]]
+    assert 40.0 <= t_event <= 40.5, t_event
+    assert "on a straight" in text
+    assert al.rejected["nhc"] <= 10 * 5.0 + 5
+    assert abs(lateral_error(al)) < 0.01, lateral_error(al)
 
 
 @pytest.mark.slow

@@ -17,9 +17,11 @@ from pathlib import Path
 
 import pytest
 
+from align.logs import LogFormatError
 from vehiclesim import cli
 from vehiclesim.output.folder import MARKER
 from vehiclesim.pipeline import run_scenario
+from vehiclesim.pipeline.run import config_from_log
 from vehiclesim.scenario import load_scenario, with_overrides
 from vehiclesim.truth import analytic as ft
 
@@ -299,3 +301,12 @@ def test_absurd_imu_value_and_too_long_gap_in_a_log(
     code = _align(gap, tmp_path / "o2")
     err = capsys.readouterr().err
     assert code == 2 and "IMU gap of" in err and "Traceback" not in err, err
+
+
+def test_a_log_setting_may_be_null_only_where_null_means_off() -> None:
+    assert config_from_log({"aligner_config": {"nhc_lockout_s": None}}, {}).nhc_lockout_s is None
+    assert config_from_log({"aligner_config": {"nhc_lockout_s": 8.0}}, {}).nhc_lockout_s == 8.0
+    with pytest.raises(LogFormatError, match=r"aligner_config.nhc_lockout_s = -1"):
+        config_from_log({"aligner_config": {"nhc_lockout_s": -1}}, {})
+    with pytest.raises(LogFormatError, match=r"aligner_config.speed_noise = None"):
+        config_from_log({"aligner_config": {"speed_noise": None}}, {})

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from align import kalman
 from align.kalman import chi2_cdf, chi2_quantile, correct, predict
 
 
@@ -165,3 +166,20 @@ def test_one_interface_both_backends(backend: bool, monkeypatch) -> None:
         kalman.joseph_update(x.copy(), P1.copy(), z[:1], H[:1], -np.eye(1) * 1e6, None, work)[3]
         == 2
     )
+
+
+def test_widening_puts_each_short_innovation_component_at_one_sigma() -> None:
+    rng = np.random.default_rng(3)
+    Q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    H_v = 1.02 * Q[:2]  # the constraint's rows: vehicle axes in n, times 1 + dK
+    A = rng.normal(size=(3, 3))
+    P_v = 1e-6 * (A @ A.T + np.eye(3))
+    R = np.diag([0.02**2, 0.05**2])
+    S = H_v @ P_v @ H_v.T + R
+    nu = np.array([0.15, 0.01])  # lateral far outside its sigma, vertical inside
+    dP = kalman.widening_for_innovation(nu, S, H_v)
+    assert np.all(np.linalg.eigvalsh(dP) >= -1e-18)
+    S_new = H_v @ (P_v + dP) @ H_v.T + R
+    np.testing.assert_allclose(S_new[0, 0], nu[0] ** 2, rtol=1e-12)
+    np.testing.assert_allclose(S_new[1, 1], S[1, 1], rtol=1e-12)
+    assert np.allclose(kalman.widening_for_innovation(np.array([0.0, 0.0]), S, H_v), 0.0)

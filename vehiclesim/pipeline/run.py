@@ -462,8 +462,11 @@ def config_from_log(meta: LogMetadata, overrides: dict[str, object]) -> AlignerC
 
 def _check_setting(key: str, value: object, default: object) -> None:
     """A log's filter setting must have the kind of its default: a bool, one of the aiding
-    names, a finite non-negative number, or a tuple of as many finite numbers."""
+    names, a finite non-negative number (or null where that means off), or a tuple of
+    as many finite numbers."""
     where = f"log.json: aligner_config.{key} = {value!r}"
+    if value is None and key in _OPTIONAL_SETTINGS:
+        return
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise LogFormatError(f"{where}: expected true or false")
@@ -494,6 +497,8 @@ _POSITIVE_SETTINGS = {
     "max_speed_step",
     "gate_probability",
 }
+
+_OPTIONAL_SETTINGS = {"nhc_lockout_s"}  # null: off
 
 
 def _finite(v: object) -> bool:
