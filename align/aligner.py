@@ -28,7 +28,7 @@ from align import error_model as em
 from align import kalman
 from align import measurements as ms
 from align.aligner_config import AlignerConfig, initial_covariance
-from align.constraint import ConstraintDeviation
+from align.constraint import ConstraintDeviation, SlideMonitor, slide_threshold
 from align.dead_reckoning import DRState
 from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
@@ -64,6 +64,8 @@ class AlignerEstimate:
     baro_bias_sigma: float
     rejected: dict[str, int]
     nis: dict[str, float]  # mean NIS per measurement (accepted and rejected)
+    # slides the constraint was left out in, its updates left out, lock-outs recovered
+    constraint_events: dict[str, int]
 
 
 class Aligner:
@@ -125,6 +127,11 @@ class Aligner:
         self._speed_invalid = False  # the latest aiding sample was flagged invalid
         self._point: LinearizationPoint | None = None  # of the latest update
         self._deviation = ConstraintDeviation.from_config(config)
+        window = config.slide_window_s
+        self._slide = SlideMonitor(window) if window is not None and config.use_nhc else None
+        self._slide_start: float | None = None  # of the slide going on
+        self._slide_skipped = 0  # constraint updates left out in it
+        self.constraint_events = {"slides": 0, "left_out_in_slides": 0, "lockouts": 0}
         self._nhc_rejected_since = math.inf  # start of the constraint's rejections on a straight
 
     # --- input ------------------------------------------------------------------------
@@ -393,6 +400,9 @@ class Aligner:
                 continue
             if not self.cfg.estimate_alpha_y:
                 m.H[:, em.ALPHA.start + 1] = 0.0
+            if m.name == "nhc" and self._slide is not None and self._sliding(t, m, x, P):
+                self._nhc_rejected_since = math.inf  # a slide's rejections are no lock-out
+                continue
             gate = self._gates.get(m.z.size)
             applied_gate = gate if self.cfg.gating else None
             x, P, nis, status = kalman.joseph_update(x, P, m.z, m.H, m.R, applied_gate, self._work)
@@ -415,8 +425,53 @@ class Aligner:
                 self.rejections.append((float(t), m.name, nis))
             if m.name == "nhc" and self.cfg.gating and self.cfg.nhc_lockout_s is not None:
                 x, P = self._constraint_lockout(t, m, x, P, accepted)
+            if m.name == "nhc" and self._slide is not None:
+                self._slide.corrected(float(m.z[0] - m.H[0] @ x))  # its corrections
         self.P = P
         self._feedback(x)
+
+    def _sliding(self, t: float, m: ms.Measurement, x: np.ndarray, P: np.ndarray) -> bool:
+        """Whether the car slides now (:class:`~align.constraint.SlideMonitor`); reports
+        each slide's start and end as events."""
+        p, slide = self._point, self._slide
+        assert p is not None and slide is not None
+        forward_n = p.C_b_n @ p.C_m_b[:, 1]
+        threshold = slide_threshold(
+            slide.window_s,
+            self._deviation.sigmas(p)[0],
+            math.sqrt(max(forward_n @ P[em.PHI, em.PHI] @ forward_n, 0.0)),
+            math.sqrt(max(P[em.NABLA.start, em.NABLA.start], 0.0)),
+            math.sqrt(max(P[em.PHI.start + 2, em.PHI.start + 2], 0.0)),
+            p.a_forward,
+        )
+        sliding = slide.observe(t, float(m.z[0] - m.H[0] @ x), threshold, self._straight(p))
+        if sliding and self._slide_start is None:
+            self._slide_start, self._slide_skipped = t, 0
+            self.constraint_events["slides"] += 1
+            self.events.append(
+                (
+                    float(t),
+                    f"slide: sideways velocity changed by {slide.change:+.3f} m/s in "
+                    f"{slide.window_s:g} s (3 sigma {threshold:.3f}): constraint left out",
+                )
+            )
+        elif not sliding and self._slide_start is not None:
+            self.events.append(
+                (
+                    float(t),
+                    f"slide over after {t - self._slide_start:.1f} s: "
+                    f"{self._slide_skipped} constraint updates left out",
+                )
+            )
+            self._slide_start = None
+        if sliding:
+            self._slide_skipped += 1
+            self.constraint_events["left_out_in_slides"] += 1
+        return sliding
+
+    def _straight(self, p: LinearizationPoint) -> bool:
+        """Whether the car drives straight: the turn's slip below the constraint's sigma."""
+        return abs(self._deviation.slip_velocity(p)) < self._deviation.sigma_lateral
 
     def _constraint_lockout(
         self, t: float, m: ms.Measurement, x: np.ndarray, P: np.ndarray, accepted: bool
@@ -426,8 +481,7 @@ class Aligner:
         :class:`AlignerConfig`)."""
         p = self._point
         assert p is not None
-        straight = abs(self._deviation.slip_velocity(p)) < self._deviation.sigma_lateral
-        if accepted or not straight:
+        if accepted or not self._straight(p):
             self._nhc_rejected_since = math.inf
             return x, P
         self._nhc_rejected_since = min(self._nhc_rejected_since, t)
@@ -438,11 +492,14 @@ class Aligner:
         S = m.H @ P @ m.H.T + m.R
         P[em.DV, em.DV] += kalman.widening_for_innovation(nu, S, m.H[:, em.DV])
         x, P, _, status = kalman.joseph_update(x, P, m.z, m.H, m.R, None, self._work)
-        self._fault(
-            t,
-            "constraint_lockout",
-            f"constraint rejected for {held:.1f} s on a straight (innovation "
-            f"{np.array2string(nu, precision=3)} m/s): velocity sigma widened, update applied",
+        self.constraint_events["lockouts"] += 1
+        self.events.append(
+            (
+                float(t),
+                f"constraint rejected for {held:.1f} s on a straight (innovation "
+                f"{np.array2string(nu, precision=3)} m/s): velocity sigma widened, "
+                "update applied",
+            )
         )
         self._nhc_rejected_since = math.inf
         return x, P
@@ -485,6 +542,7 @@ class Aligner:
             baro_bias=self._baro_bias,
             baro_bias_sigma=float(sig[em.I_BARO]),
             rejected=dict(self.rejected),
+            constraint_events=dict(self.constraint_events),
             nis={
                 k: (self._nis_sum[k] / self._nis_n[k] if self._nis_n[k] else float("nan"))
                 for k in self._nis_sum

@@ -162,7 +162,8 @@ def test_faulty_input_is_reported_and_skipped() -> None:
 def test_gating_counts_an_nhc_outlier(gating: bool) -> None:
     """A 1 m/s lateral jump of the SINS velocity is 20 NHC sigma: rejected and counted;
     without gating it is applied (no rejection) and its test ratio still reported."""
-    al, _ = _run(3.0, AlignerConfig(gating=gating))
+    # the jump comes from outside the filter: the slide monitor would call it a slide
+    al, _ = _run(3.0, AlignerConfig(gating=gating, slide_window_s=None))
     nav = al.nav
     right_n = nav.C_b_n[:, 0]
     al.navigator.sins.correct(np.zeros(3), -1.0 * right_n, 0.0, 0.0, 0.0)  # v <- v + 1 m/s right
@@ -206,13 +207,16 @@ def test_a_constraint_locked_out_on_a_straight_recovers(lockout_s: float | None)
     def slide_left_over(al: Aligner) -> None:
         al.navigator.sins.correct(np.zeros(3), -0.15 * al.nav.C_b_n[:, 0], 0.0, 0.0, 0.0)
 
-    al, _ = _run(duration, replace(RIGID, nhc_lockout_s=lockout_s), at=(35.0, slide_left_over))
+    # the error is injected as a jump, which the slide monitor would (rightly) call a
+    # slide for its first seconds: off, so that the lock-out alone is measured
+    cfg = replace(RIGID, nhc_lockout_s=lockout_s, slide_window_s=None)
+    al, _ = _run(duration, cfg, at=(35.0, slide_left_over))
     if lockout_s is None:
-        assert "constraint_lockout" not in al.faults
+        assert al.constraint_events["lockouts"] == 0
         assert al.rejected["nhc"] >= 10 * (duration - 35.0) - 2
         assert abs(lateral_error(al)) > 0.1
         return
-    assert al.faults.get("constraint_lockout") == 1
+    assert al.constraint_events["lockouts"] == 1 and not al.faults
     (t_event, text), *_ = [e for e in al.events if "constraint rejected" in e[1]]
     assert 40.0 <= t_event <= 40.5, t_event
     assert "on a straight" in text

@@ -206,6 +206,9 @@ def _group_statistics(rs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     s["rejected_mean"] = {
         k[len("rejected_") :]: float(np.mean(col(k))) for k in rs[0] if k.startswith("rejected_")
     }
+    for k in ("slides", "constraint_lockouts"):
+        if k in rs[0]:
+            s[f"{k}_mean"] = float(np.mean(col(k)))
     s["wall_time_s_median"] = float(np.median(col("wall_time_s")))
     return s
 

@@ -14,8 +14,9 @@ A row (:data:`ROW_FIELDS`): scenario, variant, seed; the final misalignment erro
 sigma (E, N, U, arcmin), the attitude NEES at the end; per estimated state the final
 error and sigma in its unit, its status, the fraction of the run it spent inside 3 sigma
 and whether it warned; times to converge within 1' (tilt: E and N) and 5' (up);
-rejected updates by measurement; wall time (of the drive, which the variants on it
-share); project version and commit. Beside the row,
+rejected updates by measurement; slides the filter saw and constraint lock-outs it
+recovered; wall time (of the drive, which the variants on it share); project version
+and commit. Beside the row,
 a trial's history (error and sigma of E, N, U against time, 1 Hz) draws the convergence
 envelope over seeds.
 """
@@ -150,6 +151,9 @@ def trial_result(folder: Path, scenario: str, variant: str, seed: int) -> TrialR
     rejected = summary.get("rejected_updates", {})
     for m in _MEASUREMENTS:
         row[f"rejected_{m}"] = int(rejected.get(m, 0))
+    events = summary.get("constraint_events", {})
+    row["slides"] = int(events.get("slides", 0))
+    row["constraint_lockouts"] = int(events.get("lockouts", 0))
     row["wall_time_s"] = float(summary["wall_time_s"])
     row["version"] = __version__
     row["commit"] = project_commit()

@@ -191,6 +191,7 @@ class SummarySink:
                     "min_correlation_eigenvalue": result.covariance_min_eigenvalue,
                 },
                 "sensor_fault_kinds": dict(result.faults),
+                "constraint_events": dict(est.constraint_events),
                 **self._health_section(),
                 **self._states_section(),
                 **self._extra,
