@@ -28,7 +28,7 @@ from align import error_model as em
 from align import kalman
 from align import measurements as ms
 from align.aligner_config import AlignerConfig, initial_covariance
-from align.constraint import ConstraintDeviation, SlideMonitor, slide_threshold
+from align.constraint_guard import ConstraintGuard
 from align.dead_reckoning import DRState
 from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
@@ -126,13 +126,7 @@ class Aligner:
         self._coast = 0.0  # raw speed the DR coasts on in a dropout: the SINS's, m/s
         self._speed_invalid = False  # the latest aiding sample was flagged invalid
         self._point: LinearizationPoint | None = None  # of the latest update
-        self._deviation = ConstraintDeviation.from_config(config)
-        window = config.slide_window_s
-        self._slide = SlideMonitor(window) if window is not None and config.use_nhc else None
-        self._slide_start: float | None = None  # of the slide going on
-        self._slide_skipped = 0  # constraint updates left out in it
-        self.constraint_events = {"slides": 0, "left_out_in_slides": 0, "lockouts": 0}
-        self._nhc_rejected_since = math.inf  # start of the constraint's rejections on a straight
+        self._guard = ConstraintGuard(config, self.events)  # slides and lock-outs
 
     # --- input ------------------------------------------------------------------------
 
@@ -395,13 +389,15 @@ class Aligner:
         """Sequential gated updates (each gated on the P left by the previous one), then
         the closed-loop feedback."""
         x, P = self.x, self.P
-        for m in self._measurements(t):
+        measurements = self._measurements(t)
+        point = self._point
+        assert point is not None
+        for m in measurements:
             if m is None:
                 continue
             if not self.cfg.estimate_alpha_y:
                 m.H[:, em.ALPHA.start + 1] = 0.0
-            if m.name == "nhc" and self._slide is not None and self._sliding(t, m, x, P):
-                self._nhc_rejected_since = math.inf  # a slide's rejections are no lock-out
+            if m.name == "nhc" and self._guard.leave_out(point, m, x, P):
                 continue
             gate = self._gates.get(m.z.size)
             applied_gate = gate if self.cfg.gating else None
@@ -423,86 +419,15 @@ class Aligner:
             if not accepted:
                 self.rejected[m.name] += 1
                 self.rejections.append((float(t), m.name, nis))
-            if m.name == "nhc" and self.cfg.gating and self.cfg.nhc_lockout_s is not None:
-                x, P = self._constraint_lockout(t, m, x, P, accepted)
-            if m.name == "nhc" and self._slide is not None:
-                self._slide.corrected(float(m.z[0] - m.H[0] @ x))  # its corrections
+            if m.name == "nhc":
+                x, P = self._guard.after_update(point, m, x, P, accepted, self._work)
         self.P = P
         self._feedback(x)
 
-    def _sliding(self, t: float, m: ms.Measurement, x: np.ndarray, P: np.ndarray) -> bool:
-        """Whether the car slides now (:class:`~align.constraint.SlideMonitor`); reports
-        each slide's start and end as events."""
-        p, slide = self._point, self._slide
-        assert p is not None and slide is not None
-        forward_n = p.C_b_n @ p.C_m_b[:, 1]
-        threshold = slide_threshold(
-            slide.window_s,
-            self._deviation.sigmas(p)[0],
-            math.sqrt(max(forward_n @ P[em.PHI, em.PHI] @ forward_n, 0.0)),
-            math.sqrt(max(P[em.NABLA.start, em.NABLA.start], 0.0)),
-            math.sqrt(max(P[em.PHI.start + 2, em.PHI.start + 2], 0.0)),
-            p.a_forward,
-        )
-        sliding = slide.observe(t, float(m.z[0] - m.H[0] @ x), threshold, self._straight(p))
-        if sliding and self._slide_start is None:
-            self._slide_start, self._slide_skipped = t, 0
-            self.constraint_events["slides"] += 1
-            self.events.append(
-                (
-                    float(t),
-                    f"slide: sideways velocity changed by {slide.change:+.3f} m/s in "
-                    f"{slide.window_s:g} s (3 sigma {threshold:.3f}): constraint left out",
-                )
-            )
-        elif not sliding and self._slide_start is not None:
-            self.events.append(
-                (
-                    float(t),
-                    f"slide over after {t - self._slide_start:.1f} s: "
-                    f"{self._slide_skipped} constraint updates left out",
-                )
-            )
-            self._slide_start = None
-        if sliding:
-            self._slide_skipped += 1
-            self.constraint_events["left_out_in_slides"] += 1
-        return sliding
-
-    def _straight(self, p: LinearizationPoint) -> bool:
-        """Whether the car drives straight: the turn's slip below the constraint's sigma."""
-        return abs(self._deviation.slip_velocity(p)) < self._deviation.sigma_lateral
-
-    def _constraint_lockout(
-        self, t: float, m: ms.Measurement, x: np.ndarray, P: np.ndarray, accepted: bool
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """After ``nhc_lockout_s`` of constraint rejections on a straight, widen the
-        velocity covariance along what the constraint sees and apply the update (see
-        :class:`AlignerConfig`)."""
-        p = self._point
-        assert p is not None
-        if accepted or not self._straight(p):
-            self._nhc_rejected_since = math.inf
-            return x, P
-        self._nhc_rejected_since = min(self._nhc_rejected_since, t)
-        held = t - self._nhc_rejected_since
-        if held < self.cfg.nhc_lockout_s:
-            return x, P
-        nu = m.z - m.H @ x
-        S = m.H @ P @ m.H.T + m.R
-        P[em.DV, em.DV] += kalman.widening_for_innovation(nu, S, m.H[:, em.DV])
-        x, P, _, status = kalman.joseph_update(x, P, m.z, m.H, m.R, None, self._work)
-        self.constraint_events["lockouts"] += 1
-        self.events.append(
-            (
-                float(t),
-                f"constraint rejected for {held:.1f} s on a straight (innovation "
-                f"{np.array2string(nu, precision=3)} m/s): velocity sigma widened, "
-                "update applied",
-            )
-        )
-        self._nhc_rejected_since = math.inf
-        return x, P
+    @property
+    def constraint_events(self) -> dict[str, int]:
+        """Slides the constraint was left out in, its updates left out, lock-outs."""
+        return dict(self._guard.counts)
 
     def _feedback(self, x: np.ndarray) -> None:
         self._baro_bias += float(x[em.I_BARO])
@@ -542,7 +467,7 @@ class Aligner:
             baro_bias=self._baro_bias,
             baro_bias_sigma=float(sig[em.I_BARO]),
             rejected=dict(self.rejected),
-            constraint_events=dict(self.constraint_events),
+            constraint_events=self.constraint_events,
             nis={
                 k: (self._nis_sum[k] / self._nis_n[k] if self._nis_n[k] else float("nan"))
                 for k in self._nis_sum

@@ -97,7 +97,7 @@ class AlignerConfig:
     # A slide breaks the constraint (the rear axle moves sideways) while the SINS, which
     # integrates the IMU, sees its sideways velocity grow: while that grows faster over
     # this window than the constraint's error and the filter's own uncertainty allow
-    # (align.constraint.SlideMonitor), the constraint is left out. The gate alone passes
+    # (align.constraint_guard.SlideMonitor), the constraint is left out. The gate alone passes
     # a slow drift while the heading is uncertain (each 0.1 m/s then turned it by 28').
     slide_window_s: float | None = 1.0  # None: no monitor
     gating: bool = True  # False: every update is applied (its test ratio still reported)

@@ -11,7 +11,6 @@ vehicle frame m (x right, y forward, z up); gains as in :class:`align.aligner_co
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -105,79 +104,3 @@ class ConstraintDeviation:
             self.slip_gain,
             self.pitch_gain,
         )
-
-
-def slide_threshold(
-    window_s: float,
-    sigma_lateral: float,
-    sigma_roll: float,
-    sigma_bias_x: float,
-    sigma_heading: float,
-    a_forward: float,
-    gravity: float = 9.8,
-) -> float:
-    """Three sigma of how much the constraint's lateral residual may change over
-    ``window_s`` by the IMU's integration alone when the car does not slide, m/s: the
-    constraint's own error at both ends (``sigma_lateral``, m/s) and what the filter's
-    own uncertainty makes of the window: a roll tilt error turns gravity sideways
-    (``sigma_roll``, rad), the lateral accelerometer bias (``sigma_bias_x``, m/s^2), and a
-    heading error scales with the change of speed (``sigma_heading``, rad; ``a_forward``,
-    m/s^2)."""
-    drift = math.hypot(gravity * sigma_roll, sigma_bias_x, a_forward * sigma_heading)
-    return 3.0 * math.sqrt(2.0 * sigma_lateral**2 + (window_s * drift) ** 2)
-
-
-class SlideMonitor:
-    """A slide seen in the IMU: the SINS's sideways velocity (the constraint's lateral
-    residual) changing faster than it can without one.
-
-    A heading error only offsets that residual (by ``V dpsi``), a slide makes it grow:
-    the rear axle of slip-side's first icy turn drifted to 1.29 m/s in 9 s, where on dry
-    roads the residual moves by at most 0.05 m/s in any second (trajectories 1 and 2,
-    with the filter's corrections). So the monitor sums the residual's change between
-    updates from the integration alone (before each update, less the value the previous
-    update left: the filter's own corrections do not count). A slide starts when that
-    change over ``window_s`` exceeds :func:`slide_threshold` and ends when the residual
-    has stopped changing for twice that (a fishtailing car's residual swings through
-    zero) and is back at its level from before the slide, or the car drives straight (a
-    car does not drift sideways on a straight: what is left is the filter's error, see
-    the constraint's lock-out).
-    """
-
-    def __init__(self, window_s: float) -> None:
-        self.window_s = float(window_s)
-        self._changes: deque[tuple[float, float]] = deque()  # (t, integrated change)
-        self._after: float | None = None  # the residual the latest update left
-        self._before: float | None = None  # the residual before the slide, while sliding
-        self._steady_since = math.inf  # since when the residual has stopped changing
-        self.change = 0.0  # over the latest window, m/s
-
-    @property
-    def sliding(self) -> bool:
-        return self._before is not None
-
-    def observe(self, t: float, residual: float, threshold: float, straight: bool) -> bool:
-        """The lateral residual before this update (m/s); True while sliding."""
-        if self._after is not None:
-            self._changes.append((t, residual - self._after))
-        while self._changes and self._changes[0][0] <= t - self.window_s:
-            self._changes.popleft()
-        self.change = math.fsum(c for _, c in self._changes)
-        self._after = residual
-        if abs(self.change) > threshold:
-            if self._before is None:
-                self._before = residual - self.change
-            self._steady_since = math.inf
-            return True
-        self._steady_since = min(self._steady_since, t)
-        if (
-            self._before is not None
-            and t - self._steady_since >= 2.0 * self.window_s
-            and (straight or abs(residual - self._before) <= threshold)
-        ):
-            self._before = None
-        return self.sliding
-
-    def corrected(self, residual: float) -> None:
-        """The residual after this update's correction."""
-        self._after = residual

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from align.constraint import SlideMonitor, slide_threshold
+from align.constraint_guard import SlideMonitor, slide_threshold
 
 DT = 0.1  # the filter's update interval, s
 SIGMA_LATERAL = 0.02  # m/s, the constraint's steady sigma
