@@ -1,4 +1,4 @@
-"""The slide monitor (align.constraint.SlideMonitor) on residual series it must and must
+"""The slide monitor (align.constraint_guard.SlideMonitor) on residual series it must and must
 not call a slide, and its threshold against the numbers it is built from."""
 
 from __future__ import annotations
