@@ -21,6 +21,7 @@ import numpy as np
 from align import error_model as em
 from align import kalman
 from align.constraint import ConstraintDeviation
+from align.units import G0
 
 if TYPE_CHECKING:
     from align.aligner_config import AlignerConfig
@@ -35,7 +36,7 @@ def slide_threshold(
     sigma_bias_x: float,
     sigma_heading: float,
     a_forward: float,
-    gravity: float = 9.8,
+    gravity: float = G0,
 ) -> float:
     """Three sigma of how much the constraint's lateral residual may change over
     ``window_s`` by the IMU's integration alone when the car does not slide, m/s: the
