@@ -125,7 +125,6 @@ class Aligner:
         self._dropout = False  # the aiding speed went stale and has not come back
         self._coast = 0.0  # raw speed the DR coasts on in a dropout: the SINS's, m/s
         self._speed_invalid = False  # the latest aiding sample was flagged invalid
-        self._point: LinearizationPoint | None = None  # of the latest update
         self._guard = ConstraintGuard(config, self.events)  # slides and lock-outs
 
     # --- input ------------------------------------------------------------------------
@@ -352,8 +351,8 @@ class Aligner:
         v_m = rotation_matrix_from_rotvec(c.alpha) @ (nav.C_b_n.T @ nav.v_n)
         return float(v_m[1]) * (1.0 + c.dK)
 
-    def _measurements(self, t: float) -> list[ms.Measurement | None]:
-        """Each enabled model at the point of this update (None: unavailable)."""
+    def _measurements(self, t: float) -> tuple[LinearizationPoint, list[ms.Measurement | None]]:
+        """The point of this update and each enabled model at it (None: unavailable)."""
         cfg = self.cfg
         C_b_m, C_m_b, _, _, _, speed, f_n = self._lin
         baro_height = None
@@ -382,16 +381,13 @@ class Aligner:
             speed_valid=self._speed_fresh,
             baro_height=baro_height,
         )
-        self._point = point
-        return [model.measure(point) for model in self._models]
+        return point, [model.measure(point) for model in self._models]
 
     def _update(self, t: float) -> None:
         """Sequential gated updates (each gated on the P left by the previous one), then
         the closed-loop feedback."""
         x, P = self.x, self.P
-        measurements = self._measurements(t)
-        point = self._point
-        assert point is not None
+        point, measurements = self._measurements(t)
         for m in measurements:
             if m is None:
                 continue
