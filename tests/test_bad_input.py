@@ -20,8 +20,7 @@ import pytest
 from align.logs import LogFormatError
 from vehiclesim import cli
 from vehiclesim.output.folder import MARKER
-from vehiclesim.pipeline import run_scenario
-from vehiclesim.pipeline.run import config_from_log
+from vehiclesim.pipeline import config_from_log, run_scenario
 from vehiclesim.scenario import load_scenario, with_overrides
 from vehiclesim.truth import analytic as ft
 
