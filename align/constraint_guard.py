@@ -175,41 +175,33 @@ class ConstraintGuard:
         """After the constraint's gated update: once it has been rejected for
         ``nhc_lockout_s`` on a straight, widen the velocity covariance along what it sees
         (each innovation component to one sigma) and apply it. Returns (x, P)."""
-        if self._lockout_s is not None:
-            x, P = self._lockout(p, m, x, P, accepted, work)
+        if self._locked_out(p, accepted):
+            held = p.t - self._rejected_since
+            nu = m.z - m.H @ x
+            S = m.H @ P @ m.H.T + m.R
+            P[em.DV, em.DV] += kalman.widening_for_innovation(nu, S, m.H[:, em.DV])
+            x, P, _, _ = kalman.joseph_update(x, P, m.z, m.H, m.R, None, work)
+            self.counts["lockouts"] += 1
+            self._events.append(
+                (
+                    float(p.t),
+                    f"constraint rejected for {held:.1f} s on a straight (innovation "
+                    f"{np.array2string(nu, precision=3)} m/s): velocity sigma widened, "
+                    "update applied",
+                )
+            )
+            self._rejected_since = math.inf
         if self._slide is not None:
             self._slide.corrected(float(m.z[0] - m.H[0] @ x))  # the filter's corrections
         return x, P
 
-    def _lockout(
-        self,
-        p: LinearizationPoint,
-        m: Measurement,
-        x: np.ndarray,
-        P: np.ndarray,
-        accepted: bool,
-        work: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        assert self._lockout_s is not None
+    def _locked_out(self, p: LinearizationPoint, accepted: bool) -> bool:
+        """Whether the constraint has now been rejected for ``nhc_lockout_s`` on a
+        straight (a turn or an accepted update starts the count again)."""
+        if self._lockout_s is None:
+            return False
         if accepted or not self.straight(p):
             self._rejected_since = math.inf
-            return x, P
+            return False
         self._rejected_since = min(self._rejected_since, p.t)
-        held = p.t - self._rejected_since
-        if held < self._lockout_s:
-            return x, P
-        nu = m.z - m.H @ x
-        S = m.H @ P @ m.H.T + m.R
-        P[em.DV, em.DV] += kalman.widening_for_innovation(nu, S, m.H[:, em.DV])
-        x, P, _, _ = kalman.joseph_update(x, P, m.z, m.H, m.R, None, work)
-        self.counts["lockouts"] += 1
-        self._events.append(
-            (
-                float(p.t),
-                f"constraint rejected for {held:.1f} s on a straight (innovation "
-                f"{np.array2string(nu, precision=3)} m/s): velocity sigma widened, "
-                "update applied",
-            )
-        )
-        self._rejected_since = math.inf
-        return x, P
+        return p.t - self._rejected_since >= self._lockout_s
