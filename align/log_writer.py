@@ -259,14 +259,18 @@ class LogWriter:
             k: writer(self.directory / f"{k}.{log_format}", cols, flush_interval_s)
             for k, cols in STREAMS.items()
         }
-        truth_path = self.directory / f"truth.{log_format}"
-        self._truth: CsvStreamWriter | ParquetStreamWriter | None = None
-        if with_truth and log_format == "parquet":
-            self._truth = ParquetStreamWriter(
-                truth_path, TRUTH_COLUMNS, flush_interval_s, single_precision=TRUTH_OPTIONAL
+        # Parquet keeps the simulator's diagnostics in float32; CSV writes every column
+        diagnostics = {"single_precision": TRUTH_OPTIONAL} if log_format == "parquet" else {}
+        self._truth = (
+            writer(
+                self.directory / f"truth.{log_format}",
+                TRUTH_COLUMNS,
+                flush_interval_s,
+                **diagnostics,
             )
-        elif with_truth:
-            self._truth = writer(truth_path, TRUTH_COLUMNS, flush_interval_s)
+            if with_truth
+            else None
+        )
 
     def write_imu(self, s: ImuSample) -> None:
         d, v = s.dtheta_b, s.dv_b

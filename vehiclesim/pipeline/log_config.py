@@ -4,6 +4,7 @@ command line's overrides (what ``vehiclesim align LOGDIR`` runs with)."""
 from __future__ import annotations
 
 import math
+from typing import get_args, get_type_hints
 
 from align.aligner_config import AlignerConfig
 from align.logs import LogFormatError, LogMetadata
@@ -81,7 +82,11 @@ _POSITIVE_SETTINGS = {
     "gate_probability",
 }
 
-_OPTIONAL_SETTINGS = {"nhc_lockout_s"}  # null: off
+_OPTIONAL_SETTINGS = frozenset(
+    name
+    for name, hint in get_type_hints(AlignerConfig).items()
+    if type(None) in get_args(hint)  # ``float | None``: null means off
+)
 
 
 def _finite(v: object) -> bool:
