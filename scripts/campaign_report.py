@@ -3,12 +3,13 @@
     python scripts/campaign_report.py CAMPAIGN_DIR [--variants full odometer ...]
 
 Reads the folder's ``trials.parquet`` and histories (written by ``vehiclesim campaign``;
-a campaign still running or interrupted gives the trials it has finished) and prints, per variant: trials; RMS and largest |error| of the final
-misalignment (E / N / U, arcmin); the mean sigma of up; the mean NEES against its 95 %
-band; the share of trials whose final error is inside 3 sigma on every axis and the
-share of (seed, time) samples inside 3 sigma (E / N / U, from the histories); mean
-rejected velocity and constraint updates, slides and lock-outs per trial. The numbers a
-closing note quotes, from files a reader can open.
+a campaign still running or interrupted gives the trials it has finished) and prints,
+per variant: trials; RMS and largest |error| of the final misalignment (E / N / U,
+arcmin); the mean sigma of up; the mean NEES against its 95 % band; the share of trials
+whose final error is inside 3 sigma on every axis and the share of (seed, time) samples
+inside 3 sigma (E / N / U, from the histories); mean rejected velocity and constraint
+updates, slides and lock-outs per trial. The numbers a closing note quotes, from files a
+reader can open.
 """
 
 from __future__ import annotations
