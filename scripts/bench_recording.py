@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout
+from vehiclesim.output import blueprint as B
 from vehiclesim.output import paths as P
 from vehiclesim.output import recording as R
 
@@ -26,7 +27,7 @@ def main() -> None:
     ap.add_argument("--rate-hz", type=float, default=100.0, help="scalar and pose rate")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
-    entities = list(R.SERIES)[:30]
+    entities = list(B.SERIES)[:30]
     n = int(args.duration * args.rate_hz)
     dt = 1.0 / args.rate_hz
     values = rng.normal(size=(n, len(entities)))

@@ -3,7 +3,7 @@
     .venv/bin/python scripts/screenshot.py out/t2 --out docs/screenshots --name t2-end
     .venv/bin/python scripts/screenshot.py out/t2 --rrd live.rrd --start --tabs Misalignment
 
-For each tab it writes a blueprint (``vehiclesim.output.recording.default_blueprint``, as
+For each tab it writes a blueprint (``vehiclesim.output.blueprint.default_blueprint``, as
 the run wrote it at its end: the route framed, the verdicts in the plot names; with
 ``--start`` the layout of a run still going) with that tab open, opens the recording with
 it in ``.venv/bin/rerun --screenshot-to`` and saves a PNG scaled to ``--width`` pixels.
@@ -33,9 +33,9 @@ import pyarrow as pa
 import rerun.chunk as rrc
 from PIL import Image
 
+from vehiclesim.output.blueprint import SETTLED_PLOTS, TABS, RunView, default_blueprint
 from vehiclesim.output.paths import CAR, EVENTS, PATHS
 from vehiclesim.output.plot_ranges import SettledRanges
-from vehiclesim.output.recording import SETTLED_PLOTS, TABS, RunView, default_blueprint
 
 ROOT = Path(__file__).resolve().parent.parent
 RERUN = ROOT / ".venv" / "bin" / "rerun"

@@ -16,8 +16,10 @@ import pytest
 import rerun.blueprint as rrb
 import rerun.chunk as rrc
 
+from vehiclesim.output import blueprint as B
 from vehiclesim.output import paths as P
 from vehiclesim.output import recording as R
+from vehiclesim.output import recording_sink as S
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -169,9 +171,9 @@ def test_every_series_in_the_blueprint_is_styled() -> None:
         P.TEST_RATIO,
         P.VIBRATION,
     )
-    for entity in (*R.SERIES, *R.POINT_SERIES):
+    for entity in (*B.SERIES, *B.POINT_SERIES):
         assert entity.startswith(groups), entity
-    assert R.default_blueprint() is not None
+    assert B.default_blueprint() is not None
 
 
 _WRITER = textwrap.dedent(
@@ -255,14 +257,14 @@ def _state(status: str, ratio: float | None, warning: bool = False) -> dict:
 
 
 def test_state_verdicts_say_which_estimates_to_trust() -> None:
-    assert R.state_verdict(_state("not estimated", 0.1)) == "not estimated"
-    assert R.state_verdict(_state("unobserved", 0.1)) == "unobserved"
-    assert R.state_verdict(_state("estimated", 0.9)) == "inside 3 sigma"
-    assert R.state_verdict(_state("estimated", -3.5)) == "OUTSIDE 3 sigma"
+    assert B.state_verdict(_state("not estimated", 0.1)) == "not estimated"
+    assert B.state_verdict(_state("unobserved", 0.1)) == "unobserved"
+    assert B.state_verdict(_state("estimated", 0.9)) == "inside 3 sigma"
+    assert B.state_verdict(_state("estimated", -3.5)) == "OUTSIDE 3 sigma"
     # Back inside at the end but out for over 30 s on the way: still a warning.
-    assert R.state_verdict(_state("estimated", 0.5, warning=True)) == "OUTSIDE 3 sigma"
-    assert R.state_verdict(_state("estimated", None)) == "estimated (no truth)"
-    assert R.state_verdict(None) == ""
+    assert B.state_verdict(_state("estimated", 0.5, warning=True)) == "OUTSIDE 3 sigma"
+    assert B.state_verdict(_state("estimated", None)) == "estimated (no truth)"
+    assert B.state_verdict(None) == ""
 
 
 def test_result_document_and_end_layout_are_in_the_file(tmp_path: Path) -> None:
@@ -276,22 +278,22 @@ def test_result_document_and_end_layout_are_in_the_file(tmp_path: Path) -> None:
         "installation_y": _state("not estimated", 0.0),
         "gyro_drift_z": _state("estimated", 4.0),
     }
-    text = R.result_markdown("trajectory2", result, states)
+    text = S.result_markdown("trajectory2", result, states)
     lines = text.splitlines()
     assert "| east | 0.5 | 1 | inside 3 sigma |" in lines
     assert "| north | -4 | 1 | **OUTSIDE 3 sigma** |" in lines
     assert any(ln.startswith("| installation y ") and "**not estimated**" in ln for ln in lines)
     assert any(ln.startswith("| gyro drift z ") and "**OUTSIDE 3 sigma**" in ln for ln in lines)
     assert "Rejected updates: nhc 2" in lines
-    assert "no result" in R.result_markdown("x", None, None)
+    assert "no result" in S.result_markdown("x", None, None)
 
     path = tmp_path / "end.rrd"
-    view = R.RunView((1.0, 2.0, 0.0), (0.0, 0.0, 0.0), (100.0, 300.0, 5.0), 0, states, "odometer")
+    view = B.RunView((1.0, 2.0, 0.0), (0.0, 0.0, 0.0), (100.0, 300.0, 5.0), 0, states, "odometer")
     with R.Recorder(path, "test_recording") as rec:
         rec.log_document(P.RESULT, "# going")
         rec.log_scalars(0.0, {P.misalignment_error("up"): 1.0})
         rec.log_document(P.RESULT, text)
-        rec.send_blueprint(R.default_blueprint(view))
+        rec.send_blueprint(B.default_blueprint(view))
     docs = [
         ch.to_record_batch()
         for ch in rrc.RrdReader(path).stream()
@@ -301,7 +303,7 @@ def test_result_document_and_end_layout_are_in_the_file(tmp_path: Path) -> None:
     assert texts[-1] == [text]  # static: the viewer shows the last one logged
     # The start layout (save) and the end layout (send_blueprint).
     assert len(rrc.RrdReader(path).blueprints()) == 2
-    assert len(R.TABS) == 9
+    assert len(B.TABS) == 9
 
 
 def test_finished_layout_frames_the_settled_estimates_not_the_start_up() -> None:
@@ -340,7 +342,7 @@ def test_finished_layout_frames_the_settled_estimates_not_the_start_up() -> None
             for v in views(y)
         ]
 
-    bp = R.default_blueprint(R.RunView(plot_ranges=found))
+    bp = B.default_blueprint(B.RunView(plot_ranges=found))
     by_origin = {str(v.origin): v for v in views(bp.root_container)}
     assert "ScalarAxis" in by_origin[origin].properties
     assert "ScalarAxis" not in by_origin[f"{P.INSTALLATION}/z"].properties  # no range: fit
@@ -376,7 +378,7 @@ def test_radar_samples_without_a_return_are_marked_not_drawn_as_speed(tmp_path: 
     from align.messages import SpeedSample
 
     path = tmp_path / "valid.rrd"
-    sink = R.RecordingSink(path, "valid", (34.0, 108.0, 400.0), 200.0, None, None)
+    sink = S.RecordingSink(path, "valid", (34.0, 108.0, 400.0), 200.0, None, None)
     samples = [SpeedSample(0.02 * k, 10.0, "radar", valid=not 10 <= k < 15) for k in range(30)]
     for s in samples:
         sink.on_frame(SimpleNamespace(messages=[s], truth=None))
@@ -405,7 +407,7 @@ def test_whole_route_view_frames_every_corner_of_the_route(
     up or down: the view's pane is about 2.3 times wider than high. The eye at 0.6 route
     lengths (before) put trajectory 2's corners at 52 and 23 degrees, and the screenshot
     of the real viewer cut the route at the right and the bottom."""
-    eye, target = R.route_eye(lo, hi)
+    eye, target = B.route_eye(lo, hi)
     sight = (target - eye) / np.linalg.norm(target - eye)
     right = np.cross(sight, [0.0, 0.0, 1.0])
     right /= np.linalg.norm(right)

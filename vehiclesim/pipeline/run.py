@@ -39,7 +39,7 @@ from align.strapdown import NavState
 from align.units import DEG
 from vehiclesim.output.consistency import StateConsistency
 from vehiclesim.output.folder import prepare_run_folder
-from vehiclesim.output.recording import RecordingSink
+from vehiclesim.output.recording_sink import RecordingSink
 from vehiclesim.output.sinks import (
     AlignmentTableSink,
     ProgressFn,

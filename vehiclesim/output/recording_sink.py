@@ -1,0 +1,378 @@
+"""What of a run goes into its Rerun recording, and when: the pipeline's recording sink.
+
+:class:`RecordingSink` takes the run's frames and estimates and writes them through a
+:class:`~vehiclesim.output.recording.Recorder`: the car's pose and paths (truth, SINS,
+DR) at :data:`POSE_RATE_HZ`, the terrain in tiles as the car reaches them, the raw IMU
+signals at :data:`RAW_IMU_RATE_HZ`, every estimate with its 3-sigma bounds and truth
+(:func:`alignment_scalars`), test ratios, events (faults, rejected updates, slides), and
+at the end the Result tab's text (:func:`result_markdown`) and the finished layout. No
+rerun import here: the recorder holds it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from align.rotations import quat_from_rotation_matrix
+from align.units import ARCMIN, MPS2_TO_UG, RADPS_TO_DEGPH
+from vehiclesim.output.blueprint import (
+    PATH_LEGEND,
+    SETTLED_PLOTS,
+    RunView,
+    default_blueprint,
+    state_verdict,
+)
+from vehiclesim.output.paths import (
+    ACCEL_BIAS,
+    AXES_ENU,
+    AXES_XYZ,
+    GYRO_DRIFT,
+    HEIGHT,
+    IMU_FORCE,
+    IMU_RATE,
+    INSTALLATION,
+    REJECTED,
+    RESULT,
+    SCALE_FACTOR,
+    SIDE_SLIP,
+    SPEED,
+    TEST_RATIO,
+    TEST_RATIO_LIMITS,
+    VIBRATION_CONING,
+    VIBRATION_HF_ANGLE,
+    VIBRATION_HF_VELOCITY,
+    WHEEL_SLIP,
+    WHEELS,
+    estimate_bound,
+    misalignment_bound,
+    misalignment_error,
+    ratio_series,
+)
+from vehiclesim.output.paths import estimate as estimate_path
+from vehiclesim.output.paths import truth as truth_path
+from vehiclesim.output.plot_ranges import SettledRanges
+from vehiclesim.output.recording import Recorder
+from vehiclesim.truth.geodesy import local_xy
+
+RAW_IMU_RATE_HZ = 25.0  # raw IMU signals in the Signals tab: enough to see bounce and turns
+POSE_RATE_HZ = 25  # car pose and truth signals
+SLIDE_SIDE_SLIP_DEG = 2.0  # an event when the side slip exceeds this ...
+SLIDE_MIN_SPEED_MPS = 2.0  # ... at more than this speed
+
+
+class _TerrainTiles:
+    """Terrain mesh tiles along the route, logged (static) as the car approaches them, so
+    a short run of a long route draws only what it reaches and the cost is spread."""
+
+    def __init__(
+        self,
+        scenery: Any,
+        length_m: float,
+        tile_m: float = 160.0,
+        resolution_m: float = 4.0,
+        ahead_m: float = 300.0,
+    ) -> None:
+        self.scenery, self.tile_m, self.resolution_m = scenery, tile_m, resolution_m
+        self.ahead_m = ahead_m
+        self.s_centres = np.arange(0.0, length_m + tile_m, 0.8 * tile_m)
+        self.next = 0
+
+    def update(self, rec: Recorder, s_travelled: float) -> None:
+        while (
+            self.next < len(self.s_centres)
+            and self.s_centres[self.next] - 0.5 * self.tile_m < s_travelled + self.ahead_m
+        ):
+            c = np.asarray(self.scenery.route.point(float(self.s_centres[self.next])))
+            vertices, faces, colors = self.scenery.terrain.mesh(c, self.tile_m, self.resolution_m)
+            rec.log_static_terrain(vertices, faces, colors, tile=self.next)
+            self.next += 1
+
+
+def _state_scalars(
+    out: dict[str, float], group: str, axis: str | None, value: float, sigma: float
+) -> None:
+    out[estimate_path(group, axis)] = float(value)
+    out[estimate_bound(group, axis, "plus")] = float(value + 3.0 * sigma)
+    out[estimate_bound(group, axis, "minus")] = float(value - 3.0 * sigma)
+
+
+def alignment_scalars(
+    estimate: Any, true: Any, installation_true: np.ndarray | None = None
+) -> dict[str, float]:
+    """Plot values of one estimate (entity -> value, in the legend's unit); ``true`` the
+    run's :class:`~vehiclesim.output.table.TrueSensorValues` or None;
+    ``installation_true`` (rad, x y z) the installation the verdict scores against (the
+    physical one), else ``true``'s configured one."""
+    est, err = estimate.filter, estimate.error
+    am = 1.0 / ARCMIN
+    out: dict[str, float] = {}
+    for i, ax in enumerate(AXES_ENU):
+        if err is not None:
+            out[misalignment_error(ax)] = float(err[i] * am)
+        out[misalignment_bound(ax, "plus")] = float(3 * est.phi_sigma[i] * am)
+        out[misalignment_bound(ax, "minus")] = float(-3 * est.phi_sigma[i] * am)
+    for group, values, sigmas, scale in (
+        (INSTALLATION, est.alpha, est.alpha_sigma, am),
+        (GYRO_DRIFT, est.eps, est.eps_sigma, RADPS_TO_DEGPH),
+        (ACCEL_BIAS, est.nabla, est.nabla_sigma, MPS2_TO_UG),
+    ):
+        for i, ax in enumerate(AXES_XYZ):
+            _state_scalars(out, group, ax, values[i] * scale, sigmas[i] * scale)
+    if true is not None:
+        alpha = true.alpha if installation_true is None else installation_true
+        for i, ax in enumerate(AXES_XYZ):
+            out[truth_path(INSTALLATION, ax)] = float(alpha[i] * am)
+            out[truth_path(GYRO_DRIFT, ax)] = float(true.eps[i] * RADPS_TO_DEGPH)
+            out[truth_path(ACCEL_BIAS, ax)] = float(true.nabla[i] * MPS2_TO_UG)
+    _state_scalars(out, SCALE_FACTOR, None, est.dK * 1e6, est.dK_sigma * 1e6)
+    if estimate.dk_true is not None:
+        out[truth_path(SCALE_FACTOR)] = float(estimate.dk_true * 1e6)
+    out[f"{REJECTED}/total"] = float(sum(est.rejected.values()))
+    health = getattr(estimate, "health", None)
+    if health is not None:
+        for name, r in health.test_ratio.items():
+            out[ratio_series(name)] = float(r)  # NaN (no update since the last): a gap
+        for key, value in TEST_RATIO_LIMITS.items():
+            out[f"{TEST_RATIO}/{key}"] = value
+        coning, hf_angle, hf_velocity = health.vibration
+        out[f"{VIBRATION_CONING}/metric"] = float(coning) * 1e12
+        out[f"{VIBRATION_HF_ANGLE}/metric"] = float(hf_angle) * 1e6
+        out[f"{VIBRATION_HF_VELOCITY}/metric"] = float(hf_velocity) * 1e3
+    return out
+
+
+class RecordingSink:
+    """Streams a run into ``recording.rrd``: car pose, terrain, paths, sensor signals,
+    estimates against truth and their 3-sigma bounds, events (see
+    :class:`vehiclesim.pipeline.frames.Sink`)."""
+
+    def __init__(
+        self,
+        path: Path,
+        name: str,
+        origin: tuple[float, float, float],
+        imu_rate_hz: float,
+        physics_rate_hz: float | None,
+        true_values: Any,
+        scenery: Any = None,
+        route_length_m: float = 0.0,
+        notes: tuple[str, ...] = (),
+        states: Any = None,
+        aiding: str | None = None,
+    ) -> None:
+        self.rec = Recorder(path, "vehiclesim", recording_name=name)
+        self._name = name
+        self._aiding = aiding or getattr(states, "scale_factor_name", None)
+        self.rec.log_document(
+            RESULT, f"# {name}\n\nThe run is going: the result appears here at its end."
+        )
+        self._car_w: np.ndarray | None = None
+        self._lo = np.full(3, np.inf)
+        self._hi = np.full(3, -np.inf)
+        self._n_events = 0
+        self._ranges = SettledRanges(SETTLED_PLOTS)
+        # a full-size car body over the m origin (rear axle centre), RFU
+        self.rec.log_car_box(np.array([0.9, 2.25, 0.55]), np.array([0.0, 1.35, 0.45]))
+        self._origin = origin
+        self._true = true_values
+        self._states = states  # a StateConsistency: an event when a state leaves 3 sigma
+        self._imu_dt = 1.0 / imu_rate_hz
+        self._imu_per_raw = max(1, round(imu_rate_hz / RAW_IMU_RATE_HZ))
+        self._n_imu = 0
+        self._pose_every = max(1, round((physics_rate_hz or POSE_RATE_HZ) / POSE_RATE_HZ))
+        self._pose_dt = 1.0 / (physics_rate_hz or POSE_RATE_HZ)
+        self._n_frames = 0
+        self._tiles = None if scenery is None else _TerrainTiles(scenery, route_length_m)
+        self._s_travelled = 0.0
+        self._airborne = False
+        self._sliding = False
+        for note in notes:
+            self._event(0.0, note, "WARN")
+
+    def on_frame(self, frame: Any) -> None:
+        for msg in frame.messages:
+            self._log_message(msg)
+        truth = frame.truth
+        if truth is None or truth.row is None:
+            return
+        if self._n_frames % self._pose_every == 0:
+            self._log_pose(truth)
+        self._n_frames += 1
+        self._log_physics_events(frame.t, truth.row)
+
+    def _log_message(self, msg: Any) -> None:
+        if hasattr(msg, "dtheta_b"):  # IMU: raw signals, increments / interval
+            self._n_imu += 1
+            if self._n_imu % self._imu_per_raw == 0:
+                rate = np.degrees(np.asarray(msg.dtheta_b)) / self._imu_dt
+                force = np.asarray(msg.dv_b) / self._imu_dt
+                values = {f"{IMU_RATE}/{ax}": float(rate[i]) for i, ax in enumerate(AXES_XYZ)}
+                values.update(
+                    {f"{IMU_FORCE}/{ax}": float(force[i]) for i, ax in enumerate(AXES_XYZ)}
+                )
+                self.rec.log_scalars(msg.t, values)
+        elif hasattr(msg, "speed"):
+            name = msg.source if msg.valid else f"{msg.source}_no_return"
+            self.rec.log_scalars(msg.t, {f"{SPEED}/{name}": msg.speed})
+        else:
+            self.rec.log_scalars(msg.t, {f"{HEIGHT}/baro": msg.height})
+
+    def _log_pose(self, truth: Any) -> None:
+        row = truth.row
+        self._s_travelled += float(np.linalg.norm(row.v_n[:2])) * self._pose_every * self._pose_dt
+        if self._tiles is not None:
+            self._tiles.update(self.rec, self._s_travelled)
+        self._car_w = np.asarray(truth.car_w, dtype=np.float64)
+        self.rec.log_pose(row.t, truth.car_w, quat_from_rotation_matrix(truth.C_m_w))
+        values = {
+            f"{WHEEL_SLIP}/{w}": float(row.wheels.slip_ratio[i]) for i, w in enumerate(WHEELS)
+        }
+        values[f"{SIDE_SLIP}/angle"] = row.side_slip_deg
+        values[f"{SPEED}/truth"] = float(row.C_m_n[:, 1] @ row.v_n)
+        self.rec.log_scalars(row.t, values)
+
+    def _log_physics_events(self, t: float, row: Any) -> None:
+        """Take-off and landing; a slide's start and end."""
+        if row.airborne != self._airborne:
+            self._event(
+                t,
+                "jump: all wheels off the ground" if row.airborne else "landing",
+                "WARN" if row.airborne else "INFO",
+            )
+            self._airborne = row.airborne
+        slide = (
+            abs(row.side_slip_deg) > SLIDE_SIDE_SLIP_DEG
+            and float(np.hypot(*row.v_n[:2])) > SLIDE_MIN_SPEED_MPS
+        )
+        if slide != self._sliding:
+            self._event(
+                t,
+                f"side slip {row.side_slip_deg:+.1f} deg" if slide else "side slip over",
+                "WARN" if slide else "INFO",
+            )
+            self._sliding = slide
+
+    def _event(self, t: float, text: str, level: str) -> None:
+        self.rec.log_event(t, text, level)
+        self._n_events += 1
+
+    def _path_point(self, t: float, name: str, p_w: np.ndarray) -> None:
+        p = np.asarray(p_w, dtype=np.float64)
+        if np.isfinite(p).all():
+            self._lo = np.minimum(self._lo, p)
+            self._hi = np.maximum(self._hi, p)
+        self.rec.log_path_point(t, name, p)
+
+    def on_estimate(self, estimate: Any) -> None:
+        t = estimate.t
+        events = list(estimate.events)
+        if self._states is not None:
+            events += self._states.add(estimate)
+        # the truth line is what the verdict scores: the physical installation
+        alpha = None if self._states is None else self._states.installation_truth()
+        scalars = alignment_scalars(estimate, self._true, alpha)
+        self.rec.log_scalars(t, scalars)
+        self._ranges.add(t, scalars)
+        if estimate.truth is not None:
+            self._path_point(t, "truth", estimate.truth.imu_w)
+        self._path_point(t, "sins", local_xy(*estimate.sins_llh, self._origin))
+        self._path_point(t, "dr", local_xy(*estimate.dr_llh, self._origin))
+        for te, text, level in events:
+            self._event(te, text, level)
+
+    def close(self, result: Any) -> None:
+        """Write the result document and the finished run's layout, then the file."""
+        try:
+            states = self._states.report() if self._states is not None else None
+            self.rec.log_document(RESULT, result_markdown(self._name, result, states, self._true))
+            bounded = bool(np.isfinite(self._lo).all())
+            self.rec.send_blueprint(
+                default_blueprint(
+                    RunView(
+                        car_w=None if self._car_w is None else tuple(self._car_w.tolist()),
+                        route_min_w=tuple(self._lo.tolist()) if bounded else None,
+                        route_max_w=tuple(self._hi.tolist()) if bounded else None,
+                        n_events=self._n_events,
+                        states=states,
+                        aiding=self._aiding,
+                        plot_ranges=self._ranges.ranges(),
+                    )
+                )
+            )
+        finally:
+            self.rec.close()
+
+
+def _cell(x: float | None, digits: int = 3) -> str:
+    return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"
+
+
+def result_markdown(
+    name: str,
+    result: Any,
+    states: Mapping[str, Mapping[str, Any]] | None,
+    true: Any = None,
+) -> str:
+    """The Result tab: the misalignment error against the filter's sigma and every state
+    with its verdict, from a :class:`~vehiclesim.pipeline.frames.RunResult` (None: the
+    run failed) and the per-state report."""
+    if result is None:
+        return (
+            f"# {name}: no result\n\nThe run failed or was interrupted; "
+            "`summary.json` says why. The plots show what was recorded."
+        )
+    est = result.final
+    lines = [
+        f"# {name}: the answer at t = {result.t_end:.1f} s",
+        "",
+        f"Paths in the 3D views: {PATH_LEGEND}.",
+        "",
+        "## Misalignment (true residual SINS attitude error)",
+        "",
+        "| axis | error [arcmin] | filter 1 sigma [arcmin] | verdict |",
+        "|---|---:|---:|---|",
+    ]
+    for i, ax in enumerate(AXES_ENU):
+        sigma = float(est.phi_sigma[i] / ARCMIN)
+        if result.error is None:
+            err, verdict = None, "no truth"
+        else:
+            err = float(result.error[i] / ARCMIN)
+            verdict = "inside 3 sigma" if abs(err) <= 3.0 * sigma else "**OUTSIDE 3 sigma**"
+        lines.append(f"| {ax} | {_cell(err)} | {_cell(sigma)} | {verdict} |")
+    if states:
+        lines += [
+            "",
+            "## Estimated states (error = estimate - truth)",
+            "",
+            "| state | unit | error | sigma | error / sigma | inside 3 sigma | verdict |",
+            "|---|---|---:|---:|---:|---:|---|",
+        ]
+        for key, st in states.items():
+            verdict = state_verdict(st)
+            if verdict.startswith("OUTSIDE") or verdict in ("not estimated", "unobserved"):
+                verdict = f"**{verdict}**"
+            frac = st.get("inside_3sigma_fraction")
+            lines.append(
+                f"| {key.replace('_', ' ')} | {st.get('unit', '')} | {_cell(st.get('error'))} "
+                f"| {_cell(st.get('sigma'))} | {_cell(st.get('error_over_sigma'), 2)} "
+                f"| {'-' if frac is None else f'{100 * frac:.0f} %'} | {verdict} |"
+            )
+        lines += [
+            "",
+            "*not estimated*: the filter never updates it; *unobserved*: its sigma ended "
+            "within 5 % of its prior, so the estimate says nothing about it.",
+        ]
+    rejected = dict(getattr(est, "rejected", {}) or {})
+    total = sum(rejected.values())
+    lines += [
+        "",
+        "Rejected updates: "
+        + (", ".join(f"{k} {v}" for k, v in rejected.items() if v) if total else "none"),
+    ]
+    return "\n".join(lines) + "\n"
