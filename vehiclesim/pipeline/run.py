@@ -39,7 +39,6 @@ from align.strapdown import NavState
 from align.units import DEG
 from vehiclesim.output.consistency import StateConsistency
 from vehiclesim.output.folder import prepare_run_folder
-from vehiclesim.output.recording_sink import RecordingSink
 from vehiclesim.output.sinks import (
     AlignmentTableSink,
     ProgressFn,
@@ -333,6 +332,8 @@ def _recording_sink(
     true_values: TrueSensorValues,
     source: TruthSource,
 ) -> Sink:
+    from vehiclesim.output.recording_sink import RecordingSink  # rerun: only when recording
+
     return RecordingSink(
         out / "recording.rrd",
         scenario.name,
@@ -408,6 +409,8 @@ def align_log(
     )
     sinks: list[Sink] = [AlignmentTableSink(out, None)]
     if record:
+        from vehiclesim.output.recording_sink import RecordingSink
+
         sinks.append(
             RecordingSink(
                 out / "recording.rrd",
