@@ -15,13 +15,15 @@ reader can open.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 import pyarrow.parquet as pq
 
-from vehiclesim.analysis.campaign_table import statistics
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout
+from vehiclesim.analysis.campaign_table import statistics  # noqa: E402
 
 AXES = ("east", "north", "up")
 
@@ -43,7 +45,7 @@ def scenario_table(
 ) -> str:
     head = (
         "| variant | trials | RMS E / N / U ['] | max abs E / N / U ['] | mean sigma U ['] "
-        "| NEES (mean; 95 % band) | inside 3 sigma at 600 s | inside 3 sigma over time "
+        "| NEES (mean; 95 % band) | inside 3 sigma at the end | inside 3 sigma over time "
         "E / N / U | rejected velocity / constraint | slides, lock-outs |"
     )
     lines = [f"### {scenario}", "", head, "|" + "---|" * 10]

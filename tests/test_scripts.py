@@ -28,6 +28,7 @@ def _cases(tmp: str) -> dict[str, list[str]]:
         "bench_recording.py": ["--duration", "20"],
         "bench_run.py": ["smoke", "--duration", "3", "--out", f"{tmp}/bench_run"],
         "campaign_limits.py": [f"{tmp}/campaign"],
+        "campaign_report.py": [f"{tmp}/report_campaign"],
         "car_realism.py": ["--only", "gears", "--seconds", "2", "--out", f"{tmp}/car_realism"],
         "characterize_physics.py": ["--only", "ice-brake"],
         "check_consistency.py": ["smoke", "--duration", "3"],
@@ -100,6 +101,15 @@ def _histories(folder: Path) -> None:
         )
 
 
+def _small_campaign(folder: Path) -> None:
+    """A real campaign of one short smoke trial, radar and odometer aiding."""
+    from vehiclesim.analysis.campaign_command import run_campaign_command
+    from vehiclesim.scenario import load_scenario, with_overrides
+
+    sc = with_overrides(load_scenario("smoke"), duration_s=6.0)
+    run_campaign_command([sc], [1], ["full", "odometer"], folder, progress=None)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("script", sorted(_cases("x")))
 def test_script_runs(script: str, tmp_path: Path) -> None:
@@ -108,6 +118,8 @@ def test_script_runs(script: str, tmp_path: Path) -> None:
         _saved_truth(tmp_path)
     if script == "campaign_limits.py":  # a kept drive where a campaign keeps it
         _saved_truth(tmp_path / "campaign" / "trials" / "smoke" / "full" / "seed_001")
+    if script == "campaign_report.py":
+        _small_campaign(tmp_path / "report_campaign")
     if script == "consistency_over_time.py":  # two campaigns' 1 Hz histories
         _histories(tmp_path / "camp_a")
         _histories(tmp_path / "camp_b")
