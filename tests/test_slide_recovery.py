@@ -10,7 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from vehiclesim.physics.driver import Driver, gains_from_params, travel_angle
+from vehiclesim.physics.driver import Driver, gains_from_params
+from vehiclesim.physics.driver_laws import travel_angle
 from vehiclesim.physics.route import RoutePath
 from vehiclesim.physics.simulation import PhysicsSim
 from vehiclesim.physics.vehicle import VehicleParams, peak_slip_angle, static_loads, tyre_forces

@@ -23,6 +23,7 @@ from typing import Any
 from vehiclesim.analysis.campaign_command import add_campaign_parser, cmd_campaign
 from vehiclesim.output.console import Progress, format_results
 from vehiclesim.scenario import ScenarioError, load_scenario, scenario_names, with_overrides
+from vehiclesim.usage import UsageError
 
 _COMMON_OUTPUTS = """\
   summary.json     final results (written last, atomically): misalignment error and filter
@@ -69,10 +70,6 @@ Each command's --help lists the files it writes. Exit status: 0 an honest result
 run failed (summary.json says why), 2 bad input (one line naming the file and field),
 130 Ctrl-C, 143 SIGTERM.
 """
-
-
-class UsageError(Exception):
-    """A bad command-line value: printed without traceback, exit status 2."""
 
 
 # --- argument parsing ---------------------------------------------------------------

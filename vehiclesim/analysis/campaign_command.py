@@ -18,6 +18,7 @@ from typing import Any, TextIO
 
 from vehiclesim.analysis.trials import VARIANTS
 from vehiclesim.scenario import Scenario
+from vehiclesim.usage import UsageError
 
 
 @dataclass
@@ -221,7 +222,6 @@ def add_campaign_parser(sub: Any, scenario_help: str) -> None:
 
 
 def cmd_campaign(args: Any) -> int:
-    from vehiclesim.cli import UsageError
     from vehiclesim.scenario import load_scenario, with_overrides
 
     if args.seeds < 1 or args.first_seed < 0:

@@ -84,6 +84,7 @@ from vehiclesim.physics.driver_laws import (
     _steer_feedback,
     _steer_feedforward,
     rate_limit,
+    travel_angle,
     wrap_angle,
 )
 from vehiclesim.physics.road_kernels import friction_patch_table, road_friction
@@ -316,18 +317,6 @@ def driver_step(
     w["head_err"], w["overridden"] = head_err, forced
     w["gust"] = pulse_sum(gusts, t, edge_s)
     return True
-
-
-@jit
-def travel_angle(C_m_w, v_w, omega_wm_m, ahead_m):  # type: ignore[no-untyped-def]
-    """The direction of travel against the car's heading (rad, + left) of the point
-    ``ahead_m`` in front of the rear axle, from the rear axle's velocity ``v_w``
-    (world) and the body rate ``omega_wm_m``: ``atan2(omega_z d - v_x, v_y)`` in m (x
-    right, y forward). At the rear axle (d = 0) it is the rear's side slip; at the front
-    axle (d = L) in a turn without tyre slip, the bicycle's steering angle."""
-    v_right = v_w[0] * C_m_w[0, 0] + v_w[1] * C_m_w[1, 0] + v_w[2] * C_m_w[2, 0]
-    v_fwd = v_w[0] * C_m_w[0, 1] + v_w[1] * C_m_w[1, 1] + v_w[2] * C_m_w[2, 1]
-    return math.atan2(omega_wm_m[2] * ahead_m - v_right, v_fwd)
 
 
 @jit

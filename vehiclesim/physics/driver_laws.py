@@ -234,3 +234,15 @@ def rate_limit(previous, target, max_rate, dt):  # type: ignore[no-untyped-def]
 def wrap_angle(a):  # type: ignore[no-untyped-def]
     """Angle wrapped to [-pi, pi), rad."""
     return (a + math.pi) % _TWO_PI - math.pi
+
+
+@jit
+def travel_angle(C_m_w, v_w, omega_wm_m, ahead_m):  # type: ignore[no-untyped-def]
+    """The direction of travel against the car's heading (rad, + left) of the point
+    ``ahead_m`` in front of the rear axle, from the rear axle's velocity ``v_w``
+    (world) and the body rate ``omega_wm_m``: ``atan2(omega_z d - v_x, v_y)`` in m (x
+    right, y forward). At the rear axle (d = 0) it is the rear's side slip; at the front
+    axle (d = L) in a turn without tyre slip, the bicycle's steering angle."""
+    v_right = v_w[0] * C_m_w[0, 0] + v_w[1] * C_m_w[1, 0] + v_w[2] * C_m_w[2, 0]
+    v_fwd = v_w[0] * C_m_w[0, 1] + v_w[1] * C_m_w[1, 1] + v_w[2] * C_m_w[2, 1]
+    return math.atan2(omega_wm_m[2] * ahead_m - v_right, v_fwd)

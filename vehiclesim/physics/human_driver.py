@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from vehiclesim.physics.driver import travel_angle
+from vehiclesim.physics.driver_laws import travel_angle
 from vehiclesim.physics.vehicle import Commands
 from vehiclesim.physics.wind import CrosswindTurbulence
 from vehiclesim.scenario import DriverSettings
