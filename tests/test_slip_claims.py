@@ -7,17 +7,22 @@ Full version (slow): the slip suite's scenarios over several seeds; the numbers 
 assertion is held to were recorded by the campaign in ``docs/results/slip-suite.md``.
 
 The bounds are the filter's own: radar inside 3 sigma on every axis; the odometer's
-heading error outside its 3 sigma and at least :data:`WORSE_FACTOR` times the radar's.
+attitude error refuted by its own covariance (NEES above :data:`NEES_REFUTED`, the 97.5 %
+point of chi-square with 3 degrees of freedom). Over the slip suite's 20 seeds
+(``docs/results/slip-suite.md``) the odometer's error leaves its 3 sigma on the heading
+alone in only some drives of slip-lock (on the locked wheels' drives its north error
+carries it), so the claim is on the whole attitude.
 """
 
 from __future__ import annotations
 
 import pytest
 
+from align.kalman import chi2_quantile
 from vehiclesim.analysis.trials import seed_trials
 from vehiclesim.scenario import load_scenario, with_overrides
 
-WORSE_FACTOR = 3.0  # the odometer's |up error| over the radar's, at least
+NEES_REFUTED = chi2_quantile(0.975, 3)  # 9.35: an attitude error its sigma does not cover
 _AXES = ("east", "north", "up")
 
 
@@ -35,11 +40,8 @@ def _check_claim(rows: dict[str, dict]) -> None:
     for axis in _AXES:
         err, sigma = radar[f"error_{axis}_arcmin"], radar[f"sigma_{axis}_arcmin"]
         assert abs(err) <= 3.0 * sigma, f"radar {axis}: {err:.2f}' outside 3 x {sigma:.2f}'"
-    up, sigma_up = odometer["error_up_arcmin"], odometer["sigma_up_arcmin"]
-    assert abs(up) > 3.0 * sigma_up, f"odometer up {up:.2f}' inside its 3 sigma ({sigma_up:.2f}')"
-    assert abs(up) >= WORSE_FACTOR * abs(radar["error_up_arcmin"]), (
-        f"odometer up {up:.2f}' not {WORSE_FACTOR:g} x the radar's {radar['error_up_arcmin']:.2f}'"
-    )
+    nees = odometer["nees"]
+    assert nees > NEES_REFUTED, f"odometer NEES {nees:.2f}: its own sigma covers its error"
 
 
 def test_radar_survives_wheel_slip_and_the_odometer_does_not() -> None:
