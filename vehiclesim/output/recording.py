@@ -15,14 +15,9 @@ Inputs are plain arrays in the project's conventions (``align`` docstring): posi
 the PyBullet world w (x East, y North, z Up, metres), quaternions scalar first
 ``[w, x, y, z]``. Rerun wants ``[x, y, z, w]``; the conversion happens here only.
 
-What a user sees first: the viewer opens a finished run at its end on the Result tab
-(the misalignment error against the filter's sigma, every state's verdict), the 3D view
-following the car with the terrain shaded by its normals, a whole-route view, and plot
-names that say which estimates to trust. A run still going opens following the newest
-data. The end-of-run layout is sent when the sink closes
-(:func:`~vehiclesim.output.blueprint.default_blueprint` with a
-:class:`~vehiclesim.output.blueprint.RunView`); ``scripts/screenshot.py`` shows it in the
-real viewer.
+What the viewer opens on (the Result tab of a finished run, the 3D view following the car,
+the whole-route view) is :mod:`vehiclesim.output.blueprint`'s; ``scripts/screenshot.py``
+shows it in the real viewer.
 
 Entity paths live in :mod:`vehiclesim.output.paths` (no rerun import) so the pipeline, the
 tests and the blueprint agree.
