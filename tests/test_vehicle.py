@@ -398,7 +398,8 @@ def test_cornering_has_side_slip_and_slides_at_the_limit():
 def test_compiled_wheel_step_equals_its_python_source():
     """numba's compiled wheel_step and the same function run as Python agree (the escape
     hatch ALIGN_NUMBA=0 runs the Python), on random contacts, slips and commands."""
-    from vehiclesim.physics.vehicle import WHEEL_OUT_DTYPE, wheel_step
+    from vehiclesim.physics.vehicle import WHEEL_OUT_DTYPE
+    from vehiclesim.physics.wheel_kernels import wheel_step
 
     py = getattr(wheel_step, "py_func", wheel_step)
     rng = np.random.default_rng(11)

@@ -12,7 +12,7 @@ defaults reproduce the earlier runs bit for bit.
 Per step, :func:`car_step`: hardpoints and their accelerations (from the last step's
 velocities), the terrain ray casts, the controllers
 (:func:`vehiclesim.physics.brake_control.control_step`) on the wheel speeds of the last
-step, the drive torque of the rear wheels (:func:`vehiclesim.physics.vehicle._drive_torque`,
+step, the drive torque of the rear wheels (:func:`vehiclesim.physics.wheel_kernels._drive_torque`,
 open differential; with the powertrain that map is the driver's demand, which
 :func:`vehiclesim.physics.powertrain.powertrain_step` delivers through the gearbox), the
 wheels and corners (:func:`vehiclesim.physics.unsprung.wheel_step_ext`), drag, the
@@ -51,13 +51,8 @@ from vehiclesim.physics.unsprung import (
     unsprung_ray_length,
     wheel_step_ext,
 )
-from vehiclesim.physics.vehicle import (
-    WHEEL_OUT_DTYPE,
-    VehicleParams,
-    _drive_torque,
-    drag_force_w,
-    ray_length,
-)
+from vehiclesim.physics.vehicle import WHEEL_OUT_DTYPE, VehicleParams, ray_length
+from vehiclesim.physics.wheel_kernels import _drive_torque, drag_force_w
 from vehiclesim.scenario import Scenario
 
 _F8 = np.float64

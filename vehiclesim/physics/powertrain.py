@@ -9,7 +9,7 @@ Pedal
     The throttle the car receives (after the pedal actuator and the traction control)
     is the driver's wheel-torque demand as a fraction of the car's tractive envelope,
     ``throttle x min(T_max, P_max / omega)`` per driven wheel
-    (:func:`vehiclesim.physics.vehicle._drive_torque`), as a torque-structured engine
+    (:func:`vehiclesim.physics.wheel_kernels._drive_torque`), as a torque-structured engine
     management reads the pedal: the driver model's authority is then the same in every
     gear. The engine delivers it as far as its full-load curve allows in the gear
     engaged: ``T_e = T_w / (i_g i_f eta)``, at most ``T_full(n)`` (torque plateau, then

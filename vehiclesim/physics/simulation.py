@@ -9,10 +9,10 @@ Per step, everything between two PyBullet calls is one compiled kernel,
 :func:`wheels_step` (hardpoint kinematics, the four terrain ray casts, the wheel model,
 drag): numpy and Python floats cost microseconds per operation on 3-vectors, and the
 physics must run 30x real time. The kernel reuses the module kernels
-(:func:`vehiclesim.physics.terrain.ray_cast_road`, :func:`vehiclesim.physics.vehicle.wheel_step`),
-so
-the maths exists once; when a ray leaves the fast path the step falls back to
-``Terrain.ray_cast`` and ``wheel_forces`` (the same maths, numpy around it).
+(:func:`vehiclesim.physics.terrain.ray_cast_road`,
+:func:`vehiclesim.physics.wheel_kernels.wheel_step`), so the maths exists once; when a
+ray leaves the fast path the step falls back to ``Terrain.ray_cast`` and
+``wheel_forces`` (the same maths, numpy around it).
 """
 
 from __future__ import annotations
@@ -46,14 +46,13 @@ from vehiclesim.physics.vehicle import (
     Commands,
     Contact,
     VehicleParams,
-    drag_force_w,
     initial_wheel_dynamics,
     ray_length,
     resistance_force_w,
     wheel_forces,
     wheel_outputs,
-    wheel_step,
 )
+from vehiclesim.physics.wheel_kernels import drag_force_w, wheel_step
 from vehiclesim.physics.world import C_from_quat_xyzw, World
 from vehiclesim.scenario import Scenario
 from vehiclesim.truth.types import ChassisState, WheelState
@@ -86,7 +85,7 @@ _F8 = np.float64
 # The per-step output record of wheels_step (with the RAY_DTYPE rows of the four rays).
 STEP_DTYPE = np.dtype(
     [
-        ("wheel", WHEEL_OUT_DTYPE),  # vehiclesim.physics.vehicle.wheel_step output
+        ("wheel", WHEEL_OUT_DTYPE),  # vehiclesim.physics.wheel_kernels.wheel_step output
         ("hp", _F8, (4, 3)),  # hardpoints, w
         ("v_hp", _F8, (4, 3)),  # hardpoint velocities, w
         # forces (N) and their points (m), w: the four wheels at their contacts, then

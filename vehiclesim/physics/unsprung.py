@@ -11,7 +11,7 @@ Forces along the strut (``z_m``, up), per wheel:
   the ray distance from the hardpoint to the road: ``F_t = k_t delta + c_t d delta/dt``,
   zero when ``delta <= 0`` (the wheel has left the ground) and never pulling; the normal
   load is ``N = F_t / (z_m . n)`` as for the massless strut, so the tyre model
-  (:func:`vehiclesim.physics.vehicle.tyre_contact`) is the same;
+  (:func:`vehiclesim.physics.wheel_kernels.tyre_contact`) is the same;
 - suspension (on the wheel downwards, on the chassis upwards): ``F_s = k (l_free - l) -
   c dl/dt + F_arb + F_bump + F_rebound``, the anti-roll bar on the difference of the
   spring lengths, the progressive bump stop ``bump_travel`` above static, a rebound stop
@@ -42,11 +42,10 @@ import numpy as np
 
 from align.units import G0
 from compiled import jit
-from vehiclesim.physics.vehicle import (
-    VehicleParams,
+from vehiclesim.physics.vehicle import VehicleParams, static_loads
+from vehiclesim.physics.wheel_kernels import (
     _ackermann,
     _friction_step,
-    static_loads,
     strut_lengths,
     strut_load,
     tyre_contact,
@@ -190,7 +189,7 @@ def wheel_step_ext(  # noqa: C901 (one compiled pass over the four corners: vert
 ):  # type: ignore[no-untyped-def]
     """One physics step of the four wheels with per-wheel drive and brake torques and,
     when ``corner_tab["mass"] > 0``, unsprung masses (else the massless struts of
-    :func:`vehiclesim.physics.vehicle.wheel_step`).
+    :func:`vehiclesim.physics.wheel_kernels.wheel_step`).
 
     wheel_tab, car_tab, corner_tab: VehicleParams' tables and :func:`corner_table`;
     C_m_w (3, 3); p_hp_w, v_hp_w, a_hp_w (4, 3) the hardpoints' position (m), velocity
