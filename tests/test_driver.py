@@ -11,6 +11,7 @@ import pytest
 import compiled as kernels
 import vehiclesim.physics.driver as driver_mod
 import vehiclesim.physics.driver_events as events_mod
+import vehiclesim.physics.driver_kernels as kernels_mod
 import vehiclesim.physics.driver_laws as laws_mod
 import vehiclesim.physics.speed_profile as profile_mod
 from vehiclesim.physics.driver import Driver, PathCurve
@@ -437,11 +438,12 @@ needs_numba = pytest.mark.skipif(
 def _python_path(monkeypatch: pytest.MonkeyPatch) -> None:
     """Swap every compiled kernel the driver and its control laws call (their own and
     those they import) for its Python source: the driver then runs interpreted."""
-    for module in (driver_mod, laws_mod):
+    for module in (driver_mod, kernels_mod, laws_mod):
         for name, obj in list(vars(module).items()):
             if hasattr(obj, "py_func"):
                 monkeypatch.setattr(module, name, obj.py_func)
     assert not hasattr(driver_mod.driver_commands, "py_func")
+    assert not hasattr(kernels_mod.driver_step, "py_func")
     assert not hasattr(laws_mod._speed_control, "py_func")
 
 
