@@ -124,7 +124,8 @@ def _truth_sensors(args: argparse.Namespace) -> dict[str, Any]:
 
     from align.rotations import rotation_matrix_from_quat
     from vehiclesim.sensors.suite import SensorSuite
-    from vehiclesim.truth.builder import TruthBuilder, truth_log_from_npz
+    from vehiclesim.truth.builder import TruthBuilder
+    from vehiclesim.truth.truth_log import truth_log_from_npz
     from vehiclesim.truth.types import ChassisState, WheelState
 
     sc = _scenario(args)

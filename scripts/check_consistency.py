@@ -15,7 +15,8 @@ from pathlib import Path
 
 from vehiclesim.analysis.consistency import navigation_consistency
 from vehiclesim.scenario import load_scenario, with_overrides
-from vehiclesim.truth.builder import TruthBuilder, truth_log_from_npz, truth_rows
+from vehiclesim.truth.builder import TruthBuilder
+from vehiclesim.truth.truth_log import truth_log_from_npz, truth_rows
 
 
 def main() -> None:

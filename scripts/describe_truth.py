@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from align.rotations import rotation_matrix_from_quat
-from vehiclesim.truth.builder import truth_log_from_npz
+from vehiclesim.truth.truth_log import truth_log_from_npz
 
 WHEEL_RADIUS_M = 0.31
 

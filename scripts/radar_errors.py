@@ -36,7 +36,7 @@ from vehiclesim.pipeline import run_scenario
 from vehiclesim.scenario import Scenario, load_scenario, with_overrides
 from vehiclesim.sensors.radar import VirtualRadar
 from vehiclesim.sensors.radar_geometry import SURFACE_CODES
-from vehiclesim.truth.builder import truth_log_from_npz, truth_rows
+from vehiclesim.truth.truth_log import truth_log_from_npz, truth_rows
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT = ROOT / "assets" / "scenarios" / "measure" / "radar-road.toml"

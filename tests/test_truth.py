@@ -13,7 +13,8 @@ from align import earth
 from align.rotations import rotation_matrix_from_quat
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.truth import analytic as ft
-from vehiclesim.truth.builder import ARCMIN, TruthBuilder, TruthLog
+from vehiclesim.truth.builder import ARCMIN, TruthBuilder
+from vehiclesim.truth.truth_log import TruthLog
 
 
 def _scenario(**imu):

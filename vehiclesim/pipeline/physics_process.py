@@ -27,7 +27,8 @@ import numpy as np
 from vehiclesim.physics.state_stream import HEADER, ROW_WIDTH, read_exact, unpack_states
 from vehiclesim.pipeline.sources import Scenery, TruthStep, _built
 from vehiclesim.scenario import Scenario
-from vehiclesim.truth.builder import TruthBuilder, TruthLog
+from vehiclesim.truth.builder import TruthBuilder
+from vehiclesim.truth.truth_log import TruthLog
 
 QUEUED_BLOCKS = 8  # blocks of states the parent holds ahead of its loop (4 s of driving)
 

@@ -65,7 +65,7 @@ from vehiclesim.pipeline.sources import (
 )
 from vehiclesim.scenario import Scenario, with_overrides
 from vehiclesim.sensors.suite import SensorSuite
-from vehiclesim.truth.builder import TruthLog
+from vehiclesim.truth.truth_log import TruthLog
 from vehiclesim.truth.types import ChassisState
 
 

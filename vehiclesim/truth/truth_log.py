@@ -1,0 +1,157 @@
+"""The physics-rate truth log: :class:`TruthLog` stores truth rows column-wise (the columns
+:data:`~vehiclesim.truth.builder.TRUTH_LOG_COLUMNS`), streams and reads CSV, loads a run's
+``truth_physics.npz``; :func:`truth_rows` gives the rows back as
+:class:`~vehiclesim.truth.builder.TruthRow`, so a saved run replays without PyBullet.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from align.log_writer import CsvStreamWriter
+from align.logs import LogFormatError, read_csv
+from align.rotations import rotation_matrix_from_quat
+from vehiclesim.truth.builder import TRUTH_LOG_COLUMNS, TruthRow, _wheel_cols, truth_row_values
+from vehiclesim.truth.types import WheelState
+
+
+class TruthLog:
+    """Column store of truth rows: a preallocated float64 array grown in chunks.
+
+    ``log["lat"]`` is a view of one column (length ``len(log)``). With ``stream_to``
+    every appended row is also streamed to that CSV (flushed about once a second, so a
+    killed run keeps what was written).
+    """
+
+    def __init__(
+        self,
+        columns: tuple[str, ...] = TRUTH_LOG_COLUMNS,
+        chunk_rows: int = 65536,
+        stream_to: str | Path | None = None,
+    ) -> None:
+        self.columns = tuple(columns)
+        self._index = {c: i for i, c in enumerate(self.columns)}
+        self._chunk = int(chunk_rows)
+        self._data = np.empty((self._chunk, len(self.columns)))
+        self._n = 0
+        self._stream = CsvStreamWriter(stream_to, self.columns) if stream_to else None
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append_values(self, values: list[float]) -> None:
+        if self._n == self._data.shape[0]:
+            self._data = np.concatenate((self._data, np.empty((self._chunk, len(self.columns)))))
+        self._data[self._n] = values
+        self._n += 1
+        if self._stream is not None:
+            self._stream.write_row(values)
+
+    def append(self, row: TruthRow) -> None:
+        self.append_values(truth_row_values(row))
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._data[: self._n, self._index[name]]
+
+    @property
+    def data(self) -> np.ndarray:
+        """(rows, columns) view of everything appended so far."""
+        return self._data[: self._n]
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {c: self[c] for c in self.columns}
+
+    def close(self) -> None:
+        """Flush and close the stream (if any)."""
+        if self._stream is not None:
+            self._stream.close()
+
+    def save_csv(self, path: str | Path) -> None:
+        with CsvStreamWriter(path, self.columns, flush_interval_s=1e9) as w:
+            w.write_rows(self.data)
+
+    @classmethod
+    def load(cls, path: str | Path) -> TruthLog:
+        """Read a CSV written by :meth:`save_csv` or by streaming."""
+        path = Path(path)
+        with open(path, encoding="ascii", errors="replace") as f:
+            header = tuple(f.readline().strip().split(","))
+        if not header or header[0] != "t":
+            raise LogFormatError(f"{path}: line 1: not a truth CSV header")
+        data = read_csv(path, header)
+        log = cls(header, chunk_rows=max(1, data.shape[0]))
+        log._data[: data.shape[0]] = data
+        log._n = data.shape[0]
+        return log
+
+
+def _matrices_from_quats(q: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) ``C_a_b`` from (N, 4) ``q_a_b``: :func:`rotation_matrix_from_quat` on
+    every row at once (the same arithmetic, element by element)."""
+    return rotation_matrix_from_quat(q.T).transpose(2, 0, 1).copy()
+
+
+def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
+    """The rows of a saved truth log as :class:`TruthRow` again (the inverse of
+    :func:`truth_row_values`), so a saved physics run can be replayed through the
+    sensors and the aligner without PyBullet."""
+
+    cols = log.columns
+
+    def block(names: tuple[str, ...]) -> np.ndarray:
+        return np.stack([log[n] for n in names], axis=1)
+
+    C_m = _matrices_from_quats(block(("q_w", "q_x", "q_y", "q_z")))
+    C_b = _matrices_from_quats(block(("imu_q_w", "imu_q_x", "imu_q_y", "imu_q_z")))
+    v = block(("v_e", "v_n", "v_u"))
+    vi = block(("imu_v_e", "imu_v_n", "imu_v_u"))
+    w = block(("omega_x", "omega_y", "omega_z"))
+    wheel = {
+        p: block(_wheel_cols(p))
+        for p in ("wheel_omega", "load", "contact", "slip_ratio", "slip_angle", "steer")
+    }
+    contact = wheel["contact"] > 0.5
+    names = ("t", "lat", "lon", "h", "imu_lat", "imu_lon", "imu_h", "side_slip_deg")
+    scalars = np.stack([log[c] for c in names], axis=1).tolist()
+    airborne = (log["airborne"] > 0.5).tolist()
+    values = log.data if cols == TRUTH_LOG_COLUMNS else None
+    for i, (t, lat, lon, h, ilat, ilon, ih, slip) in enumerate(scalars):
+        yield TruthRow(
+            t,
+            lat,
+            lon,
+            h,
+            v[i],
+            C_m[i],
+            w[i],
+            ilat,
+            ilon,
+            ih,
+            vi[i],
+            C_b[i],
+            WheelState(
+                omega=wheel["wheel_omega"][i],
+                load=wheel["load"][i],
+                in_contact=contact[i],
+                slip_ratio=wheel["slip_ratio"][i],
+                slip_angle=wheel["slip_angle"][i],
+                steer=wheel["steer"][i],
+            ),
+            slip,
+            airborne[i],
+            None if values is None else values[i],
+        )
+
+
+def truth_log_from_npz(path: str | Path) -> TruthLog:
+    """Load ``truth_physics.npz`` (columns as arrays) written by a live run."""
+    with np.load(path) as z:
+        columns = tuple(c for c in TRUTH_LOG_COLUMNS if c in z.files)
+        data = np.column_stack([z[c] for c in columns])
+    log = TruthLog(columns, chunk_rows=max(1, data.shape[0]))
+    log._data[: data.shape[0]] = data
+    log._n = data.shape[0]
+    return log
