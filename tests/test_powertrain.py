@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from vehiclesim.physics.car_step import wants_extended
+from vehiclesim.physics.engine_mounts import mount_wrench
 from vehiclesim.physics.powertrain import (
     PT_PARAMS_VIEW,
     PT_STATE_VIEW,
@@ -16,7 +17,6 @@ from vehiclesim.physics.powertrain import (
     PowertrainParams,
     full_load_torque,
     initial_state,
-    mount_wrench,
     params_record,
     powertrain_step,
     state_fields,

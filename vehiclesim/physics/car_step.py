@@ -17,7 +17,7 @@ open differential; with the powertrain that map is the driver's demand, which
 :func:`vehiclesim.physics.powertrain.powertrain_step` delivers through the gearbox), the
 wheels and corners (:func:`vehiclesim.physics.unsprung.wheel_step_ext`), drag, the
 wrench about the CoM and the engine mounts' vibration
-(:func:`vehiclesim.physics.powertrain.mount_wrench`).
+(:func:`vehiclesim.physics.engine_mounts.mount_wrench`).
 """
 
 from __future__ import annotations
@@ -33,11 +33,11 @@ from vehiclesim.physics.brake_control import (
     initial_state,
 )
 from vehiclesim.physics.chassis_kernels import hardpoints_w, wrench_about_com
+from vehiclesim.physics.engine_mounts import mount_wrench
 from vehiclesim.physics.powertrain import (
     PT_PARAMS_VIEW,
     PT_STATE_VIEW,
     PowertrainParams,
-    mount_wrench,
     params_record,
     powertrain_step,
 )
