@@ -6,7 +6,7 @@ per step).
 for any of ``vehicle.unsprung_mass_kg > 0``, pedal rate limits, ``chassis_control.abs``,
 a traction control other than the driver's ("system", "off") or ``powertrain.enabled``;
 otherwise it keeps the
-massless-wheel step of :func:`vehiclesim.physics.simulation.wheels_step`, so the
+massless-wheel step of :func:`vehiclesim.physics.massless_step.wheels_step`, so the
 defaults reproduce the earlier runs bit for bit.
 
 Per step, :func:`car_step`: hardpoints and their accelerations (from the last step's
@@ -198,7 +198,7 @@ def car_step(  # type: ignore[no-untyped-def]
     out,
 ):
     """One extended step between reading the chassis and applying forces (arguments as
-    :func:`vehiclesim.physics.simulation.wheels_step`, plus the corner table and states,
+    :func:`vehiclesim.physics.massless_step.wheels_step`, plus the corner table and states,
     the hardpoint velocities of the last step, the controller settings and state, the
     full-pressure brake torques (4,) N m, the wheels' contact flags (4,) of the last
     step and gravity g m/s^2). Fills ``ray`` and ``out`` (0-d EXT_DTYPE); False when a
