@@ -14,18 +14,15 @@ grip for braking has little left for cornering (a locked wheel does not steer).
 
 ``VehicleParams.wheel_table[wheel]["tyre"]`` holds a wheel's numbers (``TYRE_DTYPE`` of
 :mod:`vehiclesim.physics.vehicle`); :func:`_tyre` is the compiled kernel the wheel step
-calls, :func:`tyre_forces` and :func:`peak_slip_angle` its steady-state readings.
+calls, :func:`vehiclesim.physics.vehicle.tyre_forces` and ``peak_slip_angle`` its
+steady-state readings for a car's wheel.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 from compiled import jit
-
-if TYPE_CHECKING:
-    from vehiclesim.physics.vehicle import VehicleParams
 
 
 @jit
@@ -72,36 +69,3 @@ def _tyre(k, fz, mu, kappa, ta):  # type: ignore[no-untyped-def]
     kk = (y * y / r2) * fx0 / (rho * kpk) + (x * x / r2) * dfx0
     kk = kk if kk > 0.0 else 0.0  # noqa: FURB136
     return (x / rho * fx0, -y / rho * fy0, kk, dx, dy, kpk, apk)
-
-
-def tyre_forces(
-    params: VehicleParams, fz: float, mu: float, kappa: float, tan_alpha: float, wheel: int = 0
-) -> tuple[float, float]:
-    """Steady-state tyre forces (N): (F_x along the wheel heading, F_y to the left) for
-    load ``fz`` (N), road friction ``mu``, slip ratio ``kappa`` and ``tan(alpha)`` (alpha
-    + when the contact patch slides to the left, so F_y < 0 then) on ``wheel`` (index in
-    WHEEL_NAMES: the rear tyres are stiffer in cornering, see ``rear_cornering_factor``)."""
-    if fz <= 0.0:
-        return 0.0, 0.0
-    out = _tyre(params.wheel_table[wheel]["tyre"], fz, mu, kappa, tan_alpha)
-    return out[0], out[1]
-
-
-def peak_slip_angle(params: VehicleParams, fz: float, mu: float, wheel: int = 0) -> float:
-    """The slip angle (rad) of the largest pure cornering force of ``wheel`` at load
-    ``fz`` (N) and friction ``mu``: where ``C atan(B x - E (B x - atan(B x)))`` reaches
-    pi / 2 (the magic formula's peak), solved for ``B x = u`` by Newton. It scales with
-    mu (the cornering stiffness does not)."""
-    k = params.wheel_table[wheel]["tyre"]
-    cy, ey = float(k["cy"]), float(k["ey"])
-    psi = math.tan(0.5 * math.pi / cy)
-    u = psi
-    for _ in range(50):
-        f = (1.0 - ey) * u + ey * math.atan(u) - psi
-        u -= f / ((1.0 - ey) + ey / (1.0 + u * u))
-        if abs(f) < 1e-12:
-            break
-    fz0, pdy = float(k["fz0"]), float(k["pdy"])
-    dy = mu * fz * (1.0 + pdy * (fz - fz0) / fz0)
-    by = float(k["ky1"]) * math.sin(2.0 * math.atan(fz / float(k["ky2"]))) / (cy * dy)
-    return math.atan(u / by)

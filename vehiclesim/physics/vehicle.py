@@ -19,15 +19,6 @@ lengths are computed from the static axle loads, so the car then sits in equilib
 The chassis centre of mass is ``params.com_m`` (m frame) and its mass ``params.mass``
 (all of the car's mass: the wheels are massless except for their spin inertia).
 
-Signature
----------
-``wheel_forces(params, C_m_w, v_hardpoint_w, contact, wheels, cmd, dt, omega_w=None)``
-returns ``(force_w (4, 3) N, WheelDynamics, WheelState)``. ``omega_w`` (3,), rad/s,
-the chassis angular rate in w, is optional: with it the tyre slip uses the velocity
-of the chassis point at the contact patch (``v_hp + omega x (point - hardpoint)``),
-which adds the scrub of roll and pitch motion; without it the hardpoint velocity is
-used for the tyre as well (error: roll rate x ~0.56 m).
-
 The force model (suspension, tyre, low speed, wheel spin, diagnostics) and its compiled
 kernels: :mod:`vehiclesim.physics.wheel_kernels`.
 """
@@ -41,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from align.units import G0
-from vehiclesim.physics.tyre import peak_slip_angle, tyre_forces
+from vehiclesim.physics.tyre import _tyre
 from vehiclesim.physics.wheel_kernels import _ackermann, _drive_torque, drag_force_w, wheel_step
 from vehiclesim.truth.types import WHEEL_NAMES, WheelState
 
@@ -294,6 +285,39 @@ class VehicleParams:
         return np.array(self._d[2])
 
 
+def tyre_forces(
+    params: VehicleParams, fz: float, mu: float, kappa: float, tan_alpha: float, wheel: int = 0
+) -> tuple[float, float]:
+    """Steady-state tyre forces (N): (F_x along the wheel heading, F_y to the left) for
+    load ``fz`` (N), road friction ``mu``, slip ratio ``kappa`` and ``tan(alpha)`` (alpha
+    + when the contact patch slides to the left, so F_y < 0 then) on ``wheel`` (index in
+    WHEEL_NAMES: the rear tyres are stiffer in cornering, see ``rear_cornering_factor``)."""
+    if fz <= 0.0:
+        return 0.0, 0.0
+    out = _tyre(params.wheel_table[wheel]["tyre"], fz, mu, kappa, tan_alpha)
+    return out[0], out[1]
+
+
+def peak_slip_angle(params: VehicleParams, fz: float, mu: float, wheel: int = 0) -> float:
+    """The slip angle (rad) of the largest pure cornering force of ``wheel`` at load
+    ``fz`` (N) and friction ``mu``: where ``C atan(B x - E (B x - atan(B x)))`` reaches
+    pi / 2 (the magic formula's peak), solved for ``B x = u`` by Newton. It scales with
+    mu (the cornering stiffness does not)."""
+    k = params.wheel_table[wheel]["tyre"]
+    cy, ey = float(k["cy"]), float(k["ey"])
+    psi = math.tan(0.5 * math.pi / cy)
+    u = psi
+    for _ in range(50):
+        f = (1.0 - ey) * u + ey * math.atan(u) - psi
+        u -= f / ((1.0 - ey) + ey / (1.0 + u * u))
+        if abs(f) < 1e-12:
+            break
+    fz0, pdy = float(k["fz0"]), float(k["pdy"])
+    dy = mu * fz * (1.0 + pdy * (fz - fz0) / fz0)
+    by = float(k["ky1"]) * math.sin(2.0 * math.atan(fz / float(k["ky2"]))) / (cy * dy)
+    return math.atan(u / by)
+
+
 def static_loads(params: VehicleParams) -> tuple[float, float, float, float]:
     """Static wheel loads on flat ground (N), order fl, fr, rl, rr (lever rule)."""
     w = params.mass * G0
@@ -433,7 +457,10 @@ def wheel_forces(
     wheels        wheel states at the start of the step
     cmd           driver commands held over the step
     dt            s, step length
-    omega_w       optional (3,) rad/s chassis angular rate in w (see module docstring)
+    omega_w       optional (3,) rad/s chassis angular rate in w: with it the tyre slip
+                  uses the velocity of the chassis point at the contact patch (``v_hp +
+                  omega x (point - hardpoint)``), which adds the scrub of roll and pitch;
+                  without it the hardpoint velocity (error: roll rate x ~0.56 m)
 
     Returns ``force_w`` (4, 3) N to apply at ``contact.point_w`` (suspension and tyre
     together; zero rows for wheels out of contact), the wheel states at the end of the
