@@ -61,6 +61,12 @@ class AlignerConfig:
     # needs 10.7 % more slip angle than the linear model at half the friction limit, which a
     # wet or loose road reaches in the same turn: 10 % of the expected gain.
     nhc_slip_gain: float = 0.00035
+    # Friction coefficient of the road the slip model assumes (dry asphalt): near it the
+    # tyres need more slip angle than in proportion (the brush model, tyre_slip_factor).
+    # Without it, a nervous driver's 0.5 g recovery steering after a spin on trajectory 3
+    # (seed 303) left the constraint's lateral residual at 1.5 times its sigma (up to 4.5)
+    # and the heading 28' off at a sigma of 5.4'. 0: the linear tyre.
+    nhc_road_friction: float = 0.9
     # Body squat on the suspension: the chassis pitches by gain * a_forward (rad; a_forward
     # the specific force along the vehicle axis, m/s^2), so the constraint's vertical
     # velocity is -gain * a_forward * V, removed before the update. A property of the car:

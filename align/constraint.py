@@ -16,9 +16,29 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from align.units import G0
+
 if TYPE_CHECKING:
     from align.aligner_config import AlignerConfig
     from align.linearization import LinearizationPoint
+
+
+def tyre_slip_factor(a_lat: float, friction: float, gravity: float = G0) -> float:
+    """How many times the slip angle of the linear tyre model the rear tyres need for the
+    lateral acceleration ``a_lat`` (m/s^2) on a road of friction coefficient
+    ``friction``: the brush (Fiala) model's ``3 (1 - (1 - u)^(1/3)) / u`` at the friction
+    use ``u = |a_lat| / (friction g)``. 1 on a straight, 1.10 at u = 0.25 (a 100 m radius
+    at 15 m/s on a dry road), 1.39 at u = 0.68, 3 at the friction limit (u >= 1: the tyres
+    slide, which the slide monitor takes over). Measured on the project's car (the rear
+    axle's sideways velocity against ``omega_z V^2`` in the truth of trajectory 3 with a
+    nervous driver, seed 303): 1.09, 1.40 and 1.75 times the small-slip gain at u of
+    about 0.4, 0.68 and 0.96."""
+    if friction <= 0.0:
+        return 1.0
+    u = min(abs(a_lat) / (friction * gravity), 1.0)
+    if u < 1e-6:
+        return 1.0 + u / 3.0  # the series: the closed form loses its digits near 0
+    return 3.0 * (1.0 - (1.0 - u) ** (1.0 / 3.0)) / u
 
 
 def constraint_sigmas(
@@ -29,21 +49,30 @@ def constraint_sigmas(
     sigma_vertical: float,
     slip_gain: float,
     pitch_gain: float,
+    friction: float = 0.0,
 ) -> tuple[float, float]:
     """How wrong the non-holonomic constraint is now: (lateral, vertical) sigma, m/s.
 
     Real tyres corner with a slip angle: the rear axle slides sideways by about
     ``slip_gain * a_lat * V`` with ``a_lat = omega_z V`` (``slip_gain``, s^2/m, is the rear
     slip angle per lateral acceleration; 0.0037 measured on the project's car, 0.62 deg
-    at 0.3 g). The body squats and dives on its suspension with the drive and brake
-    force, so the velocity leaves the chassis plane by ``pitch_gain * a_forward * V``
-    (``a_forward``: specific force along the vehicle axis, m/s^2, i.e. acceleration plus
-    the grade's share of gravity; ``pitch_gain``, s^2/m, the body pitch per unit of it).
-    Each is added to the steady level ``sigma_lateral`` / ``sigma_vertical``.
+    at 0.3 g), times :func:`tyre_slip_factor` as the tyres near the road's ``friction``
+    (0: the linear tyre). The body squats and dives on its suspension with the drive and
+    brake force, so the velocity leaves the chassis plane by ``pitch_gain * a_forward *
+    V`` (``a_forward``: specific force along the vehicle axis, m/s^2, i.e. acceleration
+    plus the grade's share of gravity; ``pitch_gain``, s^2/m, the body pitch per unit of
+    it). Each is added to the steady level ``sigma_lateral`` / ``sigma_vertical``.
     """
-    turn = slip_gain * abs(omega_z) * speed * speed
+    turn = slip_gain * abs(omega_z) * speed * speed * tyre_slip_factor(omega_z * speed, friction)
     squat = pitch_gain * abs(a_forward) * abs(speed)
     return math.hypot(sigma_lateral, turn), math.hypot(sigma_vertical, squat)
+
+
+def rear_slip_velocity(omega_z: float, speed: float, gain: float, friction: float) -> float:
+    """The rear axle's sideways velocity in a turn, m/s along x_m (outwards: +x_m turning
+    left, ``omega_z`` > 0, rad/s): ``gain omega_z V^2`` (``gain``: slip angle per lateral
+    acceleration at small slip, s^2/m) times :func:`tyre_slip_factor`."""
+    return gain * omega_z * speed * speed * tyre_slip_factor(omega_z * speed, friction)
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,7 +82,8 @@ class ConstraintDeviation:
     A known part: the body squats and dives on its suspension with the drive and brake
     force, pitching by ``squat_gain * a_forward`` (rad), so the rear axle moves along z_m
     at :meth:`squat_velocity` ``= -squat_gain * a_forward * V``; in a turn the rear axle
-    slides outwards along x_m at :meth:`slip_velocity`. The two models that rest
+    slides outwards along x_m at :meth:`slip_velocity`, more than in proportion as the
+    tyres near the road's ``friction`` (:func:`tyre_slip_factor`). The two models that rest
     on the constraint (the explicit constraint and the DR velocity, which assumes motion
     along y_m) subtract it from z; H holds it constant (its own state dependence, through
     alpha and dK, is of order ``squat_gain |f| |alpha| V``). An uncertain part, R: the
@@ -67,6 +97,7 @@ class ConstraintDeviation:
     pitch_gain: float
     squat_gain: float
     expected_slip_gain: float = 0.0
+    friction: float = 0.0  # of the road the slip model assumes; 0: the linear tyre
 
     @classmethod
     def from_config(cls, cfg: AlignerConfig) -> ConstraintDeviation:
@@ -77,6 +108,7 @@ class ConstraintDeviation:
             cfg.nhc_pitch_gain,
             cfg.nhc_squat_gain,
             cfg.nhc_expected_slip_gain,
+            cfg.nhc_road_friction,
         )
 
     def squat_velocity(self, p: LinearizationPoint) -> float:
@@ -85,9 +117,11 @@ class ConstraintDeviation:
 
     def slip_velocity(self, p: LinearizationPoint) -> float:
         """Expected rear-axle velocity along x_m, m/s: in a turn the rear tyres run at a
-        slip angle ``expected_slip_gain * a_lat`` and the axle slides outwards (to the
-        right, +x_m, in a left turn, omega_z > 0): ``expected_slip_gain omega_z V^2``."""
-        return self.expected_slip_gain * float(p.omega_nb_m[2]) * p.speed * p.speed
+        slip angle ``expected_slip_gain * a_lat`` times :func:`tyre_slip_factor` and the
+        axle slides outwards (to the right, +x_m, in a left turn, omega_z > 0)."""
+        return rear_slip_velocity(
+            float(p.omega_nb_m[2]), p.speed, self.expected_slip_gain, self.friction
+        )
 
     def expected_m(self, p: LinearizationPoint) -> np.ndarray:
         """The known deviation as a rear-axle velocity in m (3,), m/s."""
@@ -103,4 +137,5 @@ class ConstraintDeviation:
             self.sigma_vertical,
             self.slip_gain,
             self.pitch_gain,
+            self.friction,
         )

@@ -95,6 +95,7 @@ def run(turn: bool, cfg: AlignerConfig) -> dict[str, float]:
             cfg.nhc_vertical_sigma,
             cfg.nhc_slip_gain,
             cfg.nhc_pitch_gain,
+            cfg.nhc_road_friction,
         )
         vel = am.velocity_measurement(v_n, C, v_imu_m, radar, C_b_m.T, cfg.speed_noise, lever)
         nhc = am.nhc_measurement(C, v_n, C_b_m, w_m, r_i, 1.0)

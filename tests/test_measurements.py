@@ -23,11 +23,12 @@ from align import array_measurements as am
 from align import error_model as em
 from align import measurements as ms
 from align.aligner_config import AlignerConfig
-from align.constraint import constraint_sigmas
+from align.constraint import constraint_sigmas, tyre_slip_factor
 from align.dead_reckoning import imu_velocity_m_from_speed
 from align.earth import omega_en_n, omega_ie_n
 from align.linearization import LinearizationPoint, linearization_point
 from align.rotations import C_b_n_from_euler, rotation_matrix_from_rotvec
+from align.units import G0
 
 R_IMU = np.array([0.1, 1.35, 0.3])
 R_SENSOR = np.array([0.0, 2.5, 0.2])
@@ -163,11 +164,18 @@ def _squat_gain(model: ms.MeasurementModel) -> float:
     return float(constraint.squat_gain)
 
 
-def _slip_gain(model: ms.MeasurementModel) -> float:
+def _slip_gain(model: ms.MeasurementModel, p: LinearizationPoint) -> float:
+    """The known slip's change per unit of ``omega_z V^2`` at p, s^2/m: the gain times the
+    slope of ``a_lat tyre_slip_factor(a_lat)`` (H holds the slip constant)."""
     constraint = getattr(model, "constraint", None)
     if constraint is None or getattr(model, "along_track_only", False):
         return 0.0
-    return float(constraint.expected_slip_gain)
+    a, h = float(p.omega_nb_m[2] * p.speed), 1e-4
+    slope = (
+        (a + h) * tyre_slip_factor(a + h, constraint.friction)
+        - (a - h) * tyre_slip_factor(a - h, constraint.friction)
+    ) / (2.0 * h)
+    return float(constraint.expected_slip_gain) * abs(slope)
 
 
 def _tolerance(case: Case, op: Operating, dx: np.ndarray, lin: np.ndarray) -> float:
@@ -190,7 +198,7 @@ def _tolerance(case: Case, op: Operating, dx: np.ndarray, lin: np.ndarray) -> fl
         if case.squat_direction_turns:
             v_squat = abs(case.model.constraint.squat_velocity(p0))  # type: ignore[attr-defined]
             tol += v_squat * (np.linalg.norm(dx[em.PHI_D]) + d_alpha)
-    slip = _slip_gain(case.model)
+    slip = _slip_gain(case.model, p0)
     if slip:
         w = float(np.linalg.norm(p0.omega_nb_m))
         dK = abs(dx[em.I_DK])
@@ -324,7 +332,10 @@ def test_squat_and_slip_are_the_constraint_deviation(point: str) -> None:
     c = CASES["nhc_squat"].model.constraint  # type: ignore[attr-defined]
     assert c.squat_gain > 0.0 and c.expected_slip_gain > 0.0 and p.speed > 0.0
     squat = -c.squat_gain * p.a_forward * p.speed
-    slip = c.expected_slip_gain * p.omega_nb_m[2] * p.speed**2  # outwards: +x_m turning left
+    assert c.friction > 0.0
+    a_lat = p.omega_nb_m[2] * p.speed
+    # outwards: +x_m turning left
+    slip = c.expected_slip_gain * p.omega_nb_m[2] * p.speed**2 * tyre_slip_factor(a_lat, c.friction)
     assert c.squat_velocity(p) == pytest.approx(squat)
     assert c.slip_velocity(p) == pytest.approx(slip)
     assert abs(squat) > 1e-3 if point == "climbing" else abs(slip) > 1e-3
@@ -452,6 +463,32 @@ def test_constraint_sigma_grows_with_lateral_acceleration() -> None:
     lat, _ = constraint_sigmas(0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)
     assert 0.12 < lat < 0.16
     assert constraint_sigmas(-0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)[0] == pytest.approx(lat)
+
+
+@pytest.mark.parametrize("theta", [1e-4, 0.1, 0.3, 0.6, 0.9])
+def test_tyre_slip_factor_is_the_brush_model(theta: float) -> None:
+    """The brush model's lateral force at the normalised slip angle theta (1 at full
+    sliding) is ``u = 1 - (1 - theta)^3`` of the friction limit; its slope at 0 is 3, so
+    the slip angle over the linear model's is ``3 theta / u`` at that force."""
+    mu = 0.9
+    u = 1.0 - (1.0 - theta) ** 3
+    a_lat = u * mu * G0
+    assert tyre_slip_factor(a_lat, mu) == pytest.approx(3.0 * theta / u, rel=1e-9)
+    assert tyre_slip_factor(-a_lat, mu) == tyre_slip_factor(a_lat, mu)
+
+
+def test_tyre_slip_factor_limits() -> None:
+    assert tyre_slip_factor(0.0, 0.9) == 1.0
+    assert tyre_slip_factor(2.0, 0.0) == 1.0  # no friction given: the linear tyre
+    assert tyre_slip_factor(20.0, 0.9) == pytest.approx(3.0)  # beyond the limit: sliding
+    factors = [tyre_slip_factor(a, 0.9) for a in np.linspace(0.0, 8.8, 50)]
+    assert np.all(np.diff(factors) > 0.0)
+    # the lateral sigma grows with it: a 0.5 g turn at 10 m/s
+    lin, _ = constraint_sigmas(0.49, 0.0, 10.0, 0.02, 0.05, 0.00035, 0.001)
+    brush, _ = constraint_sigmas(0.49, 0.0, 10.0, 0.02, 0.05, 0.00035, 0.001, 0.9)
+    turn = 0.00035 * 0.49 * 100.0
+    assert brush == pytest.approx(math.hypot(0.02, turn * tyre_slip_factor(4.9, 0.9)))
+    assert brush > lin
 
 
 def test_constraint_sigma_vertical_grows_with_longitudinal_acceleration() -> None:

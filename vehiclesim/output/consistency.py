@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from align.aligner_config import AlignerConfig
+from align.constraint import rear_slip_velocity
 from align.units import ARCMIN, MPS2_TO_UG, RADPS_TO_DEGPH
 from vehiclesim.output.table import TrueSensorValues
 
@@ -87,8 +88,8 @@ GRAVITY = 9.80665  # m/s^2, for the specific force along y_m (the filter's squat
 
 class RideAngles:
     """The rear axle's velocity direction in m, less the constraint model's known
-    deviation: per update at speed ``beta_x = v_x / v_y - expected_slip_gain omega_z v_y``
-    (the slip in turns) and ``beta_z = v_z / v_y + squat_gain f_y`` (rad), f_y the specific
+    deviation: per update at speed ``beta_x = (v_x - slip) / v_y`` (the slip in turns,
+    :func:`~align.constraint.rear_slip_velocity`) and ``beta_z = v_z / v_y + squat_gain f_y`` (rad), f_y the specific
     force along y_m from the truth's acceleration; the installation they leave to alpha is
     their running median. The median, not the mean: a slide on ice turns the velocity
     degrees off the axis for seconds, which the filter's gate and slip noise leave out but
@@ -96,8 +97,11 @@ class RideAngles:
     turns of trajectory 2 the two agree to 0.01'). Feed every estimate's physics truth row
     (``C_m_n``, ``v_n`` and ``omega_z`` of the m origin, the rear axle)."""
 
-    def __init__(self, squat_gain: float = 0.0, expected_slip_gain: float = 0.0) -> None:
+    def __init__(
+        self, squat_gain: float = 0.0, expected_slip_gain: float = 0.0, friction: float = 0.0
+    ) -> None:
         self.squat_gain, self.expected_slip_gain = squat_gain, expected_slip_gain
+        self.friction = friction
         self.n = 0
         self._beta = np.empty((2, 1024))  # rows beta_x, beta_z; grown by doubling
         self._last: tuple[float, np.ndarray] | None = None  # t, v_n
@@ -111,7 +115,8 @@ class RideAngles:
         f_y = float(C_m_n[:, 1] @ a_n + GRAVITY * C_m_n[2, 1])
         if self.n == self._beta.shape[1]:
             self._beta = np.concatenate([self._beta, np.empty_like(self._beta)], axis=1)
-        self._beta[0, self.n] = v_m[0] / v_m[1] - self.expected_slip_gain * omega_z * v_m[1]
+        slip = rear_slip_velocity(omega_z, v_m[1], self.expected_slip_gain, self.friction)
+        self._beta[0, self.n] = (v_m[0] - slip) / v_m[1]
         self._beta[1, self.n] = v_m[2] / v_m[1] + self.squat_gain * f_y
         self.n += 1
 
@@ -133,6 +138,7 @@ class StateConsistency:
     estimate_alpha_y: bool = False
     squat_gain: float = 0.0  # the filter's constraint model, see RideAngles
     expected_slip_gain: float = 0.0
+    road_friction: float = 0.0
     tracks: dict[str, _Track] = field(default_factory=dict)
     ride: RideAngles = field(init=False)
     configured_error: dict[str, float] = field(default_factory=dict)  # last, SI
@@ -142,7 +148,7 @@ class StateConsistency:
     _last: tuple[object, list[tuple[float, str, str]]] | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
-        self.ride = RideAngles(self.squat_gain, self.expected_slip_gain)
+        self.ride = RideAngles(self.squat_gain, self.expected_slip_gain, self.road_friction)
 
     @classmethod
     def for_filter(cls, true: TrueSensorValues, config: AlignerConfig) -> StateConsistency:
@@ -154,6 +160,7 @@ class StateConsistency:
             config.estimate_alpha_y,
             squat_gain=config.nhc_squat_gain,
             expected_slip_gain=config.nhc_expected_slip_gain,
+            road_friction=config.nhc_road_friction,
         )
 
     def add(self, estimate: object) -> list[tuple[float, str, str]]:
