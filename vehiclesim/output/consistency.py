@@ -87,15 +87,15 @@ GRAVITY = 9.80665  # m/s^2, for the specific force along y_m (the filter's squat
 
 
 class RideAngles:
-    """The rear axle's velocity direction in m, less the constraint model's known
-    deviation: per update at speed ``beta_x = (v_x - slip) / v_y`` (the slip in turns,
-    :func:`~align.constraint.rear_slip_velocity`) and ``beta_z = v_z / v_y + squat_gain f_y`` (rad), f_y the specific
-    force along y_m from the truth's acceleration; the installation they leave to alpha is
-    their running median. The median, not the mean: a slide on ice turns the velocity
-    degrees off the axis for seconds, which the filter's gate and slip noise leave out but
-    a mean does not (trajectory 3, seed 104: mean beta_x -1.61', median +0.001'; on the
-    turns of trajectory 2 the two agree to 0.01'). Feed every estimate's physics truth row
-    (``C_m_n``, ``v_n`` and ``omega_z`` of the m origin, the rear axle)."""
+    """The rear axle's velocity direction in m, less the constraint model's known deviation: per
+    update at speed ``beta_x = (v_x - slip) / v_y`` (the slip in turns,
+    :func:`~align.constraint.rear_slip_velocity`) and ``beta_z = v_z / v_y + squat_gain f_y``
+    (rad), f_y the specific force along y_m from the truth's acceleration; the installation
+    they leave to alpha is their running median. The median, not the mean: a slide on ice
+    turns the velocity degrees off the axis for seconds, which the filter's gate and slip
+    noise leave out but a mean does not (trajectory 3, seed 104: mean beta_x -1.61', median
+    +0.001'; on the turns of trajectory 2 the two agree to 0.01'). Feed every estimate's
+    physics truth row (``C_m_n``, ``v_n`` and ``omega_z`` of the m origin, the rear axle)."""
 
     def __init__(
         self, squat_gain: float = 0.0, expected_slip_gain: float = 0.0, friction: float = 0.0
