@@ -441,6 +441,9 @@ class Alignment(_Model):
     use_baro: bool = True
     gate_probability: Annotated[float, Field(gt=0.5, lt=1)] = 0.9999
     gating: bool = True  # false: no innovation gating (what the gate buys, in campaigns)
+    # the friction coefficient the constraint's turn-slip model assumes (the tyres need more
+    # slip angle than in proportion near it, align.constraint.tyre_slip_factor); 0: linear
+    road_friction: Annotated[float, Field(ge=0, le=1.5)] = 0.9
     update_rate_hz: Annotated[float, Field(gt=0, le=200)] = 10.0
 
 

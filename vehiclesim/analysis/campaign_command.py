@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from vehiclesim.analysis.trials import VARIANTS
+from vehiclesim.analysis.trials import VARIANTS, variant_overrides
 from vehiclesim.scenario import Scenario
 from vehiclesim.usage import UsageError
 
@@ -85,9 +85,8 @@ def run_campaign_command(
     from vehiclesim.analysis.executors import run_jobs
     from vehiclesim.analysis.trials import seed_trials
 
-    unknown = [v for v in variants if v not in VARIANTS]
-    if unknown:
-        raise ValueError(f"unknown variant(s) {unknown}: choose from {sorted(VARIANTS)}")
+    for v in variants:
+        variant_overrides(v)  # a ValueError naming the unknown or contradictory part
     if shared_drive and drives is not None:
         raise ValueError("shared_drive and drives exclude each other")
     table = CampaignTable(out)
@@ -192,9 +191,9 @@ def add_campaign_parser(sub: Any, scenario_help: str) -> None:
         "--variants",
         nargs="+",
         default=["full"],
-        choices=sorted(VARIANTS),
         metavar="VARIANT",
-        help=f"settings compared on the same drives: {', '.join(VARIANTS)} (default: full)",
+        help=f"settings compared on the same drives: {', '.join(VARIANTS)}, or several "
+        "joined with + (nervous-driver+odometer; default: full)",
     )
     p.add_argument("--duration", type=float, metavar="S", help="shorten every scenario (s)")
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="campaign folder")
@@ -230,6 +229,11 @@ def cmd_campaign(args: Any) -> int:
         raise UsageError("argument --workers: must be >= 1")
     if args.shared_drive and args.drives is not None:
         raise UsageError("argument --shared-drive: not allowed with --drives")
+    for v in args.variants:
+        try:
+            variant_overrides(v)
+        except ValueError as e:
+            raise UsageError(f"argument --variants: {e}") from None
     scenarios = []
     for name in args.scenarios:
         sc = load_scenario(name)

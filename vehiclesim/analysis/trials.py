@@ -49,6 +49,7 @@ VARIANTS: dict[str, dict[str, object]] = {
     "no-gating": {"alignment.gating": False},
     "odometer": {"alignment.aiding": "odometer"},
     "odometer-no-gating": {"alignment.aiding": "odometer", "alignment.gating": False},
+    "linear-tyre": {"alignment.road_friction": 0.0},
     # who drives and how the radar looks at the road: these change the drive
     "calm-driver": {"driver.model": "human", "driver.preset": "calm"},
     "nervous-driver": {"driver.model": "human", "driver.preset": "nervous"},
@@ -56,7 +57,27 @@ VARIANTS: dict[str, dict[str, object]] = {
     "janus": {"sensors.radar.geometry": "janus"},
 }
 """Named settings a campaign compares (overrides of the scenario): the filter's
-(``alignment.*``, sharing one drive), the driver's and the radar's (a drive each)."""
+(``alignment.*``, sharing one drive), the driver's and the radar's (a drive each).
+Joined with ``+`` they combine: ``nervous-driver+odometer`` (:func:`variant_overrides`)."""
+
+
+def variant_overrides(variant: str) -> dict[str, object]:
+    """The scenario overrides of a variant name: one of :data:`VARIANTS` or several
+    joined with ``+``, whose settings must not contradict each other."""
+    merged: dict[str, object] = {}
+    for part in variant.split("+"):
+        if part not in VARIANTS:
+            raise ValueError(
+                f"unknown variant {part!r} in {variant!r}: choose from {sorted(VARIANTS)}"
+            )
+        for key, value in VARIANTS[part].items():
+            if merged.get(key, value) != value:
+                raise ValueError(
+                    f"variant {variant!r} sets {key} twice, to {merged[key]!r} and {value!r}"
+                )
+            merged[key] = value
+    return merged
+
 
 CONVERGED_TILT_ARCMIN = 1.0
 CONVERGED_UP_ARCMIN = 5.0
@@ -200,7 +221,9 @@ def seed_trials(
             if keep_dir and (out / "summary.json").exists():
                 results[variant] = trial_result(out, scenario.name, variant, seed)
             else:
-                key = json.dumps(drive_settings(VARIANTS[variant]), sort_keys=True, default=str)
+                key = json.dumps(
+                    drive_settings(variant_overrides(variant)), sort_keys=True, default=str
+                )
                 todo.setdefault(key, []).append(variant)
         for group in todo.values():
             results.update(_drive_trials(scenario, group, seed, work, bool(keep_dir), drive))
@@ -217,11 +240,12 @@ def _drive_trials(
     filter on it; a trial's wall time is its drive's (as its summary says)."""
     from vehiclesim.pipeline import run_filters  # the heavy part, in the worker
 
-    ride = drive_settings(VARIANTS[variants[0]])
+    ride = drive_settings(variant_overrides(variants[0]))
     sc = with_overrides(scenario, **ride) if ride else scenario
     folders = {v: work / v / f"seed_{seed:03d}" for v in variants}
     filters = [
-        ({k: x for k, x in VARIANTS[v].items() if k not in ride}, folders[v]) for v in variants
+        ({k: x for k, x in variant_overrides(v).items() if k not in ride}, folders[v])
+        for v in variants
     ]
     t0 = time.perf_counter()
     try:

@@ -72,6 +72,7 @@ def aligner_config(scenario: Scenario, rigid_chassis: bool = False) -> AlignerCo
         use_baro=a.use_baro,
         gate_probability=a.gate_probability,
         gating=a.gating,
+        nhc_road_friction=a.road_friction,
         update_rate_hz=a.update_rate_hz,
         aiding=a.aiding,
         gyro_range=s.imu.gyro_range_deg_per_s * DEG,
