@@ -62,10 +62,12 @@ class AlignerConfig:
     # wet or loose road reaches in the same turn: 10 % of the expected gain.
     nhc_slip_gain: float = 0.00035
     # Friction coefficient of the road the slip model assumes (dry asphalt): near it the
-    # tyres need more slip angle than in proportion (the brush model, tyre_slip_factor).
-    # Without it, a nervous driver's 0.5 g recovery steering after a spin on trajectory 3
-    # (seed 303) left the constraint's lateral residual at 1.5 times its sigma (up to 4.5)
-    # and the heading 28' off at a sigma of 5.4'. 0: the linear tyre.
+    # tyres need more slip angle than in proportion (the magic formula, tyre_slip_factor;
+    # nhc_expected_slip_gain is its small-slip value: 0.00350 fitted with it to the truth of
+    # trajectory 2, seeds 321-324, against 0.00357 with the linear tyre). Without it, a
+    # nervous driver's 0.5 g recovery steering after a spin on trajectory 3 (seed 303) left
+    # the constraint's lateral residual at 1.5 times its sigma (up to 4.5) and the heading
+    # 28' off at a sigma of 5.4'. 0: the linear tyre.
     nhc_road_friction: float = 0.9
     # Body squat on the suspension: the chassis pitches by gain * a_forward (rad; a_forward
     # the specific force along the vehicle axis, m/s^2), so the constraint's vertical

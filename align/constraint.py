@@ -23,22 +23,29 @@ if TYPE_CHECKING:
     from align.linearization import LinearizationPoint
 
 
-def tyre_slip_factor(a_lat: float, friction: float, gravity: float = G0) -> float:
+# The magic formula's shape factor of a car tyre's lateral force, Pacejka's typical 1.3
+# (Tyre and Vehicle Dynamics, ch. 4; the project's car has 1.30): it sets how fast the slip
+# angle outgrows the linear model as the force nears the friction limit.
+LATERAL_SHAPE_FACTOR = 1.3
+
+
+def tyre_slip_factor(
+    a_lat: float, friction: float, shape: float = LATERAL_SHAPE_FACTOR, gravity: float = G0
+) -> float:
     """How many times the slip angle of the linear tyre model the rear tyres need for the
     lateral acceleration ``a_lat`` (m/s^2) on a road of friction coefficient
-    ``friction``: the brush (Fiala) model's ``3 (1 - (1 - u)^(1/3)) / u`` at the friction
-    use ``u = |a_lat| / (friction g)``. 1 on a straight, 1.10 at u = 0.25 (a 100 m radius
-    at 15 m/s on a dry road), 1.39 at u = 0.68, 3 at the friction limit (u >= 1: the tyres
-    slide, which the slide monitor takes over). Measured on the project's car (the rear
-    axle's sideways velocity against ``omega_z V^2`` in the truth of trajectory 3 with a
-    nervous driver, seed 303): 1.09, 1.40 and 1.75 times the small-slip gain at u of
-    about 0.4, 0.68 and 0.96."""
+    ``friction``: the magic formula ``u = sin(C atan(B alpha))`` (curvature 0) solved for
+    the slip angle at the friction use ``u = |a_lat| / (friction g)``, over the linear
+    ``u / (B C)``: ``C tan(asin(u) / C) / u``. 1 on a straight, 1.02 at u = 0.25 (a 100 m
+    radius at 15 m/s on a dry road), 1.11 at u = 0.5, 1.24 at u = 0.68, 3.42 at the limit
+    (u >= 1: the tyres slide, which the slide monitor takes over). 0 ``friction``: the
+    linear tyre, 1."""
     if friction <= 0.0:
         return 1.0
     u = min(abs(a_lat) / (friction * gravity), 1.0)
-    if u < 1e-6:
-        return 1.0 + u / 3.0  # the series: the closed form loses its digits near 0
-    return 3.0 * (1.0 - (1.0 - u) ** (1.0 / 3.0)) / u
+    if u < 1e-4:  # the series: the closed form loses its digits near 0
+        return 1.0 + u * u * (1.0 / 6.0 + 1.0 / (3.0 * shape * shape))
+    return shape * math.tan(math.asin(u) / shape) / u
 
 
 def constraint_sigmas(

@@ -23,7 +23,7 @@ from align import array_measurements as am
 from align import error_model as em
 from align import measurements as ms
 from align.aligner_config import AlignerConfig
-from align.constraint import constraint_sigmas, tyre_slip_factor
+from align.constraint import LATERAL_SHAPE_FACTOR, constraint_sigmas, tyre_slip_factor
 from align.dead_reckoning import imu_velocity_m_from_speed
 from align.earth import omega_en_n, omega_ie_n
 from align.linearization import LinearizationPoint, linearization_point
@@ -465,30 +465,32 @@ def test_constraint_sigma_grows_with_lateral_acceleration() -> None:
     assert constraint_sigmas(-0.243, 0.0, 12.1, 0.02, 0.05, 0.004, 0.0025)[0] == pytest.approx(lat)
 
 
-@pytest.mark.parametrize("theta", [1e-4, 0.1, 0.3, 0.6, 0.9])
-def test_tyre_slip_factor_is_the_brush_model(theta: float) -> None:
-    """The brush model's lateral force at the normalised slip angle theta (1 at full
-    sliding) is ``u = 1 - (1 - theta)^3`` of the friction limit; its slope at 0 is 3, so
-    the slip angle over the linear model's is ``3 theta / u`` at that force."""
-    mu = 0.9
-    u = 1.0 - (1.0 - theta) ** 3
+@pytest.mark.parametrize("slip", [1e-5, 0.1, 0.3, 0.6, 1.0, 2.0])
+def test_tyre_slip_factor_is_the_magic_formula(slip: float) -> None:
+    """At the normalised slip angle ``B alpha`` the magic formula's lateral force is
+    ``u = sin(C atan(B alpha))`` of the friction limit; its slope at 0 is C, so the slip
+    angle over the linear model's at that force is ``C B alpha / u``."""
+    mu, shape = 0.9, LATERAL_SHAPE_FACTOR
+    u = math.sin(shape * math.atan(slip))
     a_lat = u * mu * G0
-    assert tyre_slip_factor(a_lat, mu) == pytest.approx(3.0 * theta / u, rel=1e-9)
+    assert tyre_slip_factor(a_lat, mu) == pytest.approx(shape * slip / u, rel=1e-7)
     assert tyre_slip_factor(-a_lat, mu) == tyre_slip_factor(a_lat, mu)
 
 
 def test_tyre_slip_factor_limits() -> None:
     assert tyre_slip_factor(0.0, 0.9) == 1.0
     assert tyre_slip_factor(2.0, 0.0) == 1.0  # no friction given: the linear tyre
-    assert tyre_slip_factor(20.0, 0.9) == pytest.approx(3.0)  # beyond the limit: sliding
+    # beyond the limit the tyres slide: the factor of the peak, C tan(pi / 2C) / 1
+    peak = LATERAL_SHAPE_FACTOR * math.tan(math.pi / (2.0 * LATERAL_SHAPE_FACTOR))
+    assert tyre_slip_factor(20.0, 0.9) == pytest.approx(peak)
     factors = [tyre_slip_factor(a, 0.9) for a in np.linspace(0.0, 8.8, 50)]
     assert np.all(np.diff(factors) > 0.0)
     # the lateral sigma grows with it: a 0.5 g turn at 10 m/s
     lin, _ = constraint_sigmas(0.49, 0.0, 10.0, 0.02, 0.05, 0.00035, 0.001)
-    brush, _ = constraint_sigmas(0.49, 0.0, 10.0, 0.02, 0.05, 0.00035, 0.001, 0.9)
+    tyre, _ = constraint_sigmas(0.49, 0.0, 10.0, 0.02, 0.05, 0.00035, 0.001, 0.9)
     turn = 0.00035 * 0.49 * 100.0
-    assert brush == pytest.approx(math.hypot(0.02, turn * tyre_slip_factor(4.9, 0.9)))
-    assert brush > lin
+    assert tyre == pytest.approx(math.hypot(0.02, turn * tyre_slip_factor(4.9, 0.9)))
+    assert tyre > lin
 
 
 def test_constraint_sigma_vertical_grows_with_longitudinal_acceleration() -> None:
