@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from vehiclesim.analysis.campaign_command import kept_drive, run_campaign_command
-from vehiclesim.analysis.trials import filter_only, time_within
+from vehiclesim.analysis.trials import VARIANTS, filter_only, time_within, variant_overrides
 from vehiclesim.cli import main
 from vehiclesim.scenario import load_scenario, with_overrides
 
@@ -50,6 +50,19 @@ def test_filter_only_variants_and_convergence_time() -> None:
     assert time_within(t, np.array([3.0, 2.0, 0.5, 0.2, 0.1]), 1.0) == 2.0
     assert time_within(t, np.array([[0.1, 3.0], [0.1, 0.2]] + [[0.1, 0.1]] * 3), 1.0) == 1.0
     assert np.isnan(time_within(t, np.array([0.0, 0.0, 0.0, 0.0, 2.0]), 1.0))
+
+
+def test_variants_joined_with_plus_combine_their_settings() -> None:
+    both = variant_overrides("nervous-driver+odometer")
+    assert both == {**VARIANTS["nervous-driver"], **VARIANTS["odometer"]}
+    assert not filter_only(both)  # the driver changes the drive
+    assert filter_only(variant_overrides("odometer+linear-tyre"))
+    # settings that agree are fine, settings that contradict are refused by key
+    assert variant_overrides("odometer+odometer-no-gating") == VARIANTS["odometer-no-gating"]
+    with pytest.raises(ValueError, match="sensors.radar.geometry"):
+        variant_overrides("single-beam+janus")
+    with pytest.raises(ValueError, match="'nope' in 'full\\+nope'"):
+        variant_overrides("full+nope")
 
 
 @pytest.mark.slow
@@ -101,6 +114,9 @@ def test_bad_campaign_arguments_exit_2_naming_the_argument(tmp_path: Path, capsy
     assert "--seeds" in capsys.readouterr().err
     assert main(["campaign", "smoke", "--variants", "nope", "--out", str(tmp_path / "c")]) == 2
     assert "nope" in capsys.readouterr().err
+    args = ["campaign", "smoke", "--variants", "single-beam+janus", "--out", str(tmp_path / "c")]
+    assert main(args) == 2
+    assert "sensors.radar.geometry" in capsys.readouterr().err
 
 
 def test_a_failing_trial_is_a_row_and_the_campaign_goes_on(tmp_path: Path) -> None:
