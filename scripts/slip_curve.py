@@ -1,6 +1,6 @@
 """The rear axle's turn slip in a run's truth against the constraint's slip model.
 
-    python scripts/slip_curve.py RUN_DIR [RUN_DIR ...] [--friction 0.9]
+    python scripts/slip_curve.py RUN_DIR [RUN_DIR ...] [--friction 0.9] [--start 61]
 
 For each run folder (``truth.parquet`` or ``truth.csv`` of ``vehiclesim run``, or a
 campaign's kept trial folder) it bins the samples by lateral acceleration ``a_lat =
@@ -11,13 +11,15 @@ constraint's tyre model (the magic formula) puts on the small-slip gain at that 
 the road friction (:func:`align.constraint.tyre_slip_factor`); then the small-slip gain
 of the linear and the magic-formula model (median and least squares of the turns below
 5 m/s^2), per run and over all runs. Samples in a slide (side slip over 5 deg), airborne
-or below 2 m/s, and the first 61 s, are left out. The numbers behind
+or below 2 m/s, and the first ``--start`` seconds (61: the fine alignment's start), are
+left out. The numbers behind
 ``docs/results/nervous-driver-2026-12-17.md``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import numpy as np
@@ -43,7 +45,7 @@ def yaw_rate(t: np.ndarray, q_wxyz: np.ndarray) -> np.ndarray:
     return np.convolve(rate, np.ones(n) / n, mode="same")
 
 
-def slip_samples(run: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def slip_samples(run: Path, start_s: float = START_S) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a_lat, omega_z V^2, the rear axle's sideways velocity) of a run's kept truth
     samples (m/s^2, m^2/s^3, m/s)."""
     cols = ("t", "v_e", "v_n", "q_w", "q_x", "q_y", "q_z", "side_slip_deg", "airborne")
@@ -55,7 +57,7 @@ def slip_samples(run: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     beta = np.radians(tr["side_slip_deg"])
     wz = yaw_rate(t, q)
     lateral = v * np.sin(beta)  # the rear axle's sideways velocity (truth's convention)
-    keep = (np.abs(np.degrees(beta)) < MAX_SIDE_SLIP_DEG) & (v > MIN_SPEED) & (t > START_S)
+    keep = (np.abs(np.degrees(beta)) < MAX_SIDE_SLIP_DEG) & (v > MIN_SPEED) & (t > start_s)
     keep &= ~(tr["airborne"] > 0)  # NaN (not in the log): kept
     return (wz * v)[keep], (wz * v * v)[keep], lateral[keep]
 
@@ -86,6 +88,8 @@ def small_slip_gain(
     cut at 5 deg truncates the spread."""
     a_lat, x, lateral = samples
     m = (np.abs(a_lat) >= BINS[0][0]) & (np.abs(a_lat) < FIT_MAX_MPS2)
+    if not m.any():
+        return math.nan, math.nan
     model = x[m] * np.array([tyre_slip_factor(a, friction) for a in a_lat[m]])
     ls = abs(float(np.sum(lateral[m] * model) / np.sum(model**2)))
     return float(np.median(np.abs(lateral[m] / model))), ls
@@ -106,10 +110,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("runs", nargs="+", type=Path)
     ap.add_argument("--friction", type=float, default=0.9, help="road friction of the model")
+    ap.add_argument("--start", type=float, default=START_S, help="s left out at the start")
     args = ap.parse_args()
     pooled = []
     for run in args.runs:
-        samples = slip_samples(run)
+        samples = slip_samples(run, args.start)
         pooled.append(samples)
         print(run)
         print("  |a_lat| [m/s^2]  samples  gain median  gain LS  tyre factor")

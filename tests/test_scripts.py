@@ -38,6 +38,7 @@ def _cases(tmp: str) -> dict[str, list[str]]:
         "hour_drive.py": ["--duration", "15", "--out", f"{tmp}/hour"],
         "information_limit.py": ["smoke", "--duration", "4", "--out", f"{tmp}/limit"],
         "tyre_curves.py": [],
+        "slip_curve.py": [f"{tmp}/slip_run", "--start", "0"],
         "radar_errors.py": ["--duration", "4", "--out", f"{tmp}/radar_errors"],
         "driver_stats.py": ["--duration", "3", "--drivers", "calm"],
         "consistency_over_time.py": ["--scenario", "smoke", "--out", f"{tmp}/ratio.png"]
@@ -116,6 +117,8 @@ def test_script_runs(script: str, tmp_path: Path) -> None:
     args = _cases(str(tmp_path))[script]
     if script == "describe_truth.py":
         _saved_truth(tmp_path)
+    if script == "slip_curve.py":  # a run folder's truth log
+        _saved_truth(tmp_path / "slip_run")
     if script == "campaign_limits.py":  # a kept drive where a campaign keeps it
         _saved_truth(tmp_path / "campaign" / "trials" / "smoke" / "full" / "seed_001")
     if script == "campaign_report.py":
