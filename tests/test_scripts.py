@@ -38,7 +38,7 @@ def _cases(tmp: str) -> dict[str, list[str]]:
         "hour_drive.py": ["--duration", "15", "--out", f"{tmp}/hour"],
         "information_limit.py": ["smoke", "--duration", "4", "--out", f"{tmp}/limit"],
         "tyre_curves.py": [],
-        "slip_curve.py": [f"{tmp}/slip_run", "--start", "0"],
+        "slip_curve.py": [f"{tmp}/slip_run", "--start", "0", "--scenario", "smoke"],
         "radar_errors.py": ["--duration", "4", "--out", f"{tmp}/radar_errors"],
         "driver_stats.py": ["--duration", "3", "--drivers", "calm"],
         "consistency_over_time.py": ["--scenario", "smoke", "--out", f"{tmp}/ratio.png"]
