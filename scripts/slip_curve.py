@@ -15,10 +15,10 @@ of the linear and the magic-formula model (median and least squares of the turns
 (the rear force's share that turns the car, with the yaw acceleration from 10 Hz interval
 means as the filter sees it) and the residual without and with it; with ``--scenario``, the
 residual on a low-friction road (mu < 0.5 under the car, the terrain rebuilt from the
-scenario and the folder's seed) and elsewhere. Samples in a slide (side slip over 5 deg), airborne
-or below 2 m/s, and the first ``--start`` seconds (61: the fine alignment's start), are
-left out. The numbers behind
-``docs/results/nervous-driver-2026-12-17.md``.
+scenario and the folder's seed) and elsewhere. Samples in a slide (side slip over 5
+deg), airborne or below 2 m/s, and the first ``--start`` seconds (61: the fine
+alignment's start), are left out. The numbers behind
+``docs/results/magic-formula-tyre-2026-12-17.md``.
 """
 
 from __future__ import annotations
