@@ -32,8 +32,9 @@ from vehiclesim.physics.brake_control import (
     control_step,
     initial_state,
 )
-from vehiclesim.physics.chassis_kernels import hardpoints_w, wrench_about_com
+from vehiclesim.physics.chassis_kernels import wrench_about_com
 from vehiclesim.physics.engine_mounts import mount_wrench
+from vehiclesim.physics.massless_step import hardpoint_rays
 from vehiclesim.physics.powertrain import (
     PT_PARAMS_VIEW,
     PT_STATE_VIEW,
@@ -42,7 +43,6 @@ from vehiclesim.physics.powertrain import (
     powertrain_step,
 )
 from vehiclesim.physics.powertrain import initial_state as initial_powertrain
-from vehiclesim.physics.road_kernels import ray_cast_road
 from vehiclesim.physics.unsprung import (
     CORNER_OUT_DTYPE,
     corner_table,
@@ -203,22 +203,10 @@ def car_step(  # type: ignore[no-untyped-def]
     full-pressure brake torques (4,) N m, the wheels' contact flags (4,) of the last
     step and gravity g m/s^2). Fills ``ray`` and ``out`` (0-d EXT_DTYPE); False when a
     ray needs the general ray cast (then nothing but the hardpoints is filled)."""
-    ch = chassis[()]
-    o = out[()]
-    p_hp = o["hp"]
-    v_hp = o["v_hp"]
-    hardpoints_w(ch, hp_m, p_hp, v_hp)
-    C = ch["C_m_w"]
-    down = np.empty((4, 3))
-    for i in range(4):
-        down[i, 0] = -C[0, 2]
-        down[i, 1] = -C[1, 2]
-        down[i, 2] = -C[2, 2]
-    if not ray_cast_road(
-        p_hp,
-        down,
-        ray_len,
-        s_hint,
+    if not hardpoint_rays(
+        chassis[()],
+        hp_m,
+        out[()],
         route_rows,
         h,
         L,
@@ -230,6 +218,8 @@ def car_step(  # type: ignore[no-untyped-def]
         pmeta,
         ptab,
         n_steps,
+        ray_len,
+        s_hint,
         ray,
     ):
         return False

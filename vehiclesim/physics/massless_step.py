@@ -34,6 +34,58 @@ STEP_DTYPE = np.dtype(
 
 
 @jit
+def hardpoint_rays(  # type: ignore[no-untyped-def]
+    ch,
+    hp_m,
+    o,
+    route_rows,
+    h,
+    L,
+    road,
+    grades,
+    bumps,
+    waves,
+    patches,
+    pmeta,
+    ptab,
+    n_steps,
+    ray_len,
+    s_hint,
+    ray,
+):
+    """The start of every car step: the hardpoints' positions and velocities (``o["hp"]``,
+    ``o["v_hp"]``, w) from the chassis record ``ch`` and the four suspension rays cast
+    from them along -z_m into ``ray`` (arguments as :func:`wheels_step`). False when a
+    ray needs the general ray cast (``Terrain.ray_cast``)."""
+    p_hp = o["hp"]
+    hardpoints_w(ch, hp_m, p_hp, o["v_hp"])
+    C = ch["C_m_w"]
+    down = np.empty((4, 3))  # rays along -z_m
+    for i in range(4):
+        down[i, 0] = -C[0, 2]
+        down[i, 1] = -C[1, 2]
+        down[i, 2] = -C[2, 2]
+    return ray_cast_road(
+        p_hp,
+        down,
+        ray_len,
+        s_hint,
+        route_rows,
+        h,
+        L,
+        road,
+        grades,
+        bumps,
+        waves,
+        patches,
+        pmeta,
+        ptab,
+        n_steps,
+        ray,
+    )
+
+
+@jit
 def wheels_step(
     chassis,
     hp_m,
@@ -76,20 +128,10 @@ def wheels_step(
     """
     ch = chassis[()]
     o = out[()]
-    p_hp = o["hp"]
-    v_hp = o["v_hp"]
-    hardpoints_w(ch, hp_m, p_hp, v_hp)
-    C = ch["C_m_w"]
-    down = np.empty((4, 3))  # rays along -z_m
-    for i in range(4):
-        down[i, 0] = -C[0, 2]
-        down[i, 1] = -C[1, 2]
-        down[i, 2] = -C[2, 2]
-    if not ray_cast_road(
-        p_hp,
-        down,
-        ray_len,
-        s_hint,
+    if not hardpoint_rays(
+        ch,
+        hp_m,
+        o,
         route_rows,
         h,
         L,
@@ -101,9 +143,13 @@ def wheels_step(
         pmeta,
         ptab,
         n_steps,
+        ray_len,
+        s_hint,
         ray,
     ):
         return False
+    v_hp = o["v_hp"]
+    C = ch["C_m_w"]
     hit = ray["hit"] != 0.0
     dist = np.ascontiguousarray(ray["dist"])
     normal_w = np.ascontiguousarray(ray["normal"])
