@@ -14,6 +14,7 @@ import numpy as np
 from align.dead_reckoning import imu_velocity_m_from_speed
 from align.earth import omega_en_n, omega_ie_n
 from align.error_model import lever_arm_alpha_partial
+from align.rotations import cross
 
 
 @dataclass(frozen=True, eq=False)
@@ -97,7 +98,7 @@ def linearization_point(
     omega_nb_b = omega_ib_b - C_b_n.T @ omega_in_n
     omega_nb_m = C_b_m @ omega_nb_b
     arm = np.asarray(r_sensor_m, dtype=float) - np.asarray(r_imu_m, dtype=float)
-    v_sensor_m = C_b_m @ (C_b_n.T @ v_n) + np.cross(omega_nb_m, arm)
+    v_sensor_m = C_b_m @ (C_b_n.T @ v_n) + cross(omega_nb_m, arm)
     speed_lin = float(v_sensor_m[1])
     return LinearizationPoint(
         t=float(t),

@@ -43,7 +43,7 @@ from align.error_model import (
     _skew,
 )
 from align.linearization import LinearizationPoint
-from align.rotations import rotvec_from_rotation_matrix
+from align.rotations import cross, rotvec_from_rotation_matrix
 from compiled import jit
 
 if TYPE_CHECKING:
@@ -214,7 +214,7 @@ def along_track_jacobian(H: np.ndarray, C_m_n: np.ndarray, dv_n: np.ndarray) -> 
     """
     u = C_m_n[:, 1]
     row = u @ H
-    turn = np.cross(u, dv_n)
+    turn = cross(u, dv_n)
     row[_PHI_D : _PHI_D + 3] -= turn
     row[_ALPHA : _ALPHA + 3] += turn @ C_m_n
     return row[None, :]

@@ -141,6 +141,12 @@ def _rotvecs() -> list[np.ndarray]:
     return out
 
 
+def test_cross_is_numpys_to_the_bit(rng: np.random.Generator) -> None:
+    for _ in range(200):
+        a, b = rng.normal(size=3) * 10.0 ** rng.uniform(-8, 4), rng.normal(size=3)
+        assert np.array_equal(R.cross(a, b), np.cross(a, b))
+
+
 def test_exp_skew_kernel_against_numpy_reference() -> None:
     for rv in _rotvecs():
         E = np.array(R.exp_skew_f(*rv)).reshape(3, 3)
