@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 VIBRATION_TAU_S = 0.5  # low-pass time constant of the vibration metrics, s
 VIBRATION_NAMES = ("coning", "hf_delta_angle", "hf_delta_velocity")
 RATIO_NORMAL = 0.5  # test ratio: below, the measurement fits the model
@@ -76,8 +78,8 @@ class VibrationMetrics:
     def update(self, t: float, dtheta: object, dv: object) -> None:
         """One IMU sample ending at ``t`` (s): increments ``dtheta`` (3,) rad, ``dv`` (3,)
         m/s (any sequence of three numbers)."""
-        ax, ay, az = (float(c) for c in dtheta)  # type: ignore[attr-defined]
-        ux, uy, uz = (float(c) for c in dv)  # type: ignore[attr-defined]
+        ax, ay, az = np.asarray(dtheta, dtype=float).tolist()
+        ux, uy, uz = np.asarray(dv, dtype=float).tolist()
         dt = t - self._t
         if not math.isfinite(t + ax + ay + az + ux + uy + uz):
             self._a, self._dt = None, math.nan  # a bad sample breaks the pair

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -16,5 +17,13 @@ def local_xy(lat: float, lon: float, h: float, origin: Origin) -> np.ndarray:
     its radii (for drawing paths in one frame; exact enough over a 10 km route to see
     metre-level differences between navigators)."""
     lat0, lon0, h0 = origin
+    north, east, cos_lat0 = _plane(lat0, h0)
+    return np.array([(lon - lon0) * east * cos_lat0, (lat - lat0) * north, h - h0])
+
+
+@functools.lru_cache(maxsize=16)
+def _plane(lat0: float, h0: float) -> tuple[float, float, float]:
+    """``R_M + h0``, ``R_N + h0``, ``cos(lat0)`` of an origin: a run draws every step about
+    one origin, and the radii cost more than the rest of :func:`local_xy`."""
     R_M, R_N = radii(lat0)
-    return np.array([(lon - lon0) * (R_N + h0) * math.cos(lat0), (lat - lat0) * (R_M + h0), h - h0])
+    return R_M + h0, R_N + h0, math.cos(lat0)
