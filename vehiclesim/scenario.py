@@ -4,7 +4,9 @@ A scenario is everything a run depends on besides the seed: where on Earth, the
 terrain, the route and speed profile, scheduled driver events, the sensors' true
 error parameters and the alignment settings. Every field names its unit. Loading a
 malformed file raises :class:`ScenarioError`, whose message names the field and the
-allowed range (pydantic does the validation).
+allowed range (pydantic does the validation). The sensor and fault sections are in
+:mod:`vehiclesim.scenario_sensors`, the shared model base in :mod:`vehiclesim.scenario_base`;
+every model is importable from here.
 """
 
 from __future__ import annotations
@@ -14,33 +16,65 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import (
-    BaseModel,
-    ConfigDict,
-    Field,
-    ValidationError,
-    field_validator,
-    model_validator,
+from pydantic import Field, ValidationError, model_validator
+
+from vehiclesim.scenario_base import FrozenModel, NonNegative, ScenarioError, Vec3
+from vehiclesim.scenario_sensors import (
+    Baro,
+    FaultInterval,
+    Faults,
+    Imu,
+    ImuSaturation,
+    ImuSpikes,
+    Odometer,
+    Radar,
+    RadarOutliers,
+    Sensors,
 )
+
+__all__ = [  # the sensor and fault sections live in vehiclesim.scenario_sensors
+    "SCENARIO_DIR",
+    "Alignment",
+    "Baro",
+    "Bump",
+    "ChassisControl",
+    "DriverEvent",
+    "DriverSettings",
+    "FaultInterval",
+    "Faults",
+    "FrictionPatch",
+    "Grade",
+    "Imu",
+    "ImuSaturation",
+    "ImuSpikes",
+    "Odometer",
+    "Origin",
+    "Physics",
+    "Powertrain",
+    "Radar",
+    "RadarOutliers",
+    "Route",
+    "RouteSegment",
+    "Rut",
+    "Scenario",
+    "ScenarioError",
+    "Sensors",
+    "SpeedPoint",
+    "Terrain",
+    "Vec3",
+    "Vehicle",
+    "Wind",
+    "load_scenario",
+    "parse_scenario",
+    "resolve_scenario_path",
+    "scenario_names",
+    "with_overrides",
+]
 
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "assets" / "scenarios"
 
-Vec3 = tuple[float, float, float]
-Positive = Annotated[float, Field(gt=0)]
-NonNegative = Annotated[float, Field(ge=0)]
 
-
-class ScenarioError(ValueError):
-    """A scenario file that cannot be used; the message names the field."""
-
-
-class _Model(BaseModel):
-    # allow_inf_nan=False: a NaN or inf anywhere (TOML has both) is an error naming the
-    # field, also where the field has no range of its own
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-class Origin(_Model):
+class Origin(FrozenModel):
     """Geodetic start of the route and the initial heading."""
 
     lat_deg: Annotated[float, Field(ge=-80, le=80)] = 34.0
@@ -49,30 +83,30 @@ class Origin(_Model):
     heading_deg: Annotated[float, Field(ge=0, lt=360)] = 0.0  # clockwise from north
 
 
-class Physics(_Model):
+class Physics(FrozenModel):
     rate_hz: Annotated[int, Field(ge=100, le=2000)] = 400
     settle_s: Annotated[float, Field(ge=0.5, le=10)] = 2.0  # before t = 0, not recorded
 
 
-class RouteSegment(_Model):
+class RouteSegment(FrozenModel):
     """A piece of route of constant curvature; ``turn_deg > 0`` turns left."""
 
     length_m: Annotated[float, Field(gt=0, le=20000)]
     turn_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
 
 
-class Route(_Model):
+class Route(FrozenModel):
     segments: Annotated[list[RouteSegment], Field(min_length=1)]
     # Curvature steps are blended over this length (clothoid-like), so steering is smooth.
     transition_m: Annotated[float, Field(ge=0, le=200)] = 20.0
 
 
-class SpeedPoint(_Model):
+class SpeedPoint(FrozenModel):
     t_s: NonNegative
     speed_mps: Annotated[float, Field(ge=0, le=40)]
 
 
-class Grade(_Model):
+class Grade(FrozenModel):
     """Road grade along the route between two route distances (percent, + uphill)."""
 
     s_start_m: NonNegative
@@ -86,7 +120,7 @@ class Grade(_Model):
         return self
 
 
-class Bump(_Model):
+class Bump(FrozenModel):
     """A smooth cosine bump across the road at route distance ``s_m``."""
 
     s_m: NonNegative
@@ -94,7 +128,7 @@ class Bump(_Model):
     length_m: Annotated[float, Field(ge=1.0, le=50)]
 
 
-class FrictionPatch(_Model):
+class FrictionPatch(FrozenModel):
     """A stretch of road with its own friction coefficient (ice ~0.1, wet ~0.5)."""
 
     s_start_m: NonNegative
@@ -114,7 +148,7 @@ class FrictionPatch(_Model):
         return self
 
 
-class Rut(_Model):
+class Rut(FrozenModel):
     """Two wheel-track troughs over a route section (vehiclesim.physics.cross_section):
     each ``depth_m`` deep and ``width_m`` wide, their centres ``spacing_m`` apart (trucks
     wear them 1.8-2.0 m apart, wider than a car's 1.55 m track)."""
@@ -134,7 +168,7 @@ class Rut(_Model):
         return self
 
 
-class Terrain(_Model):
+class Terrain(FrozenModel):
     mu: Annotated[float, Field(gt=0, le=1.5)] = 0.9  # road friction outside patches
     # Seeded random roughness: sum of smooth waves, rms height and shortest wavelength.
     roughness_rms_m: Annotated[float, Field(ge=0, le=0.1)] = 0.01
@@ -160,7 +194,7 @@ class Terrain(_Model):
     ruts: Annotated[list[Rut], Field(max_length=16)] = []  # cross_section.MAX_RUTS
 
 
-class Vehicle(_Model):
+class Vehicle(FrozenModel):
     """The car's realism switches (vehiclesim.physics.unsprung). ``unsprung_mass_kg`` 0
     keeps the massless raycast wheels; above 0 each wheel is a mass on its tyre spring
     (a mid-size car: 35-45 kg a corner, tyre 200-300 kN/m)."""
@@ -179,7 +213,7 @@ class Vehicle(_Model):
     bump_stop_progression_m: Annotated[float, Field(ge=0.005, le=0.1)] | None = None
 
 
-class ChassisControl(_Model):
+class ChassisControl(FrozenModel):
     """Anti-lock brakes and traction control (vehiclesim.physics.brake_control).
     ``traction_control``: "driver" the driver's throttle fade on the driven wheels' slip,
     "system" a production traction control (engine torque cut and brake on a spinning
@@ -197,7 +231,7 @@ class ChassisControl(_Model):
     tc_margin_mps: Annotated[float, Field(ge=0, le=3)] = 0.3
 
 
-class Powertrain(_Model):
+class Powertrain(FrozenModel):
     """Engine, clutch, 6-speed gearbox and engine mounts (vehiclesim.physics.powertrain).
     ``enabled`` false keeps the drive torque map of the massless car (no gears, no engine
     vibration)."""
@@ -216,7 +250,7 @@ class Powertrain(_Model):
 DriverEventKind = Literal["throttle", "brake", "steer", "gust"]
 
 
-class DriverEvent(_Model):
+class DriverEvent(FrozenModel):
     """A scheduled disturbance. ``magnitude``: throttle and brake as a fraction of the
     maximum torque (0..1), steer in degrees of road-wheel angle added, gust as a
     lateral force on the chassis in newtons (+ to the right of the car)."""
@@ -235,7 +269,7 @@ class DriverEvent(_Model):
         return self
 
 
-class DriverSettings(_Model):
+class DriverSettings(FrozenModel):
     """Who drives (vehiclesim.physics.human_driver). ``model``: "ideal" the controller
     alone (it tracks the centre line and the speed profile exactly); "human" the same
     controller seen through a person: the state perceived ``reaction_time_s`` late, speed
@@ -261,7 +295,7 @@ class DriverSettings(_Model):
     pedal_noise_correlation_s: Annotated[float, Field(gt=0, le=10)] | None = None
 
 
-class Wind(_Model):
+class Wind(FrozenModel):
     """Wind on the car (vehiclesim.physics.wind): a mean wind and Dryden turbulence of its
     lateral component, a frozen field the car drives through, pushing the chassis
     sideways with ``0.5 rho A C_y_beta V_air w_lateral``. All zero by default."""
@@ -281,150 +315,7 @@ class Wind(_Model):
         return self.mean_speed_mps > 0.0 or self.turbulence_sigma_mps > 0.0
 
 
-class Imu(_Model):
-    rate_hz: Annotated[int, Field(ge=50, le=2000)] = 200
-    lever_arm_m: Vec3 = (0.0, 1.35, 0.3)  # m frame, from the rear axle centre
-    installation_arcmin: Vec3 = (3.0, 10.0, 5.0)  # b against m, about x, y, z
-    gyro_bias_sigma_deg_per_h: NonNegative = 0.03
-    gyro_arw_deg_per_sqrt_h: NonNegative = 0.003
-    accel_bias_sigma_g: NonNegative = 1e-4
-    accel_vrw_g_per_sqrt_hz: NonNegative = 1e-5
-    gyro_scale_factor_sigma_ppm: NonNegative = 0.0
-    accel_scale_factor_sigma_ppm: NonNegative = 0.0
-    axis_misalignment_sigma_arcsec: NonNegative = 0.0
-    # Full-scale range (the filter rejects samples at or beyond it; the saturation fault
-    # reads it): typical of tactical FOG and automotive MEMS units
-    gyro_range_deg_per_s: Annotated[float, Field(ge=50, le=5000)] = 400.0
-    accel_range_g: Annotated[float, Field(ge=2, le=100)] = 16.0
-
-
-Surface = Literal["ice", "snow", "wet", "gravel", "dry"]
-
-# Mean return signal-to-noise ratio of a ground-speed radar by surface, dB: rough gravel
-# scatters back strongly, smooth asphalt less (a smooth surface reflects the beam away
-# like a mirror), water and ice least. Relative values, not a data sheet's: see
-# vehiclesim.sensors.radar_geometry.
-SURFACE_SNR_DB: dict[str, float] = {
-    "gravel": 22.0,
-    "snow": 16.0,
-    "dry": 14.0,
-    "wet": 8.0,
-    "ice": 2.0,
-}
-
-
-class Radar(_Model):
-    """Doppler ground-speed radar (vehiclesim.sensors.radar). ``geometry``: "axis" the
-    speed along the vehicle axis y_m itself (no beam, every sample valid); "single" one
-    beam at ``depression_deg`` below the vehicle's x-y plane and ``azimuth_deg`` from
-    its forward axis (+ left), converted to ground speed assuming level ground; "janus"
-    two beams, forward and aft at the same depression, their difference. With a beam
-    the return depends on the surface under its footprint (``surface_snr_db``, with
-    fading): below ``snr_threshold_db`` the sample is flagged invalid; the noise scales
-    as 1 / sqrt(SNR), ``noise_mps`` (ground speed, one beam) at ``snr_reference_db``."""
-
-    rate_hz: Annotated[int, Field(ge=1, le=1000)] = 50
-    lever_arm_m: Vec3 = (0.0, 2.5, 0.2)  # m frame, from the rear axle centre
-    scale_factor_sigma: Annotated[float, Field(ge=0, le=0.1)] = 1e-3  # Markov, steady
-    scale_factor_correlation_s: Annotated[float, Field(gt=0, le=1e5)] = 300.0
-    noise_mps: Annotated[float, Field(ge=0, le=5)] = 0.1
-    geometry: Literal["axis", "single", "janus"] = "axis"
-    depression_deg: Annotated[float, Field(ge=10, le=80)] = 35.0
-    azimuth_deg: Annotated[float, Field(ge=-60, le=60)] = 0.0  # single beam, + left
-    mount_height_m: Annotated[float, Field(ge=0.1, le=3)] = 0.55  # above the road, m
-    surface_snr_db: dict[Surface, Annotated[float, Field(ge=-30, le=60)]] = SURFACE_SNR_DB
-    snr_reference_db: Annotated[float, Field(ge=-30, le=60)] = 14.0
-    snr_threshold_db: Annotated[float, Field(ge=-30, le=60)] = 6.0
-    fading_sigma_db: Annotated[float, Field(ge=0, le=20)] = 3.0
-    fading_length_m: Annotated[float, Field(gt=0, le=100)] = 0.5  # along the track
-
-    @field_validator("surface_snr_db", mode="before")
-    @classmethod
-    def _surfaces(cls, value: object) -> object:
-        # a file names only the surfaces it changes; the others keep their defaults
-        return {**SURFACE_SNR_DB, **value} if isinstance(value, dict) else value
-
-
-class Odometer(_Model):
-    rate_hz: Annotated[int, Field(ge=1, le=1000)] = 50
-    scale_factor_sigma: Annotated[float, Field(ge=0, le=0.1)] = 2e-3
-    noise_mps: Annotated[float, Field(ge=0, le=5)] = 0.02
-
-
-class Baro(_Model):
-    rate_hz: Annotated[int, Field(ge=1, le=200)] = 10
-    noise_m: Annotated[float, Field(ge=0, le=20)] = 0.5
-    bias_sigma_m: Annotated[float, Field(ge=0, le=100)] = 2.0
-    bias_correlation_s: Annotated[float, Field(gt=0, le=1e6)] = 3600.0
-
-
-class Sensors(_Model):
-    ideal: bool = False  # every error source off: the consistency tests use this
-    imu: Imu = Imu()
-    radar: Radar = Radar()
-    odometer: Odometer = Odometer()
-    baro: Baro = Baro()
-
-
-class FaultInterval(_Model):
-    """A stretch of time, s from the start of the run."""
-
-    t_s: NonNegative
-    duration_s: Annotated[float, Field(gt=0, le=3600)]
-
-
-class RadarOutliers(_Model):
-    """Radar samples replaced by the true reading plus or minus ``magnitude_mps`` (random
-    sign): at the given ``times_s`` (the first sample at or after each) and at random with
-    ``rate_per_s`` (Poisson, per second, seeded from the run)."""
-
-    times_s: list[NonNegative] = []
-    rate_per_s: Annotated[float, Field(ge=0, le=50)] = 0.0
-    magnitude_mps: Annotated[float, Field(gt=0, le=1000)] = 2.0
-
-
-class ImuSpikes(_Model):
-    """One IMU sample (the first at or after each time) with ``gyro_rad`` added to every
-    angle increment and ``accel_mps`` to every velocity increment."""
-
-    times_s: list[NonNegative] = []
-    gyro_rad: Annotated[float, Field(ge=0, le=1e300)] = 0.1
-    accel_mps: Annotated[float, Field(ge=0, le=1e300)] = 0.0
-
-
-class ImuSaturation(FaultInterval):
-    """The gyros and/or accelerometers read their range limit (sign of the true reading,
-    every axis) over the interval."""
-
-    sensor: Literal["gyro", "accel", "both"] = "gyro"
-
-
-class Faults(_Model):
-    """Sensor faults injected into the messages (vehiclesim.sensors.faults); none by
-    default."""
-
-    radar_dropouts: list[FaultInterval] = []  # no radar samples
-    radar_outliers: RadarOutliers = RadarOutliers()
-    imu_spikes: ImuSpikes = ImuSpikes()
-    imu_saturation: list[ImuSaturation] = []
-    imu_gaps: list[FaultInterval] = []  # no IMU samples
-    baro_gaps: list[FaultInterval] = []  # no barometer samples
-
-    @property
-    def any(self) -> bool:
-        r = self.radar_outliers
-        return bool(
-            self.radar_dropouts
-            or r.times_s
-            or r.rate_per_s > 0.0
-            or self.imu_spikes.times_s
-            or self.imu_saturation
-            or self.imu_gaps
-            or self.baro_gaps
-        )
-
-
-class Alignment(_Model):
+class Alignment(FrozenModel):
     """Coarse then fine alignment. ``coarse = "given"`` starts the SINS from the truth
     rotated by ``initial_attitude_error_deg`` (the paper's protocol); ``"static"`` runs
     the analytic coarse alignment on the first ``coarse_duration_s`` of IMU data, during
@@ -447,7 +338,7 @@ class Alignment(_Model):
     update_rate_hz: Annotated[float, Field(gt=0, le=200)] = 10.0
 
 
-class Scenario(_Model):
+class Scenario(FrozenModel):
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z0-9_.-]+$")]
     description: str = ""
     duration_s: Annotated[float, Field(gt=0, le=7200)]
