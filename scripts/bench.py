@@ -318,7 +318,8 @@ ONE: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
 def _campaign(args: argparse.Namespace, workers: int, dask: bool = False) -> dict[str, Any]:
     """The campaign command over ``--campaign-seeds`` trials, in ``workers`` local
     processes or, with ``dask``, on a ``LocalCluster`` of as many single-threaded worker
-    processes started here (its start-up is not timed: a user's cluster runs already)."""
+    processes started here with the project's worker preload (its start-up, the preload's
+    warm-up with it, is not timed: a user's cluster runs already)."""
     from vehiclesim.analysis.campaign_command import run_campaign_command
     from vehiclesim.scenario import load_scenario, with_overrides
 
@@ -333,7 +334,12 @@ def _campaign(args: argparse.Namespace, workers: int, dask: bool = False) -> dic
             from dask.distributed import LocalCluster
 
             cluster = stack.enter_context(
-                LocalCluster(n_workers=workers, threads_per_worker=1, processes=True)
+                LocalCluster(
+                    n_workers=workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    preload=["vehiclesim.analysis.dask_preload"],
+                )
             )
             scheduler = cluster.scheduler_address
         t0 = time.perf_counter()

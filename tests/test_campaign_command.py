@@ -4,6 +4,7 @@ cluster, a table that survives interruption and resumes, figures a person can op
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -88,8 +89,15 @@ def test_local_and_dask_cluster_give_identical_rows_and_a_run_resumes(tmp_path: 
     assert json.loads((local / "statistics.json").read_text())["smoke"]["no-nhc"]["trials"] == 2
 
     with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+        n_workers=1,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        preload=["vehiclesim.analysis.dask_preload"],
     ) as cluster:
+        with distributed.Client(cluster) as client:  # the preload warmed the worker
+            warmed = client.run(lambda: "vehiclesim.analysis.trials" in sys.modules)
+        assert list(warmed.values()) == [True]
         on_dask = tmp_path / "dask"
         run_campaign_command(
             [sc], [0, 1], variants, on_dask, scheduler=cluster.scheduler_address, progress=None
