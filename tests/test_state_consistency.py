@@ -146,3 +146,20 @@ def test_ride_angles_leave_out_slides_and_the_modelled_turn_slip() -> None:
     seen = ride.installation(configured) - configured
     np.testing.assert_allclose(seen, [0.0, 0.0, offset], atol=1e-12)
     assert ride.n == 599
+
+
+def test_ride_angles_median_is_numpys_at_every_step() -> None:
+    """The running median (kept in sorted lists) equals np.median of every ride angle so
+    far, at every update, odd and even counts alike."""
+    rng = np.random.default_rng(7)
+    ride = RideAngles()
+    configured = np.zeros(3)
+    beta_x, beta_z = [], []
+    for k in range(1, 301):
+        v = np.array([rng.normal(0.0, 0.05), 15.0 + rng.normal(0.0, 0.1), rng.normal(0.0, 0.02)])
+        ride.add(0.1 * k, np.eye(3), v)
+        if k > 1:  # the first sample only starts the acceleration
+            beta_x.append(v[0] / v[1])
+            beta_z.append(v[2] / v[1])
+            seen = ride.installation(configured)
+            assert seen[2] == np.median(beta_x) and seen[0] == -np.median(beta_z)
