@@ -10,6 +10,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 import pytest
 
 from align.logs import TRUTH_COLUMNS, read_table, stream_path
@@ -104,3 +105,33 @@ def test_radar_and_odometer_aiding_share_one_drive_and_score_every_state(
         )
         for key in ("misalignment_error_arcmin", "misalignment_sigma_arcmin", "states"):
             assert summaries[v][key] == live[key], (v, key)
+
+
+@pytest.mark.slow
+def test_kept_drives_are_replayed_per_drive_setting(tmp_path: Path) -> None:
+    """A campaign on kept drives replays, for each variant, the drive kept with that
+    variant's drive settings: nervous-driver its nervous drive (under that name or under
+    nervous-driver+no-gating, which drives the same car), full its own; each replay gives
+    the numbers of the trial that drove it."""
+    sc = with_overrides(load_scenario("smoke"), duration_s=4.0)
+    first = tmp_path / "first"
+    run_campaign_command(
+        [sc], [2], ["full", "nervous-driver"], first, keep_logs=True, progress=None
+    )
+    again = tmp_path / "again"
+    variants = ["full", "nervous-driver+no-gating", "nervous-driver"]
+    run_campaign_command([sc], [2], variants, again, drives=first, progress=None)
+    rows = {
+        v: json.loads((_trial(first, v, 2) / "summary.json").read_text())
+        for v in ("full", "nervous-driver")
+    }
+    table = {r["variant"]: r for r in pq.read_table(again / "trials.parquet").to_pylist()}
+    err = "error_up_arcmin"
+    assert rows["full"]["misalignment_error_arcmin"]["up"] != pytest.approx(
+        rows["nervous-driver"]["misalignment_error_arcmin"]["up"], abs=1e-6
+    )  # two different drives ...
+    for replayed, driven in (("full", "full"), ("nervous-driver", "nervous-driver")):
+        assert table[replayed][err] == pytest.approx(
+            rows[driven]["misalignment_error_arcmin"]["up"], rel=1e-9
+        )  # ... each replayed as it was driven
+    assert table["nervous-driver+no-gating"][err] == pytest.approx(table["nervous-driver"][err])

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
 
-from vehiclesim.analysis.trials import VARIANTS, variant_overrides
+from vehiclesim.analysis.trials import VARIANTS, drive_key, variant_overrides
 from vehiclesim.scenario import Scenario
 from vehiclesim.usage import UsageError
 
@@ -99,11 +99,11 @@ def run_campaign_command(
             if all((sc.name, v, int(seed)) in done for v in variants):
                 continue
             keep = str(out / "trials" / sc.name) if keep_logs else None
-            if shared_drive:
-                drive = shared[sc.name]
+            if shared_drive:  # one drive for every variant, whatever its drive settings
+                replays = {drive_key(v): shared[sc.name] for v in variants}
             else:
-                drive = None if drives is None else kept_drive(drives, sc, variants[0], int(seed))
-            jobs.append((sc.model_dump_json(), tuple(variants), int(seed), keep, drive))
+                replays = None if drives is None else kept_drives(drives, sc, variants, int(seed))
+            jobs.append((sc.model_dump_json(), tuple(variants), int(seed), keep, replays))
     bar = CampaignProgress(len(jobs) * len(variants), progress)
     if done:
         bar._print(f"resuming: {len(done)} trials already in {out}")
@@ -149,6 +149,29 @@ def kept_drive(drives: Path, scenario: Scenario, variant: str, seed: int) -> str
             f"{scenario.duration_s} s"
         )
     return str(npz)
+
+
+def kept_drives(
+    drives: Path, scenario: Scenario, variants: Sequence[str], seed: int
+) -> dict[str, str]:
+    """Per :func:`~vehiclesim.analysis.trials.drive_key` of ``variants``, a kept drive of
+    (scenario, seed) in the earlier campaign folder ``drives`` driven with those very
+    drive settings (whichever of its variant folders holds one: ``nervous-driver+odometer``
+    replays the drive kept under ``nervous-driver``); a drive setting it has none of is
+    left out (driven). Folders of variants this version does not know are passed over."""
+    wanted = {drive_key(v) for v in variants}
+    found: dict[str, str] = {}
+    root = drives / "trials" / scenario.name
+    for folder in sorted(root.iterdir()) if root.is_dir() else []:
+        try:
+            key = drive_key(folder.name)
+        except ValueError:
+            continue
+        if key in wanted and key not in found:
+            npz = kept_drive(drives, scenario, folder.name, seed)
+            if npz is not None:
+                found[key] = npz
+    return found
 
 
 def shared_drive_truth(scenario: Scenario, out: Path) -> str:

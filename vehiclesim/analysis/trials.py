@@ -201,16 +201,17 @@ def seed_trials(
     variants: Sequence[str],
     seed: int,
     keep_dir: str | None = None,
-    drive: str | None = None,
+    drives: Mapping[str, str] | None = None,
 ) -> list[TrialResult]:
     """Run every variant of one seed (see the module docstring); returns one result per
     variant, in order. ``keep_dir``: keep the trial folders (alignment table, summary;
     the drive's sensor log and physics truth in its first variant's folder) under
     ``keep_dir/<variant>/seed_NNN``, where a finished trial (its summary written) is read
-    back, not run again; None: a temporary folder, removed. ``drive``: the
-    ``truth_physics.npz`` of this scenario and seed driven before (a kept campaign
-    drive): replayed instead of driven, which with the same seed gives the very same
-    sensor samples, so a changed filter is measured again without PyBullet."""
+    back, not run again; None: a temporary folder, removed. ``drives``: per
+    :func:`drive_key`, the ``truth_physics.npz`` of this scenario and seed driven before
+    with those drive settings (a kept campaign drive): replayed instead of driven, which
+    with the same seed gives the very same sensor samples, so a changed filter is
+    measured again without PyBullet; a drive setting it lacks is driven."""
     scenario = parse_scenario(json.loads(scenario_json))
     work = Path(keep_dir) if keep_dir else Path(tempfile.mkdtemp(prefix="campaign-"))
     try:
@@ -221,16 +222,20 @@ def seed_trials(
             if keep_dir and (out / "summary.json").exists():
                 results[variant] = trial_result(out, scenario.name, variant, seed)
             else:
-                key = json.dumps(
-                    drive_settings(variant_overrides(variant)), sort_keys=True, default=str
-                )
-                todo.setdefault(key, []).append(variant)
-        for group in todo.values():
+                todo.setdefault(drive_key(variant), []).append(variant)
+        for key, group in todo.items():
+            drive = None if drives is None else drives.get(key)
             results.update(_drive_trials(scenario, group, seed, work, bool(keep_dir), drive))
         return [results[v] for v in variants]
     finally:
         if not keep_dir:
             shutil.rmtree(work, ignore_errors=True)
+
+
+def drive_key(variant: str) -> str:
+    """What a variant's drive depends on (its drive settings, as sorted JSON): variants
+    with equal keys share one drive of the car."""
+    return json.dumps(drive_settings(variant_overrides(variant)), sort_keys=True, default=str)
 
 
 def _drive_trials(
