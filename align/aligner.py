@@ -393,8 +393,10 @@ class Aligner:
                 continue
             if not self.cfg.estimate_alpha_y:
                 m.H[:, em.ALPHA.start + 1] = 0.0
-            if m.name == "nhc" and self._guard.leave_out(point, m, x, P):
-                continue
+            if m.name == "nhc":
+                if self._guard.leave_out(point, m, x, P):
+                    continue
+                m = self._guard.correlated(point, m)
             gate = self._gates.get(m.z.size)
             applied_gate = gate if self.cfg.gating else None
             x, P, nis, status = kalman.joseph_update(x, P, m.z, m.H, m.R, applied_gate, self._work)

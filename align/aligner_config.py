@@ -108,6 +108,13 @@ class AlignerConfig:
     # (align.constraint_guard.SlideMonitor), the constraint is left out. The gate alone passes
     # a slow drift while the heading is uncertain (each 0.1 m/s then turned it by 28').
     slide_window_s: float | None = 1.0  # None: no monitor
+    # The constraint's error is white at the update rate on dry roads (autocorrelation at
+    # 0.1 s 0.03-0.12) but persists for 0.3-0.4 s when the tyres are in transient (the
+    # recoveries after trajectory 3's spins, 0.60-0.88): its lateral variance is taken
+    # times the AR(1) factor (1 + rho) / (1 - rho) of its own residuals over this many
+    # updates (2 s; align.constraint_guard.correlation_factor), at most the max factor.
+    nhc_correlation_updates: int = 20  # below 3: off
+    nhc_correlation_max_factor: float = 25.0
     gating: bool = True  # False: every update is applied (its test ratio still reported)
     update_rate_hz: float = 10.0
     aiding: Literal["radar", "odometer"] = "radar"

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -47,6 +48,23 @@ def slide_threshold(
     m/s^2)."""
     drift = math.hypot(gravity * sigma_roll, sigma_bias_x, a_forward * sigma_heading)
     return 3.0 * math.sqrt(2.0 * sigma_lateral**2 + (window_s * drift) ** 2)
+
+
+def correlation_factor(residuals: np.ndarray, max_factor: float) -> float:
+    """How many times the variance of one update's constraint error the filter must take
+    when the errors of consecutive updates are correlated: ``(1 + rho) / (1 - rho)``, the
+    variance of a mean of an AR(1) sequence over that of independent samples, with
+    ``rho`` the lag-1 autocorrelation of ``residuals`` (about their mean, which a heading
+    error offsets); 1 when ``rho <= 0``, at most ``max_factor``."""
+    d = np.asarray(residuals, dtype=float)
+    d = d - d.mean()
+    power = float(d @ d)
+    if d.size < 3 or not power > 0.0:
+        return 1.0
+    rho = float(d[1:] @ d[:-1]) / power
+    if rho <= 0.0:
+        return 1.0
+    return min((1.0 + rho) / (1.0 - rho), max_factor) if rho < 1.0 else max_factor
 
 
 class SlideMonitor:
@@ -113,13 +131,21 @@ class ConstraintGuard:
 
     def __init__(self, cfg: AlignerConfig, events: list[tuple[float, str]]) -> None:
         self._deviation = ConstraintDeviation.from_config(cfg)
+        n = cfg.nhc_correlation_updates
+        self._residuals: deque[float] | None = deque(maxlen=n) if n >= 3 else None
+        self._max_factor = cfg.nhc_correlation_max_factor
         window = cfg.slide_window_s
         self._slide = SlideMonitor(window) if window is not None else None
         self._lockout_s = cfg.nhc_lockout_s if cfg.gating else None
         self._events = events
         self._slide_start: float | None = None  # of the slide going on
         self._rejected_since = math.inf  # start of the rejections on a straight
-        self.counts = {"slides": 0, "left_out_in_slides": 0, "lockouts": 0}
+        self.counts = {
+            "slides": 0,
+            "left_out_in_slides": 0,
+            "lockouts": 0,
+            "correlated_updates": 0,
+        }
 
     def straight(self, p: LinearizationPoint) -> bool:
         """Whether the car drives straight: the turn's slip below the constraint's sigma."""
@@ -129,6 +155,9 @@ class ConstraintGuard:
         self, p: LinearizationPoint, m: Measurement, x: np.ndarray, P: np.ndarray
     ) -> bool:
         """Whether the car slides at this update (the constraint then is left out)."""
+        residual = float(m.z[0] - m.H[0] @ x)
+        if self._residuals is not None:
+            self._residuals.append(residual)
         slide = self._slide
         if slide is None:
             return False
@@ -142,7 +171,7 @@ class ConstraintGuard:
             p.a_forward,
         )
         t = p.t
-        sliding = slide.observe(t, float(m.z[0] - m.H[0] @ x), threshold, self.straight(p))
+        sliding = slide.observe(t, residual, threshold, self.straight(p))
         if sliding and self._slide_start is None:
             self._slide_start = t
             self.counts["slides"] += 1
@@ -162,6 +191,28 @@ class ConstraintGuard:
             self.counts["left_out_in_slides"] += 1
             self._rejected_since = math.inf  # a slide's rejections are no lock-out
         return sliding
+
+    def correlated(self, p: LinearizationPoint, m: Measurement) -> Measurement:
+        """The constraint with its lateral variance times :func:`correlation_factor` of
+        its residuals over the last ``nhc_correlation_updates`` updates (left-out ones
+        among them): where the car's departure from the constraint persists for several
+        updates (the tyres in transient after a slide, 0.3-0.4 s on trajectory 3's
+        recoveries), ten updates a second do not carry ten independent errors. Not on a
+        straight (:meth:`straight`): there the tyres carry no side force, and residuals
+        that drift together are the filter's own error being corrected, which a wider R
+        would only keep (a sideways velocity error of 0.15 m/s then stayed at 0.12 m/s
+        for 15 s, the lock-out never called)."""
+        if self._residuals is None or len(self._residuals) < self._residuals.maxlen:
+            return m
+        if self.straight(p):
+            return m
+        f = correlation_factor(np.fromiter(self._residuals, float), self._max_factor)
+        if f == 1.0:
+            return m
+        R = m.R.copy()
+        R[0, 0] *= f
+        self.counts["correlated_updates"] += 1
+        return replace(m, R=R)
 
     def after_update(
         self,

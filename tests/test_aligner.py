@@ -208,7 +208,8 @@ def test_a_constraint_locked_out_on_a_straight_recovers(lockout_s: float | None)
         al.navigator.sins.correct(np.zeros(3), -0.15 * al.nav.C_b_n[:, 0], 0.0, 0.0, 0.0)
 
     # the error is injected as a jump, which the slide monitor would (rightly) call a
-    # slide for its first seconds: off, so that the lock-out alone is measured
+    # slide for its first seconds: off, so that the lock-out alone is measured (the
+    # constraint's correlation factor stays on: on a straight it must not act)
     cfg = replace(RIGID, nhc_lockout_s=lockout_s, slide_window_s=None)
     al, _ = _run(duration, cfg, at=(35.0, slide_left_over))
     if lockout_s is None:

@@ -335,6 +335,9 @@ class Alignment(FrozenModel):
     # the friction coefficient the constraint's turn-slip model assumes (the tyres need more
     # slip angle than in proportion near it, align.constraint.tyre_slip_factor); 0: linear
     road_friction: Annotated[float, Field(ge=0, le=1.5)] = 0.9
+    # updates over which the constraint's residual correlation sets its variance factor
+    # (align.constraint_guard.correlation_factor); 0: every update independent
+    constraint_correlation_updates: Annotated[int, Field(ge=0, le=600)] = 20
     update_rate_hz: Annotated[float, Field(gt=0, le=200)] = 10.0
 
 

@@ -50,6 +50,7 @@ VARIANTS: dict[str, dict[str, object]] = {
     "odometer": {"alignment.aiding": "odometer"},
     "odometer-no-gating": {"alignment.aiding": "odometer", "alignment.gating": False},
     "linear-tyre": {"alignment.road_friction": 0.0},
+    "white-constraint": {"alignment.constraint_correlation_updates": 0},
     # who drives and how the radar looks at the road: these change the drive
     "calm-driver": {"driver.model": "human", "driver.preset": "calm"},
     "nervous-driver": {"driver.model": "human", "driver.preset": "nervous"},

@@ -73,6 +73,7 @@ def aligner_config(scenario: Scenario, rigid_chassis: bool = False) -> AlignerCo
         gate_probability=a.gate_probability,
         gating=a.gating,
         nhc_road_friction=a.road_friction,
+        nhc_correlation_updates=a.constraint_correlation_updates,
         update_rate_hz=a.update_rate_hz,
         aiding=a.aiding,
         gyro_range=s.imu.gyro_range_deg_per_s * DEG,
