@@ -103,7 +103,6 @@ class RideAngles:
     ) -> None:
         self.squat_gain, self.expected_slip_gain = squat_gain, expected_slip_gain
         self.friction = friction
-        self.n = 0
         # beta_x, beta_z in ascending order: the median at every estimate costs a look-up,
         # not a sort of the whole run (0.76 s over the 6,000 estimates of a 600 s run)
         self._sorted: tuple[list[float], list[float]] = ([], [])
@@ -119,7 +118,11 @@ class RideAngles:
         slip = rear_slip_velocity(omega_z, v_m[1], self.expected_slip_gain, self.friction)
         bisect.insort(self._sorted[0], float((v_m[0] - slip) / v_m[1]))
         bisect.insort(self._sorted[1], float(v_m[2] / v_m[1] + self.squat_gain * f_y))
-        self.n += 1
+
+    @property
+    def n(self) -> int:
+        """Ride angles so far (updates at speed after the first)."""
+        return len(self._sorted[0])
 
     def installation(self, configured: np.ndarray) -> np.ndarray:
         """The installation the velocity sees (rad, x y z); the configured one until the
