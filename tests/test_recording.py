@@ -420,3 +420,70 @@ def test_whole_route_view_frames_every_corner_of_the_route(
     upward = np.degrees(np.arctan(np.abs(c @ up) / (c @ sight)))
     assert across.max() < 40.0 and upward.max() < 20.0
     assert eye[2] > hi[2]  # from above the route, so the relief shows
+
+
+def test_estimate_plot_values_are_the_estimates_in_their_legend_units() -> None:
+    """Each state's line is its estimate in the legend's unit with the 3-sigma band around
+    it, the truth beside it; the misalignment's band is centred on zero around its error."""
+    from types import SimpleNamespace
+
+    from align.units import ARCMIN, MPS2_TO_UG, RADPS_TO_DEGPH
+
+    f = SimpleNamespace(
+        phi_sigma=np.array([1.0, 2.0, 3.0]) * ARCMIN,
+        alpha=np.array([3.0, 0.0, -2.0]) * ARCMIN,
+        alpha_sigma=np.array([0.5, 0.1, 0.25]) * ARCMIN,
+        eps=np.array([0.1, 0.2, 0.3]) / RADPS_TO_DEGPH,
+        eps_sigma=np.array([0.01, 0.02, 0.03]) / RADPS_TO_DEGPH,
+        nabla=np.array([50.0, -20.0, 10.0]) / MPS2_TO_UG,
+        nabla_sigma=np.array([5.0, 6.0, 7.0]) / MPS2_TO_UG,
+        dK=1.5e-3,
+        dK_sigma=2e-4,
+        rejected={"velocity": 2, "nhc": 3},
+    )
+    true = SimpleNamespace(
+        alpha=np.array([2.5, 0.0, -1.0]) * ARCMIN,
+        eps=np.array([0.15, 0.25, 0.35]) / RADPS_TO_DEGPH,
+        nabla=np.array([40.0, -25.0, 5.0]) / MPS2_TO_UG,
+    )
+    estimate = SimpleNamespace(
+        filter=f, error=np.array([0.5, -0.25, 4.0]) * ARCMIN, dk_true=1.2e-3, health=None
+    )
+    out = S.alignment_scalars(estimate, true, installation_true=np.array([2.0, 0.0, -1.5]) * ARCMIN)
+    assert out[P.misalignment_error("up")] == pytest.approx(4.0)
+    assert out[P.misalignment_bound("north", "plus")] == pytest.approx(6.0)
+    assert out[P.misalignment_bound("north", "minus")] == pytest.approx(-6.0)
+    for group, axis, value, sigma, truth in (
+        (P.INSTALLATION, "z", -2.0, 0.25, -1.5),  # scored against the physical angle
+        (P.GYRO_DRIFT, "y", 0.2, 0.02, 0.25),
+        (P.ACCEL_BIAS, "x", 50.0, 5.0, 40.0),
+    ):
+        assert out[P.estimate(group, axis)] == pytest.approx(value)
+        assert out[P.estimate_bound(group, axis, "plus")] == pytest.approx(value + 3 * sigma)
+        assert out[P.estimate_bound(group, axis, "minus")] == pytest.approx(value - 3 * sigma)
+        assert out[P.truth(group, axis)] == pytest.approx(truth)
+    assert out[P.estimate(P.SCALE_FACTOR)] == pytest.approx(1500.0)
+    assert out[P.estimate_bound(P.SCALE_FACTOR, None, "minus")] == pytest.approx(900.0)
+    assert out[P.truth(P.SCALE_FACTOR)] == pytest.approx(1200.0)
+    assert out[f"{P.REJECTED}/total"] == 5.0
+    without_truth = S.alignment_scalars(
+        SimpleNamespace(**{**vars(estimate), "error": None, "dk_true": None}), None
+    )
+    assert not any(k.endswith("/truth") or k.endswith("/error") for k in without_truth)
+
+
+def test_settled_ranges_take_every_set_of_series_and_skip_gaps() -> None:
+    """Estimates that name different series (a run whose health starts late, a file read
+    back row by row) and values that are gaps (NaN): each plot's range comes from the
+    finite values of the settled half, whichever estimates carried them."""
+    from vehiclesim.output.plot_ranges import SettledRanges
+
+    a, b = P.estimate(P.INSTALLATION, "x"), P.estimate_bound(P.INSTALLATION, "x", "plus")
+    ranges = SettledRanges((P.INSTALLATION,))
+    ranges.add(0.0, {a: -50.0})  # the start-up: outside the settled half
+    ranges.add(6.0, {a: 1.0, b: float("nan")})
+    ranges.add(8.0, {a: 2.0})
+    ranges.add(10.0, {b: 4.0, a: 1.5})  # the same series in another order
+    lo, hi = ranges.ranges()[f"{P.INSTALLATION}/x"]
+    assert lo == pytest.approx(1.0 - 0.3) and hi == pytest.approx(4.0 + 0.3)
+    assert SettledRanges((P.INSTALLATION,)).ranges() == {}

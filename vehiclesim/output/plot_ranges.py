@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Mapping
 
+import numpy as np
+
 SETTLED_FRACTION = 0.5  # the plots frame the last half of the run
 MARGIN = 0.1  # of the span, above and below
 
@@ -20,49 +22,52 @@ MARGIN = 0.1  # of the span, above and below
 class SettledRanges:
     """Feed :meth:`add` every estimate's plot values (entity path -> value); a series
     belongs to the plot whose origin is its parent path. Only plots under ``prefixes``
-    are kept."""
+    are kept.
+
+    The values are kept as rows, one table per set of entity names (a run's estimates
+    all name the same ones), and reduced once in :meth:`ranges`: an estimate costs an
+    append, not a pass over its sixty values."""
 
     def __init__(self, prefixes: Iterable[str]) -> None:
         self._prefixes = tuple(prefixes)
-        self._t: list[float] = []
-        self._rows: list[tuple[dict[str, float], dict[str, float]]] = []  # per add: lo, hi
-        self._plots: dict[str, str] = {}  # series path -> its plot ("" when not kept)
+        self._first_t = math.nan
+        self._last_t = math.nan
+        # entity names -> (their plots, "" when not kept; times; rows of values)
+        self._tables: dict[tuple[str, ...], tuple[list[str], list[float], list[list[float]]]]
+        self._tables = {}
 
     def add(self, t: float, values: Mapping[str, float]) -> None:
-        lo: dict[str, float] = {}
-        hi: dict[str, float] = {}
-        plots = self._plots
-        for path, value in values.items():
-            plot = plots.get(path)
-            if plot is None:
-                kept = path.startswith(self._prefixes)
-                plot = plots[path] = path.rsplit("/", 1)[0] if kept else ""
-            if not plot or not math.isfinite(value):
-                continue
-            if plot in lo:
-                lo[plot] = min(lo[plot], value)
-                hi[plot] = max(hi[plot], value)
-            else:
-                lo[plot] = hi[plot] = value
-        self._t.append(t)
-        self._rows.append((lo, hi))
+        names = tuple(values)
+        table = self._tables.get(names)
+        if table is None:
+            plots = [
+                path.rsplit("/", 1)[0] if path.startswith(self._prefixes) else "" for path in names
+            ]
+            table = self._tables[names] = (plots, [], [])
+        table[1].append(t)
+        table[2].append(list(values.values()))
+        if math.isnan(self._first_t):
+            self._first_t = t
+        self._last_t = t
 
     def ranges(self) -> dict[str, tuple[float, float]]:
         """Plot origin -> (low, high) over the settled part of the run, with a margin;
         empty before any estimate."""
-        if not self._t:
+        if math.isnan(self._first_t):
             return {}
-        t0, t1 = self._t[0], self._t[-1]
+        t0, t1 = self._first_t, self._last_t
         start = t0 + (1.0 - SETTLED_FRACTION) * (t1 - t0)
         low: dict[str, float] = {}
         high: dict[str, float] = {}
-        for t, (lo, hi) in zip(self._t, self._rows, strict=True):
-            if t < start:
-                continue
-            for plot, value in lo.items():
-                low[plot] = min(low.get(plot, math.inf), value)
-            for plot, value in hi.items():
-                high[plot] = max(high.get(plot, -math.inf), value)
+        for plots, times, rows in self._tables.values():
+            settled = np.asarray(rows, dtype=float)[np.asarray(times) >= start]
+            finite = np.isfinite(settled)
+            lows = np.where(finite, settled, np.inf).min(axis=0, initial=np.inf)
+            highs = np.where(finite, settled, -np.inf).max(axis=0, initial=-np.inf)
+            for plot, lo_v, hi_v in zip(plots, lows.tolist(), highs.tolist(), strict=True):
+                if plot and math.isfinite(lo_v):
+                    low[plot] = min(low.get(plot, math.inf), lo_v)
+                    high[plot] = max(high.get(plot, -math.inf), hi_v)
         out = {}
         for plot, lo_v in low.items():
             hi_v = high[plot]

@@ -34,7 +34,7 @@ import os
 import subprocess
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Self
@@ -193,8 +193,22 @@ class Recorder:
     # --- per-step content (buffered) ----------------------------------------------
     def log_scalars(self, t: float, values: Mapping[str, float]) -> None:
         """Buffer one value per entity at simulated time ``t`` (s)."""
+        self.log_scalar_row(t, values.keys(), values.values())  # type: ignore[arg-type]
+
+    def log_scalar(self, t: float, entity: str, value: float) -> None:
+        """Buffer one value of one entity at simulated time ``t`` (s)."""
+        b = self._scalars.get(entity)
+        if b is None:
+            b = self._scalars[entity] = ([], [])
+        b[0].append(t)
+        b[1].append(value)
+        self._maybe_send()
+
+    def log_scalar_row(self, t: float, entities: Sequence[str], values: Sequence[float]) -> None:
+        """Buffer ``values[i]`` of ``entities[i]`` at simulated time ``t`` (s): one row of
+        several series without building a mapping."""
         buf = self._scalars
-        for entity, value in values.items():
+        for entity, value in zip(entities, values, strict=True):
             b = buf.get(entity)
             if b is None:
                 b = buf[entity] = ([], [])
@@ -210,7 +224,7 @@ class Recorder:
         self._pose_q.append(q_m_w)
         self._maybe_send()
 
-    def log_path_point(self, t: float, name: str, p_w: np.ndarray) -> None:
+    def log_path_point(self, t: float, name: str, p_w: Sequence[float] | np.ndarray) -> None:
         """Append a point (3,) m in w to the path ``name`` (one of PATH_NAMES or any)."""
         path = self._paths.get(name)
         if path is None:

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from align.messages import ImuSample, SpeedSample
 from align.rotations import quat_from_rotation_matrix
 from align.units import ARCMIN, MPS2_TO_UG, RADPS_TO_DEGPH
 from vehiclesim.output.blueprint import (
@@ -93,12 +94,43 @@ class _TerrainTiles:
             self.next += 1
 
 
-def _state_scalars(
-    out: dict[str, float], group: str, axis: str | None, value: float, sigma: float
-) -> None:
-    out[estimate_path(group, axis)] = float(value)
-    out[estimate_bound(group, axis, "plus")] = float(value + 3.0 * sigma)
-    out[estimate_bound(group, axis, "minus")] = float(value - 3.0 * sigma)
+# Entity names of every estimate's plot values, built once (an estimate logs about 60).
+_MISALIGNMENT_KEYS = tuple(
+    (misalignment_error(ax), misalignment_bound(ax, "plus"), misalignment_bound(ax, "minus"))
+    for ax in AXES_ENU
+)
+_STATE_GROUPS = (INSTALLATION, GYRO_DRIFT, ACCEL_BIAS)
+_STATE_KEYS = {
+    group: tuple(
+        (
+            estimate_path(group, ax),
+            estimate_bound(group, ax, "plus"),
+            estimate_bound(group, ax, "minus"),
+            truth_path(group, ax),
+        )
+        for ax in AXES_XYZ
+    )
+    for group in _STATE_GROUPS
+}
+_SCALE_FACTOR_KEYS = (
+    estimate_path(SCALE_FACTOR),
+    estimate_bound(SCALE_FACTOR, None, "plus"),
+    estimate_bound(SCALE_FACTOR, None, "minus"),
+    truth_path(SCALE_FACTOR),
+)
+_VIBRATION_KEYS = tuple(
+    f"{v}/metric" for v in (VIBRATION_CONING, VIBRATION_HF_ANGLE, VIBRATION_HF_VELOCITY)
+)
+_VIBRATION_SCALES = (1e12, 1e6, 1e3)  # to the legends' units (see paths.py)
+_LIMIT_KEYS = {f"{TEST_RATIO}/{key}": value for key, value in TEST_RATIO_LIMITS.items()}
+_IMU_KEYS = tuple(f"{IMU_RATE}/{ax}" for ax in AXES_XYZ) + tuple(
+    f"{IMU_FORCE}/{ax}" for ax in AXES_XYZ
+)
+_BARO_KEY = f"{HEIGHT}/baro"
+_POSE_KEYS = tuple(f"{WHEEL_SLIP}/{w}" for w in WHEELS) + (
+    f"{SIDE_SLIP}/angle",
+    f"{SPEED}/truth",
+)
 
 
 def alignment_scalars(
@@ -111,38 +143,48 @@ def alignment_scalars(
     est, err = estimate.filter, estimate.error
     am = 1.0 / ARCMIN
     out: dict[str, float] = {}
-    for i, ax in enumerate(AXES_ENU):
-        if err is not None:
-            out[misalignment_error(ax)] = float(err[i] * am)
-        out[misalignment_bound(ax, "plus")] = float(3 * est.phi_sigma[i] * am)
-        out[misalignment_bound(ax, "minus")] = float(-3 * est.phi_sigma[i] * am)
+    phi_sigma = est.phi_sigma.tolist()
+    errors = None if err is None else np.asarray(err).tolist()
+    for i, (k_err, k_plus, k_minus) in enumerate(_MISALIGNMENT_KEYS):
+        if errors is not None:
+            out[k_err] = errors[i] * am
+        out[k_plus] = 3 * phi_sigma[i] * am
+        out[k_minus] = -3 * phi_sigma[i] * am
     for group, values, sigmas, scale in (
         (INSTALLATION, est.alpha, est.alpha_sigma, am),
         (GYRO_DRIFT, est.eps, est.eps_sigma, RADPS_TO_DEGPH),
         (ACCEL_BIAS, est.nabla, est.nabla_sigma, MPS2_TO_UG),
     ):
-        for i, ax in enumerate(AXES_XYZ):
-            _state_scalars(out, group, ax, values[i] * scale, sigmas[i] * scale)
+        v, s = values.tolist(), sigmas.tolist()
+        for i, (k_est, k_plus, k_minus, _) in enumerate(_STATE_KEYS[group]):
+            value, band = v[i] * scale, 3.0 * (s[i] * scale)
+            out[k_est] = value
+            out[k_plus] = value + band
+            out[k_minus] = value - band
     if true is not None:
         alpha = true.alpha if installation_true is None else installation_true
-        for i, ax in enumerate(AXES_XYZ):
-            out[truth_path(INSTALLATION, ax)] = float(alpha[i] * am)
-            out[truth_path(GYRO_DRIFT, ax)] = float(true.eps[i] * RADPS_TO_DEGPH)
-            out[truth_path(ACCEL_BIAS, ax)] = float(true.nabla[i] * MPS2_TO_UG)
-    _state_scalars(out, SCALE_FACTOR, None, est.dK * 1e6, est.dK_sigma * 1e6)
+        for group, truth_values, scale in (
+            (INSTALLATION, alpha, am),
+            (GYRO_DRIFT, true.eps, RADPS_TO_DEGPH),
+            (ACCEL_BIAS, true.nabla, MPS2_TO_UG),
+        ):
+            tv = np.asarray(truth_values, dtype=float).tolist()
+            for i, keys in enumerate(_STATE_KEYS[group]):
+                out[keys[3]] = tv[i] * scale
+    k_est, k_plus, k_minus, k_truth = _SCALE_FACTOR_KEYS
+    value, band = float(est.dK) * 1e6, 3.0 * (float(est.dK_sigma) * 1e6)
+    out[k_est], out[k_plus], out[k_minus] = value, value + band, value - band
     if estimate.dk_true is not None:
-        out[truth_path(SCALE_FACTOR)] = float(estimate.dk_true * 1e6)
+        out[k_truth] = float(estimate.dk_true * 1e6)
     out[f"{REJECTED}/total"] = float(sum(est.rejected.values()))
     health = getattr(estimate, "health", None)
     if health is not None:
         for name, r in health.test_ratio.items():
             out[ratio_series(name)] = float(r)  # NaN (no update since the last): a gap
-        for key, value in TEST_RATIO_LIMITS.items():
-            out[f"{TEST_RATIO}/{key}"] = value
-        coning, hf_angle, hf_velocity = health.vibration
-        out[f"{VIBRATION_CONING}/metric"] = float(coning) * 1e12
-        out[f"{VIBRATION_HF_ANGLE}/metric"] = float(hf_angle) * 1e6
-        out[f"{VIBRATION_HF_VELOCITY}/metric"] = float(hf_velocity) * 1e3
+        out.update(_LIMIT_KEYS)
+        metrics = zip(_VIBRATION_KEYS, health.vibration, _VIBRATION_SCALES, strict=True)
+        for key, metric, scale in metrics:
+            out[key] = float(metric) * scale
     return out
 
 
@@ -172,8 +214,8 @@ class RecordingSink:
             RESULT, f"# {name}\n\nThe run is going: the result appears here at its end."
         )
         self._car_w: np.ndarray | None = None
-        self._lo = np.full(3, np.inf)
-        self._hi = np.full(3, -np.inf)
+        self._lo = [math.inf] * 3  # the paths' bounding box in w, m
+        self._hi = [-math.inf] * 3
         self._n_events = 0
         self._ranges = SettledRanges(SETTLED_PLOTS)
         # a full-size car body over the m origin (rear axle centre), RFU
@@ -206,35 +248,30 @@ class RecordingSink:
         self._log_physics_events(frame.t, truth.row)
 
     def _log_message(self, msg: Any) -> None:
-        if hasattr(msg, "dtheta_b"):  # IMU: raw signals, increments / interval
+        if isinstance(msg, ImuSample):  # raw signals, increments / interval
             self._n_imu += 1
             if self._n_imu % self._imu_per_raw == 0:
-                rate = np.degrees(np.asarray(msg.dtheta_b)) / self._imu_dt
-                force = np.asarray(msg.dv_b) / self._imu_dt
-                values = {f"{IMU_RATE}/{ax}": float(rate[i]) for i, ax in enumerate(AXES_XYZ)}
-                values.update(
-                    {f"{IMU_FORCE}/{ax}": float(force[i]) for i, ax in enumerate(AXES_XYZ)}
-                )
-                self.rec.log_scalars(msg.t, values)
-        elif hasattr(msg, "speed"):
+                rate = (np.degrees(msg.dtheta_b) / self._imu_dt).tolist()
+                force = (np.asarray(msg.dv_b) / self._imu_dt).tolist()
+                self.rec.log_scalar_row(msg.t, _IMU_KEYS, rate + force)
+        elif isinstance(msg, SpeedSample):
             name = msg.source if msg.valid else f"{msg.source}_no_return"
-            self.rec.log_scalars(msg.t, {f"{SPEED}/{name}": msg.speed})
+            self.rec.log_scalar(msg.t, f"{SPEED}/{name}", msg.speed)
         else:
-            self.rec.log_scalars(msg.t, {f"{HEIGHT}/baro": msg.height})
+            self.rec.log_scalar(msg.t, _BARO_KEY, msg.height)
 
     def _log_pose(self, truth: Any) -> None:
         row = truth.row
-        self._s_travelled += float(np.linalg.norm(row.v_n[:2])) * self._pose_every * self._pose_dt
+        ve, vn, _ = row.v_n.tolist()
+        self._s_travelled += math.hypot(ve, vn) * self._pose_every * self._pose_dt
         if self._tiles is not None:
             self._tiles.update(self.rec, self._s_travelled)
         self._car_w = np.asarray(truth.car_w, dtype=np.float64)
         self.rec.log_pose(row.t, truth.car_w, quat_from_rotation_matrix(truth.C_m_w))
-        values = {
-            f"{WHEEL_SLIP}/{w}": float(row.wheels.slip_ratio[i]) for i, w in enumerate(WHEELS)
-        }
-        values[f"{SIDE_SLIP}/angle"] = row.side_slip_deg
-        values[f"{SPEED}/truth"] = float(row.C_m_n[:, 1] @ row.v_n)
-        self.rec.log_scalars(row.t, values)
+        values = row.wheels.slip_ratio.tolist()
+        values.append(row.side_slip_deg)
+        values.append(float(row.C_m_n[:, 1] @ row.v_n))
+        self.rec.log_scalar_row(row.t, _POSE_KEYS, values)
 
     def _log_physics_events(self, t: float, row: Any) -> None:
         """Take-off and landing; a slide's start and end."""
@@ -262,10 +299,10 @@ class RecordingSink:
         self._n_events += 1
 
     def _path_point(self, t: float, name: str, p_w: np.ndarray) -> None:
-        p = np.asarray(p_w, dtype=np.float64)
-        if np.isfinite(p).all():
-            self._lo = np.minimum(self._lo, p)
-            self._hi = np.maximum(self._hi, p)
+        p = np.asarray(p_w, dtype=np.float64).tolist()
+        if math.isfinite(p[0] + p[1] + p[2]):
+            self._lo = [min(a, b) for a, b in zip(self._lo, p, strict=True)]
+            self._hi = [max(a, b) for a, b in zip(self._hi, p, strict=True)]
         self.rec.log_path_point(t, name, p)
 
     def on_estimate(self, estimate: Any) -> None:
@@ -290,13 +327,13 @@ class RecordingSink:
         try:
             states = self._states.report() if self._states is not None else None
             self.rec.log_document(RESULT, result_markdown(self._name, result, states, self._true))
-            bounded = bool(np.isfinite(self._lo).all())
+            bounded = all(math.isfinite(x) for x in self._lo)
             self.rec.send_blueprint(
                 default_blueprint(
                     RunView(
                         car_w=None if self._car_w is None else tuple(self._car_w.tolist()),
-                        route_min_w=tuple(self._lo.tolist()) if bounded else None,
-                        route_max_w=tuple(self._hi.tolist()) if bounded else None,
+                        route_min_w=tuple(self._lo) if bounded else None,
+                        route_max_w=tuple(self._hi) if bounded else None,
                         n_events=self._n_events,
                         states=states,
                         aiding=self._aiding,
