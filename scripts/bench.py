@@ -2,6 +2,7 @@
 
     .venv/bin/python scripts/bench.py [SCENARIO] [--duration 600] [--repeats 3]
         [--campaign-seeds 4 --campaign-duration 60 --campaign-variants full]
+        [--campaign-repeats 2]
         [--skip pyins,campaign,...]
 
 For one scenario (trajectory2, 600 s by default) it prints, as rates: the live pipeline's
@@ -17,7 +18,9 @@ it runs the independent pyins (PyPI ``python-ins``, installed by this script int
 ``--pyins-dir``, never into the project): its strapdown integrator and its feedback
 filter with a body-velocity measurement, and prints our rate over theirs.
 
-Every measurement runs in a fresh process (peak memory is that process's plus its largest
+The items run in rounds (each once per round, ``--repeats`` rounds; the campaigns
+``--campaign-repeats``), so a drift of the machine's speed moves them alike. Every
+measurement runs in a fresh process (peak memory is that process's plus its largest
 child's, CPU time both's: a live run steps its physics in a second process when it has
 two CPUs), wall and CPU time both: on a shared machine CPU time is the steadier figure;
 the ratios, all measured in the same run and in wall time, are what to compare between
@@ -342,12 +345,15 @@ def _campaign(args: argparse.Namespace, workers: int, dask: bool = False) -> dic
                 )
             )
             scheduler = cluster.scheduler_address
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         run_campaign_command(
             [sc], seeds, variants, root, workers=workers, scheduler=scheduler, progress=None
         )
-        wall = time.perf_counter() - t0
-    return {"wall": wall, "trials": len(seeds) * len(variants)}
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    # the workers' CPU, reaped when the pool or the cluster closed (a cluster's start-up
+    # and warm-up in it: an upper bound there)
+    cpu += _children_cpu()
+    return {"wall": wall, "cpu": cpu, "trials": len(seeds) * len(variants)}
 
 
 ONE["campaign_1"] = lambda a: _campaign(a, 1)
@@ -371,6 +377,18 @@ def _one(args: argparse.Namespace) -> None:
 
 
 # --- the driver ---------------------------------------------------------------------------
+
+
+def _measure_rounds(
+    args: argparse.Namespace, items: list[str], repeats: int
+) -> dict[str, list[dict[str, Any]]]:
+    """Each item ``repeats`` times, in rounds (every item once per round), so a machine
+    whose speed drifts over the run moves every item alike and their ratios stay fair."""
+    res: dict[str, list[dict[str, Any]]] = {item: [] for item in items}
+    for _ in range(repeats):
+        for item in items:
+            res[item] += _measure(args, item, 1)
+    return res
 
 
 def _measure(args: argparse.Namespace, item: str, repeats: int) -> list[dict[str, Any]]:
@@ -420,6 +438,9 @@ def main() -> None:
     p.add_argument("--campaign-seeds", type=int, default=4, help="trials per campaign")
     p.add_argument("--campaign-duration", type=float, default=60.0, help="s per trial")
     p.add_argument(
+        "--campaign-repeats", type=int, default=2, help="runs of each campaign (median shown)"
+    )
+    p.add_argument(
         "--campaign-variants",
         default="full",
         help="comma-separated variants per seed (one drive serves those that differ only "
@@ -448,13 +469,11 @@ def main() -> None:
         flush=True,
     )
     _measure(args, "export", 1)  # also compiles every kernel once
-    res: dict[str, list[dict[str, Any]]] = {}
-    for item in ITEMS:
-        if item not in skip:
-            res[item] = _measure(args, item, 1 if item == "pyins" else args.repeats)
+    res = _measure_rounds(args, [i for i in ITEMS if i not in skip and i != "pyins"], args.repeats)
+    if "pyins" not in skip:
+        res["pyins"] = _measure(args, "pyins", 1)
     if "campaign" not in skip:
-        for key in CAMPAIGNS:
-            res[key] = _measure(args, key, 1)
+        res |= _measure_rounds(args, list(CAMPAIGNS), args.campaign_repeats)
     _report(args, res)
 
 
@@ -525,13 +544,22 @@ def _report_nav(res: dict[str, list[dict[str, Any]]]) -> None:
 
 
 def _report_campaign(res: dict[str, list[dict[str, Any]]]) -> None:
+    """Trials per minute (median of the runs) and CPU seconds per trial: a trial that
+    costs more CPU with two workers than with one is paying for the shared machine (its
+    caches, memory, the host's other guests), not for idle time."""
     for key, label in CAMPAIGNS.items():
         if key in res:
-            r = res[key][0]
-            _row(f"campaign, {label}", f"{r['trials'] / r['wall'] * 60:7.2f} trials/min")
+            runs = res[key]
+            n = runs[0]["trials"]
+            walls = ", ".join(f"{n / r['wall'] * 60:.2f}" for r in runs)
+            _row(
+                f"campaign, {label}",
+                f"{n / _median(runs, 'wall') * 60:7.2f} trials/min",
+                f"({walls}); {_median(runs, 'cpu') / n:.1f} CPU s a trial",
+            )
     for key in ("campaign_2", "campaign_dask2"):
         if "campaign_1" in res and key in res:
-            a, b = res["campaign_1"][0]["wall"], res[key][0]["wall"]
+            a, b = _median(res["campaign_1"], "wall"), _median(res[key], "wall")
             _row(f"campaign speed-up, 1 -> {CAMPAIGNS[key]}", f"{a / b:7.2f}x", "(>= 1.8)")
 
 
