@@ -21,7 +21,8 @@ from align.messages import BaroSample, ImuSample, SpeedSample
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite
 from vehiclesim.truth import analytic as ft
-from vehiclesim.truth.builder import TruthBuilder, sensor_log_truth_values
+from vehiclesim.truth.builder import TruthBuilder
+from vehiclesim.truth.truth_row import sensor_log_truth_values
 
 
 def _write_log(directory, duration_s=1.0, log_format="csv"):

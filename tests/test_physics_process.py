@@ -17,11 +17,12 @@ from vehiclesim.physics.state_stream import (
     ROW_WIDTH,
     pack_states,
     physics_main,
-    unpack_states,
+    unpack_block,
 )
 from vehiclesim.pipeline import run_scenario
 from vehiclesim.pipeline.physics_process import PhysicsProcessError, PhysicsProcessSource
 from vehiclesim.scenario import load_scenario, with_overrides
+from vehiclesim.truth.truth_row import TruthRow
 from vehiclesim.truth.types import ChassisState, WheelState
 
 
@@ -37,14 +38,43 @@ def test_states_round_trip_bit_for_bit() -> None:
     states = [_state(rng, 0.0025 * k) for k in range(5)]
     rows = pack_states(states)
     assert rows.shape == (5, ROW_WIDTH)
-    back = list(unpack_states(np.frombuffer(rows.tobytes()).reshape(-1, ROW_WIDTH)))
-    for a, b in zip(states, back, strict=True):
-        assert a.t == b.t
+    back = unpack_block(np.frombuffer(rows.tobytes()).reshape(-1, ROW_WIDTH))
+    for i, a in enumerate(states):
+        assert a.t == back.t[i]
         for name in ("p_w", "v_w", "C_m_w", "omega_wm_m"):
-            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+            np.testing.assert_array_equal(getattr(a, name), getattr(back, name)[i])
         for name in ("omega", "load", "in_contact", "slip_ratio", "slip_angle", "steer"):
-            np.testing.assert_array_equal(getattr(a.wheels, name), getattr(b.wheels, name))
-        assert b.wheels.in_contact.dtype == bool
+            np.testing.assert_array_equal(getattr(a.wheels, name), getattr(back.wheels, name)[i])
+    assert back.wheels.in_contact.dtype == bool
+
+
+def test_a_block_of_states_builds_the_rows_of_stepping_them_one_by_one() -> None:
+    """The physics process's states reach the truth builder a block at a time; every
+    field of every row (and the builder's state after the block) must be what stepping
+    the states one by one gives, bit for bit."""
+    from vehiclesim.truth.builder import TruthBuilder
+    from vehiclesim.truth.truth_log import TruthLog
+
+    rng = np.random.default_rng(5)
+    states = [_state(rng, 0.0025 * k) for k in range(7)]
+    sc = load_scenario("smoke")
+    log_one, log_block = TruthLog(), TruthLog()
+    one, block = TruthBuilder(sc, log_one), TruthBuilder(sc, log_block)
+    expected = [one.step(s) for s in states]
+    rows = pack_states(states)
+    got = block.step_block(unpack_block(rows[:3])) + block.step_block(unpack_block(rows[3:]))
+    assert len(got) == len(expected)
+    for a, b in zip(expected, got, strict=True):
+        for name in TruthRow.__slots__:
+            x, y = getattr(a, name), getattr(b, name)
+            if isinstance(x, WheelState):
+                for k in ("omega", "load", "in_contact", "slip_ratio", "slip_angle", "steer"):
+                    np.testing.assert_array_equal(getattr(x, k), getattr(y, k))
+            else:
+                np.testing.assert_array_equal(x, y, err_msg=name)
+                assert type(x) is type(y), name
+    np.testing.assert_array_equal(log_one.data, log_block.data)
+    assert block.last is got[-1]
 
 
 def test_a_failing_child_writes_its_traceback() -> None:

@@ -14,7 +14,7 @@ from align.messages import SpeedSample
 from vehiclesim.scenario import load_scenario, with_overrides
 from vehiclesim.sensors.radar import VirtualRadar, forward_speed_at
 from vehiclesim.sensors.radar_geometry import SURFACE_CODES, BeamGeometry
-from vehiclesim.truth.builder import TruthRow
+from vehiclesim.truth.truth_row import TruthRow
 from vehiclesim.truth.types import WheelState
 
 RATE = 400

@@ -15,7 +15,8 @@ from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite, VirtualRadar
 from vehiclesim.sensors.imu import G0, ImuErrors, NormalStream, apply_imu_errors
 from vehiclesim.truth import analytic as ft
-from vehiclesim.truth.builder import TruthBuilder, TruthRow
+from vehiclesim.truth.builder import TruthBuilder
+from vehiclesim.truth.truth_row import TruthRow
 
 
 def _scenario(**sensors):

@@ -23,7 +23,7 @@ from align.strapdown import NavState, Strapdown
 from align.units import ARCSEC
 from vehiclesim.scenario import Scenario, with_overrides
 from vehiclesim.sensors.suite import SensorSuite
-from vehiclesim.truth.builder import TruthRow
+from vehiclesim.truth.truth_row import TruthRow
 
 
 @dataclass(frozen=True)

@@ -33,7 +33,7 @@ from vehiclesim.output.table import (
     alignment_row,
 )
 from vehiclesim.pipeline.frames import Estimate, Frame, Health, RunResult
-from vehiclesim.truth.builder import sensor_log_truth_values
+from vehiclesim.truth.truth_row import sensor_log_truth_values
 
 ProgressFn = Callable[[float, float, float, np.ndarray | None], None]
 """progress(t s, duration s, wall time s, misalignment error arcmin (3,) or None)."""

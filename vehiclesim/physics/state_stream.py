@@ -4,7 +4,7 @@
 
 A message is a header (kind: ``b"S"`` states or ``b"E"`` an error; payload bytes) and
 its payload: for states, float64 rows of :data:`ROW_WIDTH` (:func:`pack_states`), which
-:func:`unpack_states` turns back into the same chassis states bit for bit; for an error,
+:func:`unpack_block` turns back into the same chassis states bit for bit; for an error,
 the child's traceback. The child writes to a pipe of its own (PyBullet prints to
 stdout) and ends when the reader hangs up (its next write breaks).
 """
@@ -17,13 +17,12 @@ import os
 import struct
 import sys
 import traceback
-from collections.abc import Iterator
 from typing import BinaryIO
 
 import numpy as np
 
 from vehiclesim.scenario import parse_scenario
-from vehiclesim.truth.types import ChassisState, WheelState
+from vehiclesim.truth.types import ChassisBlock, ChassisState, WheelState
 
 BLOCK_STEPS = 200  # chassis states per message: 0.5 s of a 400 Hz physics
 # One chassis state as a row: t, p_w (3), v_w (3), C_m_w (9, row-major), omega_wm_m (3),
@@ -48,19 +47,20 @@ def pack_states(states: list[ChassisState]) -> np.ndarray:
     return out
 
 
-def unpack_states(rows: np.ndarray) -> Iterator[ChassisState]:
-    """The chassis states of :func:`pack_states` rows; their arrays are views of the
-    rows (C-contiguous, writable when ``rows`` is), so unpacking copies nothing."""
-    for r in rows:
-        wheel = r[19:].reshape(6, 4)
-        yield ChassisState(
-            float(r[0]),
-            r[1:4],
-            r[4:7],
-            r[7:16].reshape(3, 3),
-            r[16:19],
-            WheelState(wheel[0], wheel[1], wheel[2] != 0.0, wheel[3], wheel[4], wheel[5]),
-        )
+def unpack_block(rows: np.ndarray) -> ChassisBlock:
+    """The chassis states of :func:`pack_states` rows as one block of arrays (the truth
+    builder's :meth:`~vehiclesim.truth.builder.TruthBuilder.step_block` takes it)."""
+    wheel = rows[:, 19:].reshape(-1, 6, 4)
+    return ChassisBlock(
+        rows[:, 0],
+        rows[:, 1:4],
+        rows[:, 4:7],
+        rows[:, 7:16].reshape(-1, 3, 3),
+        rows[:, 16:19],
+        WheelState(
+            wheel[:, 0], wheel[:, 1], wheel[:, 2] != 0.0, wheel[:, 3], wheel[:, 4], wheel[:, 5]
+        ),
+    )
 
 
 def _write_message(out: BinaryIO, kind: bytes, payload: bytes) -> None:

@@ -21,7 +21,7 @@ import numpy as np
 
 from align.aligner import AlignerEstimate
 from align.messages import BaroSample, ImuSample, SpeedSample
-from vehiclesim.truth.builder import TruthRow
+from vehiclesim.truth.truth_row import TruthRow
 
 Message = ImuSample | SpeedSample | BaroSample
 

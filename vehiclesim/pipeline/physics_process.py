@@ -24,8 +24,8 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from vehiclesim.physics.state_stream import HEADER, ROW_WIDTH, read_exact, unpack_states
-from vehiclesim.pipeline.sources import Scenery, TruthStep, _built
+from vehiclesim.physics.state_stream import HEADER, ROW_WIDTH, read_exact, unpack_block
+from vehiclesim.pipeline.sources import Scenery, TruthStep
 from vehiclesim.scenario import Scenario
 from vehiclesim.truth.builder import TruthBuilder
 from vehiclesim.truth.truth_log import TruthLog
@@ -113,8 +113,10 @@ class PhysicsProcessSource:
             item = self._queue.get()
             if isinstance(item, BaseException):
                 raise item
-            for state in unpack_states(item):
-                yield _built(self._builder, state)
+            block = unpack_block(item)
+            rows = self._builder.step_block(block)
+            for i, row in enumerate(rows):
+                yield TruthStep(row, block.p_w[i], block.C_m_w[i])
 
     def close(self) -> None:
         self._closing.set()

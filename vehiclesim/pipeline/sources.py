@@ -24,9 +24,10 @@ from vehiclesim.physics.terrain import Terrain
 from vehiclesim.pipeline.frames import Frame, FrameTruth, Message
 from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.suite import SensorSuite
-from vehiclesim.truth.builder import TruthBuilder, TruthRow
+from vehiclesim.truth.builder import TruthBuilder
 from vehiclesim.truth.geodesy import Origin, local_xy
 from vehiclesim.truth.truth_log import TruthLog, truth_log_from_npz, truth_rows
+from vehiclesim.truth.truth_row import TruthRow
 from vehiclesim.truth.types import ChassisState
 
 

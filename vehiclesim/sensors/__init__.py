@@ -1,6 +1,6 @@
 """Virtual sensors: truth rows in, :mod:`align.messages` out.
 
-Each sensor is fed every physics step's :class:`vehiclesim.truth.builder.TruthRow` and emits at
+Each sensor is fed every physics step's :class:`vehiclesim.truth.truth_row.TruthRow` and emits at
 its own rate (an integer divisor of the physics rate). :class:`SensorSuite` bundles them
 and keeps the true error parameters apart (``true_errors``) for evaluation.
 """

@@ -12,7 +12,7 @@ import numpy as np
 from align.messages import BaroSample
 from vehiclesim.scenario import Baro as BaroConfig
 from vehiclesim.sensors.base import DecimatingSensor, GaussMarkovError
-from vehiclesim.truth.builder import TruthRow
+from vehiclesim.truth.truth_row import TruthRow
 
 
 class VirtualBaro(DecimatingSensor[BaroSample]):

@@ -40,7 +40,7 @@ from align.messages import ImuSample
 from align.units import DEG, G0
 from compiled import jit
 from vehiclesim.scenario import Imu as ImuConfig
-from vehiclesim.truth.builder import TruthRow
+from vehiclesim.truth.truth_row import TruthRow
 
 Vec3 = tuple[float, float, float]
 

@@ -15,7 +15,7 @@ from align.messages import SpeedSample
 from vehiclesim.physics.vehicle import VehicleParams
 from vehiclesim.scenario import Odometer as OdometerConfig
 from vehiclesim.sensors.base import DecimatingSensor
-from vehiclesim.truth.builder import TruthRow
+from vehiclesim.truth.truth_row import TruthRow
 
 # the project's car (VehicleParams, checked against the URDF by the world)
 DEFAULT_WHEEL_RADIUS_M = VehicleParams().wheel_radius

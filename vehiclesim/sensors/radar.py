@@ -33,7 +33,7 @@ from vehiclesim.scenario import Radar as RadarConfig
 from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.base import DecimatingSensor, GaussMarkovError, gauss_markov_step
 from vehiclesim.sensors.radar_geometry import SURFACE_CODES, BeamGeometry, SurfaceMap
-from vehiclesim.truth.builder import TruthRow
+from vehiclesim.truth.truth_row import TruthRow
 
 
 def forward_speed_at(row: TruthRow, r_m: tuple[float, float, float]) -> float:

@@ -14,7 +14,8 @@ from vehiclesim.sensors.faults import FaultInjector, injector_for
 from vehiclesim.sensors.imu import ImuErrors, VirtualImu
 from vehiclesim.sensors.odometer import DEFAULT_WHEEL_RADIUS_M, VirtualOdometer
 from vehiclesim.sensors.radar import VirtualRadar
-from vehiclesim.truth.builder import ARCMIN, C_b_m_from_installation, TruthRow
+from vehiclesim.truth.builder import ARCMIN, C_b_m_from_installation
+from vehiclesim.truth.truth_row import TruthRow
 from vehiclesim.truth.types import ChassisState
 
 SENSOR_NAMES = ("imu", "radar", "odometer", "baro")

@@ -39,21 +39,34 @@ Conventions (DESIGN.md section 3)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from align.earth import radii_f
 from align.rotations import (
-    mat9,
     quat_from_matrix_f,
     rotation_matrix_from_rotvec,
 )
 from align.units import ARCMIN
 from compiled import jit
 from vehiclesim.scenario import Scenario
-from vehiclesim.truth.types import WHEEL_NAMES, ChassisState, WheelState
+from vehiclesim.truth.truth_row import (
+    _CBN,
+    _IMU_LAT,
+    _IMU_V,
+    _LAT,
+    _OMEGA,
+    _QB,
+    _QM,
+    _SCALAR_INDEX,
+    _SLIP,
+    _V,
+    _WHEELS,
+    TruthRow,
+    truth_rows_of,
+)
+from vehiclesim.truth.types import ChassisBlock, ChassisState
 
 SIDE_SLIP_MIN_SPEED = 0.1  # m/s: below, the velocity direction is noise
 
@@ -114,98 +127,6 @@ def side_slip_deg(v_n: tuple[float, float, float], C_m_n: list[list[float]]) -> 
     """Chassis side-slip angle in degrees (see the module docstring), at the point whose
     ENU velocity is v_n; C_m_n as nested lists or a (3, 3) array."""
     return side_slip_deg_f(float(v_n[0]), float(v_n[1]), float(C_m_n[0][1]), float(C_m_n[1][1]))
-
-
-def _wheel_cols(prefix: str) -> tuple[str, ...]:
-    return tuple(f"{prefix}_{w}" for w in WHEEL_NAMES)
-
-
-TRUTH_LOG_COLUMNS: tuple[str, ...] = (
-    (
-        "t",
-        "lat",
-        "lon",
-        "h",
-        "v_e",
-        "v_n",
-        "v_u",
-        "q_w",
-        "q_x",
-        "q_y",
-        "q_z",
-        "omega_x",
-        "omega_y",
-        "omega_z",
-    )
-    + _wheel_cols("wheel_omega")
-    + _wheel_cols("load")
-    + _wheel_cols("contact")
-    + _wheel_cols("slip_ratio")
-    + _wheel_cols("slip_angle")
-    + _wheel_cols("steer")
-    + (
-        "side_slip_deg",
-        "airborne",
-        "imu_lat",
-        "imu_lon",
-        "imu_h",
-        "imu_v_e",
-        "imu_v_n",
-        "imu_v_u",
-        "imu_q_w",
-        "imu_q_x",
-        "imu_q_y",
-        "imu_q_z",
-    )
-)
-"""Columns of :class:`TruthLog`: of the m origin (q = C_m^n, omega = omega_wm_m), per-wheel
-values (rad/s, N, 0/1, -, rad, rad), then the IMU point (q = C_b^n)."""
-
-_COL = {c: i for i, c in enumerate(TRUTH_LOG_COLUMNS)}
-_N_COLS = len(TRUTH_LOG_COLUMNS)
-# where the builder's kernel writes (positions in TRUTH_LOG_COLUMNS; C_b_n, row-major,
-# follows the columns in the kernel's output)
-_LAT, _V, _QM, _OMEGA = _COL["lat"], _COL["v_e"], _COL["q_w"], _COL["omega_x"]
-_WHEELS, _SLIP = _COL["wheel_omega_fl"], _COL["side_slip_deg"]
-_IMU_LAT, _IMU_V, _QB = _COL["imu_lat"], _COL["imu_v_e"], _COL["imu_q_w"]
-_CBN = _N_COLS
-_SENSOR_LOG_INDEX = np.array(
-    [_COL["t"], _IMU_LAT, _IMU_LAT + 1, _IMU_LAT + 2, _IMU_V, _IMU_V + 1, _IMU_V + 2]
-    + [_QB, _QB + 1, _QB + 2, _QB + 3, _SLIP, _SLIP + 1]
-    + [_COL[c] for c in _wheel_cols("slip_ratio")]
-)
-"""Positions of :data:`align.logs.TRUTH_COLUMNS` (the sensor log's IMU-point truth) in a
-row of :data:`TRUTH_LOG_COLUMNS`."""
-
-
-@dataclass(slots=True)
-class TruthRow:
-    """Truth at one physics step (treat as read-only).
-
-    Of the m origin (rear axle centre): ``lat, lon`` rad, ``h`` m, ``v_n`` (3,) m/s ENU,
-    ``C_m_n`` (3, 3), ``omega_wm_m`` (3,) rad/s (= omega_nm_m by the convention).
-    Of the IMU point: ``imu_lat, imu_lon, imu_h``, ``imu_v_n`` (3,), ``C_b_n`` (3, 3).
-    ``wheels``: the physics' WheelState; ``side_slip_deg``; ``airborne``.
-    ``values``: the same as one row of :data:`TRUTH_LOG_COLUMNS` (float64, the builder's
-    or the saved log's), or None (then :func:`truth_row_values` computes it).
-    """
-
-    t: float
-    lat: float
-    lon: float
-    h: float
-    v_n: np.ndarray
-    C_m_n: np.ndarray
-    omega_wm_m: np.ndarray
-    imu_lat: float
-    imu_lon: float
-    imu_h: float
-    imu_v_n: np.ndarray
-    C_b_n: np.ndarray
-    wheels: WheelState
-    side_slip_deg: float
-    airborne: bool
-    values: np.ndarray | None = None
 
 
 @jit
@@ -299,6 +220,42 @@ def truth_step_f(
         out[_QB + k] = qb[k]
 
 
+@jit
+def truth_block_f(
+    state: np.ndarray,
+    params: np.ndarray,
+    t: np.ndarray,
+    C: np.ndarray,
+    v: np.ndarray,
+    w: np.ndarray,
+    wheel_omega: np.ndarray,
+    load: np.ndarray,
+    contact: np.ndarray,
+    slip_ratio: np.ndarray,
+    slip_angle: np.ndarray,
+    steer: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """:func:`truth_step_f` over consecutive states (row i of each array; ``out`` (n,
+    len(TRUTH_LOG_COLUMNS) + 9)): one call for a block, the same arithmetic per row."""
+    for i in range(t.shape[0]):
+        truth_step_f(
+            state,
+            params,
+            t[i],
+            C[i],
+            v[i],
+            w[i],
+            wheel_omega[i],
+            load[i],
+            contact[i],
+            slip_ratio[i],
+            slip_angle[i],
+            steer[i],
+            out[i],
+        )
+
+
 class RowSink(Protocol):
     """Where a :class:`TruthBuilder` appends its rows (:class:`~vehiclesim.truth.truth_log.
     TruthLog`)."""
@@ -370,59 +327,42 @@ class TruthBuilder:
             self.log.append(row)
         return row
 
-
-def truth_row_values(row: TruthRow) -> list[float] | np.ndarray:
-    """The row as floats in the order of :data:`TRUTH_LOG_COLUMNS` (its ``values`` when
-    it carries them)."""
-    if row.values is not None:
-        return row.values
-    w = row.wheels
-    v = row.v_n.tolist()
-    vi = row.imu_v_n.tolist()
-    return [
-        row.t,
-        row.lat,
-        row.lon,
-        row.h,
-        v[0],
-        v[1],
-        v[2],
-        *quat_from_matrix_f(mat9(row.C_m_n)),
-        *row.omega_wm_m.tolist(),
-        *w.omega.tolist(),
-        *w.load.tolist(),
-        *w.in_contact.astype(float).tolist(),
-        *w.slip_ratio.tolist(),
-        *w.slip_angle.tolist(),
-        *w.steer.tolist(),
-        row.side_slip_deg,
-        float(row.airborne),
-        row.imu_lat,
-        row.imu_lon,
-        row.imu_h,
-        vi[0],
-        vi[1],
-        vi[2],
-        *quat_from_matrix_f(mat9(row.C_b_n)),
-    ]
-
-
-def sensor_log_truth_values(row: TruthRow) -> list[float] | np.ndarray:
-    """The row in the order of :data:`align.logs.TRUTH_COLUMNS` (IMU-point truth for the
-    open sensor-log format)."""
-    if row.values is not None:
-        return row.values[_SENSOR_LOG_INDEX]
-    v = row.imu_v_n.tolist()
-    return [
-        row.t,
-        row.imu_lat,
-        row.imu_lon,
-        row.imu_h,
-        v[0],
-        v[1],
-        v[2],
-        *quat_from_matrix_f(mat9(row.C_b_n)),
-        row.side_slip_deg,
-        float(row.airborne),
-        *row.wheels.slip_ratio.tolist(),
-    ]
+    def step_block(self, block: ChassisBlock) -> list[TruthRow]:
+        """:meth:`step` over a block of consecutive states (one compiled call): the same
+        rows, bit for bit, as stepping them one by one."""
+        w = block.wheels
+        out = np.empty((block.t.shape[0], _CBN + 9))
+        truth_block_f(
+            self._state,
+            self._params,
+            block.t,
+            block.C_m_w,
+            block.v_w,
+            block.omega_wm_m,
+            w.omega,
+            w.load,
+            w.in_contact,
+            w.slip_ratio,
+            w.slip_angle,
+            w.steer,
+            out,
+        )
+        rows = list(
+            truth_rows_of(
+                out[:, _SCALAR_INDEX].tolist(),
+                block.v_w,
+                block.C_m_w,
+                block.omega_wm_m,
+                out[:, _IMU_V : _IMU_V + 3],
+                out[:, _CBN:].reshape(-1, 3, 3),
+                w,
+                (out[:, _SLIP + 1] > 0.5).tolist(),
+                out[:, :_CBN],
+            )
+        )
+        if rows:
+            self._prev = rows[-1]
+        if self.log is not None:
+            for row in rows:
+                self.log.append(row)
+        return rows

@@ -1,7 +1,7 @@
 """The physics-rate truth log: :class:`TruthLog` stores truth rows column-wise (the columns
-:data:`~vehiclesim.truth.builder.TRUTH_LOG_COLUMNS`), streams and reads CSV, loads a run's
+:data:`~vehiclesim.truth.truth_row.TRUTH_LOG_COLUMNS`), streams and reads CSV, loads a run's
 ``truth_physics.npz``; :func:`truth_rows` gives the rows back as
-:class:`~vehiclesim.truth.builder.TruthRow`, so a saved run replays without PyBullet.
+:class:`~vehiclesim.truth.truth_row.TruthRow`, so a saved run replays without PyBullet.
 """
 
 from __future__ import annotations
@@ -14,7 +14,13 @@ import numpy as np
 from align.log_writer import CsvStreamWriter
 from align.logs import LogFormatError, read_csv
 from align.rotations import rotation_matrix_from_quat
-from vehiclesim.truth.builder import TRUTH_LOG_COLUMNS, TruthRow, _wheel_cols, truth_row_values
+from vehiclesim.truth.truth_row import (
+    TRUTH_LOG_COLUMNS,
+    TruthRow,
+    _wheel_cols,
+    truth_row_values,
+    truth_rows_of,
+)
 from vehiclesim.truth.types import WheelState
 
 
@@ -113,37 +119,25 @@ def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
         p: block(_wheel_cols(p))
         for p in ("wheel_omega", "load", "contact", "slip_ratio", "slip_angle", "steer")
     }
-    contact = wheel["contact"] > 0.5
     names = ("t", "lat", "lon", "h", "imu_lat", "imu_lon", "imu_h", "side_slip_deg")
-    scalars = np.stack([log[c] for c in names], axis=1).tolist()
-    airborne = (log["airborne"] > 0.5).tolist()
-    values = log.data if cols == TRUTH_LOG_COLUMNS else None
-    for i, (t, lat, lon, h, ilat, ilon, ih, slip) in enumerate(scalars):
-        yield TruthRow(
-            t,
-            lat,
-            lon,
-            h,
-            v[i],
-            C_m[i],
-            w[i],
-            ilat,
-            ilon,
-            ih,
-            vi[i],
-            C_b[i],
-            WheelState(
-                omega=wheel["wheel_omega"][i],
-                load=wheel["load"][i],
-                in_contact=contact[i],
-                slip_ratio=wheel["slip_ratio"][i],
-                slip_angle=wheel["slip_angle"][i],
-                steer=wheel["steer"][i],
-            ),
-            slip,
-            airborne[i],
-            None if values is None else values[i],
-        )
+    yield from truth_rows_of(
+        np.stack([log[c] for c in names], axis=1).tolist(),
+        v,
+        C_m,
+        w,
+        vi,
+        C_b,
+        WheelState(
+            wheel["wheel_omega"],
+            wheel["load"],
+            wheel["contact"] > 0.5,
+            wheel["slip_ratio"],
+            wheel["slip_angle"],
+            wheel["steer"],
+        ),
+        (log["airborne"] > 0.5).tolist(),
+        log.data if cols == TRUTH_LOG_COLUMNS else None,
+    )
 
 
 def truth_log_from_npz(path: str | Path) -> TruthLog:

@@ -41,3 +41,17 @@ class ChassisState:
     C_m_w: np.ndarray
     omega_wm_m: np.ndarray
     wheels: WheelState
+
+
+@dataclass(frozen=True, slots=True)
+class ChassisBlock:
+    """Consecutive chassis states as arrays, one row per state (the fields of
+    :class:`ChassisState` stacked): ``t`` (n,), ``p_w``, ``v_w``, ``omega_wm_m`` (n, 3),
+    ``C_m_w`` (n, 3, 3), ``wheels`` a :class:`WheelState` of (n, 4) arrays."""
+
+    t: np.ndarray
+    p_w: np.ndarray
+    v_w: np.ndarray
+    C_m_w: np.ndarray
+    omega_wm_m: np.ndarray
+    wheels: WheelState
