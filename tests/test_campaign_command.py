@@ -161,3 +161,14 @@ def test_kept_drives_replay_to_the_same_rows(tmp_path: Path) -> None:
     longer = with_overrides(sc, duration_s=DURATION_S + 1.0)
     with pytest.raises(ValueError, match="--drives"):
         kept_drive(first, longer, "full", 0)
+
+
+def test_a_diverged_variant_puts_the_error_plot_on_a_symmetric_log_axis() -> None:
+    """Beside a filter without gating that diverged (errors of thousands of arcmin), the
+    honest variants' errors would sit on a line at zero; the axis turns symmetric log,
+    linear within the smallest 3-sigma bar, and stays linear when all are alike."""
+    from vehiclesim.analysis.campaign_figures import symlog_threshold
+
+    assert symlog_threshold([0.3, 0.4, 25.0], 7000.0) == 0.3
+    assert symlog_threshold([0.3, 0.4], 0.8) is None
+    assert symlog_threshold([float("nan"), 0.0], 7000.0) is None

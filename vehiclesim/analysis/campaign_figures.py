@@ -3,13 +3,16 @@
 - ``errors_<scenario>.png``: the final misalignment error of every trial, per variant,
   east, north and up side by side, each trial a dot over a box of the spread, with the
   mean filter sigma as a +/-3 sigma bar: a variant whose dots leave its bar is
-  overconfident.
+  overconfident. Where one variant's errors exceed the smallest bar by more than
+  :data:`SYMLOG_SPAN` (a filter without gating that diverged), the axis is symmetric
+  log, linear within that bar, so the honest variants stay readable beside it.
 - ``convergence_<scenario>.png``: the convergence envelope over seeds per variant: the
   median |error| and its 95 % band against time with the mean filter sigma, log scale.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -23,7 +26,19 @@ import numpy as np  # noqa: E402
 from vehiclesim.analysis.campaign_table import history_path  # noqa: E402
 
 _AXES = ("east", "north", "up")
+SYMLOG_SPAN = 30.0  # errors beyond this many of the smallest 3-sigma bar: symlog axis
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
+
+
+def symlog_threshold(bars: Sequence[float], largest: float) -> float | None:
+    """The linear range of a symmetric log axis for final errors up to ``largest`` beside
+    3-sigma bars ``bars`` (arcmin): the smallest bar when ``largest`` exceeds it more than
+    :data:`SYMLOG_SPAN` times (a diverged variant would flatten every other one to a line
+    at zero), else None (a linear axis)."""
+    usable = [b for b in bars if math.isfinite(b) and b > 0.0]
+    if usable and largest > SYMLOG_SPAN * min(usable):
+        return min(usable)
+    return None
 
 
 def error_distribution(rows: Sequence[dict[str, Any]], scenario: str, path: Path) -> Path:
@@ -32,15 +47,23 @@ def error_distribution(rows: Sequence[dict[str, Any]], scenario: str, path: Path
     fig, axes = plt.subplots(1, 3, figsize=(12, 4.2), constrained_layout=True)
     rng = np.random.default_rng(0)  # jitter only
     for ax, axis in zip(axes, _AXES, strict=True):
+        bars, largest = [], 0.0
         for i, v in enumerate(variants):
             e = np.array([r[f"error_{axis}_arcmin"] for r in rs if r["variant"] == v])
             sig = float(np.mean([r[f"sigma_{axis}_arcmin"] for r in rs if r["variant"] == v]))
             ax.boxplot([e], positions=[i], widths=0.5, showfliers=False)
             ax.plot(i + rng.uniform(-0.15, 0.15, len(e)), e, "o", ms=3, color=_COLOURS[i % 6])
             ax.errorbar(i + 0.35, 0.0, yerr=3 * sig, fmt="none", ecolor="0.4", capsize=4, lw=1.5)
+            bars.append(3 * sig)
+            largest = max(largest, float(np.max(np.abs(e), initial=0.0)))
         ax.axhline(0.0, color="0.7", lw=0.8)
         ax.set_xticks(range(len(variants)), variants, rotation=20)
-        ax.set_title(f"{axis}: final error (bar: mean filter 3 sigma)")
+        scale = ""
+        linthresh = symlog_threshold(bars, largest)
+        if linthresh is not None:
+            ax.set_yscale("symlog", linthresh=linthresh)
+            scale = ", symmetric log scale"
+        ax.set_title(f"{axis}: final error (bar: mean filter 3 sigma{scale})", fontsize=9)
         ax.set_ylabel("misalignment error [arcmin]")
     n = len({r["seed"] for r in rs})
     fig.suptitle(f"{scenario}: final misalignment error over {n} seeds, per variant")
