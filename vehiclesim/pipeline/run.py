@@ -12,6 +12,7 @@ coarse-alignment streams.
 
 from __future__ import annotations
 
+import importlib
 import itertools
 import math
 import os
@@ -258,10 +259,8 @@ def run_filters(
         scenario, ss_physics, origin, chassis_source, truth_replay, truth_log, physics_process
     )
     try:
-        steps = source.steps()
-        first = next(steps, None)
-        if first is None:
-            raise RuntimeError("the chassis source produced no state")
+        # what needs no truth is made before the first step arrives: a physics process
+        # takes a second or two to start, which the parent would otherwise spend waiting
         suite = SensorSuite(scenario, ss_sensors)
         true_values = true_sensor_values(suite)
         rigid = is_rigid_chassis(chassis_source, truth_replay)
@@ -269,6 +268,12 @@ def run_filters(
             "ideal_sensors": suite.ideal,
             "source": "live" if truth_replay is None else f"truth replay {truth_replay}",
         }
+        if record:
+            importlib.import_module("vehiclesim.output.recording_sink")  # rerun: ~0.5 s
+        steps = source.steps()
+        first = next(steps, None)
+        if first is None:
+            raise RuntimeError("the chassis source produced no state")
         lanes, summaries = [], []
         for i, ((overrides, _), out) in enumerate(zip(filters, outs, strict=True)):
             sc = with_overrides(scenario, **overrides) if overrides else scenario
