@@ -58,13 +58,14 @@ def error_distribution(rows: Sequence[dict[str, Any]], scenario: str, path: Path
             largest = max(largest, float(np.max(np.abs(e), initial=0.0)))
         ax.axhline(0.0, color="0.7", lw=0.8)
         ax.set_xticks(range(len(variants)), variants, rotation=20)
-        scale = ""
+        ylabel = "misalignment error [arcmin]"
         linthresh = symlog_threshold(bars, largest)
         if linthresh is not None:
-            ax.set_yscale("symlog", linthresh=linthresh)
-            scale = ", symmetric log scale"
-        ax.set_title(f"{axis}: final error (bar: mean filter 3 sigma{scale})", fontsize=9)
-        ax.set_ylabel("misalignment error [arcmin]")
+            # the linear band (the honest variants) gets room of its own beside the decades
+            ax.set_yscale("symlog", linthresh=linthresh, linscale=3.0)
+            ylabel += ", symmetric log"
+        ax.set_title(f"{axis}: final error (bar: mean filter 3 sigma)", fontsize=10)
+        ax.set_ylabel(ylabel)
     n = len({r["seed"] for r in rs})
     fig.suptitle(f"{scenario}: final misalignment error over {n} seeds, per variant")
     fig.savefig(path, dpi=110)
