@@ -149,3 +149,18 @@ def test_truth_log_streams_so_a_killed_run_keeps_its_rows(tmp_path):
     back = TruthLog.load(path)
     assert len(back) == 41 and np.array_equal(back.data, log.data)
     log.close()
+
+
+def test_a_row_without_its_stored_values_gives_the_same_log_values():
+    """A row read from an old truth file carries no ``values``: the table's and the sensor
+    log's values are then computed from its fields, bit for bit those stored."""
+    import dataclasses
+
+    from vehiclesim.truth.truth_row import sensor_log_truth_values, truth_row_values
+
+    motion = ft.VehicleMotion(yaw=ft.Profile(0.3, 0.1), forward=ft.Profile(10.0))
+    sc = _scenario(installation_arcmin=(3.0, 0.0, -2.0), lever_arm_m=(0.2, 1.0, 0.5))
+    for row in _rows(motion, 0.02, sc):
+        bare = dataclasses.replace(row, values=None)
+        np.testing.assert_array_equal(np.asarray(truth_row_values(bare)), row.values)
+        np.testing.assert_array_equal(sensor_log_truth_values(bare), sensor_log_truth_values(row))

@@ -197,12 +197,7 @@ class Recorder:
 
     def log_scalar(self, t: float, entity: str, value: float) -> None:
         """Buffer one value of one entity at simulated time ``t`` (s)."""
-        b = self._scalars.get(entity)
-        if b is None:
-            b = self._scalars[entity] = ([], [])
-        b[0].append(t)
-        b[1].append(value)
-        self._maybe_send()
+        self.log_scalar_row(t, (entity,), (value,))
 
     def log_scalar_row(self, t: float, entities: Sequence[str], values: Sequence[float]) -> None:
         """Buffer ``values[i]`` of ``entities[i]`` at simulated time ``t`` (s): one row of

@@ -195,22 +195,7 @@ def truth_row_values(row: TruthRow) -> list[float] | np.ndarray:
     ]
 
 
-def sensor_log_truth_values(row: TruthRow) -> list[float] | np.ndarray:
+def sensor_log_truth_values(row: TruthRow) -> np.ndarray:
     """The row in the order of :data:`align.logs.TRUTH_COLUMNS` (IMU-point truth for the
-    open sensor-log format)."""
-    if row.values is not None:
-        return row.values[_SENSOR_LOG_INDEX]
-    v = row.imu_v_n.tolist()
-    return [
-        row.t,
-        row.imu_lat,
-        row.imu_lon,
-        row.imu_h,
-        v[0],
-        v[1],
-        v[2],
-        *quat_from_matrix_f(mat9(row.C_b_n)),
-        row.side_slip_deg,
-        float(row.airborne),
-        *row.wheels.slip_ratio.tolist(),
-    ]
+    open sensor-log format): those columns of :func:`truth_row_values`."""
+    return np.asarray(truth_row_values(row), dtype=float)[_SENSOR_LOG_INDEX]
