@@ -16,7 +16,9 @@ per run; a campaign's trials per minute with 1 and 2 local workers and on a 2-wo
 local Dask cluster. On the same exported log
 it runs the independent pyins (PyPI ``python-ins``, installed by this script into
 ``--pyins-dir``, never into the project): its strapdown integrator and its feedback
-filter with a body-velocity measurement, and prints our rate over theirs.
+filter with a body-velocity measurement, and prints our rate over theirs. Of a live run
+whose physics has its own process it prints that process's CPU against the run's wall
+(near 100 %: the run waits for the physics) and against the physics stepped alone.
 
 The items run in rounds (each once per round, ``--repeats`` rounds; the campaigns
 ``--campaign-repeats``), so a drift of the machine's speed moves them alike. Every
@@ -71,8 +73,10 @@ def _run_options(**options: Any) -> dict[str, Any]:
 
 
 def _physics(args: argparse.Namespace) -> dict[str, Any]:
+    i0 = time.process_time()
     from vehiclesim.physics.simulation import PhysicsSim
 
+    import_cpu = time.process_time() - i0  # a live run's physics process pays it too
     sc = _scenario(args)
     t0, c0 = time.perf_counter(), time.process_time()
     sim = PhysicsSim(sc, sc.seed)  # its start-up counted, as in a live run
@@ -81,6 +85,7 @@ def _physics(args: argparse.Namespace) -> dict[str, Any]:
     for _ in range(n):
         sim.step()
     out = {"wall": time.perf_counter() - t0, "cpu": time.process_time() - c0, "steps": n}
+    out["import_cpu"] = import_cpu
     sim.close()
     return out
 
@@ -94,8 +99,9 @@ def _live(args: argparse.Namespace, record: bool) -> dict[str, Any]:
     t0, c0, k0 = time.perf_counter(), time.process_time(), _children_cpu()
     run_scenario(sc, out_dir=out, **opts)
     # CPU of both processes where the physics ran in its own (reaped by the run's end)
-    cpu = time.process_time() - c0 + _children_cpu() - k0
-    res = {"wall": time.perf_counter() - t0, "cpu": cpu}
+    physics_cpu = _children_cpu() - k0
+    cpu = time.process_time() - c0 + physics_cpu
+    res = {"wall": time.perf_counter() - t0, "cpu": cpu, "physics_cpu": physics_cpu}
     res["bytes"] = {f.name: f.stat().st_size for f in out.rglob("*") if f.is_file()}
     return res
 
@@ -495,7 +501,27 @@ def _report(args: argparse.Namespace, res: dict[str, list[dict[str, Any]]]) -> N
         _row("live / replay", f"{rt['live_rec'] / rt['replay']:7.2f}", "(>= 10)")
     if {"live_rec", "live_norec"} <= rt.keys():
         _row("recording overhead", f"{rt['live_rec'] / rt['live_norec'] - 1:7.1%}", "(< 10 %)")
+    _report_physics_bound(res)
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
+
+
+def _report_physics_bound(res: dict[str, list[dict[str, Any]]]) -> None:
+    """What bounds a live run whose physics has its own process: that process's CPU
+    against the run's wall (near 100 %: the run waits for the physics, whatever the
+    parent does) and against the same physics stepped alone (above 1: the physics runs
+    slower beside a busy parent on the shared machine; both with their imports)."""
+    alone = None
+    if "physics" in res:
+        alone = statistics.median(r["cpu"] + r.get("import_cpu", 0.0) for r in res["physics"])
+    for item, label in (("live_rec", "recording on"), ("live_norec", "recording off")):
+        runs = [r for r in res.get(item, []) if r.get("physics_cpu", 0.0) > 0.0]
+        if not runs:  # in one process (one CPU): nothing to tell apart
+            continue
+        busy = statistics.median(r["physics_cpu"] / r["wall"] for r in runs)
+        note = f"physics process CPU {_median(runs, 'physics_cpu'):.1f} s"
+        if alone:
+            note += f", {_median(runs, 'physics_cpu') / alone:.2f}x the physics alone"
+        _row(f"live ({label}): physics process busy", f"{busy:7.1%}", f"of the wall; {note}")
 
 
 def _report_runs(d: float, res: dict[str, list[dict[str, Any]]]) -> dict[str, float]:
