@@ -113,6 +113,28 @@ def _navigator_step(
 
 
 @jit
+def interval_mean_specific_force_n(
+    C_b_n_end: np.ndarray, dtheta_b: np.ndarray, dv_b: np.ndarray, T: float
+) -> np.ndarray:
+    """The mean specific force of a filter interval in n, m/s^2 (3,), from its summed
+    body-frame increments ``dtheta_b`` (rad) and ``dv_b`` (m/s) over ``T`` (s) and the
+    attitude at its end: ``C_b_n_end (dv_b - dtheta_b x dv_b / 2) / T``, the velocity
+    increment turned back to the mid-interval body axes before it goes to n.
+
+    ``C_b_n_end dv_b / T`` alone lags the body's turn by half the interval: 5 deg in a spin
+    at 100 deg/s between 10 Hz updates, which turns a sideways 0.9 g by 5 deg (0.08 g of it
+    along the car) in F's tilt and heading coupling (``f_n x``): on the nervous driver's spins
+    of trajectory 3 the covariance then credited the heading, the tilt and the lateral
+    accelerometer bias with information they did not have.
+    """
+    h0, h1, h2 = 0.5 * dtheta_b[0], 0.5 * dtheta_b[1], 0.5 * dtheta_b[2]
+    u0 = dv_b[0] - (h1 * dv_b[2] - h2 * dv_b[1])
+    u1 = dv_b[1] - (h2 * dv_b[0] - h0 * dv_b[2])
+    u2 = dv_b[2] - (h0 * dv_b[1] - h1 * dv_b[0])
+    return em._mv(C_b_n_end, np.array((u0, u1, u2)) / T)
+
+
+@jit
 def _linearize(
     F: np.ndarray,
     G: np.ndarray,
@@ -136,7 +158,7 @@ def _linearize(
     C = s.C.reshape((3, 3))
     v = s.v
     lat, h = s.lat, s.h
-    f_n = em._mv(C, a.dv / T)
+    f_n = interval_mean_specific_force_n(C, a.dtheta, a.dv, T)
     w_ie, w_en, _, _, _ = em._rate_partials(lat, h, v)
     omega_nb_b = a.dtheta / T - em._mv(C.T, w_ie + w_en)
     al = c.alpha
