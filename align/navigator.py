@@ -127,11 +127,8 @@ def interval_mean_specific_force_n(
     of trajectory 3 the covariance then credited the heading, the tilt and the lateral
     accelerometer bias with information they did not have.
     """
-    h0, h1, h2 = 0.5 * dtheta_b[0], 0.5 * dtheta_b[1], 0.5 * dtheta_b[2]
-    u0 = dv_b[0] - (h1 * dv_b[2] - h2 * dv_b[1])
-    u1 = dv_b[1] - (h2 * dv_b[0] - h0 * dv_b[2])
-    u2 = dv_b[2] - (h0 * dv_b[1] - h1 * dv_b[0])
-    return em._mv(C_b_n_end, np.array((u0, u1, u2)) / T)
+    dv_mid = dv_b - 0.5 * em._mv(em._skew(dtheta_b), dv_b)
+    return em._mv(C_b_n_end, dv_mid / T)
 
 
 @jit

@@ -512,9 +512,9 @@ def _report_physics_bound(res: dict[str, list[dict[str, Any]]]) -> None:
     slower beside a busy parent on the shared machine; both with their imports)."""
     alone = None
     if "physics" in res:
-        alone = statistics.median(r["cpu"] + r.get("import_cpu", 0.0) for r in res["physics"])
+        alone = statistics.median(r["cpu"] + r["import_cpu"] for r in res["physics"])
     for item, label in (("live_rec", "recording on"), ("live_norec", "recording off")):
-        runs = [r for r in res.get(item, []) if r.get("physics_cpu", 0.0) > 0.0]
+        runs = [r for r in res.get(item, []) if r["physics_cpu"] > 0.0]
         if not runs:  # in one process (one CPU): nothing to tell apart
             continue
         busy = statistics.median(r["physics_cpu"] / r["wall"] for r in runs)
