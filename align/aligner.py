@@ -29,7 +29,7 @@ from align import kalman
 from align import measurements as ms
 from align.aligner_config import AlignerConfig, initial_covariance
 from align.constraint_guard import ConstraintGuard
-from align.dead_reckoning import DRState
+from align.dead_reckoning import DRState, transport_turn_bound
 from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
 from align.kalman import chi2_quantile
@@ -116,6 +116,7 @@ class Aligner:
         self.test_ratio_over_one: dict[str, int] = dict.fromkeys(self.rejected, 0)
         self._work = np.zeros((4, em.N_STATES, em.N_STATES))  # scratch of the kernels
         self._lin: tuple = ()  # linearisation of the last _predict, for _update
+        self._dr_turn_sum = np.zeros(3)  # rad per ENU axis, see _dr_turn_noise
         self._models = ms.measurement_models(config)  # the enabled ones, in update order
         self._rate_b = (0.0, 0.0, 0.0)  # latest IMU body rate, rad/s
         self._n_skipped = 0  # IMU samples rejected since the last one used
@@ -319,6 +320,7 @@ class Aligner:
         self.P = kalman.covariance_predict(
             self.P, self._F, self._G, self._q, T, self._work, self._GQGt
         )
+        self._dr_turn_noise(T)
         if cfg.installation_random_walk > 0.0:
             q = cfg.installation_random_walk**2 * T
             for i in range(em.ALPHA.start, em.ALPHA.stop):
@@ -329,6 +331,29 @@ class Aligner:
         nav.end_interval(math.exp(-T / cfg.scale_factor_tau))
         self._baro_bias *= math.exp(-T / cfg.baro_bias_tau)
         self._t_update = t
+
+    def _dr_turn_noise(self, T: float) -> None:
+        """Grow phi_D's variance by the turn of the DR's frame that its error model does
+        not hold.
+
+        The DR turns its navigation frame with the transport rate of its own velocity.
+        The error model carries the part of that velocity's error that is a state
+        (phi_D, alpha, dK), not the rest: the constraint broken in a slide or a spin
+        (metres per second across the car for seconds), wheel slip under the odometer,
+        the speed's noise. Over the interval that rest turns phi_D by at most
+        :func:`~align.dead_reckoning.transport_turn_bound` of the SINS-minus-DR velocity
+        (the SINS is right to centimetres per second, so the difference is the DR's
+        error). It is coherent through a slide, so each axis's added variance is kept at
+        the square of the running sum of the bounds (``d^2 + 2 d S``), not a sum of
+        squares. Without it each spin on ice left a step of about 0.5" in the 2"
+        attitude difference that no state could take, and 6000 updates of that step
+        moved installation z by 2' at a sigma of 0.6' (docs/model.md)."""
+        nav = self._sins.state
+        d = transport_turn_bound(nav.v_n - self._dr.v_n, nav.lat, nav.h, T)
+        for i in range(3):
+            k = em.PHI_D.start + i
+            self.P[k, k] += d[i] * (d[i] + 2.0 * self._dr_turn_sum[i])
+        self._dr_turn_sum += d
 
     def _hold_dr_covariance(self, T: float) -> None:
         """The coasting DR carries the SINS's velocity error over ``T`` s (not in its error

@@ -38,6 +38,7 @@ __all__ = [
     "attitude_update",
     "dr_update",
     "imu_velocity_m_from_speed",
+    "transport_turn_bound",
 ]
 
 
@@ -98,6 +99,22 @@ def imu_velocity_m_from_speed(
     """
     return np.array(
         _imu_velocity_m_f(float(speed), _vec3(omega_nb_m), _vec3(r_sensor_m), _vec3(r_imu_m))
+    )
+
+
+def transport_turn_bound(dv_n: np.ndarray, lat: float, h: float, dt: float) -> np.ndarray:
+    """|Turn| of the DR's navigation frame per ENU axis, rad, (3,), that a DR velocity
+    wrong by ``dv_n`` (ENU, m/s) puts into its attitude over ``dt`` s: the DR turns its
+    frame with the transport rate of its own velocity (:func:`dr_update`),
+    ``omega_en = (-v_N / (R_M + h), v_E / (R_N + h), v_E tan(lat) / (R_N + h))``."""
+    ve, vn, _ = _vec3(dv_n)
+    rm, rn = radii_f(float(lat))
+    return np.array(
+        (
+            abs(vn) / (rm + h) * dt,
+            abs(ve) / (rn + h) * dt,
+            abs(ve * math.tan(lat)) / (rn + h) * dt,
+        )
     )
 
 

@@ -12,6 +12,7 @@ from align.dead_reckoning import (
     DRState,
     dr_update,
     imu_velocity_m_from_speed,
+    transport_turn_bound,
 )
 from align.messages import ImuSample
 
@@ -151,3 +152,43 @@ def test_pure_update_and_feedback_convention() -> None:
     assert s.lat == pytest.approx(LAT0 - 1e-6, abs=1e-15)
     assert s.lon == pytest.approx(LON0 - 2e-6, abs=1e-15)
     assert s.h == pytest.approx(H0 - 1.5, abs=1e-12)
+
+
+@pytest.mark.parametrize("dv_n", [(10.0, 0.0, 0.0), (0.0, -6.0, 0.0), (4.0, 3.0, 0.5)])
+def test_transport_turn_bound_is_the_turn_a_wrong_dr_velocity_makes(dv_n) -> None:
+    """Two DRs on the same gyro increments, one told a velocity wrong by ``dv_n`` for
+    3 s (a slide's sideways metres per second): their attitudes part by the sum of the
+    per-interval bounds, axis by axis (coherent, to first order)."""
+    C0 = R.C_b_n_from_euler(0.01, 0.02, 0.5)
+    v_true = np.array([1.0, 15.0, 0.0])
+    v_wrong = v_true + np.asarray(dv_n)
+    a = b = DRState(0.0, C0, LAT0, LON0, H0)
+    dth = np.array([1e-4, -2e-4, 3e-3])
+    bound = np.zeros(3)
+    for _ in range(30):
+        bound += transport_turn_bound(v_wrong - v_true, b.lat, b.h, 0.1)
+        a = dr_update(a, dth, dth, v_true, 0.1)
+        b = dr_update(b, dth, dth, v_wrong, 0.1)
+    turn = np.abs(R.rotvec_from_rotation_matrix(b.C_b_n @ a.C_b_n.T))
+    assert bound.max() > 0.1 * ARCSEC  # a slide turns the DR's frame by arcseconds
+    np.testing.assert_allclose(turn, bound, rtol=1e-3, atol=1e-4 * ARCSEC)
+
+
+def test_aligner_grows_phi_d_variance_by_the_coherent_sum_of_the_bounds() -> None:
+    """The variance the aligner adds to phi_D is the square of the running sum of the
+    bounds (a coherent error), not their sum of squares; nothing else in P moves."""
+    from align.aligner import Aligner
+    from align.aligner_config import AlignerConfig
+    from align.error_model import PHI_D
+    from align.strapdown import NavState
+
+    al = Aligner(AlignerConfig(), NavState(0.0, np.eye(3), np.zeros(3), LAT0, LON0, H0))
+    al._dr._f.v[:] = (8.0, -3.0, 0.0)  # the DR moving while the SINS is at rest
+    al.P[:] = 0.0  # so that P is what was added, free of the prior's rounding
+    for _ in range(5):
+        al._dr_turn_noise(0.1)
+    d = transport_turn_bound(np.array([-8.0, 3.0, 0.0]), LAT0, H0, 0.1)
+    added = al.P.copy()
+    np.testing.assert_allclose(np.diag(added)[PHI_D], (5 * d) ** 2, rtol=1e-9)
+    added[PHI_D, PHI_D] -= np.diag(np.diag(added)[PHI_D])
+    assert not added.any()
