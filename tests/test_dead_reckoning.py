@@ -7,6 +7,8 @@ import pytest
 
 from align import earth
 from align import rotations as R
+from align.aligner import Aligner
+from align.aligner_config import AlignerConfig
 from align.dead_reckoning import (
     DeadReckoning,
     DRState,
@@ -14,7 +16,9 @@ from align.dead_reckoning import (
     imu_velocity_m_from_speed,
     transport_turn_bound,
 )
+from align.error_model import PHI_D
 from align.messages import ImuSample
+from align.strapdown import NavState
 
 ARCSEC = np.radians(1.0 / 3600.0)
 LAT0, LON0, H0 = np.radians(47.0), np.radians(8.0), 400.0
@@ -177,11 +181,6 @@ def test_transport_turn_bound_is_the_turn_a_wrong_dr_velocity_makes(dv_n) -> Non
 def test_aligner_grows_phi_d_variance_by_the_coherent_sum_of_the_bounds() -> None:
     """The variance the aligner adds to phi_D is the square of the running sum of the
     bounds (a coherent error), not their sum of squares; nothing else in P moves."""
-    from align.aligner import Aligner
-    from align.aligner_config import AlignerConfig
-    from align.error_model import PHI_D
-    from align.strapdown import NavState
-
     al = Aligner(AlignerConfig(), NavState(0.0, np.eye(3), np.zeros(3), LAT0, LON0, H0))
     al._dr._f.v[:] = (8.0, -3.0, 0.0)  # the DR moving while the SINS is at rest
     al.P[:] = 0.0  # so that P is what was added, free of the prior's rounding
