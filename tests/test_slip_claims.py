@@ -60,7 +60,7 @@ def test_radar_survives_wheel_slip_and_the_odometer_does_not() -> None:
 @pytest.mark.parametrize("scenario", ["slip-spin", "slip-lock", "slip-mixed"])
 def test_the_slip_suite_keeps_the_claim(scenario: str) -> None:
     """600 s drives at seeds 101-103, excluded from the default run: ``pytest -m campaign
-    tests/test_slip_claims.py`` (about an hour on two cores); the whole suite over 20 seeds
+    tests/test_slip_claims.py`` (4.8 min on two cores, -n 2); the whole suite over 20 seeds
     is ``vehiclesim campaign`` (see docs/results/slip-suite.md)."""
     drives = [_rows(scenario, None, seed) for seed in (101, 102, 103)]
     for rows in drives:
