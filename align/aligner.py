@@ -350,9 +350,8 @@ class Aligner:
         moved installation z by 2' at a sigma of 0.6' (docs/model.md)."""
         nav = self._sins.state
         d = transport_turn_bound(nav.v_n - self._dr.v_n, nav.lat, nav.h, T)
-        for i in range(3):
-            k = em.PHI_D.start + i
-            self.P[k, k] += d[i] * (d[i] + 2.0 * self._dr_turn_sum[i])
+        k = np.arange(em.PHI_D.start, em.PHI_D.stop)
+        self.P[k, k] += d * (d + 2.0 * self._dr_turn_sum)
         self._dr_turn_sum += d
 
     def _hold_dr_covariance(self, T: float) -> None:

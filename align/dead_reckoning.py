@@ -105,17 +105,12 @@ def imu_velocity_m_from_speed(
 def transport_turn_bound(dv_n: np.ndarray, lat: float, h: float, dt: float) -> np.ndarray:
     """|Turn| of the DR's navigation frame per ENU axis, rad, (3,), that a DR velocity
     wrong by ``dv_n`` (ENU, m/s) puts into its attitude over ``dt`` s: the DR turns its
-    frame with the transport rate of its own velocity (:func:`dr_update`),
-    ``omega_en = (-v_N / (R_M + h), v_E / (R_N + h), v_E tan(lat) / (R_N + h))``."""
+    frame with the transport rate of its own velocity (:func:`dr_update`), which is linear
+    in the velocity, so the error's turn is the transport rate of ``dv_n`` itself
+    (:func:`align.earth.omega_in_f`)."""
     ve, vn, _ = _vec3(dv_n)
-    rm, rn = radii_f(float(lat))
-    return np.array(
-        (
-            abs(vn) / (rm + h) * dt,
-            abs(ve) / (rn + h) * dt,
-            abs(ve * math.tan(lat)) / (rn + h) * dt,
-        )
-    )
+    _, _, wen_e, wen_n, wen_u, _, _, _ = omega_in_f(float(lat), float(h), ve, vn)
+    return np.abs(np.array((wen_e, wen_n, wen_u))) * dt
 
 
 @jit

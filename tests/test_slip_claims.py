@@ -41,6 +41,7 @@ def _rows(name: str, duration_s: float | None, seed: int) -> dict[str, dict]:
 
 
 def _check_radar_inside(rows: dict[str, dict]) -> None:
+    """Both aidings ran without a failure, and the radar's error is inside 3 sigma."""
     radar, odometer = rows["full"], rows["odometer"]
     assert not radar["failure"] and not odometer["failure"], (radar["failure"], odometer["failure"])
     for axis in _AXES:
