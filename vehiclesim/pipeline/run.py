@@ -295,7 +295,10 @@ def run_filters(
                 sinks.append(ProgressSink(progress, sc.duration_s))
             # the summary last: summary.json is written after every other file
             lanes.append(Lane(start, config, [*sinks, summaries[-1]]))
-        frames = sensed_frames(itertools.chain([first], steps), suite, origin)
+        if isinstance(source, SavedTruthSource):  # only a recording looks at every step
+            frames = source.sensed(suite, every_step=record)
+        else:
+            frames = sensed_frames(itertools.chain([first], steps), suite, origin)
         results = drive_lanes(frames, lanes, scenario.sensors.imu.rate_hz, scenario.duration_s)
     finally:
         source.close()

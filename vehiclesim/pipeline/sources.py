@@ -10,6 +10,7 @@ frames of a recorded log's messages (grouped by time stamp) and its ``truth.csv`
 from __future__ import annotations
 
 import bisect
+import functools
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +27,7 @@ from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.suite import SensorSuite
 from vehiclesim.truth.builder import TruthBuilder
 from vehiclesim.truth.geodesy import Origin, local_xy
-from vehiclesim.truth.truth_log import TruthLog, truth_log_from_npz, truth_rows
+from vehiclesim.truth.truth_log import TruthColumns, TruthLog, truth_columns, truth_log_from_npz
 from vehiclesim.truth.truth_row import TruthRow
 from vehiclesim.truth.types import ChassisState
 
@@ -90,7 +91,8 @@ class ChassisSource:
 
 
 class SavedTruthSource:
-    """The ``truth_physics.npz`` of an earlier run of the same scenario, step by step."""
+    """The ``truth_physics.npz`` of an earlier run of the same scenario, step by step, or
+    through the sensors a block at a time (:meth:`sensed`)."""
 
     scenery: Scenery | None = None
 
@@ -98,9 +100,21 @@ class SavedTruthSource:
         self.path = Path(path)
         self._origin = origin
 
+    @functools.cached_property
+    def truth(self) -> TruthColumns:
+        return truth_columns(truth_log_from_npz(self.path))
+
     def steps(self) -> Iterator[TruthStep]:
-        for row in truth_rows(truth_log_from_npz(self.path)):
+        for row in self.truth.rows():
             yield TruthStep(row, local_xy(row.lat, row.lon, row.h, self._origin), row.C_m_n)
+
+    def sensed(self, suite: SensorSuite, every_step: bool) -> Iterator[Frame]:
+        """The frames of :func:`sensed_frames` on :meth:`steps`; ``every_step`` False
+        leaves out those that carry no message (nothing but a recording looks at them),
+        which lets the sensors run a block at a time (:func:`block_frames`)."""
+        if every_step or suite.radar.tracks_every_step:
+            return sensed_frames(self.steps(), suite, self._origin)
+        return block_frames(self.truth, suite, self._origin)
 
     def close(self) -> None:
         pass
@@ -136,18 +150,58 @@ def sensed_frames(
     truth that scores them (both speed sensors' scale factors as drawn for this step)."""
     for step in steps:
         row = step.row
-        messages = one_instant(suite.step(None, row))
-        e = suite.true_errors
-        truth = FrameTruth(
-            row.C_b_n,
-            local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin),
-            row,
-            step.car_w,
-            step.C_m_w,
-            e.baro.bias.value,
-            {"radar": e.radar.dK, "odometer": e.odometer_scale_factor},
-        )
-        yield Frame(row.t, messages, truth)
+        imu_w = local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin)
+        yield _frame(row, suite.step(None, row), suite, imu_w, step.car_w, step.C_m_w)
+
+
+def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Iterator[Frame]:
+    """The frames of :func:`sensed_frames` on a saved truth's rows that carry a message
+    (a fresh suite whose radar does not track every step), equal to them bit for bit:
+    the IMU's intervals in one compiled pass
+    (:meth:`~vehiclesim.sensors.imu.VirtualImu.block`), the other sensors sampled on
+    their own rows in time order, a :class:`TruthRow` made only where a frame is."""
+    if suite.radar.tracks_every_step:
+        raise ValueError("a radar with beam geometry tracks every step: use sensed_frames")
+    n = len(truth)
+    imu_rows, imu_samples = suite.imu.block(truth)
+    imu_at = dict(zip(imu_rows.tolist(), imu_samples, strict=True))
+    others = [
+        (sensor, sensor.sample_rows(n)) for sensor in (suite.radar, suite.odometer, suite.baro)
+    ]
+    index = np.array(sorted(set(imu_at).union(*(rows for _, rows in others))), dtype=np.int64)
+    lat, lon, h, imu_lat, imu_lon, imu_h = (truth.scalars[index, c] for c in (1, 2, 3, 4, 5, 6))
+    car_w = local_xy(lat, lon, h, origin).T  # type: ignore[arg-type]
+    imu_w = local_xy(imu_lat, imu_lon, imu_h, origin).T  # type: ignore[arg-type]
+    for j, (i, row) in enumerate(zip(index.tolist(), truth.rows(index), strict=True)):
+        imu = imu_at.get(i)
+        messages = [] if imu is None else [imu]
+        messages += [sensor.sample(row) for sensor, rows in others if i in rows]
+        if suite.faults is not None:
+            messages = suite.faults.apply(messages)
+        if messages:
+            yield _frame(row, messages, suite, imu_w[j], car_w[j], row.C_m_n)
+
+
+def _frame(
+    row: TruthRow,
+    messages: list[Message],
+    suite: SensorSuite,
+    imu_w: np.ndarray,
+    car_w: np.ndarray,
+    C_m_w: np.ndarray,
+) -> Frame:
+    """The frame of one step: its messages in filter order, the truth that scores them."""
+    e = suite.true_errors
+    truth = FrameTruth(
+        row.C_b_n,
+        imu_w,
+        row,
+        car_w,
+        C_m_w,
+        e.baro.bias.value,
+        {"radar": e.radar.dK, "odometer": e.odometer_scale_factor},
+    )
+    return Frame(row.t, one_instant(messages), truth)
 
 
 def log_frames(

@@ -77,5 +77,13 @@ class DecimatingSensor(Generic[M]):
             return None
         return self.sample(row)
 
+    def sample_rows(self, n: int) -> range:
+        """Advance over the next ``n`` physics steps without their rows: the indices
+        (0 ... n-1) of those at which :meth:`step` would sample, for :meth:`sample` to be
+        called with their rows, in order."""
+        first = -self._k % self.decimation
+        self._k += n
+        return range(first, n, self.decimation)
+
     def sample(self, row: TruthRow) -> M:
         raise NotImplementedError

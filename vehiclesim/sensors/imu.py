@@ -40,6 +40,7 @@ from align.messages import ImuSample
 from align.units import DEG, G0
 from compiled import jit
 from vehiclesim.scenario import Imu as ImuConfig
+from vehiclesim.truth.truth_log import TruthColumns
 from vehiclesim.truth.truth_row import TruthRow
 
 Vec3 = tuple[float, float, float]
@@ -199,6 +200,52 @@ def imu_step_f(
     state[6] += 1.0
 
 
+@jit
+def interval_increments_f(
+    t: np.ndarray,
+    C_b_n: np.ndarray,
+    v_n: np.ndarray,
+    lat: np.ndarray,
+    h: np.ndarray,
+    decimation: int,
+    state: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`imu_step_f` over consecutive physics steps at once (compiled kernel): the
+    true increments of every IMU interval that ends within the rows, as the per-step
+    accumulation gives them, bit for bit.
+
+    t (n,) s; C_b_n (n, 3, 3); v_n (n, 3) m/s; lat (n,) rad; h (n,) m: the IMU-point
+    truth, row 0 the start of the first step; ``state`` (7,) the accumulator of
+    :func:`imu_step_f`, left holding the unfinished interval. Returns the row index at
+    which each interval ends (k,) and its increments (k, 6): dtheta_b rad, dv_b m/s.
+    """
+    n = t.shape[0]
+    ends = np.empty(max(0, n - 1) // decimation + 1, dtype=np.int64)
+    out = np.empty((ends.shape[0], 6))
+    k = 0
+    for i in range(1, n):
+        imu_step_f(
+            state,
+            C_b_n[i - 1],
+            C_b_n[i],
+            v_n[i - 1],
+            v_n[i],
+            lat[i - 1],
+            lat[i],
+            h[i - 1],
+            h[i],
+            t[i] - t[i - 1],
+        )
+        if state[6] >= decimation:
+            ends[k] = i
+            for j in range(6):
+                out[k, j] = state[j]
+                state[j] = 0.0
+            state[6] = 0.0
+            k += 1
+    return ends[:k], out[:k]
+
+
 @dataclass(frozen=True)
 class ImuErrors:
     """The TRUE error parameters of one IMU (for evaluation; never given to the filter).
@@ -283,60 +330,101 @@ class NormalStream:
         self._rng = rng
         self._width = width
         self._block = block
-        self._buf: list[list[float]] = []
+        self._buf = np.empty((0, width))
         self._i = 0
 
-    def next(self) -> list[float]:
-        if self._i == len(self._buf):
-            self._buf = self._rng.standard_normal((self._block, self._width)).tolist()
-            self._i = 0
+    def next(self) -> np.ndarray:
+        """(width,) the next draws (a view of the block: read, never write)."""
+        if self._i == self._buf.shape[0]:
+            self._refill()
         row = self._buf[self._i]
         self._i += 1
         return row
 
     def take(self, n: int) -> np.ndarray:
-        return np.array([self.next() for _ in range(n)]).reshape(n, self._width)
+        """(n, width) the next ``n`` rows of draws."""
+        out = np.empty((n, self._width))
+        k = 0
+        while k < n:
+            if self._i == self._buf.shape[0]:
+                self._refill()
+            m = min(n - k, self._buf.shape[0] - self._i)
+            out[k : k + m] = self._buf[self._i : self._i + m]
+            self._i += m
+            k += m
+        return out
+
+    def _refill(self) -> None:
+        self._buf = self._rng.standard_normal((self._block, self._width))
+        self._i = 0
 
 
-def _measured(
-    M: list[list[float]],
-    b: list[float],
-    sigma: float,
-    x0: float,
-    x1: float,
-    x2: float,
-    n0: float,
-    n1: float,
-    n2: float,
+@jit
+def measure_f(
+    out: np.ndarray,
+    true: np.ndarray,
     dt: float,
-) -> Vec3:
-    """The error model of one triad over an interval dt (s): scale factor and
-    misalignment M (3x3), bias b (per s), white noise sigma times the standard normals
-    n applied to the true increment x."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = M
-    return (
-        m00 * x0 + m01 * x1 + m02 * x2 + b[0] * dt + sigma * n0,
-        m10 * x0 + m11 * x1 + m12 * x2 + b[1] * dt + sigma * n1,
-        m20 * x0 + m21 * x1 + m22 * x2 + b[2] * dt + sigma * n2,
-    )
+    normals: np.ndarray,
+    Mg: np.ndarray,
+    bg: np.ndarray,
+    arw: float,
+    Ma: np.ndarray,
+    ba: np.ndarray,
+    vrw: float,
+) -> None:
+    """The error model on one interval of dt (s) (compiled kernel): ``out[:6]`` the
+    measured (dtheta_b rad, dv_b m/s) of the true increments ``true[:6]`` with the
+    standard normals ``normals[:6]``; M (3, 3) scale factor and misalignment, b (3,)
+    bias per s, arw and vrw the white noise per sqrt(s) (see the module docstring)."""
+    sq = math.sqrt(dt)
+    sg, sa = arw * sq, vrw * sq
+    for r in range(3):
+        out[r] = (
+            Mg[r, 0] * true[0] + Mg[r, 1] * true[1] + Mg[r, 2] * true[2] + bg[r] * dt
+        ) + sg * normals[r]
+        out[3 + r] = (
+            Ma[r, 0] * true[3] + Ma[r, 1] * true[4] + Ma[r, 2] * true[5] + ba[r] * dt
+        ) + sa * normals[3 + r]
+
+
+@jit
+def measure_block_f(
+    true: np.ndarray,
+    dt: np.ndarray,
+    normals: np.ndarray,
+    Mg: np.ndarray,
+    bg: np.ndarray,
+    arw: float,
+    Ma: np.ndarray,
+    ba: np.ndarray,
+    vrw: float,
+) -> np.ndarray:
+    """:func:`measure_f` on every row: true (k, 6), dt (k,), normals (k, 6) -> (k, 6)."""
+    out = np.empty_like(true)
+    for j in range(true.shape[0]):
+        measure_f(out[j], true[j], dt[j], normals[j], Mg, bg, arw, Ma, ba, vrw)
+    return out
 
 
 def apply_imu_errors(
     dtheta: np.ndarray, dv: np.ndarray, dt: float, errors: ImuErrors, normals: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Batch form of the error model: rows of true increments (k, 3) over intervals dt
-    (s), standard normals (k, 6) -> measured increments (the function
-    :class:`VirtualImu` applies per sample, row by row)."""
-    sq = math.sqrt(dt)
-    Mg, Ma = errors.gyro_matrix.tolist(), errors.accel_matrix.tolist()
-    bg, ba = errors.gyro_bias_b.tolist(), errors.accel_bias_b.tolist()
-    sg, sa = errors.gyro_arw * sq, errors.accel_vrw * sq
-    rows = zip(dtheta.tolist(), dv.tolist(), normals.tolist(), strict=True)
-    g, a = [], []
-    for x, y, n in rows:
-        g.append(_measured(Mg, bg, sg, *x, *n[:3], dt))
-        a.append(_measured(Ma, ba, sa, *y, *n[3:], dt))
-    return np.array(g).reshape(-1, 3), np.array(a).reshape(-1, 3)
+    (s), standard normals (k, 6) -> measured increments (what :class:`VirtualImu`
+    applies per sample)."""
+    e = errors
+    out = measure_block_f(
+        np.concatenate((dtheta, dv), axis=1),
+        np.full(dtheta.shape[0], float(dt)),
+        np.ascontiguousarray(normals, dtype=float),
+        e.gyro_matrix,
+        e.gyro_bias_b,
+        e.gyro_arw,
+        e.accel_matrix,
+        e.accel_bias_b,
+        e.accel_vrw,
+    )
+    return out[:, :3], out[:, 3:]
 
 
 class VirtualImu:
@@ -360,10 +448,14 @@ class VirtualImu:
         self.errors = ImuErrors.ideal() if ideal else ImuErrors.draw(cfg, rng)
         self._ideal = self.errors.is_ideal
         e = self.errors
-        self._Mg = e.gyro_matrix.tolist()
-        self._Ma = e.accel_matrix.tolist()
-        self._bg = e.gyro_bias_b.tolist()
-        self._ba = e.accel_bias_b.tolist()
+        self._model = (  # measure_f's error constants
+            e.gyro_matrix,
+            np.array(e.gyro_bias_b, dtype=float),
+            float(e.gyro_arw),
+            e.accel_matrix,
+            np.array(e.accel_bias_b, dtype=float),
+            float(e.accel_vrw),
+        )
         self._noise = NormalStream(rng, 6)
         self._prev: TruthRow | None = None
         self._t_last = 0.0
@@ -395,14 +487,34 @@ class VirtualImu:
             return None
         dt = row.t - self._t_last
         self._t_last = row.t
-        g0, g1, g2, a0, a1, a2, _ = acc.tolist()
+        self.last_true = (acc[:3].copy(), acc[3:6].copy())
+        out = acc[:6].copy()
+        if not self._ideal:
+            measure_f(out, acc, dt, self._noise.next(), *self._model)
         acc[:] = 0.0
-        self.last_true = (np.array((g0, g1, g2)), np.array((a0, a1, a2)))
-        if self._ideal:
-            return ImuSample(row.t, self.last_true[0].copy(), self.last_true[1].copy())
-        n = self._noise.next()
-        sq = math.sqrt(dt)
-        e = self.errors
-        dtheta = _measured(self._Mg, self._bg, e.gyro_arw * sq, g0, g1, g2, n[0], n[1], n[2], dt)
-        dv = _measured(self._Ma, self._ba, e.accel_vrw * sq, a0, a1, a2, n[3], n[4], n[5], dt)
-        return ImuSample(row.t, np.array(dtheta), np.array(dv))
+        return ImuSample(row.t, out[:3], out[3:])
+
+    def block(self, truth: TruthColumns) -> tuple[np.ndarray, list[ImuSample]]:
+        """What :meth:`step` returns over all the rows of ``truth`` (consecutive physics
+        steps, a fresh IMU: row 0 starts its first interval), computed at once: the row
+        index of each sample and the samples, equal to stepping bit for bit. The IMU is
+        left as stepping would leave it (on the last row, mid-interval)."""
+        if self._prev is not None:
+            raise ValueError("block() starts a fresh IMU: this one has been stepped")
+        if len(truth) == 0:
+            return np.empty(0, dtype=np.int64), []
+        t, lat, h = (truth.scalars[:, i] for i in (0, 4, 6))
+        ends, true = interval_increments_f(
+            t, truth.C_b_n, truth.imu_v_n, lat, h, self.decimation, self._acc
+        )
+        times = t[ends]
+        self._t_last = float(times[-1]) if len(ends) else float(t[0])
+        self._prev = next(truth.rows(slice(len(truth) - 1, None)))
+        if len(ends) == 0:
+            return ends, []
+        self.last_true = (true[-1, :3].copy(), true[-1, 3:].copy())
+        if not self._ideal:
+            dt = np.diff(times, prepend=t[0])
+            true = measure_block_f(true, dt, self._noise.take(len(ends)), *self._model)
+        samples = [ImuSample(ti, x[:3], x[3:]) for ti, x in zip(times.tolist(), true, strict=True)]
+        return ends, samples

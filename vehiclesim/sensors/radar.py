@@ -74,6 +74,12 @@ class VirtualRadar(DecimatingSensor[SpeedSample]):
                 raise ValueError(f"radar geometry {cfg.geometry!r} needs the scenario")
             self._beams = BeamModel(cfg, scenario, self.noise_mps, ideal, physics_rate_hz)
 
+    @property
+    def tracks_every_step(self) -> bool:
+        """True for the beam geometries: their footprints follow every physics step, so
+        the radar must be stepped, not sampled on its own rows (:meth:`sample_rows`)."""
+        return self._beams is not None
+
     def step(self, row: TruthRow) -> SpeedSample | None:
         if self._beams is not None:
             self._beams.track(row)

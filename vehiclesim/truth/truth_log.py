@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -100,33 +101,90 @@ def _matrices_from_quats(q: np.ndarray) -> np.ndarray:
     return rotation_matrix_from_quat(q.T).transpose(2, 0, 1).copy()
 
 
-def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
-    """The rows of a saved truth log as :class:`TruthRow` again (the inverse of
-    :func:`truth_row_values`), so a saved physics run can be replayed through the
-    sensors and the aligner without PyBullet."""
+ROW_CHUNK = 4096
 
-    cols = log.columns
+
+@dataclass(frozen=True)
+class TruthColumns:
+    """A saved truth log's rows as (n, ...) arrays in our conventions: ``scalars`` per
+    row t, lat, lon, h, imu_lat, imu_lon, imu_h, side_slip_deg (n, 8); ``v_n``,
+    ``imu_v_n``, ``omega_wm_m`` (n, 3); ``C_m_n``, ``C_b_n`` (n, 3, 3); ``wheels`` a
+    WheelState of (n, 4) arrays; ``airborne`` (n,) bool; ``values`` (n, columns) when the
+    log has every column of :data:`TRUTH_LOG_COLUMNS`, else None."""
+
+    scalars: np.ndarray
+    v_n: np.ndarray
+    C_m_n: np.ndarray
+    omega_wm_m: np.ndarray
+    imu_v_n: np.ndarray
+    C_b_n: np.ndarray
+    wheels: WheelState
+    airborne: np.ndarray
+    values: np.ndarray | None
+
+    def __len__(self) -> int:
+        return self.scalars.shape[0]
+
+    def take(self, index: np.ndarray | slice) -> TruthColumns:
+        """The rows at ``index`` as columns of their own."""
+        w = self.wheels
+        return TruthColumns(
+            self.scalars[index],
+            self.v_n[index],
+            self.C_m_n[index],
+            self.omega_wm_m[index],
+            self.imu_v_n[index],
+            self.C_b_n[index],
+            WheelState(
+                w.omega[index],
+                w.load[index],
+                w.in_contact[index],
+                w.slip_ratio[index],
+                w.slip_angle[index],
+                w.steer[index],
+            ),
+            self.airborne[index],
+            None if self.values is None else self.values[index],
+        )
+
+    def rows(self, index: np.ndarray | slice = slice(None)) -> Iterator[TruthRow]:
+        """The rows at ``index`` (all by default) as :class:`TruthRow`, made a chunk at a
+        time (a replay's first row costs no more than the first chunk)."""
+        picked = np.arange(len(self))[index]
+        for start in range(0, picked.shape[0], ROW_CHUNK):
+            c = self.take(picked[start : start + ROW_CHUNK])
+            yield from truth_rows_of(
+                c.scalars.tolist(),
+                c.v_n,
+                c.C_m_n,
+                c.omega_wm_m,
+                c.imu_v_n,
+                c.C_b_n,
+                c.wheels,
+                c.airborne.tolist(),
+                c.values,
+            )
+
+
+def truth_columns(log: TruthLog) -> TruthColumns:
+    """The columns of a saved truth log converted to our conventions at once (the inverse
+    of :func:`truth_row_values`, row for row)."""
 
     def block(names: tuple[str, ...]) -> np.ndarray:
         return np.stack([log[n] for n in names], axis=1)
 
-    C_m = _matrices_from_quats(block(("q_w", "q_x", "q_y", "q_z")))
-    C_b = _matrices_from_quats(block(("imu_q_w", "imu_q_x", "imu_q_y", "imu_q_z")))
-    v = block(("v_e", "v_n", "v_u"))
-    vi = block(("imu_v_e", "imu_v_n", "imu_v_u"))
-    w = block(("omega_x", "omega_y", "omega_z"))
     wheel = {
         p: block(_wheel_cols(p))
         for p in ("wheel_omega", "load", "contact", "slip_ratio", "slip_angle", "steer")
     }
     names = ("t", "lat", "lon", "h", "imu_lat", "imu_lon", "imu_h", "side_slip_deg")
-    yield from truth_rows_of(
-        np.stack([log[c] for c in names], axis=1).tolist(),
-        v,
-        C_m,
-        w,
-        vi,
-        C_b,
+    return TruthColumns(
+        block(names),
+        block(("v_e", "v_n", "v_u")),
+        _matrices_from_quats(block(("q_w", "q_x", "q_y", "q_z"))),
+        block(("omega_x", "omega_y", "omega_z")),
+        block(("imu_v_e", "imu_v_n", "imu_v_u")),
+        _matrices_from_quats(block(("imu_q_w", "imu_q_x", "imu_q_y", "imu_q_z"))),
         WheelState(
             wheel["wheel_omega"],
             wheel["load"],
@@ -135,9 +193,15 @@ def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
             wheel["slip_angle"],
             wheel["steer"],
         ),
-        (log["airborne"] > 0.5).tolist(),
-        log.data if cols == TRUTH_LOG_COLUMNS else None,
+        log["airborne"] > 0.5,
+        log.data if log.columns == TRUTH_LOG_COLUMNS else None,
     )
+
+
+def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
+    """The rows of a saved truth log as :class:`TruthRow` again, so a saved physics run
+    can be replayed through the sensors and the aligner without PyBullet."""
+    yield from truth_columns(log).rows()
 
 
 def truth_log_from_npz(path: str | Path) -> TruthLog:

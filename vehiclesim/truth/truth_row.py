@@ -10,6 +10,7 @@ values. Conventions: :mod:`vehiclesim.truth.builder`.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterator
 from dataclasses import dataclass
 
@@ -126,31 +127,27 @@ def truth_rows_of(
     (n, ...) arrays (``wheels``: a WheelState of (n, 4) arrays); ``scalars`` per step
     t, lat, lon, h, imu_lat, imu_lon, imu_h, side_slip_deg; ``values`` (n, columns) or
     None."""
-    for i, (t, lat, lon, h, ilat, ilon, ih, slip) in enumerate(scalars):
+    # iterating the arrays makes the row views at C speed, not by indexing per row
+    per_row = zip(
+        scalars,
+        v_n,
+        C_m_n,
+        omega_wm_m,
+        imu_v_n,
+        C_b_n,
+        wheels.omega,
+        wheels.load,
+        wheels.in_contact,
+        wheels.slip_ratio,
+        wheels.slip_angle,
+        wheels.steer,
+        airborne,
+        itertools.repeat(None) if values is None else values,
+        strict=False,  # the repeat of None has no end
+    )
+    for (t, lat, lon, h, ilat, ilon, ih, slip), v, Cm, w, vi, Cb, *wheel, air, vals in per_row:
         yield TruthRow(
-            t,
-            lat,
-            lon,
-            h,
-            v_n[i],
-            C_m_n[i],
-            omega_wm_m[i],
-            ilat,
-            ilon,
-            ih,
-            imu_v_n[i],
-            C_b_n[i],
-            WheelState(
-                wheels.omega[i],
-                wheels.load[i],
-                wheels.in_contact[i],
-                wheels.slip_ratio[i],
-                wheels.slip_angle[i],
-                wheels.steer[i],
-            ),
-            slip,
-            airborne[i],
-            None if values is None else values[i],
+            t, lat, lon, h, v, Cm, w, ilat, ilon, ih, vi, Cb, WheelState(*wheel), slip, air, vals
         )
 
 

@@ -1,0 +1,183 @@
+"""The block-wise sensor path of a replay equals stepping the sensors, bit for bit.
+
+A replay of a saved physics truth (no recording) runs the virtual sensors a block at a
+time (:func:`vehiclesim.pipeline.sources.block_frames`): the IMU's intervals in one
+compiled pass, the sample-and-hold sensors on their own rows. These tests drive a real
+PyBullet car for a few seconds, save its truth, and compare every frame that carries a
+message with what :func:`~vehiclesim.pipeline.sources.sensed_frames` makes of the same
+rows, with sensor errors, with injected faults (whose draws interleave with the radar's)
+and with ideal sensors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from align.messages import BaroSample, ImuSample, SpeedSample
+from vehiclesim.pipeline import run_scenario
+from vehiclesim.pipeline.frames import Frame
+from vehiclesim.pipeline.sources import SavedTruthSource, block_frames, sensed_frames
+from vehiclesim.scenario import Scenario, load_scenario, with_overrides
+from vehiclesim.sensors.base import DecimatingSensor
+from vehiclesim.sensors.imu import NormalStream
+from vehiclesim.sensors.suite import SensorSuite
+
+DURATION_S = 6.0
+FAULTS = {
+    "faults.radar_outliers": {"rate_per_s": 2.0, "times_s": [2.0], "magnitude_mps": 2.0},
+    "faults.imu_gaps": [{"t_s": 3.0, "duration_s": 0.2}],
+    "faults.baro_gaps": [{"t_s": 4.0, "duration_s": 0.5}],
+}
+
+
+def _scenario(**changes: object) -> Scenario:
+    return with_overrides(load_scenario("smoke"), duration_s=DURATION_S, **changes)
+
+
+@pytest.fixture(scope="module")
+def saved_truth(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("drive")
+    run_scenario(_scenario(), seed=2, out_dir=out, record=False, sensor_logs=None)
+    return out / "truth_physics.npz"
+
+
+def _origin(sc: Scenario) -> tuple[float, float, float]:
+    o = sc.origin
+    return math.radians(o.lat_deg), math.radians(o.lon_deg), o.h_m
+
+
+def _both(sc: Scenario, npz: Path, seed: int) -> tuple[list[Frame], list[Frame]]:
+    """The frames with messages of stepping, and the block path's, from fresh suites."""
+    source = SavedTruthSource(npz, _origin(sc))
+    stepped = [
+        f for f in sensed_frames(source.steps(), SensorSuite(sc, seed), _origin(sc)) if f.messages
+    ]
+    return stepped, list(block_frames(source.truth, SensorSuite(sc, seed), _origin(sc)))
+
+
+def _same_message(a: object, b: object) -> None:
+    assert type(a) is type(b)
+    if isinstance(a, ImuSample):
+        assert a.t == b.t  # type: ignore[attr-defined]
+        assert np.array_equal(a.dtheta_b, b.dtheta_b)  # type: ignore[attr-defined]
+        assert np.array_equal(a.dv_b, b.dv_b)  # type: ignore[attr-defined]
+    else:
+        assert isinstance(a, SpeedSample | BaroSample)
+        assert dataclasses.astuple(a) == dataclasses.astuple(b)  # type: ignore[arg-type]
+
+
+def _same_frames(stepped: list[Frame], block: list[Frame]) -> None:
+    assert len(block) == len(stepped) > 0
+    for s, b in zip(stepped, block, strict=True):
+        assert b.t == s.t
+        assert len(b.messages) == len(s.messages)
+        for ms, mb in zip(s.messages, b.messages, strict=True):
+            _same_message(ms, mb)
+        ts, tb = s.truth, b.truth
+        assert ts is not None and tb is not None and ts.row is not None and tb.row is not None
+        assert np.array_equal(tb.C_b_n, ts.C_b_n)
+        assert np.array_equal(tb.imu_w, ts.imu_w)
+        assert np.array_equal(tb.car_w, ts.car_w)  # type: ignore[arg-type]
+        assert np.array_equal(tb.C_m_w, ts.C_m_w)  # type: ignore[arg-type]
+        assert np.array_equal(tb.row.values, ts.row.values)  # type: ignore[arg-type]
+        assert tb.baro_bias_true == ts.baro_bias_true
+        assert tb.scale_factors_true == ts.scale_factors_true
+
+
+@pytest.mark.slow
+def test_block_frames_equal_stepping_with_sensor_errors(saved_truth: Path) -> None:
+    stepped, block = _both(_scenario(), saved_truth, seed=7)
+    _same_frames(stepped, block)
+    kinds = {type(m) for f in block for m in f.messages}
+    assert kinds == {ImuSample, SpeedSample, BaroSample}
+    # row 0 (the first samples of the sample-and-hold sensors), then every second row
+    # (the IMU at 200 of 400 Hz; the others' rows fall on the IMU's)
+    n = len(SavedTruthSource(saved_truth, _origin(_scenario())).truth)
+    assert len(block) == 1 + (n - 1) // 2
+
+
+@pytest.mark.slow
+def test_block_frames_equal_stepping_with_faults(saved_truth: Path) -> None:
+    sc = _scenario(**FAULTS)
+    stepped, block = _both(sc, saved_truth, seed=8)
+    _same_frames(stepped, block)
+    n_imu = sum(isinstance(m, ImuSample) for f in block for m in f.messages)
+    n = len(SavedTruthSource(saved_truth, _origin(sc)).truth)
+    assert n_imu == (n - 1) // 2 - 40  # the 0.2 s gap took its 40 samples
+    radar = [m.speed for f in block for m in f.messages if getattr(m, "source", "") == "radar"]
+    assert len(radar) > 0
+
+
+@pytest.mark.slow
+def test_block_frames_equal_stepping_with_ideal_sensors(saved_truth: Path) -> None:
+    stepped, block = _both(_scenario(**{"sensors.ideal": True}), saved_truth, seed=9)
+    _same_frames(stepped, block)
+
+
+@pytest.mark.slow
+def test_stepping_on_after_a_block_continues_the_same_stream(saved_truth: Path) -> None:
+    """block() leaves the IMU mid-interval on the last row: stepping more rows after it
+    gives what stepping all of them gives."""
+    sc = _scenario()
+    truth = SavedTruthSource(saved_truth, _origin(sc)).truth
+    rows = list(truth.rows())
+    cut = 1001  # odd: the block ends inside an IMU interval
+    whole = SensorSuite(sc, 3).imu
+    expected = [m for m in (whole.step(r) for r in rows) if m is not None]
+    imu = SensorSuite(sc, 3).imu
+    _, got = imu.block(truth.take(slice(cut)))
+    got += [m for m in (imu.step(r) for r in rows[cut:]) if m is not None]
+    assert len(got) == len(expected) > 500
+    for a, b in zip(expected, got, strict=True):
+        _same_message(a, b)
+    with pytest.raises(ValueError, match="fresh IMU"):
+        imu.block(truth)
+
+
+@pytest.mark.slow
+def test_a_beam_radar_replays_stepped(saved_truth: Path) -> None:
+    """Beam geometries track every step: the block path refuses them and a replay steps
+    the sensors (every frame, as stepping gives them)."""
+    sc = _scenario(**{"sensors.radar.geometry": "janus"})
+    assert SensorSuite(sc, 1).radar.tracks_every_step
+    assert not SensorSuite(_scenario(), 1).radar.tracks_every_step
+    source = SavedTruthSource(saved_truth, _origin(sc))
+    with pytest.raises(ValueError, match="tracks every step"):
+        next(block_frames(source.truth, SensorSuite(sc, 1), _origin(sc)))
+    replayed = list(source.sensed(SensorSuite(sc, 4), every_step=False))
+    stepped = list(sensed_frames(source.steps(), SensorSuite(sc, 4), _origin(sc)))
+    assert len(replayed) == len(stepped) == len(source.truth)
+    _same_frames([f for f in stepped if f.messages], [f for f in replayed if f.messages])
+
+
+class _Counter(DecimatingSensor[int]):
+    """Samples its 'row' (here: the step's index)."""
+
+    def sample(self, row: int) -> int:  # type: ignore[override]
+        return row
+
+
+@pytest.mark.parametrize("before", [0, 1, 3, 7, 8, 9])
+@pytest.mark.parametrize("n", [0, 1, 5, 20])
+def test_sample_rows_are_the_steps_that_sample(before: int, n: int) -> None:
+    stepped, skipped = _Counter(50, 400), _Counter(50, 400)
+    for k in range(before):
+        stepped.step(k)  # type: ignore[arg-type]
+        skipped.step(k)  # type: ignore[arg-type]
+    samples = (stepped.step(before + j) for j in range(n))  # type: ignore[arg-type]
+    assert list(skipped.sample_rows(n)) == [m - before for m in samples if m is not None]
+    # and both go on in step: the next step samples in both or in neither
+    assert (skipped.step(-1) is None) == (stepped.step(-1) is None)  # type: ignore[arg-type]
+
+
+def test_normal_stream_batches_equal_single_draws() -> None:
+    a = NormalStream(np.random.default_rng(4), 6, block=5)
+    b = NormalStream(np.random.default_rng(4), 6, block=5)
+    singles = np.array([a.next() for _ in range(23)])
+    mixed = np.vstack([b.take(3), b.next()[None], b.take(12), b.take(0), b.take(7)])
+    assert np.array_equal(singles, mixed)
