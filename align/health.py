@@ -25,6 +25,8 @@ import math
 
 import numpy as np
 
+from compiled import jit
+
 VIBRATION_TAU_S = 0.5  # low-pass time constant of the vibration metrics, s
 VIBRATION_NAMES = ("coning", "hf_delta_angle", "hf_delta_velocity")
 RATIO_NORMAL = 0.5  # test ratio: below, the measurement fits the model
@@ -37,72 +39,99 @@ def test_ratio(nis: float, gate: float) -> float:
     return float(nis) / float(gate)
 
 
+# the state of VibrationMetrics, one float64 array for the compiled step
+_T, _DT, _PAIR, _A, _V, _CONING, _HF_A, _HF_V, _N = 0, 1, 2, 3, 6, 9, 10, 11, 12
+_STATE_SIZE = 13
+
+
+@jit
+def vibration_step_f(
+    s: np.ndarray, t: float, dtheta: np.ndarray, dv: np.ndarray, tau_s: float
+) -> None:
+    """One IMU sample into the state ``s`` of :class:`VibrationMetrics` (compiled
+    kernel; the rules are the class's)."""
+    ax, ay, az = dtheta[0], dtheta[1], dtheta[2]
+    ux, uy, uz = dv[0], dv[1], dv[2]
+    dt = t - s[_T]
+    if not math.isfinite(t + ax + ay + az + ux + uy + uz):
+        s[_PAIR], s[_DT] = 0.0, math.nan  # a bad sample breaks the pair
+        return
+    had_pair, dt_prev = s[_PAIR] != 0.0, s[_DT]
+    px, py, pz = s[_A], s[_A + 1], s[_A + 2]
+    qx, qy, qz = s[_V], s[_V + 1], s[_V + 2]
+    s[_T], s[_DT], s[_PAIR] = t, dt, 1.0
+    s[_A], s[_A + 1], s[_A + 2] = ax, ay, az
+    s[_V], s[_V + 1], s[_V + 2] = ux, uy, uz
+    if not had_pair or not dt > 0.0:
+        return
+    if math.isfinite(dt_prev) and abs(dt - dt_prev) > 0.5 * dt_prev:
+        return
+    cx, cy, cz = py * az - pz * ay, pz * ax - px * az, px * ay - py * ax
+    coning = math.sqrt(cx * cx + cy * cy + cz * cz)
+    ex, ey, ez = ax - px, ay - py, az - pz
+    hf_a = math.sqrt(ex * ex + ey * ey + ez * ez)
+    wx, wy, wz = ux - qx, uy - qy, uz - qz
+    hf_v = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if not math.isfinite(coning + hf_a + hf_v):  # an absurd sample (the aligner rejects
+        s[_PAIR] = 0.0  # it by the sensor's range) breaks the pair, never the metrics
+        return
+    if s[_N] == 0.0:
+        s[_CONING], s[_HF_A], s[_HF_V] = coning, hf_a, hf_v
+    else:
+        k = 1.0 - math.exp(-dt / tau_s)
+        s[_CONING] += k * (coning - s[_CONING])
+        s[_HF_A] += k * (hf_a - s[_HF_A])
+        s[_HF_V] += k * (hf_v - s[_HF_V])
+    s[_N] += 1.0
+
+
 class VibrationMetrics:
     """The three vibration metrics (see the module docstring), fed one IMU sample at a
     time with :meth:`update`. A sample whose interval is not finite, not positive, or off
     the previous interval by more than half (a gap, a repeated time stamp) restarts the
     pair without updating the metrics; the first pair initialises the low-pass."""
 
-    __slots__ = (
-        "_a",
-        "_dt",
-        "_t",
-        "_v",
-        "coning",
-        "hf_delta_angle",
-        "hf_delta_velocity",
-        "n",
-        "tau_s",
-    )
+    __slots__ = ("_s", "tau_s")
 
     def __init__(self, tau_s: float = VIBRATION_TAU_S) -> None:
         if not tau_s > 0.0:
             raise ValueError(f"tau_s = {tau_s}: the time constant must be positive")
         self.tau_s = float(tau_s)
-        self.coning = 0.0
-        self.hf_delta_angle = 0.0
-        self.hf_delta_velocity = 0.0
-        self.n = 0  # pairs that updated the metrics
-        self._t = math.nan
-        self._dt = math.nan
-        self._a: tuple[float, float, float] | None = None
-        self._v: tuple[float, float, float] | None = None
+        self._s = np.zeros(_STATE_SIZE)
+        self._s[_T] = self._s[_DT] = math.nan
+
+    @property
+    def coning(self) -> float:
+        return float(self._s[_CONING])
+
+    @property
+    def hf_delta_angle(self) -> float:
+        return float(self._s[_HF_A])
+
+    @property
+    def hf_delta_velocity(self) -> float:
+        return float(self._s[_HF_V])
+
+    @property
+    def n(self) -> int:
+        """Pairs that updated the metrics."""
+        return int(self._s[_N])
 
     def values(self) -> tuple[float, float, float]:
         """(coning rad^2, hf_delta_angle rad, hf_delta_velocity m/s); NaN before the
         first pair."""
-        if self.n == 0:
+        if self._s[_N] == 0.0:
             return (math.nan, math.nan, math.nan)
-        return (self.coning, self.hf_delta_angle, self.hf_delta_velocity)
+        c, a, v = self._s[_CONING : _HF_V + 1].tolist()
+        return (c, a, v)
 
     def update(self, t: float, dtheta: object, dv: object) -> None:
         """One IMU sample ending at ``t`` (s): increments ``dtheta`` (3,) rad, ``dv`` (3,)
         m/s (any sequence of three numbers)."""
-        ax, ay, az = np.asarray(dtheta, dtype=float).tolist()
-        ux, uy, uz = np.asarray(dv, dtype=float).tolist()
-        dt = t - self._t
-        if not math.isfinite(t + ax + ay + az + ux + uy + uz):
-            self._a, self._dt = None, math.nan  # a bad sample breaks the pair
-            return
-        a_prev, v_prev, dt_prev = self._a, self._v, self._dt
-        self._t, self._a, self._v, self._dt = t, (ax, ay, az), (ux, uy, uz), dt
-        if a_prev is None or v_prev is None or not dt > 0.0:
-            return
-        if math.isfinite(dt_prev) and abs(dt - dt_prev) > 0.5 * dt_prev:
-            return
-        px, py, pz = a_prev
-        cx, cy, cz = py * az - pz * ay, pz * ax - px * az, px * ay - py * ax
-        coning = math.sqrt(cx * cx + cy * cy + cz * cz)
-        hf_a = math.hypot(ax - px, ay - py, az - pz)
-        hf_v = math.hypot(ux - v_prev[0], uy - v_prev[1], uz - v_prev[2])
-        if not math.isfinite(coning + hf_a + hf_v):  # an absurd sample (the aligner rejects
-            self._a = None  # it by the sensor's range) breaks the pair, never the metrics
-            return
-        if self.n == 0:
-            self.coning, self.hf_delta_angle, self.hf_delta_velocity = coning, hf_a, hf_v
-        else:
-            k = 1.0 - math.exp(-dt / self.tau_s)
-            self.coning += k * (coning - self.coning)
-            self.hf_delta_angle += k * (hf_a - self.hf_delta_angle)
-            self.hf_delta_velocity += k * (hf_v - self.hf_delta_velocity)
-        self.n += 1
+        vibration_step_f(
+            self._s,
+            float(t),
+            np.asarray(dtheta, dtype=float),
+            np.asarray(dv, dtype=float),
+            self.tau_s,
+        )
