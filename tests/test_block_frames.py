@@ -155,6 +155,22 @@ def test_a_beam_radar_replays_stepped(saved_truth: Path) -> None:
     _same_frames([f for f in stepped if f.messages], [f for f in replayed if f.messages])
 
 
+@pytest.mark.slow
+def test_a_replay_aligns_the_same_with_and_without_its_recording(
+    saved_truth: Path, tmp_path: Path
+) -> None:
+    """Recorded, a replay steps the sensors (the recording looks at every step); not
+    recorded, it takes the block path: the filter's table is the same to the byte."""
+    sc = _scenario()
+    tables = []
+    for record in (True, False):
+        out = tmp_path / f"record-{record}"
+        run_scenario(sc, seed=11, out_dir=out, record=record, truth_replay=saved_truth)
+        tables.append((out / "alignment.csv").read_bytes())
+    assert (tmp_path / "record-True" / "recording.rrd").exists()
+    assert len(tables[0]) > 10_000 and tables[0] == tables[1]
+
+
 class _Counter(DecimatingSensor[int]):
     """Samples its 'row' (here: the step's index)."""
 
