@@ -1,7 +1,9 @@
 """The physics-rate truth log: :class:`TruthLog` stores truth rows column-wise (the columns
 :data:`~vehiclesim.truth.truth_row.TRUTH_LOG_COLUMNS`), streams and reads CSV, loads a run's
-``truth_physics.npz``; :func:`truth_rows` gives the rows back as
-:class:`~vehiclesim.truth.truth_row.TruthRow`, so a saved run replays without PyBullet.
+``truth_physics.npz``; :func:`truth_columns` converts a log to our conventions as whole
+arrays (:class:`TruthColumns`, what a replay's block-wise sensors read) and
+:func:`truth_rows` gives its rows back as :class:`~vehiclesim.truth.truth_row.TruthRow`,
+so a saved run replays without PyBullet.
 """
 
 from __future__ import annotations
