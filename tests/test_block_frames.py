@@ -171,6 +171,28 @@ def test_a_replay_aligns_the_same_with_and_without_its_recording(
     assert len(tables[0]) > 10_000 and tables[0] == tables[1]
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("offset_s", [-1e-3, -1.5e-9, -5e-10, 5e-10])
+def test_a_replay_ends_on_the_step_the_run_loop_stops_at(
+    saved_truth: Path, offset_s: float
+) -> None:
+    """The run loop stops at the first step at ``end_s`` to 1e-9 s; the block path's
+    rows end there too, whichever side of the step's time (sums of steps, never exact)
+    ``end_s`` falls on."""
+    sc = _scenario()
+    source = SavedTruthSource(saved_truth, _origin(sc))
+    t_end = float(source.truth.scalars[1000, 0])  # an IMU step (even), mid-drive
+    end_s = t_end + offset_s
+    stepped = []
+    for f in sensed_frames(source.steps(), SensorSuite(sc, 5), _origin(sc)):
+        stepped += [f] if f.messages else []
+        if f.t >= end_s - 1e-9:  # the rule of vehiclesim.pipeline.loop.drive_lanes
+            break
+    block = list(source.sensed(SensorSuite(sc, 5), every_step=False, end_s=end_s))
+    assert block[-1].t == t_end
+    _same_frames(stepped, block)
+
+
 class _Counter(DecimatingSensor[int]):
     """Samples its 'row' (here: the step's index)."""
 

@@ -296,7 +296,7 @@ def run_filters(
             # the summary last: summary.json is written after every other file
             lanes.append(Lane(start, config, [*sinks, summaries[-1]]))
         if isinstance(source, SavedTruthSource):  # only a recording looks at every step
-            frames = source.sensed(suite, every_step=record)
+            frames = source.sensed(suite, every_step=record, end_s=scenario.duration_s)
         else:
             frames = sensed_frames(itertools.chain([first], steps), suite, origin)
         results = drive_lanes(frames, lanes, scenario.sensors.imu.rate_hz, scenario.duration_s)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import bisect
 import functools
+import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -108,13 +109,18 @@ class SavedTruthSource:
         for row in self.truth.rows():
             yield TruthStep(row, local_xy(row.lat, row.lon, row.h, self._origin), row.C_m_n)
 
-    def sensed(self, suite: SensorSuite, every_step: bool) -> Iterator[Frame]:
-        """The frames of :func:`sensed_frames` on :meth:`steps`; ``every_step`` False
-        leaves out those that carry no message (nothing but a recording looks at them),
-        which lets the sensors run a block at a time (:func:`block_frames`)."""
+    def sensed(
+        self, suite: SensorSuite, every_step: bool, end_s: float = math.inf
+    ) -> Iterator[Frame]:
+        """The frames of :func:`sensed_frames` on :meth:`steps` up to ``end_s`` (s);
+        ``every_step`` False leaves out those that carry no message (nothing but a
+        recording looks at them), which lets the sensors run a block at a time
+        (:func:`block_frames`) on the rows up to ``end_s``."""
         if every_step or suite.radar.tracks_every_step:
             return sensed_frames(self.steps(), suite, self._origin)
-        return block_frames(self.truth, suite, self._origin)
+        # the run loop stops at the first step at end_s (to 1e-9 s): the rows up to it
+        last = int(np.searchsorted(self.truth.scalars[:, 0], end_s - 1e-9, side="left"))
+        return block_frames(self.truth.take(slice(0, last + 1)), suite, self._origin)
 
     def close(self) -> None:
         pass
