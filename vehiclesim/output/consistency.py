@@ -28,6 +28,7 @@ are reported.
 from __future__ import annotations
 
 import bisect
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,7 +66,7 @@ class _Track:
     def add(self, t: float, error: float, sigma: float) -> str | None:
         """One update; returns "outside" when the state just passed WARN_OUTSIDE_S out."""
         self.last = (t, error, sigma)
-        if not (np.isfinite(error) and np.isfinite(sigma)):
+        if not (math.isfinite(error) and math.isfinite(sigma)):
             return None
         self.n += 1
         if abs(error) <= 3.0 * sigma:
