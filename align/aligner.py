@@ -68,6 +68,9 @@ class AlignerEstimate:
     constraint_events: dict[str, int]
 
 
+_PHI_D_DIAG = (np.arange(em.PHI_D.start, em.PHI_D.stop),) * 2  # P's phi_D diagonal
+
+
 class Aligner:
     """Closed-loop fine alignment on a moving base, one message at a time."""
 
@@ -350,8 +353,7 @@ class Aligner:
         moved installation z by 2' at a sigma of 0.6' (docs/model.md)."""
         nav = self._sins.state
         d = transport_turn_bound(nav.v_n - self._dr.v_n, nav.lat, nav.h, T)
-        k = np.arange(em.PHI_D.start, em.PHI_D.stop)
-        self.P[k, k] += d * (d + 2.0 * self._dr_turn_sum)
+        self.P[_PHI_D_DIAG] += d * (d + 2.0 * self._dr_turn_sum)
         self._dr_turn_sum += d
 
     def _hold_dr_covariance(self, T: float) -> None:

@@ -14,10 +14,10 @@ import time
 import numpy as np
 
 from align.messages import ImuSample
+from align.units import G0
 from vehiclesim.scenario import Radar as RadarConfig
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite, VirtualRadar
-from vehiclesim.sensors.imu import G0
 from vehiclesim.truth import analytic as ft
 from vehiclesim.truth.builder import TruthBuilder
 from vehiclesim.truth.truth_row import TruthRow

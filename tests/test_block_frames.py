@@ -24,7 +24,7 @@ from vehiclesim.pipeline.frames import Frame
 from vehiclesim.pipeline.sources import SavedTruthSource, block_frames, sensed_frames
 from vehiclesim.scenario import Scenario, load_scenario, with_overrides
 from vehiclesim.sensors.base import DecimatingSensor
-from vehiclesim.sensors.imu import NormalStream
+from vehiclesim.sensors.imu_errors import NormalStream
 from vehiclesim.sensors.suite import SensorSuite
 
 DURATION_S = 6.0

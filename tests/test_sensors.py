@@ -13,7 +13,7 @@ from align.messages import BaroSample, ImuSample, SpeedSample
 from vehiclesim.scenario import Radar as RadarConfig
 from vehiclesim.scenario import parse_scenario
 from vehiclesim.sensors import SensorSuite, VirtualRadar
-from vehiclesim.sensors.imu import G0, ImuErrors, NormalStream, apply_imu_errors
+from vehiclesim.sensors.imu_errors import G0, ImuErrors, NormalStream, apply_imu_errors
 from vehiclesim.truth import analytic as ft
 from vehiclesim.truth.builder import TruthBuilder
 from vehiclesim.truth.truth_row import TruthRow

@@ -7,7 +7,8 @@ and keeps the true error parameters apart (``true_errors``) for evaluation.
 
 from vehiclesim.sensors.baro import VirtualBaro
 from vehiclesim.sensors.base import gauss_markov_step
-from vehiclesim.sensors.imu import ImuErrors, VirtualImu, inverse_strapdown_step
+from vehiclesim.sensors.imu import VirtualImu, inverse_strapdown_step
+from vehiclesim.sensors.imu_errors import ImuErrors
 from vehiclesim.sensors.odometer import VirtualOdometer
 from vehiclesim.sensors.radar import VirtualRadar
 from vehiclesim.sensors.suite import SensorSuite, TrueSensorErrors, sensor_generators

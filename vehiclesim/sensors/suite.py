@@ -11,7 +11,8 @@ from align.messages import BaroSample, ImuSample, SpeedSample
 from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.baro import VirtualBaro
 from vehiclesim.sensors.faults import FaultInjector, injector_for
-from vehiclesim.sensors.imu import ImuErrors, VirtualImu
+from vehiclesim.sensors.imu import VirtualImu
+from vehiclesim.sensors.imu_errors import ImuErrors
 from vehiclesim.sensors.odometer import DEFAULT_WHEEL_RADIUS_M, VirtualOdometer
 from vehiclesim.sensors.radar import VirtualRadar
 from vehiclesim.truth.builder import ARCMIN, C_b_m_from_installation
