@@ -5,8 +5,8 @@ navigators' outputs without a :class:`~align.linearization.LinearizationPoint`, 
 returns ``None`` when an input is not finite. The aligner uses the models of
 :mod:`align.measurements`; these serve what builds measurements at given states: the
 information limit linearised at a drive's truth (``scripts/covariance_limit.py``) and the
-tests. Both share the models' compiled cores (``fill_velocity``, ``fill_nhc``) and their
-H blocks, so a change of the model is a change of these.
+tests. Both share the models' compiled cores (``fill_attitude``, ``fill_velocity``, ``fill_nhc``,
+``fill_velocity_covariance``), so a change of the model is a change of these.
 
 Sign conventions: those of :mod:`align.error_model`.
 """
@@ -20,12 +20,11 @@ import numpy as np
 from align.error_model import DPOS, I_BARO, N_STATES, _f3
 from align.measurements import (
     Measurement,
-    _velocity_covariance,
     along_track_jacobian,
-    attitude_difference,
-    attitude_H,
+    fill_attitude,
     fill_nhc,
     fill_velocity,
+    fill_velocity_covariance,
 )
 
 
@@ -33,10 +32,10 @@ def attitude_measurement(
     C_b_n_sins: np.ndarray, C_b_n_dr: np.ndarray, sigma_rad: float
 ) -> Measurement | None:
     """SINS-minus-DR attitude (3): H = [I on phi, -I on phi_D]."""
-    if not (np.isfinite(C_b_n_sins).all() and np.isfinite(C_b_n_dr).all()):
+    z, H, R = np.empty(3), np.empty((3, N_STATES)), np.empty((3, 3))
+    if not fill_attitude(z, H, R, _f3(C_b_n_sins), _f3(C_b_n_dr), float(sigma_rad)):
         return None
-    z = attitude_difference(C_b_n_sins, C_b_n_dr)
-    return Measurement("attitude", z, attitude_H(), np.eye(3) * sigma_rad**2)
+    return Measurement("attitude", z, H, R)
 
 
 def velocity_measurement(
@@ -81,10 +80,14 @@ def velocity_noise_along_track(
     the same information twice (and make the filter overconfident): ``along_track_only``
     keeps the one along-track row.
     """
-    R = _velocity_covariance(C_m_n, sigma_speed, sigma_lateral, sigma_vertical, along_track_only)
     if along_track_only:
         u = C_m_n[:, 1]
-        return Measurement(m.name, np.array([u @ m.z]), along_track_jacobian(m.H, C_m_n, m.z), R)
+        z = np.array([u @ m.z])
+        return Measurement(
+            m.name, z, along_track_jacobian(m.H, C_m_n, m.z), np.array([[sigma_speed**2]])
+        )
+    R = np.empty((3, 3))
+    fill_velocity_covariance(R, _f3(C_m_n), sigma_speed, sigma_lateral, sigma_vertical)
     return Measurement(m.name, m.z, m.H, R)
 
 

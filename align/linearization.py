@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from align.dead_reckoning import imu_velocity_m_from_speed
-from align.earth import omega_en_n, omega_ie_n
-from align.error_model import lever_arm_alpha_partial
-from align.rotations import cross
+from align.dead_reckoning import _cross, _imu_velocity_m_f
+from align.earth import omega_in_f
+from align.error_model import _f3, _lever_arm_alpha_partial, _mv
+from compiled import jit
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,12 +94,19 @@ def linearization_point(
     use it rather than the interval mean, which lags body bounce at 1-2 Hz by half an
     update interval: ~0.02 m/s at 1.35 m); ``r_sensor_m``, ``r_imu_m``: the lever arms.
     """
-    omega_in_n = omega_ie_n(lat) + omega_en_n(lat, h, v_n)
-    omega_nb_b = omega_ib_b - C_b_n.T @ omega_in_n
-    omega_nb_m = C_b_m @ omega_nb_b
-    arm = np.asarray(r_sensor_m, dtype=float) - np.asarray(r_imu_m, dtype=float)
-    v_sensor_m = C_b_m @ (C_b_n.T @ v_n) + cross(omega_nb_m, arm)
-    speed_lin = float(v_sensor_m[1])
+    omega_nb_b, omega_nb_m, v_imu_m, speed_lin, v_imu_m_lin, lever_alpha, a_forward = _point_f(
+        _f3(C_b_n),
+        _f3(v_n),
+        float(lat),
+        float(h),
+        _f3(C_b_m),
+        _f3(C_m_b),
+        float(speed),
+        _f3(f_n),
+        _f3(omega_ib_b),
+        _f3(r_sensor_m),
+        _f3(r_imu_m),
+    )
     return LinearizationPoint(
         t=float(t),
         C_b_n=C_b_n,
@@ -112,13 +119,46 @@ def linearization_point(
         speed_valid=speed_valid,
         omega_nb_b=omega_nb_b,
         omega_nb_m=omega_nb_m,
-        v_imu_m=imu_velocity_m_from_speed(speed, omega_nb_m, r_sensor_m, r_imu_m),
+        v_imu_m=v_imu_m,
         speed_lin=speed_lin,
-        v_imu_m_lin=imu_velocity_m_from_speed(speed_lin, omega_nb_m, r_sensor_m, r_imu_m),
-        lever_alpha=lever_arm_alpha_partial(omega_nb_m, r_sensor_m, r_imu_m),
+        v_imu_m_lin=v_imu_m_lin,
+        lever_alpha=lever_alpha,
         f_n=f_n,
-        # the body squats with the drive force: the specific force along the vehicle
-        # axis, not the kinematic acceleration
-        a_forward=float(f_n @ (C_b_n @ C_m_b[:, 1])),
+        a_forward=a_forward,
         baro_height=baro_height,
     )
+
+
+@jit
+def _point_f(
+    C_b_n: np.ndarray,
+    v_n: np.ndarray,
+    lat: float,
+    h: float,
+    C_b_m: np.ndarray,
+    C_m_b: np.ndarray,
+    speed: float,
+    f_n: np.ndarray,
+    omega_ib_b: np.ndarray,
+    r_s: np.ndarray,
+    r_i: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, np.ndarray, float]:
+    """The derived fields of :func:`linearization_point`: ``(omega_nb_b, omega_nb_m,
+    v_imu_m, speed_lin, v_imu_m_lin, lever_alpha, a_forward)``."""
+    wie_n, wie_u, wen_e, wen_n, wen_u, _, _, _ = omega_in_f(lat, h, v_n[0], v_n[1])
+    omega_in_n = np.array([wen_e, wie_n + wen_n, wie_u + wen_u])
+    omega_nb_b = omega_ib_b - _mv(C_b_n.T, omega_in_n)
+    omega_nb_m = _mv(C_b_m, omega_nb_b)
+    w = (omega_nb_m[0], omega_nb_m[1], omega_nb_m[2])
+    rs, ri = (r_s[0], r_s[1], r_s[2]), (r_i[0], r_i[1], r_i[2])
+    arm = (rs[0] - ri[0], rs[1] - ri[1], rs[2] - ri[2])
+    # the SINS velocity moved to the sensor point, along y_m
+    speed_lin = _mv(C_b_m, _mv(C_b_n.T, v_n))[1] + _cross(w, arm)[1]
+    v_imu_m = np.array(_imu_velocity_m_f(speed, w, rs, ri))
+    v_imu_m_lin = np.array(_imu_velocity_m_f(speed_lin, w, rs, ri))
+    # the body squats with the drive force: the specific force along the vehicle axis,
+    # not the kinematic acceleration
+    forward_n = _mv(C_b_n, C_m_b[:, 1].copy())
+    a_forward = f_n[0] * forward_n[0] + f_n[1] * forward_n[1] + f_n[2] * forward_n[2]
+    lever_alpha = _lever_arm_alpha_partial(omega_nb_m, r_s, r_i)
+    return omega_nb_b, omega_nb_m, v_imu_m, speed_lin, v_imu_m_lin, lever_alpha, a_forward

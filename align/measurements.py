@@ -1,10 +1,12 @@
 """Measurement models of the 26-state filter (paper section 4).
 
-Every model answers one interface, :class:`MeasurementModel`: ``name``; ``evaluate(p)``,
-the nonlinear measurement z computed from the navigators' outputs; ``jacobian(p)``, its
-H (m, 26); ``covariance(p)``, R (m, m); and ``measure(p)``, the three as one
-:class:`Measurement` or ``None`` when the measurement is unavailable (non-finite inputs,
-no aiding speed yet, no fresh barometer sample). ``p`` is the :class:`LinearizationPoint`
+Every model answers one interface, :class:`MeasurementModel`: ``name``; ``measure(p)``,
+one :class:`Measurement` (the nonlinear measurement z computed from the navigators'
+outputs, its H (m, 26) and R (m, m)) or ``None`` when the measurement is unavailable
+(non-finite inputs, no aiding speed yet, no fresh barometer sample); and its parts
+``evaluate(p)`` (z), ``jacobian(p)`` (H), ``covariance(p)`` (R). Each model fills the
+three in one compiled kernel (``fill_*``): the filter builds them 10 times a second, and
+numpy calls on 3-vectors cost more than the maths. ``p`` is the :class:`LinearizationPoint`
 of the update, built by :func:`linearization_point` from what the aligner holds; the
 models' own parameters (noise sigmas, the constraint's slip, pitch and squat gains) are
 fixed when :func:`measurement_models` builds them from the configuration.
@@ -27,6 +29,7 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 
 from align.constraint import ConstraintDeviation
+from align.dead_reckoning import _cross
 from align.error_model import (
     _ALPHA,
     _DV,
@@ -43,7 +46,7 @@ from align.error_model import (
     _skew,
 )
 from align.linearization import LinearizationPoint
-from align.rotations import cross, rotvec_from_rotation_matrix
+from align.rotations import rotvec_from_matrix_f, rotvec_from_rotation_matrix
 from compiled import jit
 
 if TYPE_CHECKING:
@@ -193,13 +196,43 @@ def fill_nhc(
     return True
 
 
-def attitude_H() -> np.ndarray:
-    """H (3, 26) of the attitude difference: I on phi, -I on phi_D."""
-    H = np.zeros((3, N_STATES))
+@jit
+def fill_attitude(
+    z: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    C_b_n: np.ndarray,
+    C_b_n_dr: np.ndarray,
+    sigma: float,
+) -> bool:
+    """z (3,), H (3, 26), R (3, 3) of :class:`AttitudeDifference`."""
+    if not (np.isfinite(C_b_n).all() and np.isfinite(C_b_n_dr).all()):
+        return False
+    C = _mm(C_b_n_dr, C_b_n.T)
+    z[0], z[1], z[2] = rotvec_from_matrix_f(
+        (C[0, 0], C[0, 1], C[0, 2], C[1, 0], C[1, 1], C[1, 2], C[2, 0], C[2, 1], C[2, 2])
+    )
+    H[:, :] = 0.0
+    R[:, :] = 0.0
     for i in range(3):
         H[i, _PHI + i] = 1.0
         H[i, _PHI_D + i] = -1.0
-    return H
+        R[i, i] = sigma**2
+    return True
+
+
+@jit
+def fill_along_track_row(
+    row: np.ndarray, H: np.ndarray, C_m_n: np.ndarray, dv_n: np.ndarray
+) -> None:
+    """``row`` (26,) of :func:`along_track_jacobian`."""
+    u = (C_m_n[0, 1], C_m_n[1, 1], C_m_n[2, 1])
+    for j in range(row.shape[0]):
+        row[j] = u[0] * H[0, j] + u[1] * H[1, j] + u[2] * H[2, j]
+    turn = _cross(u, (dv_n[0], dv_n[1], dv_n[2]))
+    for i in range(3):
+        row[_PHI_D + i] -= turn[i]
+        row[_ALPHA + i] += turn[0] * C_m_n[0, i] + turn[1] * C_m_n[1, i] + turn[2] * C_m_n[2, i]
 
 
 def along_track_jacobian(H: np.ndarray, C_m_n: np.ndarray, dv_n: np.ndarray) -> np.ndarray:
@@ -212,31 +245,92 @@ def along_track_jacobian(H: np.ndarray, C_m_n: np.ndarray, dv_n: np.ndarray) -> 
     With ``C_m_n_hat = (I - [theta x]) C_m_n``, ``theta = phi_D - C_m_n alpha``, the extra
     term is ``-(u x dv_n) . theta``.
     """
-    u = C_m_n[:, 1]
-    row = u @ H
-    turn = cross(u, dv_n)
-    row[_PHI_D : _PHI_D + 3] -= turn
-    row[_ALPHA : _ALPHA + 3] += turn @ C_m_n
-    return row[None, :]
+    row = np.empty((1, N_STATES))
+    fill_along_track_row(row[0], _f3(H), _f3(C_m_n), _f3(dv_n))
+    return row
 
 
-def _velocity_covariance(
+@jit
+def fill_velocity_covariance(
+    R: np.ndarray,
     C_m_n: np.ndarray,
     sigma_speed: float,
     sigma_lateral: float,
     sigma_vertical: float,
-    along_track_only: bool,
-) -> np.ndarray:
-    """R of :func:`align.array_measurements.velocity_noise_along_track`: (1, 1) along
-    track only, else (3, 3)."""
-    if along_track_only:
-        return np.array([[sigma_speed**2]])
-    r, u, w = C_m_n[:, 0], C_m_n[:, 1], C_m_n[:, 2]
-    return (
-        sigma_speed**2 * np.outer(u, u)
-        + sigma_lateral**2 * np.outer(r, r)
-        + sigma_vertical**2 * np.outer(w, w)
-    )
+) -> None:
+    """R (3, 3) of :func:`align.array_measurements.velocity_noise_along_track`: the speed's
+    noise along the vehicle axis, the constraint's across it."""
+    s_u, s_r, s_w = sigma_speed**2, sigma_lateral**2, sigma_vertical**2
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = (
+                s_u * (C_m_n[i, 1] * C_m_n[j, 1])
+                + s_r * (C_m_n[i, 0] * C_m_n[j, 0])
+                + s_w * (C_m_n[i, 2] * C_m_n[j, 2])
+            )
+
+
+@jit
+def fill_velocity_difference(
+    z: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    v_n: np.ndarray,
+    C_b_n_dr: np.ndarray,
+    C_m_b: np.ndarray,
+    v_imu_m: np.ndarray,
+    v_imu_m_lin: np.ndarray,
+    speed_lin: float,
+    lever_alpha: np.ndarray,
+    expected_m: np.ndarray,
+    sigma_speed: float,
+    sigma_lateral: float,
+    sigma_vertical: float,
+) -> bool:
+    """z, H, R of :class:`VelocityDifference`: (3,), (3, 26), (3, 3), or along the vehicle
+    axis only when ``z`` has one element: (1,), (1, 26), (1, 1)."""
+    z_lin, H_lin = np.empty(3), np.empty((3, N_STATES))
+    if not (
+        np.isfinite(v_imu_m).all()
+        and fill_velocity(z_lin, H_lin, v_n, C_b_n_dr, v_imu_m_lin, speed_lin, C_m_b, lever_alpha)
+    ):
+        return False
+    C_m_n = _mm(C_b_n_dr, C_m_b)
+    dz = v_n - _dr_velocity_n(C_b_n_dr, C_m_b, v_imu_m) - _mv(C_m_n, expected_m)
+    if z.shape[0] == 1:
+        z[0] = C_m_n[0, 1] * dz[0] + C_m_n[1, 1] * dz[1] + C_m_n[2, 1] * dz[2]
+        fill_along_track_row(H[0], H_lin, C_m_n, z_lin)
+        R[0, 0] = sigma_speed**2
+    else:
+        z[:] = dz
+        H[:, :] = H_lin
+        fill_velocity_covariance(R, C_m_n, sigma_speed, sigma_lateral, sigma_vertical)
+    return True
+
+
+@jit
+def fill_constraint(
+    z: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    C_b_n: np.ndarray,
+    v_n: np.ndarray,
+    C_b_m: np.ndarray,
+    omega_nb_b: np.ndarray,
+    r_imu_m: np.ndarray,
+    expected_m: np.ndarray,
+    sigma_lateral: float,
+    sigma_vertical: float,
+) -> bool:
+    """z (2,), H (2, 26), R (2, 2) of :class:`NonHolonomic`."""
+    if not fill_nhc(z, H, C_b_n, v_n, C_b_m, omega_nb_b, r_imu_m):
+        return False
+    z[0] -= expected_m[0]
+    z[1] -= expected_m[2]
+    R[:, :] = 0.0
+    R[0, 0] = sigma_lateral**2
+    R[1, 1] = sigma_vertical**2
+    return True
 
 
 # --- the measurement models -------------------------------------------------------------
@@ -249,46 +343,47 @@ class MeasurementModel(ABC):
     name: ClassVar[str]
 
     @abstractmethod
-    def available(self, p: LinearizationPoint) -> bool:
-        """False when the inputs are missing or not finite (then ``measure`` is None)."""
+    def measure(self, p: LinearizationPoint) -> Measurement | None:
+        """z, H and R as one :class:`Measurement`, from one compiled kernel; None when the
+        inputs are missing or not finite."""
 
-    @abstractmethod
     def evaluate(self, p: LinearizationPoint) -> np.ndarray:
         """The nonlinear measurement z (m,) from the navigators' values."""
+        return self._measured(p).z
 
-    @abstractmethod
     def jacobian(self, p: LinearizationPoint) -> np.ndarray:
         """H (m, 26): ``dz = H dx`` to first order in the error state."""
+        return self._measured(p).H
 
-    @abstractmethod
     def covariance(self, p: LinearizationPoint) -> np.ndarray:
         """R (m, m)."""
+        return self._measured(p).R
 
-    def measure(self, p: LinearizationPoint) -> Measurement | None:
-        """z, H and R as one :class:`Measurement`; None when not :meth:`available`."""
-        if not self.available(p):
-            return None
-        return Measurement(self.name, self.evaluate(p), self.jacobian(p), self.covariance(p))
+    def _measured(self, p: LinearizationPoint) -> Measurement:
+        m = self.measure(p)
+        if m is None:
+            raise ValueError(f"{self.name}: inputs missing or not finite at t = {p.t}")
+        return m
+
+
+def _arrays(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Empty z (m,), H (m, 26), R (m, m) for a kernel to fill."""
+    return np.empty(m), np.empty((m, N_STATES)), np.empty((m, m))
 
 
 @dataclass(frozen=True, slots=True)
 class AttitudeDifference(MeasurementModel):
-    """SINS-minus-DR attitude (3), rad: H = [I on phi, -I on phi_D]; R = sigma^2 I."""
+    """SINS-minus-DR attitude (3), rad: ``rotvec(C_b_n_D C_b_n^T)`` (see
+    :func:`attitude_difference`); H = [I on phi, -I on phi_D]; R = sigma^2 I."""
 
     sigma_rad: float
     name: ClassVar[str] = "attitude"
 
-    def available(self, p: LinearizationPoint) -> bool:
-        return bool(np.isfinite(p.C_b_n).all() and np.isfinite(p.C_b_n_dr).all())
-
-    def evaluate(self, p: LinearizationPoint) -> np.ndarray:
-        return attitude_difference(p.C_b_n, p.C_b_n_dr)
-
-    def jacobian(self, p: LinearizationPoint) -> np.ndarray:
-        return attitude_H()
-
-    def covariance(self, p: LinearizationPoint) -> np.ndarray:
-        return np.eye(3) * self.sigma_rad**2
+    def measure(self, p: LinearizationPoint) -> Measurement | None:
+        z, H, R = _arrays(3)
+        if not fill_attitude(z, H, R, _f3(p.C_b_n), _f3(p.C_b_n_dr), self.sigma_rad):
+            return None
+        return Measurement(self.name, z, H, R)
 
 
 @dataclass(frozen=True, slots=True)
@@ -297,10 +392,13 @@ class VelocityDifference(MeasurementModel):
 
     The DR velocity ``C_b_n_D C_m_b v_imu_m`` assumes the rear axle moves along y_m; the
     constraint's known deviation (body squat, along z_m of the DR) is removed from z.
-    ``dz = dv - dv_D(phi_D, alpha, dK)``. R: ``sigma_speed`` along the vehicle axis (the
-    aiding sensor), the constraint's sigmas across it; ``along_track_only`` (when the
+    ``dz = dv - dv_D(phi_D, alpha, dK)``, linearised at the SINS speed
+    (:class:`~align.linearization.LinearizationPoint`: ``speed_lin``); along the vehicle
+    axis, H is :func:`along_track_jacobian`. R: ``sigma_speed`` along the vehicle axis
+    (the aiding sensor), the constraint's sigmas across it; ``along_track_only`` (when the
     explicit constraint is used too, so as not to count it twice) keeps the one
     along-track row, see :func:`align.array_measurements.velocity_noise_along_track`.
+    Unavailable until the first aiding speed (``speed_valid``).
     """
 
     sigma_speed: float
@@ -308,46 +406,29 @@ class VelocityDifference(MeasurementModel):
     along_track_only: bool
     name: ClassVar[str] = "velocity"
 
-    def available(self, p: LinearizationPoint) -> bool:
-        return bool(
-            p.speed_valid
-            and np.isfinite(p.v_n).all()
-            and np.isfinite(p.C_b_n_dr).all()
-            and np.isfinite(p.v_imu_m).all()
-            and math.isfinite(p.speed)
-        )
-
-    def evaluate(self, p: LinearizationPoint) -> np.ndarray:
-        C_m_n = p.C_b_n_dr @ p.C_m_b
-        z = velocity_difference(p.v_n, dr_velocity_n(p.C_b_n_dr, p.C_m_b, p.v_imu_m))
-        z = z - C_m_n @ self.constraint.expected_m(p)
-        if self.along_track_only:
-            return np.array([C_m_n[:, 1] @ z])
-        return z
-
-    def jacobian(self, p: LinearizationPoint) -> np.ndarray:
-        z, H = np.empty(3), np.empty((3, N_STATES))
-        if not fill_velocity(
+    def measure(self, p: LinearizationPoint) -> Measurement | None:
+        if not (p.speed_valid and math.isfinite(p.speed)):
+            return None
+        z, H, R = _arrays(1 if self.along_track_only else 3)
+        sig_lat, sig_vert = (0.0, 0.0) if self.along_track_only else self.constraint.sigmas(p)
+        if not fill_velocity_difference(
             z,
             H,
+            R,
             _f3(p.v_n),
             _f3(p.C_b_n_dr),
+            _f3(p.C_m_b),
+            _f3(p.v_imu_m),
             _f3(p.v_imu_m_lin),
             float(p.speed_lin),
-            _f3(p.C_m_b),
             _f3(p.lever_alpha),
+            self.constraint.expected_m(p),
+            self.sigma_speed,
+            sig_lat,
+            sig_vert,
         ):
-            raise ValueError("velocity difference: inputs not finite")
-        if self.along_track_only:
-            return along_track_jacobian(H, p.C_b_n_dr @ p.C_m_b, z)
-        return H
-
-    def covariance(self, p: LinearizationPoint) -> np.ndarray:
-        C_m_n = p.C_b_n_dr @ p.C_m_b
-        if self.along_track_only:
-            return _velocity_covariance(C_m_n, self.sigma_speed, 0.0, 0.0, True)
-        sig_lat, sig_vert = self.constraint.sigmas(p)
-        return _velocity_covariance(C_m_n, self.sigma_speed, sig_lat, sig_vert, False)
+            return None
+        return Measurement(self.name, z, H, R)
 
 
 @dataclass(frozen=True, slots=True)
@@ -355,63 +436,53 @@ class NonHolonomic(MeasurementModel):
     """Non-holonomic constraint (2): lateral (x_m) and vertical (z_m) rear-axle velocity,
     minus the constraint's known deviation (body squat, along z_m), m/s.
 
-    ``r_imu_m``: the IMU's offset from the rear-axle centre, m. H: see
-    :func:`align.array_measurements.nhc_measurement`; R: ``diag(constraint.sigmas(p)^2)``.
+    ``r_imu_m``: the IMU's offset from the rear-axle centre, m. z: :func:`nhc_velocity`;
+    H: see :func:`align.array_measurements.nhc_measurement`; R:
+    ``diag(constraint.sigmas(p)^2)``.
     """
 
     r_imu_m: tuple[float, float, float]
     constraint: ConstraintDeviation
     name: ClassVar[str] = "nhc"
 
-    def available(self, p: LinearizationPoint) -> bool:
-        return bool(
-            np.isfinite(p.C_b_n).all()
-            and np.isfinite(p.v_n).all()
-            and np.isfinite(p.C_b_m).all()
-            and np.isfinite(p.omega_nb_b).all()
-        )
-
-    def evaluate(self, p: LinearizationPoint) -> np.ndarray:
-        z = nhc_velocity(p.C_b_n, p.v_n, p.C_b_m, p.omega_nb_b, np.array(self.r_imu_m))
-        expected = self.constraint.expected_m(p)
-        return z - expected[[0, 2]]
-
-    def jacobian(self, p: LinearizationPoint) -> np.ndarray:
-        z, H = np.empty(2), np.empty((2, N_STATES))
-        if not fill_nhc(
-            z, H, _f3(p.C_b_n), _f3(p.v_n), _f3(p.C_b_m), _f3(p.omega_nb_b), _f3(self.r_imu_m)
-        ):
-            raise ValueError("non-holonomic constraint: inputs not finite")
-        return H
-
-    def covariance(self, p: LinearizationPoint) -> np.ndarray:
+    def measure(self, p: LinearizationPoint) -> Measurement | None:
+        z, H, R = _arrays(2)
         sig_lat, sig_vert = self.constraint.sigmas(p)
-        return np.diag([sig_lat**2, sig_vert**2])
+        if not fill_constraint(
+            z,
+            H,
+            R,
+            _f3(p.C_b_n),
+            _f3(p.v_n),
+            _f3(p.C_b_m),
+            _f3(p.omega_nb_b),
+            _f3(self.r_imu_m),
+            self.constraint.expected_m(p),
+            sig_lat,
+            sig_vert,
+        ):
+            return None
+        return Measurement(self.name, z, H, R)
 
 
 @dataclass(frozen=True, slots=True)
 class BaroHeight(MeasurementModel):
     """SINS height minus barometric height (1), m, the height less the bias estimate;
-    ``sigma_m`` its white noise (the bias is the state BARO)."""
+    ``sigma_m`` its white noise (the bias is the state BARO: H 1 on the height, -1 on it).
+    Unavailable without a fresh sample (``baro_height`` None)."""
 
     sigma_m: float
     name: ClassVar[str] = "baro"
 
-    def available(self, p: LinearizationPoint) -> bool:
-        return p.baro_height is not None and math.isfinite(p.h) and math.isfinite(p.baro_height)
-
-    def evaluate(self, p: LinearizationPoint) -> np.ndarray:
-        assert p.baro_height is not None
-        return np.array([p.h - p.baro_height])
-
-    def jacobian(self, p: LinearizationPoint) -> np.ndarray:
+    def measure(self, p: LinearizationPoint) -> Measurement | None:
+        if p.baro_height is None or not (math.isfinite(p.h) and math.isfinite(p.baro_height)):
+            return None
         H = np.zeros((1, N_STATES))
         H[0, DPOS.start + 2] = 1.0
         H[0, I_BARO] = -1.0
-        return H
-
-    def covariance(self, p: LinearizationPoint) -> np.ndarray:
-        return np.array([[self.sigma_m**2]])
+        return Measurement(
+            self.name, np.array([p.h - p.baro_height]), H, np.array([[self.sigma_m**2]])
+        )
 
 
 def measurement_models(cfg: AlignerConfig) -> tuple[MeasurementModel, ...]:

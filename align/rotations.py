@@ -92,6 +92,25 @@ def quat_from_matrix_f(C: Mat9) -> tuple[float, float, float, float]:
     return q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
 
 
+@jit
+def rotvec_from_quat_f(w: float, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """Rotation vector of the unit quaternion ``[w, x, y, z]`` (shortest rotation)."""
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < _SMALL_ANGLE:
+        return 2.0 * x / w, 2.0 * y / w, 2.0 * z / w
+    k = 2.0 * math.atan2(s, w) / s
+    return k * x, k * y, k * z
+
+
+@jit
+def rotvec_from_matrix_f(C: Mat9) -> tuple[float, float, float]:
+    """Rotation vector (angle in [0, pi]) of the row-major rotation matrix ``C``."""
+    w, x, y, z = quat_from_matrix_f(C)
+    return rotvec_from_quat_f(w, x, y, z)
+
+
 def mat9(C: np.ndarray) -> Mat9:
     """A (3, 3) array as a row-major :data:`Mat9`."""
     return tuple(np.asarray(C, dtype=float).ravel().tolist())  # type: ignore[return-value]
@@ -121,7 +140,7 @@ def rotation_matrix_from_rotvec(rv: np.ndarray) -> np.ndarray:
 
 def rotvec_from_rotation_matrix(C: np.ndarray) -> np.ndarray:
     """Inverse of :func:`rotation_matrix_from_rotvec` (angle in [0, pi])."""
-    return rotvec_from_quat(quat_from_rotation_matrix(C))
+    return np.array(rotvec_from_matrix_f(mat9(C)))
 
 
 def quat_from_rotvec(rv: np.ndarray) -> np.ndarray:
@@ -134,12 +153,8 @@ def quat_from_rotvec(rv: np.ndarray) -> np.ndarray:
 
 def rotvec_from_quat(q: np.ndarray) -> np.ndarray:
     """Rotation vector of a unit quaternion (shortest rotation)."""
-    if q[0] < 0.0:
-        q = -q
-    s = float(np.sqrt(q[1:] @ q[1:]))
-    if s < _SMALL_ANGLE:
-        return 2.0 * q[1:] / q[0]
-    return 2.0 * np.arctan2(s, q[0]) / s * q[1:]
+    w, x, y, z = np.asarray(q, dtype=float).tolist()
+    return np.array(rotvec_from_quat_f(w, x, y, z))
 
 
 def quat_multiply(p: np.ndarray, q: np.ndarray) -> np.ndarray:

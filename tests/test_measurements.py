@@ -427,6 +427,51 @@ def test_compiled_rows_match_the_interpreted_code() -> None:
         assert np.count_nonzero(Hp) >= 3 * m
 
 
+@pytest.mark.parametrize("point_name", sorted(POINTS))
+def test_compiled_models_match_the_interpreted_code(point_name: str) -> None:
+    """Every model's kernel and the linearisation point's, compiled, against the same
+    source run by Python: the filter runs the compiled ones, the tests' finite
+    differences would not see a compiler's difference."""
+    import compiled
+    from align.linearization import _point_f
+
+    if not compiled.ENABLED:
+        pytest.skip("numba switched off: only the interpreted code exists")
+    p = _point(POINTS[point_name], _dx(np.random.default_rng(5)))
+    args = (
+        p.C_b_n,
+        p.v_n,
+        0.7,
+        p.h,
+        p.C_b_m,
+        p.C_m_b,
+        p.speed,
+        p.f_n,
+        p.omega_nb_b,
+        R_SENSOR,
+        R_IMU,
+    )
+    for c, q in zip(_point_f(*args), _point_f.py_func(*args), strict=True):
+        np.testing.assert_allclose(c, q, rtol=1e-12, atol=1e-300)
+    expected = np.array([0.03, 0.0, -0.02])
+    cases = [
+        (ms.fill_attitude, 3, (p.C_b_n, p.C_b_n_dr, 1e-4)),
+        (ms.fill_constraint, 2, (p.C_b_n, p.v_n, p.C_b_m, p.omega_nb_b, R_IMU, expected, 0.1, 0.2)),
+    ]
+    for m in (1, 3):
+        velocity = (p.v_n, p.C_b_n_dr, p.C_m_b, p.v_imu_m, p.v_imu_m_lin, p.speed_lin)
+        cases.append(
+            (ms.fill_velocity_difference, m, (*velocity, p.lever_alpha, expected, 0.1, 0.2, 0.3))
+        )
+    for fill, m, inputs in cases:
+        out_c = [np.zeros(m), np.zeros((m, em.N_STATES)), np.zeros((m, m))]
+        out_p = [np.zeros(m), np.zeros((m, em.N_STATES)), np.zeros((m, m))]
+        assert fill(*out_c, *inputs) and fill.py_func(*out_p, *inputs)
+        for c, q in zip(out_c, out_p, strict=True):
+            np.testing.assert_allclose(c, q, rtol=1e-12, atol=1e-300)
+        assert np.count_nonzero(out_p[1]) >= 2 * m
+
+
 def test_velocity_noise_along_track_only_where_the_sensor_measures() -> None:
     # R: the aiding noise along the vehicle axis, the constraint's across it; the explicit
     # constraint being on leaves only the along-track row (no information counted twice)
