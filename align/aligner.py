@@ -29,7 +29,7 @@ from align import kalman
 from align import measurements as ms
 from align.aligner_config import AlignerConfig, initial_covariance
 from align.constraint_guard import ConstraintGuard
-from align.dead_reckoning import DRState, transport_turn_bound
+from align.dead_reckoning import DRState, transport_turn_bound_f
 from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
 from align.kalman import chi2_quantile
@@ -66,9 +66,6 @@ class AlignerEstimate:
     nis: dict[str, float]  # mean NIS per measurement (accepted and rejected)
     # slides the constraint was left out in, its updates left out, lock-outs recovered
     constraint_events: dict[str, int]
-
-
-_PHI_D_DIAG = (np.arange(em.PHI_D.start, em.PHI_D.stop),) * 2  # P's phi_D diagonal
 
 
 class Aligner:
@@ -119,7 +116,7 @@ class Aligner:
         self.test_ratio_over_one: dict[str, int] = dict.fromkeys(self.rejected, 0)
         self._work = np.zeros((4, em.N_STATES, em.N_STATES))  # scratch of the kernels
         self._lin: tuple = ()  # linearisation of the last _predict, for _update
-        self._dr_turn_sum = np.zeros(3)  # rad per ENU axis, see _dr_turn_noise
+        self._dr_turn_sum = [0.0, 0.0, 0.0]  # rad per ENU axis, see _dr_turn_noise
         self._models = ms.measurement_models(config)  # the enabled ones, in update order
         self._rate_b = (0.0, 0.0, 0.0)  # latest IMU body rate, rad/s
         self._n_skipped = 0  # IMU samples rejected since the last one used
@@ -352,9 +349,11 @@ class Aligner:
         attitude difference that no state could take, and 6000 updates of that step
         moved installation z by 2' at a sigma of 0.6' (docs/model.md)."""
         nav = self._sins.state
-        d = transport_turn_bound(nav.v_n - self._dr.v_n, nav.lat, nav.h, T)
-        self.P[_PHI_D_DIAG] += d * (d + 2.0 * self._dr_turn_sum)
-        self._dr_turn_sum += d
+        dv = (nav.v_n - self._dr.v_n).tolist()
+        P, turn_sum = self.P, self._dr_turn_sum
+        for k, d in enumerate(transport_turn_bound_f(dv[0], dv[1], nav.lat, nav.h, T)):
+            P[em.PHI_D.start + k, em.PHI_D.start + k] += d * (d + 2.0 * turn_sum[k])
+            turn_sum[k] += d
 
     def _hold_dr_covariance(self, T: float) -> None:
         """The coasting DR carries the SINS's velocity error over ``T`` s (not in its error

@@ -39,6 +39,7 @@ __all__ = [
     "dr_update",
     "imu_velocity_m_from_speed",
     "transport_turn_bound",
+    "transport_turn_bound_f",
 ]
 
 
@@ -109,8 +110,16 @@ def transport_turn_bound(dv_n: np.ndarray, lat: float, h: float, dt: float) -> n
     in the velocity, so the error's turn is the transport rate of ``dv_n`` itself
     (:func:`align.earth.omega_in_f`)."""
     ve, vn, _ = _vec3(dv_n)
-    _, _, wen_e, wen_n, wen_u, _, _, _ = omega_in_f(float(lat), float(h), ve, vn)
-    return np.abs(np.array((wen_e, wen_n, wen_u))) * dt
+    return np.array(transport_turn_bound_f(ve, vn, float(lat), float(h), float(dt)))
+
+
+@jit
+def transport_turn_bound_f(
+    ve: float, vn: float, lat: float, h: float, dt: float
+) -> tuple[float, float, float]:
+    """:func:`transport_turn_bound` of the velocity error's east and north ``ve``, ``vn``."""
+    _, _, wen_e, wen_n, wen_u, _, _, _ = omega_in_f(lat, h, ve, vn)
+    return abs(wen_e) * dt, abs(wen_n) * dt, abs(wen_u) * dt
 
 
 @jit

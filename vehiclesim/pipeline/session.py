@@ -22,6 +22,7 @@ from align.health import VibrationMetrics
 from align.messages import BaroSample, ImuSample, SpeedSample
 from align.rotations import rotvec_from_rotation_matrix
 from align.strapdown import NavState
+from compiled import jit
 from vehiclesim.pipeline.frames import Estimate, Frame, FrameTruth, Health, RunResult
 
 
@@ -30,10 +31,24 @@ def covariance_health(P: np.ndarray) -> tuple[float, float]:
     free of the states' units. A covariance that stays symmetric and positive
     (semi-)definite keeps the first near 1e-16 and the second above about -1e-12; fully
     correlated blocks (phi and phi_D at the start) put the second near zero, not below."""
+    symmetric, asymmetry = _correlation_f(np.ascontiguousarray(P, dtype=float))
+    return asymmetry, float(np.linalg.eigvalsh(symmetric)[0])
+
+
+@jit
+def _correlation_f(P: np.ndarray) -> tuple[np.ndarray, float]:
+    """The correlation matrix of ``P``, symmetrised, and its largest asymmetry."""
+    n = P.shape[0]
     d = np.sqrt(np.maximum(np.diag(P), 1e-300))
-    corr = P / np.outer(d, d)
-    asymmetry = float(np.max(np.abs(corr - corr.T)))
-    return asymmetry, float(np.linalg.eigvalsh(0.5 * (corr + corr.T))[0])
+    out = np.empty((n, n))
+    asymmetry = 0.0
+    for i in range(n):
+        for j in range(i, n):
+            c_ij = P[i, j] / (d[i] * d[j])
+            c_ji = P[j, i] / (d[j] * d[i])
+            asymmetry = max(asymmetry, abs(c_ij - c_ji))
+            out[i, j] = out[j, i] = 0.5 * (c_ij + c_ji)
+    return out, asymmetry
 
 
 def misalignment_rad(C_b_n_true: np.ndarray, C_b_n_est: np.ndarray) -> np.ndarray:
