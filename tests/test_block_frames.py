@@ -71,6 +71,16 @@ def _same_message(a: object, b: object) -> None:
         assert dataclasses.astuple(a) == dataclasses.astuple(b)  # type: ignore[arg-type]
 
 
+def _same_fields(a: object, b: object) -> None:
+    """Every field of two dataclasses (nested ones field by field) equal, arrays too."""
+    for f in dataclasses.fields(a):  # type: ignore[arg-type]
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if dataclasses.is_dataclass(x):
+            _same_fields(x, y)
+        else:
+            assert np.array_equal(x, y), f.name
+
+
 def _same_frames(stepped: list[Frame], block: list[Frame]) -> None:
     assert len(block) == len(stepped) > 0
     for s, b in zip(stepped, block, strict=True):
@@ -84,7 +94,7 @@ def _same_frames(stepped: list[Frame], block: list[Frame]) -> None:
         assert np.array_equal(tb.imu_w, ts.imu_w)
         assert np.array_equal(tb.car_w, ts.car_w)  # type: ignore[arg-type]
         assert np.array_equal(tb.C_m_w, ts.C_m_w)  # type: ignore[arg-type]
-        assert np.array_equal(tb.row.values, ts.row.values)  # type: ignore[arg-type]
+        _same_fields(ts.row, tb.row)
         assert tb.baro_bias_true == ts.baro_bias_true
         assert tb.scale_factors_true == ts.scale_factors_true
 
@@ -99,6 +109,23 @@ def test_block_frames_equal_stepping_with_sensor_errors(saved_truth: Path) -> No
     # (the IMU at 200 of 400 Hz; the others' rows fall on the IMU's)
     n = len(SavedTruthSource(saved_truth, _origin(_scenario())).truth)
     assert len(block) == 1 + (n - 1) // 2
+
+
+@pytest.mark.slow
+def test_block_frames_make_an_imu_row_only_when_it_is_read(saved_truth: Path) -> None:
+    # the other sensors sample every 8th row (50 of 400 Hz): their rows are made in
+    # chunks; the IMU's rows between them wait for a reader (the sinks read 10 a second)
+    sc = _scenario()
+    source = SavedTruthSource(saved_truth, _origin(sc))
+    block = list(block_frames(source.truth, SensorSuite(sc, 7), _origin(sc)))
+    waiting = [f for f in block if f.truth is not None and callable(f.truth.row_source)]
+    assert 0.7 * len(block) < len(waiting) < len(block)
+    for f in waiting[:50]:
+        assert f.truth is not None
+        row = f.truth.row
+        assert row is not None and row.t == f.t
+        assert f.truth.row is row  # made once
+        assert np.array_equal(row.C_b_n, f.truth.C_b_n)
 
 
 @pytest.mark.slow

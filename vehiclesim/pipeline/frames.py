@@ -13,7 +13,7 @@ y North, z Up, m, about the run's origin); ``C_m_w`` vehicle frame to w.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -36,17 +36,28 @@ class FrameTruth:
               ("radar", "odometer"; None on a log), so that filters of either aiding
               score on one drive
     baro_bias_true : m, the barometer's true bias at its latest sample (None on a log)
-    row     : the full physics truth (None on a log: only ``truth.csv``'s columns)
+    row     : the full physics truth (None on a log: only ``truth.csv``'s columns); the
+              source may give it as a function that makes it, called on the first read
+              (a replay makes 200 frames a second and its consumers read 10 rows)
     car_w, C_m_w : (3,), (3, 3) the m origin and the vehicle frame in w (None on a log)
     """
 
     C_b_n: np.ndarray
     imu_w: np.ndarray
-    row: TruthRow | None = None
+    row_source: TruthRow | Callable[[], TruthRow] | None = None
     car_w: np.ndarray | None = None
     C_m_w: np.ndarray | None = None
     baro_bias_true: float | None = None
     scale_factors_true: Mapping[str, float] | None = None
+
+    @property
+    def row(self) -> TruthRow | None:
+        source = self.row_source
+        if source is None or isinstance(source, TruthRow):
+            return source
+        row = source()
+        object.__setattr__(self, "row_source", row)  # made once
+        return row
 
 
 @dataclass(frozen=True, slots=True)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import bisect
 import functools
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -157,7 +157,8 @@ def sensed_frames(
     for step in steps:
         row = step.row
         imu_w = local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin)
-        yield _frame(row, suite.step(None, row), suite, imu_w, step.car_w, step.C_m_w)
+        messages = suite.step(None, row)
+        yield _frame(row.t, row, row.C_b_n, messages, suite, imu_w, step.car_w, step.C_m_w)
 
 
 def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Iterator[Frame]:
@@ -174,32 +175,51 @@ def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Ite
     others = [
         (sensor, sensor.sample_rows(n)) for sensor in (suite.radar, suite.odometer, suite.baro)
     ]
-    index = np.array(sorted(set(imu_at).union(*(rows for _, rows in others))), dtype=np.int64)
+    sampled = np.array(sorted(set().union(*(rows for _, rows in others))), dtype=np.int64)
+    index = np.array(sorted(set(imu_at).union(sampled.tolist())), dtype=np.int64)
     lat, lon, h, imu_lat, imu_lon, imu_h = (truth.scalars[index, c] for c in (1, 2, 3, 4, 5, 6))
     car_w = local_xy(lat, lon, h, origin).T  # type: ignore[arg-type]
     imu_w = local_xy(imu_lat, imu_lon, imu_h, origin).T  # type: ignore[arg-type]
-    for j, (i, row) in enumerate(zip(index.tolist(), truth.rows(index), strict=True)):
+    # the rows the other sensors sample, made a chunk at a time; an IMU row's only when a
+    # consumer reads it (functools.partial: the row of that i, not of the loop's last)
+    sampled_rows = zip(sampled.tolist(), truth.rows(sampled), strict=True)
+    next_sampled, next_row = next(sampled_rows, (-1, None))
+    t_column = truth.scalars[:, 0]
+    for j, i in enumerate(index.tolist()):
         imu = imu_at.get(i)
         messages = [] if imu is None else [imu]
-        messages += [sensor.sample(row) for sensor, rows in others if i in rows]
+        row: TruthRow | Callable[[], TruthRow]
+        if i == next_sampled:
+            assert next_row is not None
+            row = next_row
+            messages += [sensor.sample(row) for sensor, rows in others if i in rows]
+            next_sampled, next_row = next(sampled_rows, (-1, None))
+        else:
+            row = functools.partial(truth.row, i)
         if suite.faults is not None:
             messages = suite.faults.apply(messages)
         if messages:
-            yield _frame(row, messages, suite, imu_w[j], car_w[j], row.C_m_n)
+            t = float(t_column[i])
+            yield _frame(
+                t, row, truth.C_b_n[i], messages, suite, imu_w[j], car_w[j], truth.C_m_n[i]
+            )
 
 
 def _frame(
-    row: TruthRow,
+    t: float,
+    row: TruthRow | Callable[[], TruthRow],
+    C_b_n: np.ndarray,
     messages: list[Message],
     suite: SensorSuite,
     imu_w: np.ndarray,
     car_w: np.ndarray,
     C_m_w: np.ndarray,
 ) -> Frame:
-    """The frame of one step: its messages in filter order, the truth that scores them."""
+    """The frame of one step at ``t``: its messages in filter order, the truth that
+    scores them (``row`` or what makes it, its ``C_b_n``)."""
     e = suite.true_errors
     truth = FrameTruth(
-        row.C_b_n,
+        C_b_n,
         imu_w,
         row,
         car_w,
@@ -207,7 +227,7 @@ def _frame(
         e.baro.bias.value,
         {"radar": e.radar.dK, "odometer": e.odometer_scale_factor},
     )
-    return Frame(row.t, one_instant(messages), truth)
+    return Frame(t, one_instant(messages), truth)
 
 
 def log_frames(

@@ -154,18 +154,24 @@ class TruthColumns:
         time (a replay's first row costs no more than the first chunk)."""
         picked = np.arange(len(self))[index]
         for start in range(0, picked.shape[0], ROW_CHUNK):
-            c = self.take(picked[start : start + ROW_CHUNK])
-            yield from truth_rows_of(
-                c.scalars.tolist(),
-                c.v_n,
-                c.C_m_n,
-                c.omega_wm_m,
-                c.imu_v_n,
-                c.C_b_n,
-                c.wheels,
-                c.airborne.tolist(),
-                c.values,
-            )
+            yield from self.take(picked[start : start + ROW_CHUNK])._all_rows()
+
+    def row(self, i: int) -> TruthRow:
+        """Row ``i`` alone, as :meth:`rows` makes it."""
+        return next(self.take(np.array([i]))._all_rows())
+
+    def _all_rows(self) -> Iterator[TruthRow]:
+        return truth_rows_of(
+            self.scalars.tolist(),
+            self.v_n,
+            self.C_m_n,
+            self.omega_wm_m,
+            self.imu_v_n,
+            self.C_b_n,
+            self.wheels,
+            self.airborne.tolist(),
+            self.values,
+        )
 
 
 def truth_columns(log: TruthLog) -> TruthColumns:
