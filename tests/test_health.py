@@ -256,3 +256,29 @@ def test_a_long_misfit_is_told_to_the_user() -> None:
     ratio["longest_over_1_s"] = 2.0
     line = [ln for ln in format_results(summary).splitlines() if ln.startswith("health:")]
     assert len(line) == 1 and "constraint 4.00" in line[0]
+
+
+def test_covariance_health_is_the_correlation_matrix_s_and_its_floor_keeps_the_minimum() -> None:
+    from vehiclesim.pipeline.session import covariance_health
+
+    rng = np.random.default_rng(11)
+    A = rng.normal(size=(26, 26)) * np.logspace(-8, 2, 26)  # states of very different units
+    P = A @ A.T
+    P[0, 1] += 1e-3 * math.sqrt(P[0, 0] * P[1, 1])  # an asymmetry of 1e-3 in correlation
+    d = np.sqrt(np.diag(P))
+    corr = P / np.outer(d, d)
+    eig = np.linalg.eigvalsh(0.5 * (corr + corr.T))[0]
+    asym, smallest = covariance_health(P)
+    assert asym == pytest.approx(1e-3, rel=1e-9) and smallest == eig
+    # a floor below the smallest eigenvalue stands for it; one above gives the eigenvalue
+    assert covariance_health(P, eig - 1e-6 * abs(eig)) == (asym, eig - 1e-6 * abs(eig))
+    assert covariance_health(P, eig + 1e-6 * abs(eig)) == (asym, eig)
+    # a running minimum over a drift into indefiniteness: the same with and without
+    plain, floored = math.inf, math.inf
+    for k in range(12):
+        Q = P.copy()
+        Q[[2, 3], [3, 2]] = (1.0 - 0.3 * k) * math.sqrt(Q[2, 2] * Q[3, 3])  # rho 1 -> -2.3
+        plain = min(plain, covariance_health(Q)[1])
+        floored = min(floored, covariance_health(Q, floored)[1])
+        assert floored == plain
+    assert plain < -1.0  # the test did reach an indefinite matrix

@@ -26,12 +26,22 @@ from compiled import jit
 from vehiclesim.pipeline.frames import Estimate, Frame, FrameTruth, Health, RunResult
 
 
-def covariance_health(P: np.ndarray) -> tuple[float, float]:
+def covariance_health(P: np.ndarray, floor: float = -math.inf) -> tuple[float, float]:
     """(largest asymmetry, smallest eigenvalue) of the correlation matrix of ``P``: both
     free of the states' units. A covariance that stays symmetric and positive
     (semi-)definite keeps the first near 1e-16 and the second above about -1e-12; fully
-    correlated blocks (phi and phi_D at the start) put the second near zero, not below."""
+    correlated blocks (phi and phi_D at the start) put the second near zero, not below.
+
+    With a ``floor`` (a running minimum), ``floor`` itself stands for the eigenvalue when
+    the correlation matrix less ``floor`` has a Cholesky factor, i.e. every eigenvalue is
+    above it: a third of the cost of the eigenvalues, and the running minimum the same."""
     symmetric, asymmetry = _correlation_f(np.ascontiguousarray(P, dtype=float))
+    if math.isfinite(floor):
+        try:
+            np.linalg.cholesky(symmetric - floor * np.eye(symmetric.shape[0]))
+            return asymmetry, floor
+        except np.linalg.LinAlgError:
+            pass
     return asymmetry, float(np.linalg.eigvalsh(symmetric)[0])
 
 
@@ -150,7 +160,7 @@ class AlignmentSession:
 
     def _estimate(self, truth: FrameTruth | None) -> Estimate:
         a = self.aligner
-        asym, eig = covariance_health(a.P)
+        asym, eig = covariance_health(a.P, self.min_eigenvalue)
         self.max_asymmetry = max(self.max_asymmetry, asym)
         self.min_eigenvalue = min(self.min_eigenvalue, eig)
         error = None if truth is None else misalignment_rad(truth.C_b_n, a.nav.C_b_n)
