@@ -78,17 +78,8 @@ def attitude_difference(C_b_n_sins: np.ndarray, C_b_n_dr: np.ndarray) -> np.ndar
 
 @jit
 def _dr_velocity_n(C_b_n_dr: np.ndarray, C_m_b: np.ndarray, v_imu_m: np.ndarray) -> np.ndarray:
-    return _mv(C_b_n_dr, _mv(C_m_b, v_imu_m))
-
-
-def dr_velocity_n(C_b_n_dr: np.ndarray, C_m_b: np.ndarray, v_imu_m: np.ndarray) -> np.ndarray:
     """DR velocity of the IMU point in n, m/s: ``C_b_n_D C_m_b v_imu_m``, shape (3,)."""
-    return _dr_velocity_n(_f3(C_b_n_dr), _f3(C_m_b), _f3(v_imu_m))
-
-
-def velocity_difference(v_sins_n: np.ndarray, v_dr_n: np.ndarray) -> np.ndarray:
-    """SINS minus DR velocity, ENU, m/s, shape (3,)."""
-    return v_sins_n - v_dr_n
+    return _mv(C_b_n_dr, _mv(C_m_b, v_imu_m))
 
 
 @jit
@@ -289,6 +280,8 @@ def fill_velocity_difference(
 ) -> bool:
     """z, H, R of :class:`VelocityDifference`: (3,), (3, 26), (3, 3), or along the vehicle
     axis only when ``z`` has one element: (1,), (1, 26), (1, 1)."""
+    # H at the SINS speed moved to the sensor (``speed_lin``), z at the measured one: H
+    # must not carry the speed's own noise (see LinearizationPoint)
     z_lin, H_lin = np.empty(3), np.empty((3, N_STATES))
     if not (
         np.isfinite(v_imu_m).all()
