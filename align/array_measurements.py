@@ -5,8 +5,8 @@ navigators' outputs without a :class:`~align.linearization.LinearizationPoint`, 
 returns ``None`` when an input is not finite. The aligner uses the models of
 :mod:`align.measurements`; these serve what builds measurements at given states: the
 information limit linearised at a drive's truth (``scripts/covariance_limit.py``) and the
-tests. Both share the models' compiled cores (``fill_attitude``, ``fill_velocity``, ``fill_nhc``,
-``fill_velocity_covariance``), so a change of the model is a change of these.
+tests. Both share the models' compiled cores (``fill_attitude``, ``fill_velocity``,
+``fill_nhc``, ``fill_velocity_covariance``), so a change of the model is a change of these.
 
 Sign conventions: those of :mod:`align.error_model`.
 """
