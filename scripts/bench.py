@@ -26,8 +26,8 @@ measurement runs in a fresh process (peak memory is that process's plus its larg
 child's, CPU time both's: a live run steps its physics in a second process when it has
 two CPUs), wall and CPU time both: on a shared machine CPU time is the steadier figure;
 the ratios, all measured in the same run and in wall time, are what to compare between
-machines. The load average is
-printed with the numbers.
+machines: each is the median of the rounds' own ratios (a round's items run one after the
+other), printed with their range. The load average is printed with the numbers.
 """
 
 from __future__ import annotations
@@ -493,14 +493,21 @@ def _report(args: argparse.Namespace, res: dict[str, list[dict[str, Any]]]) -> N
         print(f"bytes written by a live run with the recording: {sum(files.values()) / 1e6:.1f} MB")
         for name, size in sorted(files.items()):
             print(f"    {name:22s} {size / 1e6:8.2f} MB")
-    print("ratios (targets):")
-    if {"live_rec", "physics"} <= rt.keys():
-        ratio = rt["live_rec"] / rt["physics"]
-        _row("live with recording / physics alone", f"{ratio:7.2f}", "(<= 1.3)")
-    if {"live_rec", "replay"} <= rt.keys():
-        _row("live / replay", f"{rt['live_rec'] / rt['replay']:7.2f}", "(>= 10)")
-    if {"live_rec", "live_norec"} <= rt.keys():
-        _row("recording overhead", f"{rt['live_rec'] / rt['live_norec'] - 1:7.1%}", "(< 10 %)")
+    print("ratios (targets), the median of the rounds' own ratios (their range):")
+    for a, b, label, target, percent in (
+        ("live_rec", "physics", "live with recording / physics alone", "(<= 1.3)", False),
+        ("live_rec", "replay", "live / replay", "(>= 10)", False),
+        ("live_rec", "live_norec", "recording overhead", "(< 10 %)", True),
+    ):
+        if {a, b} <= rt.keys():
+            # a round runs its items one after the other: a change of the machine's
+            # speed from one round to the next cancels in that round's ratio
+            ratios = [x["wall"] / y["wall"] for x, y in zip(res[a], res[b], strict=True)]
+            if percent:  # an overhead: the ratio less one
+                ratios = [r - 1.0 for r in ratios]
+            fmt = "{:7.1%}" if percent else "{:7.2f}"
+            spread = f"({fmt.format(min(ratios)).strip()} to {fmt.format(max(ratios)).strip()})"
+            _row(label, fmt.format(statistics.median(ratios)), f"{target} {spread}")
     _report_physics_bound(res)
     print(f"load average at the end {os.getloadavg()[0]:.2f}")
 
