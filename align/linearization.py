@@ -100,7 +100,6 @@ def linearization_point(
         float(lat),
         float(h),
         _f3(C_b_m),
-        _f3(C_m_b),
         float(speed),
         _f3(f_n),
         _f3(omega_ib_b),
@@ -136,7 +135,6 @@ def _point_f(
     lat: float,
     h: float,
     C_b_m: np.ndarray,
-    C_m_b: np.ndarray,
     speed: float,
     f_n: np.ndarray,
     omega_ib_b: np.ndarray,
@@ -158,7 +156,7 @@ def _point_f(
     v_imu_m_lin = np.array(_imu_velocity_m_f(speed_lin, w, rs, ri))
     # the body squats with the drive force: the specific force along the vehicle axis,
     # not the kinematic acceleration
-    forward_n = _mv(C_b_n, C_m_b[:, 1].copy())
+    forward_n = _mv(C_b_n, C_b_m[1])  # y_m in n: row 1 of C_b_m is column 1 of C_m_b
     a_forward = f_n[0] * forward_n[0] + f_n[1] * forward_n[1] + f_n[2] * forward_n[2]
     lever_alpha = _lever_arm_alpha_partial(omega_nb_m, r_s, r_i)
     return omega_nb_b, omega_nb_m, v_imu_m, speed_lin, v_imu_m_lin, lever_alpha, a_forward

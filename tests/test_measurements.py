@@ -444,7 +444,6 @@ def test_compiled_models_match_the_interpreted_code(point_name: str) -> None:
         0.7,
         p.h,
         p.C_b_m,
-        p.C_m_b,
         p.speed,
         p.f_n,
         p.omega_nb_b,

@@ -175,8 +175,9 @@ def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Ite
     others = [
         (sensor, sensor.sample_rows(n)) for sensor in (suite.radar, suite.odometer, suite.baro)
     ]
-    sampled = np.array(sorted(set().union(*(rows for _, rows in others))), dtype=np.int64)
-    index = np.array(sorted(set(imu_at).union(sampled.tolist())), dtype=np.int64)
+    sampled_at: set[int] = set().union(*(rows for _, rows in others))
+    sampled = np.array(sorted(sampled_at), dtype=np.int64)
+    index = np.array(sorted(sampled_at.union(imu_at)), dtype=np.int64)
     lat, lon, h, imu_lat, imu_lon, imu_h = (truth.scalars[index, c] for c in (1, 2, 3, 4, 5, 6))
     car_w = local_xy(lat, lon, h, origin).T  # type: ignore[arg-type]
     imu_w = local_xy(imu_lat, imu_lon, imu_h, origin).T  # type: ignore[arg-type]

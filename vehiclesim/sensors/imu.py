@@ -317,7 +317,7 @@ class VirtualImu:
         )
         times = t[ends]
         self._t_last = float(times[-1]) if len(ends) else float(t[0])
-        self._prev = next(truth.rows(slice(len(truth) - 1, None)))
+        self._prev = truth.row(len(truth) - 1)
         if len(ends) == 0:
             return ends, []
         self.last_true = (true[-1, :3].copy(), true[-1, 3:].copy())
