@@ -140,6 +140,29 @@ def test_truth_log_grows_saves_and_loads_bit_exact(tmp_path):
     assert np.array_equal(back.data, log.data)
 
 
+def test_truth_npz_loads_bit_exact_and_names_a_broken_column(tmp_path):
+    """truth_physics.npz as a run writes it, read back by the two inflating threads: every
+    column in its place; a column of the wrong length or a file without 't' is named."""
+    from align.logs import LogFormatError
+    from vehiclesim.truth.truth_log import truth_log_from_npz
+
+    log = TruthLog(chunk_rows=100)
+    _rows(ft.sinusoidal(), 1.0, log=log)
+    good = tmp_path / "good.npz"
+    np.savez_compressed(good, **log.as_dict(), chassis=np.array("analytic"))
+    back = truth_log_from_npz(good)
+    assert back.columns == log.columns and np.array_equal(back.data, log.data)
+    assert all(np.array_equal(back[c], log[c]) for c in log.columns)
+    short = tmp_path / "short.npz"
+    np.savez_compressed(short, **{**log.as_dict(), "omega_z": log["omega_z"][:-1]})
+    with pytest.raises(LogFormatError, match="'omega_z' has shape \\(400,\\), expected \\(401,\\)"):
+        truth_log_from_npz(short)
+    no_t = tmp_path / "no_t.npz"
+    np.savez_compressed(no_t, **{c: log[c] for c in log.columns if c != "t"})
+    with pytest.raises(LogFormatError, match="no 't' column"):
+        truth_log_from_npz(no_t)
+
+
 def test_truth_log_streams_so_a_killed_run_keeps_its_rows(tmp_path):
     path = tmp_path / "stream.csv"
     log = TruthLog(stream_to=path)

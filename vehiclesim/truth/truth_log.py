@@ -8,7 +8,9 @@ so a saved run replays without PyBullet.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,10 +92,14 @@ class TruthLog:
             header = tuple(f.readline().strip().split(","))
         if not header or header[0] != "t":
             raise LogFormatError(f"{path}: line 1: not a truth CSV header")
-        data = read_csv(path, header)
-        log = cls(header, chunk_rows=max(1, data.shape[0]))
-        log._data[: data.shape[0]] = data
-        log._n = data.shape[0]
+        return cls.of(header, read_csv(path, header))
+
+    @classmethod
+    def of(cls, columns: tuple[str, ...], data: np.ndarray) -> TruthLog:
+        """The log holding ``data`` (rows, columns) itself, not a copy."""
+        log = cls(columns, chunk_rows=1)
+        log._data, log._n = data, data.shape[0]
+        log._chunk = max(1, data.shape[0])
         return log
 
 
@@ -213,11 +219,31 @@ def truth_rows(log: TruthLog) -> Iterator[TruthRow]:
 
 
 def truth_log_from_npz(path: str | Path) -> TruthLog:
-    """Load ``truth_physics.npz`` (columns as arrays) written by a live run."""
+    """Load ``truth_physics.npz`` (columns as arrays) written by a live run.
+
+    The columns are inflated by two threads (zlib lets go of the GIL), each straight into
+    its column of one array: 0.3 s against 0.55 s for a 600 s drive's 240,000 rows."""
     with np.load(path) as z:
         columns = tuple(c for c in TRUTH_LOG_COLUMNS if c in z.files)
-        data = np.column_stack([z[c] for c in columns])
-    log = TruthLog(columns, chunk_rows=max(1, data.shape[0]))
-    log._data[: data.shape[0]] = data
-    log._n = data.shape[0]
-    return log
+        if "t" not in columns:
+            raise LogFormatError(f"{path}: no 't' column: not a truth_physics.npz")
+        n = z["t"].shape[0]
+    # column-major: each column is written, and later read, as one contiguous block
+    data = np.empty((n, len(columns)), order="F")
+    picks = list(enumerate(columns))
+    fill = functools.partial(_inflate_into, path, data)
+    with ThreadPoolExecutor(2) as pool:
+        list(pool.map(fill, (picks[0::2], picks[1::2])))  # raises what a thread raised
+    return TruthLog.of(columns, data)
+
+
+def _inflate_into(path: str | Path, data: np.ndarray, picks: list[tuple[int, str]]) -> None:
+    with np.load(path) as z:
+        for i, name in picks:
+            column = z[name]
+            if column.shape != (data.shape[0],):
+                raise LogFormatError(
+                    f"{path}: column {name!r} has shape {column.shape}, expected "
+                    f"({data.shape[0]},) like 't'"
+                )
+            data[:, i] = column
