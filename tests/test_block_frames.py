@@ -112,20 +112,20 @@ def test_block_frames_equal_stepping_with_sensor_errors(saved_truth: Path) -> No
 
 
 @pytest.mark.slow
-def test_block_frames_make_an_imu_row_only_when_it_is_read(saved_truth: Path) -> None:
+def test_block_frames_make_an_imu_frame_s_truth_only_when_it_is_read(saved_truth: Path) -> None:
     # the other sensors sample every 8th row (50 of 400 Hz): their rows are made in
-    # chunks; the IMU's rows between them wait for a reader (the sinks read 10 a second)
+    # chunks; the truth of the IMU's frames between them waits for a reader (the sinks
+    # read 10 a second)
     sc = _scenario()
     source = SavedTruthSource(saved_truth, _origin(sc))
     block = list(block_frames(source.truth, SensorSuite(sc, 7), _origin(sc)))
-    waiting = [f for f in block if f.truth is not None and callable(f.truth.row_source)]
+    waiting = [f for f in block if callable(f.truth_source)]
     assert 0.7 * len(block) < len(waiting) < len(block)
     for f in waiting[:50]:
-        assert f.truth is not None
-        row = f.truth.row
-        assert row is not None and row.t == f.t
-        assert f.truth.row is row  # made once
-        assert np.array_equal(row.C_b_n, f.truth.C_b_n)
+        truth = f.truth
+        assert truth is not None and f.truth is truth  # made once
+        assert truth.row is not None and truth.row.t == f.t
+        assert np.array_equal(truth.row.C_b_n, truth.C_b_n)
 
 
 @pytest.mark.slow

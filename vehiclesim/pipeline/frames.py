@@ -32,41 +32,43 @@ class FrameTruth:
 
     C_b_n   : (3, 3) true IMU attitude
     imu_w   : (3,) m, IMU point in w (for the truth path)
+    row     : the full physics truth (None on a log: only ``truth.csv``'s columns)
+    car_w, C_m_w : (3,), (3, 3) the m origin and the vehicle frame in w (None on a log)
+    baro_bias_true : m, the barometer's true bias at its latest sample (None on a log)
     scale_factors_true : each speed sensor's true scale-factor error now, by source
               ("radar", "odometer"; None on a log), so that filters of either aiding
               score on one drive
-    baro_bias_true : m, the barometer's true bias at its latest sample (None on a log)
-    row     : the full physics truth (None on a log: only ``truth.csv``'s columns); the
-              source may give it as a function that makes it, called on the first read
-              (a replay makes 200 frames a second and its consumers read 10 rows)
-    car_w, C_m_w : (3,), (3, 3) the m origin and the vehicle frame in w (None on a log)
     """
 
     C_b_n: np.ndarray
     imu_w: np.ndarray
-    row_source: TruthRow | Callable[[], TruthRow] | None = None
+    row: TruthRow | None = None
     car_w: np.ndarray | None = None
     C_m_w: np.ndarray | None = None
     baro_bias_true: float | None = None
     scale_factors_true: Mapping[str, float] | None = None
 
-    @property
-    def row(self) -> TruthRow | None:
-        source = self.row_source
-        if source is None or isinstance(source, TruthRow):
-            return source
-        row = source()
-        object.__setattr__(self, "row_source", row)  # made once
-        return row
-
 
 @dataclass(frozen=True, slots=True)
 class Frame:
-    """One instant ``t`` (s): the messages stamped with it, in source order, and its truth."""
+    """One instant ``t`` (s): the messages stamped with it, in source order, and its truth.
+
+    ``truth_source`` is the truth, None, or a function that makes it, called on the
+    first read of :attr:`truth` (a replay makes 200 frames a second and its consumers
+    read the truth of 10)."""
 
     t: float
     messages: Sequence[Message]
-    truth: FrameTruth | None
+    truth_source: FrameTruth | Callable[[], FrameTruth] | None
+
+    @property
+    def truth(self) -> FrameTruth | None:
+        source = self.truth_source
+        if source is None or isinstance(source, FrameTruth):
+            return source
+        truth = source()
+        object.__setattr__(self, "truth_source", truth)  # made once
+        return truth
 
 
 @dataclass(frozen=True, slots=True)

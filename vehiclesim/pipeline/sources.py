@@ -142,10 +142,12 @@ def _built(builder: TruthBuilder, state: ChassisState) -> TruthStep:
     return TruthStep(builder.step(state), state.p_w, state.C_m_w)
 
 
-def one_instant(messages: Iterable[Message]) -> list[Message]:
+def one_instant(messages: list[Message]) -> list[Message]:
     """The messages of one instant in the order the filter must see them: aiding and
     barometer first, the IMU last, so the update the IMU step triggers at t uses the
     speed measured at t (not the one before), whatever order the sources delivered."""
+    if len(messages) < 2:  # most instants: the IMU alone
+        return messages
     return sorted(messages, key=lambda m: isinstance(m, ImuSample))
 
 
@@ -158,7 +160,9 @@ def sensed_frames(
         row = step.row
         imu_w = local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin)
         messages = suite.step(None, row)
-        yield _frame(row.t, row, row.C_b_n, messages, suite, imu_w, step.car_w, step.C_m_w)
+        baro_bias, scale_factors = _true_values(suite)
+        truth = FrameTruth(row.C_b_n, imu_w, row, step.car_w, step.C_m_w, baro_bias, scale_factors)
+        yield Frame(row.t, one_instant(messages), truth)
 
 
 def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Iterator[Frame]:
@@ -166,7 +170,8 @@ def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Ite
     (a fresh suite whose radar does not track every step), equal to them bit for bit:
     the IMU's intervals in one compiled pass
     (:meth:`~vehiclesim.sensors.imu.VirtualImu.block`), the other sensors sampled on
-    their own rows in time order, a :class:`TruthRow` made only where a frame is."""
+    their own rows in time order. The rows those sample are made a chunk at a time; the
+    truth of a frame with only the IMU's sample (three in four) waits for a reader."""
     if suite.radar.tracks_every_step:
         raise ValueError("a radar with beam geometry tracks every step: use sensed_frames")
     n = len(truth)
@@ -181,54 +186,47 @@ def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Ite
     lat, lon, h, imu_lat, imu_lon, imu_h = (truth.scalars[index, c] for c in (1, 2, 3, 4, 5, 6))
     car_w = local_xy(lat, lon, h, origin).T  # type: ignore[arg-type]
     imu_w = local_xy(imu_lat, imu_lon, imu_h, origin).T  # type: ignore[arg-type]
-    # the rows the other sensors sample, made a chunk at a time; an IMU row's only when a
-    # consumer reads it (functools.partial: the row of that i, not of the loop's last)
     sampled_rows = zip(sampled.tolist(), truth.rows(sampled), strict=True)
     next_sampled, next_row = next(sampled_rows, (-1, None))
     t_column = truth.scalars[:, 0]
+    # the true errors move only where a sensor samples: between, a frame's are the last
+    true_values = _true_values(suite)
     for j, i in enumerate(index.tolist()):
         imu = imu_at.get(i)
         messages = [] if imu is None else [imu]
-        row: TruthRow | Callable[[], TruthRow]
+        frame_truth: FrameTruth | Callable[[], FrameTruth]
         if i == next_sampled:
             assert next_row is not None
-            row = next_row
-            messages += [sensor.sample(row) for sensor, rows in others if i in rows]
+            messages += [sensor.sample(next_row) for sensor, rows in others if i in rows]
+            true_values = _true_values(suite)
+            frame_truth = FrameTruth(
+                truth.C_b_n[i], imu_w[j], next_row, car_w[j], truth.C_m_n[i], *true_values
+            )
             next_sampled, next_row = next(sampled_rows, (-1, None))
         else:
-            row = functools.partial(truth.row, i)
+            # functools.partial: the truth of this i and j, not of the loop's last
+            frame_truth = functools.partial(_row_truth, truth, i, imu_w[j], car_w[j], true_values)
         if suite.faults is not None:
             messages = suite.faults.apply(messages)
         if messages:
-            t = float(t_column[i])
-            yield _frame(
-                t, row, truth.C_b_n[i], messages, suite, imu_w[j], car_w[j], truth.C_m_n[i]
-            )
+            yield Frame(float(t_column[i]), one_instant(messages), frame_truth)
 
 
-def _frame(
-    t: float,
-    row: TruthRow | Callable[[], TruthRow],
-    C_b_n: np.ndarray,
-    messages: list[Message],
-    suite: SensorSuite,
+def _true_values(suite: SensorSuite) -> tuple[float, dict[str, float]]:
+    """(the barometer's true bias, each speed sensor's true scale-factor error) now."""
+    e = suite.true_errors
+    return e.baro.bias.value, {"radar": e.radar.dK, "odometer": e.odometer_scale_factor}
+
+
+def _row_truth(
+    truth: TruthColumns,
+    i: int,
     imu_w: np.ndarray,
     car_w: np.ndarray,
-    C_m_w: np.ndarray,
-) -> Frame:
-    """The frame of one step at ``t``: its messages in filter order, the truth that
-    scores them (``row`` or what makes it, its ``C_b_n``)."""
-    e = suite.true_errors
-    truth = FrameTruth(
-        C_b_n,
-        imu_w,
-        row,
-        car_w,
-        C_m_w,
-        e.baro.bias.value,
-        {"radar": e.radar.dK, "odometer": e.odometer_scale_factor},
-    )
-    return Frame(t, one_instant(messages), truth)
+    true_values: tuple[float, dict[str, float]],
+) -> FrameTruth:
+    """The frame truth of row ``i`` of ``truth`` with the true errors of its instant."""
+    return FrameTruth(truth.C_b_n[i], imu_w, truth.row(i), car_w, truth.C_m_n[i], *true_values)
 
 
 def log_frames(
