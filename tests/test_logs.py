@@ -184,3 +184,20 @@ def test_truncated_last_line_and_missing_files(tmp_path):
     (tmp_path / "imu.csv").unlink()
     with pytest.raises(LogFormatError, match="imu.csv: missing"):
         read_sensor_log(tmp_path)
+
+
+def test_csv_rounded_rows_are_each_value_to_its_significant_digits(tmp_path):
+    """A rounded CSV (the alignment table's 12 digits) holds each value as ``{:.12g}``
+    would write it, special values too; an unrounded one the shortest round trip."""
+    from align.log_writer import CsvStreamWriter
+
+    rng = np.random.default_rng(4)
+    values = rng.normal(size=(50, 8)) * 10.0 ** rng.integers(-15, 15, (50, 8))
+    values[0, :6] = [0.0, -0.0, np.inf, -np.inf, np.nan, 1e16]
+    for digits, fmt in ((12, "{:.12g}".format), (None, repr)):
+        path = tmp_path / f"rows_{digits}.csv"
+        with CsvStreamWriter(path, [f"c{j}" for j in range(8)], significant_digits=digits) as w:
+            w.write_row(list(values[0]))
+            w.write_rows(values[1:])
+        lines = path.read_text().splitlines()[1:]
+        assert lines == [",".join(fmt(float(v)) for v in row) for row in values]
