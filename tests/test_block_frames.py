@@ -112,18 +112,16 @@ def test_block_frames_equal_stepping_with_sensor_errors(saved_truth: Path) -> No
 
 
 @pytest.mark.slow
-def test_block_frames_make_an_imu_frame_s_truth_only_when_it_is_read(saved_truth: Path) -> None:
-    # the other sensors sample every 8th row (50 of 400 Hz): their rows are made in
-    # chunks; the truth of the IMU's frames between them waits for a reader (the sinks
-    # read 10 a second)
+def test_block_frames_make_a_frame_s_truth_only_when_it_is_read(saved_truth: Path) -> None:
+    # the sinks read the truth of 10 frames a second out of 200: a frame carries the
+    # function that makes it, called on the first read
     sc = _scenario()
     source = SavedTruthSource(saved_truth, _origin(sc))
     block = list(block_frames(source.truth, SensorSuite(sc, 7), _origin(sc)))
-    waiting = [f for f in block if callable(f.truth_source)]
-    assert 0.7 * len(block) < len(waiting) < len(block)
-    for f in waiting[:50]:
+    assert all(callable(f.truth_source) for f in block)
+    for f in block[:50]:
         truth = f.truth
-        assert truth is not None and f.truth is truth  # made once
+        assert truth is not None and f.truth is truth and f.truth_source is truth  # once
         assert truth.row is not None and truth.row.t == f.t
         assert np.array_equal(truth.row.C_b_n, truth.C_b_n)
 
@@ -164,6 +162,30 @@ def test_stepping_on_after_a_block_continues_the_same_stream(saved_truth: Path) 
         _same_message(a, b)
     with pytest.raises(ValueError, match="fresh IMU"):
         imu.block(truth)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["radar", "odometer", "baro"])
+def test_a_sample_and_hold_sensor_steps_on_after_a_block(saved_truth: Path, name: str) -> None:
+    """sample_block() on the first rows, then step() on the rest: the messages, the true
+    error series and the draws that follow are those of stepping every row."""
+    sc = _scenario()
+    truth = SavedTruthSource(saved_truth, _origin(sc)).truth
+    rows = list(truth.rows())
+    cut = 1001  # not a multiple of any sensor's decimation
+    whole = getattr(SensorSuite(sc, 3), name)
+    expected = [m for m in (whole.step(r) for r in rows) if m is not None]
+    sensor = getattr(SensorSuite(sc, 3), name)
+    got = sensor.sample_block(truth.take(slice(cut)), sensor.sample_rows(cut))
+    got += [m for m in (sensor.step(r) for r in rows[cut:]) if m is not None]
+    assert len(got) == len(expected) > 50
+    for a, b in zip(expected, got, strict=True):
+        _same_message(a, b)
+    if name != "odometer":  # its scale factor is a constant
+        series = "dK_series" if name == "radar" else "bias_series"
+        for x, y in zip(getattr(whole, series)(), getattr(sensor, series)(), strict=True):
+            assert np.array_equal(x, y)
+    assert whole._rng.random() == sensor._rng.random()
 
 
 @pytest.mark.slow

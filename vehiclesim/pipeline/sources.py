@@ -12,7 +12,7 @@ from __future__ import annotations
 import bisect
 import functools
 import math
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -160,73 +160,88 @@ def sensed_frames(
         row = step.row
         imu_w = local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin)
         messages = suite.step(None, row)
-        baro_bias, scale_factors = _true_values(suite)
-        truth = FrameTruth(row.C_b_n, imu_w, row, step.car_w, step.C_m_w, baro_bias, scale_factors)
+        e = suite.true_errors
+        scale_factors = {"radar": e.radar.dK, "odometer": e.odometer_scale_factor}
+        truth = FrameTruth(
+            row.C_b_n, imu_w, row, step.car_w, step.C_m_w, e.baro.bias.value, scale_factors
+        )
         yield Frame(row.t, one_instant(messages), truth)
 
 
 def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Iterator[Frame]:
     """The frames of :func:`sensed_frames` on a saved truth's rows that carry a message
     (a fresh suite whose radar does not track every step), equal to them bit for bit:
-    the IMU's intervals in one compiled pass
-    (:meth:`~vehiclesim.sensors.imu.VirtualImu.block`), the other sensors sampled on
-    their own rows in time order. The rows those sample are made a chunk at a time; the
-    truth of a frame with only the IMU's sample (three in four) waits for a reader."""
+    each sensor a block at a time on its own rows (the IMU's intervals in one compiled
+    pass, :meth:`~vehiclesim.sensors.imu.VirtualImu.block`; the others'
+    :meth:`~vehiclesim.sensors.base.DecimatingSensor.sample_block`), their messages
+    then in time order. A frame's truth is made only when it is read (the sinks read 10
+    a second)."""
     if suite.radar.tracks_every_step:
         raise ValueError("a radar with beam geometry tracks every step: use sensed_frames")
     n = len(truth)
+    e = suite.true_errors
+    dK_before, bias_before = e.radar.dK, e.baro.bias.value
     imu_rows, imu_samples = suite.imu.block(truth)
-    imu_at = dict(zip(imu_rows.tolist(), imu_samples, strict=True))
-    others = [
-        (sensor, sensor.sample_rows(n)) for sensor in (suite.radar, suite.odometer, suite.baro)
-    ]
-    sampled_at: set[int] = set().union(*(rows for _, rows in others))
-    sampled = np.array(sorted(sampled_at), dtype=np.int64)
-    index = np.array(sorted(sampled_at.union(imu_at)), dtype=np.int64)
+    # in a step's order: the IMU, the radar, the odometer, the barometer
+    messages_at: dict[int, list[Message]] = {
+        i: [m] for i, m in zip(imu_rows.tolist(), imu_samples, strict=True)
+    }
+    sampled: dict[str, range] = {}
+    for sensor in (suite.radar, suite.odometer, suite.baro):
+        rows = sampled[sensor.name] = sensor.sample_rows(n)
+        for i, m in zip(rows, sensor.sample_block(truth, rows), strict=True):
+            messages_at.setdefault(i, []).append(m)
+    index = np.array(sorted(messages_at), dtype=np.int64)
     lat, lon, h, imu_lat, imu_lon, imu_h = (truth.scalars[index, c] for c in (1, 2, 3, 4, 5, 6))
-    car_w = local_xy(lat, lon, h, origin).T  # type: ignore[arg-type]
-    imu_w = local_xy(imu_lat, imu_lon, imu_h, origin).T  # type: ignore[arg-type]
-    sampled_rows = zip(sampled.tolist(), truth.rows(sampled), strict=True)
-    next_sampled, next_row = next(sampled_rows, (-1, None))
+    truths = _BlockTruths(
+        truth,
+        local_xy(imu_lat, imu_lon, imu_h, origin).T,  # type: ignore[arg-type]
+        local_xy(lat, lon, h, origin).T,  # type: ignore[arg-type]
+        _held_at(sampled["baro"], e.baro.bias_series()[1], bias_before, index),
+        _held_at(sampled["radar"], e.radar.dK_series()[1], dK_before, index),
+        e.odometer_scale_factor,
+    )
     t_column = truth.scalars[:, 0]
-    # the true errors move only where a sensor samples: between, a frame's are the last
-    true_values = _true_values(suite)
     for j, i in enumerate(index.tolist()):
-        imu = imu_at.get(i)
-        messages = [] if imu is None else [imu]
-        frame_truth: FrameTruth | Callable[[], FrameTruth]
-        if i == next_sampled:
-            assert next_row is not None
-            messages += [sensor.sample(next_row) for sensor, rows in others if i in rows]
-            true_values = _true_values(suite)
-            frame_truth = FrameTruth(
-                truth.C_b_n[i], imu_w[j], next_row, car_w[j], truth.C_m_n[i], *true_values
-            )
-            next_sampled, next_row = next(sampled_rows, (-1, None))
-        else:
-            # functools.partial: the truth of this i and j, not of the loop's last
-            frame_truth = functools.partial(_row_truth, truth, i, imu_w[j], car_w[j], true_values)
+        messages = messages_at[i]
         if suite.faults is not None:
             messages = suite.faults.apply(messages)
         if messages:
-            yield Frame(float(t_column[i]), one_instant(messages), frame_truth)
+            yield Frame(float(t_column[i]), one_instant(messages), functools.partial(truths, i, j))
 
 
-def _true_values(suite: SensorSuite) -> tuple[float, dict[str, float]]:
-    """(the barometer's true bias, each speed sensor's true scale-factor error) now."""
-    e = suite.true_errors
-    return e.baro.bias.value, {"radar": e.radar.dK, "odometer": e.odometer_scale_factor}
+def _held_at(rows: range, series: np.ndarray, before: float, at: np.ndarray) -> list[float]:
+    """A sample-and-hold error at the rows ``at``: that of the sensor's last sample at or
+    before each (its samples at ``rows`` the last ``len(rows)`` of ``series``; ahead of
+    the first, ``before``)."""
+    held = np.concatenate(([before], series[len(series) - len(rows) :]))
+    return held[np.searchsorted(np.asarray(rows), at, side="right")].tolist()
 
 
-def _row_truth(
-    truth: TruthColumns,
-    i: int,
-    imu_w: np.ndarray,
-    car_w: np.ndarray,
-    true_values: tuple[float, dict[str, float]],
-) -> FrameTruth:
-    """The frame truth of row ``i`` of ``truth`` with the true errors of its instant."""
-    return FrameTruth(truth.C_b_n[i], imu_w, truth.row(i), car_w, truth.C_m_n[i], *true_values)
+@dataclass(frozen=True)
+class _BlockTruths:
+    """The truths of a block's frames: ``self(i, j)`` that of frame ``j`` on row ``i``
+    of ``truth``; per frame the IMU point and the m origin in w (frames, 3) and the
+    true barometer bias and radar scale factor then."""
+
+    truth: TruthColumns
+    imu_w: np.ndarray
+    car_w: np.ndarray
+    baro_bias: list[float]
+    radar_dK: list[float]
+    odometer_scale_factor: float
+
+    def __call__(self, i: int, j: int) -> FrameTruth:
+        t = self.truth
+        return FrameTruth(
+            t.C_b_n[i],
+            self.imu_w[j],
+            t.row(i),
+            self.car_w[j],
+            t.C_m_n[i],
+            self.baro_bias[j],
+            {"radar": self.radar_dK[j], "odometer": self.odometer_scale_factor},
+        )
 
 
 def log_frames(

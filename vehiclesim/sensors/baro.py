@@ -12,6 +12,7 @@ import numpy as np
 from align.messages import BaroSample
 from vehiclesim.scenario import Baro as BaroConfig
 from vehiclesim.sensors.base import DecimatingSensor, GaussMarkovError
+from vehiclesim.truth.truth_log import TruthColumns
 from vehiclesim.truth.truth_row import TruthRow
 
 
@@ -36,13 +37,22 @@ class VirtualBaro(DecimatingSensor[BaroSample]):
         self._rng = rng
 
     def sample(self, row: TruthRow) -> BaroSample:
+        return self._emit([row.t], [row.imu_h])[0]
+
+    def sample_block(self, truth: TruthColumns, rows: range) -> list[BaroSample]:
+        return self._emit(truth.scalars[rows, 0].tolist(), truth.scalars[rows, 6].tolist())
+
+    def _emit(self, t: list[float], h: list[float]) -> list[BaroSample]:
+        """The samples at times ``t`` (s) of the IMU point's heights ``h`` (m), the bias
+        and the noise drawn in order."""
         if self.bias.sigma == 0.0 and self.noise_m == 0.0:
-            b, noise = self.bias.hold(row.t, 0.0), 0.0
-        else:
-            n1, n2 = self._rng.standard_normal(2).tolist()
-            b = self.bias.step(row.t, n1)
-            noise = self.noise_m * n2
-        return BaroSample(row.t, row.imu_h + b + noise)
+            hold = self.bias.hold
+            return [BaroSample(ti, hi + hold(ti, 0.0) + 0.0) for ti, hi in zip(t, h, strict=True)]
+        draws = self._rng.standard_normal((len(t), 2)).tolist()
+        return [
+            BaroSample(ti, hi + self.bias.step(ti, n1) + self.noise_m * n2)
+            for ti, hi, (n1, n2) in zip(t, h, draws, strict=True)
+        ]
 
     def bias_series(self) -> tuple[np.ndarray, np.ndarray]:
         return self.bias.series()

@@ -12,6 +12,7 @@ from typing import Generic, TypeVar
 
 import numpy as np
 
+from vehiclesim.truth.truth_log import TruthColumns
 from vehiclesim.truth.truth_row import TruthRow
 
 M = TypeVar("M")
@@ -86,4 +87,9 @@ class DecimatingSensor(Generic[M]):
         return range(first, n, self.decimation)
 
     def sample(self, row: TruthRow) -> M:
+        raise NotImplementedError
+
+    def sample_block(self, truth: TruthColumns, rows: range) -> list[M]:
+        """What :meth:`sample` gives on each of ``truth``'s ``rows`` in turn (from
+        :meth:`sample_rows`), computed on the columns, equal to it bit for bit."""
         raise NotImplementedError

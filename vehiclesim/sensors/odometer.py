@@ -15,6 +15,7 @@ from align.messages import SpeedSample
 from vehiclesim.physics.vehicle import VehicleParams
 from vehiclesim.scenario import Odometer as OdometerConfig
 from vehiclesim.sensors.base import DecimatingSensor
+from vehiclesim.truth.truth_log import TruthColumns
 from vehiclesim.truth.truth_row import TruthRow
 
 # the project's car (VehicleParams, checked against the URDF by the world)
@@ -43,7 +44,18 @@ class VirtualOdometer(DecimatingSensor[SpeedSample]):
 
     def sample(self, row: TruthRow) -> SpeedSample:
         w = row.wheels.omega
-        v = 0.5 * float(w[_RL] + w[_RR]) * self.wheel_radius_m * (1.0 + self.scale_factor)
+        return self._emit([row.t], [float(w[_RL] + w[_RR])])[0]
+
+    def sample_block(self, truth: TruthColumns, rows: range) -> list[SpeedSample]:
+        w = truth.wheels.omega[rows]
+        return self._emit(truth.scalars[rows, 0].tolist(), (w[:, _RL] + w[:, _RR]).tolist())
+
+    def _emit(self, t: list[float], spin: list[float]) -> list[SpeedSample]:
+        """The samples at times ``t`` (s) of the rear wheels' summed spin (rad/s), the
+        noise drawn in order."""
+        r, k = self.wheel_radius_m, 1.0 + self.scale_factor
+        v = [0.5 * s * r * k for s in spin]
         if self.noise_mps:
-            v += self.noise_mps * float(self._rng.standard_normal())
-        return SpeedSample(row.t, v, "odometer")
+            draws = self._rng.standard_normal(len(t)).tolist()
+            v = [vi + self.noise_mps * n for vi, n in zip(v, draws, strict=True)]
+        return [SpeedSample(ti, vi, "odometer") for ti, vi in zip(t, v, strict=True)]

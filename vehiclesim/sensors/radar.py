@@ -33,6 +33,7 @@ from vehiclesim.scenario import Radar as RadarConfig
 from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.base import DecimatingSensor, GaussMarkovError, gauss_markov_step
 from vehiclesim.sensors.radar_geometry import SURFACE_CODES, BeamGeometry, SurfaceMap
+from vehiclesim.truth.truth_log import TruthColumns
 from vehiclesim.truth.truth_row import TruthRow
 
 
@@ -44,6 +45,16 @@ def forward_speed_at(row: TruthRow, r_m: tuple[float, float, float]) -> float:
     # e_y . C_m_n^T v_n is the dot product of C's second column with v
     v_fwd = C[0, 1] * v[0] + C[1, 1] * v[1] + C[2, 1] * v[2]
     return float(v_fwd + w[2] * r_m[0] - w[0] * r_m[2])
+
+
+def forward_speeds(
+    C_m_n: np.ndarray, v_n: np.ndarray, omega_wm_m: np.ndarray, r_m: tuple[float, float, float]
+) -> np.ndarray:
+    """:func:`forward_speed_at` of k rows at once ((k, 3, 3), (k, 3), (k, 3) -> (k,)),
+    the same arithmetic element by element."""
+    C, v, w = C_m_n, v_n, omega_wm_m
+    v_fwd = C[:, 0, 1] * v[:, 0] + C[:, 1, 1] * v[:, 1] + C[:, 2, 1] * v[:, 2]
+    return v_fwd + w[:, 2] * r_m[0] - w[:, 0] * r_m[2]
 
 
 class VirtualRadar(DecimatingSensor[SpeedSample]):
@@ -96,14 +107,28 @@ class VirtualRadar(DecimatingSensor[SpeedSample]):
     def sample(self, row: TruthRow) -> SpeedSample:
         if self._beams is not None:
             return self._beams.sample(row, self.r_m, self.scale_factor, self._rng)
-        v = forward_speed_at(row, self.r_m)
-        if self.scale_factor.sigma == 0.0 and self.noise_mps == 0.0:
-            dK, noise = self.scale_factor.hold(row.t, 0.0), 0.0
-        else:
-            n1, n2 = self._rng.standard_normal(2).tolist()
-            dK = self.scale_factor.step(row.t, n1)
-            noise = self.noise_mps * n2
-        return SpeedSample(row.t, v * (1.0 + dK) + noise, "radar")
+        return self._emit([row.t], [forward_speed_at(row, self.r_m)])[0]
+
+    def sample_block(self, truth: TruthColumns, rows: range) -> list[SpeedSample]:
+        if self._beams is not None:
+            raise ValueError("a radar with beam geometry tracks every step: step it")
+        v = forward_speeds(truth.C_m_n[rows], truth.v_n[rows], truth.omega_wm_m[rows], self.r_m)
+        return self._emit(truth.scalars[rows, 0].tolist(), v.tolist())
+
+    def _emit(self, t: list[float], v: list[float]) -> list[SpeedSample]:
+        """The samples at times ``t`` (s) of the true speeds ``v`` (m/s), the scale
+        factor and the noise drawn in order."""
+        sf = self.scale_factor
+        if sf.sigma == 0.0 and self.noise_mps == 0.0:
+            return [
+                SpeedSample(ti, vi * (1.0 + sf.hold(ti, 0.0)) + 0.0, "radar")
+                for ti, vi in zip(t, v, strict=True)
+            ]
+        draws = self._rng.standard_normal((len(t), 2)).tolist()
+        return [
+            SpeedSample(ti, vi * (1.0 + sf.step(ti, n1)) + self.noise_mps * n2, "radar")
+            for ti, vi, (n1, n2) in zip(t, v, draws, strict=True)
+        ]
 
     @property
     def dK(self) -> float:

@@ -164,7 +164,7 @@ class TruthColumns:
 
     def row(self, i: int) -> TruthRow:
         """Row ``i`` alone, as :meth:`rows` makes it."""
-        return next(self.take(np.array([i]))._all_rows())
+        return next(self.take(slice(i, i + 1))._all_rows())
 
     def _all_rows(self) -> Iterator[TruthRow]:
         return truth_rows_of(
