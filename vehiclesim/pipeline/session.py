@@ -36,12 +36,8 @@ def covariance_health(P: np.ndarray, floor: float = -math.inf) -> tuple[float, f
     the correlation matrix less ``floor`` has a Cholesky factor, i.e. every eigenvalue is
     above it: a third of the cost of the eigenvalues, and the running minimum the same."""
     symmetric, asymmetry = _correlation_f(np.ascontiguousarray(P, dtype=float))
-    if math.isfinite(floor):
-        try:
-            np.linalg.cholesky(symmetric - floor * np.eye(symmetric.shape[0]))
-            return asymmetry, floor
-        except np.linalg.LinAlgError:
-            pass
+    if math.isfinite(floor) and _above_f(symmetric, floor):
+        return asymmetry, floor
     return asymmetry, float(np.linalg.eigvalsh(symmetric)[0])
 
 
@@ -59,6 +55,27 @@ def _correlation_f(P: np.ndarray) -> tuple[np.ndarray, float]:
             asymmetry = max(asymmetry, abs(c_ij - c_ji))
             out[i, j] = out[j, i] = 0.5 * (c_ij + c_ji)
     return out, asymmetry
+
+
+@jit
+def _above_f(S: np.ndarray, floor: float) -> bool:
+    """Whether every eigenvalue of the symmetric ``S`` is above ``floor``: whether
+    ``S - floor I`` has a Cholesky factor (every pivot positive; a NaN fails)."""
+    n = S.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = S[j, j] - floor
+        for k in range(j):
+            d -= L[j, k] * L[j, k]
+        if not d > 0.0:
+            return False
+        L[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            s = S[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / L[j, j]
+    return True
 
 
 def misalignment_rad(C_b_n_true: np.ndarray, C_b_n_est: np.ndarray) -> np.ndarray:

@@ -324,5 +324,5 @@ class VirtualImu:
         if not self._ideal:
             dt = np.diff(times, prepend=t[0])
             true = measure_block_f(true, dt, self._noise.take(len(ends)), self._model)
-        samples = [ImuSample(ti, x[:3], x[3:]) for ti, x in zip(times.tolist(), true, strict=True)]
+        samples = list(map(ImuSample, times.tolist(), true[:, :3], true[:, 3:]))
         return ends, samples
