@@ -222,7 +222,8 @@ def truth_log_from_npz(path: str | Path) -> TruthLog:
     """Load ``truth_physics.npz`` (columns as arrays) written by a live run.
 
     The columns are inflated by two threads (zlib lets go of the GIL), each straight into
-    its column of one array: 0.3 s against 0.55 s for a 600 s drive's 240,000 rows."""
+    its column of one array: a 600 s drive's 240,200 rows in 0.22-0.26 s, against
+    0.68-0.77 s inflated one after the other, stacked and copied into the log."""
     with np.load(path) as z:
         columns = tuple(c for c in TRUTH_LOG_COLUMNS if c in z.files)
         if "t" not in columns:
