@@ -161,7 +161,7 @@ def sensed_frames(
         imu_w = local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin)
         messages = suite.step(None, row)
         e = suite.true_errors
-        scale_factors = {"radar": e.radar.dK, "odometer": e.odometer_scale_factor}
+        scale_factors = _scale_factors(e.radar.dK, e.odometer_scale_factor)
         truth = FrameTruth(
             row.C_b_n, imu_w, row, step.car_w, step.C_m_w, e.baro.bias.value, scale_factors
         )
@@ -197,8 +197,8 @@ def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Ite
         truth,
         local_xy(imu_lat, imu_lon, imu_h, origin).T,  # type: ignore[arg-type]
         local_xy(lat, lon, h, origin).T,  # type: ignore[arg-type]
-        _held_at(sampled["baro"], e.baro.bias_series()[1], bias_before, index),
-        _held_at(sampled["radar"], e.radar.dK_series()[1], dK_before, index),
+        _held_at(sampled["baro"], e.baro_bias()[1], bias_before, index),
+        _held_at(sampled["radar"], e.radar_dK()[1], dK_before, index),
         e.odometer_scale_factor,
     )
     t_column = truth.scalars[:, 0]
@@ -240,8 +240,13 @@ class _BlockTruths:
             self.car_w[j],
             t.C_m_n[i],
             self.baro_bias[j],
-            {"radar": self.radar_dK[j], "odometer": self.odometer_scale_factor},
+            _scale_factors(self.radar_dK[j], self.odometer_scale_factor),
         )
+
+
+def _scale_factors(radar_dK: float, odometer: float) -> dict[str, float]:
+    """:attr:`FrameTruth.scale_factors_true` of the two speed sensors' true errors."""
+    return {"radar": radar_dK, "odometer": odometer}
 
 
 def log_frames(
