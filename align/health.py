@@ -85,13 +85,27 @@ def vibration_step_f(
     s[_N] += 1.0
 
 
+@jit
+def vibration_block_f(
+    s: np.ndarray, t: np.ndarray, dtheta: np.ndarray, dv: np.ndarray, tau_s: float
+) -> None:
+    """:func:`vibration_step_f` for each of the samples ``t`` (k,), ``dtheta``, ``dv``
+    (k, 3), in order."""
+    for i in range(t.shape[0]):
+        vibration_step_f(s, t[i], dtheta[i], dv[i], tau_s)
+
+
 class VibrationMetrics:
     """The three vibration metrics (see the module docstring), fed one IMU sample at a
     time with :meth:`update`. A sample whose interval is not finite, not positive, or off
     the previous interval by more than half (a gap, a repeated time stamp) restarts the
-    pair without updating the metrics; the first pair initialises the low-pass."""
+    pair without updating the metrics; the first pair initialises the low-pass.
 
-    __slots__ = ("_s", "tau_s")
+    The samples wait in a list until the metrics are read (or :data:`_PENDING_MAX` have
+    come) and then go through one compiled pass: a run reads them 10 times a second and
+    feeds them 200 times, and the compiled call per sample cost more than its maths."""
+
+    __slots__ = ("_pending", "_s", "tau_s")
 
     def __init__(self, tau_s: float = VIBRATION_TAU_S) -> None:
         if not tau_s > 0.0:
@@ -99,39 +113,54 @@ class VibrationMetrics:
         self.tau_s = float(tau_s)
         self._s = np.zeros(_STATE_SIZE)
         self._s[_T] = self._s[_DT] = math.nan
+        self._pending: list[tuple[float, object, object]] = []
+
+    def _state(self) -> np.ndarray:
+        """The state with every pending sample applied."""
+        if self._pending:
+            t, dtheta, dv = zip(*self._pending, strict=True)
+            self._pending = []
+            vibration_block_f(
+                self._s,
+                np.array(t, dtype=float),
+                np.array(dtheta, dtype=float).reshape(-1, 3),
+                np.array(dv, dtype=float).reshape(-1, 3),
+                self.tau_s,
+            )
+        return self._s
 
     @property
     def coning(self) -> float:
-        return float(self._s[_CONING])
+        return float(self._state()[_CONING])
 
     @property
     def hf_delta_angle(self) -> float:
-        return float(self._s[_HF_A])
+        return float(self._state()[_HF_A])
 
     @property
     def hf_delta_velocity(self) -> float:
-        return float(self._s[_HF_V])
+        return float(self._state()[_HF_V])
 
     @property
     def n(self) -> int:
         """Pairs that updated the metrics."""
-        return int(self._s[_N])
+        return int(self._state()[_N])
 
     def values(self) -> tuple[float, float, float]:
         """(coning rad^2, hf_delta_angle rad, hf_delta_velocity m/s); NaN before the
         first pair."""
-        if self._s[_N] == 0.0:
+        s = self._state()
+        if s[_N] == 0.0:
             return (math.nan, math.nan, math.nan)
-        c, a, v = self._s[_CONING : _HF_V + 1].tolist()
+        c, a, v = s[_CONING : _HF_V + 1].tolist()
         return (c, a, v)
 
     def update(self, t: float, dtheta: object, dv: object) -> None:
         """One IMU sample ending at ``t`` (s): increments ``dtheta`` (3,) rad, ``dv`` (3,)
         m/s (any sequence of three numbers)."""
-        vibration_step_f(
-            self._s,
-            float(t),
-            np.asarray(dtheta, dtype=float),
-            np.asarray(dv, dtype=float),
-            self.tau_s,
-        )
+        self._pending.append((t, dtheta, dv))
+        if len(self._pending) >= _PENDING_MAX:
+            self._state()
+
+
+_PENDING_MAX = 1000  # samples held before a compiled pass (5 s at 200 Hz)

@@ -111,6 +111,32 @@ def test_a_gap_or_a_bad_sample_does_not_count_as_vibration() -> None:
         health.VibrationMetrics(tau_s=0.0)
 
 
+def test_vibration_metrics_read_at_any_sample_are_those_of_stepping_each() -> None:
+    """The samples wait for a read (or 1000 of them) and then run in one compiled pass:
+    read after any sample, past the batch size and across a gap and a NaN, the metrics
+    are bit for bit those of the per-sample kernel."""
+    rng = np.random.default_rng(5)
+    n = 2600
+    t = np.cumsum(np.full(n, DT))
+    t[1500:] += 0.2  # a gap
+    dtheta, dv = rng.normal(0, 1e-3, (n, 3)), rng.normal(0, 0.05, (n, 3))
+    dtheta[2000, 1] = math.nan
+    vib, state = health.VibrationMetrics(), np.zeros(health._STATE_SIZE)
+    state[health._T] = state[health._DT] = math.nan
+    reads = set(rng.integers(0, n, 40).tolist()) | {0, 1, 999, 1000, 1001, 2000, n - 1}
+    for k in range(n):
+        vib.update(float(t[k]), dtheta[k], dv[k].tolist())  # arrays and lists alike
+        health.vibration_step_f(state, float(t[k]), dtheta[k], dv[k], vib.tau_s)
+        if k in reads:
+            pairs = int(state[health._N])
+            assert vib.n == pairs
+            if pairs:
+                assert vib.values() == tuple(state[health._CONING : health._HF_V + 1].tolist())
+            else:
+                assert all(math.isnan(v) for v in vib.values())
+    assert vib.n > n - 10
+
+
 # --- test ratio -----------------------------------------------------------------------
 def test_test_ratio_is_nis_over_the_gate_and_above_one_when_rejected() -> None:
     x, P_ = np.zeros(2), np.eye(2)
