@@ -288,3 +288,19 @@ def test_odometer_scale_factor_and_radar_noise_as_configured():
     radar = _speeds(msgs, "radar")
     # 1001 samples: std of the std estimate ~2.2 %; 10 % margin
     assert np.std(radar - 10.0) == pytest.approx(0.1, rel=0.10)
+
+
+def test_gauss_markov_steps_of_a_block_are_those_one_by_one():
+    """``steps`` (one compiled pass) from a fresh error and from one already stepped: the
+    values, the held value and the history of ``step`` called for each, bit for bit."""
+    from vehiclesim.sensors.base import GaussMarkovError
+
+    rng = np.random.default_rng(9)
+    t = np.cumsum(rng.uniform(0.01, 0.03, 300)).tolist()
+    n = rng.standard_normal(300).tolist()
+    one, block = GaussMarkovError(0.002, 40.0), GaussMarkovError(0.002, 40.0)
+    expected = [one.step(ti, ni) for ti, ni in zip(t, n, strict=True)]
+    got = block.steps(t[:7], n[:7]) + block.steps([], []) + block.steps(t[7:], n[7:])
+    assert got == expected and block.value == one.value
+    assert all(np.array_equal(a, b) for a, b in zip(one.series(), block.series(), strict=True))
+    assert expected[0] == 0.002 * n[0]  # the first from the stationary distribution

@@ -48,10 +48,11 @@ class VirtualBaro(DecimatingSensor[BaroSample]):
         if self.bias.sigma == 0.0 and self.noise_m == 0.0:
             hold = self.bias.hold
             return [BaroSample(ti, hi + hold(ti, 0.0) + 0.0) for ti, hi in zip(t, h, strict=True)]
-        draws = self._rng.standard_normal((len(t), 2)).tolist()
+        draws = self._rng.standard_normal((len(t), 2))
+        bias = self.bias.steps(t, draws[:, 0].tolist())
+        noise = (self.noise_m * draws[:, 1]).tolist()
         return [
-            BaroSample(ti, hi + self.bias.step(ti, n1) + self.noise_m * n2)
-            for ti, hi, (n1, n2) in zip(t, h, draws, strict=True)
+            BaroSample(ti, hi + bi + ni) for ti, hi, bi, ni in zip(t, h, bias, noise, strict=True)
         ]
 
     def bias_series(self) -> tuple[np.ndarray, np.ndarray]:

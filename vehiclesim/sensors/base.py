@@ -12,12 +12,14 @@ from typing import Generic, TypeVar
 
 import numpy as np
 
+from compiled import jit
 from vehiclesim.truth.truth_log import TruthColumns
 from vehiclesim.truth.truth_row import TruthRow
 
 M = TypeVar("M")
 
 
+@jit
 def gauss_markov_step(x: float, dt: float, sigma: float, tau: float, n: float) -> float:
     """Exact discrete step of dx/dt = -x/tau + w with stationary std ``sigma``;
     ``n`` is a standard normal draw."""
@@ -45,6 +47,25 @@ class GaussMarkovError:
             x = gauss_markov_step(self.value, t - self._t_last, self.sigma, self.tau, n)
         return self.hold(t, x)
 
+    def steps(self, t: list[float], n: list[float]) -> list[float]:
+        """:meth:`step` at each of the times ``t`` (s) with the draws ``n``, in order (one
+        compiled pass)."""
+        if not t:
+            return []
+        first = self._t_last is None
+        x = _gauss_markov_series(
+            np.array(t, dtype=float),
+            np.array(n, dtype=float),
+            self.value,
+            math.nan if first else self._t_last,
+            self.sigma,
+            self.tau,
+        ).tolist()
+        self.value, self._t_last = x[-1], t[-1]
+        self._t += t
+        self._values += x
+        return x
+
     def hold(self, t: float, x: float) -> float:
         """Set the error at ``t`` to ``x`` (an ideal sensor holds it at zero)."""
         self.value = x
@@ -56,6 +77,23 @@ class GaussMarkovError:
     def series(self) -> tuple[np.ndarray, np.ndarray]:
         """``(t, value)`` arrays, one entry per sample."""
         return np.array(self._t), np.array(self._values)
+
+
+@jit
+def _gauss_markov_series(
+    t: np.ndarray, n: np.ndarray, x: float, t_last: float, sigma: float, tau: float
+) -> np.ndarray:
+    """The errors of :meth:`GaussMarkovError.step` at ``t`` with draws ``n`` from the
+    value ``x`` at ``t_last`` (NaN: none yet, the first is drawn stationary)."""
+    out = np.empty(t.shape[0])
+    for i in range(t.shape[0]):
+        if i == 0 and math.isnan(t_last):
+            x = sigma * n[i]
+        else:
+            x = gauss_markov_step(x, t[i] - t_last, sigma, tau, n[i])
+        out[i] = x
+        t_last = t[i]
+    return out
 
 
 class DecimatingSensor(Generic[M]):

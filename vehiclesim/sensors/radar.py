@@ -124,10 +124,12 @@ class VirtualRadar(DecimatingSensor[SpeedSample]):
                 SpeedSample(ti, vi * (1.0 + sf.hold(ti, 0.0)) + 0.0, "radar")
                 for ti, vi in zip(t, v, strict=True)
             ]
-        draws = self._rng.standard_normal((len(t), 2)).tolist()
+        draws = self._rng.standard_normal((len(t), 2))
+        dK = sf.steps(t, draws[:, 0].tolist())
+        noise = (self.noise_mps * draws[:, 1]).tolist()
         return [
-            SpeedSample(ti, vi * (1.0 + sf.step(ti, n1)) + self.noise_mps * n2, "radar")
-            for ti, vi, (n1, n2) in zip(t, v, draws, strict=True)
+            SpeedSample(ti, vi * (1.0 + dk) + ni, "radar")
+            for ti, vi, dk, ni in zip(t, v, dK, noise, strict=True)
         ]
 
     @property
