@@ -29,7 +29,7 @@ from align import kalman
 from align import measurements as ms
 from align.aligner_config import AlignerConfig, initial_covariance
 from align.constraint_guard import ConstraintGuard
-from align.dead_reckoning import DRState, transport_turn_bound_f
+from align.dead_reckoning import DRState
 from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
 from align.kalman import chi2_quantile
@@ -348,10 +348,8 @@ class Aligner:
         squares. Without it each spin on ice left a step of about 0.5" in the 2"
         attitude difference that no state could take, and 6000 updates of that step
         moved installation z by 2' at a sigma of 0.6' (docs/model.md)."""
-        nav = self._sins.state
-        dv = (nav.v_n - self._dr.v_n).tolist()
         P, turn_sum = self.P, self._dr_turn_sum
-        for k, d in enumerate(transport_turn_bound_f(dv[0], dv[1], nav.lat, nav.h, T)):
+        for k, d in enumerate(self._navigator.dr_turn_bound(T)):
             P[em.PHI_D.start + k, em.PHI_D.start + k] += d * (d + 2.0 * turn_sum[k])
             turn_sum[k] += d
 

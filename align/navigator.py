@@ -28,6 +28,7 @@ from align.dead_reckoning import (
     _dr_correct,
     _dr_step,
     _imu_velocity_m_f,
+    transport_turn_bound_f,
 )
 from align.rotations import exp_skew_f
 from align.strapdown import SINS_VIEW, NavState, Strapdown, _sins_correct, _sins_step
@@ -182,6 +183,14 @@ def _linearize(
 
 
 @jit
+def _dr_turn_bound(sins: np.ndarray, dr: np.ndarray, T: float) -> tuple[float, float, float]:
+    """:func:`~align.dead_reckoning.transport_turn_bound_f` of the SINS-minus-DR velocity
+    over ``T`` s, at the SINS position."""
+    s, d = sins.view(SINS_VIEW)[0], dr.view(DR_VIEW)[0]
+    return transport_turn_bound_f(s.v[0] - d.v[0], s.v[1] - d.v[1], s.lat, s.h, T)
+
+
+@jit
 def _feedback(
     x: np.ndarray,
     sins: np.ndarray,
@@ -314,6 +323,11 @@ class Navigator:
             tau_dk,
             tau_baro,
         )
+
+    def dr_turn_bound(self, T: float) -> tuple[float, float, float]:
+        """|Turn| per ENU axis (rad) that the DR's frame takes over ``T`` s from the
+        SINS-minus-DR velocity (:func:`~align.dead_reckoning.transport_turn_bound`)."""
+        return _dr_turn_bound(self._sins.record, self._dr.record, T)
 
     def end_interval(self, dK_decay: float = 1.0) -> None:
         """Start a new accumulation interval; the scale-factor estimate is multiplied by

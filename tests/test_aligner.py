@@ -281,7 +281,7 @@ def test_navigator_records_are_the_dataclass_fields() -> None:
 def test_navigator_step_is_sins_and_dr_on_compensated_increments() -> None:
     """Navigator.step = Strapdown.propagate + DeadReckoning.propagate on the increments
     minus the compensation; correct() feeds x back and zeroes it; snapshots are copies."""
-    from align.dead_reckoning import DeadReckoning, DRState
+    from align.dead_reckoning import DeadReckoning, DRState, transport_turn_bound
     from align.navigator import Navigator
     from align.strapdown import Strapdown
 
@@ -300,6 +300,11 @@ def test_navigator_step_is_sins_and_dr_on_compensated_increments() -> None:
     np.testing.assert_array_equal(navigator.nav.C_b_n, sins.state.C_b_n)
     np.testing.assert_array_equal(navigator.nav.v_n, sins.state.v_n)
     assert navigator.dr_state.lat == dr.state.lat and navigator.dr_state.h == dr.state.h
+    dv_n = sins.state.v_n - dr.v_n
+    assert dv_n[:2].any()  # the SINS accelerates, the DR holds 5 m/s
+    assert navigator.dr_turn_bound(0.1) == tuple(
+        transport_turn_bound(dv_n, sins.state.lat, sins.state.h, 0.1).tolist()
+    )
     x = np.zeros(25)
     x[9:12] = 1e-6  # gyro drift residual
     x[24] = 1e-3
