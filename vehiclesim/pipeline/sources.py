@@ -181,17 +181,19 @@ def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Ite
     n = len(truth)
     e = suite.true_errors
     dK_before, bias_before = e.radar.dK, e.baro.bias.value
-    imu_rows, imu_samples = suite.imu.block(truth)
     # in a step's order: the IMU, the radar, the odometer, the barometer
-    messages_at: dict[int, list[Message]] = {
-        i: [m] for i, m in zip(imu_rows.tolist(), imu_samples, strict=True)
-    }
+    imu_rows, imu_samples = suite.imu.block(truth)
+    blocks: list[tuple[np.ndarray | range, list[Message]]] = [(imu_rows, imu_samples)]
     sampled: dict[str, range] = {}
     for sensor in (suite.radar, suite.odometer, suite.baro):
         rows = sampled[sensor.name] = sensor.sample_rows(n)
-        for i, m in zip(rows, sensor.sample_block(truth, rows), strict=True):
-            messages_at.setdefault(i, []).append(m)
-    index = np.array(sorted(messages_at), dtype=np.int64)
+        blocks.append((rows, sensor.sample_block(truth, rows)))
+    index = np.unique(np.concatenate([np.asarray(rows, dtype=np.int64) for rows, _ in blocks]))
+    messages_at: list[list[Message]] = [[] for _ in range(len(index))]
+    for rows, block in blocks:
+        slots = np.searchsorted(index, np.asarray(rows, dtype=np.int64)).tolist()
+        for k, m in zip(slots, block, strict=True):
+            messages_at[k].append(m)
     lat, lon, h, imu_lat, imu_lon, imu_h = (truth.scalars[index, c] for c in (1, 2, 3, 4, 5, 6))
     truths = _BlockTruths(
         truth,
@@ -201,13 +203,13 @@ def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Ite
         _held_at(sampled["radar"], e.radar_dK()[1], dK_before, index),
         e.odometer_scale_factor,
     )
-    t_column = truth.scalars[:, 0]
+    times = truth.scalars[index, 0].tolist()
     for j, i in enumerate(index.tolist()):
-        messages = messages_at[i]
+        messages = messages_at[j]
         if suite.faults is not None:
             messages = suite.faults.apply(messages)
         if messages:
-            yield Frame(float(t_column[i]), one_instant(messages), functools.partial(truths, i, j))
+            yield Frame(times[j], one_instant(messages), functools.partial(truths, i, j))
 
 
 def _held_at(rows: range, series: np.ndarray, before: float, at: np.ndarray) -> list[float]:
