@@ -4,11 +4,13 @@ may differ between them (the identity with a drive per filter is in
 
 from __future__ import annotations
 
+import gc
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
-from vehiclesim.pipeline import run_filters
+from vehiclesim.pipeline import loop, run_filters
 from vehiclesim.pipeline.session import CoarseAlignmentError
 from vehiclesim.scenario import load_scenario, with_overrides
 
@@ -40,3 +42,24 @@ def test_filters_that_would_change_the_car_are_refused(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="'duration_s'.*alignment"):
         run_filters(sc, [({}, tmp_path / "a"), ({"duration_s": 3.0}, tmp_path / "b")])
     assert not (tmp_path / "a").exists()  # refused before any folder is made
+
+
+def test_the_loop_collects_young_garbage_more_rarely_and_restores_the_threshold() -> None:
+    """drive_lanes raises the collector's young threshold while it runs (see
+    loop._rarer_young_collections) and gives back the caller's, also when the frames'
+    source fails."""
+    seen: list[int] = []
+
+    def frames() -> Iterator[None]:
+        seen.append(gc.get_threshold()[0])
+        raise RuntimeError("source broke")
+        yield  # a generator
+
+    before = gc.get_threshold()
+    gc.set_threshold(500, *before[1:])
+    try:
+        with pytest.raises(RuntimeError, match="source broke"):
+            loop.drive_lanes(frames(), [], 200.0)
+        assert seen == [10_000] and gc.get_threshold() == (500, *before[1:])
+    finally:
+        gc.set_threshold(*before)
