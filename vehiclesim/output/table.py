@@ -58,31 +58,42 @@ def alignment_row(
     P_phi: np.ndarray,
 ) -> list[float]:
     """One row in the units of :data:`ALIGNMENT_COLUMNS`; ``err`` (3,) rad or None,
-    ``P_phi`` (3, 3) rad^2."""
-    nan3 = [math.nan] * 3
-    am = 1.0 / ARCMIN
-    return [
-        est.t,
-        *((err * am).tolist() if err is not None else nan3),
-        *(est.phi_sigma * am).tolist(),
-        *(est.alpha * am).tolist(),
-        *(est.alpha_sigma * am).tolist(),
-        *((true.alpha * am).tolist() if true is not None else nan3),
-        est.dK,
-        est.dK_sigma,
-        math.nan if dk_true is None else dk_true,
-        *(est.eps * RADPS_TO_DEGPH).tolist(),
-        *(est.eps_sigma * RADPS_TO_DEGPH).tolist(),
-        *((true.eps * RADPS_TO_DEGPH).tolist() if true is not None else nan3),
-        *(est.nabla * MPS2_TO_UG).tolist(),
-        *(est.nabla_sigma * MPS2_TO_UG).tolist(),
-        *((true.nabla * MPS2_TO_UG).tolist() if true is not None else nan3),
-        float(sum(est.rejected.values())),
-        *(
-            np.array([P_phi[0, 0], P_phi[1, 1], P_phi[2, 2], P_phi[0, 1], P_phi[0, 2], P_phi[1, 2]])
-            * am**2
-        ).tolist(),
-    ]
+    ``P_phi`` (3, 3) rad^2. The values in SI in one array, times each column's unit."""
+    no_truth = true is None
+    values = np.concatenate(
+        (
+            (est.t,),
+            _NAN3 if err is None else err,
+            est.phi_sigma,
+            est.alpha,
+            est.alpha_sigma,
+            _NAN3 if no_truth else true.alpha,
+            (est.dK, est.dK_sigma, math.nan if dk_true is None else dk_true),
+            est.eps,
+            est.eps_sigma,
+            _NAN3 if no_truth else true.eps,
+            est.nabla,
+            est.nabla_sigma,
+            _NAN3 if no_truth else true.nabla,
+            (float(sum(est.rejected.values())),),
+            P_phi[_P_ROWS, _P_COLS],
+        )
+    )
+    return (values * _UNITS).tolist()
+
+
+_NAN3 = (math.nan,) * 3
+_P_ROWS, _P_COLS = [0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]  # p_ee p_nn p_uu p_en p_eu p_nu
+_UNITS = np.array(
+    [1.0]
+    + [1.0 / ARCMIN] * 15
+    + [1.0] * 3
+    + [RADPS_TO_DEGPH] * 9
+    + [MPS2_TO_UG] * 9
+    + [1.0]
+    + [(1.0 / ARCMIN) ** 2] * 6
+)  # per column of ALIGNMENT_COLUMNS: SI to the table's units
+assert len(_UNITS) == len(ALIGNMENT_COLUMNS)
 
 
 def read_alignment_table(path: str | Path) -> dict[str, np.ndarray]:
