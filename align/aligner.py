@@ -32,6 +32,7 @@ from align.constraint_guard import ConstraintGuard
 from align.dead_reckoning import DRState
 from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
+from align.imu_runs import regular_run
 from align.kalman import chi2_quantile
 from align.linearization import LinearizationPoint, linearization_point
 from align.messages import BaroSample, ImuSample, SpeedSample
@@ -268,6 +269,47 @@ class Aligner:
         self._t_imu = float(s.t)
         if s.t - self._t_update >= 1.0 / cfg.update_rate_hz - 1e-9:
             self._filter_step(s.t)
+
+    def on_imu_run(self, t: np.ndarray, dtheta_b: np.ndarray, dv_b: np.ndarray) -> None:
+        """The IMU samples ``t[k]`` (n,), ``dtheta_b[k]``, ``dv_b[k]`` (n, 3) with no other
+        message between them: :meth:`on_imu` for each, to the bit, with the runs on the
+        regular path (:func:`~align.imu_runs.regular_run`) in compiled calls."""
+        t, dtheta_b, dv_b = (np.ascontiguousarray(a, dtype=float) for a in (t, dtheta_b, dv_b))
+        cfg, k, n = self.cfg, 0, len(t)
+        while k < n:
+            end, due = k, False
+            if self._imu_dt is not None:
+                end, due, imu_dt = regular_run(
+                    t,
+                    dtheta_b,
+                    dv_b,
+                    k,
+                    self._t_imu,
+                    self._imu_dt,
+                    cfg.gyro_range,
+                    cfg.accel_range,
+                    self._speed is not None,
+                    self._speed_invalid,
+                    self._t_speed,
+                    self._speed_timeout,
+                    self._speed_fresh,
+                    self._t_update,
+                    1.0 / cfg.update_rate_hz - 1e-9,
+                )
+            if end == k:  # a sample off the regular path: on_imu reports it
+                self.on_imu(ImuSample(float(t[k]), dtheta_b[k], dv_b[k]))
+                k += 1
+                continue
+            speed = self._speed if self._speed_fresh else self._coast
+            self._navigator.run(t, dtheta_b, dv_b, k, end, speed)
+            t_last = float(t[end - 1])
+            dt = t_last - (float(t[end - 2]) if end - 1 > k else self._t_imu)
+            ax, ay, az = dtheta_b[end - 1].tolist()
+            self._rate_b = (ax / dt, ay / dt, az / dt)
+            self._imu_dt, self._n_skipped, self._t_imu = imu_dt, 0, t_last
+            k = end
+            if due:
+                self._filter_step(t_last)
 
     def _bridge_gap(self, gap: float) -> None:
         """Grow P for an IMU gap of ``gap`` s bridged with held rates: the unknown change

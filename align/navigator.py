@@ -114,6 +114,42 @@ def _navigator_step(
 
 
 @jit
+def _navigator_run(
+    sins: np.ndarray,
+    dr: np.ndarray,
+    dr_params: np.ndarray,
+    acc: np.ndarray,
+    comp: np.ndarray,
+    t: np.ndarray,
+    dtheta: np.ndarray,
+    dv: np.ndarray,
+    k0: int,
+    k1: int,
+    t_prev: float,
+    speed: float,
+) -> None:
+    """:func:`_navigator_step` for the samples ``k0 .. k1 - 1`` of ``t`` (n,), ``dtheta``,
+    ``dv`` (n, 3), the first interval from ``t_prev``, all with the raw ``speed``."""
+    for k in range(k0, k1):
+        _navigator_step(
+            sins,
+            dr,
+            dr_params,
+            acc,
+            comp,
+            dtheta[k, 0],
+            dtheta[k, 1],
+            dtheta[k, 2],
+            dv[k, 0],
+            dv[k, 1],
+            dv[k, 2],
+            t[k] - t_prev,
+            speed,
+        )
+        t_prev = t[k]
+
+
+@jit
 def interval_mean_specific_force_n(
     C_b_n_end: np.ndarray, dtheta_b: np.ndarray, dv_b: np.ndarray, T: float
 ) -> np.ndarray:
@@ -287,6 +323,32 @@ class Navigator:
         self._t = t
         self._sins.advanced_to(t)
         self._dr.advanced_to(t)
+
+    def run(
+        self, t: np.ndarray, dtheta: np.ndarray, dv: np.ndarray, k0: int, k1: int, speed: float
+    ) -> None:
+        """:meth:`step` for each of the samples ``k0 .. k1 - 1`` of ``t`` (n,) s,
+        ``dtheta`` (n, 3) rad and ``dv`` (n, 3) m/s (float64, C order), all with the raw
+        aiding ``speed`` (m/s), in one compiled call."""
+        if k1 <= k0:
+            return
+        _navigator_run(
+            self._sins.record,
+            self._dr.record,
+            self._dr.params,
+            self._acc,
+            self._comp,
+            t,
+            dtheta,
+            dv,
+            k0,
+            k1,
+            self._t,
+            speed,
+        )
+        self._t = float(t[k1 - 1])
+        self._sins.advanced_to(self._t)
+        self._dr.advanced_to(self._t)
 
     # --- at the filter rate ---------------------------------------------------------------
 

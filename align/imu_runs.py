@@ -1,0 +1,78 @@
+"""Runs of IMU samples on the aligner's regular path, found in one compiled pass.
+
+:meth:`~align.aligner.Aligner.on_imu` checks every sample before the navigators take it:
+finite, later than the last, inside the sensor's range, no gap (at most 1.5 nominal
+intervals since the last), the aiding speed neither going stale nor coming back. A
+sample that passes all of them only advances the navigators and follows the nominal
+interval (clock jitter); everything else (a fault, a gap to bridge, a dropout's start or
+end) is an event the Python code reports. :func:`regular_run` finds how far a run of
+samples (arrays, with no other message between them) stays on that regular path, and
+where the filter's next step falls in it, with the very arithmetic of ``on_imu``, so
+that :meth:`~align.aligner.Aligner.on_imu_run` gives the same bits as feeding the
+samples one by one. Times in s, increments ``dtheta`` (rad) and ``dv`` (m/s) in b.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from compiled import jit
+
+
+@jit
+def regular_run(
+    t: np.ndarray,
+    dtheta: np.ndarray,
+    dv: np.ndarray,
+    k0: int,
+    t_imu: float,
+    imu_dt: float,
+    gyro_range: float,
+    accel_range: float,
+    speed_known: bool,
+    speed_invalid: bool,
+    t_speed: float,
+    speed_timeout: float,
+    fresh: bool,
+    t_update: float,
+    update_interval: float,
+) -> tuple[int, bool, float]:
+    """``(k, due, imu_dt)``: the samples ``k0 .. k - 1`` of ``t`` (n,), ``dtheta``,
+    ``dv`` (n, 3) are regular after the last sample at ``t_imu`` with the nominal interval
+    ``imu_dt`` (the interval it follows to after them, the third value); ``due``: the
+    filter steps after sample ``k - 1`` (``update_interval`` s or more after the last
+    step at ``t_update``), where the run stops.
+
+    ``gyro_range`` (rad/s), ``accel_range`` (m/s^2): the sensor's. The aiding speed:
+    ``speed_known`` (one has arrived), ``speed_invalid`` (the latest flagged so), its time
+    ``t_speed`` and ``speed_timeout`` (s), and ``fresh``, whether it was fresh at the last
+    sample: the sample where it would turn stale (or fresh) is left to the caller.
+    """
+    n = t.shape[0]
+    k = k0
+    while k < n:
+        tk = t[k]
+        ax, ay, az = dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]
+        ux, uy, uz = dv[k, 0], dv[k, 1], dv[k, 2]
+        if not math.isfinite(tk + ax + ay + az + ux + uy + uz):
+            break
+        dt = tk - t_imu
+        if dt <= 0.0:
+            break
+        cover = min(dt, imu_dt)
+        g_lim = gyro_range * cover * (1.0 - 1e-6)
+        a_lim = accel_range * cover * (1.0 - 1e-6)
+        if max(abs(ax), abs(ay), abs(az)) >= g_lim or max(abs(ux), abs(uy), abs(uz)) >= a_lim:
+            break
+        if dt > 1.5 * imu_dt:
+            break
+        if speed_known and ((tk - t_speed <= speed_timeout) and not speed_invalid) != fresh:
+            break
+        imu_dt += 0.01 * (dt - imu_dt)
+        t_imu = tk
+        k += 1
+        if tk - t_update >= update_interval:
+            return k, True, imu_dt
+    return k, False, imu_dt

@@ -1,0 +1,184 @@
+"""Aligner.on_imu_run against on_imu sample by sample: the same bits on a drive's log with
+every kind of faulty IMU sample and aiding dropouts in it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from align.aligner import Aligner
+from align.imu_runs import regular_run
+from align.logs import nav_from_dict, read_sensor_log
+from align.messages import BaroSample, ImuSample, SpeedSample
+from vehiclesim.pipeline import config_from_log, run_scenario
+from vehiclesim.scenario import load_scenario, with_overrides
+from vehiclesim.truth import analytic as ft
+
+
+@pytest.fixture(scope="module")
+def drive_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    sc = with_overrides(load_scenario("smoke"), duration_s=20.0)
+    out = tmp_path_factory.mktemp("runs") / "run"
+    motion = ft.VehicleMotion(forward=ft.Profile(c1=1.0), yaw=ft.Profile(c2=0.002))
+    run_scenario(
+        sc,
+        seed=2,
+        out_dir=out,
+        record=False,
+        chassis_source=motion.states(sc.duration_s, sc.physics.rate_hz),
+    )
+    return out
+
+
+Message = ImuSample | SpeedSample | BaroSample
+
+
+def _tampered(messages: list[Message], rng: np.random.Generator) -> list[Message]:
+    """The log with faults: non-finite and out-of-range IMU samples, repeated and
+    backward time stamps, a gap, an aiding dropout and invalid speed samples."""
+    out: list[Message] = []
+    for i, m in enumerate(messages):
+        if isinstance(m, ImuSample):
+            if 4.0 < m.t < 4.06:  # a gap of about 12 samples
+                continue
+            r = rng.random()
+            if r < 0.01:
+                m = ImuSample(m.t, np.array([math.nan, 0.0, 0.0]), m.dv_b)
+            elif r < 0.02:
+                m = ImuSample(m.t, m.dtheta_b, m.dv_b + np.array([0.0, 0.0, 50.0]))
+            elif r < 0.025 and out:
+                m = ImuSample(out[-1].t, m.dtheta_b, m.dv_b)  # repeats the last time
+            elif r < 0.03:
+                m = ImuSample(m.t - 0.5, m.dtheta_b, m.dv_b)  # backwards
+        elif isinstance(m, SpeedSample):
+            if 9.0 < m.t < 10.5:  # a dropout
+                continue
+            if 14.0 < m.t < 14.3:
+                m = dataclasses.replace(m, valid=False)
+        out.append(m)
+        del i
+    return out
+
+
+def _feed_one_by_one(al: Aligner, messages: list[Message]) -> None:
+    on = {ImuSample: al.on_imu, SpeedSample: al.on_speed, BaroSample: al.on_baro}
+    for m in messages:
+        on[type(m)](m)
+
+
+def _feed_in_runs(al: Aligner, messages: list[Message], rng: np.random.Generator) -> int:
+    """Consecutive IMU samples as runs (cut at random too); the rest one by one."""
+    runs, run = 0, []
+    for m in [*messages, None]:
+        if isinstance(m, ImuSample) and not (run and rng.random() < 0.05):
+            run.append(m)
+            continue
+        if run:
+            al.on_imu_run(
+                np.array([s.t for s in run]),
+                np.array([s.dtheta_b for s in run]),
+                np.array([s.dv_b for s in run]),
+            )
+            runs += 1
+            run = []
+        if isinstance(m, ImuSample):
+            run.append(m)
+        elif isinstance(m, SpeedSample):
+            al.on_speed(m)
+        elif isinstance(m, BaroSample):
+            al.on_baro(m)
+    return runs
+
+
+def _equal(x: object, y: object) -> bool:
+    """Equal to the bit, NaN equal to NaN, dicts value by value."""
+    if isinstance(x, dict) and isinstance(y, dict):
+        return x.keys() == y.keys() and all(_equal(x[k], y[k]) for k in x)
+    return bool(np.array_equal(np.asarray(x, float), np.asarray(y, float), equal_nan=True))
+
+
+def _same(a: Aligner, b: Aligner) -> None:
+    for name in ("P", "x"):
+        assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
+    for field in ("C_b_n", "v_n", "lat", "lon", "h"):
+        assert np.array_equal(getattr(a.nav, field), getattr(b.nav, field)), field
+        if field != "v_n":
+            assert np.array_equal(getattr(a.dr, field), getattr(b.dr, field)), field
+    ea, eb = dataclasses.asdict(a.estimate()), dataclasses.asdict(b.estimate())
+    for key in ea:
+        assert _equal(ea[key], eb[key]), key
+    for name in ("events", "rejections", "faults", "rejected", "test_ratio_n", "_rate_b"):
+        assert getattr(a, name) == getattr(b, name), name
+    for name in ("_t_imu", "_imu_dt", "_t_update", "_speed_fresh", "_coast", "_n_skipped"):
+        assert getattr(a, name) == getattr(b, name), name
+
+
+@pytest.mark.parametrize("faults", [False, True])
+def test_imu_runs_give_the_bits_of_one_sample_at_a_time(drive_log: Path, faults: bool) -> None:
+    messages, meta, _ = read_sensor_log(drive_log)
+    config = config_from_log(meta, {})
+    nav0 = nav_from_dict(meta["initial_nav"])
+    messages = [
+        m
+        for m in messages
+        if m.t > nav0.t and (not isinstance(m, SpeedSample) or m.source == config.aiding)
+    ]
+    if faults:
+        messages = _tampered(messages, np.random.default_rng(7))
+    one, runs = Aligner(config, nav0), Aligner(config, nav0)
+    _feed_one_by_one(one, messages)
+    n_runs = _feed_in_runs(runs, messages, np.random.default_rng(8))
+    assert n_runs > 1000
+    _same(one, runs)
+    assert len(one.rejected) and one._t_update > 19.0  # the filter ran to the end
+    if faults:
+        kinds = set(one.faults)
+        assert {"imu_nonfinite", "imu_range", "imu_time", "imu_gap", "speed_dropout"} <= kinds
+        assert any("aiding speed back" in text for _, text in one.events)
+
+
+def test_a_regular_run_stops_where_on_imu_would_report() -> None:
+    """regular_run on clean samples takes them all and follows the jitter; each kind of
+    irregular sample stops it there; the filter's step ends it after its sample."""
+    n, dt = 10, 0.005
+    t = 1.0 + dt * np.arange(1, n + 1)
+    dth, dv = np.full((n, 3), 1e-4), np.full((n, 3), 1e-3)
+
+    def run(t=t, dth=dth, dv=dv, **kw):  # type: ignore[no-untyped-def]
+        args = dict(
+            k0=0,
+            t_imu=1.0,
+            imu_dt=dt,
+            gyro_range=8.0,
+            accel_range=160.0,
+            speed_known=True,
+            speed_invalid=False,
+            t_speed=1.02,
+            speed_timeout=0.05,
+            fresh=True,
+            t_update=0.96,
+            update_interval=0.1 - 1e-9,
+        )
+        args.update(kw)
+        return regular_run(t, dth, dv, *args.values())
+
+    k, due, imu_dt = run()
+    assert (k, due) == (n, False) and imu_dt == pytest.approx(dt)
+    assert run(t_update=0.92)[:2] == (4, True)  # 1.02 - 0.92 >= 0.1 - 1e-9
+    assert run(k0=3, t_imu=float(t[2]))[0] == n
+    for i, (tt, a, v) in enumerate(
+        [
+            (t, np.where(np.arange(n)[:, None] == 6, np.nan, dth), dv),  # not finite
+            (t, dth, np.where(np.arange(n)[:, None] == 6, 10.0, dv)),  # beyond the range
+            (np.where(np.arange(n) == 6, t[5], t), dth, dv),  # not advancing
+            (np.where(np.arange(n) >= 6, t + 0.01, t), dth, dv),  # a gap
+        ]
+    ):
+        assert run(t=tt, dth=a, dv=v)[0] == 6, i
+    assert run(t_speed=0.974)[0] == 4  # the speed turns stale at the 5th (1.025 s)
+    assert run(speed_invalid=True)[0] == 0  # flagged invalid since the last sample
+    assert run(speed_known=False)[0] == n  # no speed: nothing to turn stale
