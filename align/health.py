@@ -155,6 +155,17 @@ class VibrationMetrics:
         c, a, v = s[_CONING : _HF_V + 1].tolist()
         return (c, a, v)
 
+    def update_block(self, t: np.ndarray, dtheta: np.ndarray, dv: np.ndarray) -> None:
+        """:meth:`update` for each of the samples ``t`` (k,) s, ``dtheta`` (k, 3) rad and
+        ``dv`` (k, 3) m/s, in one compiled pass."""
+        vibration_block_f(
+            self._state(),
+            np.ascontiguousarray(t, dtype=float),
+            np.ascontiguousarray(dtheta, dtype=float),
+            np.ascontiguousarray(dv, dtype=float),
+            self.tau_s,
+        )
+
     def update(self, t: float, dtheta: object, dv: object) -> None:
         """One IMU sample ending at ``t`` (s): increments ``dtheta`` (3,) rad, ``dv`` (3,)
         m/s (any sequence of three numbers)."""

@@ -12,16 +12,25 @@ and with ideal sensors.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from align.aligner_config import AlignerConfig
 from align.messages import BaroSample, ImuSample, SpeedSample
 from vehiclesim.pipeline import run_scenario
-from vehiclesim.pipeline.frames import Frame
-from vehiclesim.pipeline.sources import SavedTruthSource, block_frames, sensed_frames
+from vehiclesim.pipeline.frames import Frame, FrameBlock, frames_of
+from vehiclesim.pipeline.loop import Lane, drive_lanes
+from vehiclesim.pipeline.session import AlignmentSession, KnownStart
+from vehiclesim.pipeline.sources import (
+    BLOCK_FRAMES,
+    SavedTruthSource,
+    block_frames,
+    sensed_frames,
+)
 from vehiclesim.scenario import Scenario, load_scenario, with_overrides
 from vehiclesim.sensors.base import DecimatingSensor
 from vehiclesim.sensors.imu_errors import NormalStream
@@ -57,7 +66,7 @@ def _both(sc: Scenario, npz: Path, seed: int) -> tuple[list[Frame], list[Frame]]
     stepped = [
         f for f in sensed_frames(source.steps(), SensorSuite(sc, seed), _origin(sc)) if f.messages
     ]
-    return stepped, list(block_frames(source.truth, SensorSuite(sc, seed), _origin(sc)))
+    return stepped, list(frames_of(block_frames(source.truth, SensorSuite(sc, seed), _origin(sc))))
 
 
 def _same_message(a: object, b: object) -> None:
@@ -117,7 +126,7 @@ def test_block_frames_make_a_frame_s_truth_only_when_it_is_read(saved_truth: Pat
     # function that makes it, called on the first read
     sc = _scenario()
     source = SavedTruthSource(saved_truth, _origin(sc))
-    block = list(block_frames(source.truth, SensorSuite(sc, 7), _origin(sc)))
+    block = list(frames_of(block_frames(source.truth, SensorSuite(sc, 7), _origin(sc))))
     assert all(callable(f.truth_source) for f in block)
     for f in block[:50]:
         truth = f.truth
@@ -198,7 +207,7 @@ def test_a_beam_radar_replays_stepped(saved_truth: Path) -> None:
     source = SavedTruthSource(saved_truth, _origin(sc))
     with pytest.raises(ValueError, match="tracks every step"):
         next(block_frames(source.truth, SensorSuite(sc, 1), _origin(sc)))
-    replayed = list(source.sensed(SensorSuite(sc, 4), every_step=False))
+    replayed = list(frames_of(source.sensed(SensorSuite(sc, 4), every_step=False)))
     stepped = list(sensed_frames(source.steps(), SensorSuite(sc, 4), _origin(sc)))
     assert len(replayed) == len(stepped) == len(source.truth)
     _same_frames([f for f in stepped if f.messages], [f for f in replayed if f.messages])
@@ -221,6 +230,66 @@ def test_a_replay_aligns_the_same_with_and_without_its_recording(
 
 
 @pytest.mark.slow
+def test_a_replay_in_blocks_gives_the_results_of_one_frame_at_a_time(
+    saved_truth: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Without sensor logs (their sink needs every frame) the session takes the replay's
+    blocks in runs of IMU samples (spied on); with a sink that needs every frame the lane
+    takes them one by one instead: the table to the byte and the summary to the bit (its
+    wall times aside) are the same."""
+    from vehiclesim.output.sinks import SummarySink  # after the pipeline (import cycle)
+
+    sc = _scenario()
+    runs: list[int] = []
+    run_block = AlignmentSession.step_block
+
+    def spied(self: AlignmentSession, block: FrameBlock):  # type: ignore[no-untyped-def]
+        runs.append(len(block))
+        return run_block(self, block)
+
+    monkeypatch.setattr(AlignmentSession, "step_block", spied)
+    outs = {}
+    for frames in (False, True):
+        monkeypatch.setattr(SummarySink, "needs_frames", frames)
+        outs[frames] = out = tmp_path / f"frames-{frames}"
+        run_scenario(
+            sc, seed=12, out_dir=out, record=False, truth_replay=saved_truth, sensor_logs=None
+        )
+        if not frames:
+            assert sum(runs) > 1000 and max(runs) == BLOCK_FRAMES
+            n_blocks = len(runs)
+    assert len(runs) == n_blocks  # the second run went frame by frame
+    tables = [(o / "alignment.csv").read_bytes() for o in outs.values()]
+    assert len(tables[0]) > 10_000 and tables[0] == tables[1]
+    summaries = [json.loads((o / "summary.json").read_text()) for o in outs.values()]
+    for summary in summaries:
+        for key in ("created_utc", "wall_time_s", "real_time_factor"):
+            summary.pop(key)
+    assert summaries[0] == summaries[1]
+
+
+def test_the_run_loop_ends_a_block_at_the_frame_at_the_end() -> None:
+    """drive_lanes hands a lane a block up to the first frame at ``end_s`` (to 1e-9 s) and
+    stops there; the lane's end time is that frame's."""
+    t = np.round(np.arange(1, 11) * 0.1, 12)
+    block = FrameBlock(
+        t, np.ones(10, bool), np.zeros((10, 3)), np.zeros((10, 3)), [[]] * 10, lambda j: None
+    )
+    seen: list[np.ndarray] = []
+
+    class Spy(Lane):
+        def feed_block(self, block: FrameBlock, imu_rate_hz: float) -> None:
+            seen.append(block.t)
+
+        def finish(self, t_end: float) -> float:  # type: ignore[override]
+            return t_end
+
+    lane = Spy(KnownStart(None), AlignerConfig(), [])  # type: ignore[arg-type]
+    assert drive_lanes([block, block], [lane], 200.0, end_s=0.7 - 5e-10) == [0.7]
+    assert len(seen) == 1 and np.array_equal(seen[0], t[:7])
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("offset_s", [-1e-3, -1.5e-9, -5e-10, 5e-10])
 def test_a_replay_ends_on_the_step_the_run_loop_stops_at(
     saved_truth: Path, offset_s: float
@@ -237,7 +306,7 @@ def test_a_replay_ends_on_the_step_the_run_loop_stops_at(
         stepped += [f] if f.messages else []
         if f.t >= end_s - 1e-9:  # the rule of vehiclesim.pipeline.loop.drive_lanes
             break
-    block = list(source.sensed(SensorSuite(sc, 5), every_step=False, end_s=end_s))
+    block = list(frames_of(source.sensed(SensorSuite(sc, 5), every_step=False, end_s=end_s)))
     assert block[-1].t == t_end
     _same_frames(stepped, block)
 

@@ -193,6 +193,8 @@ class RecordingSink:
     estimates against truth and their 3-sigma bounds, events (see
     :class:`vehiclesim.pipeline.frames.Sink`)."""
 
+    needs_frames = True
+
     def __init__(
         self,
         path: Path,

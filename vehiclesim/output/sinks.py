@@ -44,6 +44,8 @@ class SensorLogSink:
     :mod:`align.logs` (``imu.csv``, ``radar.csv``, ..., ``truth.csv``, ``log.json``;
     ``log_format`` "parquet": ``imu.parquet``, ...)."""
 
+    needs_frames = True
+
     def __init__(self, out: Path, metadata: LogMetadata, log_format: str = "csv") -> None:
         self._writer = LogWriter(out, metadata, log_format=log_format)
 
@@ -64,6 +66,8 @@ class SensorLogSink:
 
 class AlignmentTableSink:
     """``alignment.csv``: one row per estimate (:mod:`vehiclesim.output.table`)."""
+
+    needs_frames = False
 
     def __init__(self, out: Path, true_values: TrueSensorValues | None) -> None:
         self._table = CsvStreamWriter(
@@ -88,6 +92,8 @@ class AlignmentTableSink:
 class SummarySink:
     """``summary.json``, written atomically when the run ends well (never for a failed
     run). Keeps the error history for the steady-state and 3-sigma statistics."""
+
+    needs_frames = False
 
     def __init__(
         self,
@@ -213,6 +219,8 @@ class SummarySink:
 
 class ProgressSink:
     """Calls ``progress`` (see :data:`ProgressFn`) at every estimate."""
+
+    needs_frames = False
 
     def __init__(self, progress: ProgressFn, duration_s: float) -> None:
         self._progress = progress

@@ -13,7 +13,8 @@ y North, z Up, m, about the run's origin); ``C_m_w`` vehicle frame to w.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+import functools
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -69,6 +70,66 @@ class Frame:
         truth = source()
         object.__setattr__(self, "truth_source", truth)  # made once
         return truth
+
+
+@dataclass(frozen=True, eq=False)
+class FrameBlock:
+    """Consecutive frames in columns, for consumers that take a block at once (the
+    alignment session hands runs of IMU samples to the aligner in compiled calls).
+
+    Frame ``j`` at ``t[j]`` (s) carries ``others[j]``, its speed and barometer messages
+    in the order the filter sees them, and then, where ``has_imu[j]``, the IMU sample
+    ``dtheta_b[j]`` (rad), ``dv_b[j]`` (m/s) ending at ``t[j]`` (NaN rows elsewhere);
+    ``truth(offset + j)`` makes its truth. :meth:`frames` gives the same frames one by
+    one, for every other consumer. ``t`` (n,), ``has_imu`` (n,) bool, ``dtheta_b`` and
+    ``dv_b`` (n, 3) float64 in C order.
+    """
+
+    t: np.ndarray
+    has_imu: np.ndarray
+    dtheta_b: np.ndarray
+    dv_b: np.ndarray
+    others: Sequence[Sequence[Message]]
+    truth: Callable[[int], FrameTruth]
+    offset: int = 0
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def truth_at(self, j: int) -> FrameTruth:
+        return self.truth(self.offset + j)
+
+    def frame(self, j: int) -> Frame:
+        messages: list[Message] = list(self.others[j])
+        t = float(self.t[j])
+        if self.has_imu[j]:
+            messages.append(ImuSample(t, self.dtheta_b[j], self.dv_b[j]))
+        return Frame(t, messages, functools.partial(self.truth, self.offset + j))
+
+    def frames(self) -> Iterator[Frame]:
+        return map(self.frame, range(len(self)))
+
+    def part(self, start: int, stop: int | None = None) -> FrameBlock:
+        """Frames ``start`` to ``stop`` (exclusive; None: to the end)."""
+        cut = slice(start, stop)
+        return FrameBlock(
+            self.t[cut],
+            self.has_imu[cut],
+            self.dtheta_b[cut],
+            self.dv_b[cut],
+            self.others[cut],
+            self.truth,
+            self.offset + start,
+        )
+
+
+def frames_of(items: Iterable[Frame | FrameBlock]) -> Iterator[Frame]:
+    """The frames of a source's items, blocks taken apart."""
+    for item in items:
+        if isinstance(item, FrameBlock):
+            yield from item.frames()
+        else:
+            yield item
 
 
 @dataclass(frozen=True, slots=True)
@@ -138,7 +199,10 @@ class RunResult:
 
 class Sink(Protocol):
     """Consumes a run as it goes. ``close(None)`` means the run failed: a sink then keeps
-    what it wrote readable and claims nothing."""
+    what it wrote readable and claims nothing. ``needs_frames`` False: ``on_frame`` does
+    nothing, and a lane may then take a source's blocks without making their frames."""
+
+    needs_frames: bool
 
     def on_frame(self, frame: Frame) -> None: ...
 

@@ -5,8 +5,11 @@ A :class:`Lane` is one filter on the drive: where its fine alignment starts, its
 its sinks and, once the start hands over, its session. :func:`drive_lanes` feeds every
 frame to every lane in turn, so filters that differ only in their settings (the gating,
 the constraint, the aiding sensor) share one drive of the car: the same samples, one
-PyBullet run. A lane that raises is closed (its sinks with ``None``) and left behind; the
-others go on. :func:`drive` is the loop of one filter, raising what its lane raised.
+PyBullet run. A source may hand on a :class:`~vehiclesim.pipeline.frames.FrameBlock` of
+frames instead (a replay of a saved truth): a lane whose sinks need no frame then gives
+it to its session whole, which runs the IMU samples in compiled calls. A lane that
+raises is closed (its sinks with ``None``) and left behind; the others go on.
+:func:`drive` is the loop of one filter, raising what its lane raised.
 """
 
 from __future__ import annotations
@@ -17,8 +20,10 @@ import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from align.aligner_config import AlignerConfig
-from vehiclesim.pipeline.frames import Frame, RunResult, Sink
+from vehiclesim.pipeline.frames import Frame, FrameBlock, RunResult, Sink
 from vehiclesim.pipeline.session import (
     AlignmentSession,
     CoarseAlignmentError,
@@ -54,6 +59,21 @@ class Lane:
                 for sink in self.sinks:
                     sink.on_estimate(estimate)
 
+    def feed_block(self, block: FrameBlock, imu_rate_hz: float) -> None:
+        """The block's frames as :meth:`feed` takes them, one by one until the session
+        has started; from there the rest in one piece
+        (:meth:`~vehiclesim.pipeline.session.AlignmentSession.step_block`) unless a sink
+        needs each frame."""
+        wants_frames = any(getattr(sink, "needs_frames", True) for sink in self.sinks)
+        j = 0
+        while j < len(block) and (self.session is None or wants_frames):
+            self.feed(block.frame(j), imu_rate_hz)
+            j += 1
+        if self.session is not None and j < len(block):
+            for estimate in self.session.step_block(block.part(j)):
+                for sink in self.sinks:
+                    sink.on_estimate(estimate)
+
     def finish(self, t_end: float) -> RunResult | Exception:
         """The lane's end at ``t_end`` (s): its result, or what stopped it; the sinks
         closed either way."""
@@ -77,22 +97,34 @@ class Lane:
 
 
 def drive_lanes(
-    frames: Iterable[Frame], lanes: list[Lane], imu_rate_hz: float, end_s: float = math.inf
+    frames: Iterable[Frame | FrameBlock],
+    lanes: list[Lane],
+    imu_rate_hz: float,
+    end_s: float = math.inf,
 ) -> list[RunResult | Exception]:
-    """Every frame to every lane until the frame at ``end_s`` (s); per lane, in order, its
-    result or the exception that ended it. An error of the frames' source ends every
-    lane (their sinks closed with ``None``) and is raised."""
+    """Every frame (or block of frames) to every lane until the frame at ``end_s`` (s);
+    per lane, in order, its result or the exception that ended it. An error of the
+    frames' source ends every lane (their sinks closed with ``None``) and is raised."""
     t = math.nan
     try:
         with _rarer_young_collections():
-            for frame in frames:
-                t = frame.t
+            for item in frames:
+                if isinstance(item, FrameBlock):  # up to the frame at end_s
+                    item = item.part(0, int(np.searchsorted(item.t, end_s - 1e-9)) + 1)
+                    if not len(item):
+                        continue
+                    t = float(item.t[-1])
+                else:
+                    t = item.t
                 going = [lane for lane in lanes if lane.error is None]
                 if not going:
                     break
                 for lane in going:
                     try:
-                        lane.feed(frame, imu_rate_hz)
+                        if isinstance(item, FrameBlock):
+                            lane.feed_block(item, imu_rate_hz)
+                        else:
+                            lane.feed(item, imu_rate_hz)
                     except Exception as err:  # this filter's failure, not the drive's
                         lane.error = err
                         lane.close(None)
@@ -126,7 +158,7 @@ _YOUNG_THRESHOLD = 10_000
 
 
 def drive(
-    frames: Iterable[Frame],
+    frames: Iterable[Frame | FrameBlock],
     start: Start,
     config: AlignerConfig,
     imu_rate_hz: float,

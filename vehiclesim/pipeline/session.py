@@ -5,12 +5,15 @@ a state known in advance (the given coarse error, or a log's ``initial_nav``), o
 static coarse alignment over the first seconds at rest (the frames of that period are
 consumed by it). :class:`AlignmentSession` then passes each frame's messages to the
 :class:`~align.aligner.Aligner` (only the configured aiding speed reaches it) and, after
-an IMU step at the filter's output rate, scores it against the frame's truth.
+an IMU step at the filter's output rate, scores it against the frame's truth. A block of
+frames (:meth:`AlignmentSession.step_block`) gives the same bits, its runs of IMU samples
+in compiled calls.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,7 +26,14 @@ from align.messages import BaroSample, ImuSample, SpeedSample
 from align.rotations import rotvec_from_rotation_matrix
 from align.strapdown import NavState
 from compiled import jit
-from vehiclesim.pipeline.frames import Estimate, Frame, FrameTruth, Health, RunResult
+from vehiclesim.pipeline.frames import (
+    Estimate,
+    Frame,
+    FrameBlock,
+    FrameTruth,
+    Health,
+    RunResult,
+)
 
 
 def covariance_health(P: np.ndarray, floor: float = -math.inf) -> tuple[float, float]:
@@ -157,23 +167,52 @@ class AlignmentSession:
     def step(self, frame: Frame) -> Estimate | None:
         """Feed the frame's messages; an :class:`Estimate` when an IMU step of this frame
         falls on the output rate."""
-        a = self.aligner
         imu_step = False
         for msg in frame.messages:
             if isinstance(msg, ImuSample):
-                a.on_imu(msg)
+                self.aligner.on_imu(msg)
                 self.vibration.update(msg.t, msg.dtheta_b, msg.dv_b)
                 self.n_imu += 1
                 imu_step = True
-            elif isinstance(msg, SpeedSample):
-                if msg.source == self.config.aiding:
-                    a.on_speed(msg)
-                    self.n_aiding += 1
-            elif isinstance(msg, BaroSample):
-                a.on_baro(msg)
+            else:
+                self._aiding(msg)
         if not imu_step or self.n_imu % self.imu_per_output:
             return None
         return self._estimate(frame.truth)
+
+    def step_block(self, block: FrameBlock) -> Iterator[Estimate]:
+        """:meth:`step` for each frame of ``block``, its estimates as they come, the same
+        bits: each run of IMU samples with nothing else between them, up to the next
+        estimate, goes to the aligner and the vibration metrics in one call
+        (:meth:`~align.aligner.Aligner.on_imu_run`)."""
+        has_imu, others, every = block.has_imu.tolist(), block.others, self.imu_per_output
+        n, j = len(block), 0
+        while j < n:
+            for msg in others[j]:
+                self._aiding(msg)
+            if not has_imu[j]:
+                j += 1
+                continue
+            end, room = j + 1, every - self.n_imu % every
+            while end < n and end - j < room and has_imu[end] and not others[end]:
+                end += 1
+            t, dtheta_b, dv_b = block.t[j:end], block.dtheta_b[j:end], block.dv_b[j:end]
+            self.aligner.on_imu_run(t, dtheta_b, dv_b)
+            self.vibration.update_block(t, dtheta_b, dv_b)
+            self.n_imu += end - j
+            j = end
+            if self.n_imu % every == 0:
+                yield self._estimate(block.truth_at(end - 1))
+
+    def _aiding(self, msg: SpeedSample | BaroSample) -> None:
+        """A speed sample of the configured aiding sensor or a barometer sample to the
+        aligner (the other speed sensor's are not the filter's)."""
+        if isinstance(msg, SpeedSample):
+            if msg.source == self.config.aiding:
+                self.aligner.on_speed(msg)
+                self.n_aiding += 1
+        elif isinstance(msg, BaroSample):
+            self.aligner.on_baro(msg)
 
     def _estimate(self, truth: FrameTruth | None) -> Estimate:
         a = self.aligner

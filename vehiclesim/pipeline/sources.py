@@ -23,7 +23,7 @@ from align.messages import ImuSample
 from align.rotations import rotation_matrix_from_quat
 from vehiclesim.physics.route import RoutePath
 from vehiclesim.physics.terrain import Terrain
-from vehiclesim.pipeline.frames import Frame, FrameTruth, Message
+from vehiclesim.pipeline.frames import Frame, FrameBlock, FrameTruth, Message
 from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.suite import SensorSuite
 from vehiclesim.truth.builder import TruthBuilder
@@ -168,48 +168,65 @@ def sensed_frames(
         yield Frame(row.t, one_instant(messages), truth)
 
 
-def block_frames(truth: TruthColumns, suite: SensorSuite, origin: Origin) -> Iterator[Frame]:
+def block_frames(
+    truth: TruthColumns, suite: SensorSuite, origin: Origin
+) -> Iterator[FrameBlock | Frame]:
     """The frames of :func:`sensed_frames` on a saved truth's rows that carry a message
     (a fresh suite whose radar does not track every step), equal to them bit for bit:
     each sensor a block at a time on its own rows (the IMU's intervals in one compiled
-    pass, :meth:`~vehiclesim.sensors.imu.VirtualImu.block`; the others'
-    :meth:`~vehiclesim.sensors.base.DecimatingSensor.sample_block`), their messages
-    then in time order. A frame's truth is made only when it is read (the sinks read 10
-    a second)."""
+    pass, :meth:`~vehiclesim.sensors.imu.VirtualImu.block_increments`; the others'
+    :meth:`~vehiclesim.sensors.base.DecimatingSensor.sample_block`), handed on in
+    :class:`FrameBlock` parts of :data:`BLOCK_FRAMES` frames (one by one where faults are
+    injected: they act on each instant's messages). A frame's truth is made only when it
+    is read (the sinks read 10 a second)."""
     if suite.radar.tracks_every_step:
         raise ValueError("a radar with beam geometry tracks every step: use sensed_frames")
     n = len(truth)
     e = suite.true_errors
     dK_before, bias_before = e.radar.dK, e.baro.bias.value
-    # in a step's order: the IMU, the radar, the odometer, the barometer
-    imu_rows, imu_samples = suite.imu.block(truth)
-    blocks: list[tuple[np.ndarray | range, list[Message]]] = [(imu_rows, imu_samples)]
+    imu_rows, increments = suite.imu.block_increments(truth)
     sampled: dict[str, range] = {}
+    aiding: list[tuple[range, list[Message]]] = []  # radar, odometer, barometer
     for sensor in (suite.radar, suite.odometer, suite.baro):
         rows = sampled[sensor.name] = sensor.sample_rows(n)
-        blocks.append((rows, sensor.sample_block(truth, rows)))
-    index = np.unique(np.concatenate([np.asarray(rows, dtype=np.int64) for rows, _ in blocks]))
-    messages_at: list[list[Message]] = [[] for _ in range(len(index))]
-    for rows, block in blocks:
-        slots = np.searchsorted(index, np.asarray(rows, dtype=np.int64)).tolist()
-        for k, m in zip(slots, block, strict=True):
-            messages_at[k].append(m)
+        aiding.append((rows, sensor.sample_block(truth, rows)))
+    index = np.unique(np.concatenate([imu_rows, *(np.asarray(r, np.int64) for r, _ in aiding)]))
+    others: list[list[Message]] = [[] for _ in range(len(index))]
+    for rows, messages in aiding:
+        for k, m in zip(np.searchsorted(index, rows).tolist(), messages, strict=True):
+            others[k].append(m)
+    at_imu = np.searchsorted(index, imu_rows)
+    has_imu = np.zeros(len(index), dtype=bool)
+    has_imu[at_imu] = True
+    dtheta_b, dv_b = np.full((len(index), 3), np.nan), np.full((len(index), 3), np.nan)
+    dtheta_b[at_imu], dv_b[at_imu] = increments[:, :3], increments[:, 3:]
     lat, lon, h, imu_lat, imu_lon, imu_h = (truth.scalars[index, c] for c in (1, 2, 3, 4, 5, 6))
     truths = _BlockTruths(
         truth,
+        index.tolist(),
         local_xy(imu_lat, imu_lon, imu_h, origin).T,  # type: ignore[arg-type]
         local_xy(lat, lon, h, origin).T,  # type: ignore[arg-type]
         _held_at(sampled["baro"], e.baro_bias()[1], bias_before, index),
         _held_at(sampled["radar"], e.radar_dK()[1], dK_before, index),
         e.odometer_scale_factor,
     )
-    times = truth.scalars[index, 0].tolist()
-    for j, i in enumerate(index.tolist()):
-        messages = messages_at[j]
-        if suite.faults is not None:
-            messages = suite.faults.apply(messages)
+    block = FrameBlock(truth.scalars[index, 0], has_imu, dtheta_b, dv_b, others, truths)
+    if suite.faults is None:
+        for start in range(0, len(block), BLOCK_FRAMES):
+            yield block.part(start, start + BLOCK_FRAMES)
+        return
+    for j in range(len(block)):
+        frame = block.frame(j)  # its aiding messages, then its IMU sample (if any)
+        aiding_j = others[j]
+        # a step's order, which the faults' draws follow: the IMU first
+        messages = suite.faults.apply([*frame.messages[len(aiding_j) :], *aiding_j])
         if messages:
-            yield Frame(times[j], one_instant(messages), functools.partial(truths, i, j))
+            yield Frame(frame.t, one_instant(messages), frame.truth_source)
+
+
+BLOCK_FRAMES = 256
+"""Frames in each part of a replay's block (about 1.3 s at 200 Hz): several filters on one
+drive take turns (and write their files) at least that often."""
 
 
 def _held_at(rows: range, series: np.ndarray, before: float, at: np.ndarray) -> list[float]:
@@ -222,19 +239,20 @@ def _held_at(rows: range, series: np.ndarray, before: float, at: np.ndarray) -> 
 
 @dataclass(frozen=True)
 class _BlockTruths:
-    """The truths of a block's frames: ``self(i, j)`` that of frame ``j`` on row ``i``
-    of ``truth``; per frame the IMU point and the m origin in w (frames, 3) and the
-    true barometer bias and radar scale factor then."""
+    """The truths of a block's frames: ``self(j)`` that of frame ``j``, on the row
+    ``rows[j]`` of ``truth``; per frame the IMU point and the m origin in w (frames, 3)
+    and the true barometer bias and radar scale factor then."""
 
     truth: TruthColumns
+    rows: list[int]
     imu_w: np.ndarray
     car_w: np.ndarray
     baro_bias: list[float]
     radar_dK: list[float]
     odometer_scale_factor: float
 
-    def __call__(self, i: int, j: int) -> FrameTruth:
-        t = self.truth
+    def __call__(self, j: int) -> FrameTruth:
+        t, i = self.truth, self.rows[j]
         return FrameTruth(
             t.C_b_n[i],
             self.imu_w[j],

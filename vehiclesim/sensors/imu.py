@@ -307,10 +307,17 @@ class VirtualImu:
         steps, a fresh IMU: row 0 starts its first interval), computed at once: the row
         index of each sample and the samples, equal to stepping bit for bit. The IMU is
         left as stepping would leave it (on the last row, mid-interval)."""
+        ends, increments = self.block_increments(truth)
+        times = truth.scalars[ends, 0].tolist()
+        return ends, list(map(ImuSample, times, increments[:, :3], increments[:, 3:]))
+
+    def block_increments(self, truth: TruthColumns) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`block` as arrays: the row index of each sample (k,) (its time is that
+        row's) and its increments (k, 6), ``dtheta_b`` rad then ``dv_b`` m/s."""
         if self._prev is not None:
             raise ValueError("block() starts a fresh IMU: this one has been stepped")
         if len(truth) == 0:
-            return np.empty(0, dtype=np.int64), []
+            return np.empty(0, dtype=np.int64), np.empty((0, 6))
         t, lat, h = (truth.scalars[:, i] for i in (0, 4, 6))
         ends, true = interval_increments_f(
             t, truth.C_b_n, truth.imu_v_n, lat, h, self.decimation, self._acc
@@ -319,10 +326,9 @@ class VirtualImu:
         self._t_last = float(times[-1]) if len(ends) else float(t[0])
         self._prev = truth.row(len(truth) - 1)
         if len(ends) == 0:
-            return ends, []
+            return ends, np.empty((0, 6))
         self.last_true = (true[-1, :3].copy(), true[-1, 3:].copy())
         if not self._ideal:
             dt = np.diff(times, prepend=t[0])
             true = measure_block_f(true, dt, self._noise.take(len(ends)), self._model)
-        samples = list(map(ImuSample, times.tolist(), true[:, :3], true[:, 3:]))
-        return ends, samples
+        return ends, true
