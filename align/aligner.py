@@ -440,7 +440,7 @@ class Aligner:
             C_m_b,
             speed,
             f_n,
-            np.array(self._rate_b) - self._navigator.compensation.eps,
+            self._navigator.rate_less_drift(self._rate_b),
             self._r_s,
             self._r_i,
             speed_valid=self._speed_fresh,

@@ -432,6 +432,11 @@ class Navigator:
     def dr_state(self) -> DRState:
         return self._dr.state
 
+    def rate_less_drift(self, rate_b: tuple[float, float, float]) -> np.ndarray:
+        """The body rate ``rate_b`` (rad/s) less the gyro drift estimate, (3,) (a new
+        array; no snapshot of the whole compensation)."""
+        return np.array(rate_b) - self._comp_f.eps
+
     @property
     def compensation(self) -> Compensation:
         """A copy of the compensation applied so far."""
