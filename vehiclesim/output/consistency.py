@@ -107,18 +107,23 @@ class RideAngles:
         # beta_x, beta_z in ascending order: the median at every estimate costs a look-up,
         # not a sort of the whole run (0.76 s over the 6,000 estimates of a 600 s run)
         self._sorted: tuple[list[float], list[float]] = ([], [])
-        self._last: tuple[float, np.ndarray] | None = None  # t, v_n
+        self._last: tuple[float, list[float]] | None = None  # t, v_n
 
     def add(self, t: float, C_m_n: np.ndarray, v_n: np.ndarray, omega_z: float = 0.0) -> None:
-        last, self._last = self._last, (t, np.array(v_n, dtype=float))
-        v_m = C_m_n.T @ v_n
+        # plain floats: numpy on 3-vectors cost 20 us here, 10 times a second (the sums in
+        # the order of numpy's C_m_n.T @ v_n and C_m_n[:, 1] @ a_n: the same bits)
+        v = np.asarray(v_n, dtype=float).tolist()
+        last, self._last = self._last, (t, v)
+        c = np.asarray(C_m_n, dtype=float).tolist()
+        v_m = [c[0][i] * v[0] + c[1][i] * v[1] + c[2][i] * v[2] for i in range(3)]
         if last is None or t <= last[0] or v_m[1] < RIDE_MIN_SPEED:
             return
-        a_n = (v_n - last[1]) / (t - last[0])
-        f_y = float(C_m_n[:, 1] @ a_n + GRAVITY * C_m_n[2, 1])
+        dt, v_last = t - last[0], last[1]
+        a = [(v[k] - v_last[k]) / dt for k in range(3)]
+        f_y = c[0][1] * a[0] + c[1][1] * a[1] + c[2][1] * a[2] + GRAVITY * c[2][1]
         slip = rear_slip_velocity(omega_z, v_m[1], self.expected_slip_gain, self.friction)
-        bisect.insort(self._sorted[0], float((v_m[0] - slip) / v_m[1]))
-        bisect.insort(self._sorted[1], float(v_m[2] / v_m[1] + self.squat_gain * f_y))
+        bisect.insort(self._sorted[0], (v_m[0] - slip) / v_m[1])
+        bisect.insort(self._sorted[1], v_m[2] / v_m[1] + self.squat_gain * f_y)
 
     @property
     def n(self) -> int:
