@@ -223,7 +223,57 @@ def _nav(args: argparse.Namespace) -> dict[str, Any]:
     al._update = counted  # type: ignore[method-assign]
     wall, cpu = feed(al, msgs)
     n_imu = sum(type(m) is ImuSample for m in msgs)
-    return {"wall": wall, "cpu": cpu, "imu": n_imu, "updates": calls[0]}
+    # the same messages with each run of IMU samples between two others as arrays, as a
+    # replay's blocks hand them on (Aligner.on_imu_run); the arrays made before the clock
+    runs = _imu_runs(msgs)
+    _feed_runs(Aligner(config, nav0), runs[:1000])  # warm-up
+    runs_wall, runs_cpu = _feed_runs(Aligner(config, nav0), runs)
+    return {
+        "wall": wall,
+        "cpu": cpu,
+        "imu": n_imu,
+        "updates": calls[0],
+        "runs_wall": runs_wall,
+        "runs_cpu": runs_cpu,
+    }
+
+
+def _imu_runs(msgs: list[Any]) -> list[Any]:
+    """The messages with each run of consecutive IMU samples as one ``(t, dtheta_b, dv_b)``
+    tuple of arrays."""
+    import numpy as np
+
+    from align.messages import ImuSample
+
+    out: list[Any] = []
+    run: list[Any] = []
+    for m in [*msgs, None]:
+        if type(m) is ImuSample:
+            run.append(m)
+            continue
+        if run:
+            t, dtheta, dv = ([getattr(s, f) for s in run] for f in ("t", "dtheta_b", "dv_b"))
+            out.append((np.array(t), np.array(dtheta), np.array(dv)))
+            run = []
+        if m is not None:
+            out.append(m)
+    return out
+
+
+def _feed_runs(al: Any, items: list[Any]) -> tuple[float, float]:
+    """``Aligner.on_imu_run`` on the runs of :func:`_imu_runs`, ``on_speed`` / ``on_baro``
+    on the rest; (wall, CPU) s."""
+    from align.messages import SpeedSample
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    for item in items:
+        if type(item) is tuple:
+            al.on_imu_run(*item)
+        elif type(item) is SpeedSample:
+            al.on_speed(item)
+        else:
+            al.on_baro(item)
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def _pyins(args: argparse.Namespace) -> dict[str, Any]:
@@ -556,6 +606,12 @@ def _report_nav(res: dict[str, list[dict[str, Any]]]) -> None:
             "navigation + filter, IMU samples/s",
             f"{n[0]['imu'] / w:10.0f} ({n[0]['imu'] / c:8.0f})",
             f"{w / n[0]['imu'] * 1e6:.1f} us/sample, {n[0]['updates'] / w:.0f} updates/s",
+        )
+        w, c = _median(n, "runs_wall"), _median(n, "runs_cpu")
+        _row(
+            "  the same in runs, IMU samples/s",
+            f"{n[0]['imu'] / w:10.0f} ({n[0]['imu'] / c:8.0f})",
+            f"{w / n[0]['imu'] * 1e6:.1f} us/sample",
         )
     if "pyins" not in res:
         return
