@@ -277,15 +277,15 @@ class Aligner:
         t, dtheta_b, dv_b = (np.ascontiguousarray(a, dtype=float) for a in (t, dtheta_b, dv_b))
         cfg, k, n = self.cfg, 0, len(t)
         while k < n:
-            end, due = k, False
-            if self._imu_dt is not None:
+            end, due, imu_dt = k, False, self._imu_dt
+            if imu_dt is not None:
                 end, due, imu_dt = regular_run(
                     t,
                     dtheta_b,
                     dv_b,
                     k,
                     self._t_imu,
-                    self._imu_dt,
+                    imu_dt,
                     cfg.gyro_range,
                     cfg.accel_range,
                     self._speed is not None,
