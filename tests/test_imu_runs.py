@@ -1,9 +1,11 @@
 """Aligner.on_imu_run against on_imu sample by sample: the same bits on a drive's log with
-every kind of faulty IMU sample and aiding dropouts in it."""
+every kind of faulty IMU sample and aiding dropouts in it; and a log aligned in blocks
+(vehiclesim.pipeline.sources.log_blocks) against the same log frame by frame."""
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -14,7 +16,9 @@ from align.aligner import Aligner
 from align.imu_runs import regular_run
 from align.logs import nav_from_dict, read_sensor_log
 from align.messages import BaroSample, ImuSample, SpeedSample
-from vehiclesim.pipeline import config_from_log, run_scenario
+from vehiclesim.pipeline import align_log, config_from_log, run_scenario
+from vehiclesim.pipeline.frames import Frame, FrameBlock, frames_of
+from vehiclesim.pipeline.sources import log_blocks, log_frames
 from vehiclesim.scenario import load_scenario, with_overrides
 from vehiclesim.truth import analytic as ft
 
@@ -182,3 +186,53 @@ def test_a_regular_run_stops_where_on_imu_would_report() -> None:
     assert run(t_speed=0.974)[0] == 4  # the speed turns stale at the 5th (1.025 s)
     assert run(speed_invalid=True)[0] == 0  # flagged invalid since the last sample
     assert run(speed_known=False)[0] == n  # no speed: nothing to turn stale
+
+
+def _same_frame(a: Frame, b: Frame) -> None:
+    assert a.t == b.t and len(a.messages) == len(b.messages)
+    for x, y in zip(a.messages, b.messages, strict=True):
+        assert type(x) is type(y)
+        for field in dataclasses.fields(x):
+            u, v = getattr(x, field.name), getattr(y, field.name)
+            assert u == v if isinstance(u, str) else _equal(u, v), field.name
+    ta, tb = a.truth, b.truth
+    assert (ta is None) == (tb is None)
+    if ta is not None:
+        assert np.array_equal(ta.C_b_n, tb.C_b_n) and np.array_equal(ta.imu_w, tb.imu_w)
+
+
+def test_a_log_in_blocks_gives_the_frames_of_the_log(drive_log: Path) -> None:
+    """log_blocks' parts give log_frames' frames, messages and truth to the bit; a log with
+    two IMU samples at one time stamp goes frame by frame."""
+    messages, meta, truth = read_sensor_log(drive_log)
+    nav0 = nav_from_dict(meta["initial_nav"])
+    origin = (nav0.lat, nav0.lon, nav0.h)
+    items = list(log_blocks(messages, truth, origin))
+    assert all(isinstance(b, FrameBlock) for b in items) and len(items) > 10
+    frames = list(log_frames(messages, truth, origin))
+    blocked = list(frames_of(items))
+    assert len(blocked) == len(frames) > 4000
+    for a, b in zip(frames, blocked, strict=True):
+        _same_frame(a, b)
+    assert sum(f.truth is not None for f in frames) > 3000
+    i = next(k for k, m in enumerate(messages) if isinstance(m, ImuSample) and k > 100)
+    twice = [*messages[: i + 1], messages[i], *messages[i + 1 :]]
+    items = list(log_blocks(twice, truth, origin))
+    assert not any(isinstance(b, FrameBlock) for b in items)
+    for a, b in zip(log_frames(twice, truth, origin), items, strict=True):
+        _same_frame(a, b)
+
+
+def test_a_log_aligns_the_same_in_blocks_as_frame_by_frame(drive_log: Path, tmp_path: Path) -> None:
+    """align_log without the recording takes the log in blocks, with it frame by frame:
+    the table to the byte, the summary to the bit but for its wall times."""
+    outs = [tmp_path / "frames", tmp_path / "blocks"]
+    for out, record in zip(outs, (True, False), strict=True):
+        align_log(drive_log, out, record=record)
+    tables = [(o / "alignment.csv").read_bytes() for o in outs]
+    assert len(tables[0]) > 10_000 and tables[0] == tables[1]
+    summaries = [json.loads((o / "summary.json").read_text()) for o in outs]
+    for summary in summaries:
+        for key in ("created_utc", "wall_time_s", "real_time_factor"):
+            summary.pop(key)
+    assert summaries[0] == summaries[1]

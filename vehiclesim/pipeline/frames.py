@@ -90,13 +90,13 @@ class FrameBlock:
     dtheta_b: np.ndarray
     dv_b: np.ndarray
     others: Sequence[Sequence[Message]]
-    truth: Callable[[int], FrameTruth]
+    truth: Callable[[int], FrameTruth | None]
     offset: int = 0
 
     def __len__(self) -> int:
         return len(self.t)
 
-    def truth_at(self, j: int) -> FrameTruth:
+    def truth_at(self, j: int) -> FrameTruth | None:
         return self.truth(self.offset + j)
 
     def frame(self, j: int) -> Frame:

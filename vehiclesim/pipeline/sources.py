@@ -4,7 +4,9 @@ truth) through the virtual sensors, or a recorded sensor log.
 A :class:`TruthStep` is one physics step: the truth row in our conventions plus the car's
 pose in the flat world frame w for drawing. :func:`sensed_frames` turns truth steps into
 frames through a :class:`~vehiclesim.sensors.suite.SensorSuite`; :func:`log_frames` makes
-frames of a recorded log's messages (grouped by time stamp) and its ``truth.csv``.
+frames of a recorded log's messages (grouped by time stamp) and its ``truth.csv``. A saved
+truth's replay (:func:`block_frames`) and a log (:func:`log_blocks`) can hand the same
+frames on in :class:`~vehiclesim.pipeline.frames.FrameBlock` parts instead.
 """
 
 from __future__ import annotations
@@ -285,6 +287,53 @@ def log_frames(
         has_imu = any(isinstance(m, ImuSample) for m in group)
         yield Frame(t, group, lookup(t) if has_imu else None)
         i = j
+
+
+def log_blocks(
+    messages: list[Message], truth: dict[str, np.ndarray] | None, origin: Origin
+) -> Iterator[FrameBlock | Frame]:
+    """The frames of :func:`log_frames` in :class:`FrameBlock` parts of
+    :data:`BLOCK_FRAMES` frames (a frame's truth made when it is read), for sinks that
+    need no frame; a log with two IMU samples at one time stamp (a faulty clock) goes
+    frame by frame, as :func:`log_frames` gives it."""
+    if not messages:
+        return
+    t = np.array([m.t for m in messages], dtype=float)
+    new = np.r_[True, t[1:] != t[:-1]]  # NaN starts a frame of its own, as in log_frames
+    frame_of = np.cumsum(new) - 1
+    is_imu = np.array([type(m) is ImuSample for m in messages])
+    at_imu = frame_of[is_imu]
+    if len(np.unique(at_imu)) != len(at_imu):
+        yield from log_frames(messages, truth, origin)
+        return
+    times = t[new]
+    has_imu = np.zeros(len(times), dtype=bool)
+    has_imu[at_imu] = True
+    dtheta_b, dv_b = np.full((len(times), 3), np.nan), np.full((len(times), 3), np.nan)
+    imu = [m for m, k in zip(messages, is_imu.tolist(), strict=True) if k]
+    dtheta_b[at_imu] = np.array([m.dtheta_b for m in imu], dtype=float).reshape(-1, 3)
+    dv_b[at_imu] = np.array([m.dv_b for m in imu], dtype=float).reshape(-1, 3)
+    others: list[list[Message]] = [[] for _ in range(len(times))]
+    for k, m, imu_k in zip(frame_of.tolist(), messages, is_imu.tolist(), strict=True):
+        if not imu_k:
+            others[k].append(m)  # in the log's order, the IMU's after them (one_instant)
+    truths = _LogTruths(_TruthLookup(truth, origin), times.tolist(), has_imu.tolist())
+    block = FrameBlock(times, has_imu, dtheta_b, dv_b, others, truths)
+    for start in range(0, len(block), BLOCK_FRAMES):
+        yield block.part(start, start + BLOCK_FRAMES)
+
+
+@dataclass(frozen=True)
+class _LogTruths:
+    """Frame ``j``'s truth in a log's block: that of its time where it has an IMU sample
+    (None without, as :func:`log_frames` has it)."""
+
+    lookup: _TruthLookup
+    times: list[float]
+    has_imu: list[bool]
+
+    def __call__(self, j: int) -> FrameTruth | None:
+        return self.lookup(self.times[j]) if self.has_imu[j] else None
 
 
 class _TruthLookup:
