@@ -337,3 +337,41 @@ def test_normal_stream_batches_equal_single_draws() -> None:
     singles = np.array([a.next() for _ in range(23)])
     mixed = np.vstack([b.take(3), b.next()[None], b.take(12), b.take(0), b.take(7)])
     assert np.array_equal(singles, mixed)
+
+
+@pytest.mark.slow
+def test_a_recording_takes_a_replay_s_blocks_as_their_frames(
+    saved_truth: Path, tmp_path: Path
+) -> None:
+    """RecordingSink.on_block on a saved truth's blocks (physics rows in their truths:
+    poses, slides, jumps) records what on_frame records for each of their frames."""
+    import rerun.chunk as rrc
+
+    from vehiclesim.output.recording_sink import RecordingSink
+
+    sc = _scenario()
+    source = SavedTruthSource(saved_truth, _origin(sc))
+    blocks = list(block_frames(source.truth, SensorSuite(sc, 3), _origin(sc)))
+    assert all(isinstance(b, FrameBlock) and b.truth_rows for b in blocks)
+    paths = [tmp_path / "blocks.rrd", tmp_path / "frames.rrd"]
+    for path, whole in zip(paths, (True, False), strict=True):
+        sink = RecordingSink(path, "x", _origin(sc), 200.0, 400.0, None)
+        for b in blocks:
+            if whole:
+                sink.on_block(b)
+            else:
+                for frame in b.frames():
+                    sink.on_frame(frame)
+        sink.close(None)
+    tables = []
+    for path in paths:
+        store = rrc.RrdReader(path).stream().collect()
+        entities = sorted(line.split()[0] for line in store.summary().splitlines() if line)
+        read = {e: store.reader(index="sim_time", contents=e).to_arrow_table() for e in entities}
+        wall = ["log_time"]  # the wall clock's column, where an entity has one
+        tables.append(
+            {e: t.drop_columns([c for c in wall if c in t.column_names]) for e, t in read.items()}
+        )
+    assert tables[0].keys() == tables[1].keys() and len(tables[0]) > 10
+    for e, table in tables[0].items():
+        assert table.equals(tables[1][e]), e

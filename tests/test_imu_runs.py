@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rerun.chunk as rrc
 
 from align.aligner import Aligner
 from align.imu_runs import regular_run
@@ -223,16 +224,41 @@ def test_a_log_in_blocks_gives_the_frames_of_the_log(drive_log: Path) -> None:
         _same_frame(a, b)
 
 
-def test_a_log_aligns_the_same_in_blocks_as_frame_by_frame(drive_log: Path, tmp_path: Path) -> None:
-    """align_log without the recording takes the log in blocks, with it frame by frame:
-    the table to the byte, the summary to the bit but for its wall times."""
-    outs = [tmp_path / "frames", tmp_path / "blocks"]
-    for out, record in zip(outs, (True, False), strict=True):
-        align_log(drive_log, out, record=record)
-    tables = [(o / "alignment.csv").read_bytes() for o in outs]
+def _scalar_series(rrd: Path) -> dict[str, list]:
+    """Every column of every entity of a recording, by name, nulls dropped (but the wall
+    clock's, ``log_time``)."""
+    store = rrc.RrdReader(rrd).stream().collect()
+    out: dict[str, list] = {}
+    for line in store.summary().splitlines():
+        if not line.strip():
+            continue
+        entity = line.split()[0]
+        table = store.reader(index="sim_time", contents=entity).to_arrow_table()
+        for name in table.column_names:
+            if name != "log_time":
+                out[f"{entity} {name}"] = table[name].drop_null().to_pylist()
+    return out
+
+
+def test_a_log_aligns_the_same_in_blocks_as_frame_by_frame(
+    drive_log: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """align_log takes the log in blocks, the recording included (its on_block); frame by
+    frame (log_frames in their place) the table is the same to the byte, the summary to
+    the bit but for its wall times, and the recording holds the same series."""
+    from vehiclesim.pipeline import run as run_module
+
+    outs = {"blocks": tmp_path / "blocks", "frames": tmp_path / "frames"}
+    align_log(drive_log, outs["blocks"], record=True)
+    monkeypatch.setattr(run_module, "log_blocks", log_frames)
+    align_log(drive_log, outs["frames"], record=True)
+    tables = [(o / "alignment.csv").read_bytes() for o in outs.values()]
     assert len(tables[0]) > 10_000 and tables[0] == tables[1]
-    summaries = [json.loads((o / "summary.json").read_text()) for o in outs]
+    summaries = [json.loads((o / "summary.json").read_text()) for o in outs.values()]
     for summary in summaries:
         for key in ("created_utc", "wall_time_s", "real_time_factor"):
             summary.pop(key)
     assert summaries[0] == summaries[1]
+    series = [_scalar_series(o / "recording.rrd") for o in outs.values()]
+    assert series[0] == series[1]
+    assert sum(len(v) for k, v in series[0].items() if "imu" in k) > 1000

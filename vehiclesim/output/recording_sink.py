@@ -242,12 +242,38 @@ class RecordingSink:
         for msg in frame.messages:
             self._log_message(msg)
         truth = frame.truth
-        if truth is None or truth.row is None:
-            return
+        if truth is not None and truth.row is not None:
+            self._log_truth(frame.t, truth)
+
+    def _log_truth(self, t: float, truth: Any) -> None:
+        """The car's pose at its rate and the physics events of a frame's truth with its
+        physics row (a log's truth has none)."""
         if self._n_frames % self._pose_every == 0:
             self._log_pose(truth)
         self._n_frames += 1
-        self._log_physics_events(frame.t, truth.row)
+        self._log_physics_events(t, truth.row)
+
+    def on_block(self, block: Any) -> None:
+        """:meth:`on_frame` for each frame of a
+        :class:`~vehiclesim.pipeline.frames.FrameBlock`: the IMU's raw signals of the
+        samples it would log, taken from the block's columns, the aiding messages one by
+        one, and the truth of each frame where the block's truths carry physics rows."""
+        imu = np.flatnonzero(block.has_imu)
+        first = (-self._n_imu - 1) % self._imu_per_raw  # the sample that counts to a log
+        picks = imu[first :: self._imu_per_raw]
+        rates = (np.degrees(block.dtheta_b[picks]) / self._imu_dt).tolist()
+        forces = (block.dv_b[picks] / self._imu_dt).tolist()
+        for t, rate, force in zip(block.t[picks].tolist(), rates, forces, strict=True):
+            self.rec.log_scalar_row(t, _IMU_KEYS, rate + force)
+        self._n_imu += len(imu)
+        for messages in block.others:
+            for msg in messages:
+                self._log_message(msg)
+        if block.truth_rows:
+            for j in range(len(block)):
+                truth = block.truth_at(j)
+                if truth is not None and truth.row is not None:
+                    self._log_truth(float(block.t[j]), truth)
 
     def _log_message(self, msg: Any) -> None:
         if isinstance(msg, ImuSample):  # raw signals, increments / interval

@@ -80,9 +80,10 @@ class FrameBlock:
     Frame ``j`` at ``t[j]`` (s) carries ``others[j]``, its speed and barometer messages
     in the order the filter sees them, and then, where ``has_imu[j]``, the IMU sample
     ``dtheta_b[j]`` (rad), ``dv_b[j]`` (m/s) ending at ``t[j]`` (NaN rows elsewhere);
-    ``truth(offset + j)`` makes its truth. :meth:`frames` gives the same frames one by
-    one, for every other consumer. ``t`` (n,), ``has_imu`` (n,) bool, ``dtheta_b`` and
-    ``dv_b`` (n, 3) float64 in C order.
+    ``truth(offset + j)`` makes its truth; ``truth_rows``: whether those carry the
+    physics truth row (a saved truth's do, a log's do not). :meth:`frames` gives the
+    same frames one by one, for every other consumer. ``t`` (n,), ``has_imu`` (n,) bool,
+    ``dtheta_b`` and ``dv_b`` (n, 3) float64 in C order.
     """
 
     t: np.ndarray
@@ -91,6 +92,7 @@ class FrameBlock:
     dv_b: np.ndarray
     others: Sequence[Sequence[Message]]
     truth: Callable[[int], FrameTruth | None]
+    truth_rows: bool = True
     offset: int = 0
 
     def __len__(self) -> int:
@@ -119,6 +121,7 @@ class FrameBlock:
             self.dv_b[cut],
             self.others[cut],
             self.truth,
+            self.truth_rows,
             self.offset + start,
         )
 
@@ -200,7 +203,9 @@ class RunResult:
 class Sink(Protocol):
     """Consumes a run as it goes. ``close(None)`` means the run failed: a sink then keeps
     what it wrote readable and claims nothing. ``needs_frames`` False: ``on_frame`` does
-    nothing, and a lane may then take a source's blocks without making their frames."""
+    nothing; a sink that needs them may still take a :class:`FrameBlock` whole if it has
+    an ``on_block(block)`` (``on_frame`` for each of its frames). A lane whose sinks all
+    do either takes a source's blocks without making their frames."""
 
     needs_frames: bool
 

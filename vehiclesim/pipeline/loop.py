@@ -61,16 +61,21 @@ class Lane:
 
     def feed_block(self, block: FrameBlock, imu_rate_hz: float) -> None:
         """The block's frames as :meth:`feed` takes them, one by one until the session
-        has started; from there the rest in one piece
-        (:meth:`~vehiclesim.pipeline.session.AlignmentSession.step_block`) unless a sink
-        needs each frame."""
-        wants_frames = any(getattr(sink, "needs_frames", True) for sink in self.sinks)
+        has started; from there the rest in one piece (to the sinks that need frames by
+        their ``on_block``, then
+        :meth:`~vehiclesim.pipeline.session.AlignmentSession.step_block`) unless a sink
+        needs each frame and has no ``on_block``."""
+        takers = [sink for sink in self.sinks if getattr(sink, "needs_frames", True)]
+        wants_frames = not all(hasattr(sink, "on_block") for sink in takers)
         j = 0
         while j < len(block) and (self.session is None or wants_frames):
             self.feed(block.frame(j), imu_rate_hz)
             j += 1
         if self.session is not None and j < len(block):
-            for estimate in self.session.step_block(block.part(j)):
+            rest = block.part(j)
+            for sink in takers:
+                sink.on_block(rest)  # type: ignore[attr-defined]
+            for estimate in self.session.step_block(rest):
                 for sink in self.sinks:
                     sink.on_estimate(estimate)
 

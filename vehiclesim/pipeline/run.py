@@ -62,7 +62,6 @@ from vehiclesim.pipeline.sources import (
     TruthSource,
     TruthStep,
     log_blocks,
-    log_frames,
     sensed_frames,
 )
 from vehiclesim.scenario import Scenario, with_overrides
@@ -434,9 +433,7 @@ def align_log(
     if progress is not None:
         sinks.append(ProgressSink(progress, messages[-1].t if messages else 0.0))
     sinks.append(summary)
-    # in blocks unless the recording needs each frame (made from blocks they would cost
-    # more than log_frames makes them)
-    frames = (log_frames if record else log_blocks)(messages, truth, origin)
+    frames = log_blocks(messages, truth, origin)
     _raise_if_failed(drive(frames, start, config, imu_rate, sinks))
     assert summary.summary is not None
     return summary.summary

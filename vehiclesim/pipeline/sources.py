@@ -293,9 +293,9 @@ def log_blocks(
     messages: list[Message], truth: dict[str, np.ndarray] | None, origin: Origin
 ) -> Iterator[FrameBlock | Frame]:
     """The frames of :func:`log_frames` in :class:`FrameBlock` parts of
-    :data:`BLOCK_FRAMES` frames (a frame's truth made when it is read), for sinks that
-    need no frame; a log with two IMU samples at one time stamp (a faulty clock) goes
-    frame by frame, as :func:`log_frames` gives it."""
+    :data:`BLOCK_FRAMES` frames (a frame's truth made when it is read); a log with two
+    IMU samples at one time stamp (a faulty clock) goes frame by frame, as
+    :func:`log_frames` gives it."""
     if not messages:
         return
     t = np.array([m.t for m in messages], dtype=float)
@@ -318,7 +318,7 @@ def log_blocks(
         if not imu_k:
             others[k].append(m)  # in the log's order, the IMU's after them (one_instant)
     truths = _LogTruths(_TruthLookup(truth, origin), times.tolist(), has_imu.tolist())
-    block = FrameBlock(times, has_imu, dtheta_b, dv_b, others, truths)
+    block = FrameBlock(times, has_imu, dtheta_b, dv_b, others, truths, truth_rows=False)
     for start in range(0, len(block), BLOCK_FRAMES):
         yield block.part(start, start + BLOCK_FRAMES)
 
