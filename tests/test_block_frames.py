@@ -12,12 +12,12 @@ and with ideal sensors.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from same_results import assert_same_results
 
 from align.aligner_config import AlignerConfig
 from align.messages import BaroSample, ImuSample, SpeedSample
@@ -259,13 +259,7 @@ def test_a_replay_in_blocks_gives_the_results_of_one_frame_at_a_time(
             assert sum(runs) > 1000 and max(runs) == BLOCK_FRAMES
             n_blocks = len(runs)
     assert len(runs) == n_blocks  # the second run went frame by frame
-    tables = [(o / "alignment.csv").read_bytes() for o in outs.values()]
-    assert len(tables[0]) > 10_000 and tables[0] == tables[1]
-    summaries = [json.loads((o / "summary.json").read_text()) for o in outs.values()]
-    for summary in summaries:
-        for key in ("created_utc", "wall_time_s", "real_time_factor"):
-            summary.pop(key)
-    assert summaries[0] == summaries[1]
+    assert_same_results(*outs.values())
 
 
 def test_the_run_loop_ends_a_block_at_the_frame_at_the_end() -> None:

@@ -5,13 +5,13 @@ every kind of faulty IMU sample and aiding dropouts in it; and a log aligned in 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 import rerun.chunk as rrc
+from same_results import assert_same_results
 
 from align.aligner import Aligner
 from align.imu_runs import regular_run
@@ -252,13 +252,7 @@ def test_a_log_aligns_the_same_in_blocks_as_frame_by_frame(
     align_log(drive_log, outs["blocks"], record=True)
     monkeypatch.setattr(run_module, "log_blocks", log_frames)
     align_log(drive_log, outs["frames"], record=True)
-    tables = [(o / "alignment.csv").read_bytes() for o in outs.values()]
-    assert len(tables[0]) > 10_000 and tables[0] == tables[1]
-    summaries = [json.loads((o / "summary.json").read_text()) for o in outs.values()]
-    for summary in summaries:
-        for key in ("created_utc", "wall_time_s", "real_time_factor"):
-            summary.pop(key)
-    assert summaries[0] == summaries[1]
+    assert_same_results(*outs.values())
     series = [_scalar_series(o / "recording.rrd") for o in outs.values()]
     assert series[0] == series[1]
     assert sum(len(v) for k, v in series[0].items() if "imu" in k) > 1000
