@@ -10,7 +10,7 @@ advance, IMU samples outside the sensor's range or at it, speed spikes) is detec
 counted, reported in :attr:`events` and skipped. Lost input is propagated through with
 the covariance grown for what the missing data held: an IMU gap (or rejected samples) is
 bridged with the next sample's rates and the attitude, velocity and position covariance
-grown for the unknown motion over it (:meth:`Aligner._bridge_gap`); through an aiding
+grown for the unknown motion over it (:func:`align.unmodelled_noise.add_imu_gap`); through an aiding
 dropout the DR coasts on the SINS speed (never on the stale one) and the speed-based
 measurements wait for fresh speeds. The one
 fault it raises on is an IMU gap longer than ``max_imu_gap_s``
@@ -27,10 +27,10 @@ import numpy as np
 from align import error_model as em
 from align import kalman
 from align import measurements as ms
+from align import unmodelled_noise as unmodelled
 from align.aligner_config import AlignerConfig, initial_covariance
 from align.constraint_guard import ConstraintGuard
 from align.dead_reckoning import DRState
-from align.earth import radii
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
 from align.imu_runs import regular_run
 from align.kalman import chi2_quantile
@@ -117,7 +117,7 @@ class Aligner:
         self.test_ratio_over_one: dict[str, int] = dict.fromkeys(self.rejected, 0)
         self._work = np.zeros((4, em.N_STATES, em.N_STATES))  # scratch of the kernels
         self._lin: tuple = ()  # linearisation of the last _predict, for _update
-        self._dr_turn_sum = [0.0, 0.0, 0.0]  # rad per ENU axis, see _dr_turn_noise
+        self._dr_turn_sum = [0.0, 0.0, 0.0]  # rad per ENU axis, see add_dr_turn
         self._models = ms.measurement_models(config)  # the enabled ones, in update order
         self._rate_b = (0.0, 0.0, 0.0)  # latest IMU body rate, rad/s
         self._n_skipped = 0  # IMU samples rejected since the last one used
@@ -232,7 +232,8 @@ class Aligner:
                 )
             k = dt / self._imu_dt
             ax, ay, az, ux, uy, uz = ax * k, ay * k, az * k, ux * k, uy * k, uz * k
-            self._bridge_gap(gap)
+            nav = self._navigator.nav
+            unmodelled.add_imu_gap(self.P, gap, cfg.gap_angular_accel, cfg.gap_jerk, nav.lat, nav.h)
         else:
             # a slowly varying nominal interval (clock jitter) follows the data
             self._imu_dt += 0.01 * (dt - self._imu_dt)
@@ -311,38 +312,6 @@ class Aligner:
             if due:
                 self._filter_step(t_last)
 
-    def _bridge_gap(self, gap: float) -> None:
-        """Grow P for an IMU gap of ``gap`` s bridged with held rates: the unknown change
-        of the body rate (``gap_angular_accel``) and of the specific force (``gap_jerk``)
-        over it, as errors of the SINS and (same gyros, fully correlated) DR attitude, the
-        SINS velocity and position (velocity and position correlated, per axis)."""
-        cfg = self.cfg
-        a, j = cfg.gap_angular_accel, cfg.gap_jerk
-        s_phi = 0.5 * a * gap**2
-        s_v = 0.5 * j * gap**2 + G0 * a * gap**3 / 6.0
-        s_p = j * gap**3 / 6.0 + G0 * a * gap**4 / 24.0
-        nav = self._navigator.nav
-        R_M, R_N = radii(nav.lat)
-        # ENU velocity axis -> position state (lat, lon, h) and its metres per unit
-        to_pos = (
-            (em.DPOS.start + 1, (R_N + nav.h) * math.cos(nav.lat)),
-            (em.DPOS.start, R_M + nav.h),
-            (em.DPOS.start + 2, 1.0),
-        )
-        P = self.P
-        for i in range(3):
-            p, d = em.PHI.start + i, em.PHI_D.start + i
-            P[p, p] += s_phi**2
-            P[d, d] += s_phi**2
-            P[p, d] += s_phi**2
-            P[d, p] += s_phi**2
-            v = em.DV.start + i
-            r, metres = to_pos[i]
-            P[v, v] += s_v**2
-            P[r, r] += (s_p / metres) ** 2
-            P[v, r] += s_v * s_p / metres
-            P[r, v] += s_v * s_p / metres
-
     # --- filter -----------------------------------------------------------------------
 
     def _filter_step(self, t: float) -> None:
@@ -362,52 +331,17 @@ class Aligner:
         self.P = kalman.covariance_predict(
             self.P, self._F, self._G, self._q, T, self._work, self._GQGt
         )
-        self._dr_turn_noise(T)
+        unmodelled.add_dr_turn(self.P, nav.dr_turn_bound(T), self._dr_turn_sum)
         if cfg.installation_random_walk > 0.0:
             q = cfg.installation_random_walk**2 * T
             for i in range(em.ALPHA.start, em.ALPHA.stop):
                 self.P[i, i] += q
         if self._speed is not None and not self._speed_fresh:
-            self._hold_dr_covariance(T)
+            unmodelled.add_dr_coasting(self.P, T, nav.nav.lat, nav.nav.h)
         # the Markov states' means decay over the interval
         nav.end_interval(math.exp(-T / cfg.scale_factor_tau))
         self._baro_bias *= math.exp(-T / cfg.baro_bias_tau)
         self._t_update = t
-
-    def _dr_turn_noise(self, T: float) -> None:
-        """Grow phi_D's variance by the turn of the DR's frame that its error model does
-        not hold.
-
-        The DR turns its navigation frame with the transport rate of its own velocity.
-        The error model carries the part of that velocity's error that is a state
-        (phi_D, alpha, dK), not the rest: the constraint broken in a slide or a spin
-        (metres per second across the car for seconds), wheel slip under the odometer,
-        the speed's noise. Over the interval that rest turns phi_D by at most
-        :func:`~align.dead_reckoning.transport_turn_bound` of the SINS-minus-DR velocity
-        (the SINS is right to centimetres per second, so the difference is the DR's
-        error). It is coherent through a slide, so each axis's added variance is kept at
-        the square of the running sum of the bounds (``d^2 + 2 d S``), not a sum of
-        squares. Without it each spin on ice left a step of about 0.5" in the 2"
-        attitude difference that no state could take, and 6000 updates of that step
-        moved installation z by 2' at a sigma of 0.6' (docs/model.md)."""
-        P, turn_sum = self.P, self._dr_turn_sum
-        for k, d in enumerate(self._navigator.dr_turn_bound(T)):
-            P[em.PHI_D.start + k, em.PHI_D.start + k] += d * (d + 2.0 * turn_sum[k])
-            turn_sum[k] += d
-
-    def _hold_dr_covariance(self, T: float) -> None:
-        """The coasting DR carries the SINS's velocity error over ``T`` s (not in its error
-        model): its position sigma grows by the SINS velocity sigma times T, per axis."""
-        nav = self._navigator.nav
-        R_M, R_N = radii(nav.lat)
-        P = self.P
-        sE, sN, sU = (math.sqrt(max(P[i, i], 0.0)) * T for i in range(em.DV.start, em.DV.stop))
-        for i, d in (
-            (em.DPOS_D.start, sN / (R_M + nav.h)),
-            (em.DPOS_D.start + 1, sE / ((R_N + nav.h) * math.cos(nav.lat))),
-            (em.DPOS_D.start + 2, sU),
-        ):
-            P[i, i] = (math.sqrt(max(P[i, i], 0.0)) + d) ** 2
 
     def _sins_speed_raw(self) -> float:
         """The SINS velocity along the vehicle axis y_m, as the aiding sensor would read it

@@ -19,6 +19,7 @@ from align.dead_reckoning import (
 from align.error_model import PHI_D
 from align.messages import ImuSample
 from align.strapdown import NavState
+from align.unmodelled_noise import add_dr_turn
 
 ARCSEC = np.radians(1.0 / 3600.0)
 LAT0, LON0, H0 = np.radians(47.0), np.radians(8.0), 400.0
@@ -185,7 +186,7 @@ def test_aligner_grows_phi_d_variance_by_the_coherent_sum_of_the_bounds() -> Non
     al._dr._f.v[:] = (8.0, -3.0, 0.0)  # the DR moving while the SINS is at rest
     al.P[:] = 0.0  # so that P is what was added, free of the prior's rounding
     for _ in range(5):
-        al._dr_turn_noise(0.1)
+        add_dr_turn(al.P, al.navigator.dr_turn_bound(0.1), al._dr_turn_sum)  # as _predict
     d = transport_turn_bound(np.array([-8.0, 3.0, 0.0]), LAT0, H0, 0.1)
     added = al.P.copy()
     np.testing.assert_allclose(np.diag(added)[PHI_D], (5 * d) ** 2, rtol=1e-9)
