@@ -139,8 +139,9 @@ class PhysicsSim:
     def _cover_profile(self) -> None:
         """Keep the road profile's kernel window over the rays (a few float compares a
         step; a rebuild about every 100 m)."""
-        s = self._s_hint
-        self.terrain.cover_profile(float(s.min()), float(s.max()))
+        # plain floats: numpy's min and max of the four took a tenth of a physics step
+        s = self._s_hint.tolist()
+        self.terrain.cover_profile(min(s), max(s))
 
     def _hp_w_now(self) -> np.ndarray:
         pos, q, _, _ = self.world.read_com()
