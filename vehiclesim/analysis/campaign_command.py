@@ -80,7 +80,6 @@ def run_campaign_command(
     replayed instead of driven again (:func:`kept_drive`). ``shared_drive``: every seed
     replays one drive of each scenario (its own seed, driven once into
     ``out/shared_drive/``) through its own sensor errors: a sensor-only study."""
-    from vehiclesim.analysis.campaign_figures import campaign_figures
     from vehiclesim.analysis.campaign_table import CampaignTable, write_statistics
     from vehiclesim.analysis.executors import run_jobs
     from vehiclesim.analysis.trials import seed_trials
@@ -108,13 +107,24 @@ def run_campaign_command(
     if done:
         bar._print(f"resuming: {len(done)} trials already in {out}")
     bar.header()
-    for _, results in run_jobs(seed_trials, jobs, workers=workers, scheduler=scheduler):
+    finished = run_jobs(
+        seed_trials, jobs, workers=workers, scheduler=scheduler, meanwhile=_import_figures
+    )
+    for _, results in finished:
         table.add(results)
         bar.trials_done([r.row for r in results])
     stats = write_statistics(out, table.rows)
     if table.rows:
+        from vehiclesim.analysis.campaign_figures import campaign_figures
+
         campaign_figures(out, table.rows)
     return stats
+
+
+def _import_figures() -> None:
+    """matplotlib's import (about 0.6 s) while the workers run the first trials, not in
+    front of them."""
+    import vehiclesim.analysis.campaign_figures  # noqa: F401
 
 
 # --- command line -----------------------------------------------------------------------
