@@ -19,6 +19,7 @@ import time
 import numpy as np
 
 from vehiclesim.physics.body_contact import BodyContact, box_points_m
+from vehiclesim.physics.buffers import FreshBuffers
 from vehiclesim.physics.car_step import (
     EXT_DTYPE,
     ExtendedCar,
@@ -117,6 +118,10 @@ class PhysicsSim:
         self.wheel_state = _no_contact_wheels()
         self.last_cmd = _BRAKES_ON
         self._last_contact: Contact | np.ndarray | None = None
+        # each step's kernel outputs in new memory (the states returned are views of it)
+        self._chassis_bufs = FreshBuffers(CHASSIS_DTYPE)
+        self._out_bufs = FreshBuffers(STEP_DTYPE if self.ext is None else EXT_DTYPE)
+        self._ray_bufs = FreshBuffers(RAY_DTYPE, (4,))
         self._hp_m = np.ascontiguousarray(self.world.hardpoints_m, dtype=float)
         self._com_m = np.ascontiguousarray(self.world.com_m, dtype=float)
         self._ray_len = self.ext.ray_length if self.ext is not None else ray_length(self.params)
@@ -153,7 +158,7 @@ class PhysicsSim:
         (:func:`chassis_from_com`); the buffer also keeps the CoM values for the next
         step's hardpoint velocities. The state's arrays are views of a fresh buffer."""
         pos, q, v, w = self.world.read_com()
-        buf = np.empty((), CHASSIS_DTYPE)
+        buf = self._chassis_bufs.take()
         chassis_from_com(pos, q, v, w, self._com_m, buf)
         self._chassis = buf
         self._com_w = pos
@@ -230,8 +235,8 @@ class PhysicsSim:
         """The wheels of one step with massless wheels (the default car)."""
         p, wd = self.params, self.wheels
         route, terrain = self.route, self.terrain
-        out = np.empty((), STEP_DTYPE)
-        ray = np.empty(4, RAY_DTYPE)
+        out = self._out_bufs.take()
+        ray = self._ray_bufs.take()
         if wheels_step(
             self._chassis,
             self._hp_m,
@@ -266,8 +271,8 @@ class PhysicsSim:
         """The wheels of one step of the extended car (:mod:`vehiclesim.physics.car_step`)."""
         p, wd, ext = self.params, self.wheels, self.ext
         route, terrain = self.route, self.terrain
-        out = np.empty((), EXT_DTYPE)
-        ray = np.empty(4, RAY_DTYPE)
+        out = self._out_bufs.take()
+        ray = self._ray_bufs.take()
         args = (
             p.wheel_table,
             p.car_table,
