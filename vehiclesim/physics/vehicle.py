@@ -338,10 +338,9 @@ def ray_length(params: VehicleParams) -> float:
     return params.hardpoint_height + params.droop_travel + params.wheel_radius
 
 
-@dataclass(frozen=True)
-class Commands:
+class Commands(NamedTuple):
     """Driver commands: throttle 0..1 (negative: reverse), brake 0..1, steer rad (+ left),
-    the bicycle road-wheel angle."""
+    the bicycle road-wheel angle. Immutable (a named tuple: one a physics step)."""
 
     throttle: float = 0.0
     brake: float = 0.0

@@ -7,15 +7,17 @@ geodetic truth record; the sensors read that record. Nothing here knows PyBullet
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 WHEEL_NAMES = ("fl", "fr", "rl", "rr")
 
 
-@dataclass(frozen=True, slots=True)
-class WheelState:
-    """Per-wheel values, each an ndarray of shape (4,) in the order of WHEEL_NAMES."""
+class WheelState(NamedTuple):
+    """Per-wheel values, each an ndarray of shape (4,) in the order of WHEEL_NAMES.
+    Immutable; a named tuple, like :class:`ChassisState`: built at every physics step,
+    where a frozen dataclass costs twice as much (1.6 against 0.8 us)."""
 
     omega: np.ndarray  # spin rate about the axle, rad/s (+ rolling forward)
     load: np.ndarray  # normal force from the ground, N
@@ -25,9 +27,9 @@ class WheelState:
     steer: np.ndarray  # road-wheel steering angle, rad (+ left)
 
 
-@dataclass(frozen=True, slots=True)
-class ChassisState:
+class ChassisState(NamedTuple):
     """Chassis state at time t (s, t = 0 after settling), m-frame origin (rear axle centre).
+    Immutable (a named tuple: see :class:`WheelState`).
 
     p_w        : ndarray (3,), m, position in the flat world
     v_w        : ndarray (3,), m/s, velocity of the m origin, world (= ENU)
