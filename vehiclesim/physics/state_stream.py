@@ -40,7 +40,7 @@ def pack_states(states: list[ChassisState]) -> np.ndarray:
     out[:, 0] = [s.t for s in states]
     out[:, 1:4] = [s.p_w for s in states]
     out[:, 4:7] = [s.v_w for s in states]
-    out[:, 7:16].reshape(-1, 3, 3)[:] = [s.C_m_w for s in states]  # row-major
+    out[:, 7:16] = np.reshape([s.C_m_w for s in states], (-1, 9))  # row-major
     out[:, 16:19] = [s.omega_wm_m for s in states]
     wheels = [s.wheels for s in states]
     for k, name in enumerate(_WHEEL_FIELDS):
