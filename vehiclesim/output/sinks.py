@@ -5,6 +5,7 @@ the one module that imports rerun.) See :class:`vehiclesim.pipeline.frames.Sink`
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -137,7 +138,11 @@ class SummarySink:
             n = len(self._health_t)
             self._health_t.append(estimate.t)
             for name, r in h.test_ratio.items():
-                self._ratios.setdefault(name, [float("nan")] * n).append(r)
+                ratios = self._ratios.get(name)
+                if ratios is None:  # NaN before the measurement's first update; not
+                    # setdefault, whose default (n NaNs) would be built at every estimate
+                    ratios = self._ratios[name] = [math.nan] * n
+                ratios.append(r)
             self._vibration.append(h.vibration)
             self._health = h
 
