@@ -81,13 +81,16 @@ def _same_message(a: object, b: object) -> None:
 
 
 def _same_fields(a: object, b: object) -> None:
-    """Every field of two dataclasses (nested ones field by field) equal, arrays too."""
+    """Every field of two dataclasses (nested ones field by field) equal and of one type,
+    arrays of one dtype too."""
     for f in dataclasses.fields(a):  # type: ignore[arg-type]
         x, y = getattr(a, f.name), getattr(b, f.name)
+        assert type(x) is type(y), f.name
         if dataclasses.is_dataclass(x):
             _same_fields(x, y)
         else:
             assert np.array_equal(x, y), f.name
+            assert np.asarray(x).dtype == np.asarray(y).dtype, f.name
 
 
 def _same_frames(stepped: list[Frame], block: list[Frame]) -> None:
