@@ -172,3 +172,42 @@ def test_a_diverged_variant_puts_the_error_plot_on_a_symmetric_log_axis() -> Non
     assert symlog_threshold([0.3, 0.4, 25.0], 7000.0) == 0.3
     assert symlog_threshold([0.3, 0.4], 0.8) is None
     assert symlog_threshold([float("nan"), 0.0], 7000.0) is None
+
+
+def test_figures_drawn_in_two_processes_equal_those_drawn_in_one(tmp_path: Path) -> None:
+    # two scenarios, two variants, three seeds of made-up histories: four PNG files
+    from vehiclesim.analysis.campaign_figures import campaign_figures
+    from vehiclesim.analysis.campaign_table import history_path
+
+    rng = np.random.default_rng(5)
+    rows = []
+    for scenario in ("a", "b"):
+        for variant in ("full", "odometer"):
+            for seed in (1, 2, 3):
+                t = np.arange(0.0, 30.0, 0.1)
+                sigma = np.outer(10.0 / (1.0 + t), [1.0, 1.2, 5.0])
+                err = sigma * rng.normal(size=sigma.shape)
+                for root in ("one", "two"):
+                    path = history_path(tmp_path / root, scenario, variant, seed)
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    np.savez(path, t=t, err=err, sigma=sigma)
+                row = {"scenario": scenario, "variant": variant, "seed": seed, "failure": ""}
+                for k, axis in enumerate(("east", "north", "up")):
+                    row[f"error_{axis}_arcmin"] = float(err[-1, k])
+                    row[f"sigma_{axis}_arcmin"] = float(sigma[-1, k])
+                rows.append(row)
+    one = campaign_figures(tmp_path / "one", rows, workers=1)
+    two = campaign_figures(tmp_path / "two", rows, workers=2)
+    assert (
+        [p.name for p in one]
+        == [p.name for p in two]
+        == [
+            "errors_a.png",
+            "convergence_a.png",
+            "errors_b.png",
+            "convergence_b.png",
+        ]
+    )
+    for p, q in zip(one, two, strict=True):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert p.read_bytes() == q.read_bytes(), p.name

@@ -117,7 +117,8 @@ def run_campaign_command(
     if table.rows:
         from vehiclesim.analysis.campaign_figures import campaign_figures
 
-        campaign_figures(out, table.rows)
+        # the local workers are free now; a cluster's need not see this disk
+        campaign_figures(out, table.rows, workers=workers if scheduler is None else 1)
     return stats
 
 

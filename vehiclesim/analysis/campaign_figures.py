@@ -109,9 +109,23 @@ def convergence_envelope(
     return path
 
 
-def campaign_figures(root: Path, rows: Sequence[dict[str, Any]]) -> list[Path]:
-    out = []
+def campaign_figures(root: Path, rows: Sequence[dict[str, Any]], workers: int = 1) -> list[Path]:
+    """Both figures of every scenario in ``rows`` into ``root``, drawn in up to
+    ``workers`` local processes (each figure is a second or more of matplotlib's layout,
+    while the campaign's workers are idle: the end of a campaign is serial otherwise)."""
+    from vehiclesim.analysis.executors import run_jobs
+
+    jobs = []
     for scenario in dict.fromkeys(r["scenario"] for r in rows if not r.get("failure")):
-        out.append(error_distribution(rows, scenario, root / f"errors_{scenario}.png"))
-        out.append(convergence_envelope(root, rows, scenario, root / f"convergence_{scenario}.png"))
-    return out
+        mine = [r for r in rows if r["scenario"] == scenario]
+        jobs.append(("errors", root, mine, scenario, root / f"errors_{scenario}.png"))
+        jobs.append(("convergence", root, mine, scenario, root / f"convergence_{scenario}.png"))
+    for _ in run_jobs(_draw, jobs, workers=min(workers, len(jobs))):
+        pass  # a figure that fails raises here
+    return [job[-1] for job in jobs]
+
+
+def _draw(kind: str, root: Path, rows: Sequence[dict[str, Any]], scenario: str, path: Path) -> Path:
+    if kind == "errors":
+        return error_distribution(rows, scenario, path)
+    return convergence_envelope(root, rows, scenario, path)
