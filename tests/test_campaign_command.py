@@ -198,16 +198,9 @@ def test_figures_drawn_in_two_processes_equal_those_drawn_in_one(tmp_path: Path)
                 rows.append(row)
     one = campaign_figures(tmp_path / "one", rows, workers=1)
     two = campaign_figures(tmp_path / "two", rows, workers=2)
-    assert (
-        [p.name for p in one]
-        == [p.name for p in two]
-        == [
-            "errors_a.png",
-            "convergence_a.png",
-            "errors_b.png",
-            "convergence_b.png",
-        ]
-    )
+    names = ["errors_a.png", "convergence_a.png", "errors_b.png", "convergence_b.png"]
+    assert [p.name for p in one] == names
+    assert [p.name for p in two] == names
     for p, q in zip(one, two, strict=True):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert p.read_bytes() == q.read_bytes(), p.name

@@ -64,26 +64,22 @@ def alignment_row(
     P = P_phi.tolist()
     values = (
         [est.t]
-        + (_NAN3 if err is None else _floats(err))
-        + _floats(est.phi_sigma)
-        + _floats(est.alpha)
-        + _floats(est.alpha_sigma)
-        + (_NAN3 if no_truth else _floats(true.alpha))
+        + (_NAN3 if err is None else err.tolist())
+        + est.phi_sigma.tolist()
+        + est.alpha.tolist()
+        + est.alpha_sigma.tolist()
+        + (_NAN3 if no_truth else true.alpha.tolist())
         + [est.dK, est.dK_sigma, math.nan if dk_true is None else dk_true]
-        + _floats(est.eps)
-        + _floats(est.eps_sigma)
-        + (_NAN3 if no_truth else _floats(true.eps))
-        + _floats(est.nabla)
-        + _floats(est.nabla_sigma)
-        + (_NAN3 if no_truth else _floats(true.nabla))
+        + est.eps.tolist()
+        + est.eps_sigma.tolist()
+        + (_NAN3 if no_truth else true.eps.tolist())
+        + est.nabla.tolist()
+        + est.nabla_sigma.tolist()
+        + (_NAN3 if no_truth else true.nabla.tolist())
         + [float(sum(est.rejected.values()))]
         + [P[0][0], P[1][1], P[2][2], P[0][1], P[0][2], P[1][2]]  # p_ee p_nn p_uu p_en p_eu p_nu
     )
     return [v * u for v, u in zip(values, _UNITS, strict=True)]
-
-
-def _floats(a: np.ndarray) -> list[float]:
-    return a.tolist()  # float64 arrays: Python floats, the same values
 
 
 _NAN3 = [math.nan] * 3
