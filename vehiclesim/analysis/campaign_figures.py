@@ -13,7 +13,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -118,14 +118,14 @@ def campaign_figures(root: Path, rows: Sequence[dict[str, Any]], workers: int = 
     jobs = []
     for scenario in dict.fromkeys(r["scenario"] for r in rows if not r.get("failure")):
         mine = [r for r in rows if r["scenario"] == scenario]
-        jobs.append(("errors", root, mine, scenario, root / f"errors_{scenario}.png"))
-        jobs.append(("convergence", root, mine, scenario, root / f"convergence_{scenario}.png"))
+        jobs.append((error_distribution, mine, scenario, root / f"errors_{scenario}.png"))
+        path = root / f"convergence_{scenario}.png"
+        jobs.append((convergence_envelope, root, mine, scenario, path))
     for _ in run_jobs(_draw, jobs, workers=min(workers, len(jobs))):
         pass  # a figure that fails raises here
     return [job[-1] for job in jobs]
 
 
-def _draw(kind: str, root: Path, rows: Sequence[dict[str, Any]], scenario: str, path: Path) -> Path:
-    if kind == "errors":
-        return error_distribution(rows, scenario, path)
-    return convergence_envelope(root, rows, scenario, path)
+def _draw(figure: Callable[..., Path], *args: Any) -> Path:
+    """One figure function on its arguments (a job for :func:`run_jobs`)."""
+    return figure(*args)

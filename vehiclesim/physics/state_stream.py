@@ -29,7 +29,6 @@ BLOCK_STEPS = 200  # chassis states per message: 0.5 s of a 400 Hz physics
 # then the four wheels' omega, load, in_contact (0 / 1), slip_ratio, slip_angle, steer.
 ROW_WIDTH = 1 + 3 + 3 + 9 + 3 + 6 * 4
 HEADER = struct.Struct("<cQ")
-_WHEEL_FIELDS = ("omega", "load", "in_contact", "slip_ratio", "slip_angle", "steer")
 
 
 def pack_states(states: list[ChassisState]) -> np.ndarray:
@@ -42,9 +41,9 @@ def pack_states(states: list[ChassisState]) -> np.ndarray:
     out[:, 4:7] = [s.v_w for s in states]
     out[:, 7:16] = np.reshape([s.C_m_w for s in states], (-1, 9))  # row-major
     out[:, 16:19] = [s.omega_wm_m for s in states]
-    wheels = [s.wheels for s in states]
-    for k, name in enumerate(_WHEEL_FIELDS):
-        out[:, 19 + 4 * k : 23 + 4 * k] = [getattr(w, name) for w in wheels]
+    # the WheelState fields in their order, each (n, 4)
+    for k, field in enumerate(zip(*(s.wheels for s in states), strict=True)):
+        out[:, 19 + 4 * k : 23 + 4 * k] = field
     return out
 
 

@@ -135,7 +135,6 @@ class TruthColumns:
 
     def take(self, index: np.ndarray | slice) -> TruthColumns:
         """The rows at ``index`` as columns of their own."""
-        w = self.wheels
         return TruthColumns(
             self.scalars[index],
             self.v_n[index],
@@ -143,14 +142,7 @@ class TruthColumns:
             self.omega_wm_m[index],
             self.imu_v_n[index],
             self.C_b_n[index],
-            WheelState(
-                w.omega[index],
-                w.load[index],
-                w.in_contact[index],
-                w.slip_ratio[index],
-                w.slip_angle[index],
-                w.steer[index],
-            ),
+            WheelState._make([a[index] for a in self.wheels]),
             self.airborne[index],
             None if self.values is None else self.values[index],
         )
@@ -165,7 +157,6 @@ class TruthColumns:
     def row(self, i: int) -> TruthRow:
         """Row ``i`` alone, as :meth:`rows` makes it (views of the columns' rows; indexed
         directly: 6 us against 19 us through :meth:`take`)."""
-        w = self.wheels
         t, lat, lon, h, imu_lat, imu_lon, imu_h, slip = self.scalars[i].tolist()
         return TruthRow(
             t,
@@ -180,9 +171,7 @@ class TruthColumns:
             imu_h,
             self.imu_v_n[i],
             self.C_b_n[i],
-            WheelState(
-                w.omega[i], w.load[i], w.in_contact[i], w.slip_ratio[i], w.slip_angle[i], w.steer[i]
-            ),
+            WheelState._make([a[i] for a in self.wheels]),
             slip,
             bool(self.airborne[i]),
             None if self.values is None else self.values[i],

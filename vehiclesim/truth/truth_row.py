@@ -135,12 +135,7 @@ def truth_rows_of(
         omega_wm_m,
         imu_v_n,
         C_b_n,
-        wheels.omega,
-        wheels.load,
-        wheels.in_contact,
-        wheels.slip_ratio,
-        wheels.slip_angle,
-        wheels.steer,
+        *wheels,  # omega, load, in_contact, slip_ratio, slip_angle, steer
         airborne,
         itertools.repeat(None) if values is None else values,
         strict=False,  # the repeat of None has no end
