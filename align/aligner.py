@@ -20,6 +20,7 @@ fault it raises on is an IMU gap longer than ``max_imu_gap_s``
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +33,7 @@ from align.aligner_config import AlignerConfig, initial_covariance
 from align.constraint_guard import ConstraintGuard
 from align.dead_reckoning import DRState
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
-from align.imu_runs import regular_run
+from align.imu_runs import SPEED, regular_run
 from align.kalman import chi2_quantile
 from align.linearization import LinearizationPoint, linearization_point
 from align.messages import BaroSample, ImuSample, SpeedSample
@@ -45,6 +46,16 @@ from align.units import DEG, G0
 class ImuGapError(ValueError):
     """An IMU gap longer than ``AlignerConfig.max_imu_gap_s``: the message names its time
     and length."""
+
+
+def _baro_fault(b: BaroSample, t_last: float) -> str | None:
+    """The fault :meth:`Aligner.on_baro` finds in ``b`` after a sample at ``t_last`` (s):
+    "baro_nonfinite", "baro_time", or None (accepted)."""
+    if not (math.isfinite(b.t) and math.isfinite(b.height)):
+        return "baro_nonfinite"
+    if b.t <= t_last:
+        return "baro_time"
+    return None
 
 
 @dataclass(frozen=True)
@@ -139,40 +150,56 @@ class Aligner:
         """Aiding speed along y_m at the sensor point, m/s (radar or odometer). A sample
         the sensor flags invalid is counted and not used: from it on the speed is stale
         (the DR coasts, as through a dropout) until a valid sample arrives."""
-        if not s.valid and math.isfinite(s.t):
-            self.faults["speed_invalid"] = self.faults.get("speed_invalid", 0) + 1
+        kind = self._speed_fault(s, self._t_speed, self._speed)
+        if kind is None:
+            self._speed = float(s.speed)
+            self._t_speed = float(s.t)
+            self._speed_invalid = False
+        elif kind == "speed_invalid":
+            self.faults[kind] = self.faults.get(kind, 0) + 1
             self._speed_invalid = True
-            return
+        elif kind == "speed_nonfinite":
+            self._fault(s.t, kind, "speed sample not finite: skipped")
+        elif kind == "speed_time":
+            self._fault(s.t, kind, f"speed time stamp {s.t} not after {self._t_speed}: skipped")
+        else:
+            self._fault(s.t, kind, f"speed spike {s.speed:.2f} m/s: skipped")
+
+    def _speed_fault(self, s: SpeedSample, t_last: float, last: float | None) -> str | None:
+        """The fault :meth:`on_speed` finds in ``s`` after the accepted speed ``last`` (m/s,
+        None: none yet) at ``t_last`` (s): "speed_invalid", "speed_nonfinite",
+        "speed_time", "speed_spike", or None (accepted)."""
+        if not s.valid and math.isfinite(s.t):
+            return "speed_invalid"
         if not (math.isfinite(s.t) and math.isfinite(s.speed)):
-            self._fault(s.t, "speed_nonfinite", "speed sample not finite: skipped")
-            return
-        if s.t <= self._t_speed:
-            self._fault(
-                s.t, "speed_time", f"speed time stamp {s.t} not after {self._t_speed}: skipped"
-            )
-            return
+            return "speed_nonfinite"
+        if s.t <= t_last:
+            return "speed_time"
         # the step test only against a fresh speed: after a dropout the car may have
         # changed speed by any amount
         if abs(s.speed) > self.cfg.max_speed or (
-            self._speed is not None
-            and s.t - self._t_speed <= self._speed_timeout
-            and abs(s.speed - self._speed) > self.cfg.max_speed_step
+            last is not None
+            and s.t - t_last <= self._speed_timeout
+            and abs(s.speed - last) > self.cfg.max_speed_step
         ):
-            self._fault(s.t, "speed_spike", f"speed spike {s.speed:.2f} m/s: skipped")
-            return
-        self._speed = float(s.speed)
-        self._t_speed = float(s.t)
-        self._speed_invalid = False
+            return "speed_spike"
+        return None
 
     def on_baro(self, b: BaroSample) -> None:
-        if not (math.isfinite(b.t) and math.isfinite(b.height)):
-            self._fault(b.t, "baro_nonfinite", "baro sample not finite: skipped")
-            return
-        if b.t <= self._t_baro:
-            self._fault(b.t, "baro_time", "baro time stamp not advancing: skipped")
-            return
-        self._baro = b
-        self._t_baro = float(b.t)
+        kind = _baro_fault(b, self._t_baro)
+        if kind == "baro_nonfinite":
+            self._fault(b.t, kind, "baro sample not finite: skipped")
+        elif kind == "baro_time":
+            self._fault(b.t, kind, "baro time stamp not advancing: skipped")
+        else:
+            self._baro = b
+            self._t_baro = float(b.t)
+
+    def _on_aiding(self, msg: SpeedSample | BaroSample) -> None:
+        if isinstance(msg, SpeedSample):
+            self.on_speed(msg)
+        else:
+            self.on_baro(msg)
 
     def on_imu(self, s: ImuSample) -> None:
         """One IMU interval ending at ``s.t``: navigators, then the filter at its rate."""
@@ -271,27 +298,38 @@ class Aligner:
         if s.t - self._t_update >= 1.0 / cfg.update_rate_hz - 1e-9:
             self._filter_step(s.t)
 
-    def on_imu_run(self, t: np.ndarray, dtheta_b: np.ndarray, dv_b: np.ndarray) -> None:
-        """The IMU samples ``t[k]`` (n,), ``dtheta_b[k]``, ``dv_b[k]`` (n, 3) with no other
-        message between them: :meth:`on_imu` for each, to the bit, with the runs on the
-        regular path (:func:`~align.imu_runs.regular_run`) in compiled calls."""
+    def on_imu_run(
+        self,
+        t: np.ndarray,
+        dtheta_b: np.ndarray,
+        dv_b: np.ndarray,
+        aiding: Sequence[Sequence[SpeedSample | BaroSample]] | None = None,
+    ) -> None:
+        """The IMU samples ``t[k]`` (n,), ``dtheta_b[k]``, ``dv_b[k]`` (n, 3), each after
+        the speed and barometer messages ``aiding[k]`` (None: no other message between
+        them): :meth:`on_speed`, :meth:`on_baro` and :meth:`on_imu` in that order, to the
+        bit, with the runs on the regular path (:func:`~align.imu_runs.regular_run`, every
+        message in it accepted) in compiled calls."""
         t, dtheta_b, dv_b = (np.ascontiguousarray(a, dtype=float) for a in (t, dtheta_b, dv_b))
         cfg, k, n = self.cfg, 0, len(t)
         while k < n:
+            if aiding is not None:
+                for msg in aiding[k]:
+                    self._on_aiding(msg)
             end, due, imu_dt = k, False, self._imu_dt
             if imu_dt is not None:
+                stop, speeds, baros = self._accepted_ahead(aiding, k, n)
                 end, due, imu_dt = regular_run(
                     t,
                     dtheta_b,
                     dv_b,
                     k,
+                    stop,
                     self._t_imu,
                     imu_dt,
                     cfg.gyro_range,
                     cfg.accel_range,
-                    self._speed is not None,
-                    self._speed_invalid,
-                    self._t_speed,
+                    speeds,
                     self._speed_timeout,
                     self._speed_fresh,
                     self._t_update,
@@ -301,8 +339,13 @@ class Aligner:
                 self.on_imu(ImuSample(float(t[k]), dtheta_b[k], dv_b[k]))
                 k += 1
                 continue
-            speed = self._speed if self._speed_fresh else self._coast
-            self._navigator.run(t, dtheta_b, dv_b, k, end, speed)
+            if end - 1 > k:  # the messages the run took
+                self._take_ahead(speeds[end - 1 - k], baros, end)
+            if self._speed_fresh:
+                raw = np.ascontiguousarray(speeds[: end - k, SPEED])
+            else:
+                raw = np.full(end - k, self._coast)
+            self._navigator.run(t, dtheta_b, dv_b, k, end, raw)
             t_last = float(t[end - 1])
             dt = t_last - (float(t[end - 2]) if end - 1 > k else self._t_imu)
             ax, ay, az = dtheta_b[end - 1].tolist()
@@ -311,6 +354,48 @@ class Aligner:
             k = end
             if due:
                 self._filter_step(t_last)
+
+    def _accepted_ahead(
+        self, aiding: Sequence[Sequence[SpeedSample | BaroSample]] | None, k: int, n: int
+    ) -> tuple[int, np.ndarray, list[tuple[int, BaroSample]]]:
+        """How far (to sample ``stop``) the messages before the samples after ``k`` would
+        all be accepted, the aiding speed each sample ``k .. stop - 1`` would see (one row
+        a sample, the columns of :data:`align.imu_runs.T_SPEED`) and the barometer samples
+        on the way (sample index, message); nothing is taken yet."""
+        known, invalid = self._speed is not None, self._speed_invalid
+        t_last, last = self._t_speed, self._speed
+        row = (t_last, 0.0 if last is None else last, float(known), float(invalid))
+        if aiding is None:
+            return n, np.repeat(np.array([row]), n - k, axis=0), []
+        rows, baros = [row], []
+        t_baro, stop = self._t_baro, k + 1
+        while stop < n:
+            for msg in aiding[stop]:
+                if isinstance(msg, SpeedSample):
+                    if self._speed_fault(msg, t_last, last) is not None:
+                        return stop, np.array(rows), baros
+                    t_last, last = float(msg.t), float(msg.speed)
+                    row = (t_last, last, 1.0, 0.0)
+                else:
+                    if _baro_fault(msg, t_baro) is not None:
+                        return stop, np.array(rows), baros
+                    t_baro = float(msg.t)
+                    baros.append((stop, msg))
+            rows.append(row)
+            stop += 1
+        return stop, np.array(rows), baros
+
+    def _take_ahead(self, speed: np.ndarray, baros: list[tuple[int, BaroSample]], end: int) -> None:
+        """What :meth:`on_speed` and :meth:`on_baro` would have left after the accepted
+        messages before sample ``end - 1``: the aiding ``speed`` state (a
+        row of :meth:`_accepted_ahead`'s) and the latest barometer sample before ``end``."""
+        t_speed, value, known, invalid = speed.tolist()
+        self._t_speed, self._speed_invalid = t_speed, bool(invalid)
+        self._speed = value if known else None
+        for i, b in reversed(baros):
+            if i < end:
+                self._baro, self._t_baro = b, float(b.t)
+                break
 
     # --- filter -----------------------------------------------------------------------
 

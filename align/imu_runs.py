@@ -6,10 +6,12 @@ intervals since the last), the aiding speed neither going stale nor coming back.
 sample that passes all of them only advances the navigators and follows the nominal
 interval (clock jitter); everything else (a fault, a gap to bridge, a dropout's start or
 end) is an event the Python code reports. :func:`regular_run` finds how far a run of
-samples (arrays, with no other message between them) stays on that regular path, and
+samples (arrays) stays on that regular path, and
 where the filter's next step falls in it, with the very arithmetic of ``on_imu``, so
 that :meth:`~align.aligner.Aligner.on_imu_run` gives the same bits as feeding the
-samples one by one. Times in s, increments ``dtheta`` (rad) and ``dv`` (m/s) in b.
+samples one by one; the speed and barometer messages between the samples go with them
+when every one is accepted (the aiding speed each sample sees is an argument). Times in
+s, increments ``dtheta`` (rad) and ``dv`` (m/s) in b.
 """
 
 from __future__ import annotations
@@ -20,6 +22,11 @@ import numpy as np
 
 from compiled import jit
 
+T_SPEED, SPEED, KNOWN, INVALID = range(4)
+"""Columns of the aiding speed state :func:`regular_run` takes, one row a sample:
+the time (s) and the raw value (m/s) of the latest accepted speed, whether one has
+arrived (1.0) and whether the latest aiding sample was flagged invalid (1.0)."""
+
 
 @jit
 def regular_run(
@@ -27,32 +34,30 @@ def regular_run(
     dtheta: np.ndarray,
     dv: np.ndarray,
     k0: int,
+    k1: int,
     t_imu: float,
     imu_dt: float,
     gyro_range: float,
     accel_range: float,
-    speed_known: bool,
-    speed_invalid: bool,
-    t_speed: float,
+    speeds: np.ndarray,
     speed_timeout: float,
     fresh: bool,
     t_update: float,
     update_interval: float,
 ) -> tuple[int, bool, float]:
-    """``(k, due, imu_dt)``: the samples ``k0 .. k - 1`` of ``t`` (n,), ``dtheta``,
-    ``dv`` (n, 3) are regular after the last sample at ``t_imu`` with the nominal interval
-    ``imu_dt`` (the interval it follows to after them, the third value); ``due``: the
-    filter steps after sample ``k - 1`` (``update_interval`` s or more after the last
-    step at ``t_update``), where the run stops.
+    """``(k, due, imu_dt)``: the samples ``k0 .. k - 1`` (``k <= k1``) of ``t`` (n,),
+    ``dtheta``, ``dv`` (n, 3) are regular after the last sample at ``t_imu`` with the
+    nominal interval ``imu_dt`` (the interval it follows to after them, the third value);
+    ``due``: the filter steps after sample ``k - 1`` (``update_interval`` s or more after
+    the last step at ``t_update``), where the run stops.
 
-    ``gyro_range`` (rad/s), ``accel_range`` (m/s^2): the sensor's. The aiding speed:
-    ``speed_known`` (one has arrived), ``speed_invalid`` (the latest flagged so), its time
-    ``t_speed`` and ``speed_timeout`` (s), and ``fresh``, whether it was fresh at the last
-    sample: the sample where it would turn stale (or fresh) is left to the caller.
+    ``gyro_range`` (rad/s), ``accel_range`` (m/s^2): the sensor's. ``speeds`` (k1 - k0,
+    4): the aiding speed each sample sees (columns :data:`T_SPEED` .. :data:`INVALID`),
+    stale after ``speed_timeout`` s; ``fresh``: whether it was fresh at the last sample:
+    the sample where it would turn stale (or fresh) is left to the caller.
     """
-    n = t.shape[0]
     k = k0
-    while k < n:
+    while k < k1:
         tk = t[k]
         ax, ay, az = dtheta[k, 0], dtheta[k, 1], dtheta[k, 2]
         ux, uy, uz = dv[k, 0], dv[k, 1], dv[k, 2]
@@ -68,7 +73,11 @@ def regular_run(
             break
         if dt > 1.5 * imu_dt:
             break
-        if speed_known and ((tk - t_speed <= speed_timeout) and not speed_invalid) != fresh:
+        i = k - k0
+        if (
+            speeds[i, KNOWN] != 0.0
+            and ((tk - speeds[i, T_SPEED] <= speed_timeout) and speeds[i, INVALID] == 0.0) != fresh
+        ):
             break
         imu_dt += 0.01 * (dt - imu_dt)
         t_imu = tk

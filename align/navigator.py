@@ -126,10 +126,11 @@ def _navigator_run(
     k0: int,
     k1: int,
     t_prev: float,
-    speed: float,
+    speeds: np.ndarray,
 ) -> None:
     """:func:`_navigator_step` for the samples ``k0 .. k1 - 1`` of ``t`` (n,), ``dtheta``,
-    ``dv`` (n, 3), the first interval from ``t_prev``, all with the raw ``speed``."""
+    ``dv`` (n, 3), the first interval from ``t_prev``, with the raw aiding speeds
+    ``speeds`` (k1 - k0,) each sample sees."""
     for k in range(k0, k1):
         _navigator_step(
             sins,
@@ -144,7 +145,7 @@ def _navigator_run(
             dv[k, 1],
             dv[k, 2],
             t[k] - t_prev,
-            speed,
+            speeds[k - k0],
         )
         t_prev = t[k]
 
@@ -325,11 +326,17 @@ class Navigator:
         self._dr.advanced_to(t)
 
     def run(
-        self, t: np.ndarray, dtheta: np.ndarray, dv: np.ndarray, k0: int, k1: int, speed: float
+        self,
+        t: np.ndarray,
+        dtheta: np.ndarray,
+        dv: np.ndarray,
+        k0: int,
+        k1: int,
+        speeds: np.ndarray,
     ) -> None:
         """:meth:`step` for each of the samples ``k0 .. k1 - 1`` of ``t`` (n,) s,
-        ``dtheta`` (n, 3) rad and ``dv`` (n, 3) m/s (float64, C order), all with the raw
-        aiding ``speed`` (m/s), in one compiled call."""
+        ``dtheta`` (n, 3) rad and ``dv`` (n, 3) m/s (float64, C order), with the raw
+        aiding ``speeds`` (k1 - k0,) m/s each sample sees, in one compiled call."""
         if k1 <= k0:
             return
         _navigator_run(
@@ -344,7 +351,7 @@ class Navigator:
             k0,
             k1,
             self._t,
-            speed,
+            speeds,
         )
         self._t = float(t[k1 - 1])
         self._sins.advanced_to(self._t)

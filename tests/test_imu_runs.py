@@ -44,29 +44,50 @@ Message = ImuSample | SpeedSample | BaroSample
 
 def _tampered(messages: list[Message], rng: np.random.Generator) -> list[Message]:
     """The log with faults: non-finite and out-of-range IMU samples, repeated and
-    backward time stamps, a gap, an aiding dropout and invalid speed samples."""
+    backward time stamps, a gap, an aiding dropout, invalid, spiking, non-finite and
+    repeated speed samples, non-finite and backward barometer samples."""
     out: list[Message] = []
-    for i, m in enumerate(messages):
+    for m in messages:
         if isinstance(m, ImuSample):
             if 4.0 < m.t < 4.06:  # a gap of about 12 samples
                 continue
-            r = rng.random()
-            if r < 0.01:
-                m = ImuSample(m.t, np.array([math.nan, 0.0, 0.0]), m.dv_b)
-            elif r < 0.02:
-                m = ImuSample(m.t, m.dtheta_b, m.dv_b + np.array([0.0, 0.0, 50.0]))
-            elif r < 0.025 and out:
-                m = ImuSample(out[-1].t, m.dtheta_b, m.dv_b)  # repeats the last time
-            elif r < 0.03:
-                m = ImuSample(m.t - 0.5, m.dtheta_b, m.dv_b)  # backwards
+            m = _tampered_imu(m, out[-1].t if out else None, rng.random())
         elif isinstance(m, SpeedSample):
             if 9.0 < m.t < 10.5:  # a dropout
                 continue
             if 14.0 < m.t < 14.3:
                 m = dataclasses.replace(m, valid=False)
+            m = _tampered_speed(m, rng.random())
+        elif isinstance(m, BaroSample):
+            r = rng.random()
+            if r < 0.05:
+                m = dataclasses.replace(m, height=math.nan)
+            elif r < 0.1:
+                m = dataclasses.replace(m, t=m.t - 0.5)  # backwards
         out.append(m)
-        del i
     return out
+
+
+def _tampered_imu(m: ImuSample, t_last: float | None, r: float) -> ImuSample:
+    if r < 0.01:
+        return ImuSample(m.t, np.array([math.nan, 0.0, 0.0]), m.dv_b)
+    if r < 0.02:
+        return ImuSample(m.t, m.dtheta_b, m.dv_b + np.array([0.0, 0.0, 50.0]))
+    if r < 0.025 and t_last is not None:
+        return ImuSample(t_last, m.dtheta_b, m.dv_b)  # repeats the last time
+    if r < 0.03:
+        return ImuSample(m.t - 0.5, m.dtheta_b, m.dv_b)  # backwards
+    return m
+
+
+def _tampered_speed(m: SpeedSample, r: float) -> SpeedSample:
+    if r < 0.01:
+        return dataclasses.replace(m, speed=m.speed + 20.0)  # a spike
+    if r < 0.02:
+        return dataclasses.replace(m, t=m.t - 0.05)  # not after the last
+    if r < 0.025:
+        return dataclasses.replace(m, speed=math.inf)
+    return m
 
 
 def _feed_one_by_one(al: Aligner, messages: list[Message]) -> None:
@@ -99,6 +120,31 @@ def _feed_in_runs(al: Aligner, messages: list[Message], rng: np.random.Generator
     return runs
 
 
+def _feed_in_runs_with_aiding(
+    al: Aligner, messages: list[Message], rng: np.random.Generator
+) -> int:
+    """Consecutive IMU samples as runs, each with the speed and barometer messages
+    before it (cut at random too); the messages after the last sample one by one."""
+    runs, run, before = 0, [], []
+    for m in [*messages, None]:
+        if run and (m is None or (isinstance(m, ImuSample) and rng.random() < 0.05)):
+            al.on_imu_run(
+                np.array([s.t for s, _ in run]),
+                np.array([s.dtheta_b for s, _ in run]),
+                np.array([s.dv_b for s, _ in run]),
+                [b for _, b in run],
+            )
+            runs += 1
+            run = []
+        if isinstance(m, ImuSample):
+            run.append((m, before))
+            before = []
+        elif m is not None:
+            before.append(m)
+    _feed_one_by_one(al, before)
+    return runs
+
+
 def _equal(x: object, y: object) -> bool:
     """Equal to the bit, NaN equal to NaN, dicts value by value."""
     if isinstance(x, dict) and isinstance(y, dict):
@@ -120,10 +166,18 @@ def _same(a: Aligner, b: Aligner) -> None:
         assert getattr(a, name) == getattr(b, name), name
     for name in ("_t_imu", "_imu_dt", "_t_update", "_speed_fresh", "_coast", "_n_skipped"):
         assert getattr(a, name) == getattr(b, name), name
+    for name in ("_speed", "_t_speed", "_speed_invalid", "_baro", "_t_baro", "_dropout"):
+        assert getattr(a, name) == getattr(b, name), name
 
 
+@pytest.mark.parametrize("with_aiding", [False, True])
 @pytest.mark.parametrize("faults", [False, True])
-def test_imu_runs_give_the_bits_of_one_sample_at_a_time(drive_log: Path, faults: bool) -> None:
+def test_imu_runs_give_the_bits_of_one_sample_at_a_time(
+    drive_log: Path, faults: bool, with_aiding: bool
+) -> None:
+    """Runs of IMU samples alone, or with the speed and barometer messages between them
+    (faulty ones too: a speed spike, a speed or barometer time stamp not after the last,
+    non-finite values), against each message fed on its own."""
     messages, meta, _ = read_sensor_log(drive_log)
     config = config_from_log(meta, {})
     nav0 = nav_from_dict(meta["initial_nav"])
@@ -136,13 +190,16 @@ def test_imu_runs_give_the_bits_of_one_sample_at_a_time(drive_log: Path, faults:
         messages = _tampered(messages, np.random.default_rng(7))
     one, runs = Aligner(config, nav0), Aligner(config, nav0)
     _feed_one_by_one(one, messages)
-    n_runs = _feed_in_runs(runs, messages, np.random.default_rng(8))
-    assert n_runs > 1000
+    feed = _feed_in_runs_with_aiding if with_aiding else _feed_in_runs
+    n_runs = feed(runs, messages, np.random.default_rng(8))
+    assert n_runs > (100 if with_aiding else 1000)
     _same(one, runs)
     assert len(one.rejected) and one._t_update > 19.0  # the filter ran to the end
     if faults:
         kinds = set(one.faults)
         assert {"imu_nonfinite", "imu_range", "imu_time", "imu_gap", "speed_dropout"} <= kinds
+        assert {"speed_spike", "speed_time", "speed_nonfinite", "speed_invalid"} <= kinds
+        assert {"baro_nonfinite", "baro_time"} <= kinds
         assert any("aiding speed back" in text for _, text in one.events)
 
 
@@ -153,26 +210,29 @@ def test_a_regular_run_stops_where_on_imu_would_report() -> None:
     t = 1.0 + dt * np.arange(1, n + 1)
     dth, dv = np.full((n, 3), 1e-4), np.full((n, 3), 1e-3)
 
-    def run(t=t, dth=dth, dv=dv, **kw):  # type: ignore[no-untyped-def]
+    def run(t=t, dth=dth, dv=dv, t_speed=1.02, known=True, invalid=False, **kw):  # type: ignore[no-untyped-def]
+        speeds = np.tile([t_speed, 5.0, float(known), float(invalid)], (n, 1))
         args = dict(
             k0=0,
+            k1=n,
             t_imu=1.0,
             imu_dt=dt,
             gyro_range=8.0,
             accel_range=160.0,
-            speed_known=True,
-            speed_invalid=False,
-            t_speed=1.02,
+            speeds=speeds,
             speed_timeout=0.05,
             fresh=True,
             t_update=0.96,
             update_interval=0.1 - 1e-9,
         )
         args.update(kw)
+        if args["k0"]:
+            args["speeds"] = args["speeds"][args["k0"] :]
         return regular_run(t, dth, dv, *args.values())
 
     k, due, imu_dt = run()
     assert (k, due) == (n, False) and imu_dt == pytest.approx(dt)
+    assert run(k1=7)[:2] == (7, False)  # no further than the messages taken
     assert run(t_update=0.92)[:2] == (4, True)  # 1.02 - 0.92 >= 0.1 - 1e-9
     assert run(k0=3, t_imu=float(t[2]))[0] == n
     for i, (tt, a, v) in enumerate(
@@ -185,8 +245,11 @@ def test_a_regular_run_stops_where_on_imu_would_report() -> None:
     ):
         assert run(t=tt, dth=a, dv=v)[0] == 6, i
     assert run(t_speed=0.974)[0] == 4  # the speed turns stale at the 5th (1.025 s)
-    assert run(speed_invalid=True)[0] == 0  # flagged invalid since the last sample
-    assert run(speed_known=False)[0] == n  # no speed: nothing to turn stale
+    renewed = np.tile([0.974, 5.0, 1.0, 0.0], (n, 1))
+    renewed[3:, 0] = 1.02  # a new speed before the 4th sample: fresh on to the end
+    assert run(speeds=renewed)[0] == n
+    assert run(invalid=True)[0] == 0  # flagged invalid since the last sample
+    assert run(known=False)[0] == n  # no speed: nothing to turn stale
 
 
 def _same_frame(a: Frame, b: Frame) -> None:

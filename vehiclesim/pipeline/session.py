@@ -13,7 +13,7 @@ in compiled calls.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +32,7 @@ from vehiclesim.pipeline.frames import (
     FrameBlock,
     FrameTruth,
     Health,
+    Message,
     RunResult,
 )
 
@@ -182,22 +183,23 @@ class AlignmentSession:
 
     def step_block(self, block: FrameBlock) -> Iterator[Estimate]:
         """:meth:`step` for each frame of ``block``, its estimates as they come, the same
-        bits: each run of IMU samples with nothing else between them, up to the next
-        estimate, goes to the aligner and the vibration metrics in one call
+        bits: the IMU samples up to the next estimate go to the aligner and the vibration
+        metrics in one call each, with the speed and barometer messages between them
         (:meth:`~align.aligner.Aligner.on_imu_run`)."""
         has_imu, others, every = block.has_imu.tolist(), block.others, self.imu_per_output
         n, j = len(block), 0
         while j < n:
-            for msg in others[j]:
-                self._aiding(msg)
             if not has_imu[j]:
+                for msg in others[j]:
+                    self._aiding(msg)
                 j += 1
                 continue
-            end, room = j + 1, every - self.n_imu % every
-            while end < n and end - j < room and has_imu[end] and not others[end]:
-                end += 1
+            end = min(j + every - self.n_imu % every, n)
+            if not all(has_imu[j:end]):
+                end = has_imu.index(False, j)
+            aiding = [self._passed_on(msgs) if msgs else () for msgs in others[j:end]]
             t, dtheta_b, dv_b = block.t[j:end], block.dtheta_b[j:end], block.dv_b[j:end]
-            self.aligner.on_imu_run(t, dtheta_b, dv_b)
+            self.aligner.on_imu_run(t, dtheta_b, dv_b, aiding)
             self.vibration.update_block(t, dtheta_b, dv_b)
             self.n_imu += end - j
             j = end
@@ -213,6 +215,18 @@ class AlignmentSession:
                 self.n_aiding += 1
         elif isinstance(msg, BaroSample):
             self.aligner.on_baro(msg)
+
+    def _passed_on(self, msgs: Sequence[Message]) -> list[SpeedSample | BaroSample]:
+        """The messages of a frame the aligner takes (the configured aiding sensor's speed
+        samples, the barometer's), those speed samples counted."""
+        out = [
+            m
+            for m in msgs
+            if isinstance(m, BaroSample)
+            or (isinstance(m, SpeedSample) and m.source == self.config.aiding)
+        ]
+        self.n_aiding += sum(isinstance(m, SpeedSample) for m in out)
+        return out
 
     def _estimate(self, truth: FrameTruth | None) -> Estimate:
         a = self.aligner
