@@ -84,6 +84,14 @@ class _Track:
         return None
 
 
+_INSTALLATION = ("installation_x", "installation_y", "installation_z")
+STATE_NAMES = (
+    *(f"{group}_{ax}" for ax in "xyz" for group in ("installation", "gyro_drift", "accel_bias")),
+    "scale_factor",
+    "baro_bias",
+)
+"""The states scored, in the order of the report."""
+
 RIDE_MIN_SPEED = 2.0  # m/s: below it the velocity's direction is not defined
 GRAVITY = 9.80665  # m/s^2, for the specific force along y_m (the filter's squat input)
 
@@ -133,10 +141,15 @@ class RideAngles:
     def installation(self, configured: np.ndarray) -> np.ndarray:
         """The installation the velocity sees (rad, x y z); the configured one until the
         car has moved."""
+        return np.array(self.installation_of(np.asarray(configured, dtype=float).tolist()))
+
+    def installation_of(self, configured: list[float]) -> list[float]:
+        """:meth:`installation` on floats: ``configured`` (x, y, z) rad."""
         if self.n == 0:
-            return np.asarray(configured, dtype=float)
+            return configured
         beta_x, beta_z = (_median_of_sorted(b) for b in self._sorted)
-        return np.asarray(configured, dtype=float) + np.array([-beta_z, 0.0, beta_x])
+        # the sums numpy's configured + [-beta_z, 0, beta_x] takes
+        return [configured[0] + -beta_z, configured[1] + 0.0, configured[2] + beta_x]
 
 
 def _median_of_sorted(values: list[float]) -> float:
@@ -160,13 +173,18 @@ class StateConsistency:
     tracks: dict[str, _Track] = field(default_factory=dict)
     ride: RideAngles = field(init=False)
     configured_error: dict[str, float] = field(default_factory=dict)  # last, SI
-    _alpha_true: np.ndarray | None = field(init=False, default=None)  # the last add's
+    _alpha_true: list[float] | None = field(init=False, default=None)  # the last add's
     # the last estimate scored and its events: the summary and the recording share one
     # StateConsistency, and the second to see an estimate gets the first one's result
     _last: tuple[object, list[tuple[float, str, str]]] | None = field(init=False, default=None)
+    _true_floats: tuple[list[float], ...] = field(init=False, default=())  # alpha, eps, nabla
 
     def __post_init__(self) -> None:
         self.ride = RideAngles(self.squat_gain, self.expected_slip_gain, self.road_friction)
+        self._true_floats = tuple(
+            np.asarray(v, dtype=float).tolist()
+            for v in (self.true.alpha, self.true.eps, self.true.nabla)
+        )
 
     @classmethod
     def for_filter(cls, true: TrueSensorValues, config: AlignerConfig) -> StateConsistency:
@@ -193,24 +211,26 @@ class StateConsistency:
         row = None if truth is None else truth.row
         if row is not None:
             self.ride.add(f.t, np.asarray(row.C_m_n), np.asarray(row.v_n), float(row.omega_wm_m[2]))
-        alpha_true = self._alpha_true = self.ride.installation(np.asarray(self.true.alpha))
-        rows = []
-        for i, ax in enumerate("xyz"):
-            self.configured_error[f"installation_{ax}"] = f.alpha[i] - self.true.alpha[i]
-            rows.append((f"installation_{ax}", f.alpha[i] - alpha_true[i], f.alpha_sigma[i]))
-            rows.append((f"gyro_drift_{ax}", f.eps[i] - self.true.eps[i], f.eps_sigma[i]))
-            rows.append((f"accel_bias_{ax}", f.nabla[i] - self.true.nabla[i], f.nabla_sigma[i]))
-        rows.append(("scale_factor", np.nan if dk_true is None else f.dK - dk_true, f.dK_sigma))
+        # plain floats: numpy scalars cost 80 us an estimate here (the same differences)
+        true_alpha, true_eps, true_nabla = self._true_floats
+        alpha, eps, nabla = f.alpha.tolist(), f.eps.tolist(), f.nabla.tolist()
+        alpha_true = self._alpha_true = self.ride.installation_of(true_alpha)
+        sigmas = f.alpha_sigma.tolist(), f.eps_sigma.tolist(), f.nabla_sigma.tolist()
+        errors: list[float] = []
+        for i in range(3):
+            self.configured_error[_INSTALLATION[i]] = alpha[i] - true_alpha[i]
+            errors += (alpha[i] - alpha_true[i], eps[i] - true_eps[i], nabla[i] - true_nabla[i])
+        errors.append(math.nan if dk_true is None else f.dK - dk_true)
         baro_true = None if truth is None else truth.baro_bias_true
-        baro_error = np.nan if baro_true is None else f.baro_bias - baro_true
-        rows.append(("baro_bias", baro_error, f.baro_bias_sigma))
+        errors.append(math.nan if baro_true is None else f.baro_bias - baro_true)
+        sigma = [sg[i] for i in range(3) for sg in sigmas] + [f.dK_sigma, f.baro_bias_sigma]
         events = []
-        for name, error, sigma in rows:
+        for name, error, sig in zip(STATE_NAMES, errors, sigma, strict=True):
             track = self.tracks.get(name)
             if track is None:
-                track = self.tracks[name] = _Track(float(sigma))
+                track = self.tracks[name] = _Track(float(sig))
                 track.estimated = name != "installation_y" or self.estimate_alpha_y
-            if track.add(f.t, float(error), float(sigma)) == "outside" and track.estimated:
+            if track.add(f.t, float(error), float(sig)) == "outside" and track.estimated:
                 label = self._label(name)
                 events.append(
                     (
@@ -228,7 +248,7 @@ class StateConsistency:
         one where the truth has the chassis motion, else the configured one."""
         if self._alpha_true is None:
             return np.asarray(self.true.alpha, dtype=float)
-        return self._alpha_true
+        return np.array(self._alpha_true)
 
     def _label(self, name: str) -> str:
         if name == "scale_factor":
