@@ -339,12 +339,12 @@ class Aligner:
                 self.on_imu(ImuSample(float(t[k]), dtheta_b[k], dv_b[k]))
                 k += 1
                 continue
-            if end - 1 > k:  # the messages the run took
+            if aiding is not None and end - 1 > k:  # the messages the run took
                 self._take_ahead(speeds[end - 1 - k], baros, end)
             if self._speed_fresh:
                 raw = np.ascontiguousarray(speeds[: end - k, SPEED])
             else:
-                raw = np.full(end - k, self._coast)
+                raw = np.array([self._coast])  # held for the run
             self._navigator.run(t, dtheta_b, dv_b, k, end, raw)
             t_last = float(t[end - 1])
             dt = t_last - (float(t[end - 2]) if end - 1 > k else self._t_imu)
@@ -358,15 +358,19 @@ class Aligner:
     def _accepted_ahead(
         self, aiding: Sequence[Sequence[SpeedSample | BaroSample]] | None, k: int, n: int
     ) -> tuple[int, np.ndarray, list[tuple[int, BaroSample]]]:
-        """How far (to sample ``stop``) the messages before the samples after ``k`` would
-        all be accepted, the aiding speed each sample ``k .. stop - 1`` would see (one row
-        a sample, the columns of :data:`align.imu_runs.T_SPEED`) and the barometer samples
-        on the way (sample index, message); nothing is taken yet."""
+        """How far (to sample ``stop``, at most a filter interval and two samples on) the
+        messages before the samples after ``k`` would all be accepted, the aiding speed
+        each sample ``k .. stop - 1`` would see (one row a sample, the columns of
+        :data:`align.imu_runs.T_SPEED`) and the barometer samples on the way (sample
+        index, message); nothing is taken yet."""
         known, invalid = self._speed is not None, self._speed_invalid
         t_last, last = self._t_speed, self._speed
         row = (t_last, 0.0 if last is None else last, float(known), float(invalid))
-        if aiding is None:
-            return n, np.repeat(np.array([row]), n - k, axis=0), []
+        # no further than the filter's next step can be (a run stops there): a long run
+        # is not scanned to its end at every step
+        n = min(n, k + 2 + math.ceil(1.0 / (self.cfg.update_rate_hz * self._imu_dt)))
+        if aiding is None:  # the one row holds for the whole run
+            return n, np.array([row]), []
         rows, baros = [row], []
         t_baro, stop = self._t_baro, k + 1
         while stop < n:

@@ -51,10 +51,11 @@ def regular_run(
     ``due``: the filter steps after sample ``k - 1`` (``update_interval`` s or more after
     the last step at ``t_update``), where the run stops.
 
-    ``gyro_range`` (rad/s), ``accel_range`` (m/s^2): the sensor's. ``speeds`` (k1 - k0,
-    4): the aiding speed each sample sees (columns :data:`T_SPEED` .. :data:`INVALID`),
-    stale after ``speed_timeout`` s; ``fresh``: whether it was fresh at the last sample:
-    the sample where it would turn stale (or fresh) is left to the caller.
+    ``gyro_range`` (rad/s), ``accel_range`` (m/s^2): the sensor's. ``speeds`` (m, 4): the
+    aiding speed each sample from ``k0`` on sees (columns :data:`T_SPEED` ..
+    :data:`INVALID`; the last row holds for the samples after the m-th), stale after
+    ``speed_timeout`` s; ``fresh``: whether it was fresh at the last sample: the sample
+    where it would turn stale (or fresh) is left to the caller.
     """
     k = k0
     while k < k1:
@@ -73,7 +74,7 @@ def regular_run(
             break
         if dt > 1.5 * imu_dt:
             break
-        i = k - k0
+        i = min(k - k0, speeds.shape[0] - 1)
         if (
             speeds[i, KNOWN] != 0.0
             and ((tk - speeds[i, T_SPEED] <= speed_timeout) and speeds[i, INVALID] == 0.0) != fresh

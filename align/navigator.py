@@ -129,8 +129,9 @@ def _navigator_run(
     speeds: np.ndarray,
 ) -> None:
     """:func:`_navigator_step` for the samples ``k0 .. k1 - 1`` of ``t`` (n,), ``dtheta``,
-    ``dv`` (n, 3), the first interval from ``t_prev``, with the raw aiding speeds
-    ``speeds`` (k1 - k0,) each sample sees."""
+    ``dv`` (n, 3), the first interval from ``t_prev``, with the raw aiding speed each
+    sample sees, ``speeds[k - k0]`` (the last one for the samples beyond)."""
+    last = speeds.shape[0] - 1
     for k in range(k0, k1):
         _navigator_step(
             sins,
@@ -145,7 +146,7 @@ def _navigator_run(
             dv[k, 1],
             dv[k, 2],
             t[k] - t_prev,
-            speeds[k - k0],
+            speeds[min(k - k0, last)],
         )
         t_prev = t[k]
 
@@ -336,7 +337,8 @@ class Navigator:
     ) -> None:
         """:meth:`step` for each of the samples ``k0 .. k1 - 1`` of ``t`` (n,) s,
         ``dtheta`` (n, 3) rad and ``dv`` (n, 3) m/s (float64, C order), with the raw
-        aiding ``speeds`` (k1 - k0,) m/s each sample sees, in one compiled call."""
+        aiding speed each sample sees, ``speeds[k - k0]`` m/s (the last one holds for the
+        samples beyond), in one compiled call."""
         if k1 <= k0:
             return
         _navigator_run(

@@ -223,10 +223,11 @@ def _nav(args: argparse.Namespace) -> dict[str, Any]:
     al._update = counted  # type: ignore[method-assign]
     wall, cpu = feed(al, msgs)
     n_imu = sum(type(m) is ImuSample for m in msgs)
-    # the same messages with each run of IMU samples between two others as arrays, as a
-    # replay's blocks hand them on (Aligner.on_imu_run); the arrays made before the clock
-    runs = _imu_runs(msgs)
-    _feed_runs(Aligner(config, nav0), runs[:1000])  # warm-up
+    # the same messages with the IMU samples in runs of arrays, as a replay's blocks hand
+    # them on (Aligner.on_imu_run); the arrays made before the clock
+    with_aiding = "aiding" in inspect.signature(Aligner.on_imu_run).parameters
+    runs = _imu_runs(msgs, with_aiding)
+    _feed_runs(Aligner(config, nav0), runs[: 20 if with_aiding else 1000])  # warm-up
     runs_wall, runs_cpu = _feed_runs(Aligner(config, nav0), runs)
     return {
         "wall": wall,
@@ -238,25 +239,40 @@ def _nav(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
-def _imu_runs(msgs: list[Any]) -> list[Any]:
-    """The messages with each run of consecutive IMU samples as one ``(t, dtheta_b, dv_b)``
-    tuple of arrays."""
+def _imu_runs(msgs: list[Any], with_aiding: bool) -> list[Any]:
+    """The messages with each run of IMU samples as one ``(t, dtheta_b, dv_b)`` tuple of
+    arrays: ``with_aiding``, runs of 1,000 samples with the speed and barometer messages
+    before each sample as a fourth item (what ``Aligner.on_imu_run`` takes from a tree
+    that has its ``aiding``); else the runs between two other messages."""
     import numpy as np
 
     from align.messages import ImuSample
 
     out: list[Any] = []
     run: list[Any] = []
+    before: list[Any] = []
+    aiding: list[Any] = []
+
+    def flush() -> None:
+        t, dtheta, dv = ([getattr(s, f) for s in run] for f in ("t", "dtheta_b", "dv_b"))
+        item = (np.array(t), np.array(dtheta), np.array(dv))
+        out.append((*item, list(aiding)) if with_aiding else item)
+        run.clear()
+        aiding.clear()
+
     for m in [*msgs, None]:
         if type(m) is ImuSample:
             run.append(m)
+            aiding.append(before)
+            before = []
+            if with_aiding and len(run) == 1000:
+                flush()
             continue
-        if run:
-            t, dtheta, dv = ([getattr(s, f) for s in run] for f in ("t", "dtheta_b", "dv_b"))
-            out.append((np.array(t), np.array(dtheta), np.array(dv)))
-            run = []
+        if run and not (with_aiding and m is not None):
+            flush()
         if m is not None:
-            out.append(m)
+            (before if with_aiding else out).append(m)
+    out += before  # messages after the last sample
     return out
 
 

@@ -248,6 +248,8 @@ def test_a_regular_run_stops_where_on_imu_would_report() -> None:
     renewed = np.tile([0.974, 5.0, 1.0, 0.0], (n, 1))
     renewed[3:, 0] = 1.02  # a new speed before the 4th sample: fresh on to the end
     assert run(speeds=renewed)[0] == n
+    held = np.array([[0.974, 5.0, 1.0, 0.0]])  # one row: it holds for every sample
+    assert run(speeds=held)[0] == 4 and run(speeds=held[:, :] + [0.05, 0, 0, 0])[0] == n
     assert run(invalid=True)[0] == 0  # flagged invalid since the last sample
     assert run(known=False)[0] == n  # no speed: nothing to turn stale
 
