@@ -78,7 +78,10 @@ def convergence_envelope(
 ) -> Path:
     rs = [r for r in rows if r["scenario"] == scenario and not r.get("failure")]
     variants = list(dict.fromkeys(r["variant"] for r in rs))
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), constrained_layout=True, sharex=True)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4.2), sharex=True)
+    # fixed margins: a constrained layout's passes over the log axes' tick labels took
+    # 1.6 s of the 2 s the figure cost, at the end of every campaign
+    fig.subplots_adjust(left=0.055, right=0.99, bottom=0.12, top=0.85, wspace=0.3)
     for i, v in enumerate(variants):
         hist = [
             np.load(history_path(root, scenario, v, int(r["seed"])))
@@ -97,7 +100,7 @@ def convergence_envelope(
             ax.plot(t, sig[:, k], color=c, lw=1.0, ls="--", label=f"{v}: mean sigma")
     for k, ax in enumerate(axes):
         ax.set_yscale("log")
-        ax.set_title(f"{_AXES[k]}: |error| (median, 95 % band) and sigma")
+        ax.set_title(f"{_AXES[k]}: |error| (median, 95 % band) and sigma", fontsize=11)
         ax.set_xlabel("time [s]")
         ax.set_ylabel("arcmin")
         ax.grid(True, which="both", alpha=0.3)
