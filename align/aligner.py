@@ -312,6 +312,8 @@ class Aligner:
         message in it accepted) in compiled calls."""
         t, dtheta_b, dv_b = (np.ascontiguousarray(a, dtype=float) for a in (t, dtheta_b, dv_b))
         cfg, k, n = self.cfg, 0, len(t)
+        if aiding is not None and len(aiding) != n:
+            raise ValueError(f"aiding: {len(aiding)} message lists for {n} IMU samples")
         while k < n:
             if aiding is not None:
                 for msg in aiding[k]:

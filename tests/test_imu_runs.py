@@ -190,6 +190,11 @@ def test_imu_runs_give_the_bits_of_one_sample_at_a_time(
         messages = _tampered(messages, np.random.default_rng(7))
     one, runs = Aligner(config, nav0), Aligner(config, nav0)
     _feed_one_by_one(one, messages)
+    if with_aiding:  # one message list a sample, or a clear error
+        with pytest.raises(ValueError, match="2 message lists for 3 IMU samples"):
+            Aligner(config, nav0).on_imu_run(
+                np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), [[], []]
+            )
     feed = _feed_in_runs_with_aiding if with_aiding else _feed_in_runs
     n_runs = feed(runs, messages, np.random.default_rng(8))
     assert n_runs > (100 if with_aiding else 1000)
