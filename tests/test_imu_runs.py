@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from align.aligner import Aligner
 from align.imu_runs import regular_run
 from align.logs import nav_from_dict, read_sensor_log
 from align.messages import BaroSample, ImuSample, SpeedSample
+from align.navigator import Navigator
 from vehiclesim.pipeline import align_log, config_from_log, run_scenario
 from vehiclesim.pipeline.frames import Frame, FrameBlock, frames_of
 from vehiclesim.pipeline.sources import log_blocks, log_frames
@@ -173,11 +175,12 @@ def _same(a: Aligner, b: Aligner) -> None:
 @pytest.mark.parametrize("with_aiding", [False, True])
 @pytest.mark.parametrize("faults", [False, True])
 def test_imu_runs_give_the_bits_of_one_sample_at_a_time(
-    drive_log: Path, faults: bool, with_aiding: bool
+    drive_log: Path, faults: bool, with_aiding: bool, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Runs of IMU samples alone, or with the speed and barometer messages between them
     (faulty ones too: a speed spike, a speed or barometer time stamp not after the last,
-    non-finite values), against each message fed on its own."""
+    non-finite values), against each message fed on its own; and the runs really taken
+    in compiled passes, few samples left to on_imu."""
     messages, meta, _ = read_sensor_log(drive_log)
     config = config_from_log(meta, {})
     nav0 = nav_from_dict(meta["initial_nav"])
@@ -196,9 +199,27 @@ def test_imu_runs_give_the_bits_of_one_sample_at_a_time(
                 np.zeros(3), np.zeros((3, 3)), np.zeros((3, 3)), [[], []]
             )
     feed = _feed_in_runs_with_aiding if with_aiding else _feed_in_runs
+    # a fast path that gives up early still gives the same bits (the samples the slow
+    # way, or one compiled run each), so the samples left to on_imu and the compiled
+    # runs are counted
+    one_by_one, compiled_runs = [], []
+    slow, nav_run = runs.on_imu, Navigator.run
+    runs.on_imu = lambda s: (one_by_one.append(s.t), slow(s))[-1]  # type: ignore[method-assign]
+
+    def counted_run(nav: Navigator, *a: Any) -> None:
+        if nav is runs.navigator:
+            compiled_runs.append(a[4] - a[3])
+        nav_run(nav, *a)
+
+    monkeypatch.setattr(Navigator, "run", counted_run)
     n_runs = feed(runs, messages, np.random.default_rng(8))
     assert n_runs > (100 if with_aiding else 1000)
     _same(one, runs)
+    n_imu = sum(isinstance(m, ImuSample) for m in messages)
+    assert len(one_by_one) < (0.08 if faults else 0.001) * n_imu, len(one_by_one)
+    # messages inside the runs: about 11 samples a run here (the filter's steps and the
+    # random cuts end them), between them 3.6 (a speed every 4 samples)
+    assert n_imu / len(compiled_runs) > (6.0 if with_aiding else 2.5)
     assert len(one.rejected) and one._t_update > 19.0  # the filter ran to the end
     if faults:
         kinds = set(one.faults)
