@@ -6,12 +6,12 @@ intervals since the last), the aiding speed neither going stale nor coming back.
 sample that passes all of them only advances the navigators and follows the nominal
 interval (clock jitter); everything else (a fault, a gap to bridge, a dropout's start or
 end) is an event the Python code reports. :func:`regular_run` finds how far a run of
-samples (arrays) stays on that regular path, and
-where the filter's next step falls in it, with the very arithmetic of ``on_imu``, so
-that :meth:`~align.aligner.Aligner.on_imu_run` gives the same bits as feeding the
-samples one by one; the speed and barometer messages between the samples go with them
-when every one is accepted (the aiding speed each sample sees is an argument). Times in
-s, increments ``dtheta`` (rad) and ``dv`` (m/s) in b.
+samples (arrays) stays on that regular path, and where the filter's next step falls in
+it, with the very arithmetic of ``on_imu``, so that
+:meth:`~align.aligner.Aligner.on_imu_run` gives the same bits as feeding the samples one
+by one; the speed and barometer messages between the samples go with them when every
+one is accepted (the aiding speed each sample sees is an argument). Times in s,
+increments ``dtheta`` (rad) and ``dv`` (m/s) in b.
 """
 
 from __future__ import annotations
