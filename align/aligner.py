@@ -33,7 +33,7 @@ from align.aligner_config import AlignerConfig, initial_covariance
 from align.constraint_guard import ConstraintGuard
 from align.dead_reckoning import DRState
 from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
-from align.imu_runs import SPEED, regular_run
+from align.imu_runs import SPEED, accepted_ahead, baro_fault, regular_run, speed_fault
 from align.kalman import chi2_quantile
 from align.linearization import LinearizationPoint, linearization_point
 from align.messages import BaroSample, ImuSample, SpeedSample
@@ -46,16 +46,6 @@ from align.units import DEG, G0
 class ImuGapError(ValueError):
     """An IMU gap longer than ``AlignerConfig.max_imu_gap_s``: the message names its time
     and length."""
-
-
-def _baro_fault(b: BaroSample, t_last: float) -> str | None:
-    """The fault :meth:`Aligner.on_baro` finds in ``b`` after a sample at ``t_last`` (s):
-    "baro_nonfinite", "baro_time", or None (accepted)."""
-    if not (math.isfinite(b.t) and math.isfinite(b.height)):
-        return "baro_nonfinite"
-    if b.t <= t_last:
-        return "baro_time"
-    return None
 
 
 @dataclass(frozen=True)
@@ -134,6 +124,8 @@ class Aligner:
         self._n_skipped = 0  # IMU samples rejected since the last one used
         # a speed older than this is stale (at least 2.5 sample intervals)
         self._speed_timeout = max(config.speed_timeout_s, 2.5 / config.speed_rate_hz)
+        # the filter steps when this much has passed since its last step, s
+        self._update_interval = 1.0 / config.update_rate_hz - 1e-9
         self._speed_fresh = False  # a valid speed within the timeout, at the last IMU step
         self._dropout = False  # the aiding speed went stale and has not come back
         self._coast = 0.0  # raw speed the DR coasts on in a dropout: the SINS's, m/s
@@ -150,7 +142,10 @@ class Aligner:
         """Aiding speed along y_m at the sensor point, m/s (radar or odometer). A sample
         the sensor flags invalid is counted and not used: from it on the speed is stale
         (the DR coasts, as through a dropout) until a valid sample arrives."""
-        kind = self._speed_fault(s, self._t_speed, self._speed)
+        cfg = self.cfg
+        kind = speed_fault(
+            s, self._t_speed, self._speed, cfg.max_speed, cfg.max_speed_step, self._speed_timeout
+        )
         if kind is None:
             self._speed = float(s.speed)
             self._t_speed = float(s.t)
@@ -165,28 +160,8 @@ class Aligner:
         else:
             self._fault(s.t, kind, f"speed spike {s.speed:.2f} m/s: skipped")
 
-    def _speed_fault(self, s: SpeedSample, t_last: float, last: float | None) -> str | None:
-        """The fault :meth:`on_speed` finds in ``s`` after the accepted speed ``last`` (m/s,
-        None: none yet) at ``t_last`` (s): "speed_invalid", "speed_nonfinite",
-        "speed_time", "speed_spike", or None (accepted)."""
-        if not s.valid and math.isfinite(s.t):
-            return "speed_invalid"
-        if not (math.isfinite(s.t) and math.isfinite(s.speed)):
-            return "speed_nonfinite"
-        if s.t <= t_last:
-            return "speed_time"
-        # the step test only against a fresh speed: after a dropout the car may have
-        # changed speed by any amount
-        if abs(s.speed) > self.cfg.max_speed or (
-            last is not None
-            and s.t - t_last <= self._speed_timeout
-            and abs(s.speed - last) > self.cfg.max_speed_step
-        ):
-            return "speed_spike"
-        return None
-
     def on_baro(self, b: BaroSample) -> None:
-        kind = _baro_fault(b, self._t_baro)
+        kind = baro_fault(b, self._t_baro)
         if kind == "baro_nonfinite":
             self._fault(b.t, kind, "baro sample not finite: skipped")
         elif kind == "baro_time":
@@ -195,7 +170,8 @@ class Aligner:
             self._baro = b
             self._t_baro = float(b.t)
 
-    def _on_aiding(self, msg: SpeedSample | BaroSample) -> None:
+    def on_aiding(self, msg: SpeedSample | BaroSample) -> None:
+        """:meth:`on_speed` or :meth:`on_baro`, by the message's type."""
         if isinstance(msg, SpeedSample):
             self.on_speed(msg)
         else:
@@ -295,7 +271,7 @@ class Aligner:
         # and break the 2" attitude difference within a minute)
         self._navigator.step(s.t, ax, ay, az, ux, uy, uz, self._speed if fresh else self._coast)
         self._t_imu = float(s.t)
-        if s.t - self._t_update >= 1.0 / cfg.update_rate_hz - 1e-9:
+        if s.t - self._t_update >= self._update_interval:
             self._filter_step(s.t)
 
     def on_imu_run(
@@ -317,7 +293,7 @@ class Aligner:
         while k < n:
             if aiding is not None:
                 for msg in aiding[k]:
-                    self._on_aiding(msg)
+                    self.on_aiding(msg)
             end, due, imu_dt = k, False, self._imu_dt
             if imu_dt is not None:
                 stop, speeds, baros = self._accepted_ahead(aiding, k, n)
@@ -335,7 +311,7 @@ class Aligner:
                     self._speed_timeout,
                     self._speed_fresh,
                     self._t_update,
-                    1.0 / cfg.update_rate_hz - 1e-9,
+                    self._update_interval,
                 )
             if end == k:  # a sample off the regular path: on_imu reports it
                 self.on_imu(ImuSample(float(t[k]), dtheta_b[k], dv_b[k]))
@@ -360,36 +336,24 @@ class Aligner:
     def _accepted_ahead(
         self, aiding: Sequence[Sequence[SpeedSample | BaroSample]] | None, k: int, n: int
     ) -> tuple[int, np.ndarray, list[tuple[int, BaroSample]]]:
-        """How far (to sample ``stop``, at most a filter interval and two samples on) the
-        messages before the samples after ``k`` would all be accepted, the aiding speed
-        each sample ``k .. stop - 1`` would see (one row a sample, the columns of
-        :data:`align.imu_runs.T_SPEED`) and the barometer samples on the way (sample
-        index, message); nothing is taken yet."""
-        known, invalid = self._speed is not None, self._speed_invalid
-        t_last, last = self._t_speed, self._speed
-        row = (t_last, 0.0 if last is None else last, float(known), float(invalid))
-        # no further than the filter's next step can be (a run stops there): a long run
-        # is not scanned to its end at every step
-        n = min(n, k + 2 + math.ceil(1.0 / (self.cfg.update_rate_hz * self._imu_dt)))
-        if aiding is None:  # the one row holds for the whole run
+        """:func:`~align.imu_runs.accepted_ahead` from the aligner's aiding state, no
+        further than the filter's next step can be (a filter interval and two samples: a
+        run stops there, and a long one is not scanned to its end at every step); nothing
+        is taken yet. Without messages, one speed row that holds for the run."""
+        known = self._speed is not None
+        row = (
+            self._t_speed,
+            self._speed if known else 0.0,
+            float(known),
+            float(self._speed_invalid),
+        )
+        n = min(n, k + 2 + math.ceil(self._update_interval / self._imu_dt))
+        if aiding is None:
             return n, np.array([row]), []
-        rows, baros = [row], []
-        t_baro, stop = self._t_baro, k + 1
-        while stop < n:
-            for msg in aiding[stop]:
-                if isinstance(msg, SpeedSample):
-                    if self._speed_fault(msg, t_last, last) is not None:
-                        return stop, np.array(rows), baros
-                    t_last, last = float(msg.t), float(msg.speed)
-                    row = (t_last, last, 1.0, 0.0)
-                else:
-                    if _baro_fault(msg, t_baro) is not None:
-                        return stop, np.array(rows), baros
-                    t_baro = float(msg.t)
-                    baros.append((stop, msg))
-            rows.append(row)
-            stop += 1
-        return stop, np.array(rows), baros
+        cfg = self.cfg
+        return accepted_ahead(
+            aiding, k, n, row, self._t_baro, cfg.max_speed, cfg.max_speed_step, self._speed_timeout
+        )
 
     def _take_ahead(self, speed: np.ndarray, baros: list[tuple[int, BaroSample]], end: int) -> None:
         """What :meth:`on_speed` and :meth:`on_baro` would have left after the accepted

@@ -17,15 +17,88 @@ increments ``dtheta`` (rad) and ``dv`` (m/s) in b.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
+from align.messages import BaroSample, SpeedSample
 from compiled import jit
 
 T_SPEED, SPEED, KNOWN, INVALID = range(4)
 """Columns of the aiding speed state :func:`regular_run` takes, one row a sample:
 the time (s) and the raw value (m/s) of the latest accepted speed, whether one has
 arrived (1.0) and whether the latest aiding sample was flagged invalid (1.0)."""
+
+
+def speed_fault(
+    s: SpeedSample,
+    t_last: float,
+    last: float | None,
+    max_speed: float,
+    max_step: float,
+    timeout: float,
+) -> str | None:
+    """What is wrong with the speed sample ``s`` after the accepted speed ``last`` (m/s,
+    None: none yet) at ``t_last`` (s): "speed_invalid", "speed_nonfinite", "speed_time",
+    "speed_spike" (above ``max_speed``, or more than ``max_step`` from a speed at most
+    ``timeout`` s old), or None (accepted)."""
+    if not s.valid and math.isfinite(s.t):
+        return "speed_invalid"
+    if not (math.isfinite(s.t) and math.isfinite(s.speed)):
+        return "speed_nonfinite"
+    if s.t <= t_last:
+        return "speed_time"
+    # the step test only against a fresh speed: after a dropout the car may have changed
+    # speed by any amount
+    if abs(s.speed) > max_speed or (
+        last is not None and s.t - t_last <= timeout and abs(s.speed - last) > max_step
+    ):
+        return "speed_spike"
+    return None
+
+
+def baro_fault(b: BaroSample, t_last: float) -> str | None:
+    """What is wrong with the barometer sample ``b`` after one at ``t_last`` (s):
+    "baro_nonfinite", "baro_time", or None (accepted)."""
+    if not (math.isfinite(b.t) and math.isfinite(b.height)):
+        return "baro_nonfinite"
+    if b.t <= t_last:
+        return "baro_time"
+    return None
+
+
+def accepted_ahead(
+    aiding: Sequence[Sequence[SpeedSample | BaroSample]],
+    k: int,
+    n: int,
+    speed: tuple[float, float, float, float],
+    t_baro: float,
+    max_speed: float,
+    max_step: float,
+    timeout: float,
+) -> tuple[int, np.ndarray, list[tuple[int, BaroSample]]]:
+    """How far (to sample ``stop <= n``) the messages ``aiding[k + 1 ..]`` before the
+    samples after ``k`` would all be accepted (:func:`speed_fault`, :func:`baro_fault`),
+    after the aiding ``speed`` state (a row of :data:`T_SPEED` ..) and a barometer sample
+    at ``t_baro``; the speed each sample ``k .. stop - 1`` would see (rows) and the
+    barometer samples on the way (sample index, message)."""
+    t_last, last = speed[T_SPEED], speed[SPEED] if speed[KNOWN] else None
+    rows, baros, stop = [speed], [], k + 1
+    while stop < n:
+        for msg in aiding[stop]:
+            if isinstance(msg, SpeedSample):
+                if speed_fault(msg, t_last, last, max_speed, max_step, timeout) is not None:
+                    return stop, np.array(rows), baros
+                t_last, last = float(msg.t), float(msg.speed)
+                speed = (t_last, last, 1.0, 0.0)
+            else:
+                if baro_fault(msg, t_baro) is not None:
+                    return stop, np.array(rows), baros
+                t_baro = float(msg.t)
+                baros.append((stop, msg))
+        rows.append(speed)
+        stop += 1
+    return stop, np.array(rows), baros
 
 
 @jit

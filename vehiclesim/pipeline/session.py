@@ -206,27 +206,24 @@ class AlignmentSession:
             if self.n_imu % every == 0:
                 yield self._estimate(block.truth_at(end - 1))
 
+    def _takes(self, msg: Message) -> bool:
+        """Whether the aligner takes ``msg``: a barometer sample, or a speed sample of the
+        configured aiding sensor (the other speed sensor's are not the filter's)."""
+        return isinstance(msg, BaroSample) or (
+            isinstance(msg, SpeedSample) and msg.source == self.config.aiding
+        )
+
     def _aiding(self, msg: SpeedSample | BaroSample) -> None:
-        """A speed sample of the configured aiding sensor or a barometer sample to the
-        aligner (the other speed sensor's are not the filter's)."""
-        if isinstance(msg, SpeedSample):
-            if msg.source == self.config.aiding:
-                self.aligner.on_speed(msg)
-                self.n_aiding += 1
-        elif isinstance(msg, BaroSample):
-            self.aligner.on_baro(msg)
+        """A speed or barometer message to the aligner if it takes it (counted)."""
+        if self._takes(msg):
+            self.n_aiding += isinstance(msg, SpeedSample)
+            self.aligner.on_aiding(msg)
 
     def _passed_on(self, msgs: Sequence[Message]) -> list[SpeedSample | BaroSample]:
-        """The messages of a frame the aligner takes (the configured aiding sensor's speed
-        samples, the barometer's), those speed samples counted."""
-        out = [
-            m
-            for m in msgs
-            if isinstance(m, BaroSample)
-            or (isinstance(m, SpeedSample) and m.source == self.config.aiding)
-        ]
+        """The messages of a frame the aligner takes, its speed samples counted."""
+        out = [m for m in msgs if self._takes(m)]
         self.n_aiding += sum(isinstance(m, SpeedSample) for m in out)
-        return out
+        return out  # type: ignore[return-value]
 
     def _estimate(self, truth: FrameTruth | None) -> Estimate:
         a = self.aligner

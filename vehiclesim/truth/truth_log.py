@@ -23,6 +23,7 @@ from vehiclesim.truth.truth_row import (
     TRUTH_LOG_COLUMNS,
     TruthRow,
     _wheel_cols,
+    truth_row_of,
     truth_row_values,
     truth_rows_of,
 )
@@ -157,22 +158,14 @@ class TruthColumns:
     def row(self, i: int) -> TruthRow:
         """Row ``i`` alone, as :meth:`rows` makes it (views of the columns' rows; indexed
         directly: 6 us against 19 us through :meth:`take`)."""
-        t, lat, lon, h, imu_lat, imu_lon, imu_h, slip = self.scalars[i].tolist()
-        return TruthRow(
-            t,
-            lat,
-            lon,
-            h,
+        return truth_row_of(
+            self.scalars[i].tolist(),
             self.v_n[i],
             self.C_m_n[i],
             self.omega_wm_m[i],
-            imu_lat,
-            imu_lon,
-            imu_h,
             self.imu_v_n[i],
             self.C_b_n[i],
             WheelState._make([a[i] for a in self.wheels]),
-            slip,
             bool(self.airborne[i]),
             None if self.values is None else self.values[i],
         )

@@ -140,10 +140,28 @@ def truth_rows_of(
         itertools.repeat(None) if values is None else values,
         strict=False,  # the repeat of None has no end
     )
-    for (t, lat, lon, h, ilat, ilon, ih, slip), v, Cm, w, vi, Cb, *wheel, air, vals in per_row:
-        yield TruthRow(
-            t, lat, lon, h, v, Cm, w, ilat, ilon, ih, vi, Cb, WheelState(*wheel), slip, air, vals
-        )
+    for scalar, v, Cm, w, vi, Cb, *wheel, air, vals in per_row:
+        yield truth_row_of(scalar, v, Cm, w, vi, Cb, WheelState(*wheel), air, vals)
+
+
+def truth_row_of(
+    scalars: list[float],
+    v_n: np.ndarray,
+    C_m_n: np.ndarray,
+    omega_wm_m: np.ndarray,
+    imu_v_n: np.ndarray,
+    C_b_n: np.ndarray,
+    wheels: WheelState,
+    airborne: bool,
+    values: np.ndarray | None,
+) -> TruthRow:
+    """One step's :class:`TruthRow` from its values, ``scalars`` in the order of
+    :func:`truth_rows_of`'s (t, lat, lon, h, imu_lat, imu_lon, imu_h, side_slip_deg)."""
+    t, lat, lon, h, imu_lat, imu_lon, imu_h, slip = scalars
+    return TruthRow(
+        t, lat, lon, h, v_n, C_m_n, omega_wm_m, imu_lat, imu_lon, imu_h, imu_v_n, C_b_n,
+        wheels, slip, airborne, values,
+    )  # fmt: skip
 
 
 _SCALAR_INDEX = [
