@@ -12,6 +12,7 @@ and with ideal sensors.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from pathlib import Path
 
@@ -157,23 +158,29 @@ def test_block_frames_equal_stepping_with_ideal_sensors(saved_truth: Path) -> No
 
 
 @pytest.mark.slow
-def test_stepping_on_after_a_block_continues_the_same_stream(saved_truth: Path) -> None:
-    """block() leaves the IMU mid-interval on the last row: stepping more rows after it
-    gives what stepping all of them gives."""
+def test_an_imu_goes_on_across_blocks_and_steps_as_stepping_every_row(saved_truth: Path) -> None:
+    """block() leaves the IMU mid-interval on the last row, and a block after a block or
+    after steps goes on from there (a live run's blocks): blocks, then steps, then
+    blocks again give what stepping every row gives, bit for bit."""
     sc = _scenario()
     truth = SavedTruthSource(saved_truth, _origin(sc)).truth
     rows = list(truth.rows())
-    cut = 1001  # odd: the block ends inside an IMU interval
+    cuts = [0, 1001, 1500, 1777, 2301, len(rows)]  # odd: blocks end inside IMU intervals
     whole = SensorSuite(sc, 3).imu
     expected = [m for m in (whole.step(r) for r in rows) if m is not None]
     imu = SensorSuite(sc, 3).imu
-    _, got = imu.block(truth.take(slice(cut)))
-    got += [m for m in (imu.step(r) for r in rows[cut:]) if m is not None]
+    got: list[ImuSample] = []
+    for k, (a, b) in enumerate(itertools.pairwise(cuts)):
+        if k == 1:
+            got += [m for m in (imu.step(r) for r in rows[a:b]) if m is not None]
+        else:
+            ends, samples = imu.block(truth.take(slice(a, b)))
+            assert np.array_equal(truth.scalars[a + ends, 0], [m.t for m in samples])
+            got += samples
     assert len(got) == len(expected) > 500
     for a, b in zip(expected, got, strict=True):
         _same_message(a, b)
-    with pytest.raises(ValueError, match="fresh IMU"):
-        imu.block(truth)
+    assert np.array_equal(imu.last_true, whole.last_true)  # type: ignore[arg-type]
 
 
 @pytest.mark.slow

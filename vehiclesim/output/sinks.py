@@ -33,7 +33,7 @@ from vehiclesim.output.table import (
     TrueSensorValues,
     alignment_row,
 )
-from vehiclesim.pipeline.frames import Estimate, Frame, Health, RunResult
+from vehiclesim.pipeline.frames import Estimate, Frame, FrameBlock, Health, RunResult
 from vehiclesim.truth.truth_row import sensor_log_truth_values
 
 ProgressFn = Callable[[float, float, float, np.ndarray | None], None]
@@ -57,6 +57,12 @@ class SensorLogSink:
             imu_step |= isinstance(msg, ImuSample)
         if imu_step and frame.truth is not None and frame.truth.row is not None:
             self._writer.write_truth(sensor_log_truth_values(frame.truth.row))
+
+    def on_block(self, block: FrameBlock) -> None:
+        """:meth:`on_frame` for each frame of the block (so that the session takes the
+        block whole)."""
+        for frame in block.frames():
+            self.on_frame(frame)
 
     def on_estimate(self, estimate: Estimate) -> None:
         pass

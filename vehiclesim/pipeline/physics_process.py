@@ -15,6 +15,7 @@ parent that closes the pipe or dies ends the child (its next write breaks).
 
 from __future__ import annotations
 
+import math
 import os
 import queue
 import subprocess
@@ -25,7 +26,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from vehiclesim.physics.state_stream import HEADER, ROW_WIDTH, read_exact, unpack_block
-from vehiclesim.pipeline.sources import Scenery, TruthStep
+from vehiclesim.pipeline.sources import Scenery, TruthBlock, TruthStep
 from vehiclesim.scenario import Scenario
 from vehiclesim.truth.builder import TruthBuilder
 from vehiclesim.truth.truth_log import TruthLog
@@ -110,13 +111,26 @@ class PhysicsProcessSource:
 
     def steps(self) -> Iterator[TruthStep]:
         while True:
-            item = self._queue.get()
-            if isinstance(item, BaseException):
-                raise item
-            block = unpack_block(item)
+            block = unpack_block(self._next_states())
             rows = self._builder.step_block(block)
             for i, row in enumerate(rows):
                 yield TruthStep(row, block.p_w[i], block.C_m_w[i])
+
+    def blocks(self, end_s: float = math.inf) -> Iterator[TruthBlock]:
+        """The child's blocks as they come, the truth built a block at a time (and
+        logged as :meth:`steps` logs it), up to the block with the step at ``end_s``
+        (to 1e-9 s)."""
+        while True:
+            block = unpack_block(self._next_states())
+            yield TruthBlock(self._builder.block_columns(block), block.p_w, block.C_m_w)
+            if block.t[-1] >= end_s - 1e-9:
+                return
+
+    def _next_states(self) -> np.ndarray:
+        item = self._queue.get()
+        if isinstance(item, BaseException):
+            raise item
+        return item
 
     def close(self) -> None:
         self._closing.set()

@@ -16,7 +16,7 @@ import importlib
 import itertools
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -50,12 +50,13 @@ from vehiclesim.output.sinks import (
 from vehiclesim.output.summary import RunSummary
 from vehiclesim.output.table import TrueSensorValues
 from vehiclesim.pipeline.filter_config import aligner_config
-from vehiclesim.pipeline.frames import RunResult, Sink
+from vehiclesim.pipeline.frames import Frame, FrameBlock, RunResult, Sink
 from vehiclesim.pipeline.log_config import config_from_log
 from vehiclesim.pipeline.loop import Lane, drive, drive_lanes
 from vehiclesim.pipeline.physics_process import PhysicsProcessSource, usable_cpus
 from vehiclesim.pipeline.session import KnownStart, Start, StaticStart
 from vehiclesim.pipeline.sources import (
+    BlockTruthSource,
     ChassisSource,
     PhysicsSource,
     SavedTruthSource,
@@ -63,6 +64,7 @@ from vehiclesim.pipeline.sources import (
     TruthStep,
     log_blocks,
     sensed_frames,
+    streamed_frames,
 )
 from vehiclesim.scenario import Scenario, with_overrides
 from vehiclesim.sensors.suite import SensorSuite
@@ -270,8 +272,8 @@ def run_filters(
         }
         if record:
             importlib.import_module("vehiclesim.output.recording_sink")  # rerun: ~0.5 s
-        steps = source.steps()
-        first = next(steps, None)
+        # only a recording looks at every step
+        first, frames = _first_and_frames(source, suite, origin, record, scenario.duration_s)
         if first is None:
             raise RuntimeError("the chassis source produced no state")
         lanes, summaries = [], []
@@ -295,10 +297,6 @@ def run_filters(
                 sinks.append(ProgressSink(progress, sc.duration_s))
             # the summary last: summary.json is written after every other file
             lanes.append(Lane(start, config, [*sinks, summaries[-1]]))
-        if isinstance(source, SavedTruthSource):  # only a recording looks at every step
-            frames = source.sensed(suite, every_step=record, end_s=scenario.duration_s)
-        else:
-            frames = sensed_frames(itertools.chain([first], steps), suite, origin)
         results = drive_lanes(frames, lanes, scenario.sensors.imu.rate_hz, scenario.duration_s)
     finally:
         source.close()
@@ -306,6 +304,30 @@ def run_filters(
         chassis = np.array(RIGID_CHASSIS if rigid else "pybullet")
         np.savez_compressed(outs[0] / "truth_physics.npz", **truth_log.as_dict(), chassis=chassis)
     return [_outcome(r, summary) for r, summary in zip(results, summaries, strict=True)]
+
+
+def _first_and_frames(
+    source: TruthSource, suite: SensorSuite, origin: Any, every_step: bool, end_s: float
+) -> tuple[TruthStep | None, Iterator[Frame | FrameBlock]]:
+    """The source's first step (a known start takes its truth; None: it has none) and the
+    frames of the drive up to ``end_s``: the sensors a block at a time where nothing
+    looks at ``every_step`` and the radar does not track every step (its beams), bit for
+    bit what stepping gives (a saved truth's blocks, :func:`block_frames`; a live
+    source's, :func:`streamed_frames`)."""
+    if isinstance(source, SavedTruthSource):
+        return next(source.steps(), None), source.sensed(suite, every_step, end_s)
+    if isinstance(source, BlockTruthSource) and not (every_step or suite.radar.tracks_every_step):
+        blocks = source.blocks(end_s)
+        first_block = next(blocks, None)
+        if first_block is None:
+            return None, iter(())
+        all_blocks = itertools.chain([first_block], blocks)
+        return first_block.step(0), streamed_frames(all_blocks, suite, origin, end_s)
+    steps = source.steps()
+    first = next(steps, None)
+    if first is None:
+        return None, iter(())
+    return first, sensed_frames(itertools.chain([first], steps), suite, origin)
 
 
 def _check_filters(filters: Sequence[FilterVariant], sensor_logs: str | None) -> None:

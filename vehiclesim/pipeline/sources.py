@@ -5,8 +5,9 @@ A :class:`TruthStep` is one physics step: the truth row in our conventions plus 
 pose in the flat world frame w for drawing. :func:`sensed_frames` turns truth steps into
 frames through a :class:`~vehiclesim.sensors.suite.SensorSuite`; :func:`log_frames` makes
 frames of a recorded log's messages (grouped by time stamp) and its ``truth.csv``. A saved
-truth's replay (:func:`block_frames`) and a log (:func:`log_blocks`) can hand the same
-frames on in :class:`~vehiclesim.pipeline.frames.FrameBlock` parts instead.
+truth's replay (:func:`block_frames`), a live source's blocks of steps
+(:class:`TruthBlock`, :func:`streamed_frames`) and a log (:func:`log_blocks`) can hand the
+same frames on in :class:`~vehiclesim.pipeline.frames.FrameBlock` parts instead.
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from align.messages import ImuSample
 from align.rotations import rotation_matrix_from_quat
 from vehiclesim.physics.route import RoutePath
+from vehiclesim.physics.state_stream import BLOCK_STEPS, pack_states, unpack_block
 from vehiclesim.physics.terrain import Terrain
 from vehiclesim.pipeline.frames import Frame, FrameBlock, FrameTruth, Message
 from vehiclesim.scenario import Scenario
@@ -43,6 +45,20 @@ class TruthStep:
     row: TruthRow
     car_w: np.ndarray
     C_m_w: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class TruthBlock:
+    """Consecutive physics steps as columns: the truth rows ``truth`` and per step what
+    a :class:`TruthStep` holds beside its row, ``car_w`` (n, 3) m and ``C_m_w``
+    (n, 3, 3)."""
+
+    truth: TruthColumns
+    car_w: np.ndarray
+    C_m_w: np.ndarray
+
+    def step(self, i: int) -> TruthStep:
+        return TruthStep(self.truth.row(i), self.car_w[i], self.C_m_w[i])
 
 
 @dataclass(frozen=True)
@@ -68,6 +84,20 @@ class PhysicsSource:
         while True:
             yield _built(self._builder, state)
             state = self.sim.step()
+
+    def blocks(self, end_s: float = math.inf) -> Iterator[TruthBlock]:
+        """The steps of :meth:`steps` in blocks of up to :data:`BLOCK_STEPS`, the truth
+        built a block at a time, up to the step at ``end_s`` (to 1e-9 s, where the run
+        loop stops): no step is driven or logged past it."""
+        states = [self.sim.settle()]
+        while True:
+            while len(states) < BLOCK_STEPS and states[-1].t < end_s - 1e-9:
+                states.append(self.sim.step())
+            block = unpack_block(pack_states(states))
+            yield TruthBlock(self._builder.block_columns(block), block.p_w, block.C_m_w)
+            if states[-1].t >= end_s - 1e-9:
+                return
+            states = [self.sim.step()]
 
     def close(self) -> None:
         self.sim.close()
@@ -140,6 +170,15 @@ class TruthSource(Protocol):
     def close(self) -> None: ...
 
 
+@runtime_checkable
+class BlockTruthSource(TruthSource, Protocol):
+    """A truth source that also hands its steps on a block at a time, up to the step
+    at ``end_s`` (:class:`PhysicsSource`,
+    :class:`~vehiclesim.pipeline.physics_process.PhysicsProcessSource`)."""
+
+    def blocks(self, end_s: float = math.inf) -> Iterator[TruthBlock]: ...
+
+
 def _built(builder: TruthBuilder, state: ChassisState) -> TruthStep:
     return TruthStep(builder.step(state), state.p_w, state.C_m_w)
 
@@ -162,12 +201,17 @@ def sensed_frames(
         row = step.row
         imu_w = local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin)
         messages = suite.step(None, row)
-        e = suite.true_errors
-        scale_factors = _scale_factors(e.radar.dK, e.odometer_scale_factor)
-        truth = FrameTruth(
-            row.C_b_n, imu_w, row, step.car_w, step.C_m_w, e.baro.bias.value, scale_factors
-        )
+        truth = _frame_truth(suite, row, imu_w, step.car_w, step.C_m_w)
         yield Frame(row.t, one_instant(messages), truth)
+
+
+def _frame_truth(
+    suite: SensorSuite, row: TruthRow, imu_w: np.ndarray, car_w: np.ndarray, C_m_w: np.ndarray
+) -> FrameTruth:
+    """A stepped frame's truth: the suite's true errors as they stand after its step."""
+    e = suite.true_errors
+    scale_factors = _scale_factors(e.radar.dK, e.odometer_scale_factor)
+    return FrameTruth(row.C_b_n, imu_w, row, car_w, C_m_w, e.baro.bias.value, scale_factors)
 
 
 def block_frames(
@@ -180,7 +224,49 @@ def block_frames(
     :meth:`~vehiclesim.sensors.base.DecimatingSensor.sample_block`), handed on in
     :class:`FrameBlock` parts of :data:`BLOCK_FRAMES` frames (one by one where faults are
     injected: they act on each instant's messages). A frame's truth is made only when it
-    is read (the sinks read 10 a second)."""
+    is read (the sinks read 10 a second). The m origin of a frame's truth is that of the
+    saved position (``local_xy``), its frame ``C_m_n``."""
+    yield from _handed_on(*_sensed_block(truth, suite, origin, None), suite)
+
+
+def streamed_frames(
+    blocks: Iterable[TruthBlock], suite: SensorSuite, origin: Origin, end_s: float
+) -> Iterator[FrameBlock | Frame]:
+    """:func:`sensed_frames` on a live source's blocks (:class:`BlockTruthSource`) up to
+    the step at ``end_s`` (to 1e-9 s), as :func:`block_frames` makes them: the frames
+    that carry a message, each sensor a block at a time going on from the one before,
+    bit for bit; and the frame of the step at ``end_s`` (where the run loop stops) even
+    without a message, as stepping ends."""
+    for block in blocks:
+        truth, car_w, C_m_w = block.truth, block.car_w, block.C_m_w
+        last = int(np.searchsorted(truth.scalars[:, 0], end_s - 1e-9, side="left"))
+        ending = last < len(truth)
+        if ending:
+            truth, car_w, C_m_w = (
+                truth.take(slice(0, last + 1)),
+                car_w[: last + 1],
+                C_m_w[: last + 1],
+            )
+        sensed, others = _sensed_block(truth, suite, origin, (car_w, C_m_w))
+        yield from _handed_on(sensed, others, suite)
+        if ending:
+            row = truth.row(len(truth) - 1)
+            if not len(sensed) or sensed.t[-1] != row.t:
+                imu_w = local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin)
+                yield Frame(row.t, [], _frame_truth(suite, row, imu_w, car_w[-1], C_m_w[-1]))
+            return
+
+
+def _sensed_block(
+    truth: TruthColumns,
+    suite: SensorSuite,
+    origin: Origin,
+    pose_w: tuple[np.ndarray, np.ndarray] | None,
+) -> tuple[FrameBlock, list[list[Message]]]:
+    """The suite's messages on ``truth``'s rows (the block path of :func:`block_frames`)
+    as one :class:`FrameBlock` of the rows that carry one, with each frame's aiding
+    messages; ``pose_w``: per row the m origin and the vehicle frame in w, or None to
+    take them from the truth (a saved truth keeps no world pose)."""
     if suite.radar.tracks_every_step:
         raise ValueError("a radar with beam geometry tracks every step: use sensed_frames")
     n = len(truth)
@@ -203,16 +289,29 @@ def block_frames(
     dtheta_b, dv_b = np.full((len(index), 3), np.nan), np.full((len(index), 3), np.nan)
     dtheta_b[at_imu], dv_b[at_imu] = increments[:, :3], increments[:, 3:]
     lat, lon, h, imu_lat, imu_lon, imu_h = (truth.scalars[index, c] for c in (1, 2, 3, 4, 5, 6))
+    if pose_w is None:
+        car_w, C_m_w = local_xy(lat, lon, h, origin).T, truth.C_m_n[index]  # type: ignore[arg-type]
+    else:
+        car_w, C_m_w = pose_w[0][index], pose_w[1][index]
     truths = _BlockTruths(
         truth,
         index.tolist(),
         local_xy(imu_lat, imu_lon, imu_h, origin).T,  # type: ignore[arg-type]
-        local_xy(lat, lon, h, origin).T,  # type: ignore[arg-type]
+        car_w,
+        C_m_w,
         _held_at(sampled["baro"], e.baro_bias()[1], bias_before, index),
         _held_at(sampled["radar"], e.radar_dK()[1], dK_before, index),
         e.odometer_scale_factor,
     )
     block = FrameBlock(truth.scalars[index, 0], has_imu, dtheta_b, dv_b, others, truths)
+    return block, others
+
+
+def _handed_on(
+    block: FrameBlock, others: list[list[Message]], suite: SensorSuite
+) -> Iterator[FrameBlock | Frame]:
+    """A sensed block in :data:`BLOCK_FRAMES` parts, or frame by frame through the
+    suite's faults (they act on each instant's messages, in a step's order)."""
     if suite.faults is None:
         for start in range(0, len(block), BLOCK_FRAMES):
             yield block.part(start, start + BLOCK_FRAMES)
@@ -242,13 +341,15 @@ def _held_at(rows: range, series: np.ndarray, before: float, at: np.ndarray) -> 
 @dataclass(frozen=True)
 class _BlockTruths:
     """The truths of a block's frames: ``self(j)`` that of frame ``j``, on the row
-    ``rows[j]`` of ``truth``; per frame the IMU point and the m origin in w (frames, 3)
-    and the true barometer bias and radar scale factor then."""
+    ``rows[j]`` of ``truth``; per frame the IMU point, the m origin and the vehicle frame
+    in w (frames, 3) and (frames, 3, 3), and the true barometer bias and radar scale
+    factor then."""
 
     truth: TruthColumns
     rows: list[int]
     imu_w: np.ndarray
     car_w: np.ndarray
+    C_m_w: np.ndarray
     baro_bias: list[float]
     radar_dK: list[float]
     odometer_scale_factor: float
@@ -260,7 +361,7 @@ class _BlockTruths:
             self.imu_w[j],
             t.row(i),
             self.car_w[j],
-            t.C_m_n[i],
+            self.C_m_w[j],
             self.baro_bias[j],
             _scale_factors(self.radar_dK[j], self.odometer_scale_factor),
         )

@@ -304,7 +304,8 @@ class VirtualImu:
 
     def block(self, truth: TruthColumns) -> tuple[np.ndarray, list[ImuSample]]:
         """What :meth:`step` returns over all the rows of ``truth`` (consecutive physics
-        steps, a fresh IMU: row 0 starts its first interval), computed at once: the row
+        steps, the next ones: a fresh IMU's first row starts its first interval, a
+        stepped one's interval goes on from its last row), computed at once: the row
         index of each sample and the samples, equal to stepping bit for bit. The IMU is
         left as stepping would leave it (on the last row, mid-interval)."""
         ends, increments = self.block_increments(truth)
@@ -314,21 +315,28 @@ class VirtualImu:
     def block_increments(self, truth: TruthColumns) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`block` as arrays: the row index of each sample (k,) (its time is that
         row's) and its increments (k, 6), ``dtheta_b`` rad then ``dv_b`` m/s."""
-        if self._prev is not None:
-            raise ValueError("block() starts a fresh IMU: this one has been stepped")
         if len(truth) == 0:
             return np.empty(0, dtype=np.int64), np.empty((0, 6))
         t, lat, h = (truth.scalars[:, i] for i in (0, 4, 6))
-        ends, true = interval_increments_f(
-            t, truth.C_b_n, truth.imu_v_n, lat, h, self.decimation, self._acc
-        )
+        C_b_n, v_n = truth.C_b_n, truth.imu_v_n
+        prev = self._prev
+        if prev is None:
+            t_last = float(t[0])
+        else:  # the previous row starts the first step
+            t_last = self._t_last
+            t, lat, h = np.r_[prev.t, t], np.r_[prev.imu_lat, lat], np.r_[prev.imu_h, h]
+            C_b_n = np.concatenate((prev.C_b_n[np.newaxis], C_b_n))
+            v_n = np.concatenate((prev.imu_v_n[np.newaxis], v_n))
+        ends, true = interval_increments_f(t, C_b_n, v_n, lat, h, self.decimation, self._acc)
         times = t[ends]
-        self._t_last = float(times[-1]) if len(ends) else float(t[0])
+        if prev is not None:
+            ends = ends - 1
+        self._t_last = float(times[-1]) if len(ends) else t_last
         self._prev = truth.row(len(truth) - 1)
         if len(ends) == 0:
             return ends, np.empty((0, 6))
         self.last_true = (true[-1, :3].copy(), true[-1, 3:].copy())
         if not self._ideal:
-            dt = np.diff(times, prepend=t[0])
+            dt = np.diff(times, prepend=t_last)
             true = measure_block_f(true, dt, self._noise.take(len(ends)), self._model)
         return ends, true

@@ -51,6 +51,7 @@ from align.rotations import (
 from align.units import ARCMIN
 from compiled import jit
 from vehiclesim.scenario import Scenario
+from vehiclesim.truth.truth_log import TruthColumns
 from vehiclesim.truth.truth_row import (
     _CBN,
     _IMU_LAT,
@@ -64,7 +65,6 @@ from vehiclesim.truth.truth_row import (
     _V,
     _WHEELS,
     TruthRow,
-    truth_rows_of,
 )
 from vehiclesim.truth.types import ChassisBlock, ChassisState
 
@@ -330,6 +330,14 @@ class TruthBuilder:
     def step_block(self, block: ChassisBlock) -> list[TruthRow]:
         """:meth:`step` over a block of consecutive states (one compiled call): the same
         rows, bit for bit, as stepping them one by one."""
+        rows = list(self.block_columns(block).views())
+        if rows:
+            self._prev = rows[-1]  # the very row returned, as stepping leaves it
+        return rows
+
+    def block_columns(self, block: ChassisBlock) -> TruthColumns:
+        """The rows of :meth:`step_block` as columns (no row is made: the sensors and a
+        run's blocks take columns), logged as stepping logs them."""
         w = block.wheels
         out = np.empty((block.t.shape[0], _CBN + 9))
         truth_block_f(
@@ -347,22 +355,19 @@ class TruthBuilder:
             w.steer,
             out,
         )
-        rows = list(
-            truth_rows_of(
-                out[:, _SCALAR_INDEX].tolist(),
-                block.v_w,
-                block.C_m_w,
-                block.omega_wm_m,
-                out[:, _IMU_V : _IMU_V + 3],
-                out[:, _CBN:].reshape(-1, 3, 3),
-                w,
-                (out[:, _SLIP + 1] > 0.5).tolist(),
-                out[:, :_CBN],
-            )
+        columns = TruthColumns(
+            out[:, _SCALAR_INDEX],
+            block.v_w,
+            block.C_m_w,
+            block.omega_wm_m,
+            out[:, _IMU_V : _IMU_V + 3],
+            out[:, _CBN:].reshape(-1, 3, 3),
+            w,
+            out[:, _SLIP + 1] > 0.5,
+            out[:, :_CBN],
         )
-        if rows:
-            self._prev = rows[-1]
+        if len(columns):
+            self._prev = columns.row(len(columns) - 1)
         if self.log is not None:
-            for row in rows:
-                self.log.append(row)
-        return rows
+            self.log.append_block(columns.values)  # type: ignore[arg-type]
+        return columns

@@ -65,6 +65,16 @@ class TruthLog:
     def append(self, row: TruthRow) -> None:
         self.append_values(truth_row_values(row))
 
+    def append_block(self, values: np.ndarray) -> None:
+        """Rows of values (n, columns) at once, as :meth:`append_values` one by one."""
+        n = values.shape[0]
+        while self._n + n > self._data.shape[0]:
+            self._data = np.concatenate((self._data, np.empty((self._chunk, len(self.columns)))))
+        self._data[self._n : self._n + n] = values
+        self._n += n
+        if self._stream is not None:
+            self._stream.write_rows(values)
+
     def __getitem__(self, name: str) -> np.ndarray:
         return self._data[: self._n, self._index[name]]
 
@@ -153,7 +163,7 @@ class TruthColumns:
         time (a replay's first row costs no more than the first chunk)."""
         picked = np.arange(len(self))[index]
         for start in range(0, picked.shape[0], ROW_CHUNK):
-            yield from self.take(picked[start : start + ROW_CHUNK])._all_rows()
+            yield from self.take(picked[start : start + ROW_CHUNK]).views()
 
     def row(self, i: int) -> TruthRow:
         """Row ``i`` alone, as :meth:`rows` makes it (views of the columns' rows; indexed
@@ -170,7 +180,8 @@ class TruthColumns:
             None if self.values is None else self.values[i],
         )
 
-    def _all_rows(self) -> Iterator[TruthRow]:
+    def views(self) -> Iterator[TruthRow]:
+        """Every row as a :class:`TruthRow` whose arrays are views of the columns."""
         return truth_rows_of(
             self.scalars.tolist(),
             self.v_n,

@@ -1,0 +1,84 @@
+"""A live run without a recording takes its physics steps a block at a time: the truth
+built, the sensors sampled and the filter run on blocks
+(:func:`vehiclesim.pipeline.sources.streamed_frames`). These tests drive the real PyBullet
+car both ways (the block path taken away from the source for the other) and compare
+every file the runs write: the same bytes, the summary to the bit."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from same_results import assert_same_results
+
+from vehiclesim.pipeline import run_scenario
+from vehiclesim.pipeline.physics_process import PhysicsProcessSource
+from vehiclesim.pipeline.session import AlignmentSession
+from vehiclesim.pipeline.sources import PhysicsSource
+from vehiclesim.scenario import load_scenario, with_overrides
+
+CASES: dict[str, dict[str, object]] = {
+    "known start": {},
+    "static start": {
+        "speed_profile": [
+            {"t_s": 0.0, "speed_mps": 0.0},
+            {"t_s": 2.5, "speed_mps": 0.0},
+            {"t_s": 6.0, "speed_mps": 8.0},
+        ],
+        "alignment.coarse": "static",
+        "alignment.coarse_duration_s": 2.0,
+    },
+    "faults": {
+        "faults.radar_outliers": {"rate_per_s": 2.0, "times_s": [2.0], "magnitude_mps": 2.0},
+        "faults.imu_gaps": [{"t_s": 3.0, "duration_s": 0.2}],
+        "faults.baro_gaps": [{"t_s": 4.0, "duration_s": 0.5}],
+    },
+    # the last step has no IMU sample (the physics steps twice an IMU interval)
+    "end between IMU samples": {"duration_s": 6.0025},
+}
+
+
+def _run(out: Path, changes: dict[str, object], physics_process: bool) -> None:
+    sc = with_overrides(load_scenario("smoke"), **{"duration_s": 6.0, **changes})
+    run_scenario(sc, seed=4, out_dir=out, record=False, physics_process=physics_process)
+
+
+def _same_folders(a: Path, b: Path) -> None:
+    assert_same_results(a, b)
+    for name in ("imu.csv", "radar.csv", "odometer.csv", "baro.csv", "truth.csv"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    with np.load(a / "truth_physics.npz") as x, np.load(b / "truth_physics.npz") as y:
+        assert sorted(x.files) == sorted(y.files)
+        for key in x.files:
+            assert np.array_equal(x[key], y[key]), key
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("case", "physics_process"),
+    [(case, False) for case in CASES] + [("known start", True), ("end between IMU samples", True)],
+)
+def test_a_live_run_in_blocks_writes_what_stepping_writes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, case: str, physics_process: bool
+) -> None:
+    runs: list[int] = []
+    run_block = AlignmentSession.step_block
+
+    def spied(self: AlignmentSession, block):  # type: ignore[no-untyped-def]
+        runs.append(len(block))
+        return run_block(self, block)
+
+    monkeypatch.setattr(AlignmentSession, "step_block", spied)
+    _run(tmp_path / "blocks", CASES[case], physics_process)
+    if case != "faults":  # faults act on each instant: those frames go one by one
+        assert sum(runs) > 500
+    n_blocks = len(runs)
+    source = PhysicsProcessSource if physics_process else PhysicsSource
+    monkeypatch.delattr(source, "blocks")
+    _run(tmp_path / "steps", CASES[case], physics_process)
+    assert len(runs) == n_blocks  # the second run stepped
+    _same_folders(tmp_path / "blocks", tmp_path / "steps")
+    summary = json.loads((tmp_path / "blocks" / "summary.json").read_text())
+    assert summary["status"] == "ok"
