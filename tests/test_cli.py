@@ -271,3 +271,26 @@ def test_results_of_a_log_say_aligned_not_simulated() -> None:
     summary["source"] = "log out/t2"
     text = console.format_results(summary)
     assert "aligned a log of" in text and "simulated" not in text
+
+
+def test_a_warning_on_an_unobserved_state_says_the_truth_lies_beyond_the_prior() -> None:
+    """An unobserved state's sigma is still its prior's: outside 3 sigma is the drawn
+    truth's doing, which the warning says; an observed state's warning does not."""
+    state = {
+        "warning": True,
+        "longest_outside_3sigma_s": 119.0,
+        "longest_outside_from_s": 481.5,
+        "error_over_sigma": 3.38,
+    }
+    lines = console.state_lines(
+        {
+            "radar_scale_factor": {**state, "status": "unobserved"},
+            "installation_x": {**state, "status": "estimated"},
+        }
+    )
+    unobserved = [ln for ln in lines if ln.startswith("warning: radar_scale_factor")]
+    observed = [ln for ln in lines if ln.startswith("warning: installation_x")]
+    assert len(unobserved) == len(observed) == 1
+    assert "for 119 s from t = 481.5 s" in unobserved[0]
+    assert unobserved[0].endswith("the truth itself lies beyond 3 sigma of the prior")
+    assert "prior" not in observed[0]

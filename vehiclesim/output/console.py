@@ -237,11 +237,14 @@ def state_lines(states: Mapping[str, Any]) -> list[str]:
             lines.append(f"{status} (the estimate says nothing): {', '.join(names)}")
     for k, v in states.items():
         if v.get("warning"):
-            lines.append(
+            line = (
                 f"warning: {k} outside its 3 sigma for {v['longest_outside_3sigma_s']:.0f} s "
                 f"from t = {v['longest_outside_from_s']:.1f} s (error over sigma at the end "
                 f"{_fmt(v.get('error_over_sigma'), 2)})"
             )
+            if v.get("status") == "unobserved":  # the filter's sigma is still its prior's
+                line += ": unobserved, so the truth itself lies beyond 3 sigma of the prior"
+            lines.append(line)
     return lines
 
 
