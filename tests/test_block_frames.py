@@ -62,11 +62,11 @@ def _origin(sc: Scenario) -> tuple[float, float, float]:
 
 
 def _both(sc: Scenario, npz: Path, seed: int) -> tuple[list[Frame], list[Frame]]:
-    """The frames with messages of stepping, and the block path's, from fresh suites."""
+    """The frames with messages of stepping and the last step's, and the block path's,
+    from fresh suites."""
     source = SavedTruthSource(npz, _origin(sc))
-    stepped = [
-        f for f in sensed_frames(source.steps(), SensorSuite(sc, seed), _origin(sc)) if f.messages
-    ]
+    frames = list(sensed_frames(source.steps(), SensorSuite(sc, seed), _origin(sc)))
+    stepped = [f for f in frames[:-1] if f.messages] + frames[-1:]
     return stepped, list(frames_of(block_frames(source.truth, SensorSuite(sc, seed), _origin(sc))))
 
 
@@ -119,9 +119,9 @@ def test_block_frames_equal_stepping_with_sensor_errors(saved_truth: Path) -> No
     kinds = {type(m) for f in block for m in f.messages}
     assert kinds == {ImuSample, SpeedSample, BaroSample}
     # row 0 (the first samples of the sample-and-hold sensors), then every second row
-    # (the IMU at 200 of 400 Hz; the others' rows fall on the IMU's)
+    # (the IMU at 200 of 400 Hz; the others' rows fall on the IMU's), and the last row
     n = len(SavedTruthSource(saved_truth, _origin(_scenario())).truth)
-    assert len(block) == 1 + (n - 1) // 2
+    assert len(block) == 1 + (n - 1) // 2 + (n - 1) % 2
 
 
 @pytest.mark.slow

@@ -45,10 +45,12 @@ def _run(out: Path, changes: dict[str, object], physics_process: bool) -> None:
     run_scenario(sc, seed=4, out_dir=out, record=False, physics_process=physics_process)
 
 
-def _same_folders(a: Path, b: Path) -> None:
+def _same_folders(a: Path, b: Path, physics: bool = True) -> None:
     assert_same_results(a, b)
     for name in ("imu.csv", "radar.csv", "odometer.csv", "baro.csv", "truth.csv"):
         assert (a / name).read_bytes() == (b / name).read_bytes(), name
+    if not physics:  # a replay saves no physics truth
+        return
     with np.load(a / "truth_physics.npz") as x, np.load(b / "truth_physics.npz") as y:
         assert sorted(x.files) == sorted(y.files)
         for key in x.files:
@@ -82,3 +84,73 @@ def test_a_live_run_in_blocks_writes_what_stepping_writes(
     _same_folders(tmp_path / "blocks", tmp_path / "steps")
     summary = json.loads((tmp_path / "blocks" / "summary.json").read_text())
     assert summary["status"] == "ok"
+
+
+def _recording(path: Path) -> dict[str, object]:
+    """Every entity's table of ``recording.rrd`` on the simulated time (wall clock
+    aside), read back with rerun's own reader."""
+    import rerun.chunk as rrc
+
+    store = rrc.RrdReader(path).stream().collect()
+    entities = sorted(line.split()[0] for line in store.summary().splitlines() if line)
+    tables = {e: store.reader(index="sim_time", contents=e).to_arrow_table() for e in entities}
+    return {
+        e: t.drop_columns([c for c in ("log_time",) if c in t.column_names])
+        for e, t in tables.items()
+    }
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("source", ["in process", "physics process", "saved truth"])
+def test_a_recorded_run_in_blocks_records_what_stepping_records(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, source: str
+) -> None:
+    """With its recording a run takes blocks too, each with every physics step since the
+    block before (the recording's poses, jumps and slides): the recording's every entity
+    equal, table for table, to stepping's (forced: ``steps_each`` always true), and the
+    run's files as in the test above."""
+    import vehiclesim.pipeline.run as run_module
+    import vehiclesim.pipeline.sources as sources_module
+
+    # a kicker at 40 m: the car takes off and lands at 12 m/s (events on single steps)
+    sc = with_overrides(
+        load_scenario("slip-jumps"),
+        duration_s=8.0,
+        speed_profile=[
+            {"t_s": 0.0, "speed_mps": 0.0},
+            {"t_s": 3.0, "speed_mps": 12.0},
+            {"t_s": 8.0, "speed_mps": 12.0},
+        ],
+        **{"terrain.bumps": [{"s_m": 40.0, "height_m": 0.4, "length_m": 8.0}]},
+    )
+    saved = tmp_path / "drive"
+    if source == "saved truth":
+        run_scenario(sc, seed=3, out_dir=saved, record=False, sensor_logs=None)
+
+    def run(out: Path) -> None:
+        replay = saved / "truth_physics.npz" if source == "saved truth" else None
+        pp = source == "physics process"
+        run_scenario(sc, seed=3, out_dir=out, truth_replay=replay, physics_process=pp)
+
+    runs: list[int] = []
+    run_block = AlignmentSession.step_block
+
+    def spied(self: AlignmentSession, block):  # type: ignore[no-untyped-def]
+        runs.append(len(block))
+        return run_block(self, block)
+
+    monkeypatch.setattr(AlignmentSession, "step_block", spied)
+    run(tmp_path / "blocks")
+    assert sum(runs) > 500
+    for module in (run_module, sources_module):
+        monkeypatch.setattr(module, "steps_each", lambda suite, every_step: True)
+    n_blocks = len(runs)
+    run(tmp_path / "steps")
+    assert len(runs) == n_blocks
+    _same_folders(tmp_path / "blocks", tmp_path / "steps", physics=source != "saved truth")
+    a, b = (_recording(tmp_path / d / "recording.rrd") for d in ("blocks", "steps"))
+    assert a.keys() == b.keys() and len(a) > 10
+    events = a["/events"].column("/events:TextLog:text").to_pylist()  # type: ignore[attr-defined]
+    assert ["jump: all wheels off the ground"] in events and ["landing"] in events
+    for entity, table in a.items():
+        assert table.equals(b[entity]), entity

@@ -248,10 +248,41 @@ class RecordingSink:
     def _log_truth(self, t: float, truth: Any) -> None:
         """The car's pose at its rate and the physics events of a frame's truth with its
         physics row (a log's truth has none)."""
+        row = truth.row
         if self._n_frames % self._pose_every == 0:
-            self._log_pose(truth)
+            self._log_pose(row, truth.car_w, truth.C_m_w)
         self._n_frames += 1
-        self._log_physics_events(t, truth.row)
+        slide = (
+            abs(row.side_slip_deg) > SLIDE_SIDE_SLIP_DEG
+            and float(np.hypot(*row.v_n[:2])) > SLIDE_MIN_SPEED_MPS
+        )
+        self._log_physics_events(t, row.airborne, slide, row.side_slip_deg)
+
+    def _log_steps(self, steps: Any) -> None:
+        """:meth:`_log_truth` of every step of a block's
+        :class:`~vehiclesim.pipeline.frames.StepTruths`: the steps that draw a pose or
+        start or end a jump or a slide found on the columns, each logged in step order."""
+        n = len(steps)
+        k = np.arange(n)
+        poses = (self._n_frames + k) % self._pose_every == 0
+        self._n_frames += n
+        airborne = steps.airborne
+        slide = (np.abs(steps.side_slip_deg) > SLIDE_SIDE_SLIP_DEG) & (
+            np.hypot(steps.v_n[:, 0], steps.v_n[:, 1]) > SLIDE_MIN_SPEED_MPS
+        )
+        changes = (airborne != np.r_[self._airborne, airborne[:-1]]) | (
+            slide != np.r_[self._sliding, slide[:-1]]
+        )
+        for i in np.flatnonzero(poses | changes).tolist():
+            if poses[i]:
+                self._log_pose(*steps.pose(i))
+            if changes[i]:
+                self._log_physics_events(
+                    float(steps.t[i]),
+                    bool(airborne[i]),
+                    bool(slide[i]),
+                    float(steps.side_slip_deg[i]),
+                )
 
     def on_block(self, block: Any) -> None:
         """:meth:`on_frame` for each frame of a
@@ -269,7 +300,9 @@ class RecordingSink:
         for messages in block.others:
             for msg in messages:
                 self._log_message(msg)
-        if block.truth_rows:
+        if block.steps is not None:  # every physics step, not only the frames'
+            self._log_steps(block.steps)
+        elif block.truth_rows:
             for j in range(len(block)):
                 truth = block.truth_at(j)
                 if truth is not None and truth.row is not None:
@@ -288,36 +321,34 @@ class RecordingSink:
         else:
             self.rec.log_scalar(msg.t, _BARO_KEY, msg.height)
 
-    def _log_pose(self, truth: Any) -> None:
-        row = truth.row
+    def _log_pose(self, row: Any, car_w: np.ndarray, C_m_w: np.ndarray) -> None:
         ve, vn, _ = row.v_n.tolist()
         self._s_travelled += math.hypot(ve, vn) * self._pose_every * self._pose_dt
         if self._tiles is not None:
             self._tiles.update(self.rec, self._s_travelled)
-        self._car_w = np.asarray(truth.car_w, dtype=np.float64)
-        self.rec.log_pose(row.t, truth.car_w, quat_from_rotation_matrix(truth.C_m_w))
+        self._car_w = np.asarray(car_w, dtype=np.float64)
+        self.rec.log_pose(row.t, car_w, quat_from_rotation_matrix(C_m_w))
         values = row.wheels.slip_ratio.tolist()
         values.append(row.side_slip_deg)
         values.append(float(row.C_m_n[:, 1] @ row.v_n))
         self.rec.log_scalar_row(row.t, _POSE_KEYS, values)
 
-    def _log_physics_events(self, t: float, row: Any) -> None:
-        """Take-off and landing; a slide's start and end."""
-        if row.airborne != self._airborne:
+    def _log_physics_events(
+        self, t: float, airborne: bool, slide: bool, side_slip_deg: float
+    ) -> None:
+        """Take-off and landing; a slide's start and end (``slide``: the side slip over
+        its threshold while moving)."""
+        if airborne != self._airborne:
             self._event(
                 t,
-                "jump: all wheels off the ground" if row.airborne else "landing",
-                "WARN" if row.airborne else "INFO",
+                "jump: all wheels off the ground" if airborne else "landing",
+                "WARN" if airborne else "INFO",
             )
-            self._airborne = row.airborne
-        slide = (
-            abs(row.side_slip_deg) > SLIDE_SIDE_SLIP_DEG
-            and float(np.hypot(*row.v_n[:2])) > SLIDE_MIN_SPEED_MPS
-        )
+            self._airborne = airborne
         if slide != self._sliding:
             self._event(
                 t,
-                f"side slip {row.side_slip_deg:+.1f} deg" if slide else "side slip over",
+                f"side slip {side_slip_deg:+.1f} deg" if slide else "side slip over",
                 "WARN" if slide else "INFO",
             )
             self._sliding = slide

@@ -73,6 +73,24 @@ class Frame:
 
 
 @dataclass(frozen=True, eq=False)
+class StepTruths:
+    """Every physics step of a block's span, those without a message too, for the sinks
+    that look at each (a recording draws the car's pose at its rate and marks take-offs
+    and slides): ``t`` (k,) s, ``airborne`` (k,) bool, ``side_slip_deg`` (k,), ``v_n``
+    (k, 3) m/s ENU of the m origin, and ``pose(i)``: step i's row, m origin ``car_w``
+    (3,) and vehicle frame ``C_m_w`` (3, 3) in w."""
+
+    t: np.ndarray
+    airborne: np.ndarray
+    side_slip_deg: np.ndarray
+    v_n: np.ndarray
+    pose: Callable[[int], tuple[TruthRow, np.ndarray, np.ndarray]]
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+@dataclass(frozen=True, eq=False)
 class FrameBlock:
     """Consecutive frames in columns, for consumers that take a block at once (the
     alignment session hands runs of IMU samples to the aligner in compiled calls).
@@ -81,9 +99,11 @@ class FrameBlock:
     in the order the filter sees them, and then, where ``has_imu[j]``, the IMU sample
     ``dtheta_b[j]`` (rad), ``dv_b[j]`` (m/s) ending at ``t[j]`` (NaN rows elsewhere);
     ``truth(offset + j)`` makes its truth; ``truth_rows``: whether those carry the
-    physics truth row (a saved truth's do, a log's do not). :meth:`frames` gives the
-    same frames one by one, for every other consumer. ``t`` (n,), ``has_imu`` (n,) bool,
-    ``dtheta_b`` and ``dv_b`` (n, 3) float64 in C order.
+    physics truth row (a saved truth's do, a log's do not); ``steps``: every physics step
+    since the block before, up to this block's last frame (None: only the frames' own
+    truths; a part of a block has none). :meth:`frames` gives the same frames one by
+    one, for every other consumer. ``t`` (n,), ``has_imu`` (n,) bool, ``dtheta_b`` and
+    ``dv_b`` (n, 3) float64 in C order.
     """
 
     t: np.ndarray
@@ -94,6 +114,7 @@ class FrameBlock:
     truth: Callable[[int], FrameTruth | None]
     truth_rows: bool = True
     offset: int = 0
+    steps: StepTruths | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -204,8 +225,9 @@ class Sink(Protocol):
     """Consumes a run as it goes. ``close(None)`` means the run failed: a sink then keeps
     what it wrote readable and claims nothing. ``needs_frames`` False: ``on_frame`` does
     nothing; a sink that needs them may still take a :class:`FrameBlock` whole if it has
-    an ``on_block(block)`` (``on_frame`` for each of its frames). A lane whose sinks all
-    do either takes a source's blocks without making their frames."""
+    an ``on_block(block)`` (``on_frame`` for each of its frames, and for each physics step
+    of its ``steps`` where it carries them). A lane whose sinks all do either takes a
+    source's blocks without making their frames."""
 
     needs_frames: bool
 

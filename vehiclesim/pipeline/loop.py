@@ -6,8 +6,9 @@ its sinks and, once the start hands over, its session. :func:`drive_lanes` feeds
 frame to every lane in turn, so filters that differ only in their settings (the gating,
 the constraint, the aiding sensor) share one drive of the car: the same samples, one
 PyBullet run. A source may hand on a :class:`~vehiclesim.pipeline.frames.FrameBlock` of
-frames instead (a replay of a saved truth): a lane whose sinks need no frame then gives
-it to its session whole, which runs the IMU samples in compiled calls. A lane that
+frames instead (a replay, a live run): a lane whose sinks need no frame or take blocks
+whole then gives it to its session whole, which runs the IMU samples in compiled calls.
+A lane that
 raises is closed (its sinks with ``None``) and left behind; the others go on.
 :func:`drive` is the loop of one filter, raising what its lane raised.
 """
@@ -48,6 +49,11 @@ class Lane:
         estimate (if this frame makes one) to the sinks."""
         for sink in self.sinks:
             sink.on_frame(frame)
+        self._step(frame, imu_rate_hz)
+
+    def _step(self, frame: Frame, imu_rate_hz: float) -> None:
+        """The frame through the start's hand-over to the session; its estimate (if it
+        makes one) to the sinks."""
         consumed = False
         if self.session is None:
             nav0, consumed = self.start.offer(frame)
@@ -60,22 +66,24 @@ class Lane:
                     sink.on_estimate(estimate)
 
     def feed_block(self, block: FrameBlock, imu_rate_hz: float) -> None:
-        """The block's frames as :meth:`feed` takes them, one by one until the session
-        has started; from there the rest in one piece (to the sinks that need frames by
-        their ``on_block``, then
-        :meth:`~vehiclesim.pipeline.session.AlignmentSession.step_block`) unless a sink
-        needs each frame and has no ``on_block``."""
+        """The block's frames as :meth:`feed` takes them: to the sinks that need frames
+        whole, by their ``on_block`` (frame by frame through :meth:`feed` if one has
+        none); to the start one by one until the session has started, from there the
+        rest in one piece
+        (:meth:`~vehiclesim.pipeline.session.AlignmentSession.step_block`)."""
         takers = [sink for sink in self.sinks if getattr(sink, "needs_frames", True)]
-        wants_frames = not all(hasattr(sink, "on_block") for sink in takers)
+        if not all(hasattr(sink, "on_block") for sink in takers):
+            for frame in block.frames():
+                self.feed(frame, imu_rate_hz)
+            return
+        for sink in takers:
+            sink.on_block(block)  # type: ignore[attr-defined]
         j = 0
-        while j < len(block) and (self.session is None or wants_frames):
-            self.feed(block.frame(j), imu_rate_hz)
+        while j < len(block) and self.session is None:
+            self._step(block.frame(j), imu_rate_hz)
             j += 1
         if self.session is not None and j < len(block):
-            rest = block.part(j)
-            for sink in takers:
-                sink.on_block(rest)  # type: ignore[attr-defined]
-            for estimate in self.session.step_block(rest):
+            for estimate in self.session.step_block(block.part(j)):
                 for sink in self.sinks:
                     sink.on_estimate(estimate)
 
@@ -115,7 +123,9 @@ def drive_lanes(
         with _rarer_young_collections():
             for item in frames:
                 if isinstance(item, FrameBlock):  # up to the frame at end_s
-                    item = item.part(0, int(np.searchsorted(item.t, end_s - 1e-9)) + 1)
+                    stop = int(np.searchsorted(item.t, end_s - 1e-9)) + 1
+                    if stop < len(item):  # (a part has no steps: sources end there)
+                        item = item.part(0, stop)
                     if not len(item):
                         continue
                     t = float(item.t[-1])

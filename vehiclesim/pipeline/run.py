@@ -64,6 +64,7 @@ from vehiclesim.pipeline.sources import (
     TruthStep,
     log_blocks,
     sensed_frames,
+    steps_each,
     streamed_frames,
 )
 from vehiclesim.scenario import Scenario, with_overrides
@@ -310,19 +311,20 @@ def _first_and_frames(
     source: TruthSource, suite: SensorSuite, origin: Any, every_step: bool, end_s: float
 ) -> tuple[TruthStep | None, Iterator[Frame | FrameBlock]]:
     """The source's first step (a known start takes its truth; None: it has none) and the
-    frames of the drive up to ``end_s``: the sensors a block at a time where nothing
-    looks at ``every_step`` and the radar does not track every step (its beams), bit for
-    bit what stepping gives (a saved truth's blocks, :func:`block_frames`; a live
-    source's, :func:`streamed_frames`)."""
+    frames of the drive up to ``end_s``: the sensors a block at a time unless
+    :func:`steps_each` says otherwise, bit for bit what stepping gives (a saved truth's
+    blocks, :func:`block_frames`; a live source's, :func:`streamed_frames`), every
+    physics step with them where a sink looks at ``every_step`` (a recording)."""
     if isinstance(source, SavedTruthSource):
         return next(source.steps(), None), source.sensed(suite, every_step, end_s)
-    if isinstance(source, BlockTruthSource) and not (every_step or suite.radar.tracks_every_step):
+    if isinstance(source, BlockTruthSource) and not steps_each(suite, every_step):
         blocks = source.blocks(end_s)
         first_block = next(blocks, None)
         if first_block is None:
             return None, iter(())
         all_blocks = itertools.chain([first_block], blocks)
-        return first_block.step(0), streamed_frames(all_blocks, suite, origin, end_s)
+        frames = streamed_frames(all_blocks, suite, origin, end_s, every_step)
+        return first_block.step(0), frames
     steps = source.steps()
     first = next(steps, None)
     if first is None:

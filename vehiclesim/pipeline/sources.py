@@ -16,7 +16,7 @@ import bisect
 import functools
 import math
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
@@ -27,7 +27,7 @@ from align.rotations import rotation_matrix_from_quat
 from vehiclesim.physics.route import RoutePath
 from vehiclesim.physics.state_stream import BLOCK_STEPS, pack_states, unpack_block
 from vehiclesim.physics.terrain import Terrain
-from vehiclesim.pipeline.frames import Frame, FrameBlock, FrameTruth, Message
+from vehiclesim.pipeline.frames import Frame, FrameBlock, FrameTruth, Message, StepTruths
 from vehiclesim.scenario import Scenario
 from vehiclesim.sensors.suite import SensorSuite
 from vehiclesim.truth.builder import TruthBuilder
@@ -143,16 +143,18 @@ class SavedTruthSource:
 
     def sensed(
         self, suite: SensorSuite, every_step: bool, end_s: float = math.inf
-    ) -> Iterator[Frame]:
-        """The frames of :func:`sensed_frames` on :meth:`steps` up to ``end_s`` (s);
-        ``every_step`` False leaves out those that carry no message (nothing but a
-        recording looks at them), which lets the sensors run a block at a time
-        (:func:`block_frames`) on the rows up to ``end_s``."""
-        if every_step or suite.radar.tracks_every_step:
+    ) -> Iterator[FrameBlock | Frame]:
+        """The frames of :func:`sensed_frames` on :meth:`steps` up to ``end_s`` (s): the
+        sensors a block at a time (:func:`block_frames`) on the rows up to ``end_s``,
+        the frames that carry no message left out but the last, their steps handed on
+        with the blocks if ``every_step`` (a recording looks at each); stepped where
+        :func:`steps_each` says so."""
+        if steps_each(suite, every_step):
             return sensed_frames(self.steps(), suite, self._origin)
         # the run loop stops at the first step at end_s (to 1e-9 s): the rows up to it
         last = int(np.searchsorted(self.truth.scalars[:, 0], end_s - 1e-9, side="left"))
-        return block_frames(self.truth.take(slice(0, last + 1)), suite, self._origin)
+        rows = self.truth.take(slice(0, last + 1))
+        return block_frames(rows, suite, self._origin, every_step)
 
     def close(self) -> None:
         pass
@@ -177,6 +179,13 @@ class BlockTruthSource(TruthSource, Protocol):
     :class:`~vehiclesim.pipeline.physics_process.PhysicsProcessSource`)."""
 
     def blocks(self, end_s: float = math.inf) -> Iterator[TruthBlock]: ...
+
+
+def steps_each(suite: SensorSuite, every_step: bool) -> bool:
+    """Whether the sensors must be stepped, not run a block at a time: a radar's beams
+    follow every step, and faults act on each step's messages where a sink looks at
+    every step (``every_step``: a recording)."""
+    return suite.radar.tracks_every_step or (every_step and suite.faults is not None)
 
 
 def _built(builder: TruthBuilder, state: ChassisState) -> TruthStep:
@@ -215,58 +224,112 @@ def _frame_truth(
 
 
 def block_frames(
-    truth: TruthColumns, suite: SensorSuite, origin: Origin
+    truth: TruthColumns, suite: SensorSuite, origin: Origin, every_step: bool = False
 ) -> Iterator[FrameBlock | Frame]:
-    """The frames of :func:`sensed_frames` on a saved truth's rows that carry a message
-    (a fresh suite whose radar does not track every step), equal to them bit for bit:
-    each sensor a block at a time on its own rows (the IMU's intervals in one compiled
-    pass, :meth:`~vehiclesim.sensors.imu.VirtualImu.block_increments`; the others'
-    :meth:`~vehiclesim.sensors.base.DecimatingSensor.sample_block`), handed on in
-    :class:`FrameBlock` parts of :data:`BLOCK_FRAMES` frames (one by one where faults are
-    injected: they act on each instant's messages). A frame's truth is made only when it
-    is read (the sinks read 10 a second). The m origin of a frame's truth is that of the
-    saved position (``local_xy``), its frame ``C_m_n``."""
-    yield from _handed_on(*_sensed_block(truth, suite, origin, None), suite)
+    """The frames of :func:`sensed_frames` on a saved truth's rows that carry a message,
+    and the last row's (a fresh suite whose radar does not track every step), equal to
+    them bit for bit: each sensor a block at a time on its own rows (the IMU's intervals
+    in one compiled pass, :meth:`~vehiclesim.sensors.imu.VirtualImu.block_increments`;
+    the others' :meth:`~vehiclesim.sensors.base.DecimatingSensor.sample_block`), handed
+    on in :class:`FrameBlock` parts of :data:`BLOCK_FRAMES` frames (one by one where
+    faults are injected: they act on each instant's messages). ``every_step``: each part
+    carries every physics step since the part before (:class:`StepTruths`, for a
+    recording). A frame's truth is made only when it is read (the sinks read 10 a
+    second). The m origin of a frame's truth is that of the saved position
+    (``local_xy``), its frame ``C_m_n``."""
+    lat, lon, h = (truth.scalars[:, c] for c in (1, 2, 3))
+    car_w = local_xy(lat, lon, h, origin).T  # type: ignore[arg-type]
+    yield from _sensed_frames(truth, car_w, truth.C_m_n, suite, origin, every_step, True)
 
 
 def streamed_frames(
-    blocks: Iterable[TruthBlock], suite: SensorSuite, origin: Origin, end_s: float
+    blocks: Iterable[TruthBlock],
+    suite: SensorSuite,
+    origin: Origin,
+    end_s: float,
+    every_step: bool = False,
 ) -> Iterator[FrameBlock | Frame]:
     """:func:`sensed_frames` on a live source's blocks (:class:`BlockTruthSource`) up to
     the step at ``end_s`` (to 1e-9 s), as :func:`block_frames` makes them: the frames
     that carry a message, each sensor a block at a time going on from the one before,
-    bit for bit; and the frame of the step at ``end_s`` (where the run loop stops) even
-    without a message, as stepping ends."""
+    bit for bit, and the frame of the step at ``end_s`` (where the run loop stops, as
+    stepping ends); ``every_step`` as there, each block's last step then a frame too."""
     for block in blocks:
         truth, car_w, C_m_w = block.truth, block.car_w, block.C_m_w
         last = int(np.searchsorted(truth.scalars[:, 0], end_s - 1e-9, side="left"))
         ending = last < len(truth)
         if ending:
-            truth, car_w, C_m_w = (
-                truth.take(slice(0, last + 1)),
-                car_w[: last + 1],
-                C_m_w[: last + 1],
-            )
-        sensed, others = _sensed_block(truth, suite, origin, (car_w, C_m_w))
-        yield from _handed_on(sensed, others, suite)
+            rows = slice(0, last + 1)
+            truth, car_w, C_m_w = truth.take(rows), car_w[rows], C_m_w[rows]
+        yield from _sensed_frames(
+            truth, car_w, C_m_w, suite, origin, every_step, every_step or ending
+        )
         if ending:
-            row = truth.row(len(truth) - 1)
-            if not len(sensed) or sensed.t[-1] != row.t:
-                imu_w = local_xy(row.imu_lat, row.imu_lon, row.imu_h, origin)
-                yield Frame(row.t, [], _frame_truth(suite, row, imu_w, car_w[-1], C_m_w[-1]))
             return
+
+
+def _sensed_frames(
+    truth: TruthColumns,
+    car_w: np.ndarray,
+    C_m_w: np.ndarray,
+    suite: SensorSuite,
+    origin: Origin,
+    every_step: bool,
+    last_row: bool,
+) -> Iterator[FrameBlock | Frame]:
+    """The frames of the suite's messages on ``truth``'s rows (``car_w``, ``C_m_w``: each
+    row's m origin and vehicle frame in w), and the last row's frame if ``last_row``, in
+    :data:`BLOCK_FRAMES` parts, each with its steps if ``every_step``; one by one
+    through the suite's faults, if any (they act on each instant's messages, in a step's
+    order), as stepping gives them."""
+    block, others, index = _sensed_block(truth, suite, origin, car_w, C_m_w, last_row)
+    if suite.faults is not None:
+        if every_step:
+            raise ValueError("faults act on each step's messages: step the sensors")
+        for j in range(len(block)):
+            frame = block.frame(j)  # its aiding messages, then its IMU sample (if any)
+            aiding_j = others[j]
+            # a step's order, which the faults' draws follow: the IMU first
+            messages = suite.faults.apply([*frame.messages[len(aiding_j) :], *aiding_j])
+            if messages or (last_row and j == len(block) - 1):
+                yield Frame(frame.t, one_instant(messages), frame.truth_source)
+        return
+    for start in range(0, len(block), BLOCK_FRAMES):
+        stop = min(start + BLOCK_FRAMES, len(block))
+        part = block.part(start, stop)
+        if every_step:  # the rows after the part before, up to this part's last frame
+            first = 0 if start == 0 else index[start - 1] + 1
+            part = replace(
+                part, steps=_step_truths(truth, car_w, C_m_w, first, index[stop - 1] + 1)
+            )
+        yield part
+
+
+def _step_truths(
+    truth: TruthColumns, car_w: np.ndarray, C_m_w: np.ndarray, start: int, stop: int
+) -> StepTruths:
+    """The physics steps of ``truth``'s rows ``start`` to ``stop`` (exclusive)."""
+    rows = slice(start, stop)
+    return StepTruths(
+        truth.scalars[rows, 0],
+        truth.airborne[rows],
+        truth.scalars[rows, 7],
+        truth.v_n[rows],
+        lambda i: (truth.row(start + i), car_w[start + i], C_m_w[start + i]),
+    )
 
 
 def _sensed_block(
     truth: TruthColumns,
     suite: SensorSuite,
     origin: Origin,
-    pose_w: tuple[np.ndarray, np.ndarray] | None,
-) -> tuple[FrameBlock, list[list[Message]]]:
-    """The suite's messages on ``truth``'s rows (the block path of :func:`block_frames`)
-    as one :class:`FrameBlock` of the rows that carry one, with each frame's aiding
-    messages; ``pose_w``: per row the m origin and the vehicle frame in w, or None to
-    take them from the truth (a saved truth keeps no world pose)."""
+    car_w: np.ndarray,
+    C_m_w: np.ndarray,
+    last_row: bool,
+) -> tuple[FrameBlock, list[list[Message]], list[int]]:
+    """The suite's messages on ``truth``'s rows as one :class:`FrameBlock` of the rows
+    that carry one (and the last, if ``last_row``), with each frame's aiding messages and
+    its row; ``car_w``, ``C_m_w``: per row the m origin and the vehicle frame in w."""
     if suite.radar.tracks_every_step:
         raise ValueError("a radar with beam geometry tracks every step: use sensed_frames")
     n = len(truth)
@@ -278,7 +341,10 @@ def _sensed_block(
     for sensor in (suite.radar, suite.odometer, suite.baro):
         rows = sampled[sensor.name] = sensor.sample_rows(n)
         aiding.append((rows, sensor.sample_block(truth, rows)))
-    index = np.unique(np.concatenate([imu_rows, *(np.asarray(r, np.int64) for r, _ in aiding)]))
+    kept = [imu_rows, *(np.asarray(r, np.int64) for r, _ in aiding)]
+    if last_row and n:
+        kept.append(np.array([n - 1], np.int64))
+    index = np.unique(np.concatenate(kept))
     others: list[list[Message]] = [[] for _ in range(len(index))]
     for rows, messages in aiding:
         for k, m in zip(np.searchsorted(index, rows).tolist(), messages, strict=True):
@@ -288,41 +354,19 @@ def _sensed_block(
     has_imu[at_imu] = True
     dtheta_b, dv_b = np.full((len(index), 3), np.nan), np.full((len(index), 3), np.nan)
     dtheta_b[at_imu], dv_b[at_imu] = increments[:, :3], increments[:, 3:]
-    lat, lon, h, imu_lat, imu_lon, imu_h = (truth.scalars[index, c] for c in (1, 2, 3, 4, 5, 6))
-    if pose_w is None:
-        car_w, C_m_w = local_xy(lat, lon, h, origin).T, truth.C_m_n[index]  # type: ignore[arg-type]
-    else:
-        car_w, C_m_w = pose_w[0][index], pose_w[1][index]
+    imu_lat, imu_lon, imu_h = (truth.scalars[index, c] for c in (4, 5, 6))
     truths = _BlockTruths(
         truth,
         index.tolist(),
         local_xy(imu_lat, imu_lon, imu_h, origin).T,  # type: ignore[arg-type]
-        car_w,
-        C_m_w,
+        car_w[index],
+        C_m_w[index],
         _held_at(sampled["baro"], e.baro_bias()[1], bias_before, index),
         _held_at(sampled["radar"], e.radar_dK()[1], dK_before, index),
         e.odometer_scale_factor,
     )
     block = FrameBlock(truth.scalars[index, 0], has_imu, dtheta_b, dv_b, others, truths)
-    return block, others
-
-
-def _handed_on(
-    block: FrameBlock, others: list[list[Message]], suite: SensorSuite
-) -> Iterator[FrameBlock | Frame]:
-    """A sensed block in :data:`BLOCK_FRAMES` parts, or frame by frame through the
-    suite's faults (they act on each instant's messages, in a step's order)."""
-    if suite.faults is None:
-        for start in range(0, len(block), BLOCK_FRAMES):
-            yield block.part(start, start + BLOCK_FRAMES)
-        return
-    for j in range(len(block)):
-        frame = block.frame(j)  # its aiding messages, then its IMU sample (if any)
-        aiding_j = others[j]
-        # a step's order, which the faults' draws follow: the IMU first
-        messages = suite.faults.apply([*frame.messages[len(aiding_j) :], *aiding_j])
-        if messages:
-            yield Frame(frame.t, one_instant(messages), frame.truth_source)
+    return block, others, index.tolist()
 
 
 BLOCK_FRAMES = 256
