@@ -1,8 +1,8 @@
-"""A live run without a recording takes its physics steps a block at a time: the truth
-built, the sensors sampled and the filter run on blocks
-(:func:`vehiclesim.pipeline.sources.streamed_frames`). These tests drive the real PyBullet
-car both ways (the block path taken away from the source for the other) and compare
-every file the runs write: the same bytes, the summary to the bit."""
+"""A live run takes its physics steps a block at a time: the truth built, the sensors
+sampled and the filter run on blocks (:func:`vehiclesim.pipeline.sources.streamed_frames`),
+with every step handed on for a recording. These tests drive the real PyBullet car both
+ways (the other forced to step, as a radar's beams make it) and compare every file the
+runs write: the same bytes, the summary to the bit, the recording table for table."""
 
 from __future__ import annotations
 
@@ -14,9 +14,7 @@ import pytest
 from same_results import assert_same_results
 
 from vehiclesim.pipeline import run_scenario
-from vehiclesim.pipeline.physics_process import PhysicsProcessSource
 from vehiclesim.pipeline.session import AlignmentSession
-from vehiclesim.pipeline.sources import PhysicsSource
 from vehiclesim.scenario import load_scenario, with_overrides
 
 CASES: dict[str, dict[str, object]] = {
@@ -57,14 +55,10 @@ def _same_folders(a: Path, b: Path, physics: bool = True) -> None:
             assert np.array_equal(x[key], y[key]), key
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(
-    ("case", "physics_process"),
-    [(case, False) for case in CASES] + [("known start", True), ("end between IMU samples", True)],
-)
-def test_a_live_run_in_blocks_writes_what_stepping_writes(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, case: str, physics_process: bool
-) -> None:
+@pytest.fixture
+def block_runs(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """The lengths of the blocks the sessions take whole (AlignmentSession.step_block
+    spied on)."""
     runs: list[int] = []
     run_block = AlignmentSession.step_block
 
@@ -73,14 +67,37 @@ def test_a_live_run_in_blocks_writes_what_stepping_writes(
         return run_block(self, block)
 
     monkeypatch.setattr(AlignmentSession, "step_block", spied)
+    return runs
+
+
+def _force_stepping(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every run from here steps the sensors, as with a radar's beams."""
+    import vehiclesim.pipeline.run as run_module
+    import vehiclesim.pipeline.sources as sources_module
+
+    for module in (run_module, sources_module):
+        monkeypatch.setattr(module, "steps_each", lambda suite, every_step: True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("case", "physics_process"),
+    [(case, False) for case in CASES] + [("known start", True), ("end between IMU samples", True)],
+)
+def test_a_live_run_in_blocks_writes_what_stepping_writes(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    block_runs: list[int],
+    case: str,
+    physics_process: bool,
+) -> None:
     _run(tmp_path / "blocks", CASES[case], physics_process)
     if case != "faults":  # faults act on each instant: those frames go one by one
-        assert sum(runs) > 500
-    n_blocks = len(runs)
-    source = PhysicsProcessSource if physics_process else PhysicsSource
-    monkeypatch.delattr(source, "blocks")
+        assert sum(block_runs) > 500
+    n_blocks = len(block_runs)
+    _force_stepping(monkeypatch)
     _run(tmp_path / "steps", CASES[case], physics_process)
-    assert len(runs) == n_blocks  # the second run stepped
+    assert len(block_runs) == n_blocks  # the second run stepped
     _same_folders(tmp_path / "blocks", tmp_path / "steps")
     summary = json.loads((tmp_path / "blocks" / "summary.json").read_text())
     assert summary["status"] == "ok"
@@ -103,15 +120,11 @@ def _recording(path: Path) -> dict[str, object]:
 @pytest.mark.slow
 @pytest.mark.parametrize("source", ["in process", "physics process", "saved truth"])
 def test_a_recorded_run_in_blocks_records_what_stepping_records(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, source: str
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, block_runs: list[int], source: str
 ) -> None:
     """With its recording a run takes blocks too, each with every physics step since the
     block before (the recording's poses, jumps and slides): the recording's every entity
-    equal, table for table, to stepping's (forced: ``steps_each`` always true), and the
-    run's files as in the test above."""
-    import vehiclesim.pipeline.run as run_module
-    import vehiclesim.pipeline.sources as sources_module
-
+    equal, table for table, to stepping's, and the run's files as in the test above."""
     # a kicker at 40 m: the car takes off and lands at 12 m/s (events on single steps)
     sc = with_overrides(
         load_scenario("slip-jumps"),
@@ -132,21 +145,12 @@ def test_a_recorded_run_in_blocks_records_what_stepping_records(
         pp = source == "physics process"
         run_scenario(sc, seed=3, out_dir=out, truth_replay=replay, physics_process=pp)
 
-    runs: list[int] = []
-    run_block = AlignmentSession.step_block
-
-    def spied(self: AlignmentSession, block):  # type: ignore[no-untyped-def]
-        runs.append(len(block))
-        return run_block(self, block)
-
-    monkeypatch.setattr(AlignmentSession, "step_block", spied)
     run(tmp_path / "blocks")
-    assert sum(runs) > 500
-    for module in (run_module, sources_module):
-        monkeypatch.setattr(module, "steps_each", lambda suite, every_step: True)
-    n_blocks = len(runs)
+    assert sum(block_runs) > 500
+    n_blocks = len(block_runs)
+    _force_stepping(monkeypatch)
     run(tmp_path / "steps")
-    assert len(runs) == n_blocks
+    assert len(block_runs) == n_blocks
     _same_folders(tmp_path / "blocks", tmp_path / "steps", physics=source != "saved truth")
     a, b = (_recording(tmp_path / d / "recording.rrd") for d in ("blocks", "steps"))
     assert a.keys() == b.keys() and len(a) > 10
