@@ -8,9 +8,8 @@ the constraint, the aiding sensor) share one drive of the car: the same samples,
 PyBullet run. A source may hand on a :class:`~vehiclesim.pipeline.frames.FrameBlock` of
 frames instead (a replay, a live run): a lane whose sinks need no frame or take blocks
 whole then gives it to its session whole, which runs the IMU samples in compiled calls.
-A lane that
-raises is closed (its sinks with ``None``) and left behind; the others go on.
-:func:`drive` is the loop of one filter, raising what its lane raised.
+A lane that raises is closed (its sinks with ``None``) and left behind; the others go
+on. :func:`drive` is the loop of one filter, raising what its lane raised.
 """
 
 from __future__ import annotations
@@ -123,8 +122,9 @@ def drive_lanes(
         with _rarer_young_collections():
             for item in frames:
                 if isinstance(item, FrameBlock):  # up to the frame at end_s
+                    # (the sources' blocks end there already: a part would drop their steps)
                     stop = int(np.searchsorted(item.t, end_s - 1e-9)) + 1
-                    if stop < len(item):  # (a part has no steps: sources end there)
+                    if stop < len(item):
                         item = item.part(0, stop)
                     if not len(item):
                         continue
