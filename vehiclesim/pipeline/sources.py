@@ -15,7 +15,7 @@ from __future__ import annotations
 import bisect
 import functools
 import math
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -361,8 +361,8 @@ def _sensed_block(
         local_xy(imu_lat, imu_lon, imu_h, origin).T,  # type: ignore[arg-type]
         car_w[index],
         C_m_w[index],
-        _held_at(sampled["baro"], e.baro_bias()[1], bias_before, index),
-        _held_at(sampled["radar"], e.radar_dK()[1], dK_before, index),
+        _held_at(sampled["baro"], e.baro.bias.latest, bias_before, index),
+        _held_at(sampled["radar"], e.radar.scale_factor.latest, dK_before, index),
         e.odometer_scale_factor,
     )
     block = FrameBlock(truth.scalars[index, 0], has_imu, dtheta_b, dv_b, others, truths)
@@ -374,11 +374,13 @@ BLOCK_FRAMES = 256
 drive take turns (and write their files) at least that often."""
 
 
-def _held_at(rows: range, series: np.ndarray, before: float, at: np.ndarray) -> list[float]:
+def _held_at(
+    rows: range, latest: Callable[[int], list[float]], before: float, at: np.ndarray
+) -> list[float]:
     """A sample-and-hold error at the rows ``at``: that of the sensor's last sample at or
-    before each (its samples at ``rows`` the last ``len(rows)`` of ``series``; ahead of
-    the first, ``before``)."""
-    held = np.concatenate(([before], series[len(series) - len(rows) :]))
+    before each (``latest(k)``: its last k values, those of its samples at ``rows``;
+    ahead of the first, ``before``)."""
+    held = np.array([before, *latest(len(rows))])
     return held[np.searchsorted(np.asarray(rows), at, side="right")].tolist()
 
 

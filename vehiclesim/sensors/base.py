@@ -78,6 +78,11 @@ class GaussMarkovError:
         """``(t, value)`` arrays, one entry per sample."""
         return np.array(self._t), np.array(self._values)
 
+    def latest(self, k: int) -> list[float]:
+        """The values of the last ``k`` samples, oldest first (a block's, without
+        copying the whole history as :meth:`series` does)."""
+        return self._values[len(self._values) - k :]
+
 
 @jit
 def _gauss_markov_series(

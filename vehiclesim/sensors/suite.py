@@ -61,12 +61,6 @@ class TrueSensorErrors:
     radar: VirtualRadar
     baro: VirtualBaro
 
-    def radar_dK(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.radar.dK_series()
-
-    def baro_bias(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.baro.bias_series()
-
 
 class SensorSuite:
     """``step(chassis_state, truth_row)`` -> the messages emitted at this physics step,
