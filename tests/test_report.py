@@ -153,6 +153,18 @@ def test_state_verdicts_come_from_the_summary(tmp_path: Path) -> None:
     assert state_status(run, "nabla_x")["outside"]
     v = state_status(run, "alpha_x")
     assert not v["outside"] and v["text"] == "inside 3σ (error / σ = +0.5, 99 % of updates inside)"
+    # scored against the configured angle plus the ride angle, drawn against the configured
+    states["installation_z"] = {
+        "status": "estimated",
+        "error_over_sigma": 0.5,
+        "sigma": 0.5,
+        "error_vs_configured": 1.0,
+        "inside_3sigma_fraction": 1.0,
+    }
+    run = load_run(_with_states(tmp_path / "a", "odometer", states))
+    assert state_status(run, "alpha_z")["text"] == (
+        "inside 3σ (error / σ = +0.5 with the ride angle, +2.0 as drawn, 100 % of updates inside)"
+    )
     # The scale factor is the odometer's on an odometer run.
     assert not state_status(run, "dk")["outside"]
 

@@ -225,6 +225,14 @@ def state_status(run: Run, col: str) -> dict[str, Any]:
         st = {"status": "estimated" if observed else "unobserved"}
     status = st.get("status", "estimated")
     ratio = st.get("error_over_sigma")
+    # installation x and z are scored against the configured angle plus the body's median
+    # ride angle (what the constraint sees); the figures draw the configured one
+    configured, sigma = st.get("error_vs_configured"), st.get("sigma")
+    against = (
+        f" with the ride angle, {configured / sigma:+.1f} as drawn"
+        if configured is not None and sigma
+        else ""
+    )
     outside = status == "estimated" and bool(
         st.get("warning") or (ratio is not None and abs(ratio) > 3.0)
     )
@@ -234,7 +242,7 @@ def state_status(run: Run, col: str) -> dict[str, Any]:
         text = "UNOBSERVED (sigma still near its prior: the estimate says nothing)"
     elif outside:
         text = (
-            f"OUTSIDE 3σ (error / σ = {ratio:+.1f} at the end)"
+            f"OUTSIDE 3σ (error / σ = {ratio:+.1f} at the end{against})"
             if ratio is not None
             else ("OUTSIDE 3σ")
         )
@@ -242,11 +250,18 @@ def state_status(run: Run, col: str) -> dict[str, Any]:
             text += f", out for {st.get('longest_outside_3sigma_s', 0):.0f} s"
     elif ratio is not None:
         frac = st.get("inside_3sigma_fraction")
-        text = f"inside 3σ (error / σ = {ratio:+.1f}"
+        text = f"inside 3σ (error / σ = {ratio:+.1f}{against}"
         text += f", {100 * frac:.0f} % of updates inside)" if frac is not None else ")"
     else:
         text = "estimated (no truth to score it)"
     return {"status": status, "outside": outside, "text": text}
+
+
+def _truth_label(run: Run, col: str) -> str:
+    """The legend's name of the truth drawn: the configured angle where the verdict
+    scores the configured angle plus the ride angle."""
+    st = (run.summary.get("states") or {}).get(_state_key(col, run.summary.get("aiding")))
+    return "truth as configured (no ride angle)" if st and "error_vs_configured" in st else "truth"
 
 
 _VERDICT_COLOR = {"not estimated": "0.4", "unobserved": "0.4"}
@@ -308,9 +323,11 @@ def _estimate_figure(
                 if state_status(r, col)["status"] == "estimated":
                     _shade_outside(ax, t, np.abs(est - true) > s3, color="tab:red")
                 if not shared_truth:
-                    ax.plot(t, true, color=color, lw=1.2, ls="--", label=f"{r.label}: truth")
+                    label = f"{r.label}: {_truth_label(r, col)}"
+                    ax.plot(t, true, color=color, lw=1.2, ls="--", label=label)
         if shared_truth:
-            ax.plot(runs[0].col("t"), truths[0], color="k", lw=1.2, ls="--", label="truth")
+            label = _truth_label(runs[0], col)
+            ax.plot(runs[0].col("t"), truths[0], color="k", lw=1.2, ls="--", label=label)
         v = np.concatenate(late)
         v = v[np.isfinite(v)]
         if zoom and v.size:
@@ -395,7 +412,8 @@ def _state_figure(runs: list[Run], col: str, ylabel: str, path: Path) -> Path:
         ax.plot(t, est, color=color, lw=1.3, label=f"{r.label}: estimate (±3σ shaded)")
         if r.has(true_col):
             true = r.col(true_col) * scale
-            ax.plot(t, true, color=color, lw=1.2, ls="--", label=f"{r.label}: truth")
+            label = f"{r.label}: {_truth_label(r, col)}"
+            ax.plot(t, true, color=color, lw=1.2, ls="--", label=label)
             with np.errstate(invalid="ignore", divide="ignore"):
                 ratio = (est - true) / s
             ax_r.plot(t, ratio, color=color, lw=1.1, label=r.label)
