@@ -102,6 +102,13 @@ def test_make_report_writes_readable_pngs(tmp_path: Path) -> None:
         img = mpimg.imread(p)
         assert img.shape[0] > 300 and img.shape[1] > 600
         assert img[..., :3].std() > 0.05  # not a blank canvas
+    # drawn in two processes: the same figures, byte for byte
+    twice = make_report(runs, tmp_path / "report2", workers=2)
+    assert [p.relative_to(tmp_path / "report2") for p in twice] == [
+        p.relative_to(out) for p in paths
+    ]
+    for a, b in zip(paths, twice, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.name
 
 
 @pytest.mark.slow

@@ -203,8 +203,10 @@ def _progress(args: argparse.Namespace) -> Progress | None:
 def _finish(summary: Mapping[str, Any], out_dir: Path, args: argparse.Namespace) -> None:
     if not args.no_report and (out_dir / "alignment.csv").exists():
         from vehiclesim.output.report import make_report
+        from vehiclesim.pipeline.physics_process import usable_cpus
 
-        make_report([out_dir], out_dir / "report")
+        # the physics process has ended: the figures take every core
+        make_report([out_dir], out_dir / "report", workers=usable_cpus())
     print(format_results(summary))
     print(f"\nresults in {out_dir}/")
 

@@ -29,6 +29,7 @@ from the truth.
 from __future__ import annotations
 
 import json
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -449,9 +450,10 @@ def _state_rows(runs: list[Run]) -> tuple[list[tuple[str, str]], list[tuple[str,
     return inst, sens
 
 
-def make_report(run_dirs: list[Path], out_dir: Path) -> list[Path]:
-    """Write the figures for the runs in ``run_dirs`` (overlaid) into ``out_dir``;
-    returns the PNG paths written:
+def make_report(run_dirs: list[Path], out_dir: Path, workers: int = 1) -> list[Path]:
+    """Write the figures for the runs in ``run_dirs`` (overlaid) into ``out_dir``, drawn
+    in up to ``workers`` local processes (a figure is most of a second of matplotlib's
+    layout and drawing); returns the PNG paths written:
 
     - ``misalignment_error.png``: E, N, U |error| and 3 sigma, whole run, log scale.
     - ``misalignment_error_steady.png``: the signed error scaled to the second half
@@ -470,24 +472,20 @@ def make_report(run_dirs: list[Path], out_dir: Path) -> list[Path]:
         r.label = lab
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    written = [
-        _misalignment_figure(runs, out_dir / "misalignment_error.png", zoom=False),
-        _misalignment_figure(runs, out_dir / "misalignment_error_steady.png", zoom=True),
-    ]
     inst, sensor = _state_rows(runs)
-    p = _estimate_figure(
-        runs,
-        out_dir / "installation_angles.png",
-        inst,
-        "Installation angle estimates (IMU b against vehicle m) and truth",
-    )
-    written.append(p)
-    written.append(
-        _estimate_figure(
-            runs, out_dir / "sensor_errors.png", sensor, "Sensor error estimates and truth"
-        )
-    )
-    written.append(_rejected_figure(runs, out_dir / "rejected_updates.png"))
+    jobs: list[tuple[Any, ...]] = [
+        (_misalignment_figure, runs, out_dir / "misalignment_error.png", False),
+        (_misalignment_figure, runs, out_dir / "misalignment_error_steady.png", True),
+        (
+            _estimate_figure,
+            runs,
+            out_dir / "installation_angles.png",
+            inst,
+            "Installation angle estimates (IMU b against vehicle m) and truth",
+        ),
+        (_estimate_figure, runs, out_dir / "sensor_errors.png", sensor, SENSOR_TITLE),
+        (_rejected_figure, runs, out_dir / "rejected_updates.png"),
+    ]
     for col, ylabel in inst + sensor:
         if not any(r.has(col) and state_status(r, col)["status"] == "estimated" for r in runs):
             continue
@@ -495,5 +493,19 @@ def make_report(run_dirs: list[Path], out_dir: Path) -> list[Path]:
         if col == "dk":
             key = f"{_sensor_name(runs).replace(' ', '_')}_scale_factor"
         (out_dir / "states").mkdir(exist_ok=True)
-        written.append(_state_figure(runs, col, ylabel, out_dir / "states" / f"{key}.png"))
+        jobs.append((_state_figure, runs, col, ylabel, out_dir / "states" / f"{key}.png"))
+    if workers > 1 and len(jobs) > 1:
+        with ProcessPoolExecutor(min(workers, len(jobs))) as pool:
+            written = list(pool.map(_draw, jobs))
+    else:
+        written = [_draw(job) for job in jobs]
     return [p for p in written if p is not None]
+
+
+SENSOR_TITLE = "Sensor error estimates and truth"
+
+
+def _draw(job: tuple[Any, ...]) -> Path | None:
+    """One figure function on its arguments (a job of :func:`make_report`)."""
+    figure, *args = job
+    return figure(*args)  # type: ignore[no-any-return]
