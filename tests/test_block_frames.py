@@ -1,10 +1,10 @@
 """The block-wise sensor path of a replay equals stepping the sensors, bit for bit.
 
 A replay of a saved physics truth (no recording) runs the virtual sensors a block at a
-time (:func:`vehiclesim.pipeline.sources.block_frames`): the IMU's intervals in one
+time (:func:`vehiclesim.pipeline.sensing.block_frames`): the IMU's intervals in one
 compiled pass, the sample-and-hold sensors on their own rows. These tests drive a real
 PyBullet car for a few seconds, save its truth, and compare every frame that carries a
-message with what :func:`~vehiclesim.pipeline.sources.sensed_frames` makes of the same
+message with what :func:`~vehiclesim.pipeline.sensing.sensed_frames` makes of the same
 rows, with sensor errors, with injected faults (whose draws interleave with the radar's)
 and with ideal sensors.
 """
@@ -25,13 +25,9 @@ from align.messages import BaroSample, ImuSample, SpeedSample
 from vehiclesim.pipeline import run_scenario
 from vehiclesim.pipeline.frames import Frame, FrameBlock, frames_of
 from vehiclesim.pipeline.loop import Lane, drive_lanes
+from vehiclesim.pipeline.sensing import block_frames, sensed_frames
 from vehiclesim.pipeline.session import AlignmentSession, KnownStart
-from vehiclesim.pipeline.sources import (
-    BLOCK_FRAMES,
-    SavedTruthSource,
-    block_frames,
-    sensed_frames,
-)
+from vehiclesim.pipeline.sources import BLOCK_FRAMES, SavedTruthSource
 from vehiclesim.scenario import Scenario, load_scenario, with_overrides
 from vehiclesim.sensors.base import DecimatingSensor
 from vehiclesim.sensors.imu_errors import NormalStream

@@ -1,5 +1,5 @@
 """A live run takes its physics steps a block at a time: the truth built, the sensors
-sampled and the filter run on blocks (:func:`vehiclesim.pipeline.sources.streamed_frames`),
+sampled and the filter run on blocks (:func:`vehiclesim.pipeline.sensing.streamed_frames`),
 with every step handed on for a recording. These tests drive the real PyBullet car both
 ways (the other forced to step, as a radar's beams make it) and compare every file the
 runs write: the same bytes, the summary to the bit, the recording table for table."""

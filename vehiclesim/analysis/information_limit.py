@@ -27,8 +27,9 @@ from vehiclesim.pipeline.filter_config import aligner_config
 from vehiclesim.pipeline.frames import Estimate, Frame, RunResult
 from vehiclesim.pipeline.loop import drive
 from vehiclesim.pipeline.run import is_rigid_chassis
+from vehiclesim.pipeline.sensing import sensed_frames
 from vehiclesim.pipeline.session import KnownStart
-from vehiclesim.pipeline.sources import SavedTruthSource, sensed_frames
+from vehiclesim.pipeline.sources import SavedTruthSource
 from vehiclesim.scenario import Scenario, with_overrides
 from vehiclesim.sensors.suite import SensorSuite
 

@@ -147,6 +147,20 @@ class FrameBlock:
         )
 
 
+BLOCK_FRAMES = 256
+"""Frames in each part of a replay's block (about 1.3 s at 200 Hz): several filters on one
+drive take turns (and write their files) at least that often."""
+
+
+def one_instant(messages: list[Message]) -> list[Message]:
+    """The messages of one instant in the order the filter must see them: aiding and
+    barometer first, the IMU last, so the update the IMU step triggers at t uses the
+    speed measured at t (not the one before), whatever order the sources delivered."""
+    if len(messages) < 2:  # most instants: the IMU alone
+        return messages
+    return sorted(messages, key=lambda m: isinstance(m, ImuSample))
+
+
 def frames_of(items: Iterable[Frame | FrameBlock]) -> Iterator[Frame]:
     """The frames of a source's items, blocks taken apart."""
     for item in items:

@@ -54,6 +54,7 @@ from vehiclesim.pipeline.frames import Frame, FrameBlock, RunResult, Sink
 from vehiclesim.pipeline.log_config import config_from_log
 from vehiclesim.pipeline.loop import Lane, drive, drive_lanes
 from vehiclesim.pipeline.physics_process import PhysicsProcessSource, usable_cpus
+from vehiclesim.pipeline.sensing import sensed_frames, steps_each, streamed_frames
 from vehiclesim.pipeline.session import KnownStart, Start, StaticStart
 from vehiclesim.pipeline.sources import (
     BlockTruthSource,
@@ -63,9 +64,6 @@ from vehiclesim.pipeline.sources import (
     TruthSource,
     TruthStep,
     log_blocks,
-    sensed_frames,
-    steps_each,
-    streamed_frames,
 )
 from vehiclesim.scenario import Scenario, with_overrides
 from vehiclesim.sensors.suite import SensorSuite
