@@ -10,7 +10,8 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from vehiclesim.output.report import load_run, make_report, run_labels, state_status
+from vehiclesim.output.report import make_report
+from vehiclesim.output.run_folder import load_run, run_labels, state_status
 from vehiclesim.output.table import read_alignment_table
 
 AXES = ("x", "y", "z")

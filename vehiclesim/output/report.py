@@ -19,18 +19,15 @@ rate) and ``summary.json``. Columns of ``alignment.csv`` (an empty cell = no val
 Several runs are overlaid, labelled by what differs between them (e.g. "with
 constraint" / "without constraint" from the summary flags), else by folder name.
 
-Which estimates to trust: every state's subplot says, from the ``states`` section of
-``summary.json`` (or, without it, from the sigma: a state whose sigma ended within 5 % of
-its prior is unobserved), whether the state was not estimated, unobserved, inside or
-outside its 3 sigma, and shades the stretches where the estimate was more than 3 sigma
+Which estimates to trust: every state's subplot gives the verdict of
+:func:`vehiclesim.output.run_folder.state_status` (not estimated, unobserved, inside or
+outside its 3 sigma) and shades the stretches where the estimate was more than 3 sigma
 from the truth.
 """
 
 from __future__ import annotations
 
-import json
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -41,94 +38,21 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.ticker import MaxNLocator
 
-from vehiclesim.output.summary import RunSummary
-from vehiclesim.output.table import FILE_NAME as TABLE_FILE
-from vehiclesim.output.table import read_alignment_table
-
-SUMMARY_JSON = "summary.json"
+from vehiclesim.output.run_folder import (
+    Run,
+    load_run,
+    run_labels,
+    scenario_title,
+    sensor_name,
+    sigma_truth_names,
+    state_key,
+    state_rows,
+    state_status,
+    truth_label,
+)
 
 _ENU = (("e", "East"), ("n", "North"), ("u", "Up"))
-_XYZ = ("x", "y", "z")
 _RUN_COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown")
-
-
-@dataclass
-class Run:
-    """One run folder: its columns (name -> (N,) float array, NaN where empty), summary."""
-
-    folder: Path
-    columns: dict[str, np.ndarray]
-    summary: RunSummary
-    label: str = ""
-
-    def col(self, name: str) -> np.ndarray:
-        """Column ``name``; all NaN if the run has no such column."""
-        c = self.columns.get(name)
-        return c if c is not None else np.full(len(self.columns["t"]), np.nan)
-
-    def has(self, name: str) -> bool:
-        c = self.columns.get(name)
-        return c is not None and bool(np.isfinite(c).any())
-
-
-def load_run(folder: Path) -> Run:
-    folder = Path(folder)
-    csv_path = folder / TABLE_FILE
-    if not csv_path.exists():
-        raise FileNotFoundError(f"{folder}: no {TABLE_FILE} (is this a run folder?)")
-    summary_path = folder / SUMMARY_JSON
-    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
-    return Run(folder, read_alignment_table(csv_path), summary)
-
-
-def _describe(key: str, value: Any) -> str:
-    names = {
-        "nhc": "constraint",
-        "attitude_difference": "attitude difference",
-        "velocity_difference": "velocity difference",
-        "baro": "baro",
-        "ideal_sensors": "ideal sensors",
-    }
-    if key.startswith("flags."):
-        flag = key.removeprefix("flags.").removeprefix("use_")
-        name = names.get(flag, flag.replace("_", " "))
-        return f"{'with' if value else 'without'} {name}"
-    if key == "aiding":
-        return f"{value} aiding"
-    if key == "seed":
-        return f"seed {value}"
-    return str(value)
-
-
-def run_labels(runs: list[Run]) -> list[str]:
-    """Labels that tell overlaid runs apart, from the summary fields that differ."""
-    if len(runs) == 1:
-        s = runs[0].summary
-        return [str(s.get("scenario") or runs[0].folder.name)]
-    keyed: list[dict[str, Any]] = []
-    for r in runs:
-        k: dict[str, Any] = {
-            "scenario": r.summary.get("scenario"),
-            "aiding": r.summary.get("aiding"),
-            "seed": r.summary.get("seed"),
-        }
-        for f, v in (r.summary.get("flags") or {}).items():
-            k[f"flags.{f}"] = v
-        keyed.append(k)
-    keys = sorted({k for d in keyed for k in d})
-    differing = [k for k in keys if len({repr(d.get(k)) for d in keyed}) > 1]
-    labels = [", ".join(_describe(k, d.get(k)) for k in differing) for d in keyed]
-    if not all(labels) or len(set(labels)) < len(labels):
-        labels = [
-            f"{lab} ({r.folder.name})" if lab else r.folder.name
-            for lab, r in zip(labels, runs, strict=False)
-        ]
-    return labels
-
-
-def _scenario_title(runs: list[Run]) -> str:
-    names = sorted({str(r.summary.get("scenario") or r.folder.name) for r in runs})
-    return ", ".join(names)
 
 
 def _steady_limits(runs: list[Run], key: str) -> tuple[float, float] | None:
@@ -189,7 +113,7 @@ def _misalignment_figure(runs: list[Run], path: Path, zoom: bool) -> Path:
         note = "dashed: the filter's 3σ; red: the error outside it"
     fig.suptitle(
         f"Misalignment estimation error (true residual SINS attitude error), {what}\n"
-        f"scenario: {_scenario_title(runs)}; {note}"
+        f"scenario: {scenario_title(runs)}; {note}"
     )
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -203,66 +127,6 @@ def _shade_outside(ax: Any, t: np.ndarray, outside: np.ndarray, color: str) -> N
     edges = np.flatnonzero(np.diff(np.r_[0, outside.astype(np.int8), 0]))
     for a, b in zip(edges[::2], edges[1::2], strict=True):
         ax.axvspan(t[a], t[min(b, len(t) - 1)], color=color, alpha=0.12, linewidth=0)
-
-
-# state key in summary.json -> alignment.csv column
-def _state_key(col: str, aiding: str | None) -> str:
-    if col == "dk":
-        return f"{aiding or 'radar'}_scale_factor"
-    base, axis = col.rsplit("_", 1)
-    return {"alpha": "installation", "eps": "gyro_drift", "nabla": "accel_bias"}[base] + f"_{axis}"
-
-
-def state_status(run: Run, col: str) -> dict[str, Any]:
-    """The verdict on the state in column ``col`` (alpha_x, dk, ...): ``status``
-    (estimated / unobserved / not estimated), ``outside`` (bool: more than 3 sigma from
-    the truth at the end or for over 30 s), ``text`` (a few words for a title). From the
-    summary's ``states``; without it, from the sigma's fall below 95 % of its first value."""
-    st = (run.summary.get("states") or {}).get(_state_key(col, run.summary.get("aiding")))
-    if st is None:
-        sig = run.col(_sigma_truth_names(col)[0])
-        sig = sig[np.isfinite(sig)]
-        observed = sig.size > 1 and sig[-1] < 0.95 * sig[0]
-        st = {"status": "estimated" if observed else "unobserved"}
-    status = st.get("status", "estimated")
-    ratio = st.get("error_over_sigma")
-    # installation x and z are scored against the configured angle plus the body's median
-    # ride angle (what the constraint sees); the figures draw the configured one
-    configured, sigma = st.get("error_vs_configured"), st.get("sigma")
-    against = (
-        f" with the ride angle, {configured / sigma:+.1f} as drawn"
-        if configured is not None and sigma
-        else ""
-    )
-    outside = status == "estimated" and bool(
-        st.get("warning") or (ratio is not None and abs(ratio) > 3.0)
-    )
-    if status == "not estimated":
-        text = "NOT ESTIMATED (the filter never updates it)"
-    elif status == "unobserved":
-        text = "UNOBSERVED (sigma still near its prior: the estimate says nothing)"
-    elif outside:
-        text = (
-            f"OUTSIDE 3σ (error / σ = {ratio:+.1f} at the end{against})"
-            if ratio is not None
-            else ("OUTSIDE 3σ")
-        )
-        if st.get("warning"):
-            text += f", out for {st.get('longest_outside_3sigma_s', 0):.0f} s"
-    elif ratio is not None:
-        frac = st.get("inside_3sigma_fraction")
-        text = f"inside 3σ (error / σ = {ratio:+.1f}{against}"
-        text += f", {100 * frac:.0f} % of updates inside)" if frac is not None else ")"
-    else:
-        text = "estimated (no truth to score it)"
-    return {"status": status, "outside": outside, "text": text}
-
-
-def _truth_label(run: Run, col: str) -> str:
-    """The legend's name of the truth drawn: the configured angle where the verdict
-    scores the configured angle plus the ride angle."""
-    st = (run.summary.get("states") or {}).get(_state_key(col, run.summary.get("aiding")))
-    return "truth as configured (no ride angle)" if st and "error_vs_configured" in st else "truth"
 
 
 _VERDICT_COLOR = {"not estimated": "0.4", "unobserved": "0.4"}
@@ -300,7 +164,7 @@ def _estimate_figure(
     )
     axes = np.atleast_1d(axes)
     for ax, (col, ylabel) in zip(axes, rows, strict=False):
-        sig_col, true_col = _sigma_truth_names(col)
+        sig_col, true_col = sigma_truth_names(col)
         scale = 1e6 if col == "dk" else 1.0  # the scale factor in ppm
         truths = [r.col(true_col) * scale for r in runs if r.has(true_col)]
         # One black truth line when all runs share it (the usual case: same scenario).
@@ -324,10 +188,10 @@ def _estimate_figure(
                 if state_status(r, col)["status"] == "estimated":
                     _shade_outside(ax, t, np.abs(est - true) > s3, color="tab:red")
                 if not shared_truth:
-                    label = f"{r.label}: {_truth_label(r, col)}"
+                    label = f"{r.label}: {truth_label(r, col)}"
                     ax.plot(t, true, color=color, lw=1.2, ls="--", label=label)
         if shared_truth:
-            label = _truth_label(runs[0], col)
+            label = truth_label(runs[0], col)
             ax.plot(runs[0].col("t"), truths[0], color="k", lw=1.2, ls="--", label=label)
         v = np.concatenate(late)
         v = v[np.isfinite(v)]
@@ -343,19 +207,12 @@ def _estimate_figure(
     axes[-1].set_xlabel("time [s]")
     what = "y scaled to the second half of the run" if zoom else "whole run"
     fig.suptitle(
-        f"{title} ({what})\nscenario: {_scenario_title(runs)}; red shading: estimate more "
+        f"{title} ({what})\nscenario: {scenario_title(runs)}; red shading: estimate more "
         "than 3σ from the truth"
     )
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def _sigma_truth_names(col: str) -> tuple[str, str]:
-    if col == "dk":
-        return "dk_sigma", "dk_true"
-    base, axis = col.rsplit("_", 1)
-    return f"{base}_sigma_{axis}", f"{base}_true_{axis}"
 
 
 def _rejected_figure(runs: list[Run], path: Path) -> Path | None:
@@ -391,7 +248,7 @@ def _rejected_figure(runs: list[Run], path: Path) -> Path | None:
     ax.legend(fontsize=8, loc="upper left")
     ax.set_title(
         f"Updates rejected by the innovation gate (tick: a rejection); "
-        f"scenario: {_scenario_title(runs)}",
+        f"scenario: {scenario_title(runs)}",
         fontsize=10,
     )
     fig.savefig(path, dpi=110)
@@ -402,7 +259,7 @@ def _rejected_figure(runs: list[Run], path: Path) -> Path | None:
 def _state_figure(runs: list[Run], col: str, ylabel: str, path: Path) -> Path:
     """One state over the whole run: estimate, truth and ±3σ band, and below it the error
     over sigma against the ±3 lines (red shading: outside)."""
-    sig_col, true_col = _sigma_truth_names(col)
+    sig_col, true_col = sigma_truth_names(col)
     scale = 1e6 if col == "dk" else 1.0
     fig, (ax, ax_r) = plt.subplots(
         2, 1, figsize=(9, 5.6), sharex=True, height_ratios=(3, 2), constrained_layout=True
@@ -413,7 +270,7 @@ def _state_figure(runs: list[Run], col: str, ylabel: str, path: Path) -> Path:
         ax.plot(t, est, color=color, lw=1.3, label=f"{r.label}: estimate (±3σ shaded)")
         if r.has(true_col):
             true = r.col(true_col) * scale
-            label = f"{r.label}: {_truth_label(r, col)}"
+            label = f"{r.label}: {truth_label(r, col)}"
             ax.plot(t, true, color=color, lw=1.2, ls="--", label=label)
             with np.errstate(invalid="ignore", divide="ignore"):
                 ratio = (est - true) / s
@@ -428,26 +285,10 @@ def _state_figure(runs: list[Run], col: str, ylabel: str, path: Path) -> Path:
         a.grid(True, alpha=0.3)
     ax.legend(loc="upper right", fontsize=8)
     ax_r.set_xlabel("time [s]")
-    fig.suptitle(
-        f"{ylabel.split(' [')[0]}: estimate, truth, ±3σ; scenario: {_scenario_title(runs)}"
-    )
+    fig.suptitle(f"{ylabel.split(' [')[0]}: estimate, truth, ±3σ; scenario: {scenario_title(runs)}")
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
-
-
-def _sensor_name(runs: list[Run]) -> str:
-    names = {r.summary.get("aiding") for r in runs}
-    return str(names.pop()) if len(names) == 1 and None not in names else "aiding sensor"
-
-
-def _state_rows(runs: list[Run]) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
-    sensor = _sensor_name(runs)
-    inst = [(f"alpha_{a}", f"installation {a} [arcmin]") for a in _XYZ]
-    sens = [("dk", f"{sensor} scale factor [ppm]")]
-    sens += [(f"eps_{a}", f"gyro drift {a} [deg/h]") for a in _XYZ]
-    sens += [(f"nabla_{a}", f"accel bias {a} [µg]") for a in _XYZ]
-    return inst, sens
 
 
 def make_report(run_dirs: list[Path], out_dir: Path, workers: int = 1) -> list[Path]:
@@ -472,7 +313,7 @@ def make_report(run_dirs: list[Path], out_dir: Path, workers: int = 1) -> list[P
         r.label = lab
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    inst, sensor = _state_rows(runs)
+    inst, sensor = state_rows(runs)
     jobs: list[tuple[Any, ...]] = [
         (_misalignment_figure, runs, out_dir / "misalignment_error.png", False),
         (_misalignment_figure, runs, out_dir / "misalignment_error_steady.png", True),
@@ -489,9 +330,9 @@ def make_report(run_dirs: list[Path], out_dir: Path, workers: int = 1) -> list[P
     for col, ylabel in inst + sensor:
         if not any(r.has(col) and state_status(r, col)["status"] == "estimated" for r in runs):
             continue
-        key = _state_key(col, runs[0].summary.get("aiding") if len(runs) == 1 else None)
+        key = state_key(col, runs[0].summary.get("aiding") if len(runs) == 1 else None)
         if col == "dk":
-            key = f"{_sensor_name(runs).replace(' ', '_')}_scale_factor"
+            key = f"{sensor_name(runs).replace(' ', '_')}_scale_factor"
         (out_dir / "states").mkdir(exist_ok=True)
         jobs.append((_state_figure, runs, col, ylabel, out_dir / "states" / f"{key}.png"))
     if workers > 1 and len(jobs) > 1:
