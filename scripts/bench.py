@@ -1,7 +1,7 @@
 """Speed and footprint of the pipeline, each figure the median of repeated runs.
 
     .venv/bin/python scripts/bench.py [SCENARIO] [--duration 600] [--repeats 3]
-        [--campaign-seeds 4 --campaign-duration 60 --campaign-variants full]
+        [--campaign-seeds 8 --campaign-duration 60 --campaign-variants full]
         [--campaign-repeats 2]
         [--skip pyins,campaign,...]
 
@@ -13,7 +13,9 @@ navigation and filter alone on the exported sensor log (IMU samples/s through th
 the DR and the Kalman prediction, and updates/s); the replay from saved truth (what a
 campaign trial costs: no recording, no sensor logs); peak memory of each; bytes written
 per run; a campaign's trials per minute with 1 and 2 local workers and on a 2-worker
-local Dask cluster. On the same exported log
+local Dask cluster, and the steady rate: workers over a trial's own wall time (what a sweep
+of hundreds of trials runs at; a short campaign also pays the start and the figures). On
+the same exported log
 it runs the independent pyins (PyPI ``python-ins``, installed by this script into
 ``--pyins-dir``, never into the project): its strapdown integrator and its feedback
 filter with a body-velocity measurement, and prints our rate over theirs. Of a live run
@@ -34,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import csv
 import inspect
 import json
 import os
@@ -425,7 +428,15 @@ def _campaign(args: argparse.Namespace, workers: int, dask: bool = False) -> dic
     # the workers' CPU, reaped when the pool or the cluster closed (a cluster's start-up
     # and warm-up in it: an upper bound there)
     cpu += _children_cpu()
-    return {"wall": wall, "cpu": cpu, "trials": len(seeds) * len(variants)}
+    with (root / "trials.csv").open(newline="") as f:
+        trial_walls = [float(row["wall_time_s"]) for row in csv.DictReader(f)]
+    return {
+        "wall": wall,
+        "cpu": cpu,
+        "trials": len(seeds) * len(variants),
+        "trial_wall": statistics.median(trial_walls),
+        "workers": workers,
+    }
 
 
 ONE["campaign_1"] = lambda a: _campaign(a, 1)
@@ -507,7 +518,7 @@ def main() -> None:
     p.add_argument("--repeats", type=int, default=3, help="runs per figure (median shown)")
     p.add_argument("--work", type=Path, default=Path("/tmp/radar-align-bench/runs"))
     p.add_argument("--pyins-dir", type=Path, default=Path("/tmp/radar-align-bench/pyins"))
-    p.add_argument("--campaign-seeds", type=int, default=4, help="trials per campaign")
+    p.add_argument("--campaign-seeds", type=int, default=8, help="trials per campaign")
     p.add_argument("--campaign-duration", type=float, default=60.0, help="s per trial")
     p.add_argument(
         "--campaign-repeats", type=int, default=2, help="runs of each campaign (median shown)"
@@ -666,6 +677,21 @@ def _report_campaign(res: dict[str, list[dict[str, Any]]]) -> None:
         if "campaign_1" in res and key in res:
             a, b = _median(res["campaign_1"], "wall"), _median(res[key], "wall")
             _row(f"campaign speed-up, 1 -> {CAMPAIGNS[key]}", f"{a / b:7.2f}x", "(>= 1.8)")
+    # A sweep of hundreds of trials runs at the rate its trials take while the workers
+    # are busy; a short campaign also pays the workers' start and the figures once.
+    for key in CAMPAIGNS:
+        if key in res and "trial_wall" in res[key][0]:
+            w, k = _median(res[key], "trial_wall"), res[key][0]["workers"]
+            _row(
+                f"  steady rate, {CAMPAIGNS[key]}",
+                f"{k / w * 60:7.2f} trials/min",
+                f"workers / a trial's own wall ({w:.2f} s, median over the trials)",
+            )
+    for key in ("campaign_2", "campaign_dask2"):
+        if "campaign_1" in res and key in res and "trial_wall" in res[key][0]:
+            one = 1 / _median(res["campaign_1"], "trial_wall")
+            two = res[key][0]["workers"] / _median(res[key], "trial_wall")
+            _row(f"  steady speed-up, 1 -> {CAMPAIGNS[key]}", f"{two / one:7.2f}x")
 
 
 if __name__ == "__main__":
