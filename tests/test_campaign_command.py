@@ -12,6 +12,7 @@ import pyarrow.csv as pa_csv
 import pyarrow.parquet as pq
 import pytest
 
+from vehiclesim.analysis import dask_preload
 from vehiclesim.analysis.campaign_command import kept_drive, run_campaign_command
 from vehiclesim.analysis.trials import VARIANTS, filter_only, time_within, variant_overrides
 from vehiclesim.cli import main
@@ -97,7 +98,16 @@ def test_local_and_dask_cluster_give_identical_rows_and_a_run_resumes(tmp_path: 
     ) as cluster:
         with distributed.Client(cluster) as client:  # the preload warmed the worker
             warmed = client.run(lambda: "vehiclesim.analysis.trials" in sys.modules)
+            # ... and quietened its event loop: no profiler, a slow tick
+            loops = client.run(
+                lambda dask_worker: {
+                    k: pc.callback_time for k, pc in dask_worker.periodic_callbacks.items()
+                }
+            )
         assert list(warmed.values()) == [True]
+        (loop,) = loops.values()
+        assert "profile" not in loop and "profile-cycle" not in loop
+        assert loop["tick"] == dask_preload.QUIET_TICK_MS
         on_dask = tmp_path / "dask"
         run_campaign_command(
             [sc], [0, 1], variants, on_dask, scheduler=cluster.scheduler_address, progress=None
