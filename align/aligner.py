@@ -32,7 +32,7 @@ from align import unmodelled_noise as unmodelled
 from align.aligner_config import AlignerConfig, initial_covariance
 from align.constraint_guard import ConstraintGuard
 from align.dead_reckoning import DRState
-from align.health import RATIO_NORMAL, RATIO_REJECT, test_ratio
+from align.health import InnovationStats
 from align.imu_runs import SPEED, accepted_ahead, baro_fault, regular_run, speed_fault
 from align.kalman import chi2_quantile
 from align.linearization import LinearizationPoint, linearization_point
@@ -104,18 +104,9 @@ class Aligner:
         self._G = np.zeros((em.N_STATES, em.N_NOISE))
         self._GQGt = np.zeros((em.N_STATES, em.N_STATES))
         self.events: list[tuple[float, str]] = []
-        self.rejections: list[tuple[float, str, float]] = []
-        self.rejected: dict[str, int] = {"attitude": 0, "velocity": 0, "nhc": 0, "baro": 0}
-        self._nis_sum: dict[str, float] = dict.fromkeys(self.rejected, 0.0)
-        self._nis_n: dict[str, int] = dict.fromkeys(self.rejected, 0)
+        self.stats = InnovationStats(ms.MEASUREMENT_NAMES)  # NIS, test ratios, rejections
         self.faults: dict[str, int] = {}
         self._gates = {m: chi2_quantile(config.gate_probability, m) for m in (1, 2, 3)}
-        # health (align.health): per measurement the latest test ratio NIS / gate, the
-        # updates it was computed for, and how many had it above 0.5 and above 1 (rejected)
-        self.test_ratio: dict[str, float] = dict.fromkeys(self.rejected, math.nan)
-        self.test_ratio_n: dict[str, int] = dict.fromkeys(self.rejected, 0)
-        self.test_ratio_over_half: dict[str, int] = dict.fromkeys(self.rejected, 0)
-        self.test_ratio_over_one: dict[str, int] = dict.fromkeys(self.rejected, 0)
         self._work = np.zeros((4, em.N_STATES, em.N_STATES))  # scratch of the kernels
         self._lin: tuple = ()  # linearisation of the last _predict, for _update
         self._dr_turn_sum = [0.0, 0.0, 0.0]  # rad per ENU axis, see add_dr_turn
@@ -458,19 +449,7 @@ class Aligner:
             if status == 2:
                 self._fault(t, "numerical", f"{m.name}: innovation covariance not PD: skipped")
                 continue
-            self._nis_sum[m.name] += nis
-            self._nis_n[m.name] += 1
-            if gate is not None:
-                ratio = test_ratio(nis, gate)
-                self.test_ratio[m.name] = ratio
-                self.test_ratio_n[m.name] += 1
-                if ratio > RATIO_NORMAL:
-                    self.test_ratio_over_half[m.name] += 1
-                if ratio > RATIO_REJECT:
-                    self.test_ratio_over_one[m.name] += 1
-            if not accepted:
-                self.rejected[m.name] += 1
-                self.rejections.append((float(t), m.name, nis))
+            self.stats.add(t, m.name, nis, gate, accepted)
             if m.name == "nhc":
                 x, P = self._guard.after_update(point, m, x, P, accepted, self._work)
         self.P = P
@@ -518,10 +497,7 @@ class Aligner:
             nabla_sigma=sig[em.NABLA].copy(),
             baro_bias=self._baro_bias,
             baro_bias_sigma=float(sig[em.I_BARO]),
-            rejected=dict(self.rejected),
+            rejected=dict(self.stats.rejected),
             constraint_events=self.constraint_events,
-            nis={
-                k: (self._nis_sum[k] / self._nis_n[k] if self._nis_n[k] else float("nan"))
-                for k in self._nis_sum
-            },
+            nis=self.stats.mean_nis(),
         )

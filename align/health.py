@@ -1,5 +1,6 @@
 """Health signals of the filter, as a trusted estimator publishes them (PX4 EKF2's
-definitions, reimplemented): innovation test ratios and IMU vibration metrics.
+definitions, reimplemented): innovation test ratios (:class:`InnovationStats`) and IMU
+vibration metrics.
 
 Test ratio of one measurement update: ``NIS / gate``, the normalised innovation squared
 over the chi-square gate of its dimension (for a scalar measurement EKF2's
@@ -22,6 +23,7 @@ sample interval, ``1 - exp(-dt / tau_s)``, so a varying rate keeps the time cons
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -37,6 +39,47 @@ def test_ratio(nis: float, gate: float) -> float:
     """NIS over the gate's threshold (chi-square quantile of the measurement's
     dimension): above 1 the update is rejected."""
     return float(nis) / float(gate)
+
+
+class InnovationStats:
+    """What the updates of each measurement (by name) said: the mean NIS of all of them
+    (accepted and rejected), the latest test ratio, the updates it was computed for and
+    how many had it above :data:`RATIO_NORMAL` and :data:`RATIO_REJECT`, and the
+    rejections: their count and each one's ``(t, name, NIS)``."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.rejected: dict[str, int] = dict.fromkeys(names, 0)
+        self.rejections: list[tuple[float, str, float]] = []
+        self.test_ratio: dict[str, float] = dict.fromkeys(names, math.nan)
+        self.test_ratio_n: dict[str, int] = dict.fromkeys(names, 0)
+        self.test_ratio_over_half: dict[str, int] = dict.fromkeys(names, 0)
+        self.test_ratio_over_one: dict[str, int] = dict.fromkeys(names, 0)
+        self._nis_sum: dict[str, float] = dict.fromkeys(names, 0.0)
+        self._nis_n: dict[str, int] = dict.fromkeys(names, 0)
+
+    def add(self, t: float, name: str, nis: float, gate: float | None, accepted: bool) -> None:
+        """One update of ``name`` at ``t`` with its NIS, against ``gate`` (the chi-square
+        threshold of its dimension; None: no test ratio) and whether it was applied."""
+        self._nis_sum[name] += nis
+        self._nis_n[name] += 1
+        if gate is not None:
+            ratio = test_ratio(nis, gate)
+            self.test_ratio[name] = ratio
+            self.test_ratio_n[name] += 1
+            if ratio > RATIO_NORMAL:
+                self.test_ratio_over_half[name] += 1
+            if ratio > RATIO_REJECT:
+                self.test_ratio_over_one[name] += 1
+        if not accepted:
+            self.rejected[name] += 1
+            self.rejections.append((float(t), name, nis))
+
+    def mean_nis(self) -> dict[str, float]:
+        """The mean NIS of each measurement's updates (NaN: none yet)."""
+        return {
+            k: (self._nis_sum[k] / self._nis_n[k] if self._nis_n[k] else float("nan"))
+            for k in self._nis_sum
+        }
 
 
 # the state of VibrationMetrics, one float64 array for the compiled step

@@ -478,6 +478,11 @@ class BaroHeight(MeasurementModel):
         )
 
 
+MEASUREMENT_NAMES = tuple(
+    model.name for model in (AttitudeDifference, VelocityDifference, NonHolonomic, BaroHeight)
+)  # in the order the filter applies them
+
+
 def measurement_models(cfg: AlignerConfig) -> tuple[MeasurementModel, ...]:
     """The enabled models of ``cfg``, in the order the filter applies them (attitude,
     velocity, constraint, barometer); the two constraint users share one deviation."""

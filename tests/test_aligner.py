@@ -167,7 +167,7 @@ def test_gating_counts_an_nhc_outlier(gating: bool) -> None:
     nav = al.nav
     right_n = nav.C_b_n[:, 0]
     al.navigator.sins.correct(np.zeros(3), -1.0 * right_n, 0.0, 0.0, 0.0)  # v <- v + 1 m/s right
-    n_before = al.rejected["nhc"]
+    n_before = al.stats.rejected["nhc"]
     for k in range(1, 11):
         t = nav.t + k / IMU_HZ
         al.on_imu(
@@ -181,11 +181,11 @@ def test_gating_counts_an_nhc_outlier(gating: bool) -> None:
             )
         )
     if not gating:
-        assert al.rejected["nhc"] == n_before == 0
-        assert al.test_ratio_over_one["nhc"] >= 1
+        assert al.stats.rejected["nhc"] == n_before == 0
+        assert al.stats.test_ratio_over_one["nhc"] >= 1
         return
-    assert al.rejected["nhc"] == n_before + 1
-    assert al.rejections[-1][1] == "nhc" and al.rejections[-1][2] > 100.0
+    assert al.stats.rejected["nhc"] == n_before + 1
+    assert al.stats.rejections[-1][1] == "nhc" and al.stats.rejections[-1][2] > 100.0
 
 
 @pytest.mark.parametrize("lockout_s", [5.0, None])
@@ -214,14 +214,14 @@ def test_a_constraint_locked_out_on_a_straight_recovers(lockout_s: float | None)
     al, _ = _run(duration, cfg, at=(35.0, slide_left_over))
     if lockout_s is None:
         assert al.constraint_events["lockouts"] == 0
-        assert al.rejected["nhc"] >= 10 * (duration - 35.0) - 2
+        assert al.stats.rejected["nhc"] >= 10 * (duration - 35.0) - 2
         assert abs(lateral_error(al)) > 0.1
         return
     assert al.constraint_events["lockouts"] == 1 and not al.faults
     (t_event, text), *_ = [e for e in al.events if "constraint rejected" in e[1]]
     assert 40.0 <= t_event <= 40.5, t_event
     assert "on a straight" in text
-    assert al.rejected["nhc"] <= 10 * 5.0 + 5
+    assert al.stats.rejected["nhc"] <= 10 * 5.0 + 5
     assert abs(lateral_error(al)) < 0.01, lateral_error(al)
 
 

@@ -11,7 +11,6 @@ import pyarrow as pa
 import pytest
 import rerun.chunk as rrc
 
-from align import aligner as aligner_module
 from align import health
 from align.kalman import chi2_quantile, correct
 from vehiclesim.cli import format_results
@@ -180,14 +179,16 @@ def tight_run(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-unty
             super().__init__(*args, **kw)
             sessions.append(self)
 
+    ratio_of = health.test_ratio
+
     def spy(nis: float, gate: float) -> float:
-        r = health.test_ratio(nis, gate)
+        r = ratio_of(nis, gate)
         calls.append((nis, gate, r))
         return r
 
     mp = pytest.MonkeyPatch()
     mp.setattr(loop_module, "AlignmentSession", Spied)
-    mp.setattr(aligner_module, "test_ratio", spy)
+    mp.setattr(health, "test_ratio", spy)  # InnovationStats.add calls it
     out = tmp_path_factory.mktemp("health")
     try:
         summary = run_scenario(
@@ -207,16 +208,16 @@ def test_the_filter_keeps_nis_over_gate_and_counts(tight_run) -> None:  # type: 
     a = session.aligner
     gates = {chi2_quantile(0.6, m) for m in (1, 2, 3)}
     assert calls and all(g in gates and r == nis / g for nis, g, r in calls)
-    assert sum(a.test_ratio_n.values()) == len(calls)
-    assert sum(a.test_ratio_over_one.values()) == sum(r > 1 for *_, r in calls)
-    assert sum(a.test_ratio_over_half.values()) == sum(r > 0.5 for *_, r in calls)
+    assert sum(a.stats.test_ratio_n.values()) == len(calls)
+    assert sum(a.stats.test_ratio_over_one.values()) == sum(r > 1 for *_, r in calls)
+    assert sum(a.stats.test_ratio_over_half.values()) == sum(r > 0.5 for *_, r in calls)
     # over 1 is exactly what the gate rejected
-    assert a.test_ratio_over_one == a.rejected and sum(a.rejected.values()) > 0
-    assert {nis for _, _, nis in a.rejections} <= {nis for nis, _, r in calls if r > 1}
+    assert a.stats.test_ratio_over_one == a.stats.rejected and sum(a.stats.rejected.values()) > 0
+    assert {nis for _, _, nis in a.stats.rejections} <= {nis for nis, _, r in calls if r > 1}
     # the ratios were computed from the NIS the filter reports (its mean per measurement)
     nis = a.estimate().nis
     assert sum(nis for nis, *_ in calls) == pytest.approx(
-        sum(nis[k] * n for k, n in a.test_ratio_n.items() if n), rel=1e-12
+        sum(nis[k] * n for k, n in a.stats.test_ratio_n.items() if n), rel=1e-12
     )
 
 
@@ -226,9 +227,9 @@ def test_the_summary_has_the_health_section(tight_run) -> None:  # type: ignore[
     assert h == summary["health"]
     a = session.aligner
     for name, r in h["test_ratio"].items():
-        n = a.test_ratio_n[name]
+        n = a.stats.test_ratio_n[name]
         assert r["updates"] == n > 0
-        assert r["over_1_fraction"] == a.rejected[name] / n
+        assert r["over_1_fraction"] == a.stats.rejected[name] / n
         assert 0.0 <= r["over_1_fraction"] <= r["over_0_5_fraction"] <= 1.0
         assert r["mean"] <= r["max"]
         assert r["longest_over_1_s"] >= 0.0
@@ -249,7 +250,7 @@ def test_the_recording_holds_the_health_entities(tight_run) -> None:  # type: ig
         table = store.reader(index="sim_time", contents=f"/{entity}").to_arrow_table()
         col = table[f"/{entity}:Scalars:scalars"]
         values = np.array([v[0] for v in col.filter(pa.compute.is_valid(col)).to_pylist()])
-        assert len(values) == session.aligner.test_ratio_n[name], name
+        assert len(values) == session.aligner.stats.test_ratio_n[name], name
         assert values.max() == pytest.approx(summary["health"]["test_ratio"][name]["max"])
     for entity in (
         f"{P.TEST_RATIO}/limit_normal",

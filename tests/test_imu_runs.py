@@ -164,8 +164,10 @@ def _same(a: Aligner, b: Aligner) -> None:
     ea, eb = dataclasses.asdict(a.estimate()), dataclasses.asdict(b.estimate())
     for key in ea:
         assert _equal(ea[key], eb[key]), key
-    for name in ("events", "rejections", "faults", "rejected", "test_ratio_n", "_rate_b"):
+    for name in ("events", "faults", "_rate_b"):
         assert getattr(a, name) == getattr(b, name), name
+    for name in ("rejections", "rejected", "test_ratio_n"):
+        assert getattr(a.stats, name) == getattr(b.stats, name), name
     for name in ("_t_imu", "_imu_dt", "_t_update", "_speed_fresh", "_coast", "_n_skipped"):
         assert getattr(a, name) == getattr(b, name), name
     for name in ("_speed", "_t_speed", "_speed_invalid", "_baro", "_t_baro", "_dropout"):
@@ -220,7 +222,7 @@ def test_imu_runs_give_the_bits_of_one_sample_at_a_time(
     # messages inside the runs: about 11 samples a run here (the filter's steps and the
     # random cuts end them), between them 3.6 (a speed every 4 samples)
     assert n_imu / len(compiled_runs) > (6.0 if with_aiding else 2.5)
-    assert len(one.rejected) and one._t_update > 19.0  # the filter ran to the end
+    assert len(one.stats.rejected) and one._t_update > 19.0  # the filter ran to the end
     if faults:
         kinds = set(one.faults)
         assert {"imu_nonfinite", "imu_range", "imu_time", "imu_gap", "speed_dropout"} <= kinds

@@ -163,7 +163,7 @@ class AlignmentSession:
         self.max_asymmetry = 0.0  # over the run, of the correlation matrix (see
         self.min_eigenvalue = np.inf  # covariance_health), checked at every estimate
         self.vibration = VibrationMetrics()  # fed with every IMU sample passed on
-        self._ratio_n = dict(self.aligner.test_ratio_n)  # updates at the previous estimate
+        self._ratio_n = dict(self.aligner.stats.test_ratio_n)  # updates at the previous estimate
 
     def step(self, frame: Frame) -> Estimate | None:
         """Feed the frame's messages; an :class:`Estimate` when an IMU step of this frame
@@ -249,15 +249,15 @@ class AlignmentSession:
 
     def _health(self) -> Health:
         """Test ratios of the updates since the previous estimate, counts, vibration."""
-        a = self.aligner
-        n = a.test_ratio_n
-        ratio = {k: (a.test_ratio[k] if n[k] != self._ratio_n.get(k, 0) else math.nan) for k in n}
+        s = self.aligner.stats
+        n = s.test_ratio_n
+        ratio = {k: (s.test_ratio[k] if n[k] != self._ratio_n.get(k, 0) else math.nan) for k in n}
         self._ratio_n = dict(n)
         return Health(
             ratio,
             dict(n),
-            dict(a.test_ratio_over_half),
-            dict(a.test_ratio_over_one),
+            dict(s.test_ratio_over_half),
+            dict(s.test_ratio_over_one),
             self.vibration.values(),
         )
 
@@ -266,9 +266,9 @@ class AlignmentSession:
         out = [(te, f"sensor fault: {text}", "WARN") for te, text in a.events[self._n_events :]]
         out += [
             (tr, f"rejected {name} update (NIS {nis:.1f})", "WARN")
-            for tr, name, nis in a.rejections[self._n_rejections :]
+            for tr, name, nis in a.stats.rejections[self._n_rejections :]
         ]
-        self._n_events, self._n_rejections = len(a.events), len(a.rejections)
+        self._n_events, self._n_rejections = len(a.events), len(a.stats.rejections)
         return tuple(out)
 
     def result(self, t_end: float) -> RunResult:
