@@ -309,3 +309,19 @@ def test_covariance_health_is_the_correlation_matrix_s_and_its_floor_keeps_the_m
         floored = min(floored, covariance_health(Q, floored)[1])
         assert floored == plain
     assert plain < -1.0  # the test did reach an indefinite matrix
+
+
+def test_innovation_stats_count_ratios_rejections_and_mean_nis() -> None:
+    stats = health.InnovationStats(("velocity", "nhc", "baro"))
+    stats.add(1.0, "velocity", 2.0, 4.0, True)  # ratio 0.5: not over it
+    stats.add(1.1, "velocity", 3.0, 4.0, True)  # 0.75
+    stats.add(1.2, "velocity", 9.0, 4.0, False)  # 2.25: rejected
+    stats.add(1.3, "nhc", 1.0, None, True)  # no gate: NIS counted, no test ratio
+    assert stats.test_ratio_n == {"velocity": 3, "nhc": 0, "baro": 0}
+    assert stats.test_ratio["velocity"] == 9.0 / 4.0 and math.isnan(stats.test_ratio["nhc"])
+    assert stats.test_ratio_over_half == {"velocity": 2, "nhc": 0, "baro": 0}
+    assert stats.test_ratio_over_one == {"velocity": 1, "nhc": 0, "baro": 0}
+    assert stats.rejected == {"velocity": 1, "nhc": 0, "baro": 0}
+    assert stats.rejections == [(1.2, "velocity", 9.0)]
+    mean = stats.mean_nis()
+    assert mean["velocity"] == 14.0 / 3.0 and mean["nhc"] == 1.0 and math.isnan(mean["baro"])

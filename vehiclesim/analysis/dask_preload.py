@@ -42,10 +42,10 @@ def quiet(worker: Any) -> None:
     """Stop the worker's statistical profiler and slow its tick to :data:`QUIET_TICK_MS`.
 
     Both run on the event loop's thread and take the interpreter from the trial's thread
-    each time: 8 trials of 60 s of trajectory 2 on a 2-worker ``LocalCluster`` took
-    4.33-4.84 s each (4.0-4.3 s of their thread's CPU) with Dask's defaults, 4.01-4.22 s
-    (3.9-4.1 s) with the profiler off and a 1 s tick (two rounds each, alternating; two
-    forked local workers: 3.86-4.02 s)."""
+    each time: trials of 60 s of trajectory 2 on a 2-worker ``LocalCluster`` took
+    4.23-4.84 s each (3.9-4.3 s of their thread's CPU) with Dask's defaults, 3.87-4.22 s
+    (3.8-4.1 s) with the profiler off and a 1 s tick (8 trials a round, three rounds
+    each, alternating; two forked local workers: 3.86-4.02 s)."""
     callbacks = worker.periodic_callbacks
     # as ``distributed.worker.profile.enabled: false`` leaves them out (the hook runs
     # before the worker starts its callbacks; stopped too, should it run after)
