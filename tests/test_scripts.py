@@ -21,7 +21,8 @@ def _cases(tmp: str) -> dict[str, list[str]]:
     return {
         "allan_check.py": ["--seconds", "60"],
         "bench.py": ["smoke", "--duration", "3", "--repeats", "1", "--work", f"{tmp}/bench"]
-        + ["--skip", "pyins,campaign"],
+        + ["--skip", "pyins", "--campaign-seeds", "2", "--campaign-duration", "2"]
+        + ["--campaign-repeats", "1"],
         "bench_align.py": ["--duration", "10", "--log", f"{tmp}/bench_align_log", "--regen"],
         "bench_nav.py": ["2000"],
         "bench_physics.py": ["smoke", "2"],
@@ -136,6 +137,8 @@ def test_script_runs(script: str, tmp_path: Path) -> None:
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip(), "a script must print what it measured"
+    if script == "bench.py":  # its campaigns too: 1 and 2 workers and a LocalCluster
+        assert proc.stdout.count("steady speed-up") == 2, proc.stdout[-2000:]
 
 
 def test_make_car_urdf_reproduces_the_committed_urdf(tmp_path: Path) -> None:
