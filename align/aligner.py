@@ -10,11 +10,10 @@ advance, IMU samples outside the sensor's range or at it, speed spikes) is detec
 counted, reported in :attr:`events` and skipped. Lost input is propagated through with
 the covariance grown for what the missing data held: an IMU gap (or rejected samples) is
 bridged with the next sample's rates and the attitude, velocity and position covariance
-grown for the unknown motion over it (:func:`align.unmodelled_noise.add_imu_gap`); through an aiding
-dropout the DR coasts on the SINS speed (never on the stale one) and the speed-based
-measurements wait for fresh speeds. The one
-fault it raises on is an IMU gap longer than ``max_imu_gap_s``
-(:class:`ImuGapError`): no honest attitude survives it.
+grown for the unknown motion over it (:func:`align.unmodelled_noise.add_imu_gap`);
+through an aiding dropout the DR coasts on the SINS speed (never on the stale one) and
+the speed-based measurements wait for fresh speeds. The one fault it raises on is an IMU
+gap longer than ``max_imu_gap_s`` (:class:`ImuGapError`): no honest attitude survives it.
 """
 
 from __future__ import annotations
@@ -78,8 +77,6 @@ class Aligner:
         self._r_i = np.array(config.r_imu_m, dtype=float)
         self._r_s = np.array(config.r_sensor_m, dtype=float)
         self._navigator = Navigator(initial_nav, self._r_s, self._r_i)
-        # read-only views for the measurement models (the navigator advances them)
-        self._sins, self._dr = self._navigator.sins, self._navigator.dr
         self.x = np.zeros(em.N_STATES)
         self.P = initial_covariance(config, initial_nav.lat, initial_nav.h)
         self._noise = em.NoiseModel(
@@ -404,7 +401,7 @@ class Aligner:
         if cfg.use_baro and self._baro is not None and t - self._t_baro < 1.0:
             baro_height = self._baro.height - self._baro_bias
             self._baro = None
-        nav = self._sins.state
+        nav = self._navigator.nav
         if not self._speed_fresh:
             # no (fresh) aiding speed: the constraint's noise model takes the SINS speed
             # along the vehicle axis; the speed-based measurements are skipped
@@ -415,7 +412,7 @@ class Aligner:
             nav.v_n,
             nav.lat,
             nav.h,
-            self._dr.state.C_b_n,
+            self._navigator.dr_state.C_b_n,
             C_b_m,
             C_m_b,
             speed,

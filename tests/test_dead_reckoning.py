@@ -183,7 +183,7 @@ def test_aligner_grows_phi_d_variance_by_the_coherent_sum_of_the_bounds() -> Non
     """The variance the aligner adds to phi_D is the square of the running sum of the
     bounds (a coherent error), not their sum of squares; nothing else in P moves."""
     al = Aligner(AlignerConfig(), NavState(0.0, np.eye(3), np.zeros(3), LAT0, LON0, H0))
-    al._dr._f.v[:] = (8.0, -3.0, 0.0)  # the DR moving while the SINS is at rest
+    al.navigator.dr._f.v[:] = (8.0, -3.0, 0.0)  # the DR moving while the SINS is at rest
     al.P[:] = 0.0  # so that P is what was added, free of the prior's rounding
     for _ in range(5):
         add_dr_turn(al.P, al.navigator.dr_turn_bound(0.1), al._dr_turn_sum)  # as _predict

@@ -188,6 +188,15 @@ def alignment_scalars(
     return out
 
 
+def sliding(side_slip_deg: Any, v_e: Any, v_n: Any) -> Any:
+    """Whether the car slides (a recording's slide event): its side slip (deg) over
+    :data:`SLIDE_SIDE_SLIP_DEG` while it moves faster than :data:`SLIDE_MIN_SPEED_MPS`
+    over the ground (``v_e``, ``v_n`` m/s); floats or arrays of the steps."""
+    return (np.abs(side_slip_deg) > SLIDE_SIDE_SLIP_DEG) & (
+        np.hypot(v_e, v_n) > SLIDE_MIN_SPEED_MPS
+    )
+
+
 class RecordingSink:
     """Streams a run into ``recording.rrd``: car pose, terrain, paths, sensor signals,
     estimates against truth and their 3-sigma bounds, events (see
@@ -252,10 +261,7 @@ class RecordingSink:
         if self._n_frames % self._pose_every == 0:
             self._log_pose(row, truth.car_w, truth.C_m_w)
         self._n_frames += 1
-        slide = (
-            abs(row.side_slip_deg) > SLIDE_SIDE_SLIP_DEG
-            and float(np.hypot(*row.v_n[:2])) > SLIDE_MIN_SPEED_MPS
-        )
+        slide = bool(sliding(row.side_slip_deg, row.v_n[0], row.v_n[1]))
         self._log_physics_events(t, row.airborne, slide, row.side_slip_deg)
 
     def _log_steps(self, steps: Any) -> None:
@@ -267,9 +273,7 @@ class RecordingSink:
         poses = (self._n_frames + k) % self._pose_every == 0
         self._n_frames += n
         airborne = steps.airborne
-        slide = (np.abs(steps.side_slip_deg) > SLIDE_SIDE_SLIP_DEG) & (
-            np.hypot(steps.v_n[:, 0], steps.v_n[:, 1]) > SLIDE_MIN_SPEED_MPS
-        )
+        slide = sliding(steps.side_slip_deg, steps.v_n[:, 0], steps.v_n[:, 1])
         changes = (airborne != np.r_[self._airborne, airborne[:-1]]) | (
             slide != np.r_[self._sliding, slide[:-1]]
         )

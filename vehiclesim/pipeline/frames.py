@@ -147,6 +147,22 @@ class FrameBlock:
         )
 
 
+END_TOLERANCE_S = 1e-9
+"""A run to ``end_s`` ends at its first step at ``end_s`` to this (steps of 1/400 s summed
+from 0 miss a round end time by rounding)."""
+
+
+def at_end(t: float, end_s: float) -> bool:
+    """Whether a step at ``t`` (s) is a run's last or beyond it."""
+    return t >= end_s - END_TOLERANCE_S
+
+
+def rows_to_end(t: np.ndarray, end_s: float) -> int:
+    """How many of the ascending times ``t`` (s) a run to ``end_s`` takes: those before
+    the first :func:`at_end`, and that one (``len(t) + 1`` when none is)."""
+    return int(np.searchsorted(t, end_s - END_TOLERANCE_S, side="left")) + 1
+
+
 BLOCK_FRAMES = 256
 """Frames in each part of a replay's block (about 1.3 s at 200 Hz): several filters on one
 drive take turns (and write their files) at least that often."""

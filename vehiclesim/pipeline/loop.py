@@ -20,10 +20,8 @@ import math
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from align.aligner_config import AlignerConfig
-from vehiclesim.pipeline.frames import Frame, FrameBlock, RunResult, Sink
+from vehiclesim.pipeline.frames import Frame, FrameBlock, RunResult, Sink, at_end, rows_to_end
 from vehiclesim.pipeline.session import (
     AlignmentSession,
     CoarseAlignmentError,
@@ -123,7 +121,7 @@ def drive_lanes(
             for item in frames:
                 if isinstance(item, FrameBlock):  # up to the frame at end_s
                     # (the sources' blocks end there already: a part would drop their steps)
-                    stop = int(np.searchsorted(item.t, end_s - 1e-9)) + 1
+                    stop = rows_to_end(item.t, end_s)
                     if stop < len(item):
                         item = item.part(0, stop)
                     if not len(item):
@@ -143,7 +141,7 @@ def drive_lanes(
                     except Exception as err:  # this filter's failure, not the drive's
                         lane.error = err
                         lane.close(None)
-                if t >= end_s - 1e-9:  # also before the hand-over: a source may never end
+                if at_end(t, end_s):  # also before the hand-over: a source may never end
                     break
     except BaseException:
         for lane in lanes:

@@ -26,6 +26,7 @@ from collections.abc import Iterator
 import numpy as np
 
 from vehiclesim.physics.state_stream import HEADER, ROW_WIDTH, read_exact, unpack_block
+from vehiclesim.pipeline.frames import at_end
 from vehiclesim.pipeline.sources import Scenery, TruthBlock, TruthStep
 from vehiclesim.scenario import Scenario
 from vehiclesim.truth.builder import TruthBuilder
@@ -119,11 +120,11 @@ class PhysicsProcessSource:
     def blocks(self, end_s: float = math.inf) -> Iterator[TruthBlock]:
         """The child's blocks as they come, the truth built a block at a time (and
         logged as :meth:`steps` logs it), up to the block with the step at ``end_s``
-        (to 1e-9 s)."""
+        (:func:`~vehiclesim.pipeline.frames.at_end`)."""
         while True:
             block = unpack_block(self._next_states())
             yield TruthBlock(self._builder.block_columns(block), block.p_w, block.C_m_w)
-            if block.t[-1] >= end_s - 1e-9:
+            if at_end(float(block.t[-1]), end_s):
                 return
 
     def _next_states(self) -> np.ndarray:

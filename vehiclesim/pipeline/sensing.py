@@ -23,6 +23,7 @@ from vehiclesim.pipeline.frames import (
     Message,
     StepTruths,
     one_instant,
+    rows_to_end,
 )
 from vehiclesim.sensors.suite import SensorSuite
 from vehiclesim.truth.geodesy import Origin, local_xy
@@ -83,16 +84,17 @@ def streamed_frames(
     every_step: bool = False,
 ) -> Iterator[FrameBlock | Frame]:
     """:func:`sensed_frames` on a live source's blocks (:class:`BlockTruthSource`) up to
-    the step at ``end_s`` (to 1e-9 s), as :func:`block_frames` makes them: the frames
-    that carry a message, each sensor a block at a time going on from the one before,
+    the step at ``end_s`` (:func:`~vehiclesim.pipeline.frames.at_end`), as
+    :func:`block_frames` makes them: the frames that carry a message, each sensor a block
+    at a time going on from the one before,
     bit for bit, and the frame of the step at ``end_s`` (where the run loop stops, as
     stepping ends); ``every_step`` as there, each block's last step then a frame too."""
     for block in blocks:
         truth, car_w, C_m_w = block.truth, block.car_w, block.C_m_w
-        last = int(np.searchsorted(truth.scalars[:, 0], end_s - 1e-9, side="left"))
-        ending = last < len(truth)
+        n = rows_to_end(truth.scalars[:, 0], end_s)
+        ending = n <= len(truth)
         if ending:
-            rows = slice(0, last + 1)
+            rows = slice(0, n)
             truth, car_w, C_m_w = truth.take(rows), car_w[rows], C_m_w[rows]
         yield from _sensed_frames(
             truth, car_w, C_m_w, suite, origin, every_step, every_step or ending

@@ -33,7 +33,9 @@ from vehiclesim.pipeline.frames import (
     FrameBlock,
     FrameTruth,
     Message,
+    at_end,
     one_instant,
+    rows_to_end,
 )
 from vehiclesim.pipeline.sensing import block_frames, sensed_frames, steps_each
 from vehiclesim.scenario import Scenario
@@ -95,15 +97,15 @@ class PhysicsSource:
 
     def blocks(self, end_s: float = math.inf) -> Iterator[TruthBlock]:
         """The steps of :meth:`steps` in blocks of up to :data:`BLOCK_STEPS`, the truth
-        built a block at a time, up to the step at ``end_s`` (to 1e-9 s, where the run
-        loop stops): no step is driven or logged past it."""
+        built a block at a time, up to the step at ``end_s`` (where the run loop stops,
+        :func:`~vehiclesim.pipeline.frames.at_end`): no step is driven or logged past it."""
         states = [self.sim.settle()]
         while True:
-            while len(states) < BLOCK_STEPS and states[-1].t < end_s - 1e-9:
+            while len(states) < BLOCK_STEPS and not at_end(states[-1].t, end_s):
                 states.append(self.sim.step())
             block = unpack_block(pack_states(states))
             yield TruthBlock(self._builder.block_columns(block), block.p_w, block.C_m_w)
-            if states[-1].t >= end_s - 1e-9:
+            if at_end(states[-1].t, end_s):
                 return
             states = [self.sim.step()]
 
@@ -159,9 +161,8 @@ class SavedTruthSource:
         :func:`steps_each` says so."""
         if steps_each(suite, every_step):
             return sensed_frames(self.steps(), suite, self._origin)
-        # the run loop stops at the first step at end_s (to 1e-9 s): the rows up to it
-        last = int(np.searchsorted(self.truth.scalars[:, 0], end_s - 1e-9, side="left"))
-        rows = self.truth.take(slice(0, last + 1))
+        # the run loop stops at the first step at end_s: the rows up to it
+        rows = self.truth.take(slice(0, rows_to_end(self.truth.scalars[:, 0], end_s)))
         return block_frames(rows, suite, self._origin, every_step)
 
     def close(self) -> None:
